@@ -1,0 +1,92 @@
+//! The dataset layout (`sequences/SS/{velodyne,labels,predictions}/NNNNNN.*`) and the standard split.
+
+use super::files::FileError;
+use std::path::{Path, PathBuf};
+
+/// Sequences of the standard training split.
+pub const TRAIN_SEQUENCES: [u32; 10] = [0, 1, 2, 3, 4, 5, 6, 7, 9, 10];
+/// Sequences of the standard validation split.
+pub const VALID_SEQUENCES: [u32; 1] = [8];
+/// Sequences of the standard test split.
+pub const TEST_SEQUENCES: [u32; 11] = [11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21];
+
+/// Parses a split name (`train`, `valid`, `test`) or a comma-separated list of sequence numbers.
+pub fn parse_split(s: &str) -> Result<Vec<u32>, String> {
+    match s {
+        "train" => Ok(TRAIN_SEQUENCES.to_vec()),
+        "valid" | "val" => Ok(VALID_SEQUENCES.to_vec()),
+        "test" => Ok(TEST_SEQUENCES.to_vec()),
+        _ => s
+            .split(',')
+            .map(|t| t.trim().parse::<u32>().map_err(|_| format!("bad split '{s}': expected train, valid, test or sequence numbers like 08,09")))
+            .collect(),
+    }
+}
+
+/// Folder of one sequence, `ROOT/sequences/SS`.
+pub fn sequence_dir(root: &Path, seq: u32) -> PathBuf {
+    root.join("sequences").join(format!("{seq:02}"))
+}
+
+/// One scan of a dataset: its sequence, frame number and files.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ScanRef {
+    /// Sequence number.
+    pub sequence: u32,
+    /// Frame number (the file stem).
+    pub frame: u32,
+    /// `velodyne/NNNNNN.bin`.
+    pub velodyne: PathBuf,
+    /// `labels/NNNNNN.label` (may not exist).
+    pub labels: PathBuf,
+}
+
+impl ScanRef {
+    /// The prediction file of this scan under `pred_root` (`PRED/sequences/SS/predictions/NNNNNN.label`).
+    pub fn prediction(&self, pred_root: &Path) -> PathBuf {
+        sequence_dir(pred_root, self.sequence)
+            .join("predictions")
+            .join(format!("{:06}.label", self.frame))
+    }
+}
+
+/// Lists the scans of the given sequences, sorted by sequence then frame. Sequences without a
+/// `velodyne/` folder are skipped; an error is returned when none of them has any scan.
+pub fn list_scans(root: &Path, sequences: &[u32]) -> Result<Vec<ScanRef>, FileError> {
+    let mut out = Vec::new();
+    for &seq in sequences {
+        let dir = sequence_dir(root, seq);
+        let vel = dir.join("velodyne");
+        let Ok(entries) = std::fs::read_dir(&vel) else {
+            continue;
+        };
+        let mut frames: Vec<u32> = entries
+            .filter_map(|e| e.ok())
+            .filter_map(|e| {
+                let name = e.file_name().to_string_lossy().into_owned();
+                name.strip_suffix(".bin")
+                    .and_then(|s| s.parse::<u32>().ok())
+            })
+            .collect();
+        frames.sort_unstable();
+        for frame in frames {
+            out.push(ScanRef {
+                sequence: seq,
+                frame,
+                velodyne: vel.join(format!("{frame:06}.bin")),
+                labels: dir.join("labels").join(format!("{frame:06}.label")),
+            });
+        }
+    }
+    if out.is_empty() {
+        let seqs: Vec<String> = sequences.iter().map(|s| format!("{s:02}")).collect();
+        return Err(FileError::new(
+            root,
+            format!(
+                "no scans found in sequences [{}] (expected ROOT/sequences/SS/velodyne/NNNNNN.bin)",
+                seqs.join(", ")
+            ),
+        ));
+    }
+    Ok(out)
+}

@@ -1,0 +1,9 @@
+//! SemanticKITTI files: the label table, scan/label readers and writers, the dataset layout and split.
+
+mod files;
+mod labels;
+mod layout;
+
+pub use files::*;
+pub use labels::*;
+pub use layout::*;

@@ -1,0 +1,3 @@
+//! eval: SemanticKITTI I/O and label tables, the official panoptic metric and the post-processing. Knows no autograd.
+
+pub mod kitti;

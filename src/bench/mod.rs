@@ -1,0 +1,273 @@
+//! `panoster bench`: the per-op and whole-network measurements, a table on stdout and optional JSON.
+//!
+//! Each crate's measurements live in their own file here (`autograd.rs`, `ops.rs`, ...) and register
+//! [`Entry`]s; this file holds the shared harness (median of repeats, peak extra heap memory, output).
+
+mod autograd;
+mod eval;
+mod model;
+mod ops;
+mod train;
+
+use crate::alloc_stats;
+use clap::Args;
+use serde_json::{json, Map, Value};
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// Arguments of `panoster bench`.
+#[derive(Args, Debug)]
+pub struct BenchArgs {
+    /// Entries or groups to run (e.g. `matmul`, `kpconv`, `eval`); all when empty. `--list` shows them.
+    pub ops: Vec<String>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Also write the results as a JSON array to this file.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Timed repetitions per measurement (the median is reported).
+    #[arg(long, default_value_t = 5)]
+    pub repeat: usize,
+    /// Untimed warm-up runs before the timed ones.
+    #[arg(long, default_value_t = 1)]
+    pub warmup: usize,
+    /// Dataset root with real scans for the entries that use one (default: ../shared/data/semantickitti-sample
+    /// when it exists, else a synthetic scan).
+    #[arg(long)]
+    pub data: Option<PathBuf>,
+    /// List the entries and exit.
+    #[arg(long)]
+    pub list: bool,
+}
+
+/// What a benchmark entry gets: the options and the thread count in force.
+pub struct Ctx {
+    /// Timed repetitions.
+    pub repeat: usize,
+    /// Warm-up runs.
+    pub warmup: usize,
+    /// Threads of the rayon pool the entry runs in.
+    pub threads: usize,
+    /// Dataset root for real-scan entries, if any.
+    pub data: Option<PathBuf>,
+}
+
+/// One benchmark entry: a name, the group it belongs to, and the function that measures it.
+pub struct Entry {
+    /// Name matched by `panoster bench NAME` (also the `op` of its results unless it reports several).
+    pub name: &'static str,
+    /// Group matched by `panoster bench GROUP` (e.g. `matmul`, `kpconv`).
+    pub group: &'static str,
+    /// Runs the measurement(s).
+    pub run: fn(&Ctx) -> Result<Vec<Measurement>, String>,
+}
+
+/// One measured result row.
+#[derive(Clone, Debug)]
+pub struct Measurement {
+    /// Operation name (`op` in the JSON).
+    pub op: String,
+    /// Sizes and settings (`params` in the JSON).
+    pub params: Map<String, Value>,
+    /// Threads used.
+    pub threads: usize,
+    /// Median wall time of one run, seconds.
+    pub median_s: f64,
+    /// Floating-point operations of one run, where it applies.
+    pub flops: Option<f64>,
+    /// Bytes moved by one run, where a bandwidth figure applies.
+    pub bytes: Option<f64>,
+    /// Peak extra heap bytes during one run (above the live heap before it).
+    pub peak_extra_bytes: Option<usize>,
+    /// Items per run for a throughput figure (e.g. scans), with its unit.
+    pub items: Option<(f64, &'static str)>,
+}
+
+impl Measurement {
+    /// A measurement with only the required fields set.
+    pub fn new(op: &str, params: Value, threads: usize, timing: Timing) -> Self {
+        let params = match params {
+            Value::Object(m) => m,
+            _ => Map::new(),
+        };
+        Measurement {
+            op: op.to_string(),
+            params,
+            threads,
+            median_s: timing.median_s,
+            flops: None,
+            bytes: None,
+            peak_extra_bytes: Some(timing.peak_extra_bytes),
+            items: None,
+        }
+    }
+
+    /// Sets the flop count of one run.
+    pub fn flops(mut self, f: f64) -> Self {
+        self.flops = Some(f);
+        self
+    }
+
+    /// Sets the bytes moved by one run.
+    pub fn bytes(mut self, b: f64) -> Self {
+        self.bytes = Some(b);
+        self
+    }
+
+    /// Sets the items processed by one run (for a rate such as scans/s).
+    pub fn items(mut self, n: f64, unit: &'static str) -> Self {
+        self.items = Some((n, unit));
+        self
+    }
+
+    fn gflops(&self) -> Option<f64> {
+        self.flops.map(|f| f / self.median_s / 1e9)
+    }
+
+    fn gbps(&self) -> Option<f64> {
+        self.bytes.map(|b| b / self.median_s / 1e9)
+    }
+
+    fn to_json(&self) -> Value {
+        let mut v = json!({
+            "op": self.op,
+            "params": Value::Object(self.params.clone()),
+            "threads": self.threads,
+            "median_s": self.median_s,
+            "gflops": self.gflops(),
+            "gbps": self.gbps(),
+            "peak_extra_bytes": self.peak_extra_bytes,
+        });
+        if let Some((n, unit)) = self.items {
+            v["rate"] = json!(n / self.median_s);
+            v["rate_unit"] = json!(format!("{unit}/s"));
+        }
+        v
+    }
+}
+
+/// Median time and peak extra heap memory of a measured closure.
+#[derive(Clone, Copy, Debug)]
+pub struct Timing {
+    /// Median seconds over the timed runs.
+    pub median_s: f64,
+    /// Largest peak extra heap bytes over the timed runs.
+    pub peak_extra_bytes: usize,
+}
+
+/// Runs `f` `ctx.warmup` times untimed, then `ctx.repeat` times timed; returns the median and peak memory.
+pub fn time_it<F: FnMut() -> R, R>(ctx: &Ctx, mut f: F) -> Timing {
+    for _ in 0..ctx.warmup {
+        std::hint::black_box(f());
+    }
+    let mut times = Vec::with_capacity(ctx.repeat.max(1));
+    let mut peak = 0usize;
+    for _ in 0..ctx.repeat.max(1) {
+        let base = alloc_stats::reset_peak();
+        let t = Instant::now();
+        let r = f();
+        let dt = t.elapsed().as_secs_f64();
+        peak = peak.max(alloc_stats::peak_bytes().saturating_sub(base));
+        drop(std::hint::black_box(r));
+        times.push(dt);
+    }
+    times.sort_by(|a, b| a.total_cmp(b));
+    Timing {
+        median_s: times[times.len() / 2],
+        peak_extra_bytes: peak,
+    }
+}
+
+fn registry() -> Vec<Entry> {
+    let mut all = autograd::entries();
+    all.extend(ops::entries());
+    all.extend(model::entries());
+    all.extend(train::entries());
+    all.extend(eval::entries());
+    all
+}
+
+fn fmt_bytes(b: usize) -> String {
+    if b >= 1 << 30 {
+        format!("{:.2} GiB", b as f64 / (1u64 << 30) as f64)
+    } else {
+        format!("{:.1} MiB", b as f64 / (1u64 << 20) as f64)
+    }
+}
+
+/// Runs `panoster bench`.
+pub fn run(args: BenchArgs) -> Result<(), String> {
+    let entries = registry();
+    if args.list {
+        for e in &entries {
+            println!("{:<24} (group {})", e.name, e.group);
+        }
+        return Ok(());
+    }
+    for want in &args.ops {
+        if !entries.iter().any(|e| e.name == want || e.group == want) {
+            let names: Vec<&str> = entries.iter().map(|e| e.name).collect();
+            return Err(format!(
+                "unknown bench entry '{want}'; known: {}",
+                names.join(", ")
+            ));
+        }
+    }
+    let pool = crate::cmd::thread_pool(args.threads)?;
+    let data = args.data.clone().or_else(|| {
+        let p = PathBuf::from("../shared/data/semantickitti-sample");
+        p.exists().then_some(p)
+    });
+    let ctx = Ctx {
+        repeat: args.repeat,
+        warmup: args.warmup,
+        threads: pool.current_num_threads(),
+        data,
+    };
+    let mut results = Vec::new();
+    println!(
+        "{:<22} {:<44} {:>3} {:>11} {:>9} {:>8} {:>11}",
+        "op", "params", "thr", "median s", "GFLOP/s", "GB/s", "peak extra"
+    );
+    for e in entries
+        .iter()
+        .filter(|e| args.ops.is_empty() || args.ops.iter().any(|w| w == e.name || w == e.group))
+    {
+        let rows = pool
+            .install(|| (e.run)(&ctx))
+            .map_err(|m| format!("bench {}: {m}", e.name))?;
+        for r in rows {
+            let params =
+                serde_json::to_string(&Value::Object(r.params.clone())).unwrap_or_default();
+            let mut line = format!(
+                "{:<22} {:<44} {:>3} {:>11.6} {:>9} {:>8} {:>11}",
+                r.op,
+                params,
+                r.threads,
+                r.median_s,
+                r.gflops()
+                    .map(|g| format!("{g:.1}"))
+                    .unwrap_or_else(|| "-".into()),
+                r.gbps()
+                    .map(|g| format!("{g:.1}"))
+                    .unwrap_or_else(|| "-".into()),
+                r.peak_extra_bytes
+                    .map(fmt_bytes)
+                    .unwrap_or_else(|| "-".into()),
+            );
+            if let Some((n, unit)) = r.items {
+                line.push_str(&format!("  {:.1} {unit}/s", n / r.median_s));
+            }
+            println!("{line}");
+            results.push(r);
+        }
+    }
+    if let Some(path) = &args.json {
+        let arr = Value::Array(results.iter().map(|r| r.to_json()).collect());
+        let text = serde_json::to_string_pretty(&arr).map_err(|e| e.to_string())?;
+        ::eval::kitti::write_atomic(path, text.as_bytes()).map_err(|e| e.to_string())?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}

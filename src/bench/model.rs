@@ -1,0 +1,8 @@
+//! `panoster bench` entries of the `model` crate.
+
+use super::Entry;
+
+/// This crate's entries.
+pub fn entries() -> Vec<Entry> {
+    Vec::new()
+}
