@@ -1,6 +1,29 @@
 //! autograd: dense f32/f64 tensors, a reverse-mode tape, faer matmuls and gradient checks.
+//!
+//! - [`Tensor`]: a row-major tensor with a runtime shape and shared storage.
+//! - [`Tape`], [`Var`]: values recorded for reverse mode; [`Tape::backward`] returns [`Gradients`].
+//! - Ops are methods on [`Var`] (`add`, `matmul`, `log_softmax`, `gather_rows`, ...) plus [`concat`] and
+//!   [`where_mask`]; a custom op is one call to [`record`] (see `CUSTOM_OPS.md`).
+//! - [`no_grad`] turns recording off (inference); [`Var::detach`] stops the gradient of one value.
+//! - [`gradcheck`] holds the finite-difference checks every op's tests use.
 
 pub mod element;
+pub mod error;
+pub mod grad_mode;
+pub mod gradcheck;
 pub mod linalg;
+pub mod op;
+pub mod parallel;
+pub mod tape;
+pub mod tensor;
+pub mod var;
 
 pub use element::Float;
+pub use error::{Error, Result};
+pub use grad_mode::{is_grad_enabled, no_grad, NoGradGuard};
+pub use op::gather::InverseIndex;
+pub use op::select::where_mask;
+pub use op::shape::concat;
+pub use tape::{BackwardFn, Gradients, Tape};
+pub use tensor::Tensor;
+pub use var::{is_recording, record, Var};

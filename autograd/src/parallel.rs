@@ -1,0 +1,151 @@
+//! Deterministic CPU kernels: sequential below a size threshold, rayon over fixed-size chunks above it.
+//!
+//! Chunk boundaries depend only on the data size, never on the thread count, and partial results are
+//! combined in chunk order, so every result is bit-identical whatever the number of threads.
+
+use crate::element::Float;
+use rayon::prelude::*;
+
+/// Inputs with fewer elements than this run on the calling thread.
+pub const PAR_MIN_ELEMS: usize = 1 << 15;
+/// Fixed chunk length of parallel elementwise kernels and of chunked reductions.
+pub const CHUNK: usize = 1 << 13;
+
+/// True when `n` elements of work are worth spreading over threads.
+pub fn worth_parallel(n: usize) -> bool {
+    n >= PAR_MIN_ELEMS && rayon::current_num_threads() > 1
+}
+
+/// `out[i] = f(i)` for `i < n`.
+pub fn map_index<U: Send + Sync + Copy + Default>(
+    n: usize,
+    f: impl Fn(usize) -> U + Sync,
+) -> Vec<U> {
+    let mut out = vec![U::default(); n];
+    if worth_parallel(n) {
+        out.par_chunks_mut(CHUNK).enumerate().for_each(|(c, ch)| {
+            for (j, o) in ch.iter_mut().enumerate() {
+                *o = f(c * CHUNK + j);
+            }
+        });
+    } else {
+        for (i, o) in out.iter_mut().enumerate() {
+            *o = f(i);
+        }
+    }
+    out
+}
+
+/// `out[i] = f(a[i])`.
+pub fn map_slice<T: Float, U: Float>(a: &[T], f: impl Fn(T) -> U + Sync) -> Vec<U> {
+    if worth_parallel(a.len()) {
+        let mut out = vec![U::ZERO; a.len()];
+        out.par_chunks_mut(CHUNK)
+            .zip(a.par_chunks(CHUNK))
+            .for_each(|(o, x)| {
+                for (o, &x) in o.iter_mut().zip(x) {
+                    *o = f(x);
+                }
+            });
+        out
+    } else {
+        a.iter().map(|&x| f(x)).collect()
+    }
+}
+
+/// `out[i] = f(a[i], b[i])`.
+pub fn zip_slices<T: Float>(a: &[T], b: &[T], f: impl Fn(T, T) -> T + Sync) -> Vec<T> {
+    assert_eq!(a.len(), b.len());
+    if worth_parallel(a.len()) {
+        let mut out = vec![T::ZERO; a.len()];
+        out.par_chunks_mut(CHUNK)
+            .zip(a.par_chunks(CHUNK).zip(b.par_chunks(CHUNK)))
+            .for_each(|(o, (x, y))| {
+                for ((o, &x), &y) in o.iter_mut().zip(x).zip(y) {
+                    *o = f(x, y);
+                }
+            });
+        out
+    } else {
+        a.iter().zip(b).map(|(&x, &y)| f(x, y)).collect()
+    }
+}
+
+/// `a[i] = f(a[i], b[i])` in place.
+pub fn zip_in_place<T: Float>(a: &mut [T], b: &[T], f: impl Fn(T, T) -> T + Sync) {
+    assert_eq!(a.len(), b.len());
+    if worth_parallel(a.len()) {
+        a.par_chunks_mut(CHUNK)
+            .zip(b.par_chunks(CHUNK))
+            .for_each(|(x, y)| {
+                for (x, &y) in x.iter_mut().zip(y) {
+                    *x = f(*x, y);
+                }
+            });
+    } else {
+        for (x, &y) in a.iter_mut().zip(b) {
+            *x = f(*x, y);
+        }
+    }
+}
+
+/// Sum of all elements: partial sums over fixed chunks, added in chunk order.
+pub fn sum<T: Float>(a: &[T]) -> T {
+    let partial = |c: &[T]| c.iter().fold(T::ZERO, |s, &v| s + v);
+    if worth_parallel(a.len()) {
+        let parts: Vec<T> = a.par_chunks(CHUNK).map(partial).collect();
+        parts.into_iter().fold(T::ZERO, |s, v| s + v)
+    } else {
+        a.chunks(CHUNK).map(partial).fold(T::ZERO, |s, v| s + v)
+    }
+}
+
+/// Runs `f(row_index, row)` for every `row_len`-long row of `out`, in parallel when large.
+pub fn for_each_row<T: Send>(out: &mut [T], row_len: usize, f: impl Fn(usize, &mut [T]) + Sync) {
+    if row_len == 0 {
+        return;
+    }
+    if worth_parallel(out.len()) {
+        let rows_per_task = (CHUNK / row_len).max(1);
+        out.par_chunks_mut(rows_per_task * row_len)
+            .enumerate()
+            .for_each(|(c, block)| {
+                for (j, row) in block.chunks_mut(row_len).enumerate() {
+                    f(c * rows_per_task + j, row);
+                }
+            });
+    } else {
+        for (i, row) in out.chunks_mut(row_len).enumerate() {
+            f(i, row);
+        }
+    }
+}
+
+/// Column sums of a row-major `[rows, cols]` matrix: partial sums over fixed blocks of rows, added in
+/// block order (deterministic whatever the thread count).
+pub fn column_sums<T: Float>(a: &[T], rows: usize, cols: usize) -> Vec<T> {
+    const BLOCK_ROWS: usize = 512;
+    let block = |b: usize| {
+        let mut acc = vec![T::ZERO; cols];
+        let end = ((b + 1) * BLOCK_ROWS).min(rows);
+        for r in b * BLOCK_ROWS..end {
+            for (s, &v) in acc.iter_mut().zip(&a[r * cols..(r + 1) * cols]) {
+                *s += v;
+            }
+        }
+        acc
+    };
+    let nblocks = rows.div_ceil(BLOCK_ROWS);
+    let parts: Vec<Vec<T>> = if worth_parallel(a.len()) {
+        (0..nblocks).into_par_iter().map(block).collect()
+    } else {
+        (0..nblocks).map(block).collect()
+    };
+    let mut out = vec![T::ZERO; cols];
+    for p in parts {
+        for (o, v) in out.iter_mut().zip(p) {
+            *o += v;
+        }
+    }
+    out
+}
