@@ -141,9 +141,7 @@ macro_rules! impl_float {
                 accumulate: bool,
                 parallel: bool,
             ) {
-                crate::linalg::faer_gemm::<$t>(
-                    m, n, k, a, ta, b, tb, c, alpha, accumulate, parallel,
-                )
+                crate::linalg::faer_gemm::<$t>(m, n, k, a, ta, b, tb, c, alpha, accumulate, parallel)
             }
         }
     };

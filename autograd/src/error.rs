@@ -14,10 +14,7 @@ pub struct Error {
 impl Error {
     /// An error of `op` with a free-form message.
     pub fn new(op: impl Into<String>, msg: impl Into<String>) -> Self {
-        Error {
-            op: op.into(),
-            msg: msg.into(),
-        }
+        Error { op: op.into(), msg: msg.into() }
     }
 
     /// Two shapes that `op` cannot combine.

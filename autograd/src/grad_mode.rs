@@ -15,9 +15,7 @@ pub struct NoGradGuard {
 /// no tape nodes, so no intermediate is kept alive.
 pub fn no_grad() -> NoGradGuard {
     NO_GRAD_DEPTH.with(|d| d.set(d.get() + 1));
-    NoGradGuard {
-        _not_send: std::marker::PhantomData,
-    }
+    NoGradGuard { _not_send: std::marker::PhantomData }
 }
 
 impl Drop for NoGradGuard {

@@ -41,15 +41,7 @@ pub struct Options {
 
 impl Default for Options {
     fn default() -> Self {
-        Options {
-            eps: 1e-6,
-            atol: 1e-5,
-            rtol: 1e-3,
-            seed: 0x5eed,
-            fast: None,
-            full_max_elems: 1500,
-            projections: 4,
-        }
+        Options { eps: 1e-6, atol: 1e-5, rtol: 1e-3, seed: 0x5eed, fast: None, full_max_elems: 1500, projections: 4 }
     }
 }
 
@@ -110,10 +102,7 @@ fn vjp<T: Float>(
     if !tape.is_empty() {
         return Err("the tape is not empty after backward".into());
     }
-    Ok((
-        y.value().clone(),
-        leaves.iter().map(|l| grads.get_or_zeros(l)).collect(),
-    ))
+    Ok((y.value().clone(), leaves.iter().map(|l| grads.get_or_zeros(l)).collect()))
 }
 
 /// `sum(f(inputs) * v)` evaluated without a tape.
@@ -125,27 +114,15 @@ fn projected<F: Fn(&[Var<f64>]) -> Result<Var<f64>>>(
     let _g = no_grad();
     let vars: Vec<Var<f64>> = inputs.iter().map(|t| Var::constant(t.clone())).collect();
     let y = f(&vars).map_err(|e| e.to_string())?;
-    Ok(y.value()
-        .data()
-        .iter()
-        .zip(v.data())
-        .map(|(a, b)| a * b)
-        .sum())
+    Ok(y.value().data().iter().zip(v.data()).map(|(a, b)| a * b).sum())
 }
 
 fn bits(t: &[Tensor<f64>]) -> Vec<Vec<u64>> {
-    t.iter()
-        .map(|t| t.data().iter().map(|v| v.to_bits()).collect())
-        .collect()
+    t.iter().map(|t| t.data().iter().map(|v| v.to_bits()).collect()).collect()
 }
 
 /// Checks the gradients of `f` at `inputs` against central finite differences (see the module docs).
-pub fn gradcheck<F>(
-    name: &str,
-    f: F,
-    inputs: &[Tensor<f64>],
-    opts: &Options,
-) -> std::result::Result<Report, String>
+pub fn gradcheck<F>(name: &str, f: F, inputs: &[Tensor<f64>], opts: &Options) -> std::result::Result<Report, String>
 where
     F: Fn(&[Var<f64>]) -> Result<Var<f64>>,
 {
@@ -156,29 +133,23 @@ where
     let (_, analytic) = vjp(&f, inputs, Some(&v))?;
     let (_, again) = vjp(&f, inputs, Some(&v))?;
     if bits(&analytic) != bits(&again) {
-        return Err(format!(
-            "{name}: backward is not deterministic (two runs differ in their bits)"
-        ));
+        return Err(format!("{name}: backward is not deterministic (two runs differ in their bits)"));
     }
     let (_, zero) = vjp(&f, inputs, Some(&Tensor::zeros(y0.shape())))?;
     if let Some((i, _)) = zero.iter().enumerate().find(|(_, g)| g.max_abs() != 0.0) {
-        return Err(format!(
-            "{name}: a zero upstream gradient gave a non-zero gradient for input {i}"
-        ));
+        return Err(format!("{name}: a zero upstream gradient gave a non-zero gradient for input {i}"));
     }
     let total: usize = inputs.iter().map(|t| t.numel()).sum();
     let fast = opts.fast.unwrap_or(total > opts.full_max_elems);
-    let mut report = Report {
-        compared: 0,
-        max_abs_err: 0.0,
-        fast,
-    };
+    let mut report = Report { compared: 0, max_abs_err: 0.0, fast };
     let mut compare = |what: String, a: f64, n: f64| -> std::result::Result<(), String> {
         let err = (a - n).abs();
         report.compared += 1;
         report.max_abs_err = report.max_abs_err.max(err);
         if !(err <= opts.atol + opts.rtol * n.abs()) {
-            return Err(format!("{name}: gradient mismatch at {what}: analytic {a:.10e}, numeric {n:.10e} (|diff| {err:.3e})"));
+            return Err(format!(
+                "{name}: gradient mismatch at {what}: analytic {a:.10e}, numeric {n:.10e} (|diff| {err:.3e})"
+            ));
         }
         Ok(())
     };
@@ -192,12 +163,7 @@ where
                     projected(&f, &moved, &v)
                 };
                 let n = (step(opts.eps)? - step(-opts.eps)?) / (2.0 * opts.eps);
-                let a: f64 = analytic[i]
-                    .data()
-                    .iter()
-                    .zip(u.data())
-                    .map(|(g, u)| g * u)
-                    .sum();
+                let a: f64 = analytic[i].data().iter().zip(u.data()).map(|(g, u)| g * u).sum();
                 compare(format!("input {i}, projection {p}"), a, n)?;
             }
         } else {
@@ -208,11 +174,7 @@ where
                     projected(&f, &moved, &v)
                 };
                 let n = (step(opts.eps)? - step(-opts.eps)?) / (2.0 * opts.eps);
-                compare(
-                    format!("input {i}, element {j} (shape {:?})", x.shape()),
-                    analytic[i].data()[j],
-                    n,
-                )?;
+                compare(format!("input {i}, element {j} (shape {:?})", x.shape()), analytic[i].data()[j], n)?;
             }
         }
     }
@@ -222,11 +184,7 @@ where
 /// Largest `|a - b|` over `max |b|`: the norm-relative difference of an f32 result from its f64 reference.
 fn rel_diff(a: &Tensor<f32>, b: &Tensor<f64>) -> f64 {
     let scale = b.max_abs().max(1e-30);
-    a.data()
-        .iter()
-        .zip(b.data())
-        .fold(0.0f64, |m, (&x, &y)| m.max((x as f64 - y).abs()))
-        / scale
+    a.data().iter().zip(b.data()).fold(0.0f64, |m, (&x, &y)| m.max((x as f64 - y).abs())) / scale
 }
 
 /// Checks that the f32 forward output and gradients of an op agree with f64 within `rtol` (relative to
@@ -243,21 +201,20 @@ where
     F32: Fn(&[Var<f32>]) -> Result<Var<f32>>,
 {
     let (y, _) = vjp(&f64fn, inputs, None)?;
-    let v =
-        Tensor::<f64>::rand_normal(y.shape(), &mut ChaCha8Rng::seed_from_u64(7)).map(|x| x + 0.1);
+    let v = Tensor::<f64>::rand_normal(y.shape(), &mut ChaCha8Rng::seed_from_u64(7)).map(|x| x + 0.1);
     let (y64, g64) = vjp(&f64fn, inputs, Some(&v))?;
     let in32: Vec<Tensor<f32>> = inputs.iter().map(|t| t.cast()).collect();
     let (y32, g32) = vjp(&f32fn, &in32, Some(&v.cast()))?;
     let mut worst = rel_diff(&y32, &y64);
     if worst > rtol {
-        return Err(format!(
-            "{name}: f32 output differs from f64 by {worst:.3e} relative (> {rtol:.0e})"
-        ));
+        return Err(format!("{name}: f32 output differs from f64 by {worst:.3e} relative (> {rtol:.0e})"));
     }
     for (i, (a, b)) in g32.iter().zip(&g64).enumerate() {
         let d = rel_diff(a, b);
         if d > rtol {
-            return Err(format!("{name}: f32 gradient of input {i} differs from f64 by {d:.3e} relative (> {rtol:.0e})"));
+            return Err(format!(
+                "{name}: f32 gradient of input {i} differs from f64 by {d:.3e} relative (> {rtol:.0e})"
+            ));
         }
         worst = worst.max(d);
     }
@@ -265,19 +222,12 @@ where
 }
 
 /// Runs forward + backward of `f` in a 1-thread and a 2-thread pool and requires identical bits.
-pub fn check_thread_independent<F>(
-    name: &str,
-    f: F,
-    inputs: &[Tensor<f64>],
-) -> std::result::Result<(), String>
+pub fn check_thread_independent<F>(name: &str, f: F, inputs: &[Tensor<f64>]) -> std::result::Result<(), String>
 where
     F: Fn(&[Var<f64>]) -> Result<Var<f64>> + Sync,
 {
     let run = |threads: usize| -> std::result::Result<Vec<Vec<u64>>, String> {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .map_err(|e| e.to_string())?;
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().map_err(|e| e.to_string())?;
         pool.install(|| {
             let (y, _) = vjp(&f, inputs, None)?;
             let v = Tensor::<f64>::rand_normal(y.shape(), &mut ChaCha8Rng::seed_from_u64(11));
@@ -288,9 +238,7 @@ where
         })
     };
     if run(1)? != run(2)? {
-        return Err(format!(
-            "{name}: results with 1 and 2 threads differ in their bits"
-        ));
+        return Err(format!("{name}: results with 1 and 2 threads differ in their bits"));
     }
     Ok(())
 }
@@ -337,22 +285,11 @@ mod tests {
     fn catches_a_wrong_backward() {
         let f = |v: &[Var<f64>]| {
             let x = v[0].value().clone();
-            record("bad_square", &[&v[0]], x.map(|a| a * a), move |g, _| {
-                vec![Some(g.zip_map(&x, |g, x| g * x))]
-            })
+            record("bad_square", &[&v[0]], x.map(|a| a * a), move |g, _| vec![Some(g.zip_map(&x, |g, x| g * x))])
         };
-        let e = gradcheck(
-            "bad_square",
-            f,
-            &[uniform(&[4], 0.5, 1.0, 1)],
-            &Options::default(),
-        )
-        .unwrap_err();
+        let e = gradcheck("bad_square", f, &[uniform(&[4], 0.5, 1.0, 1)], &Options::default()).unwrap_err();
         assert!(e.contains("gradient mismatch"), "{e}");
-        let fast = Options {
-            fast: Some(true),
-            ..Options::default()
-        };
+        let fast = Options { fast: Some(true), ..Options::default() };
         assert!(gradcheck("bad_square", f, &[uniform(&[4], 0.5, 1.0, 1)], &fast).is_err());
     }
 
@@ -360,17 +297,9 @@ mod tests {
     fn catches_a_backward_that_ignores_the_upstream_gradient() {
         let f = |v: &[Var<f64>]| {
             let x = v[0].value().clone();
-            record("affine", &[&v[0]], x.map(|a| 2.0 * a), move |g, _| {
-                vec![Some(Tensor::full(g.shape(), 2.0))]
-            })
+            record("affine", &[&v[0]], x.map(|a| 2.0 * a), move |g, _| vec![Some(Tensor::full(g.shape(), 2.0))])
         };
-        let e = gradcheck(
-            "affine",
-            f,
-            &[uniform(&[3], -1.0, 1.0, 2)],
-            &Options::default(),
-        )
-        .unwrap_err();
+        let e = gradcheck("affine", f, &[uniform(&[3], -1.0, 1.0, 2)], &Options::default()).unwrap_err();
         assert!(e.contains("zero upstream"), "{e}");
     }
 
@@ -380,33 +309,16 @@ mod tests {
         static CALLS: AtomicU32 = AtomicU32::new(0);
         let f = |v: &[Var<f64>]| {
             let jitter = 1.0 + 1e-12 * CALLS.fetch_add(1, Ordering::Relaxed) as f64;
-            record("jittery", &[&v[0]], v[0].value().clone(), move |g, _| {
-                vec![Some(g.map(|g| g * jitter))]
-            })
+            record("jittery", &[&v[0]], v[0].value().clone(), move |g, _| vec![Some(g.map(|g| g * jitter))])
         };
-        let e = gradcheck(
-            "jittery",
-            f,
-            &[uniform(&[3], -1.0, 1.0, 3)],
-            &Options::default(),
-        )
-        .unwrap_err();
+        let e = gradcheck("jittery", f, &[uniform(&[3], -1.0, 1.0, 3)], &Options::default()).unwrap_err();
         assert!(e.contains("not deterministic"), "{e}");
     }
 
     #[test]
     fn fast_mode_passes_a_correct_op() {
-        let opts = Options {
-            fast: Some(true),
-            ..Options::default()
-        };
-        let r = gradcheck(
-            "exp",
-            |v: &[Var<f64>]| Ok(v[0].exp()),
-            &[uniform(&[50, 40], -1.0, 1.0, 4)],
-            &opts,
-        )
-        .unwrap();
+        let opts = Options { fast: Some(true), ..Options::default() };
+        let r = gradcheck("exp", |v: &[Var<f64>]| Ok(v[0].exp()), &[uniform(&[50, 40], -1.0, 1.0, 4)], &opts).unwrap();
         assert!(r.fast && r.compared == opts.projections);
     }
 }

@@ -7,11 +7,21 @@ use faer::{Accum, MatMut, MatRef, Par};
 /// Products with fewer multiply-adds than this run sequentially (thread start-up would dominate).
 pub const PARALLEL_GEMM_MIN_FMAS: usize = 1 << 21;
 
-/// Parallelism for a top-level GEMM: faer's rayon path when the product is large *and* we are not already
-/// inside a rayon task (parallelism at one level only), sequential otherwise.
+/// Parallelism for a GEMM: faer's rayon path when the product is large *and* the caller is not already
+/// inside a parallel task of ours (parallelism at one level only; see [`crate::parallel::in_task`]),
+/// sequential otherwise.
 pub fn gemm_par(m: usize, n: usize, k: usize) -> bool {
-    m.saturating_mul(n).saturating_mul(k) >= PARALLEL_GEMM_MIN_FMAS
-        && rayon::current_thread_index().is_none()
+    m.saturating_mul(n).saturating_mul(k) >= PARALLEL_GEMM_MIN_FMAS && !crate::parallel::is_in_task()
+}
+
+/// Reduction length of one piece of a split-K product.
+const SPLIT_K_CHUNK: usize = 8192;
+
+/// True for products whose reduction dimension dwarfs the output (the weight gradient `A^T dY` of a
+/// layer over 80,000 points): faer can only spread such a product over its few output blocks, so we
+/// split the reduction instead.
+fn use_split_k(m: usize, n: usize, k: usize) -> bool {
+    k >= 4 * SPLIT_K_CHUNK && k >= 8 * m.max(n) && gemm_par(m, n, k) && rayon::current_num_threads() > 1
 }
 
 /// `C = alpha op(A) op(B) (+ C)` for row-major `A`, `B`, `C`; see [`Float::gemm`] for the argument meaning.
@@ -31,19 +41,59 @@ pub fn gemm<T: Float>(
     alpha: T,
     accumulate: bool,
 ) {
-    T::gemm(
-        m,
-        n,
-        k,
-        a,
-        ta,
-        b,
-        tb,
-        c,
-        alpha,
-        accumulate,
-        gemm_par(m, n, k),
-    )
+    if use_split_k(m, n, k) {
+        return split_k_gemm(m, n, k, a, ta, b, tb, c, alpha, accumulate);
+    }
+    T::gemm(m, n, k, a, ta, b, tb, c, alpha, accumulate, gemm_par(m, n, k))
+}
+
+/// Split-K GEMM: the reduction is cut into fixed pieces of [`SPLIT_K_CHUNK`] (independent of the thread
+/// count), each piece is a sequential GEMM in a rayon task, and the partial products are added in piece
+/// order, so the result is bit-identical whatever the number of threads.
+#[allow(clippy::too_many_arguments)]
+fn split_k_gemm<T: Float>(
+    m: usize,
+    n: usize,
+    k: usize,
+    a: &[T],
+    ta: bool,
+    b: &[T],
+    tb: bool,
+    c: &mut [T],
+    alpha: T,
+    accumulate: bool,
+) {
+    use rayon::prelude::*;
+    let pieces = k.div_ceil(SPLIT_K_CHUNK);
+    let partials: Vec<Vec<T>> = (0..pieces)
+        .into_par_iter()
+        .map(|p| {
+            let (p0, p1) = (p * SPLIT_K_CHUNK, ((p + 1) * SPLIT_K_CHUNK).min(k));
+            // A piece of op(A) is columns p0..p1 of op(A): contiguous rows of A when A is stored
+            // transposed, a strided block otherwise (packed here; cheap next to the product).
+            let a_piece: std::borrow::Cow<[T]> = if ta {
+                a[p0 * m..p1 * m].into()
+            } else {
+                (0..m).flat_map(|i| a[i * k + p0..i * k + p1].iter().copied()).collect::<Vec<T>>().into()
+            };
+            let b_piece: std::borrow::Cow<[T]> = if tb {
+                (0..n).flat_map(|j| b[j * k + p0..j * k + p1].iter().copied()).collect::<Vec<T>>().into()
+            } else {
+                b[p0 * n..p1 * n].into()
+            };
+            let mut part = vec![T::ZERO; m * n];
+            T::gemm(m, n, p1 - p0, &a_piece, ta, &b_piece, tb, &mut part, alpha, false, false);
+            part
+        })
+        .collect();
+    if !accumulate {
+        c.iter_mut().for_each(|v| *v = T::ZERO);
+    }
+    for part in partials {
+        for (o, v) in c.iter_mut().zip(part) {
+            *o += v;
+        }
+    }
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -62,43 +112,18 @@ pub(crate) fn faer_gemm<T>(
 ) where
     T: faer::traits::ComplexField + Copy,
 {
-    assert_eq!(
-        a.len(),
-        m * k,
-        "gemm: A has {} elements, expected {m}x{k}",
-        a.len()
-    );
-    assert_eq!(
-        b.len(),
-        k * n,
-        "gemm: B has {} elements, expected {k}x{n}",
-        b.len()
-    );
-    assert_eq!(
-        c.len(),
-        m * n,
-        "gemm: C has {} elements, expected {m}x{n}",
-        c.len()
-    );
+    assert_eq!(a.len(), m * k, "gemm: A has {} elements, expected {m}x{k}", a.len());
+    assert_eq!(b.len(), k * n, "gemm: B has {} elements, expected {k}x{n}", b.len());
+    assert_eq!(c.len(), m * n, "gemm: C has {} elements, expected {m}x{n}", c.len());
     if m == 0 || n == 0 {
         return;
     }
-    let a_ref = if ta {
-        MatRef::from_row_major_slice(a, k, m).transpose()
-    } else {
-        MatRef::from_row_major_slice(a, m, k)
-    };
-    let b_ref = if tb {
-        MatRef::from_row_major_slice(b, n, k).transpose()
-    } else {
-        MatRef::from_row_major_slice(b, k, n)
-    };
+    let a_ref =
+        if ta { MatRef::from_row_major_slice(a, k, m).transpose() } else { MatRef::from_row_major_slice(a, m, k) };
+    let b_ref =
+        if tb { MatRef::from_row_major_slice(b, n, k).transpose() } else { MatRef::from_row_major_slice(b, k, n) };
     let mut c_mut = MatMut::from_row_major_slice_mut(c, m, n);
-    let accum = if accumulate {
-        Accum::Add
-    } else {
-        Accum::Replace
-    };
+    let accum = if accumulate { Accum::Add } else { Accum::Replace };
     if k == 0 {
         if !accumulate {
             c_mut.fill(faer::traits::ComplexField::zero_impl());
@@ -127,6 +152,32 @@ mod tests {
             }
         }
         c
+    }
+
+    #[test]
+    fn split_k_matches_naive_and_is_thread_independent() {
+        let (m, n, k) = (8, 8, 4 * SPLIT_K_CHUNK + 77);
+        let a: Vec<f64> = (0..m * k).map(|i| ((i * 37 % 11) as f64) - 5.0).collect();
+        let b: Vec<f64> = (0..k * n).map(|i| ((i * 13 % 7) as f64) - 3.0).collect();
+        for ta in [false, true] {
+            for tb in [false, true] {
+                let want = naive(m, n, k, &a, ta, &b, tb);
+                let run = |threads: usize| {
+                    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+                    pool.install(|| {
+                        assert_eq!(use_split_k(m, n, k), threads > 1);
+                        let mut c = vec![0.5; m * n];
+                        gemm(m, n, k, &a, ta, &b, tb, &mut c, 1.0, true);
+                        c
+                    })
+                };
+                let (one, two) = (run(1), run(2));
+                let plus: Vec<f64> = want.iter().map(|v| v + 0.5).collect();
+                // Integer-valued inputs: every path is exact, so all must agree exactly.
+                assert_eq!(one, plus, "1 thread ta={ta} tb={tb}");
+                assert_eq!(two, plus, "2 threads ta={ta} tb={tb}");
+            }
+        }
     }
 
     #[test]

@@ -5,6 +5,25 @@
 
 use crate::element::Float;
 use rayon::prelude::*;
+use std::cell::Cell;
+
+thread_local! {
+    static IN_TASK: Cell<bool> = const { Cell::new(false) };
+}
+
+/// Runs `f` marked as the body of a parallel task: GEMMs (and our other kernels) called inside run
+/// sequentially, so parallelism stays at one level. Wrap the per-task closure of your own `par_iter`s in it.
+pub fn in_task<R>(f: impl FnOnce() -> R) -> R {
+    let was = IN_TASK.with(|t| t.replace(true));
+    let r = f();
+    IN_TASK.with(|t| t.set(was));
+    r
+}
+
+/// True inside [`in_task`].
+pub fn is_in_task() -> bool {
+    IN_TASK.with(|t| t.get())
+}
 
 /// Inputs with fewer elements than this run on the calling thread.
 pub const PAR_MIN_ELEMS: usize = 1 << 15;
@@ -13,20 +32,19 @@ pub const CHUNK: usize = 1 << 13;
 
 /// True when `n` elements of work are worth spreading over threads.
 pub fn worth_parallel(n: usize) -> bool {
-    n >= PAR_MIN_ELEMS && rayon::current_num_threads() > 1
+    n >= PAR_MIN_ELEMS && rayon::current_num_threads() > 1 && !is_in_task()
 }
 
 /// `out[i] = f(i)` for `i < n`.
-pub fn map_index<U: Send + Sync + Copy + Default>(
-    n: usize,
-    f: impl Fn(usize) -> U + Sync,
-) -> Vec<U> {
+pub fn map_index<U: Send + Sync + Copy + Default>(n: usize, f: impl Fn(usize) -> U + Sync) -> Vec<U> {
     let mut out = vec![U::default(); n];
     if worth_parallel(n) {
         out.par_chunks_mut(CHUNK).enumerate().for_each(|(c, ch)| {
-            for (j, o) in ch.iter_mut().enumerate() {
-                *o = f(c * CHUNK + j);
-            }
+            in_task(|| {
+                for (j, o) in ch.iter_mut().enumerate() {
+                    *o = f(c * CHUNK + j);
+                }
+            })
         });
     } else {
         for (i, o) in out.iter_mut().enumerate() {
@@ -40,13 +58,11 @@ pub fn map_index<U: Send + Sync + Copy + Default>(
 pub fn map_slice<T: Float, U: Float>(a: &[T], f: impl Fn(T) -> U + Sync) -> Vec<U> {
     if worth_parallel(a.len()) {
         let mut out = vec![U::ZERO; a.len()];
-        out.par_chunks_mut(CHUNK)
-            .zip(a.par_chunks(CHUNK))
-            .for_each(|(o, x)| {
-                for (o, &x) in o.iter_mut().zip(x) {
-                    *o = f(x);
-                }
-            });
+        out.par_chunks_mut(CHUNK).zip(a.par_chunks(CHUNK)).for_each(|(o, x)| {
+            for (o, &x) in o.iter_mut().zip(x) {
+                *o = f(x);
+            }
+        });
         out
     } else {
         a.iter().map(|&x| f(x)).collect()
@@ -58,13 +74,11 @@ pub fn zip_slices<T: Float>(a: &[T], b: &[T], f: impl Fn(T, T) -> T + Sync) -> V
     assert_eq!(a.len(), b.len());
     if worth_parallel(a.len()) {
         let mut out = vec![T::ZERO; a.len()];
-        out.par_chunks_mut(CHUNK)
-            .zip(a.par_chunks(CHUNK).zip(b.par_chunks(CHUNK)))
-            .for_each(|(o, (x, y))| {
-                for ((o, &x), &y) in o.iter_mut().zip(x).zip(y) {
-                    *o = f(x, y);
-                }
-            });
+        out.par_chunks_mut(CHUNK).zip(a.par_chunks(CHUNK).zip(b.par_chunks(CHUNK))).for_each(|(o, (x, y))| {
+            for ((o, &x), &y) in o.iter_mut().zip(x).zip(y) {
+                *o = f(x, y);
+            }
+        });
         out
     } else {
         a.iter().zip(b).map(|(&x, &y)| f(x, y)).collect()
@@ -75,13 +89,11 @@ pub fn zip_slices<T: Float>(a: &[T], b: &[T], f: impl Fn(T, T) -> T + Sync) -> V
 pub fn zip_in_place<T: Float>(a: &mut [T], b: &[T], f: impl Fn(T, T) -> T + Sync) {
     assert_eq!(a.len(), b.len());
     if worth_parallel(a.len()) {
-        a.par_chunks_mut(CHUNK)
-            .zip(b.par_chunks(CHUNK))
-            .for_each(|(x, y)| {
-                for (x, &y) in x.iter_mut().zip(y) {
-                    *x = f(*x, y);
-                }
-            });
+        a.par_chunks_mut(CHUNK).zip(b.par_chunks(CHUNK)).for_each(|(x, y)| {
+            for (x, &y) in x.iter_mut().zip(y) {
+                *x = f(*x, y);
+            }
+        });
     } else {
         for (x, &y) in a.iter_mut().zip(b) {
             *x = f(*x, y);
@@ -107,13 +119,13 @@ pub fn for_each_row<T: Send>(out: &mut [T], row_len: usize, f: impl Fn(usize, &m
     }
     if worth_parallel(out.len()) {
         let rows_per_task = (CHUNK / row_len).max(1);
-        out.par_chunks_mut(rows_per_task * row_len)
-            .enumerate()
-            .for_each(|(c, block)| {
+        out.par_chunks_mut(rows_per_task * row_len).enumerate().for_each(|(c, block)| {
+            in_task(|| {
                 for (j, row) in block.chunks_mut(row_len).enumerate() {
                     f(c * rows_per_task + j, row);
                 }
-            });
+            })
+        });
     } else {
         for (i, row) in out.chunks_mut(row_len).enumerate() {
             f(i, row);

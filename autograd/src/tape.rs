@@ -39,9 +39,7 @@ pub struct Tape<T: Float> {
 
 impl<T: Float> Clone for Tape<T> {
     fn clone(&self) -> Self {
-        Tape {
-            inner: self.inner.clone(),
-        }
+        Tape { inner: self.inner.clone() }
     }
 }
 
@@ -78,9 +76,7 @@ impl<T: Float> Gradients<T> {
 
     /// The gradient of `leaf`, or zeros of its shape when it received none.
     pub fn get_or_zeros(&self, leaf: &Var<T>) -> Tensor<T> {
-        self.get(leaf)
-            .cloned()
-            .unwrap_or_else(|| Tensor::zeros(leaf.shape()))
+        self.get(leaf).cloned().unwrap_or_else(|| Tensor::zeros(leaf.shape()))
     }
 
     /// Number of leaves with a gradient.
@@ -97,12 +93,7 @@ impl<T: Float> Gradients<T> {
 impl<T: Float> Tape<T> {
     /// An empty tape.
     pub fn new() -> Self {
-        Tape {
-            inner: Rc::new(RefCell::new(TapeInner {
-                nodes: Vec::new(),
-                generation: 0,
-            })),
-        }
+        Tape { inner: Rc::new(RefCell::new(TapeInner { nodes: Vec::new(), generation: 0 })) }
     }
 
     /// A leaf that asks for its gradient (a parameter or an input under test).
@@ -155,10 +146,7 @@ impl<T: Float> Tape<T> {
         if loss.value().numel() != 1 {
             return Err(Error::new(
                 "backward",
-                format!(
-                    "loss must have one element, got shape {:?} (use backward_with for a seed)",
-                    loss.shape()
-                ),
+                format!("loss must have one element, got shape {:?} (use backward_with for a seed)", loss.shape()),
             ));
         }
         self.backward_with(loss, Tensor::full(loss.shape(), T::ONE))
@@ -168,11 +156,7 @@ impl<T: Float> Tape<T> {
     /// Consumes the tape: afterwards it is empty and the vars recorded on it are stale.
     pub fn backward_with(&self, output: &Var<T>, seed: Tensor<T>) -> Result<Gradients<T>> {
         if seed.shape() != output.shape() {
-            return Err(Error::shapes(
-                "backward_with (output vs seed)",
-                output.shape(),
-                seed.shape(),
-            ));
+            return Err(Error::shapes("backward_with (output vs seed)", output.shape(), seed.shape()));
         }
         let (mut nodes, generation) = {
             let mut inner = self.inner.borrow_mut();
@@ -183,10 +167,7 @@ impl<T: Float> Tape<T> {
         };
         let mut by_node = HashMap::new();
         let Some(r) = output.node.as_ref() else {
-            return Ok(Gradients {
-                by_node,
-                generation,
-            });
+            return Ok(Gradients { by_node, generation });
         };
         if !r.tape.same(self) || r.generation != generation {
             return Err(Error::new(
@@ -210,11 +191,7 @@ impl<T: Float> Tape<T> {
             let input_grads = backward(&g, &needs);
             drop(g);
             let (op, inputs) = (node.op, std::mem::take(&mut node.inputs));
-            assert_eq!(
-                input_grads.len(),
-                inputs.len(),
-                "backward of `{op}` returned a wrong number of gradients"
-            );
+            assert_eq!(input_grads.len(), inputs.len(), "backward of `{op}` returned a wrong number of gradients");
             for (input, ig) in inputs.iter().zip(input_grads) {
                 let (Some(i), Some(ig)) = (input, ig) else {
                     continue;
@@ -231,9 +208,6 @@ impl<T: Float> Tape<T> {
             }
         }
         drop(nodes);
-        Ok(Gradients {
-            by_node,
-            generation,
-        })
+        Ok(Gradients { by_node, generation })
     }
 }

@@ -31,30 +31,16 @@ impl<T: Float> Tensor<T> {
         if data.len() != numel(shape) {
             return Err(Error::new(
                 "Tensor::new",
-                format!(
-                    "{} values do not fill shape {shape:?} ({} elements)",
-                    data.len(),
-                    numel(shape)
-                ),
+                format!("{} values do not fill shape {shape:?} ({} elements)", data.len(), numel(shape)),
             ));
         }
-        Ok(Tensor {
-            data: Arc::new(data),
-            shape: shape.to_vec(),
-        })
+        Ok(Tensor { data: Arc::new(data), shape: shape.to_vec() })
     }
 
     /// A tensor from a vector whose length is known to match (internal use by ops).
     pub(crate) fn from_vec(data: Vec<T>, shape: &[usize]) -> Self {
-        debug_assert_eq!(
-            data.len(),
-            numel(shape),
-            "from_vec: length vs shape {shape:?}"
-        );
-        Tensor {
-            data: Arc::new(data),
-            shape: shape.to_vec(),
-        }
+        debug_assert_eq!(data.len(), numel(shape), "from_vec: length vs shape {shape:?}");
+        Tensor { data: Arc::new(data), shape: shape.to_vec() }
     }
 
     /// A scalar (shape `[]`).
@@ -84,9 +70,7 @@ impl<T: Float> Tensor<T> {
 
     /// Uniform in `[lo, hi)` from `rng`.
     pub fn rand_uniform(shape: &[usize], lo: f64, hi: f64, rng: &mut impl Rng) -> Self {
-        let data = (0..numel(shape))
-            .map(|_| T::from_f64(rng.random_range(lo..hi)))
-            .collect();
+        let data = (0..numel(shape)).map(|_| T::from_f64(rng.random_range(lo..hi))).collect();
         Tensor::from_vec(data, shape)
     }
 
@@ -140,10 +124,7 @@ impl<T: Float> Tensor<T> {
     pub fn item(&self) -> Result<T> {
         match self.data.len() {
             1 => Ok(self.data[0]),
-            n => Err(Error::new(
-                "item",
-                format!("tensor of shape {:?} has {n} elements, not 1", self.shape),
-            )),
+            n => Err(Error::new("item", format!("tensor of shape {:?} has {n} elements, not 1", self.shape))),
         }
     }
 
@@ -152,10 +133,7 @@ impl<T: Float> Tensor<T> {
         if numel(shape) != self.numel() {
             return Err(Error::shapes("reshape", &self.shape, shape));
         }
-        Ok(Tensor {
-            data: self.data.clone(),
-            shape: shape.to_vec(),
-        })
+        Ok(Tensor { data: self.data.clone(), shape: shape.to_vec() })
     }
 
     /// The number of rows (first dimension) and the elements per row, for row-wise ops.
@@ -169,10 +147,7 @@ impl<T: Float> Tensor<T> {
 
     /// Converts the elements to another float type.
     pub fn cast<U: Float>(&self) -> Tensor<U> {
-        Tensor::from_vec(
-            parallel::map_slice(self.data(), |v| U::from_f64(v.to_f64())),
-            &self.shape,
-        )
+        Tensor::from_vec(parallel::map_slice(self.data(), |v| U::from_f64(v.to_f64())), &self.shape)
     }
 
     /// Elementwise map into a new tensor of the same shape.
@@ -183,10 +158,7 @@ impl<T: Float> Tensor<T> {
     /// Elementwise combination with a tensor of the same shape (no broadcasting).
     pub fn zip_map(&self, other: &Self, f: impl Fn(T, T) -> T + Sync) -> Self {
         assert_eq!(self.shape, other.shape, "zip_map: shapes differ");
-        Tensor::from_vec(
-            parallel::zip_slices(self.data(), other.data(), f),
-            &self.shape,
-        )
+        Tensor::from_vec(parallel::zip_slices(self.data(), other.data(), f), &self.shape)
     }
 
     /// `self += other` in place (same shape), copying the storage only if it is shared.

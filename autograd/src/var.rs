@@ -15,11 +15,7 @@ pub(crate) struct NodeRef<T: Float> {
 
 impl<T: Float> Clone for NodeRef<T> {
     fn clone(&self) -> Self {
-        NodeRef {
-            tape: self.tape.clone(),
-            id: self.id,
-            generation: self.generation,
-        }
+        NodeRef { tape: self.tape.clone(), id: self.id, generation: self.generation }
     }
 }
 
@@ -32,21 +28,13 @@ pub struct Var<T: Float> {
 
 impl<T: Float> Clone for Var<T> {
     fn clone(&self) -> Self {
-        Var {
-            value: self.value.clone(),
-            node: self.node.clone(),
-        }
+        Var { value: self.value.clone(), node: self.node.clone() }
     }
 }
 
 impl<T: Float> std::fmt::Debug for Var<T> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "Var(shape {:?}, tracked {})",
-            self.shape(),
-            self.node.is_some()
-        )
+        write!(f, "Var(shape {:?}, tracked {})", self.shape(), self.node.is_some())
     }
 }
 
@@ -63,14 +51,7 @@ impl<T: Float> Var<T> {
     }
 
     pub(crate) fn with_node(value: Tensor<T>, tape: Tape<T>, id: usize, generation: u64) -> Self {
-        Var {
-            value,
-            node: Some(NodeRef {
-                tape,
-                id,
-                generation,
-            }),
-        }
+        Var { value, node: Some(NodeRef { tape, id, generation }) }
     }
 
     /// The value.
@@ -120,12 +101,7 @@ pub fn is_recording<T: Float>(inputs: &[&Var<T>]) -> bool {
 /// let grads = tape.backward(&loss).unwrap();
 /// assert_eq!(grads.get(&x).unwrap().data(), &[3.0, 3.0]);
 /// ```
-pub fn record<T, F>(
-    op: &'static str,
-    inputs: &[&Var<T>],
-    value: Tensor<T>,
-    backward: F,
-) -> Result<Var<T>>
+pub fn record<T, F>(op: &'static str, inputs: &[&Var<T>], value: Tensor<T>, backward: F) -> Result<Var<T>>
 where
     T: Float,
     F: FnOnce(&Tensor<T>, &[bool]) -> Vec<Option<Tensor<T>>> + 'static,
@@ -137,16 +113,11 @@ where
     for v in inputs {
         if let Some(r) = &v.node {
             if r.generation != r.tape.generation() {
-                return Err(Error::new(
-                    op,
-                    "an input belongs to a finished step (its tape was consumed by backward)",
-                ));
+                return Err(Error::new(op, "an input belongs to a finished step (its tape was consumed by backward)"));
             }
             match tape {
                 None => tape = Some(&r.tape),
-                Some(t) if !t.same(&r.tape) => {
-                    return Err(Error::new(op, "inputs were recorded on different tapes"))
-                }
+                Some(t) if !t.same(&r.tape) => return Err(Error::new(op, "inputs were recorded on different tapes")),
                 Some(_) => {}
             }
         }
@@ -156,10 +127,7 @@ where
     };
     let node = Node {
         op,
-        inputs: inputs
-            .iter()
-            .map(|v| v.node.as_ref().map(|r| r.id))
-            .collect(),
+        inputs: inputs.iter().map(|v| v.node.as_ref().map(|r| r.id)).collect(),
         backward: Some(Box::new(backward)),
         shape: value.shape().to_vec(),
         is_leaf: false,

@@ -173,10 +173,7 @@ pub fn time_it<F: FnMut() -> R, R>(ctx: &Ctx, mut f: F) -> Timing {
         times.push(dt);
     }
     times.sort_by(|a, b| a.total_cmp(b));
-    Timing {
-        median_s: times[times.len() / 2],
-        peak_extra_bytes: peak,
-    }
+    Timing { median_s: times[times.len() / 2], peak_extra_bytes: peak }
 }
 
 fn registry() -> Vec<Entry> {
@@ -208,10 +205,7 @@ pub fn run(args: BenchArgs) -> Result<(), String> {
     for want in &args.ops {
         if !entries.iter().any(|e| e.name == want || e.group == want) {
             let names: Vec<&str> = entries.iter().map(|e| e.name).collect();
-            return Err(format!(
-                "unknown bench entry '{want}'; known: {}",
-                names.join(", ")
-            ));
+            return Err(format!("unknown bench entry '{want}'; known: {}", names.join(", ")));
         }
     }
     let pool = crate::cmd::thread_pool(args.threads)?;
@@ -219,42 +213,25 @@ pub fn run(args: BenchArgs) -> Result<(), String> {
         let p = PathBuf::from("../shared/data/semantickitti-sample");
         p.exists().then_some(p)
     });
-    let ctx = Ctx {
-        repeat: args.repeat,
-        warmup: args.warmup,
-        threads: pool.current_num_threads(),
-        data,
-    };
+    let ctx = Ctx { repeat: args.repeat, warmup: args.warmup, threads: pool.current_num_threads(), data };
     let mut results = Vec::new();
     println!(
         "{:<22} {:<44} {:>3} {:>11} {:>9} {:>8} {:>11}",
         "op", "params", "thr", "median s", "GFLOP/s", "GB/s", "peak extra"
     );
-    for e in entries
-        .iter()
-        .filter(|e| args.ops.is_empty() || args.ops.iter().any(|w| w == e.name || w == e.group))
-    {
-        let rows = pool
-            .install(|| (e.run)(&ctx))
-            .map_err(|m| format!("bench {}: {m}", e.name))?;
+    for e in entries.iter().filter(|e| args.ops.is_empty() || args.ops.iter().any(|w| w == e.name || w == e.group)) {
+        let rows = pool.install(|| (e.run)(&ctx)).map_err(|m| format!("bench {}: {m}", e.name))?;
         for r in rows {
-            let params =
-                serde_json::to_string(&Value::Object(r.params.clone())).unwrap_or_default();
+            let params = serde_json::to_string(&Value::Object(r.params.clone())).unwrap_or_default();
             let mut line = format!(
                 "{:<22} {:<44} {:>3} {:>11.6} {:>9} {:>8} {:>11}",
                 r.op,
                 params,
                 r.threads,
                 r.median_s,
-                r.gflops()
-                    .map(|g| format!("{g:.1}"))
-                    .unwrap_or_else(|| "-".into()),
-                r.gbps()
-                    .map(|g| format!("{g:.1}"))
-                    .unwrap_or_else(|| "-".into()),
-                r.peak_extra_bytes
-                    .map(fmt_bytes)
-                    .unwrap_or_else(|| "-".into()),
+                r.gflops().map(|g| format!("{g:.1}")).unwrap_or_else(|| "-".into()),
+                r.gbps().map(|g| format!("{g:.1}")).unwrap_or_else(|| "-".into()),
+                r.peak_extra_bytes.map(fmt_bytes).unwrap_or_else(|| "-".into()),
             );
             if let Some((n, unit)) = r.items {
                 line.push_str(&format!("  {:.1} {unit}/s", n / r.median_s));

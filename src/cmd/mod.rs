@@ -15,6 +15,5 @@ pub fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool, String> 
         }
         b = b.num_threads(n);
     }
-    b.build()
-        .map_err(|e| format!("cannot start {threads:?} threads: {e}"))
+    b.build().map_err(|e| format!("cannot start {threads:?} threads: {e}"))
 }

@@ -26,8 +26,7 @@ impl BinOp {
 }
 
 fn binary<T: Float>(op: BinOp, a: &Var<T>, b: &Var<T>) -> Result<Var<T>> {
-    let shape = broadcast_shape(a.shape(), b.shape())
-        .ok_or_else(|| Error::shapes(op.name(), a.shape(), b.shape()))?;
+    let shape = broadcast_shape(a.shape(), b.shape()).ok_or_else(|| Error::shapes(op.name(), a.shape(), b.shape()))?;
     let (av, bv) = (a.value(), b.value());
     let y = match op {
         BinOp::Add => zip_broadcast(av, bv, &shape, |x, y| x + y),
@@ -42,10 +41,7 @@ fn binary<T: Float>(op: BinOp, a: &Var<T>, b: &Var<T>) -> Result<Var<T>> {
     // Save only what the derivative reads: add/sub nothing, mul the other operand, div both.
     let (keep_a, keep_b) = match op {
         BinOp::Add | BinOp::Sub => (None, None),
-        BinOp::Mul => (
-            b.requires_grad().then(|| av.clone()),
-            a.requires_grad().then(|| bv.clone()),
-        ),
+        BinOp::Mul => (b.requires_grad().then(|| av.clone()), a.requires_grad().then(|| bv.clone())),
         BinOp::Div => (None, Some(bv.clone())),
     };
     let keep_y = matches!(op, BinOp::Div).then(|| y.clone());
@@ -105,12 +101,7 @@ mod tests {
 
     #[test]
     fn same_shape() {
-        let ins = || {
-            vec![
-                uniform(&[3, 4], -1.0, 1.0, 1),
-                positive(&[3, 4], 0.5, 2.0, 2),
-            ]
-        };
+        let ins = || vec![uniform(&[3, 4], -1.0, 1.0, 1), positive(&[3, 4], 0.5, 2.0, 2)];
         check_op!("add", ins(), |v| v[0].add(&v[1])).unwrap();
         check_op!("sub", ins(), |v| v[0].sub(&v[1])).unwrap();
         check_op!("mul", ins(), |v| v[0].mul(&v[1])).unwrap();
@@ -136,19 +127,14 @@ mod tests {
 
     #[test]
     fn large_broadcast_uses_parallel_kernels_identically() {
-        let ins = vec![
-            uniform(&[300, 200], -1.0, 1.0, 5),
-            positive(&[200], 0.5, 2.0, 6),
-        ];
+        let ins = vec![uniform(&[300, 200], -1.0, 1.0, 5), positive(&[200], 0.5, 2.0, 6)];
         check_op!("mul", ins, |v| v[0].mul(&v[1])).unwrap();
     }
 
     #[test]
     fn same_input_twice_accumulates() {
         // d/dx (x * x) = 2x: the node is used twice and the two gradients must add up.
-        check_op!("mul", vec![uniform(&[5], -1.0, 1.0, 7)], |v| v[0]
-            .mul(&v[0]))
-        .unwrap();
+        check_op!("mul", vec![uniform(&[5], -1.0, 1.0, 7)], |v| v[0].mul(&v[0])).unwrap();
     }
 
     #[test]
@@ -156,9 +142,6 @@ mod tests {
         let a = crate::Var::constant(crate::Tensor::<f32>::zeros(&[3, 4]));
         let b = crate::Var::constant(crate::Tensor::<f32>::zeros(&[3]));
         let e = a.add(&b).unwrap_err().to_string();
-        assert!(
-            e.contains("add") && e.contains("[3, 4]") && e.contains("[3]"),
-            "{e}"
-        );
+        assert!(e.contains("add") && e.contains("[3, 4]") && e.contains("[3]"), "{e}");
     }
 }

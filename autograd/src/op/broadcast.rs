@@ -10,16 +10,8 @@ pub fn broadcast_shape(a: &[usize], b: &[usize]) -> Option<Vec<usize>> {
     let rank = a.len().max(b.len());
     let mut out = vec![0; rank];
     for i in 0..rank {
-        let da = if i + a.len() >= rank {
-            a[i + a.len() - rank]
-        } else {
-            1
-        };
-        let db = if i + b.len() >= rank {
-            b[i + b.len() - rank]
-        } else {
-            1
-        };
+        let da = if i + a.len() >= rank { a[i + a.len() - rank] } else { 1 };
+        let db = if i + b.len() >= rank { b[i + b.len() - rank] } else { 1 };
         out[i] = match (da, db) {
             (x, y) if x == y => x,
             (1, y) => y,
@@ -96,9 +88,7 @@ pub fn sum_to_shape<T: Float>(g: &Tensor<T>, shape: &[usize]) -> Tensor<T> {
     let out_shape = g.shape();
     let rank = out_shape.len();
     let pad = rank - shape.len();
-    let padded: Vec<usize> = std::iter::repeat_n(1, pad)
-        .chain(shape.iter().copied())
-        .collect();
+    let padded: Vec<usize> = std::iter::repeat_n(1, pad).chain(shape.iter().copied()).collect();
     if numel(shape) == 1 {
         return Tensor::from_vec(vec![parallel::sum(g.data())], shape);
     }
@@ -111,16 +101,12 @@ pub fn sum_to_shape<T: Float>(g: &Tensor<T>, shape: &[usize]) -> Tensor<T> {
     }
     // Trailing dims reduced, leading dims kept (the [M, N] -> [M, 1] pattern): row sums.
     let last_kept = padded.iter().rposition(|&d| d != 1).map_or(0, |p| p + 1);
-    if padded[..last_kept] == out_shape[..last_kept] && padded[last_kept..].iter().all(|&d| d == 1)
-    {
+    if padded[..last_kept] == out_shape[..last_kept] && padded[last_kept..].iter().all(|&d| d == 1) {
         let row_len = numel(&out_shape[last_kept..]);
         let rows = g.numel() / row_len.max(1);
         let gd = g.data();
-        let sums = parallel::map_index(rows, |r| {
-            gd[r * row_len..(r + 1) * row_len]
-                .iter()
-                .fold(T::ZERO, |s, &v| s + v)
-        });
+        let sums =
+            parallel::map_index(rows, |r| gd[r * row_len..(r + 1) * row_len].iter().fold(T::ZERO, |s, &v| s + v));
         return Tensor::from_vec(sums, shape);
     }
     // General case (mixed patterns, small in practice): one sequential pass in row-major order.
@@ -164,9 +150,6 @@ mod tests {
         assert_eq!(rows.data(), &[66.0, 210.0]);
         // Mixed: keep dims 0 and 2.
         let mixed = sum_to_shape(&g, &[2, 1, 4]);
-        assert_eq!(
-            mixed.data(),
-            &[12.0, 15.0, 18.0, 21.0, 48.0, 51.0, 54.0, 57.0]
-        );
+        assert_eq!(mixed.data(), &[12.0, 15.0, 18.0, 21.0, 48.0, 51.0, 54.0, 57.0]);
     }
 }

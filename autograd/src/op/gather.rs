@@ -61,15 +61,8 @@ impl InverseIndex {
 }
 
 fn check_index(op: &str, index: &[u32], n_rows: usize) -> Result<()> {
-    if let Some((p, &r)) = index
-        .iter()
-        .enumerate()
-        .find(|(_, &r)| r as usize >= n_rows)
-    {
-        return Err(Error::new(
-            op,
-            format!("index[{p}] = {r} is out of range for {n_rows} rows"),
-        ));
+    if let Some((p, &r)) = index.iter().enumerate().find(|(_, &r)| r as usize >= n_rows) {
+        return Err(Error::new(op, format!("index[{p}] = {r} is out of range for {n_rows} rows")));
     }
     Ok(())
 }
@@ -102,10 +95,7 @@ impl<T: Float> Var<T> {
         record("gather_rows", &[self], y, move |g, _| {
             let (_, cols) = g.rows_cols();
             let inv = InverseIndex::new(&index, n_rows);
-            vec![Some(Tensor::from_vec(
-                inv.scatter_add(g.data(), cols),
-                &in_shape,
-            ))]
+            vec![Some(Tensor::from_vec(inv.scatter_add(g.data(), cols), &in_shape))]
         })
     }
 
@@ -114,11 +104,7 @@ impl<T: Float> Var<T> {
         if self.shape().first() != Some(&index.len()) {
             return Err(Error::new(
                 "scatter_add_rows",
-                format!(
-                    "{} indices for source of shape {:?}",
-                    index.len(),
-                    self.shape()
-                ),
+                format!("{} indices for source of shape {:?}", index.len(), self.shape()),
             ));
         }
         check_index("scatter_add_rows", index, n_rows)?;
@@ -128,9 +114,7 @@ impl<T: Float> Var<T> {
         let inv = InverseIndex::new(index, n_rows);
         let y = Tensor::from_vec(inv.scatter_add(self.value().data(), cols), &shape);
         let index = index.clone();
-        record("scatter_add_rows", &[self], y, move |g, _| {
-            vec![Some(gather_tensor(g, &index))]
-        })
+        record("scatter_add_rows", &[self], y, move |g, _| vec![Some(gather_tensor(g, &index))])
     }
 }
 
@@ -144,40 +128,22 @@ mod tests {
     fn gather_with_repeats_and_scatter_add() {
         let idx: Arc<[u32]> = vec![2, 0, 2, 3, 2, 1].into();
         let i2 = idx.clone();
-        check_op!("gather_rows", vec![uniform(&[5, 3], -1.0, 1.0, 1)], |v| v
-            [0]
-        .gather_rows(&i2))
-        .unwrap();
-        check_op!(
-            "scatter_add_rows",
-            vec![uniform(&[6, 3], -1.0, 1.0, 2)],
-            |v| v[0].scatter_add_rows(&idx, 5)
-        )
-        .unwrap();
+        check_op!("gather_rows", vec![uniform(&[5, 3], -1.0, 1.0, 1)], |v| v[0].gather_rows(&i2)).unwrap();
+        check_op!("scatter_add_rows", vec![uniform(&[6, 3], -1.0, 1.0, 2)], |v| v[0].scatter_add_rows(&idx, 5))
+            .unwrap();
     }
 
     #[test]
     fn large_gather_runs_the_parallel_path() {
-        let idx: Arc<[u32]> = (0..40_000u32)
-            .map(|i| (i * 7919) % 3000)
-            .collect::<Vec<_>>()
-            .into();
-        check_op!(
-            "gather_rows",
-            vec![uniform(&[3000, 4], -1.0, 1.0, 3)],
-            |v| v[0].gather_rows(&idx)
-        )
-        .unwrap();
+        let idx: Arc<[u32]> = (0..40_000u32).map(|i| (i * 7919) % 3000).collect::<Vec<_>>().into();
+        check_op!("gather_rows", vec![uniform(&[3000, 4], -1.0, 1.0, 3)], |v| v[0].gather_rows(&idx)).unwrap();
     }
 
     #[test]
     fn bad_indices_are_errors() {
         use crate::{Tensor, Var};
         let x = Var::constant(Tensor::<f32>::zeros(&[3, 2]));
-        let e = x
-            .gather_rows(&vec![0u32, 3].into())
-            .unwrap_err()
-            .to_string();
+        let e = x.gather_rows(&vec![0u32, 3].into()).unwrap_err().to_string();
         assert!(e.contains("index[1] = 3") && e.contains("3 rows"), "{e}");
         assert!(x.scatter_add_rows(&vec![0u32].into(), 4).is_err());
     }

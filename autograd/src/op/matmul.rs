@@ -14,31 +14,19 @@ use crate::var::{is_recording, record, Var};
 fn dims2(op: &str, which: &str, shape: &[usize], t: bool) -> Result<(usize, usize)> {
     match shape {
         [r, c] => Ok(if t { (*c, *r) } else { (*r, *c) }),
-        _ => Err(Error::new(
-            op,
-            format!("{which} must be 2-D, got shape {shape:?}"),
-        )),
+        _ => Err(Error::new(op, format!("{which} must be 2-D, got shape {shape:?}"))),
     }
 }
 
 /// `op(a) op(b)` of plain tensors (no tape).
-pub fn matmul_tensors<T: Float>(
-    a: &Tensor<T>,
-    ta: bool,
-    b: &Tensor<T>,
-    tb: bool,
-) -> Result<Tensor<T>> {
+pub fn matmul_tensors<T: Float>(a: &Tensor<T>, ta: bool, b: &Tensor<T>, tb: bool) -> Result<Tensor<T>> {
     let (m, k) = dims2("matmul", "lhs", a.shape(), ta)?;
     let (k2, n) = dims2("matmul", "rhs", b.shape(), tb)?;
     if k != k2 {
         let show = |s: &[usize], t: bool| format!("{s:?}{}", if t { "^T" } else { "" });
         return Err(Error::new(
             "matmul",
-            format!(
-                "inner dimensions differ: {} x {}",
-                show(a.shape(), ta),
-                show(b.shape(), tb)
-            ),
+            format!("inner dimensions differ: {} x {}", show(a.shape(), ta), show(b.shape(), tb)),
         ));
     }
     let mut c = vec![T::ZERO; m * n];
@@ -102,25 +90,16 @@ mod tests {
         for (ta, tb) in [(false, false), (true, false), (false, true), (true, true)] {
             let sa = if ta { [4, 3] } else { [3, 4] };
             let sb = if tb { [5, 4] } else { [4, 5] };
-            check_op!(
-                "matmul",
-                vec![uniform(&sa, -1.0, 1.0, 1), uniform(&sb, -1.0, 1.0, 2)],
-                |v| v[0].matmul_t(ta, &v[1], tb)
-            )
+            check_op!("matmul", vec![uniform(&sa, -1.0, 1.0, 1), uniform(&sb, -1.0, 1.0, 2)], |v| v[0]
+                .matmul_t(ta, &v[1], tb))
             .unwrap();
         }
     }
 
     #[test]
     fn large_enough_for_the_parallel_gemm() {
-        check_op!(
-            "matmul",
-            vec![
-                uniform(&[200, 120], -1.0, 1.0, 3),
-                uniform(&[120, 90], -1.0, 1.0, 4)
-            ],
-            |v| v[0].matmul(&v[1])
-        )
+        check_op!("matmul", vec![uniform(&[200, 120], -1.0, 1.0, 3), uniform(&[120, 90], -1.0, 1.0, 4)], |v| v[0]
+            .matmul(&v[1]))
         .unwrap();
     }
 
@@ -129,14 +108,8 @@ mod tests {
         let a = Var::constant(Tensor::<f64>::zeros(&[3, 4]));
         let b = Var::constant(Tensor::<f64>::zeros(&[5, 2]));
         let e = a.matmul(&b).unwrap_err().to_string();
-        assert!(
-            e.contains("matmul") && e.contains("[3, 4]") && e.contains("[5, 2]"),
-            "{e}"
-        );
-        let e = a
-            .matmul(&Var::constant(Tensor::zeros(&[4])))
-            .unwrap_err()
-            .to_string();
+        assert!(e.contains("matmul") && e.contains("[3, 4]") && e.contains("[5, 2]"), "{e}");
+        let e = a.matmul(&Var::constant(Tensor::zeros(&[4]))).unwrap_err().to_string();
         assert!(e.contains("2-D"), "{e}");
     }
 }

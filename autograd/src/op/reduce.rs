@@ -9,16 +9,9 @@ use crate::var::{is_recording, record, Var};
 /// Splits `shape` around `axis` into (outer, axis length, inner) element counts.
 pub(crate) fn split_axis(op: &str, shape: &[usize], axis: usize) -> Result<(usize, usize, usize)> {
     if axis >= shape.len() {
-        return Err(Error::new(
-            op,
-            format!("axis {axis} out of range for shape {shape:?}"),
-        ));
+        return Err(Error::new(op, format!("axis {axis} out of range for shape {shape:?}")));
     }
-    Ok((
-        numel(&shape[..axis]),
-        shape[axis],
-        numel(&shape[axis + 1..]),
-    ))
+    Ok((numel(&shape[..axis]), shape[axis], numel(&shape[axis + 1..])))
 }
 
 /// The shape after reducing `axis` (kept as 1 with `keepdim`).
@@ -64,19 +57,9 @@ fn axis_expand<T: Float>(g: &[T], outer: usize, len: usize, inner: usize, scale:
     out
 }
 
-fn sum_axis_impl<T: Float>(
-    op: &'static str,
-    x: &Var<T>,
-    axis: usize,
-    keepdim: bool,
-    mean: bool,
-) -> Result<Var<T>> {
+fn sum_axis_impl<T: Float>(op: &'static str, x: &Var<T>, axis: usize, keepdim: bool, mean: bool) -> Result<Var<T>> {
     let (outer, len, inner) = split_axis(op, x.shape(), axis)?;
-    let scale = if mean {
-        T::from_f64(1.0 / len.max(1) as f64)
-    } else {
-        T::ONE
-    };
+    let scale = if mean { T::from_f64(1.0 / len.max(1) as f64) } else { T::ONE };
     let mut s = axis_sum(x.value().data(), outer, len, inner);
     if mean {
         s.iter_mut().for_each(|v| *v *= scale);
@@ -84,10 +67,7 @@ fn sum_axis_impl<T: Float>(
     let y = Tensor::from_vec(s, &reduced_shape(x.shape(), axis, keepdim));
     let in_shape = x.shape().to_vec();
     record(op, &[x], y, move |g, _| {
-        vec![Some(Tensor::from_vec(
-            axis_expand(g.data(), outer, len, inner, scale),
-            &in_shape,
-        ))]
+        vec![Some(Tensor::from_vec(axis_expand(g.data(), outer, len, inner, scale), &in_shape))]
     })
 }
 
@@ -96,10 +76,7 @@ impl<T: Float> Var<T> {
     pub fn sum(&self) -> Var<T> {
         let y = Tensor::scalar(parallel::sum(self.value().data()));
         let shape = self.shape().to_vec();
-        record("sum", &[self], y, move |g, _| {
-            vec![Some(Tensor::full(&shape, g.data()[0]))]
-        })
-        .expect("sum: one input")
+        record("sum", &[self], y, move |g, _| vec![Some(Tensor::full(&shape, g.data()[0]))]).expect("sum: one input")
     }
 
     /// Mean of all elements, as a scalar (0 elements give NaN, as 0/0).
@@ -129,10 +106,7 @@ impl<T: Float> Var<T> {
     pub fn max_axis_with_argmax(&self, axis: usize, keepdim: bool) -> Result<(Var<T>, Vec<usize>)> {
         let (outer, len, inner) = split_axis("max_axis", self.shape(), axis)?;
         if len == 0 {
-            return Err(Error::new(
-                "max_axis",
-                format!("axis {axis} of shape {:?} is empty", self.shape()),
-            ));
+            return Err(Error::new("max_axis", format!("axis {axis} of shape {:?} is empty", self.shape())));
         }
         let x = self.value().data();
         let arg = parallel::map_index(outer * inner, |oi| {
@@ -148,11 +122,8 @@ impl<T: Float> Var<T> {
             }
             best
         });
-        let vals: Vec<T> = arg
-            .iter()
-            .enumerate()
-            .map(|(oi, &a)| x[((oi / inner) * len + a) * inner + oi % inner])
-            .collect();
+        let vals: Vec<T> =
+            arg.iter().enumerate().map(|(oi, &a)| x[((oi / inner) * len + a) * inner + oi % inner]).collect();
         let y = Tensor::from_vec(vals, &reduced_shape(self.shape(), axis, keepdim));
         if !is_recording(&[self]) {
             return Ok((Var::constant(y), arg));
@@ -178,46 +149,26 @@ mod tests {
 
     #[test]
     fn sums_and_means() {
-        check_op!("sum", vec![uniform(&[3, 4], -1.0, 1.0, 1)], |v| Ok(
-            v[0].sum()
-        ))
-        .unwrap();
-        check_op!("mean", vec![uniform(&[3, 4], -1.0, 1.0, 2)], |v| Ok(
-            v[0].mean()
-        ))
-        .unwrap();
+        check_op!("sum", vec![uniform(&[3, 4], -1.0, 1.0, 1)], |v| Ok(v[0].sum())).unwrap();
+        check_op!("mean", vec![uniform(&[3, 4], -1.0, 1.0, 2)], |v| Ok(v[0].mean())).unwrap();
         for axis in 0..3 {
             for keep in [false, true] {
-                check_op!("sum_axis", vec![uniform(&[2, 3, 4], -1.0, 1.0, 3)], |v| v
-                    [0]
-                .sum_axis(axis, keep))
-                .unwrap();
-                check_op!("mean_axis", vec![uniform(&[2, 3, 4], -1.0, 1.0, 4)], |v| v
-                    [0]
-                .mean_axis(axis, keep))
-                .unwrap();
+                check_op!("sum_axis", vec![uniform(&[2, 3, 4], -1.0, 1.0, 3)], |v| v[0].sum_axis(axis, keep)).unwrap();
+                check_op!("mean_axis", vec![uniform(&[2, 3, 4], -1.0, 1.0, 4)], |v| v[0].mean_axis(axis, keep))
+                    .unwrap();
             }
         }
         // Large enough for the chunked parallel paths (column sums of a tall matrix, total sum).
-        check_op!("sum_axis", vec![uniform(&[3000, 20], -1.0, 1.0, 5)], |v| v
-            [0]
-        .sum_axis(0, false))
-        .unwrap();
-        check_op!("sum", vec![uniform(&[70000], -1.0, 1.0, 6)], |v| Ok(
-            v[0].sum()
-        ))
-        .unwrap();
+        check_op!("sum_axis", vec![uniform(&[3000, 20], -1.0, 1.0, 5)], |v| v[0].sum_axis(0, false)).unwrap();
+        check_op!("sum", vec![uniform(&[70000], -1.0, 1.0, 6)], |v| Ok(v[0].sum())).unwrap();
     }
 
     #[test]
     fn max_over_each_axis() {
         // Uniform random values have no ties, so the max is differentiable at the check points.
         for axis in 0..3 {
-            check_op!(
-                "max_axis",
-                vec![uniform(&[2, 3, 4], -1.0, 1.0, 7 + axis as u64)],
-                |v| v[0].max_axis(axis, false)
-            )
+            check_op!("max_axis", vec![uniform(&[2, 3, 4], -1.0, 1.0, 7 + axis as u64)], |v| v[0]
+                .max_axis(axis, false))
             .unwrap();
         }
     }
@@ -230,9 +181,7 @@ mod tests {
         assert_eq!(arg, vec![1]);
         let g = tape.backward(&m.sum()).unwrap();
         assert_eq!(g.get(&x).unwrap().data(), &[0.0, 1.0, 0.0, 0.0]);
-        let e = Var::constant(Tensor::<f32>::zeros(&[2, 0]))
-            .max_axis(1, false)
-            .unwrap_err();
+        let e = Var::constant(Tensor::<f32>::zeros(&[2, 0])).max_axis(1, false).unwrap_err();
         assert!(e.to_string().contains("empty"));
     }
 }

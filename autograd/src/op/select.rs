@@ -16,18 +16,11 @@ pub fn where_mask<T: Float>(mask: &Arc<[bool]>, a: &Var<T>, b: &Var<T>) -> Resul
     if mask.len() != a.value().numel() {
         return Err(Error::new(
             "where_mask",
-            format!(
-                "mask has {} elements, operands have shape {:?}",
-                mask.len(),
-                a.shape()
-            ),
+            format!("mask has {} elements, operands have shape {:?}", mask.len(), a.shape()),
         ));
     }
     let (ad, bd) = (a.value().data(), b.value().data());
-    let y = Tensor::from_vec(
-        parallel::map_index(mask.len(), |i| if mask[i] { ad[i] } else { bd[i] }),
-        a.shape(),
-    );
+    let y = Tensor::from_vec(parallel::map_index(mask.len(), |i| if mask[i] { ad[i] } else { bd[i] }), a.shape());
     let mask = mask.clone();
     record("where_mask", &[a, b], y, move |g, needs| {
         let pick = |keep: bool| {
@@ -51,14 +44,9 @@ mod tests {
     #[test]
     fn gradient_goes_to_the_selected_side() {
         let mask: Arc<[bool]> = (0..12).map(|i| i % 3 != 1).collect::<Vec<_>>().into();
-        check_op!(
-            "where_mask",
-            vec![
-                uniform(&[3, 4], -1.0, 1.0, 1),
-                uniform(&[3, 4], -1.0, 1.0, 2)
-            ],
-            |v| where_mask(&mask, &v[0], &v[1])
-        )
+        check_op!("where_mask", vec![uniform(&[3, 4], -1.0, 1.0, 1), uniform(&[3, 4], -1.0, 1.0, 2)], |v| where_mask(
+            &mask, &v[0], &v[1]
+        ))
         .unwrap();
     }
 }

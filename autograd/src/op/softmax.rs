@@ -10,10 +10,7 @@ use crate::var::{is_recording, record, Var};
 fn last_axis<T: Float>(op: &str, x: &Var<T>) -> Result<usize> {
     match x.shape().last() {
         Some(&n) if n > 0 => Ok(n),
-        _ => Err(Error::new(
-            op,
-            format!("needs a non-empty last axis, got shape {:?}", x.shape()),
-        )),
+        _ => Err(Error::new(op, format!("needs a non-empty last axis, got shape {:?}", x.shape()))),
     }
 }
 
@@ -99,19 +96,10 @@ mod tests {
 
     #[test]
     fn softmax_and_log_softmax() {
-        check_op!("softmax", vec![uniform(&[4, 6], -3.0, 3.0, 1)], |v| v[0]
-            .softmax())
-        .unwrap();
-        check_op!("log_softmax", vec![uniform(&[4, 6], -3.0, 3.0, 2)], |v| v
-            [0]
-        .log_softmax())
-        .unwrap();
-        check_op!("softmax", vec![uniform(&[2, 3, 5], -3.0, 3.0, 3)], |v| v[0]
-            .softmax())
-        .unwrap();
-        check_op!("log_softmax", vec![uniform(&[7], -3.0, 3.0, 4)], |v| v[0]
-            .log_softmax())
-        .unwrap();
+        check_op!("softmax", vec![uniform(&[4, 6], -3.0, 3.0, 1)], |v| v[0].softmax()).unwrap();
+        check_op!("log_softmax", vec![uniform(&[4, 6], -3.0, 3.0, 2)], |v| v[0].log_softmax()).unwrap();
+        check_op!("softmax", vec![uniform(&[2, 3, 5], -3.0, 3.0, 3)], |v| v[0].softmax()).unwrap();
+        check_op!("log_softmax", vec![uniform(&[7], -3.0, 3.0, 4)], |v| v[0].log_softmax()).unwrap();
     }
 
     #[test]

@@ -53,13 +53,7 @@ impl<T: Float> Var<T> {
 
     /// Square root (inputs must be non-negative; the gradient at 0 is infinite).
     pub fn sqrt(&self) -> Var<T> {
-        unary(
-            "sqrt",
-            self,
-            |v| v.sqrt(),
-            Saved::Output,
-            |y, g| g / (y + y),
-        )
+        unary("sqrt", self, |v| v.sqrt(), Saved::Output, |y, g| g / (y + y))
     }
 
     /// x².
@@ -93,13 +87,7 @@ impl<T: Float> Var<T> {
 
     /// max(x, 0); the gradient at exactly 0 is taken as 0.
     pub fn relu(&self) -> Var<T> {
-        unary(
-            "relu",
-            self,
-            |v| v.max(T::ZERO),
-            Saved::Output,
-            |y, g| if y > T::ZERO { g } else { T::ZERO },
-        )
+        unary("relu", self, |v| v.max(T::ZERO), Saved::Output, |y, g| if y > T::ZERO { g } else { T::ZERO })
     }
 
     /// x for x > 0, slope·x otherwise (KPConv uses slope 0.1).
@@ -130,9 +118,7 @@ impl<T: Float> Var<T> {
                 e / (T::ONE + e)
             }
         };
-        unary("sigmoid", self, f, Saved::Output, |y, g| {
-            g * y * (T::ONE - y)
-        })
+        unary("sigmoid", self, f, Saved::Output, |y, g| g * y * (T::ONE - y))
     }
 
     /// x limited to [lo, hi]; the gradient is 1 strictly inside and 0 at or beyond the bounds.
@@ -162,37 +148,19 @@ impl<T: Float> Var<T> {
     /// x · c.
     pub fn mul_scalar(&self, c: f64) -> Var<T> {
         let c = T::from_f64(c);
-        unary(
-            "mul_scalar",
-            self,
-            move |v| v * c,
-            Saved::Nothing,
-            move |_, g| g * c,
-        )
+        unary("mul_scalar", self, move |v| v * c, Saved::Nothing, move |_, g| g * c)
     }
 
     /// c - x.
     pub fn rsub_scalar(&self, c: f64) -> Var<T> {
         let c = T::from_f64(c);
-        unary(
-            "rsub_scalar",
-            self,
-            move |v| c - v,
-            Saved::Nothing,
-            |_, g| -g,
-        )
+        unary("rsub_scalar", self, move |v| c - v, Saved::Nothing, |_, g| -g)
     }
 
     /// c / x (inputs must be non-zero).
     pub fn rdiv_scalar(&self, c: f64) -> Var<T> {
         let c = T::from_f64(c);
-        unary(
-            "rdiv_scalar",
-            self,
-            move |v| c / v,
-            Saved::Input,
-            move |x, g| -g * c / (x * x),
-        )
+        unary("rdiv_scalar", self, move |v| c / v, Saved::Input, move |x, g| -g * c / (x * x))
     }
 
     /// x^p for a constant exponent p (inputs must be positive unless p is an integer).
@@ -212,10 +180,7 @@ pub fn check_finite<T: Float>(name: &str, v: &Var<T>) -> Result<()> {
     if v.value().all_finite() {
         Ok(())
     } else {
-        Err(crate::Error::new(
-            name,
-            format!("non-finite value in tensor of shape {:?}", v.shape()),
-        ))
+        Err(crate::Error::new(name, format!("non-finite value in tensor of shape {:?}", v.shape())))
     }
 }
 
@@ -226,40 +191,17 @@ mod tests {
 
     #[test]
     fn exp_log_sqrt_square() {
-        check_op!("exp", vec![uniform(&[3, 4], -2.0, 2.0, 1)], |v| Ok(
-            v[0].exp()
-        ))
-        .unwrap();
-        check_op!("log", vec![positive(&[3, 4], 0.2, 3.0, 2)], |v| Ok(
-            v[0].log()
-        ))
-        .unwrap();
-        check_op!("sqrt", vec![positive(&[5], 0.2, 3.0, 3)], |v| Ok(
-            v[0].sqrt()
-        ))
-        .unwrap();
-        check_op!("square", vec![uniform(&[2, 3], -2.0, 2.0, 4)], |v| Ok(
-            v[0].square()
-        ))
-        .unwrap();
+        check_op!("exp", vec![uniform(&[3, 4], -2.0, 2.0, 1)], |v| Ok(v[0].exp())).unwrap();
+        check_op!("log", vec![positive(&[3, 4], 0.2, 3.0, 2)], |v| Ok(v[0].log())).unwrap();
+        check_op!("sqrt", vec![positive(&[5], 0.2, 3.0, 3)], |v| Ok(v[0].sqrt())).unwrap();
+        check_op!("square", vec![uniform(&[2, 3], -2.0, 2.0, 4)], |v| Ok(v[0].square())).unwrap();
     }
 
     #[test]
     fn kinked_ops_away_from_their_kinks() {
-        check_op!("abs", vec![away_from_zero(&[4, 5], 2.0, 0.1, 5)], |v| Ok(v
-            [0]
-        .abs()))
-        .unwrap();
-        check_op!("relu", vec![away_from_zero(&[4, 5], 2.0, 0.1, 6)], |v| Ok(
-            v[0].relu()
-        ))
-        .unwrap();
-        check_op!(
-            "leaky_relu",
-            vec![away_from_zero(&[4, 5], 2.0, 0.1, 7)],
-            |v| Ok(v[0].leaky_relu(0.1))
-        )
-        .unwrap();
+        check_op!("abs", vec![away_from_zero(&[4, 5], 2.0, 0.1, 5)], |v| Ok(v[0].abs())).unwrap();
+        check_op!("relu", vec![away_from_zero(&[4, 5], 2.0, 0.1, 6)], |v| Ok(v[0].relu())).unwrap();
+        check_op!("leaky_relu", vec![away_from_zero(&[4, 5], 2.0, 0.1, 7)], |v| Ok(v[0].leaky_relu(0.1))).unwrap();
         // clamp's kinks sit at the bounds: inputs avoid ±0.5 by drawing from |x| in [0.6, 2] or [0, 0.4].
         let mut x = uniform(&[30], -0.4, 0.4, 8);
         for (i, v) in x.data_mut().iter_mut().enumerate() {
@@ -273,30 +215,12 @@ mod tests {
     #[test]
     fn neg_sigmoid_and_scalars() {
         check_op!("neg", vec![uniform(&[7], -1.0, 1.0, 9)], |v| Ok(v[0].neg())).unwrap();
-        check_op!("sigmoid", vec![uniform(&[3, 3], -6.0, 6.0, 10)], |v| Ok(v
-            [0]
-        .sigmoid()))
-        .unwrap();
-        check_op!("add_scalar", vec![uniform(&[3], -1.0, 1.0, 11)], |v| Ok(v
-            [0]
-        .add_scalar(2.5)))
-        .unwrap();
-        check_op!("mul_scalar", vec![uniform(&[3], -1.0, 1.0, 12)], |v| Ok(v
-            [0]
-        .mul_scalar(-1.5)))
-        .unwrap();
-        check_op!("rsub_scalar", vec![uniform(&[3], -1.0, 1.0, 13)], |v| Ok(v
-            [0]
-        .rsub_scalar(1.0)))
-        .unwrap();
-        check_op!("rdiv_scalar", vec![positive(&[4], 0.5, 2.0, 14)], |v| Ok(v
-            [0]
-        .rdiv_scalar(2.0)))
-        .unwrap();
-        check_op!("powf", vec![positive(&[4], 0.5, 2.0, 15)], |v| Ok(
-            v[0].powf(-0.5)
-        ))
-        .unwrap();
+        check_op!("sigmoid", vec![uniform(&[3, 3], -6.0, 6.0, 10)], |v| Ok(v[0].sigmoid())).unwrap();
+        check_op!("add_scalar", vec![uniform(&[3], -1.0, 1.0, 11)], |v| Ok(v[0].add_scalar(2.5))).unwrap();
+        check_op!("mul_scalar", vec![uniform(&[3], -1.0, 1.0, 12)], |v| Ok(v[0].mul_scalar(-1.5))).unwrap();
+        check_op!("rsub_scalar", vec![uniform(&[3], -1.0, 1.0, 13)], |v| Ok(v[0].rsub_scalar(1.0))).unwrap();
+        check_op!("rdiv_scalar", vec![positive(&[4], 0.5, 2.0, 14)], |v| Ok(v[0].rdiv_scalar(2.0))).unwrap();
+        check_op!("powf", vec![positive(&[4], 0.5, 2.0, 15)], |v| Ok(v[0].powf(-0.5))).unwrap();
     }
 
     #[test]

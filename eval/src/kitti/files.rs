@@ -17,10 +17,7 @@ pub struct FileError {
 impl FileError {
     /// Builds an error for `path`.
     pub fn new(path: impl AsRef<Path>, what: impl Into<String>) -> Self {
-        FileError {
-            path: path.as_ref().to_path_buf(),
-            what: what.into(),
-        }
+        FileError { path: path.as_ref().to_path_buf(), what: what.into() }
     }
 }
 
@@ -67,28 +64,19 @@ pub fn read_scan(path: impl AsRef<Path>) -> Result<Scan, FileError> {
     if bytes.len() % 16 != 0 {
         return Err(FileError::new(
             path,
-            format!(
-                "size {} bytes is not a multiple of 16 (4 f32 per point): truncated or not a scan",
-                bytes.len()
-            ),
+            format!("size {} bytes is not a multiple of 16 (4 f32 per point): truncated or not a scan", bytes.len()),
         ));
     }
     if bytes.is_empty() {
         return Err(FileError::new(path, "empty scan (0 points)"));
     }
     let n = bytes.len() / 16;
-    let mut scan = Scan {
-        xyz: Vec::with_capacity(n),
-        remission: Vec::with_capacity(n),
-    };
+    let mut scan = Scan { xyz: Vec::with_capacity(n), remission: Vec::with_capacity(n) };
     for (i, rec) in bytes.chunks_exact(16).enumerate() {
         let f = |k: usize| f32::from_le_bytes(rec[4 * k..4 * k + 4].try_into().unwrap());
         let p = [f(0), f(1), f(2)];
         if !p.iter().all(|v| v.is_finite()) {
-            return Err(FileError::new(
-                path,
-                format!("point {i} has a non-finite coordinate {p:?}"),
-            ));
+            return Err(FileError::new(path, format!("point {i} has a non-finite coordinate {p:?}")));
         }
         scan.xyz.push(p);
         scan.remission.push(f(3));
@@ -101,24 +89,12 @@ pub fn read_labels(path: impl AsRef<Path>, expected: Option<usize>) -> Result<Ve
     let path = path.as_ref();
     let bytes = read_bytes(path)?;
     if bytes.len() % 4 != 0 {
-        return Err(FileError::new(
-            path,
-            format!(
-                "size {} bytes is not a multiple of 4 (u32 per point)",
-                bytes.len()
-            ),
-        ));
+        return Err(FileError::new(path, format!("size {} bytes is not a multiple of 4 (u32 per point)", bytes.len())));
     }
-    let labels: Vec<u32> = bytes
-        .chunks_exact(4)
-        .map(|b| u32::from_le_bytes(b.try_into().unwrap()))
-        .collect();
+    let labels: Vec<u32> = bytes.chunks_exact(4).map(|b| u32::from_le_bytes(b.try_into().unwrap())).collect();
     if let Some(n) = expected {
         if labels.len() != n {
-            return Err(FileError::new(
-                path,
-                format!("has {} labels but its scan has {} points", labels.len(), n),
-            ));
+            return Err(FileError::new(path, format!("has {} labels but its scan has {} points", labels.len(), n)));
         }
     }
     Ok(labels)
@@ -127,16 +103,9 @@ pub fn read_labels(path: impl AsRef<Path>, expected: Option<usize>) -> Result<Ve
 /// Writes `bytes` to `path` atomically: a temporary file in the same folder, fsync, then rename.
 pub fn write_atomic(path: impl AsRef<Path>, bytes: &[u8]) -> Result<(), FileError> {
     let path = path.as_ref();
-    let dir = path
-        .parent()
-        .filter(|d| !d.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    fs::create_dir_all(dir)
-        .map_err(|e| FileError::new(dir, format!("cannot create folder: {e}")))?;
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
+    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    fs::create_dir_all(dir).map_err(|e| FileError::new(dir, format!("cannot create folder: {e}")))?;
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
     let result = (|| {
         let mut f = fs::File::create(&tmp)?;

@@ -18,7 +18,11 @@ pub fn parse_split(s: &str) -> Result<Vec<u32>, String> {
         "test" => Ok(TEST_SEQUENCES.to_vec()),
         _ => s
             .split(',')
-            .map(|t| t.trim().parse::<u32>().map_err(|_| format!("bad split '{s}': expected train, valid, test or sequence numbers like 08,09")))
+            .map(|t| {
+                t.trim()
+                    .parse::<u32>()
+                    .map_err(|_| format!("bad split '{s}': expected train, valid, test or sequence numbers like 08,09"))
+            })
             .collect(),
     }
 }
@@ -44,9 +48,7 @@ pub struct ScanRef {
 impl ScanRef {
     /// The prediction file of this scan under `pred_root` (`PRED/sequences/SS/predictions/NNNNNN.label`).
     pub fn prediction(&self, pred_root: &Path) -> PathBuf {
-        sequence_dir(pred_root, self.sequence)
-            .join("predictions")
-            .join(format!("{:06}.label", self.frame))
+        sequence_dir(pred_root, self.sequence).join("predictions").join(format!("{:06}.label", self.frame))
     }
 }
 
@@ -64,8 +66,7 @@ pub fn list_scans(root: &Path, sequences: &[u32]) -> Result<Vec<ScanRef>, FileEr
             .filter_map(|e| e.ok())
             .filter_map(|e| {
                 let name = e.file_name().to_string_lossy().into_owned();
-                name.strip_suffix(".bin")
-                    .and_then(|s| s.parse::<u32>().ok())
+                name.strip_suffix(".bin").and_then(|s| s.parse::<u32>().ok())
             })
             .collect();
         frames.sort_unstable();
