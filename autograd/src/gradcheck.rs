@@ -146,7 +146,9 @@ where
         let err = (a - n).abs();
         report.compared += 1;
         report.max_abs_err = report.max_abs_err.max(err);
-        if !(err <= opts.atol + opts.rtol * n.abs()) {
+        // Written so that a NaN on either side fails the check.
+        let within = err <= opts.atol + opts.rtol * n.abs();
+        if !within {
             return Err(format!(
                 "{name}: gradient mismatch at {what}: analytic {a:.10e}, numeric {n:.10e} (|diff| {err:.3e})"
             ));
