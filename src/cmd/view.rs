@@ -1,12 +1,82 @@
-//! `panoster view` (not built yet: its issue is open).
+//! `panoster view`: a bird's-eye PNG and/or a coloured PLY of one scan, coloured by class or instance.
 
 use clap::Args;
+use eval::kitti::{read_labels, read_scan};
+use std::path::PathBuf;
+use train::render::{point_colors, render_bev, write_ply, write_png, BevOptions, ColorBy};
 
 /// Arguments of `panoster view`.
 #[derive(Args, Debug)]
-pub struct ViewArgs {}
+pub struct ViewArgs {
+    /// The scan (`velodyne/NNNNNN.bin`).
+    pub scan: PathBuf,
+    /// Its labels or predictions (`labels/NNNNNN.label`); without them every point is grey.
+    #[arg(long)]
+    pub labels: Option<PathBuf>,
+    /// Colour by `class` (SemanticKITTI colours) or `instance` (one colour per object).
+    #[arg(long, default_value = "class")]
+    pub by: ColorBy,
+    /// Bird's-eye-view PNG to write.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Coloured point cloud (PLY) to write.
+    #[arg(long)]
+    pub ply: Option<PathBuf>,
+    /// Write the PLY as text instead of binary.
+    #[arg(long)]
+    pub ascii: bool,
+    /// Metres shown on each side of the sensor.
+    #[arg(long, default_value_t = 50.0)]
+    pub range: f32,
+    /// Size of the map in pixels (square).
+    #[arg(long, default_value_t = 1000)]
+    pub pixels: usize,
+    /// Leave out the legend panel.
+    #[arg(long)]
+    pub no_legend: bool,
+}
 
 /// Runs `panoster view`.
-pub fn run(_args: ViewArgs) -> Result<(), String> {
-    Err("panoster view is not implemented yet".into())
+pub fn run(args: ViewArgs) -> Result<(), String> {
+    if args.out.is_none() && args.ply.is_none() {
+        return Err("nothing to write: give --out x.png and/or --ply x.ply".into());
+    }
+    let scan = read_scan(&args.scan).map_err(|e| e.to_string())?;
+    let labels = match &args.labels {
+        Some(p) => Some(read_labels(p, Some(scan.len())).map_err(|e| e.to_string())?),
+        None => {
+            let sibling = args
+                .scan
+                .parent()
+                .and_then(|d| d.parent())
+                .zip(args.scan.file_stem())
+                .map(|(d, s)| d.join("labels").join(s).with_extension("label"));
+            if let Some(s) = sibling.filter(|s| s.is_file()) {
+                eprintln!("note: no --labels given; {} exists", s.display());
+            }
+            None
+        }
+    };
+    if let Some(out) = &args.out {
+        let opts = BevOptions {
+            half_extent: args.range,
+            pixels: args.pixels,
+            legend: !args.no_legend,
+            title: args
+                .scan
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default(),
+        };
+        let img = render_bev(&scan, labels.as_deref(), args.by, &opts)
+            .map_err(|e| format!("{}: {e}", args.scan.display()))?;
+        write_png(out, &img)?;
+        println!("wrote {} ({}x{} px, {} points)", out.display(), img.width, img.height, scan.len());
+    }
+    if let Some(ply) = &args.ply {
+        let colors = point_colors(scan.len(), labels.as_deref(), args.by);
+        write_ply(ply, &scan, &colors, labels.as_deref(), args.ascii)?;
+        println!("wrote {} ({} points)", ply.display(), scan.len());
+    }
+    Ok(())
 }

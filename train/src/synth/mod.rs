@@ -1,0 +1,69 @@
+//! The built-in LiDAR simulator: procedural street scenes ray-cast with an HDL-64E-like sensor, written as a
+//! SemanticKITTI dataset (`panoster synth`).
+//!
+//! A scene is made of analytic primitives (yawed boxes, vertical cylinders, yawed ellipsoids) over a ground
+//! plane whose material map holds the road, parking strips and lane markings. Rays start at the sensor, so the
+//! acceleration structure bins primitives by the azimuth interval they cover (see [`accel`]). Every scan is an
+//! independent scene drawn from its own seed: scans of one sequence are not consecutive frames.
+
+pub mod accel;
+pub mod builder;
+pub mod dataset;
+pub mod frontage;
+pub mod ground;
+pub mod pose;
+pub mod scene;
+pub mod sensor;
+pub mod shape;
+pub mod simulate;
+pub mod street;
+pub mod stuff;
+pub mod things;
+pub mod traffic;
+
+pub use dataset::{
+    class_histogram, ensure_dataset, generate_dataset, scan_seed, SequenceSpec, Summary,
+    SynthConfig,
+};
+pub use scene::{Hit, Primitive, Scene};
+pub use sensor::SensorConfig;
+pub use simulate::{scan_scene, simulate_scan};
+
+use rand::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
+
+/// The random generator of scenes and sensor noise (seeded per scan, so results do not depend on threads).
+pub type SceneRng = rand_chacha::ChaCha8Rng;
+
+/// A uniform draw from [lo, hi), or `lo` when the interval is empty.
+pub fn uniform(rng: &mut SceneRng, lo: f64, hi: f64) -> f64 {
+    if hi > lo {
+        rng.random_range(lo..hi)
+    } else {
+        lo
+    }
+}
+
+/// What a simulated scan depends on besides its seed.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SceneConfig {
+    /// The sensor model.
+    pub sensor: SensorConfig,
+}
+
+/// Draws the scene of one scan: street, sidewalks, frontage, furniture and things, in the sensor frame.
+pub fn generate_scene(seed: u64, cfg: &SceneConfig) -> Scene {
+    let mut rng = SceneRng::seed_from_u64(seed);
+    let st = street::Street::random(&mut rng);
+    let ground = st.ground(&mut rng);
+    let mut b = builder::SceneBuilder::new();
+    st.slabs(&mut b, &mut rng);
+    frontage::build(&mut b, &mut rng, &st);
+    traffic::build(&mut b, &mut rng, &st);
+    let yaw = if rng.random_bool(0.8) {
+        rng.random_range(-0.06..0.06)
+    } else {
+        rng.random_range(-0.35..0.35)
+    };
+    b.finish(ground, yaw, cfg.sensor.height, cfg.sensor.max_range)
+}

@@ -1,0 +1,146 @@
+//! A scene as the sensor sees it: labelled primitives, the ground plane and the azimuth index; first-hit ray
+//! casting from the sensor, through the index and (for tests) by brute force.
+
+use super::accel::AzimuthIndex;
+use super::ground::GroundMap;
+use super::shape::{Shape, V3};
+
+/// One labelled solid.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Primitive {
+    /// Its geometry, in the sensor frame (ground at z = 0, sensor at (0, 0, sensor height)).
+    pub shape: Shape,
+    /// SemanticKITTI label: raw id in the low 16 bits, instance in the high 16.
+    pub label: u32,
+    /// Base remission of its material.
+    pub remission: f32,
+}
+
+/// What a ray hit first.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Hit {
+    /// Distance from the sensor (rays are unit vectors).
+    pub t: f64,
+    /// Index of the primitive, `None` for the ground plane.
+    pub prim: Option<u32>,
+}
+
+/// Number of azimuth bins of the index (0.5 degree each).
+const AZIMUTH_BINS: usize = 720;
+
+/// A finished scene in the sensor frame.
+#[derive(Clone, Debug)]
+pub struct Scene {
+    /// The solids.
+    pub prims: Vec<Primitive>,
+    /// The plane z = 0 and what it is made of.
+    pub ground: GroundMap,
+    /// Sensor height above the ground (metres).
+    pub sensor_height: f64,
+    /// Hits farther than this give no return.
+    pub max_range: f64,
+    index: AzimuthIndex,
+}
+
+impl Scene {
+    /// Builds a scene and its index.
+    pub fn new(
+        prims: Vec<Primitive>,
+        ground: GroundMap,
+        sensor_height: f64,
+        max_range: f64,
+    ) -> Scene {
+        let bounds: Vec<_> = prims.iter().map(|p| p.shape.bounds()).collect();
+        let index = AzimuthIndex::build(&bounds, sensor_height, AZIMUTH_BINS);
+        Scene {
+            prims,
+            ground,
+            sensor_height,
+            max_range,
+            index,
+        }
+    }
+
+    /// The sensor position.
+    pub fn origin(&self) -> V3 {
+        [0.0, 0.0, self.sensor_height]
+    }
+
+    /// The ground hit of unit direction `d` within range, as the initial best hit.
+    fn ground_hit(&self, d: V3) -> (f64, Option<u32>) {
+        if d[2] < 0.0 {
+            let t = self.sensor_height / -d[2];
+            if t <= self.max_range {
+                return (t, None);
+            }
+        }
+        (f64::INFINITY, None)
+    }
+
+    /// Replaces `best` when `(t, prim)` is nearer (ties go to the lower primitive index, then to the ground).
+    #[inline]
+    fn keep_nearest(best: &mut (f64, Option<u32>), t: f64, prim: u32) {
+        if t < best.0 || (t == best.0 && best.1.is_none_or(|b| prim < b)) {
+            *best = (t, Some(prim));
+        }
+    }
+
+    /// First hit of the ray from the sensor along unit direction `d`, within range; uses the index.
+    pub fn cast(&self, d: V3) -> Option<Hit> {
+        let o = self.origin();
+        let mut best = self.ground_hit(d);
+        let tan_el = d[2] / (d[0] * d[0] + d[1] * d[1]).sqrt();
+        for e in self.index.candidates(d) {
+            if e.near > best.0.min(self.max_range) {
+                break;
+            }
+            if tan_el < e.tan_lo || tan_el > e.tan_hi {
+                continue;
+            }
+            if let Some(t) = self.prims[e.prim as usize].shape.intersect(o, d) {
+                Self::keep_nearest(&mut best, t, e.prim);
+            }
+        }
+        Self::finish(best, self.max_range)
+    }
+
+    /// The same as [`Scene::cast`], testing every primitive (the reference for the index).
+    pub fn cast_brute(&self, d: V3) -> Option<Hit> {
+        let o = self.origin();
+        let mut best = self.ground_hit(d);
+        for (i, p) in self.prims.iter().enumerate() {
+            if let Some(t) = p.shape.intersect(o, d) {
+                Self::keep_nearest(&mut best, t, i as u32);
+            }
+        }
+        Self::finish(best, self.max_range)
+    }
+
+    fn finish(best: (f64, Option<u32>), max_range: f64) -> Option<Hit> {
+        (best.0 <= max_range).then_some(Hit {
+            t: best.0,
+            prim: best.1,
+        })
+    }
+
+    /// Label, base remission and unit surface normal of a hit along `d`.
+    pub fn surface(&self, d: V3, hit: &Hit) -> (u32, f32, V3) {
+        let o = self.origin();
+        let p = [o[0] + hit.t * d[0], o[1] + hit.t * d[1], o[2] + hit.t * d[2]];
+        match hit.prim {
+            None => {
+                let (raw, rem) = self.ground.material(p[0], p[1]);
+                (raw as u32, rem, [0.0, 0.0, 1.0])
+            }
+            Some(i) => {
+                let prim = &self.prims[i as usize];
+                (prim.label, prim.remission, prim.shape.normal(p))
+            }
+        }
+    }
+
+    /// Number of index entries (a measure of the index's size).
+    pub fn index_len(&self) -> usize {
+        self.index.len()
+    }
+}
