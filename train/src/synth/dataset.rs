@@ -134,6 +134,24 @@ pub fn class_histogram(labels: &[u32]) -> [u64; NUM_TRAIN_IDS] {
     h
 }
 
+/// Points per training id over all scans of `cfg`, simulated in memory (nothing written), in parallel.
+pub fn simulate_histogram(cfg: &SynthConfig) -> [u64; NUM_TRAIN_IDS] {
+    let hists: Vec<[u64; NUM_TRAIN_IDS]> = cfg
+        .jobs()
+        .par_iter()
+        .map(|&(seq, frame)| {
+            class_histogram(&simulate_scan(scan_seed(cfg.seed, seq, frame), &cfg.scene).1)
+        })
+        .collect();
+    let mut total = [0u64; NUM_TRAIN_IDS];
+    for h in hists {
+        for (t, v) in total.iter_mut().zip(h) {
+            *t += v;
+        }
+    }
+    total
+}
+
 /// Thing instances per training id in one scan's labels.
 fn instance_counts(labels: &[u32]) -> [u64; NUM_TRAIN_IDS] {
     let mut ids: Vec<u32> = labels.iter().copied().filter(|l| l >> 16 != 0).collect();

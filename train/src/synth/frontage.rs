@@ -4,7 +4,7 @@
 use super::builder::SceneBuilder;
 use super::street::{Frontage, Side, Street, EXTENT};
 use super::stuff::{self, raw};
-use super::SceneRng;
+use super::{uniform, SceneRng};
 use rand::Rng;
 
 /// Fills both sides of the street.
@@ -37,6 +37,18 @@ fn verge(b: &mut SceneBuilder, rng: &mut SceneRng, st: &Street, side: &Side) {
     for u in st.cut((-EXTENT, EXTENT)) {
         stuff::slab(b, u, st.v_range(side, start, side.front), h.max(0.03), raw_id, rem);
     }
+    // a planted strip: bushes along the verge
+    if side.front - start > 1.5 && rng.random_bool(0.5) {
+        let step = rng.random_range(3.0..9.0);
+        let mut u = -EXTENT + rng.random_range(0.0..step);
+        while u < EXTENT {
+            let size = rng.random_range(0.8..(side.front - start).min(3.0));
+            if !st.in_cross(u) {
+                stuff::bush(b, rng, u, st.v(side, (start + side.front) / 2.0), size);
+            }
+            u += step;
+        }
+    }
 }
 
 /// Building blocks close to the sidewalk, gaps filled with fences or vegetation.
@@ -49,16 +61,21 @@ fn urban(b: &mut SceneBuilder, rng: &mut SceneRng, st: &Street, side: &Side, run
         let height = rng.random_range(6.0..22.0);
         let d0 = side.front + setback;
         stuff::building(b, rng, (u, u + len), st.v_range(side, d0, d0 + depth), height);
+        if setback > 1.6 && rng.random_bool(0.4) {
+            let r0 = rng.random_range(0.8..1.5);
+            let cu = uniform(rng, u + 1.0, u + len - 1.0);
+            stuff::bush(b, rng, cu, st.v(side, side.front + r0 * 0.5), r0);
+        }
         u += len;
-        if rng.random_bool(0.35) {
+        if rng.random_bool(0.4) {
             let gap = rng.random_range(3.0..10.0);
             let mid = u + gap / 2.0;
             let d = side.front + 0.5;
-            if rng.random_bool(0.5) {
+            if rng.random_bool(0.25) {
                 let v = st.v(side, d);
-                let r1 = rng.random_range(1.0..2.2);
+                let r1 = rng.random_range(1.0..2.0);
                 stuff::fence(b, rng, (u + 0.3, v), (u + gap - 0.3, v), r1);
-            } else if rng.random_bool(0.5) {
+            } else if rng.random_bool(0.55) {
                 stuff::tree(b, rng, mid, st.v(side, d + 2.0));
             } else {
                 let r2 = rng.random_range(1.2..3.0);
@@ -88,17 +105,17 @@ fn suburban(b: &mut SceneBuilder, rng: &mut SceneRng, st: &Street, side: &Side, 
         stuff::slab(b, (u, u + lot), lawn, yard_h.max(0.04), raw::TERRAIN, rng.random_range(0.25..0.4));
         let line = st.v(side, side.front + 0.3);
         match rng.random_range(0..10) {
-            0..=4 => {
-                let r3 = rng.random_range(0.8..1.8);
+            0..=2 => {
+                let r3 = rng.random_range(0.8..1.4);
                 stuff::fence(b, rng, (u + 0.2, line), (u + lot - 0.2, line), r3);
             }
-            5..=7 => {
+            3..=6 => {
                 let r4 = rng.random_range(0.8..2.0);
                 stuff::hedge(b, rng, (u + 0.3, u + lot - 0.3), st.v(side, side.front + 0.7), r4);
             }
             _ => {}
         }
-        for _ in 0..rng.random_range(0..3) {
+        for _ in 0..rng.random_range(1..5) {
             let d = rng.random_range(side.front + 1.5..d0.max(side.front + 1.6));
             let tu = rng.random_range(u + 1.0..u + lot - 1.0);
             if rng.random_bool(0.5) {
@@ -114,7 +131,7 @@ fn suburban(b: &mut SceneBuilder, rng: &mut SceneRng, st: &Street, side: &Side, 
 
 /// Fields: a tree row along the road, bushes and hedges, an occasional fence and a far building.
 fn open(b: &mut SceneBuilder, rng: &mut SceneRng, st: &Street, side: &Side, run: (f64, f64)) {
-    if rng.random_bool(0.6) {
+    if rng.random_bool(0.75) {
         let step = rng.random_range(6.0..14.0);
         let d = side.front + rng.random_range(1.0..3.0);
         let mut u = run.0 + rng.random_range(0.0..step);
@@ -127,7 +144,7 @@ fn open(b: &mut SceneBuilder, rng: &mut SceneRng, st: &Street, side: &Side, run:
         }
     }
     let area = (run.1 - run.0) / 10.0;
-    for _ in 0..(area * rng.random_range(0.5..1.5)) as usize {
+    for _ in 0..(area * rng.random_range(1.0..3.0)) as usize {
         let u = rng.random_range(run.0..run.1);
         let d = side.front + rng.random_range(2.0..30.0);
         if rng.random_bool(0.3) {
@@ -148,7 +165,7 @@ fn open(b: &mut SceneBuilder, rng: &mut SceneRng, st: &Street, side: &Side, run:
         stuff::fence(b, rng, (u0, v), (u0 + len, v), r9);
     }
     if rng.random_bool(0.5) {
-        let u0 = super::uniform(rng, run.0, run.1 - 10.0);
+        let u0 = uniform(rng, run.0, run.1 - 10.0);
         let d0 = side.front + rng.random_range(12.0..35.0);
         let len = rng.random_range(8.0..20.0);
         let r11 = rng.random_range(8.0..14.0);
@@ -178,7 +195,7 @@ fn furniture(b: &mut SceneBuilder, rng: &mut SceneRng, st: &Street, side: &Side)
         }
     }
     if let Some((end, _)) = side.sidewalk {
-        if end - side.curb > 2.6 && rng.random_bool(0.45) {
+        if end - side.curb > 2.2 && rng.random_bool(0.6) {
             let step = rng.random_range(7.0..15.0);
             let mut u = -EXTENT + rng.random_range(0.0..step);
             while u < EXTENT {

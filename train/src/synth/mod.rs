@@ -22,8 +22,8 @@ pub mod things;
 pub mod traffic;
 
 pub use dataset::{
-    class_histogram, ensure_dataset, generate_dataset, scan_seed, SequenceSpec, Summary,
-    SynthConfig,
+    class_histogram, ensure_dataset, generate_dataset, scan_seed, simulate_histogram, SequenceSpec,
+    Summary, SynthConfig,
 };
 pub use scene::{Hit, Primitive, Scene};
 pub use sensor::SensorConfig;

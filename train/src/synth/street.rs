@@ -83,7 +83,7 @@ impl Street {
     /// A random street.
     pub fn random(rng: &mut SceneRng) -> Street {
         let lanes = if rng.random_bool(0.35) { 2 } else { 1 };
-        let lane_width = rng.random_range(3.0..3.6);
+        let lane_width = rng.random_range(3.2..3.8);
         let median = if lanes == 2 && rng.random_bool(0.4) {
             rng.random_range(1.0..3.0)
         } else {
@@ -93,13 +93,13 @@ impl Street {
         let centre = median / 2.0 + (ego_lane + 0.5) * lane_width + rng.random_range(-0.3..0.3);
         let edge = median / 2.0 + lanes as f64 * lane_width;
         let kind = match rng.random_range(0..10) {
-            0..=3 => Frontage::Urban,
-            4..=7 => Frontage::Suburban,
+            0..=2 => Frontage::Urban,
+            3..=6 => Frontage::Suburban,
             _ => Frontage::Open,
         };
         let sides = [-1.0, 1.0].map(|sign| {
             let parking = rng
-                .random_bool(0.55)
+                .random_bool(0.45)
                 .then(|| (edge, edge + rng.random_range(2.0..2.6)));
             let curb = parking.map_or(edge, |p| p.1);
             let sidewalk = (kind != Frontage::Open || rng.random_bool(0.4))

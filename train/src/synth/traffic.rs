@@ -39,8 +39,8 @@ fn parked_row(b: &mut SceneBuilder, rng: &mut SceneRng, st: &Street, side: &Side
     let yaw0 = if side.sign < 0.0 { 0.0 } else { PI };
     let mut u = -EXTENT + rng.random_range(0.0..8.0);
     while u < EXTENT - 5.0 {
-        if rng.random_bool(0.2) {
-            u += rng.random_range(4.0..15.0);
+        if rng.random_bool(0.35) {
+            u += rng.random_range(5.0..20.0);
             continue;
         }
         let yaw = yaw0 + if rng.random_bool(0.15) { PI } else { 0.0 } + jitter(rng, 0.04);
@@ -69,7 +69,7 @@ fn lanes(b: &mut SceneBuilder, rng: &mut SceneRng, st: &Street) {
     for side in &st.sides {
         for i in 0..st.lanes {
             let (d, yaw) = st.lane(side, i);
-            for _ in 0..rng.random_range(0..4) {
+            for _ in 0..rng.random_range(0..3) {
                 let u = rng.random_range(-60.0..60.0);
                 let pose = Pose::new(u, st.v(side, d + jitter(rng, 0.3)), yaw + jitter(rng, 0.03));
                 let moving = rng.random_bool(0.85);
