@@ -38,11 +38,11 @@ fn verge(b: &mut SceneBuilder, rng: &mut SceneRng, st: &Street, side: &Side) {
         stuff::slab(b, u, st.v_range(side, start, side.front), h.max(0.03), raw_id, rem);
     }
     // a planted strip: bushes along the verge
-    if side.front - start > 1.5 && rng.random_bool(0.5) {
-        let step = rng.random_range(3.0..9.0);
+    if side.front - start > 1.5 && rng.random_bool(0.75) {
+        let step = rng.random_range(2.0..6.0);
         let mut u = -EXTENT + rng.random_range(0.0..step);
         while u < EXTENT {
-            let size = rng.random_range(0.8..(side.front - start).min(3.0));
+            let size = rng.random_range(0.8..(side.front - start).min(3.5));
             if !st.in_cross(u) {
                 stuff::bush(b, rng, u, st.v(side, (start + side.front) / 2.0), size);
             }
@@ -61,10 +61,9 @@ fn urban(b: &mut SceneBuilder, rng: &mut SceneRng, st: &Street, side: &Side, run
         let height = rng.random_range(6.0..22.0);
         let d0 = side.front + setback;
         stuff::building(b, rng, (u, u + len), st.v_range(side, d0, d0 + depth), height);
-        if setback > 1.6 && rng.random_bool(0.4) {
-            let r0 = rng.random_range(0.8..1.5);
-            let cu = uniform(rng, u + 1.0, u + len - 1.0);
-            stuff::bush(b, rng, cu, st.v(side, side.front + r0 * 0.5), r0);
+        if setback > 1.4 && rng.random_bool(0.45) {
+            let h = rng.random_range(0.8..1.8);
+            stuff::hedge(b, rng, (u + 0.5, u + len - 0.5), st.v(side, side.front + 0.65), h);
         }
         u += len;
         if rng.random_bool(0.4) {
@@ -105,12 +104,12 @@ fn suburban(b: &mut SceneBuilder, rng: &mut SceneRng, st: &Street, side: &Side, 
         stuff::slab(b, (u, u + lot), lawn, yard_h.max(0.04), raw::TERRAIN, rng.random_range(0.25..0.4));
         let line = st.v(side, side.front + 0.3);
         match rng.random_range(0..10) {
-            0..=2 => {
+            0..=1 => {
                 let r3 = rng.random_range(0.8..1.4);
                 stuff::fence(b, rng, (u + 0.2, line), (u + lot - 0.2, line), r3);
             }
-            3..=6 => {
-                let r4 = rng.random_range(0.8..2.0);
+            2..=7 => {
+                let r4 = rng.random_range(1.0..2.2);
                 stuff::hedge(b, rng, (u + 0.3, u + lot - 0.3), st.v(side, side.front + 0.7), r4);
             }
             _ => {}
@@ -141,6 +140,21 @@ fn open(b: &mut SceneBuilder, rng: &mut SceneRng, st: &Street, side: &Side, run:
                 stuff::tree(b, rng, u + r6, st.v(side, d));
             }
             u += step;
+        }
+    }
+    if rng.random_bool(0.75) {
+        // the edge of a wood or a thicket: large overlapping bushes with trees among them
+        let d = side.front + rng.random_range(1.0..5.0);
+        let mut u = run.0 + rng.random_range(0.0..3.0);
+        while u < run.1 - 1.0 {
+            let size = rng.random_range(2.0..4.5);
+            let dd = d + rng.random_range(-1.0..1.0);
+            if rng.random_bool(0.25) {
+                stuff::tree(b, rng, u, st.v(side, dd + 1.5));
+            } else {
+                stuff::bush(b, rng, u, st.v(side, dd), size);
+            }
+            u += size * rng.random_range(0.7..1.1);
         }
     }
     let area = (run.1 - run.0) / 10.0;
@@ -196,7 +210,7 @@ fn furniture(b: &mut SceneBuilder, rng: &mut SceneRng, st: &Street, side: &Side)
     }
     if let Some((end, _)) = side.sidewalk {
         if end - side.curb > 2.2 && rng.random_bool(0.6) {
-            let step = rng.random_range(7.0..15.0);
+            let step = rng.random_range(6.0..12.0);
             let mut u = -EXTENT + rng.random_range(0.0..step);
             while u < EXTENT {
                 if !st.in_cross(u) {

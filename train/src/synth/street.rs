@@ -103,7 +103,7 @@ impl Street {
                 .then(|| (edge, edge + rng.random_range(2.0..2.6)));
             let curb = parking.map_or(edge, |p| p.1);
             let sidewalk = (kind != Frontage::Open || rng.random_bool(0.4))
-                .then(|| (curb + rng.random_range(1.8..4.5), rng.random_range(0.1..0.17)));
+                .then(|| (curb + rng.random_range(2.2..5.0), rng.random_range(0.1..0.17)));
             let front = sidewalk.map_or(curb, |s| s.0) + rng.random_range(0.0..4.0);
             // the two sides mostly match; sometimes one is different
             let frontage = if rng.random_bool(0.75) {

@@ -39,7 +39,7 @@ fn parked_row(b: &mut SceneBuilder, rng: &mut SceneRng, st: &Street, side: &Side
     let yaw0 = if side.sign < 0.0 { 0.0 } else { PI };
     let mut u = -EXTENT + rng.random_range(0.0..8.0);
     while u < EXTENT - 5.0 {
-        if rng.random_bool(0.35) {
+        if rng.random_bool(0.45) {
             u += rng.random_range(5.0..20.0);
             continue;
         }
@@ -70,7 +70,10 @@ fn lanes(b: &mut SceneBuilder, rng: &mut SceneRng, st: &Street) {
         for i in 0..st.lanes {
             let (d, yaw) = st.lane(side, i);
             for _ in 0..rng.random_range(0..3) {
-                let u = rng.random_range(-60.0..60.0);
+                let u = rng.random_range(-60.0..60.0_f64);
+                if u.abs() < 8.0 {
+                    continue; // keep a driving distance around the ego vehicle
+                }
                 let pose = Pose::new(u, st.v(side, d + jitter(rng, 0.3)), yaw + jitter(rng, 0.03));
                 let moving = rng.random_bool(0.85);
                 vehicle(b, rng, pose, moving);
