@@ -71,7 +71,13 @@ pub fn run(args: ViewArgs) -> Result<(), String> {
         let img = render_bev(&scan, labels.as_deref(), args.by, &opts)
             .map_err(|e| format!("{}: {e}", args.scan.display()))?;
         write_png(out, &img)?;
-        println!("wrote {} ({}x{} px, {} points)", out.display(), img.width, img.height, scan.len());
+        println!(
+            "wrote {} ({}x{} px, {} points)",
+            out.display(),
+            img.width,
+            img.height,
+            scan.len()
+        );
     }
     if let Some(ply) = &args.ply {
         let colors = point_colors(scan.len(), labels.as_deref(), args.by);

@@ -11,17 +11,28 @@ fn index_finds_what_brute_force_finds() {
     let s = &cfg.sensor;
     for seed in [1u64, 2] {
         let scene = generate_scene(seed, &cfg);
-        assert!(scene.prims.len() > 100, "a street has many parts: {}", scene.prims.len());
+        assert!(
+            scene.prims.len() > 100,
+            "a street has many parts: {}",
+            scene.prims.len()
+        );
         let mut hits = 0;
         for el in s.elevations() {
             for col in (0..s.columns).step_by(5) {
                 let d = s.direction(el, col, 0.37);
                 let a = scene.cast(d);
-                assert_eq!(a, scene.cast_brute(d), "seed {seed} elevation {el} column {col}");
+                assert_eq!(
+                    a,
+                    scene.cast_brute(d),
+                    "seed {seed} elevation {el} column {col}"
+                );
                 hits += a.is_some() as usize;
             }
         }
-        assert!(hits > s.beams * s.columns / 5 / 2, "most rays hit something: {hits}");
+        assert!(
+            hits > s.beams * s.columns / 5 / 2,
+            "most rays hit something: {hits}"
+        );
     }
 }
 
@@ -45,11 +56,19 @@ fn no_point_lies_behind_a_closer_surface() {
             "point {p:?} at {r:.3} m lies behind a surface at {:.3} m",
             hit.t
         );
-        assert!(hit.t <= r + tol, "point {p:?} at {r:.3} m is in front of its first surface at {:.3} m", hit.t);
+        assert!(
+            hit.t <= r + tol,
+            "point {p:?} at {r:.3} m is in front of its first surface at {:.3} m",
+            hit.t
+        );
         same_label += (scene.surface(d, &hit).0 == label) as usize;
     }
     // the f32 direction may slip off an edge in a handful of grazing rays
-    assert!(same_label as f64 >= 0.999 * labels.len() as f64, "{same_label} of {}", labels.len());
+    assert!(
+        same_label as f64 >= 0.999 * labels.len() as f64,
+        "{same_label} of {}",
+        labels.len()
+    );
 }
 
 #[test]
@@ -61,9 +80,14 @@ fn things_carry_instances_and_stuff_does_not() {
         let mut things = 0;
         for &l in &labels {
             let (raw, inst) = unpack_label(l);
-            let train = raw_to_train(raw).unwrap_or_else(|| panic!("raw id {raw} not in the table"));
+            let train =
+                raw_to_train(raw).unwrap_or_else(|| panic!("raw id {raw} not in the table"));
             assert_ne!(train, 0, "no simulated point is unlabeled");
-            assert_eq!(is_thing(train), inst != 0, "label {l:#x}: raw {raw} instance {inst}");
+            assert_eq!(
+                is_thing(train),
+                inst != 0,
+                "label {l:#x}: raw {raw} instance {inst}"
+            );
             things += is_thing(train) as usize;
         }
         assert!(things > 1000, "seed {seed}: {things} thing points");
@@ -80,10 +104,17 @@ fn things_carry_instances_and_stuff_does_not() {
                 e.1[k] = e.1[k].max(b.max[k]);
             }
         }
-        assert!(boxes.len() >= 5, "seed {seed}: several thing instances, got {}", boxes.len());
+        assert!(
+            boxes.len() >= 5,
+            "seed {seed}: several thing instances, got {}",
+            boxes.len()
+        );
         for (label, (lo, hi)) in boxes {
             let extent = (hi[0] - lo[0]).hypot(hi[1] - lo[1]);
-            assert!(extent < 14.0, "label {label:#x} spans {extent:.1} m: two objects share it");
+            assert!(
+                extent < 14.0,
+                "label {label:#x} spans {extent:.1} m: two objects share it"
+            );
         }
     }
 }

@@ -36,13 +36,25 @@ const RING: [u8; 3] = [232, 232, 232];
 const LEGEND_WIDTH: usize = 270;
 
 /// Renders the scan; `labels` (one per point) may be absent, then every point is grey.
-pub fn render_bev(scan: &Scan, labels: Option<&[u32]>, by: ColorBy, opts: &BevOptions) -> Result<Image, String> {
+pub fn render_bev(
+    scan: &Scan,
+    labels: Option<&[u32]>,
+    by: ColorBy,
+    opts: &BevOptions,
+) -> Result<Image, String> {
     if let Some(l) = labels {
         if l.len() != scan.len() {
-            return Err(format!("{} labels for a scan of {} points", l.len(), scan.len()));
+            return Err(format!(
+                "{} labels for a scan of {} points",
+                l.len(),
+                scan.len()
+            ));
         }
     }
-    if !(opts.half_extent.is_finite() && opts.half_extent > 0.0) || !(64..=8192).contains(&opts.pixels) {
+    let usable = opts.half_extent.is_finite()
+        && opts.half_extent > 0.0
+        && (64..=8192).contains(&opts.pixels);
+    if !usable {
         return Err(format!(
             "bird's-eye view needs a positive extent and 64 to 8192 pixels, got {} m and {} px",
             opts.half_extent, opts.pixels
@@ -55,7 +67,8 @@ pub fn render_bev(scan: &Scan, labels: Option<&[u32]>, by: ColorBy, opts: &BevOp
     let to_px = |x: f32, y: f32| -> Option<(usize, usize)> {
         let col = (opts.half_extent - y) * px_per_m;
         let row = (opts.half_extent - x) * px_per_m;
-        (col >= 0.0 && row >= 0.0 && (col as usize) < n && (row as usize) < n).then(|| (col as usize, row as usize))
+        (col >= 0.0 && row >= 0.0 && (col as usize) < n && (row as usize) < n)
+            .then_some((col as usize, row as usize))
     };
     // range rings every 10 m
     let c = n as f32 / 2.0;
@@ -98,7 +111,14 @@ fn scale_bar(img: &mut Image, px_per_m: f32) {
     img.text("10 m", x + len / 2 - 24, y - 22, 2, INK);
 }
 
-fn legend(img: &mut Image, x0: usize, scan: &Scan, labels: Option<&[u32]>, by: ColorBy, title: &str) {
+fn legend(
+    img: &mut Image,
+    x0: usize,
+    scan: &Scan,
+    labels: Option<&[u32]>,
+    by: ColorBy,
+    title: &str,
+) {
     img.fill_rect(x0, 0, 2, img.height, [200, 200, 200]);
     let x = x0 + 14;
     let mut y = 14;
@@ -141,7 +161,12 @@ fn legend(img: &mut Image, x0: usize, scan: &Scan, labels: Option<&[u32]>, by: C
             for t in (1..NUM_TRAIN_IDS).chain([0]) {
                 if points[t] > 0 {
                     let pct = 100.0 * points[t] as f64 / total;
-                    line(img, &format!("{:<13}{pct:4.1}%", CLASS_NAMES[t]), Some(class_color(t as u8)), &mut y);
+                    line(
+                        img,
+                        &format!("{:<13}{pct:4.1}%", CLASS_NAMES[t]),
+                        Some(class_color(t as u8)),
+                        &mut y,
+                    );
                 }
             }
         }
@@ -153,7 +178,12 @@ fn legend(img: &mut Image, x0: usize, scan: &Scan, labels: Option<&[u32]>, by: C
             }
             for t in 1..NUM_TRAIN_IDS {
                 if per_class[t] > 0 {
-                    line(img, &format!("{:<13}{:>3}", CLASS_NAMES[t], per_class[t]), Some(class_color(t as u8)), &mut y);
+                    line(
+                        img,
+                        &format!("{:<13}{:>3}", CLASS_NAMES[t], per_class[t]),
+                        Some(class_color(t as u8)),
+                        &mut y,
+                    );
                 }
             }
             line(img, "stuff", Some(STUFF), &mut y);
@@ -176,7 +206,10 @@ mod tests {
             remission: vec![0.0; 3],
         };
         let labels = [40, 50, pack_label(10, 1)];
-        let opts = BevOptions { legend: false, ..BevOptions::default() };
+        let opts = BevOptions {
+            legend: false,
+            ..BevOptions::default()
+        };
         let img = render_bev(&scan, Some(&labels), ColorBy::Class, &opts).unwrap();
         assert_eq!((img.width, img.height), (1000, 1000));
         // 10 m forward: row 400; the car (higher) is drawn over the road
@@ -184,7 +217,13 @@ mod tests {
         // 20 m to the left: column 300
         assert_eq!(img.get(300, 500), [255, 200, 0]);
         assert!(render_bev(&scan, Some(&labels[..2]), ColorBy::Class, &opts).is_err());
-        let with_legend = render_bev(&scan, Some(&labels), ColorBy::Instance, &BevOptions::default()).unwrap();
+        let with_legend = render_bev(
+            &scan,
+            Some(&labels),
+            ColorBy::Instance,
+            &BevOptions::default(),
+        )
+        .unwrap();
         assert_eq!(with_legend.width, 1000 + LEGEND_WIDTH);
     }
 }

@@ -24,7 +24,11 @@ pub fn write_ply(
             scan.remission.len()
         ));
     }
-    let format = if ascii { "ascii" } else { "binary_little_endian" };
+    let format = if ascii {
+        "ascii"
+    } else {
+        "binary_little_endian"
+    };
     let mut header = format!(
         "ply\nformat {format} 1.0\ncomment panoster view\nelement vertex {n}\n\
          property float x\nproperty float y\nproperty float z\n\
@@ -39,7 +43,11 @@ pub fn write_ply(
         let mut text = String::with_capacity(n * 48);
         for i in 0..n {
             let (p, c) = (scan.xyz[i], colors[i]);
-            let _ = write!(text, "{} {} {} {} {} {} {}", p[0], p[1], p[2], c[0], c[1], c[2], scan.remission[i]);
+            let _ = write!(
+                text,
+                "{} {} {} {} {} {} {}",
+                p[0], p[1], p[2], c[0], c[1], c[2], scan.remission[i]
+            );
             if let Some(l) = labels {
                 let _ = write!(text, " {}", l[i]);
             }

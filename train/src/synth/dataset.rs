@@ -3,8 +3,7 @@
 
 use super::{simulate_scan, SceneConfig};
 use eval::kitti::{
-    raw_to_train, sequence_dir, unpack_label, write_atomic, write_labels, write_scan,
-    NUM_TRAIN_IDS,
+    raw_to_train, sequence_dir, unpack_label, write_atomic, write_labels, write_scan, NUM_TRAIN_IDS,
 };
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
@@ -78,7 +77,10 @@ impl SynthConfig {
                 ));
             }
             if s.scans > 999_999 {
-                return Err(format!("sequence {:02}: too many scans ({})", s.sequence, s.scans));
+                return Err(format!(
+                    "sequence {:02}: too many scans ({})",
+                    s.sequence, s.scans
+                ));
             }
         }
         if self.jobs().is_empty() {
@@ -225,7 +227,12 @@ fn prepare(cfg: &SynthConfig, out: &Path) -> Result<(), String> {
     write_manifest(out, cfg, &Summary::default(), false)
 }
 
-fn write_manifest(out: &Path, cfg: &SynthConfig, summary: &Summary, complete: bool) -> Result<(), String> {
+fn write_manifest(
+    out: &Path,
+    cfg: &SynthConfig,
+    summary: &Summary,
+    complete: bool,
+) -> Result<(), String> {
     let manifest = Manifest {
         generator: "panoster synth".into(),
         version: GENERATOR_VERSION,
@@ -236,6 +243,9 @@ fn write_manifest(out: &Path, cfg: &SynthConfig, summary: &Summary, complete: bo
     let text = serde_json::to_string_pretty(&manifest).map_err(|e| format!("manifest: {e}"))?;
     write_atomic(out.join(MANIFEST), text.as_bytes()).map_err(|e| e.to_string())
 }
+
+/// Points, per-class points and per-class instances of one written scan.
+type ScanStats = (usize, [u64; NUM_TRAIN_IDS], [u64; NUM_TRAIN_IDS]);
 
 /// Makes the dataset of `cfg` under `out` (`out/sequences/SS/{velodyne,labels}/NNNNNN.*`), in parallel over
 /// scans in the current rayon pool; the bytes do not depend on the number of threads. Shows a progress bar
@@ -257,7 +267,7 @@ pub fn generate_dataset(cfg: &SynthConfig, out: &Path, progress: bool) -> Result
         ProgressBar::hidden()
     };
     let start = Instant::now();
-    let results: Vec<Result<(usize, [u64; NUM_TRAIN_IDS], [u64; NUM_TRAIN_IDS]), String>> = jobs
+    let results: Vec<Result<ScanStats, String>> = jobs
         .par_iter()
         .map(|&(seq, frame)| {
             let (scan, labels) = simulate_scan(scan_seed(cfg.seed, seq, frame), &cfg.scene);
@@ -268,7 +278,11 @@ pub fn generate_dataset(cfg: &SynthConfig, out: &Path, progress: bool) -> Result
             write_labels(dir.join("labels").join(format!("{name}.label")), &labels)
                 .map_err(|e| e.to_string())?;
             bar.inc(1);
-            Ok((scan.len(), class_histogram(&labels), instance_counts(&labels)))
+            Ok((
+                scan.len(),
+                class_histogram(&labels),
+                instance_counts(&labels),
+            ))
         })
         .collect();
     bar.finish_and_clear();
@@ -297,8 +311,13 @@ pub fn ensure_dataset(cfg: &SynthConfig, out: &Path, progress: bool) -> Result<S
     if let Some(m) = read_manifest(out) {
         let complete = cfg.jobs().iter().all(|&(seq, frame)| {
             let dir = sequence_dir(out, seq);
-            dir.join("velodyne").join(format!("{frame:06}.bin")).is_file()
-                && dir.join("labels").join(format!("{frame:06}.label")).is_file()
+            dir.join("velodyne")
+                .join(format!("{frame:06}.bin"))
+                .is_file()
+                && dir
+                    .join("labels")
+                    .join(format!("{frame:06}.label"))
+                    .is_file()
         });
         if m.complete && m.version == GENERATOR_VERSION && &m.config == cfg && complete {
             return Ok(Summary {

@@ -53,20 +53,54 @@ impl Pose {
     }
 
     /// A box standing on `z0` centred at local (a, c): size (length, width, height).
-    pub fn block(&self, b: &mut SceneBuilder, a: f64, c: f64, z0: f64, size: [f64; 3], label: u32, rem: f32) {
+    #[allow(clippy::too_many_arguments)]
+    pub fn block(
+        &self,
+        b: &mut SceneBuilder,
+        a: f64,
+        c: f64,
+        z0: f64,
+        size: [f64; 3],
+        label: u32,
+        rem: f32,
+    ) {
         let (u, v) = self.at(a, c);
         b.add(Shape::block(u, v, z0 + self.z, size, self.yaw), label, rem);
     }
 
     /// An ellipsoid centred at local (a, c, z) with radii along (heading, left, up).
-    pub fn ellipsoid(&self, b: &mut SceneBuilder, a: f64, c: f64, z: f64, radii: [f64; 3], label: u32, rem: f32) {
+    #[allow(clippy::too_many_arguments)]
+    pub fn ellipsoid(
+        &self,
+        b: &mut SceneBuilder,
+        a: f64,
+        c: f64,
+        z: f64,
+        radii: [f64; 3],
+        label: u32,
+        rem: f32,
+    ) {
         let (u, v) = self.at(a, c);
-        b.add(Shape::ellipsoid([u, v, z + self.z], radii, self.yaw), label, rem);
+        b.add(
+            Shape::ellipsoid([u, v, z + self.z], radii, self.yaw),
+            label,
+            rem,
+        );
     }
 
     /// A vertical cylinder at local (a, c) from `z0` to `z1`.
     #[allow(clippy::too_many_arguments)]
-    pub fn cylinder(&self, b: &mut SceneBuilder, a: f64, c: f64, radius: f64, z0: f64, z1: f64, label: u32, rem: f32) {
+    pub fn cylinder(
+        &self,
+        b: &mut SceneBuilder,
+        a: f64,
+        c: f64,
+        radius: f64,
+        z0: f64,
+        z1: f64,
+        label: u32,
+        rem: f32,
+    ) {
         let (u, v) = self.at(a, c);
         b.add(
             Shape::Cylinder {
@@ -82,7 +116,16 @@ impl Pose {
 
     /// A wheel (flat ellipsoid in the heading plane) of radius `r` and half thickness `w` at local (a, c).
     #[allow(clippy::too_many_arguments)]
-    pub fn wheel(&self, b: &mut SceneBuilder, a: f64, c: f64, r: f64, w: f64, label: u32, rem: f32) {
+    pub fn wheel(
+        &self,
+        b: &mut SceneBuilder,
+        a: f64,
+        c: f64,
+        r: f64,
+        w: f64,
+        label: u32,
+        rem: f32,
+    ) {
         self.ellipsoid(b, a, c, r, [r, w, r], label, rem);
     }
 }

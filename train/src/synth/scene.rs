@@ -126,7 +126,11 @@ impl Scene {
     /// Label, base remission and unit surface normal of a hit along `d`.
     pub fn surface(&self, d: V3, hit: &Hit) -> (u32, f32, V3) {
         let o = self.origin();
-        let p = [o[0] + hit.t * d[0], o[1] + hit.t * d[1], o[2] + hit.t * d[2]];
+        let p = [
+            o[0] + hit.t * d[0],
+            o[1] + hit.t * d[1],
+            o[2] + hit.t * d[2],
+        ];
         match hit.prim {
             None => {
                 let (raw, rem) = self.ground.material(p[0], p[1]);

@@ -350,7 +350,11 @@ mod tests {
         assert_eq!(b.normal([4.0, 0.0, 0.0]), [-1.0, 0.0, 0.0]);
         assert!(b.intersect([0.0, 0.0, 0.0], [0.0, 1.0, 0.0]).is_none());
         // rotated by 45 degrees: the nearest corner is at 5 - sqrt(2)
-        let r = Shape::cuboid([5.0, 0.0, 0.0], [2.0, 2.0, 2.0], std::f64::consts::FRAC_PI_4);
+        let r = Shape::cuboid(
+            [5.0, 0.0, 0.0],
+            [2.0, 2.0, 2.0],
+            std::f64::consts::FRAC_PI_4,
+        );
         let t = r.intersect([0.0, 0.0, 0.0], [1.0, 0.0, 0.0]).unwrap();
         assert!(close(t, 5.0 - 2f64.sqrt()));
         let bb = r.bounds();

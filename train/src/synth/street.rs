@@ -99,12 +99,16 @@ impl Street {
         };
         let sides = [-1.0, 1.0].map(|sign| {
             let parking = rng
-                .random_bool(0.45)
+                .random_bool(0.4)
                 .then(|| (edge, edge + rng.random_range(2.0..2.6)));
             let curb = parking.map_or(edge, |p| p.1);
-            let sidewalk = (kind != Frontage::Open || rng.random_bool(0.4))
-                .then(|| (curb + rng.random_range(2.2..5.0), rng.random_range(0.1..0.17)));
-            let front = sidewalk.map_or(curb, |s| s.0) + rng.random_range(0.0..4.0);
+            let sidewalk = (kind != Frontage::Open || rng.random_bool(0.4)).then(|| {
+                (
+                    curb + rng.random_range(2.2..5.0),
+                    rng.random_range(0.1..0.17),
+                )
+            });
+            let front = sidewalk.map_or(curb, |s| s.0) + rng.random_range(0.0..6.0);
             // the two sides mostly match; sometimes one is different
             let frontage = if rng.random_bool(0.75) {
                 kind
@@ -193,7 +197,12 @@ impl Street {
         if let Some(c) = self.cross {
             rects.push(rect((c.u - c.half, c.u + c.half), all, raw::ROAD, road_rem));
         }
-        rects.push(rect(all, (self.centre - e, self.centre + e), raw::ROAD, road_rem));
+        rects.push(rect(
+            all,
+            (self.centre - e, self.centre + e),
+            raw::ROAD,
+            road_rem,
+        ));
         let side_raw = match rng.random_range(0..10) {
             0..=5 => raw::TERRAIN,
             6..=8 => raw::OTHER_GROUND,
@@ -269,15 +278,25 @@ impl Street {
             }
             if let Some(c) = self.cross {
                 let h = s.walk_height().max(0.12);
-                for u in [(c.u - c.half - c.sidewalk, c.u - c.half), (c.u + c.half, c.u + c.half + c.sidewalk)] {
+                for u in [
+                    (c.u - c.half - c.sidewalk, c.u - c.half),
+                    (c.u + c.half, c.u + c.half + c.sidewalk),
+                ] {
                     stuff::slab(b, u, self.v_range(s, s.curb, EXTENT), h, raw::SIDEWALK, rem);
                 }
             }
         }
         if self.median > 0.0 {
-            let v = (self.centre - self.median / 2.0, self.centre + self.median / 2.0);
+            let v = (
+                self.centre - self.median / 2.0,
+                self.centre + self.median / 2.0,
+            );
             let grass = rng.random_bool(0.5);
-            let (raw_id, rem) = if grass { (raw::TERRAIN, 0.3) } else { (raw::OTHER_GROUND, 0.28) };
+            let (raw_id, rem) = if grass {
+                (raw::TERRAIN, 0.3)
+            } else {
+                (raw::OTHER_GROUND, 0.28)
+            };
             for u in self.cut((-EXTENT, EXTENT)) {
                 stuff::slab(b, u, v, 0.15, raw_id, rem);
             }

@@ -57,14 +57,24 @@ pub fn slab(b: &mut SceneBuilder, u: (f64, f64), v: (f64, f64), height: f64, raw
 
 /// A building over the street-frame footprint, on ground level `z0`: a main block, sometimes a recessed upper
 /// part or a side wing. Returns false when the footprint is taken.
-pub fn building(b: &mut SceneBuilder, rng: &mut SceneRng, u: (f64, f64), v: (f64, f64), height: f64) -> bool {
+pub fn building(
+    b: &mut SceneBuilder,
+    rng: &mut SceneRng,
+    u: (f64, f64),
+    v: (f64, f64),
+    height: f64,
+) -> bool {
     let (cu, cv) = ((u.0 + u.1) / 2.0, (v.0 + v.1) / 2.0);
     let (lu, lv) = (u.1 - u.0, v.1 - v.0);
     if !free(b, cu, cv, lu / 2.0, lv / 2.0, 0.0) {
         return false;
     }
     let rem = rng.random_range(0.3..0.55);
-    b.stuff(Shape::block(cu, cv, 0.0, [lu, lv, height], 0.0), raw::BUILDING, rem);
+    b.stuff(
+        Shape::block(cu, cv, 0.0, [lu, lv, height], 0.0),
+        raw::BUILDING,
+        rem,
+    );
     if rng.random_bool(0.35) && height > 7.0 {
         let top = rng.random_range(2.5..6.0);
         let shrink = rng.random_range(0.6..0.9);
@@ -79,13 +89,23 @@ pub fn building(b: &mut SceneBuilder, rng: &mut SceneRng, u: (f64, f64), v: (f64
         let a = rng.random_range(u.0 + w / 2.0..(u.1 - w / 2.0).max(u.0 + w / 2.0 + 0.01));
         let edge = if side > 0.0 { v.1 } else { v.0 };
         let size = [w, d, rng.random_range(2.5..4.0)];
-        b.stuff(Shape::block(a, edge + side * d / 2.0, 0.0, size, 0.0), raw::BUILDING, rem);
+        b.stuff(
+            Shape::block(a, edge + side * d / 2.0, 0.0, size, 0.0),
+            raw::BUILDING,
+            rem,
+        );
     }
     true
 }
 
 /// A straight fence from (u0, v0) to (u1, v1), `height` tall.
-pub fn fence(b: &mut SceneBuilder, rng: &mut SceneRng, from: (f64, f64), to: (f64, f64), height: f64) {
+pub fn fence(
+    b: &mut SceneBuilder,
+    rng: &mut SceneRng,
+    from: (f64, f64),
+    to: (f64, f64),
+    height: f64,
+) {
     let (du, dv) = (to.0 - from.0, to.1 - from.1);
     let len = du.hypot(dv);
     if len < 0.5 {
@@ -98,7 +118,11 @@ pub fn fence(b: &mut SceneBuilder, rng: &mut SceneRng, from: (f64, f64), to: (f6
     }
     let thick = rng.random_range(0.04..0.12);
     let rem = rng.random_range(0.2..0.4);
-    b.stuff(Shape::block(cu, cv, 0.0, [len, thick, height], yaw), raw::FENCE, rem);
+    b.stuff(
+        Shape::block(cu, cv, 0.0, [len, thick, height], yaw),
+        raw::FENCE,
+        rem,
+    );
 }
 
 /// An irregular vegetation blob (bush): a cluster of overlapping ellipsoids around (u, v) of about `size` m.
@@ -110,12 +134,19 @@ pub fn bush(b: &mut SceneBuilder, rng: &mut SceneRng, u: f64, v: f64, size: f64)
     let n = rng.random_range(3..7);
     for _ in 0..n {
         let r = size * rng.random_range(0.25..0.5);
-        let (ou, ov) = (rng.random_range(-0.35..0.35) * size, rng.random_range(-0.35..0.35) * size);
+        let (ou, ov) = (
+            rng.random_range(-0.35..0.35) * size,
+            rng.random_range(-0.35..0.35) * size,
+        );
         let rz = r * rng.random_range(0.6..1.1);
         let z = rz * rng.random_range(0.3..0.9);
         let yaw = rng.random_range(0.0..std::f64::consts::PI);
         b.stuff(
-            Shape::ellipsoid([u + ou, v + ov, z], [r, r * rng.random_range(0.6..1.0), rz], yaw),
+            Shape::ellipsoid(
+                [u + ou, v + ov, z],
+                [r, r * rng.random_range(0.6..1.0), rz],
+                yaw,
+            ),
             raw::VEGETATION,
             rem,
         );
@@ -136,7 +167,11 @@ pub fn hedge(b: &mut SceneBuilder, rng: &mut SceneRng, u: (f64, f64), v: f64, he
         let r = rng.random_range(0.55..0.8);
         let rz = height / 2.0 * rng.random_range(0.85..1.1);
         b.stuff(
-            Shape::ellipsoid([cu, v + rng.random_range(-0.1..0.1), rz * 0.9], [r, 0.6, rz], 0.0),
+            Shape::ellipsoid(
+                [cu, v + rng.random_range(-0.1..0.1), rz * 0.9],
+                [r, 0.6, rz],
+                0.0,
+            ),
             raw::VEGETATION,
             rem,
         );
@@ -165,10 +200,17 @@ pub fn tree(b: &mut SceneBuilder, rng: &mut SceneRng, u: f64, v: f64) -> bool {
     let rem = rng.random_range(0.28..0.45);
     for _ in 0..rng.random_range(2..5) {
         let r = crown_r * rng.random_range(0.6..1.0);
-        let (ou, ov) = (rng.random_range(-0.4..0.4) * crown_r, rng.random_range(-0.4..0.4) * crown_r);
+        let (ou, ov) = (
+            rng.random_range(-0.4..0.4) * crown_r,
+            rng.random_range(-0.4..0.4) * crown_r,
+        );
         let z = centre + rng.random_range(-0.2..0.4) * crown_r;
         b.stuff(
-            Shape::ellipsoid([u + ou, v + ov, z], [r, r * rng.random_range(0.75..1.0), r * 0.9], rng.random_range(0.0..3.0)),
+            Shape::ellipsoid(
+                [u + ou, v + ov, z],
+                [r, r * rng.random_range(0.75..1.0), r * 0.9],
+                rng.random_range(0.0..3.0),
+            ),
             raw::VEGETATION,
             rem,
         );
@@ -194,7 +236,11 @@ pub fn pole(b: &mut SceneBuilder, rng: &mut SceneRng, u: f64, v: f64, toward: f6
     if rng.random_bool(0.7) {
         let arm = rng.random_range(0.8..2.0);
         let size = [0.12, arm, 0.12];
-        b.stuff(Shape::block(u, v + toward * arm / 2.0, h - 0.3, size, 0.0), raw::POLE, rem);
+        b.stuff(
+            Shape::block(u, v + toward * arm / 2.0, h - 0.3, size, 0.0),
+            raw::POLE,
+            rem,
+        );
     }
     true
 }
@@ -219,9 +265,17 @@ pub fn sign(b: &mut SceneBuilder, rng: &mut SceneRng, u: f64, v: f64) -> bool {
     let mut top = h + 0.05;
     for _ in 0..plates {
         let w = rng.random_range(0.6..0.9);
-        let hh = if rng.random_bool(0.5) { w } else { rng.random_range(0.35..0.6) };
+        let hh = if rng.random_bool(0.5) {
+            w
+        } else {
+            rng.random_range(0.35..0.6)
+        };
         let size = [0.05, w, hh];
-        b.stuff(Shape::block(u + 0.06, v, top - hh, size, 0.0), raw::TRAFFIC_SIGN, rng.random_range(0.4..0.95));
+        b.stuff(
+            Shape::block(u + 0.06, v, top - hh, size, 0.0),
+            raw::TRAFFIC_SIGN,
+            rng.random_range(0.4..0.95),
+        );
         top -= hh + 0.05;
     }
     true
