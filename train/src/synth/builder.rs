@@ -75,15 +75,16 @@ impl Default for SceneBuilder {
 }
 
 impl SceneBuilder {
-    /// An empty scene whose only occupied footprint is the ego vehicle around the sensor.
+    /// An empty scene whose only occupied footprint is the ego vehicle around the sensor, with room around it
+    /// (nothing closer than about a metre to its sides, or than 2 m to its bumpers).
     pub fn new() -> SceneBuilder {
         SceneBuilder {
             prims: Vec::new(),
             footprints: vec![Footprint {
                 u: -0.5,
                 v: 0.0,
-                half_len: 3.0,
-                half_wid: 1.3,
+                half_len: 4.5,
+                half_wid: 2.0,
                 yaw: 0.0,
             }],
             next_instance: Vec::new(),

@@ -196,6 +196,12 @@ fn open(b: &mut SceneBuilder, rng: &mut SceneRng, st: &Street, side: &Side, run:
         }
     }
     let area = (run.1 - run.0) / 10.0;
+    for _ in 0..(area * rng.random_range(2.0..5.0)) as usize {
+        let u = rng.random_range(run.0..run.1);
+        let d = side.front + rng.random_range(1.0..40.0);
+        let radius = rng.random_range(1.5..5.0);
+        stuff::mound(b, rng, u, st.v(side, d), radius);
+    }
     for _ in 0..(area * rng.random_range(1.0..3.0)) as usize {
         let u = rng.random_range(run.0..run.1);
         let d = side.front + rng.random_range(2.0..30.0);

@@ -42,7 +42,7 @@ pub fn scan_scene(scene: &Scene, sensor: &SensorConfig, seed: u64) -> (Scan, Vec
             let gauss = (-2.0 * (1.0 - g1).ln()).sqrt() * (2.0 * std::f64::consts::PI * g2).cos();
             let r = (hit.t + sigma * gauss.clamp(-3.0, 3.0)).max(0.0);
             let cos_inc = (normal[0] * d[0] + normal[1] * d[1] + normal[2] * d[2]).abs();
-            let rem = base as f64 * (0.45 + 0.55 * cos_inc) * (0.85 + 0.3 * u_rem);
+            let rem = base as f64 * (0.7 + 0.3 * cos_inc) * (0.85 + 0.3 * u_rem);
             scan.xyz
                 .push([(r * d[0]) as f32, (r * d[1]) as f32, (r * d[2]) as f32]);
             scan.remission.push(rem.clamp(0.0, 0.99) as f32);

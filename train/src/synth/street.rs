@@ -191,7 +191,7 @@ impl Street {
     /// The ground material map and the lane markings.
     pub fn ground(&self, rng: &mut SceneRng) -> GroundMap {
         let e = self.edge();
-        let road_rem = rng.random_range(0.16..0.28);
+        let road_rem = rng.random_range(0.2..0.34);
         let mut rects = Vec::new();
         let all = (-1e4, 1e4);
         if let Some(c) = self.cross {

@@ -98,6 +98,16 @@ pub fn building(
     true
 }
 
+/// A low mound of rough ground (terrain) at (u, v): a flat ellipsoid sunk into the ground, so that scan rings
+/// over fields wiggle as they do over real grass.
+pub fn mound(b: &mut SceneBuilder, rng: &mut SceneRng, u: f64, v: f64, radius: f64) {
+    let h = rng.random_range(0.08..0.35);
+    let radii = [radius, radius * rng.random_range(0.5..1.0), h];
+    let yaw = rng.random_range(0.0..std::f64::consts::PI);
+    let rem = rng.random_range(0.25..0.4);
+    b.stuff(Shape::ellipsoid([u, v, 0.0], radii, yaw), raw::TERRAIN, rem);
+}
+
 /// A straight fence from (u0, v0) to (u1, v1), `height` tall.
 pub fn fence(
     b: &mut SceneBuilder,
@@ -274,7 +284,7 @@ pub fn sign(b: &mut SceneBuilder, rng: &mut SceneRng, u: f64, v: f64) -> bool {
         b.stuff(
             Shape::block(u + 0.06, v, top - hh, size, 0.0),
             raw::TRAFFIC_SIGN,
-            rng.random_range(0.4..0.95),
+            rng.random_range(0.3..0.8),
         );
         top -= hh + 0.05;
     }
