@@ -32,7 +32,7 @@ impl Default for BevOptions {
 
 const WHITE: [u8; 3] = [255, 255, 255];
 const INK: [u8; 3] = [30, 30, 30];
-const RING: [u8; 3] = [232, 232, 232];
+const RING: [u8; 3] = [238, 238, 238];
 const LEGEND_WIDTH: usize = 270;
 
 /// Renders the scan; `labels` (one per point) may be absent, then every point is grey.

@@ -5,7 +5,7 @@ use eval::kitti::{raw_to_train, train_rgb, unpack_label};
 /// Colour of points without a label, with an unknown raw id, or ignored (training id 0).
 pub const UNLABELED: [u8; 3] = [150, 150, 150];
 /// Colour of stuff points when colouring by instance.
-pub const STUFF: [u8; 3] = [205, 205, 205];
+pub const STUFF: [u8; 3] = [180, 180, 180];
 
 /// What decides a point's colour.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -4,7 +4,7 @@
 use super::ground::GroundMap;
 use super::scene::{Primitive, Scene};
 use super::shape::Shape;
-use eval::kitti::pack_label;
+use eval::kitti::{pack_label, raw_to_train};
 
 /// A rectangle on the ground (street frame) that an object occupies.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -64,8 +64,9 @@ impl Footprint {
 pub struct SceneBuilder {
     prims: Vec<Primitive>,
     footprints: Vec<Footprint>,
-    /// Next instance number per raw id (SemanticKITTI numbers instances per class).
-    next_instance: Vec<(u16, u16)>,
+    /// Next instance number per training class. SemanticKITTI only needs numbers unique per raw id; counting
+    /// per training class also keeps a parked car (10) and a moving car (252) from sharing a number.
+    next_instance: Vec<(u8, u16)>,
 }
 
 impl Default for SceneBuilder {
@@ -91,12 +92,13 @@ impl SceneBuilder {
         }
     }
 
-    /// A fresh label for a new object of class `raw` (instance numbers start at 1 per class).
+    /// A fresh label for a new object of class `raw` (instance numbers start at 1 per training class).
     pub fn new_instance(&mut self, raw: u16) -> u32 {
-        let slot = match self.next_instance.iter_mut().find(|(r, _)| *r == raw) {
+        let class = raw_to_train(raw).unwrap_or(0);
+        let slot = match self.next_instance.iter_mut().find(|(c, _)| *c == class) {
             Some((_, n)) => n,
             None => {
-                self.next_instance.push((raw, 1));
+                self.next_instance.push((class, 1));
                 &mut self.next_instance.last_mut().unwrap().1
             }
         };
@@ -196,5 +198,10 @@ mod tests {
         assert_eq!(b.new_instance(10), pack_label(10, 1));
         assert_eq!(b.new_instance(30), pack_label(30, 1));
         assert_eq!(b.new_instance(10), pack_label(10, 2));
+        assert_eq!(
+            b.new_instance(252),
+            pack_label(252, 3),
+            "moving cars count with cars"
+        );
     }
 }
