@@ -77,12 +77,18 @@ fn things_carry_instances_and_stuff_does_not() {
     for seed in [3u64, 4, 5] {
         let scene = generate_scene(seed, &cfg);
         let (_, labels) = scan_scene(&scene, &cfg.sensor, seed);
-        let mut things = 0;
+        let (mut things, mut ignored) = (0, 0);
         for &l in &labels {
             let (raw, inst) = unpack_label(l);
             let train =
                 raw_to_train(raw).unwrap_or_else(|| panic!("raw id {raw} not in the table"));
-            assert_ne!(train, 0, "no simulated point is unlabeled");
+            if train == 0 {
+                assert!(
+                    raw == 52 || raw == 99,
+                    "only street clutter is unevaluated, got raw {raw}"
+                );
+                ignored += 1;
+            }
             assert_eq!(
                 is_thing(train),
                 inst != 0,
@@ -91,6 +97,10 @@ fn things_carry_instances_and_stuff_does_not() {
             things += is_thing(train) as usize;
         }
         assert!(things > 1000, "seed {seed}: {things} thing points");
+        assert!(
+            ignored * 20 < labels.len(),
+            "seed {seed}: {ignored} unevaluated points"
+        );
         // one label per object: the parts sharing a thing label lie within one vehicle's length
         let mut boxes: BTreeMap<u32, ([f64; 3], [f64; 3])> = BTreeMap::new();
         for p in &scene.prims {

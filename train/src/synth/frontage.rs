@@ -252,6 +252,14 @@ fn furniture(b: &mut SceneBuilder, rng: &mut SceneRng, st: &Street, side: &Side)
             stuff::sign(b, rng, u, st.v(side, near_curb + 0.1));
         }
     }
+    let (w0, w1) = side.walkway();
+    for _ in 0..rng.random_range(0..4) {
+        let u = rng.random_range(-50.0..50.0);
+        let d = uniform(rng, w1 - 0.8, w1 - 0.4);
+        if !st.in_cross(u) {
+            stuff::clutter(b, rng, u, st.v(side, d.max(w0 + 0.4)), side.walk_height());
+        }
+    }
     if let Some((end, _)) = side.sidewalk {
         if end - side.curb > 2.2 && rng.random_bool(0.6) {
             let step = rng.random_range(6.0..12.0);

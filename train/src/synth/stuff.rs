@@ -30,6 +30,10 @@ pub mod raw {
     pub const POLE: u16 = 80;
     /// traffic-sign.
     pub const TRAFFIC_SIGN: u16 = 81;
+    /// other-structure (ignored in training and evaluation).
+    pub const OTHER_STRUCTURE: u16 = 52;
+    /// other-object (ignored in training and evaluation).
+    pub const OTHER_OBJECT: u16 = 99;
 }
 
 fn free(b: &mut SceneBuilder, u: f64, v: f64, half_len: f64, half_wid: f64, yaw: f64) -> bool {
@@ -252,6 +256,26 @@ pub fn pole(b: &mut SceneBuilder, rng: &mut SceneRng, u: f64, v: f64, toward: f6
             rem,
         );
     }
+    true
+}
+
+/// Street clutter that SemanticKITTI leaves unevaluated: a bin, bench or utility box (other-object) or a low
+/// wall or shelter (other-structure), standing on `z0` at (u, v), long side along u.
+pub fn clutter(b: &mut SceneBuilder, rng: &mut SceneRng, u: f64, v: f64, z0: f64) -> bool {
+    let (size, id) = match rng.random_range(0..4) {
+        0 => ([0.6, 0.6, 1.0], raw::OTHER_OBJECT), // bin
+        1 => ([1.8, 0.6, 0.9], raw::OTHER_OBJECT), // bench
+        2 => ([1.0, 0.5, 1.3], raw::OTHER_OBJECT), // utility box
+        _ => (
+            [rng.random_range(3.0..8.0), 0.3, rng.random_range(0.6..2.5)],
+            raw::OTHER_STRUCTURE,
+        ),
+    };
+    if !free(b, u, v, size[0] / 2.0 + 0.1, size[1] / 2.0 + 0.1, 0.0) {
+        return false;
+    }
+    let rem = rng.random_range(0.15..0.5);
+    b.stuff(Shape::block(u, v, z0, size, 0.0), id, rem);
     true
 }
 
