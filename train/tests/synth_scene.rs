@@ -128,3 +128,21 @@ fn things_carry_instances_and_stuff_does_not() {
         }
     }
 }
+
+#[test]
+fn scenes_build_for_many_seeds() {
+    // scene drawing has many random ranges computed from other draws: none may be empty for any seed
+    let cfg = SceneConfig::default();
+    for seed in 0..400u64 {
+        let scene = generate_scene(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15), &cfg);
+        assert!(
+            scene.prims.len() > 50,
+            "seed {seed}: {} primitives",
+            scene.prims.len()
+        );
+        assert!(scene.prims.iter().all(|p| {
+            let b = p.shape.bounds();
+            (0..3).all(|k| b.min[k].is_finite() && b.max[k].is_finite() && b.min[k] <= b.max[k])
+        }));
+    }
+}

@@ -4,7 +4,17 @@
 //! A scene is made of analytic primitives (yawed boxes, vertical cylinders, yawed ellipsoids) over a ground
 //! plane whose material map holds the road, parking strips and lane markings. Rays start at the sensor, so the
 //! acceleration structure bins primitives by the azimuth interval they cover (see [`accel`]). Every scan is an
-//! independent scene drawn from its own seed: scans of one sequence are not consecutive frames.
+//! independent scene drawn from its own seed ([`scan_seed`]): scans of one sequence are not consecutive frames.
+//!
+//! Use from the training code:
+//! - [`ensure_dataset`]`(&SynthConfig::default(), dir, true)` makes the default dataset (40 scans in sequence 00,
+//!   8 in the validation sequence 08) on first use and reuses it afterwards (`dir/synth.json` records what was
+//!   made); [`generate_dataset`] always remakes it.
+//! - [`simulate_scan`]`(seed, &SceneConfig::default())` gives one scan and its labels in memory.
+//!
+//! Labels follow SemanticKITTI: raw id in the low 16 bits, instance in the high 16 for things (numbered from 1
+//! per training class within a scan), 0 for stuff. Street clutter is labelled other-object (99) and
+//! other-structure (52), which training and evaluation ignore, as in the real data.
 
 pub mod accel;
 pub mod builder;
