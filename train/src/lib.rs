@@ -1,4 +1,6 @@
-//! train: the data loader, the LiDAR simulator, training, inference and checkpoints.
+//! train: the data pipeline, the built-in LiDAR simulator, rendering, training, inference and checkpoints.
 
 pub mod checkpoint;
 pub mod optim;
+pub mod render;
+pub mod synth;
