@@ -1,1 +1,12 @@
-//! ops
+//! Point-cloud ops for KPConv: grid subsampling, radius neighbours, the multi-scale pyramid, kernel point
+//! dispositions, and the KPConv, max-pool and nearest-upsample kernels (forward and backward).
+
+pub mod error;
+pub mod grid_subsample;
+pub mod inverse_index;
+pub mod neighbors;
+
+pub use error::{OpsError, Result};
+pub use grid_subsample::{grid_subsample, grid_subsample_points, Subsampled};
+pub use inverse_index::InverseIndex;
+pub use neighbors::{radius_neighbors, NeighborList, SupportTree};

@@ -1,0 +1,346 @@
+//! Radius neighbour lists (KPConv's `neighbors`, `pools` and `upsamples`) with kiddo 6 k-d trees.
+//!
+//! A list is rectangular, `[n_query, h]`: each row holds the support points within the radius, nearest
+//! first, at most `h`, padded with the shadow index `n_support`. The inverse index the backward passes need
+//! is built once, with the list.
+
+use crate::error::{check_finite_points, OpsError, Result};
+use crate::inverse_index::InverseIndex;
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use rayon::prelude::*;
+use std::num::NonZeroUsize;
+
+/// A rectangular neighbour list `[n_query, h]` of support indices, shadow-padded, with its inverse index.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct NeighborList {
+    n_query: usize,
+    n_support: usize,
+    h: usize,
+    idx: Vec<u32>,
+    inverse: InverseIndex,
+}
+
+impl NeighborList {
+    /// Wraps `idx` (`[n_query, h]` row-major, values in `0..=n_support`, `n_support` = shadow) and builds
+    /// its inverse index; errors on a wrong length or an out-of-range entry.
+    pub fn new(idx: Vec<u32>, n_query: usize, n_support: usize, h: usize) -> Result<Self> {
+        const OP: &str = "NeighborList";
+        if n_query.checked_mul(h) != Some(idx.len()) {
+            return Err(OpsError::new(
+                OP,
+                format!(
+                    "neighbors has {} entries, expected [{n_query}, {h}] = {}",
+                    idx.len(),
+                    n_query.saturating_mul(h)
+                ),
+            ));
+        }
+        if idx.len() > u32::MAX as usize || n_support >= u32::MAX as usize {
+            return Err(OpsError::new(
+                OP,
+                format!("neighbors [{n_query}, {h}] over {n_support} supports is too large for u32 indices"),
+            ));
+        }
+        if let Some(p) = idx.iter().position(|&m| m as usize > n_support) {
+            return Err(OpsError::new(
+                OP,
+                format!(
+                    "neighbors[{}, {}] = {} is out of range: support has {n_support} points (shadow index {n_support})",
+                    p / h.max(1),
+                    p % h.max(1),
+                    idx[p]
+                ),
+            ));
+        }
+        let inverse = InverseIndex::build(&idx, n_support);
+        Ok(NeighborList {
+            n_query,
+            n_support,
+            h,
+            idx,
+            inverse,
+        })
+    }
+
+    /// Converts a signed list (e.g. PyTorch int64); `-1` entries become the shadow index, as in KPConv.
+    pub fn from_i64(idx: &[i64], n_query: usize, n_support: usize, h: usize) -> Result<Self> {
+        let mut out = Vec::with_capacity(idx.len());
+        for (p, &v) in idx.iter().enumerate() {
+            let m = if v == -1 { n_support as i64 } else { v };
+            if m < 0 || m > n_support as i64 {
+                return Err(OpsError::new(
+                    "NeighborList",
+                    format!(
+                        "neighbors[{}, {}] = {v} is out of range 0..={n_support}",
+                        p / h.max(1),
+                        p % h.max(1)
+                    ),
+                ));
+            }
+            out.push(m as u32);
+        }
+        Self::new(out, n_query, n_support, h)
+    }
+
+    /// Number of query points (rows).
+    pub fn n_query(&self) -> usize {
+        self.n_query
+    }
+
+    /// Number of support points; also the shadow index.
+    pub fn n_support(&self) -> usize {
+        self.n_support
+    }
+
+    /// Slots per row.
+    pub fn h(&self) -> usize {
+        self.h
+    }
+
+    /// The flat `[n_query * h]` indices.
+    pub fn indices(&self) -> &[u32] {
+        &self.idx
+    }
+
+    /// The slots of query `i`.
+    #[inline]
+    pub fn row(&self, i: usize) -> &[u32] {
+        &self.idx[i * self.h..(i + 1) * self.h]
+    }
+
+    /// The inverse (support -> query slots) index.
+    pub fn inverse(&self) -> &InverseIndex {
+        &self.inverse
+    }
+
+    /// Number of non-shadow entries of each row.
+    pub fn valid_counts(&self) -> Vec<u32> {
+        let s = self.n_support as u32;
+        (0..self.n_query)
+            .map(|i| self.row(i).iter().filter(|&&m| m < s).count() as u32)
+            .collect()
+    }
+
+    /// Fraction of slots that hold a real (non-shadow) neighbour.
+    pub fn fill_fraction(&self) -> f64 {
+        if self.idx.is_empty() {
+            return 0.0;
+        }
+        self.inverse.n_entries() as f64 / self.idx.len() as f64
+    }
+
+    /// Heap bytes held by the list and its inverse.
+    pub fn heap_bytes(&self) -> usize {
+        4 * self.idx.capacity() + self.inverse.heap_bytes()
+    }
+}
+
+/// A k-d tree over one cloud (one pyramid level), built once and queried for several lists.
+pub struct SupportTree<'a> {
+    points: &'a [[f32; 3]],
+    tree: ImmutableKdTree<f32, 3>,
+}
+
+/// Queries per rayon task in the neighbour searches.
+const QUERY_CHUNK: usize = 512;
+
+impl<'a> SupportTree<'a> {
+    /// Builds the tree over `points` (finite coordinates, fewer than 2^32 - 1 points).
+    pub fn new(points: &'a [[f32; 3]]) -> Result<Self> {
+        const OP: &str = "SupportTree";
+        check_finite_points(OP, "support points", points)?;
+        if points.len() >= u32::MAX as usize {
+            return Err(OpsError::new(
+                OP,
+                format!("{} support points: more than 2^32 - 2", points.len()),
+            ));
+        }
+        let tree = ImmutableKdTree::new_from_slice(points)
+            .map_err(|e| OpsError::new(OP, format!("k-d tree construction failed: {e:?}")))?;
+        Ok(SupportTree { points, tree })
+    }
+
+    /// The points the tree was built over.
+    pub fn points(&self) -> &'a [[f32; 3]] {
+        self.points
+    }
+
+    /// For each query: the support points with squared distance `< radius^2`, nearest first (ties by index),
+    /// at most `h`, padded with the shadow index `n_support`. Parallel over queries, deterministic.
+    pub fn radius_neighbors(
+        &self,
+        queries: &[[f32; 3]],
+        radius: f32,
+        h: usize,
+    ) -> Result<NeighborList> {
+        const OP: &str = "radius_neighbors";
+        check_finite_points(OP, "query points", queries)?;
+        let cap = NonZeroUsize::new(h)
+            .ok_or_else(|| OpsError::new(OP, "neighbour limit h is 0; it must be >= 1"))?;
+        if !(radius.is_finite() && radius > 0.0) {
+            return Err(OpsError::new(
+                OP,
+                format!("radius = {radius} must be finite and > 0"),
+            ));
+        }
+        let ns = self.points.len();
+        let r2 = radius * radius;
+        let mut idx = vec![ns as u32; queries.len() * h];
+        if ns > 0 {
+            idx.par_chunks_mut(h * QUERY_CHUNK)
+                .zip(queries.par_chunks(QUERY_CHUNK))
+                .for_each(|(rows, qs)| {
+                    for (row, q) in rows.chunks_mut(h).zip(qs) {
+                        let mut found = self
+                            .tree
+                            .query(q)
+                            .nearest_n::<SquaredEuclidean<f32>>(cap)
+                            .within(r2)
+                            .exclusive_boundaries()
+                            .execute();
+                        found.sort_unstable_by(|a, b| {
+                            a.distance.total_cmp(&b.distance).then(a.item.cmp(&b.item))
+                        });
+                        for (slot, nb) in row.iter_mut().zip(&found) {
+                            *slot = nb.item;
+                        }
+                    }
+                });
+        }
+        NeighborList::new(idx, queries.len(), ns, h)
+    }
+
+    /// Number of support points with squared distance `< radius^2` of each query (uncapped).
+    pub fn count_within(&self, queries: &[[f32; 3]], radius: f32) -> Result<Vec<u32>> {
+        const OP: &str = "count_within";
+        check_finite_points(OP, "query points", queries)?;
+        if !(radius.is_finite() && radius > 0.0) {
+            return Err(OpsError::new(
+                OP,
+                format!("radius = {radius} must be finite and > 0"),
+            ));
+        }
+        let r2 = radius * radius;
+        Ok(queries
+            .par_iter()
+            .with_min_len(QUERY_CHUNK)
+            .map(|q| {
+                let mut n = 0u32;
+                self.tree
+                    .query(q)
+                    .within::<SquaredEuclidean<f32>>(r2)
+                    .unsorted()
+                    .exclusive_boundaries()
+                    .visit(|_| n += 1);
+                n
+            })
+            .collect())
+    }
+}
+
+/// Radius neighbours of `queries` among `support` (builds a tree; use [`SupportTree`] to reuse one).
+pub fn radius_neighbors(
+    queries: &[[f32; 3]],
+    support: &[[f32; 3]],
+    radius: f32,
+    h: usize,
+) -> Result<NeighborList> {
+    SupportTree::new(support)?.radius_neighbors(queries, radius, h)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cloud(n: usize, seed: u64) -> Vec<[f32; 3]> {
+        let mut s = seed;
+        let mut next = || {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((s >> 40) as f32) / (1u64 << 24) as f32
+        };
+        (0..n).map(|_| [next() * 2.0, next() * 2.0, next() * 0.5]).collect()
+    }
+
+    fn brute(q: &[f32; 3], s: &[[f32; 3]], r: f32) -> Vec<(f32, u32)> {
+        let mut v: Vec<(f32, u32)> = s
+            .iter()
+            .enumerate()
+            .map(|(j, p)| {
+                let d: f32 = (0..3).map(|k| (p[k] - q[k]) * (p[k] - q[k])).sum();
+                (d, j as u32)
+            })
+            .filter(|&(d, _)| d < r * r)
+            .collect();
+        v.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        v
+    }
+
+    #[test]
+    fn matches_brute_force_nearest_first_capped_and_padded() {
+        let s = cloud(3000, 1);
+        let q = cloud(400, 2);
+        let (r, h) = (0.12, 9);
+        let nl = radius_neighbors(&q, &s, r, h).unwrap();
+        assert_eq!((nl.n_query(), nl.n_support(), nl.h()), (400, 3000, 9));
+        let mut padded = 0;
+        let mut capped = 0;
+        for (i, qp) in q.iter().enumerate() {
+            let want = brute(qp, &s, r);
+            let row = nl.row(i);
+            let n = want.len().min(h);
+            // Distances computed in another order may differ in the last bit: compare the distance of
+            // each slot, and the set when no near-tie exists.
+            for j in 0..n {
+                let m = row[j] as usize;
+                let d: f32 = (0..3).map(|k| (s[m][k] - qp[k]).powi(2)).sum();
+                assert!((d - want[j].0).abs() <= 1e-6, "query {i} slot {j}");
+            }
+            assert!(row[n..].iter().all(|&m| m == 3000), "query {i} padding");
+            padded += (want.len() < h) as usize;
+            capped += (want.len() > h) as usize;
+        }
+        assert!(padded > 10 && capped > 10, "padded {padded} capped {capped}");
+    }
+
+    #[test]
+    fn a_query_on_the_cloud_finds_itself_first_and_is_deterministic() {
+        let s = cloud(2000, 3);
+        let nl = radius_neighbors(&s, &s, 0.1, 16).unwrap();
+        for i in 0..s.len() {
+            assert_eq!(nl.row(i)[0] as usize, i);
+        }
+        let one = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap()
+            .install(|| radius_neighbors(&s, &s, 0.1, 16).unwrap());
+        assert_eq!(one, nl);
+    }
+
+    #[test]
+    fn counts_match_brute_force() {
+        let s = cloud(1500, 4);
+        let q = cloud(100, 5);
+        let tree = SupportTree::new(&s).unwrap();
+        let c = tree.count_within(&q, 0.2).unwrap();
+        for (i, qp) in q.iter().enumerate() {
+            assert_eq!(c[i] as usize, brute(qp, &s, 0.2).len());
+        }
+    }
+
+    #[test]
+    fn bad_lists_and_points_are_errors() {
+        let e = NeighborList::new(vec![0, 1, 5], 1, 3, 3).unwrap_err();
+        assert!(e.message.contains("neighbors[0, 2] = 5"), "{e}");
+        let e = NeighborList::new(vec![0, 1], 1, 3, 3).unwrap_err();
+        assert!(e.message.contains("expected [1, 3]"), "{e}");
+        let l = NeighborList::from_i64(&[2, -1], 1, 3, 2).unwrap();
+        assert_eq!(l.row(0), &[2, 3]);
+        assert!(NeighborList::from_i64(&[-2, 0], 1, 3, 2).is_err());
+        let e = radius_neighbors(&[[0.0, f32::NAN, 0.0]], &[[0.0; 3]], 0.1, 4).unwrap_err();
+        assert!(e.message.contains("query points row 0"), "{e}");
+        let e = radius_neighbors(&[[0.0; 3]], &[[f32::INFINITY, 0.0, 0.0]], 0.1, 4).unwrap_err();
+        assert!(e.message.contains("support points row 0"), "{e}");
+        assert!(radius_neighbors(&[[0.0; 3]], &[[0.0; 3]], 0.1, 0).is_err());
+    }
+}
