@@ -57,7 +57,13 @@ pub fn check_finite_points<T: autograd::Float>(
 }
 
 /// Checks that a flat row-major buffer holds `rows x cols` values; the error names the tensor and shapes.
-pub fn check_len<T>(op: &'static str, tensor: &str, data: &[T], rows: usize, cols: usize) -> Result<()> {
+pub fn check_len<T>(
+    op: &'static str,
+    tensor: &str,
+    data: &[T],
+    rows: usize,
+    cols: usize,
+) -> Result<()> {
     if rows.checked_mul(cols) == Some(data.len()) {
         Ok(())
     } else {

@@ -227,7 +227,9 @@ mod tests {
         assert_eq!(s.points.len(), 2);
         assert_eq!(s.counts, vec![3, 1]);
         let b = s.points[0];
-        assert!((b[0] - 0.2).abs() < 1e-6 && (b[1] - 0.3).abs() < 1e-6 && (b[2] - 0.5).abs() < 1e-6);
+        assert!(
+            (b[0] - 0.2).abs() < 1e-6 && (b[1] - 0.3).abs() < 1e-6 && (b[2] - 0.5).abs() < 1e-6
+        );
         assert_eq!(s.points[1], [1.5, 0.2, 0.2]);
         assert_eq!(s.features, vec![4.0, 5.0, 10.0, 1.0]);
         assert_eq!(s.labels, vec![3, 9]);
@@ -235,7 +237,12 @@ mod tests {
 
     #[test]
     fn label_ties_go_to_the_smallest_label() {
-        let pts = [[0.1, 0.1, 0.1], [0.2, 0.2, 0.2], [0.3, 0.3, 0.3], [0.4, 0.4, 0.4]];
+        let pts = [
+            [0.1, 0.1, 0.1],
+            [0.2, 0.2, 0.2],
+            [0.3, 0.3, 0.3],
+            [0.4, 0.4, 0.4],
+        ];
         let s = grid_subsample(&pts, &[], 0, Some(&[5, 2, 5, 2]), 1.0).unwrap();
         assert_eq!(s.labels, vec![2]);
         let s = grid_subsample(&pts, &[], 0, Some(&[8, 8, 1, 4]), 1.0).unwrap();
@@ -247,7 +254,11 @@ mod tests {
         let mut pts: Vec<[f32; 3]> = (0..5000)
             .map(|i| {
                 let t = i as f32 * 0.37;
-                [t.sin() * 7.0, (t * 1.3).cos() * 5.0, (i % 17) as f32 * 0.11 - 0.9]
+                [
+                    t.sin() * 7.0,
+                    (t * 1.3).cos() * 5.0,
+                    (i % 17) as f32 * 0.11 - 0.9,
+                ]
             })
             .collect();
         let a = grid_subsample_points(&pts, 0.5).unwrap();

@@ -132,6 +132,9 @@ mod tests {
             assert!(s.iter().all(|&k| idx[k as usize] as usize == m));
         }
         let total: usize = (0..n_support).map(|m| par.slots_of(m).len()).sum();
-        assert_eq!(total, idx.iter().filter(|&&m| (m as usize) < n_support).count());
+        assert_eq!(
+            total,
+            idx.iter().filter(|&&m| (m as usize) < n_support).count()
+        );
     }
 }

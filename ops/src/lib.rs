@@ -4,9 +4,13 @@
 pub mod error;
 pub mod grid_subsample;
 pub mod inverse_index;
+pub mod kernel_points;
+pub mod kpconv;
 pub mod neighbors;
 
 pub use error::{OpsError, Result};
 pub use grid_subsample::{grid_subsample, grid_subsample_points, Subsampled};
 pub use inverse_index::InverseIndex;
+pub use kernel_points::{conv_kernel_points, kernel_disposition, DispositionConfig};
+pub use kpconv::{kpconv_forward, kpconv_grad_features, kpconv_grad_weights, KpConvGeometry};
 pub use neighbors::{radius_neighbors, NeighborList, SupportTree};

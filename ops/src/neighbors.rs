@@ -255,10 +255,14 @@ mod tests {
     fn cloud(n: usize, seed: u64) -> Vec<[f32; 3]> {
         let mut s = seed;
         let mut next = || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             ((s >> 40) as f32) / (1u64 << 24) as f32
         };
-        (0..n).map(|_| [next() * 2.0, next() * 2.0, next() * 0.5]).collect()
+        (0..n)
+            .map(|_| [next() * 2.0, next() * 2.0, next() * 0.5])
+            .collect()
     }
 
     fn brute(q: &[f32; 3], s: &[[f32; 3]], r: f32) -> Vec<(f32, u32)> {
@@ -299,7 +303,10 @@ mod tests {
             padded += (want.len() < h) as usize;
             capped += (want.len() > h) as usize;
         }
-        assert!(padded > 10 && capped > 10, "padded {padded} capped {capped}");
+        assert!(
+            padded > 10 && capped > 10,
+            "padded {padded} capped {capped}"
+        );
     }
 
     #[test]

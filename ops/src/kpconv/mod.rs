@@ -1,0 +1,158 @@
+//! Rigid KPConv (linear influence, sum aggregation): fused forward and backward kernels on slices.
+//!
+//! ```text
+//! y[i,h]   = s[nb[i,h]] - q[i]
+//! w[i,k,h] = max(0, 1 - |y[i,h] - P[k]| / sigma)
+//! A[i,k,:] = sum_h w[i,k,h] x[nb[i,h], :]                 (shadow neighbours contribute nothing)
+//! out[i,:] = A[i] (flattened [K*Cin]) @ W ([K*Cin, Cout])
+//! ```
+//! Nothing of size `[N, H, K, 3]`, `[N, H, Cin]` or `[N, K*Cin]` is materialised: queries are processed in
+//! blocks whose `A` rows live in a per-task scratch buffer, followed by one GEMM per block. The backward
+//! computes `dW = sum_i A[i]^T dOut[i]` by recomputing `A` per block (per-chunk partial sums added in chunk
+//! order), and `dx` as the *transposed* convolution over the inverse neighbour index:
+//! `dx[m] = B[m] (flattened [K*Cout]) @ W^T` with `B[m,k,:] = sum over slots (i,h) reading m of
+//! w[i,k,h] dOut[i,:]`, so each support row is produced by exactly one task. Results do not depend on the
+//! thread count.
+
+mod backward;
+mod forward;
+mod influence;
+
+pub use backward::{kpconv_grad_features, kpconv_grad_weights};
+pub use forward::kpconv_forward;
+
+use crate::error::{check_finite_points, check_len, OpsError, Result};
+use crate::neighbors::NeighborList;
+use autograd::Float;
+
+/// Queries (or supports) per block: one scratch `[block, K*C]` buffer and one GEMM per block.
+pub(crate) const BLOCK: usize = 64;
+/// Queries per partial `dW` sum (a multiple of [`BLOCK`]); fixed, so `dW` does not depend on threads.
+pub(crate) const GRAD_W_CHUNK: usize = 2048;
+
+/// The non-differentiable inputs of one KPConv: points, neighbours, kernel points and the extent sigma.
+#[derive(Clone, Copy, Debug)]
+pub struct KpConvGeometry<'a, T> {
+    /// Query points `[N, 3]` (the output rows).
+    pub query_points: &'a [[T; 3]],
+    /// Support points `[Ns, 3]` (the feature rows).
+    pub support_points: &'a [[T; 3]],
+    /// Neighbours `[N, H]` of each query among the supports, shadow index `Ns`.
+    pub neighbors: &'a NeighborList,
+    /// Kernel points `[K, 3]`, already rotated and scaled to the layer radius.
+    pub kernel_points: &'a [[T; 3]],
+    /// Influence extent sigma (KP_extent, metres).
+    pub sigma: T,
+}
+
+impl<T: Float> KpConvGeometry<'_, T> {
+    /// Number of kernel points K.
+    pub fn k(&self) -> usize {
+        self.kernel_points.len()
+    }
+
+    /// Checks shapes and values: point counts match the neighbour list, coordinates and sigma are finite.
+    pub fn validate(&self, op: &'static str) -> Result<()> {
+        let nb = self.neighbors;
+        if self.query_points.len() != nb.n_query() {
+            return Err(OpsError::new(
+                op,
+                format!(
+                    "query_points has {} rows but neighbors is [{}, {}]",
+                    self.query_points.len(),
+                    nb.n_query(),
+                    nb.h()
+                ),
+            ));
+        }
+        if self.support_points.len() != nb.n_support() {
+            return Err(OpsError::new(
+                op,
+                format!(
+                    "support_points has {} rows but neighbors indexes {} supports (shadow index {})",
+                    self.support_points.len(),
+                    nb.n_support(),
+                    nb.n_support()
+                ),
+            ));
+        }
+        if self.kernel_points.is_empty() {
+            return Err(OpsError::new(op, "kernel_points is empty ([0, 3])"));
+        }
+        if !(self.sigma.is_finite() && self.sigma > T::ZERO) {
+            return Err(OpsError::new(
+                op,
+                format!("sigma = {} must be finite and > 0", self.sigma),
+            ));
+        }
+        check_finite_points(op, "query_points", self.query_points)?;
+        check_finite_points(op, "support_points", self.support_points)?;
+        check_finite_points(op, "kernel_points", self.kernel_points)
+    }
+
+    /// Checks a weight tensor `[K, Cin, Cout]`.
+    pub(crate) fn check_weights(
+        &self,
+        op: &'static str,
+        weights: &[T],
+        cin: usize,
+        cout: usize,
+    ) -> Result<()> {
+        if cin.checked_mul(cout).and_then(|v| v.checked_mul(self.k())) != Some(weights.len()) {
+            return Err(OpsError::new(
+                op,
+                format!(
+                    "weights has {} values, expected [K, Cin, Cout] = [{}, {cin}, {cout}]",
+                    weights.len(),
+                    self.k()
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Checks support features `[Ns, Cin]`.
+    pub(crate) fn check_features(&self, op: &'static str, x: &[T], cin: usize) -> Result<()> {
+        check_len(op, "features", x, self.support_points.len(), cin)
+    }
+
+    /// Checks an output-shaped tensor `[N, Cout]` named `tensor`.
+    pub(crate) fn check_out(
+        &self,
+        op: &'static str,
+        tensor: &str,
+        v: &[T],
+        cout: usize,
+    ) -> Result<()> {
+        check_len(op, tensor, v, self.query_points.len(), cout)
+    }
+}
+
+/// Floating-point operations of one KPConv forward, counting only non-zero influences as the kernels do
+/// (`nnz` = number of non-zero `w[i,k,h]`): the weighted gather plus the weight GEMM.
+pub fn kpconv_forward_flops(n: usize, k: usize, cin: usize, cout: usize, nnz: usize) -> f64 {
+    2.0 * (nnz * cin) as f64 + 2.0 * (n * k * cin * cout) as f64
+}
+
+/// Number of non-zero influences `w[i,k,h]` of a geometry (for flop counts and statistics).
+pub fn kpconv_nonzero_influences<T: Float>(g: &KpConvGeometry<T>) -> Result<usize> {
+    g.validate("kpconv_nonzero_influences")?;
+    let inf = influence::Influence::new(g.kernel_points, g.sigma);
+    let mut d2 = vec![T::ZERO; inf.scratch_len()];
+    let shadow = g.neighbors.n_support() as u32;
+    let mut nnz = 0;
+    for (i, q) in g.query_points.iter().enumerate() {
+        for &m in g.neighbors.row(i) {
+            if m != shadow {
+                let s = g.support_points[m as usize];
+                inf.for_each([s[0] - q[0], s[1] - q[1], s[2] - q[2]], &mut d2, |_, _| {
+                    nnz += 1
+                });
+            }
+        }
+    }
+    Ok(nnz)
+}
+
+#[cfg(test)]
+mod tests;
