@@ -1,0 +1,153 @@
+//! Max-pooling over neighbour lists (the shortcut of KPConv's strided blocks): shadow slots read as 0, as
+//! in the reference, so a padded row's maximum is at least 0. The backward routes each output gradient to
+//! the slot that won (the first one on ties) through the inverse index: no atomics.
+
+use crate::error::{check_len, OpsError, Result};
+use crate::neighbors::NeighborList;
+use autograd::Float;
+use rayon::prelude::*;
+
+/// Rows per rayon task.
+const ROWS: usize = 256;
+
+/// Max-pool forward: `out[i, c] = max_j x'[nb[i, j], c]` with `x'` = features plus a zero shadow row.
+/// Returns the output `[N, C]` and the winning slot `j` of every output (`[N, C]`, for the backward).
+pub fn max_pool_forward<T: Float>(
+    features: &[T],
+    channels: usize,
+    neighbors: &NeighborList,
+) -> Result<(Vec<T>, Vec<u32>)> {
+    const OP: &str = "max_pool";
+    check_len(OP, "features", features, neighbors.n_support(), channels)?;
+    let (n, h, c) = (neighbors.n_query(), neighbors.h(), channels);
+    let shadow = neighbors.n_support() as u32;
+    let mut out = vec![T::ZERO; n * c];
+    let mut arg = vec![0u32; n * c];
+    if c == 0 || h == 0 {
+        return Ok((out, arg));
+    }
+    out.par_chunks_mut(ROWS * c)
+        .zip(arg.par_chunks_mut(ROWS * c))
+        .enumerate()
+        .for_each(|(b, (out_blk, arg_blk))| {
+            for (r, (o, a)) in out_blk
+                .chunks_exact_mut(c)
+                .zip(arg_blk.chunks_exact_mut(c))
+                .enumerate()
+            {
+                let row = neighbors.row(b * ROWS + r);
+                for (j, &m) in row.iter().enumerate() {
+                    if m == shadow {
+                        // The shadow row is all zeros.
+                        for (ov, av) in o.iter_mut().zip(a.iter_mut()) {
+                            if j == 0 || T::ZERO > *ov {
+                                *ov = T::ZERO;
+                                *av = j as u32;
+                            }
+                        }
+                    } else {
+                        let x = &features[m as usize * c..][..c];
+                        for ((ov, av), &xv) in o.iter_mut().zip(a.iter_mut()).zip(x) {
+                            if j == 0 || xv > *ov {
+                                *ov = xv;
+                                *av = j as u32;
+                            }
+                        }
+                    }
+                }
+            }
+        });
+    Ok((out, arg))
+}
+
+/// Max-pool backward: `dx[m, c]` = sum of `grad_out[i, c]` over the slots `(i, j)` reading support `m`
+/// whose slot `j` won output `(i, c)`; a winning shadow slot's gradient is dropped.
+pub fn max_pool_backward<T: Float>(
+    grad_out: &[T],
+    argmax: &[u32],
+    channels: usize,
+    neighbors: &NeighborList,
+) -> Result<Vec<T>> {
+    const OP: &str = "max_pool_backward";
+    let (n, h, c) = (neighbors.n_query(), neighbors.h(), channels);
+    check_len(OP, "grad_out", grad_out, n, c)?;
+    check_len(OP, "argmax", argmax, n, c)?;
+    if let Some(p) = argmax.iter().position(|&a| a as usize >= h.max(1)) {
+        return Err(OpsError::new(
+            OP,
+            format!(
+                "argmax[{}] = {} is not a slot of the {h}-slot neighbour list",
+                p, argmax[p]
+            ),
+        ));
+    }
+    let mut dx = vec![T::ZERO; neighbors.n_support() * c];
+    if c == 0 {
+        return Ok(dx);
+    }
+    let inv = neighbors.inverse();
+    dx.par_chunks_mut(ROWS * c)
+        .enumerate()
+        .for_each(|(b, blk)| {
+            for (r, d) in blk.chunks_exact_mut(c).enumerate() {
+                for &slot in inv.slots_of(b * ROWS + r) {
+                    let (i, j) = (slot as usize / h, (slot as usize % h) as u32);
+                    let a = &argmax[i * c..][..c];
+                    let g = &grad_out[i * c..][..c];
+                    for ((dv, &av), &gv) in d.iter_mut().zip(a).zip(g) {
+                        if av == j {
+                            *dv += gv;
+                        }
+                    }
+                }
+            }
+        });
+    Ok(dx)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn list() -> NeighborList {
+        // 3 queries x 3 slots over 4 supports (shadow = 4).
+        NeighborList::new(vec![0, 1, 2, 3, 4, 4, 2, 0, 3], 3, 4, 3).unwrap()
+    }
+
+    #[test]
+    fn forward_takes_the_max_with_zero_shadow_and_first_slot_on_ties() {
+        let x = [1.0, -5.0, 3.0, -2.0, -1.0, 7.0, -4.0, -3.0];
+        let (out, arg) = max_pool_forward(&x, 2, &list()).unwrap();
+        // Query 0 over supports 0,1,2: col 0 max(1,3,-1) = 3 (slot 1), col 1 max(-5,-2,7) = 7 (slot 2).
+        // Query 1 over support 3 and two shadows: max(-4, 0) = 0 (slot 1, first shadow), max(-3, 0) = 0.
+        // Query 2 over 2,0,3: max(-1,1,-4) = 1 (slot 1); max(7,-5,-3) = 7 (slot 0).
+        assert_eq!(out, vec![3.0, 7.0, 0.0, 0.0, 1.0, 7.0]);
+        assert_eq!(arg, vec![1, 2, 1, 1, 1, 0]);
+        let (_, arg) = max_pool_forward(&[2.0, 2.0, 2.0, 2.0], 1, &list()).unwrap();
+        assert_eq!(arg[0], 0, "ties go to the first slot");
+    }
+
+    #[test]
+    fn backward_routes_gradients_to_the_winners() {
+        let x = [1.0, -5.0, 3.0, -2.0, -1.0, 7.0, -4.0, -3.0];
+        let (_, arg) = max_pool_forward(&x, 2, &list()).unwrap();
+        let g = [10.0, 20.0, 30.0, 40.0, 50.0, 60.0];
+        let dx = max_pool_backward(&g, &arg, 2, &list()).unwrap();
+        // support 0 wins (q2, c0); support 1 wins (q0, c0); support 2 wins (q0, c1) and (q2, c1); shadow
+        // wins of query 1 are dropped.
+        assert_eq!(dx, vec![50.0, 0.0, 10.0, 0.0, 0.0, 80.0, 0.0, 0.0]);
+    }
+
+    #[test]
+    fn bad_shapes_are_errors() {
+        assert!(max_pool_forward(&[1.0; 7], 2, &list())
+            .unwrap_err()
+            .message
+            .contains("features has 7"));
+        assert!(max_pool_backward(&[1.0; 6], &[5; 6], 2, &list())
+            .unwrap_err()
+            .message
+            .contains("argmax[0] = 5"));
+        assert!(max_pool_backward(&[1.0; 5], &[0; 6], 2, &list()).is_err());
+    }
+}
