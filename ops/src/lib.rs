@@ -1,6 +1,7 @@
 //! Point-cloud ops for KPConv: grid subsampling, radius neighbours, the multi-scale pyramid, kernel point
 //! dispositions, and the KPConv, max-pool and nearest-upsample kernels (forward and backward).
 
+pub mod bench_inputs;
 pub mod calibration;
 pub mod error;
 pub mod grid_subsample;

@@ -1,8 +1,8 @@
 //! KPConv backward: the weight gradient (query blocks, `A` recomputed, fixed-chunk partial sums) and the
 //! feature gradient (support blocks over the inverse neighbour index, one GEMM with `W^T` per block).
 
-use super::forward::accumulate_block;
-use super::influence::{axpy, Influence};
+use super::forward::AccumulateBlock;
+use super::influence::{axpy, with_simd, Influence, SimdBody};
 use super::{KpConvGeometry, BLOCK, GRAD_W_CHUNK};
 use crate::error::Result;
 use autograd::Float;
@@ -10,8 +10,10 @@ use rayon::prelude::*;
 
 /// Gradient of the loss with respect to the weights, `[K, Cin, Cout]`, given `grad_out` `[N, Cout]`.
 ///
-/// `dW = sum_i A[i]^T dOut[i]`: each chunk of [`GRAD_W_CHUNK`] queries sums its blocks into its own
-/// partial `dW^T` (`[Cout, K*Cin]`, the faster GEMM shape), and the partials are added in chunk order.
+/// `dW = sum_i A[i]^T dOut[i]`, with `A` recomputed per block of queries. Chunks of [`GRAD_W_CHUNK`]
+/// queries are the leaves of a binary tree fixed by `N` alone; each leaf accumulates its blocks into a
+/// partial `dW^T` (`[Cout, K*Cin]`, the faster GEMM shape), and each inner node adds its right half into
+/// its left. The sum is the same for any thread count, and only a few partials are alive at a time.
 pub fn kpconv_grad_weights<T: Float>(
     g: &KpConvGeometry<T>,
     features: &[T],
@@ -26,40 +28,16 @@ pub fn kpconv_grad_weights<T: Float>(
     let n = g.query_points.len();
     let kc = g.k() * cin;
     let inf = Influence::new(g.kernel_points, g.sigma);
-    let partials: Vec<Vec<T>> = (0..n.div_ceil(GRAD_W_CHUNK))
-        .into_par_iter()
-        .map_init(
-            || (vec![T::ZERO; BLOCK * kc], vec![T::ZERO; inf.scratch_len()]),
-            |(a, d2), c| {
-                let mut part = vec![T::ZERO; cout * kc];
-                let end = ((c + 1) * GRAD_W_CHUNK).min(n);
-                for q0 in (c * GRAD_W_CHUNK..end).step_by(BLOCK) {
-                    let rows = (end - q0).min(BLOCK);
-                    let a = &mut a[..rows * kc];
-                    accumulate_block(g, &inf, features, cin, q0, a, d2);
-                    let dy = &grad_out[q0 * cout..(q0 + rows) * cout];
-                    // part[o, :] += sum_r dy[r, o] a[r, :]
-                    autograd::linalg::gemm(
-                        cout,
-                        kc,
-                        rows,
-                        dy,
-                        true,
-                        a,
-                        false,
-                        &mut part,
-                        T::ONE,
-                        true,
-                    );
-                }
-                part
-            },
-        )
-        .collect();
+    let job = GradW {
+        g,
+        inf: &inf,
+        x: features,
+        dy: grad_out,
+        cin,
+        cout,
+    };
     let mut sum_t = vec![T::ZERO; cout * kc];
-    for p in &partials {
-        sum_t.iter_mut().zip(p).for_each(|(s, &v)| *s += v);
-    }
+    job.reduce(0, n.div_ceil(GRAD_W_CHUNK), &mut sum_t);
     // [Cout, K*Cin] -> [K*Cin, Cout]
     let mut gw = vec![T::ZERO; kc * cout];
     for o in 0..cout {
@@ -68,6 +46,63 @@ pub fn kpconv_grad_weights<T: Float>(
         }
     }
     Ok(gw)
+}
+
+/// The shared inputs of the weight-gradient tree.
+struct GradW<'a, T> {
+    g: &'a KpConvGeometry<'a, T>,
+    inf: &'a Influence<T>,
+    x: &'a [T],
+    dy: &'a [T],
+    cin: usize,
+    cout: usize,
+}
+
+impl<T: Float> GradW<'_, T> {
+    /// Adds the `dW^T` contribution of chunks `lo..hi` into `out` (`[Cout, K*Cin]`).
+    fn reduce(&self, lo: usize, hi: usize, out: &mut [T]) {
+        match hi - lo {
+            0 => {}
+            1 => self.leaf(lo, out),
+            len => {
+                let mid = lo + len / 2;
+                let mut right = vec![T::ZERO; out.len()];
+                rayon::join(
+                    || self.reduce(lo, mid, out),
+                    || self.reduce(mid, hi, &mut right),
+                );
+                out.iter_mut().zip(&right).for_each(|(o, &r)| *o += r);
+            }
+        }
+    }
+
+    /// One chunk: its blocks of queries, each a fused gather into `A` then `out += dOut_blk^T A`.
+    fn leaf(&self, chunk: usize, out: &mut [T]) {
+        let (n, kc, cout) = (
+            self.g.query_points.len(),
+            self.inf.k() * self.cin,
+            self.cout,
+        );
+        let mut a = vec![T::ZERO; BLOCK * kc];
+        let mut w = vec![T::ZERO; self.inf.scratch_len()];
+        let end = ((chunk + 1) * GRAD_W_CHUNK).min(n);
+        for q0 in (chunk * GRAD_W_CHUNK..end).step_by(BLOCK) {
+            let rows = (end - q0).min(BLOCK);
+            let a = &mut a[..rows * kc];
+            with_simd(AccumulateBlock {
+                g: self.g,
+                inf: self.inf,
+                x: self.x,
+                cin: self.cin,
+                q0,
+                a: &mut *a,
+                w: &mut w,
+            });
+            let dy = &self.dy[q0 * cout..(q0 + rows) * cout];
+            // out[o, :] += sum_r dy[r, o] a[r, :]
+            autograd::linalg::gemm(cout, kc, rows, dy, true, a, false, out, T::ONE, true);
+        }
+    }
 }
 
 /// Gradient of the loss with respect to the support features, `[Ns, Cin]`, given `grad_out` `[N, Cout]`.
@@ -102,28 +137,68 @@ pub fn kpconv_grad_features<T: Float>(
         }
     }
     let inf = Influence::new(g.kernel_points, g.sigma);
-    let inv = g.neighbors.inverse();
-    let h = g.neighbors.h();
     dx.par_chunks_mut(BLOCK * cin).enumerate().for_each_init(
         || (vec![T::ZERO; BLOCK * kco], vec![T::ZERO; inf.scratch_len()]),
         |(bm, d2), (b, dx_blk)| {
             let rows = dx_blk.len() / cin;
             let bm = &mut bm[..rows * kco];
-            bm.fill(T::ZERO);
-            for (r, bmr) in bm.chunks_exact_mut(kco).enumerate() {
-                let m = b * BLOCK + r;
-                let s = g.support_points[m];
-                for &slot in inv.slots_of(m) {
-                    let i = slot as usize / h;
-                    let q = g.query_points[i];
-                    let dy = &grad_out[i * cout..][..cout];
-                    inf.for_each([s[0] - q[0], s[1] - q[1], s[2] - q[2]], d2, |kk, w| {
-                        axpy(&mut bmr[kk * cout..][..cout], w, dy)
-                    });
-                }
-            }
+            with_simd(ScatterBlock {
+                g,
+                inf: &inf,
+                grad_out,
+                cout,
+                m0: b * BLOCK,
+                bm: &mut *bm,
+                w: d2,
+            });
             autograd::linalg::gemm(rows, cin, kco, bm, false, &wt, false, dx_blk, T::ONE, false);
         },
     );
     Ok(dx)
+}
+
+/// The transposed gather of supports `m0..m0 + rows`: fills `bm` (`[rows, K*Cout]`) with
+/// `B[m,k,:] = sum over the slots (i,h) reading m (ascending) of w[i,k,h] dOut[i,:]`.
+struct ScatterBlock<'a, T> {
+    g: &'a KpConvGeometry<'a, T>,
+    inf: &'a Influence<T>,
+    grad_out: &'a [T],
+    cout: usize,
+    m0: usize,
+    bm: &'a mut [T],
+    w: &'a mut [T],
+}
+
+impl<T: Float> SimdBody for ScatterBlock<'_, T> {
+    #[inline(always)]
+    fn run(self) {
+        let ScatterBlock {
+            g,
+            inf,
+            grad_out,
+            cout,
+            m0,
+            bm,
+            w,
+        } = self;
+        let kco = inf.k() * cout;
+        let inv = g.neighbors.inverse();
+        let h = g.neighbors.h();
+        bm.fill(T::ZERO);
+        for (r, bmr) in bm.chunks_exact_mut(kco).enumerate() {
+            let m = m0 + r;
+            let s = g.support_points[m];
+            for &slot in inv.slots_of(m) {
+                let i = slot as usize / h;
+                let q = g.query_points[i];
+                let dy = &grad_out[i * cout..][..cout];
+                inf.weights([s[0] - q[0], s[1] - q[1], s[2] - q[2]], w);
+                for (k, &wk) in w[..inf.k()].iter().enumerate() {
+                    if wk > T::ZERO {
+                        axpy(&mut bmr[k * cout..][..cout], wk, dy);
+                    }
+                }
+            }
+        }
+    }
 }

@@ -1,37 +1,55 @@
 //! KPConv forward: per block of queries, the fused gather + influence + `[K, Cin]` accumulation into a
 //! scratch buffer, then one GEMM with the `[K*Cin, Cout]` weights.
 
-use super::influence::{axpy, Influence};
+use super::influence::{axpy, with_simd, Influence, SimdBody};
 use super::{KpConvGeometry, BLOCK};
 use crate::error::Result;
 use autograd::Float;
 use rayon::prelude::*;
 
-/// Fills `a` (`[q1 - q0, K*Cin]`) with the influence-weighted neighbour features of queries `q0..q1`.
-pub(crate) fn accumulate_block<T: Float>(
-    g: &KpConvGeometry<T>,
-    inf: &Influence<T>,
-    x: &[T],
-    cin: usize,
-    q0: usize,
-    a: &mut [T],
-    d2: &mut [T],
-) {
-    let kc = g.k() * cin;
-    let shadow = g.neighbors.n_support() as u32;
-    a.fill(T::ZERO);
-    for (r, ai) in a.chunks_exact_mut(kc).enumerate() {
-        let i = q0 + r;
-        let q = g.query_points[i];
-        for &m in g.neighbors.row(i) {
-            if m == shadow {
-                continue;
+/// The fused gather of queries `q0..q0 + rows`: fills `a` (`[rows, K*Cin]`) with
+/// `A[i,k,:] = sum_h w[i,k,h] x[nb[i,h], :]`, skipping shadow slots and zero influences.
+pub(crate) struct AccumulateBlock<'a, T> {
+    pub g: &'a KpConvGeometry<'a, T>,
+    pub inf: &'a Influence<T>,
+    pub x: &'a [T],
+    pub cin: usize,
+    pub q0: usize,
+    pub a: &'a mut [T],
+    pub w: &'a mut [T],
+}
+
+impl<T: Float> SimdBody for AccumulateBlock<'_, T> {
+    #[inline(always)]
+    fn run(self) {
+        let AccumulateBlock {
+            g,
+            inf,
+            x,
+            cin,
+            q0,
+            a,
+            w,
+        } = self;
+        let kc = inf.k() * cin;
+        let shadow = g.neighbors.n_support() as u32;
+        a.fill(T::ZERO);
+        for (r, ai) in a.chunks_exact_mut(kc).enumerate() {
+            let i = q0 + r;
+            let q = g.query_points[i];
+            for &m in g.neighbors.row(i) {
+                if m == shadow {
+                    continue;
+                }
+                let s = g.support_points[m as usize];
+                let xm = &x[m as usize * cin..][..cin];
+                inf.weights([s[0] - q[0], s[1] - q[1], s[2] - q[2]], w);
+                for (k, &wk) in w[..inf.k()].iter().enumerate() {
+                    if wk > T::ZERO {
+                        axpy(&mut ai[k * cin..][..cin], wk, xm);
+                    }
+                }
             }
-            let s = g.support_points[m as usize];
-            let xm = &x[m as usize * cin..][..cin];
-            inf.for_each([s[0] - q[0], s[1] - q[1], s[2] - q[2]], d2, |k, w| {
-                axpy(&mut ai[k * cin..][..cin], w, xm)
-            });
         }
     }
 }
@@ -60,7 +78,15 @@ pub fn kpconv_forward<T: Float>(
         |(a, d2), (b, out_blk)| {
             let rows = out_blk.len() / cout;
             let a = &mut a[..rows * kc];
-            accumulate_block(g, &inf, features, cin, b * BLOCK, a, d2);
+            with_simd(AccumulateBlock {
+                g,
+                inf: &inf,
+                x: features,
+                cin,
+                q0: b * BLOCK,
+                a: &mut *a,
+                w: d2,
+            });
             autograd::linalg::gemm(
                 rows,
                 cout,

@@ -13,7 +13,6 @@ pub(crate) struct Influence<T> {
     kz: Vec<T>,
     k: usize,
     sigma: T,
-    sigma2: T,
 }
 
 /// Padding coordinate: its squared distance to any real offset is far above sigma^2, yet finite in f32.
@@ -35,49 +34,67 @@ impl<T: Float> Influence<T> {
             kz: col(2),
             k,
             sigma,
-            sigma2: sigma * sigma,
         }
     }
 
-    /// Length of the squared-distance scratch buffer `for_each` needs.
+    /// Length of the influence scratch buffer `for_each` needs.
     pub(crate) fn scratch_len(&self) -> usize {
         self.kx.len()
     }
 
-    /// Calls `f(k, w)` for each kernel point `k` (ascending) whose influence `w` on the centred neighbour
-    /// `y = s - q` is non-zero. `d2` is scratch of [`scratch_len`](Self::scratch_len).
+    /// Number of kernel points K.
     #[inline(always)]
-    pub(crate) fn for_each(&self, y: [T; 3], d2: &mut [T], mut f: impl FnMut(usize, T)) {
-        let d2 = &mut d2[..self.kx.len()];
-        for ((((d, &px), &py), &pz), _) in d2
-            .iter_mut()
-            .zip(&self.kx)
-            .zip(&self.ky)
-            .zip(&self.kz)
-            .zip(0..)
-        {
+    pub(crate) fn k(&self) -> usize {
+        self.k
+    }
+
+    /// Writes the influences of all (padded) kernel points on the centred neighbour `y = s - q` into `w`
+    /// (scratch of [`scratch_len`](Self::scratch_len)); entry `k < K` is non-zero iff it is `> 0`. Straight-line
+    /// code the compiler vectorises, sqrt and division included; the reference form `1 - sqrt(d2) / sigma`.
+    #[inline(always)]
+    pub(crate) fn weights(&self, y: [T; 3], w: &mut [T]) {
+        let w = &mut w[..self.kx.len()];
+        for (((wk, &px), &py), &pz) in w.iter_mut().zip(&self.kx).zip(&self.ky).zip(&self.kz) {
             let (dx, dy, dz) = (y[0] - px, y[1] - py, y[2] - pz);
-            *d = dx * dx + dy * dy + dz * dz;
-        }
-        for (k, &dk) in d2[..self.k].iter().enumerate() {
-            if dk < self.sigma2 {
-                // The reference form 1 - sqrt(d2) / sigma (not a multiply by 1/sigma), clamped at 0.
-                let w = T::ONE - dk.sqrt() / self.sigma;
-                if w > T::ZERO {
-                    f(k, w);
-                }
-            }
+            *wk = T::ONE - (dx * dx + dy * dy + dz * dz).sqrt() / self.sigma;
         }
     }
 
     /// The dense influence row `[K]` of `y` (zeros included); for tests and debugging.
     #[cfg(test)]
     pub(crate) fn dense(&self, y: [T; 3]) -> Vec<T> {
-        let mut d2 = vec![T::ZERO; self.scratch_len()];
-        let mut out = vec![T::ZERO; self.k];
-        self.for_each(y, &mut d2, |k, w| out[k] = w);
-        out
+        let mut w = vec![T::ZERO; self.scratch_len()];
+        self.weights(y, &mut w);
+        w.truncate(self.k);
+        w.iter().map(|&v| v.max(T::ZERO)).collect()
     }
+}
+
+/// A kernel body to run compiled for the best instruction set of this CPU (AVX2+FMA where present).
+///
+/// Bodies only do elementwise arithmetic (no reassociated sums, and Rust never contracts `a + w * x`
+/// into an FMA), so every instruction set gives bit-identical results. Implementations mark `run`
+/// `#[inline(always)]` and call only `#[inline(always)]` helpers, so that the whole body is compiled
+/// inside pulp's target-feature function.
+pub(crate) trait SimdBody {
+    /// Runs the body.
+    fn run(self);
+}
+
+struct Dispatch<B>(B);
+
+impl<B: SimdBody> pulp::WithSimd for Dispatch<B> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        self.0.run()
+    }
+}
+
+/// Runs `body` through pulp's runtime instruction-set dispatch.
+#[inline]
+pub(crate) fn with_simd<B: SimdBody>(body: B) {
+    pulp::Arch::new().dispatch(Dispatch(body))
 }
 
 /// `acc += w * x`, elementwise (the row-accumulation of the fused gathers).

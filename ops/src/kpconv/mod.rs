@@ -27,8 +27,9 @@ use autograd::Float;
 
 /// Queries (or supports) per block: one scratch `[block, K*C]` buffer and one GEMM per block.
 pub(crate) const BLOCK: usize = 64;
-/// Queries per partial `dW` sum (a multiple of [`BLOCK`]); fixed, so `dW` does not depend on threads.
-pub(crate) const GRAD_W_CHUNK: usize = 2048;
+/// Queries per leaf of the `dW` reduction tree (a multiple of [`BLOCK`]); fixed, so `dW` does not depend on
+/// the thread count.
+pub(crate) const GRAD_W_CHUNK: usize = 1024;
 
 /// The non-differentiable inputs of one KPConv: points, neighbours, kernel points and the extent sigma.
 #[derive(Clone, Copy, Debug)]
@@ -145,9 +146,8 @@ pub fn kpconv_nonzero_influences<T: Float>(g: &KpConvGeometry<T>) -> Result<usiz
         for &m in g.neighbors.row(i) {
             if m != shadow {
                 let s = g.support_points[m as usize];
-                inf.for_each([s[0] - q[0], s[1] - q[1], s[2] - q[2]], &mut d2, |_, _| {
-                    nnz += 1
-                });
+                inf.weights([s[0] - q[0], s[1] - q[1], s[2] - q[2]], &mut d2);
+                nnz += d2[..inf.k()].iter().filter(|&&v| v > T::ZERO).count();
             }
         }
     }
