@@ -70,6 +70,21 @@ pub trait Float:
         accumulate: bool,
         parallel: bool,
     );
+    /// The same product through cuBLAS on the GPU (builds with the `cuda` feature only).
+    #[cfg(feature = "cuda")]
+    #[allow(clippy::too_many_arguments)]
+    fn cuda_gemm(
+        m: usize,
+        n: usize,
+        k: usize,
+        a: &[Self],
+        ta: bool,
+        b: &[Self],
+        tb: bool,
+        c: &mut [Self],
+        alpha: Self,
+        accumulate: bool,
+    ) -> Result<(), String>;
 }
 
 macro_rules! impl_float {
@@ -142,6 +157,21 @@ macro_rules! impl_float {
                 parallel: bool,
             ) {
                 crate::linalg::faer_gemm::<$t>(m, n, k, a, ta, b, tb, c, alpha, accumulate, parallel)
+            }
+            #[cfg(feature = "cuda")]
+            fn cuda_gemm(
+                m: usize,
+                n: usize,
+                k: usize,
+                a: &[Self],
+                ta: bool,
+                b: &[Self],
+                tb: bool,
+                c: &mut [Self],
+                alpha: Self,
+                accumulate: bool,
+            ) -> Result<(), String> {
+                crate::cuda::gemm::<$t>(m, n, k, a, ta, b, tb, c, alpha, accumulate)
             }
         }
     };

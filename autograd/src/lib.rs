@@ -7,6 +7,9 @@
 //! - [`no_grad`] turns recording off (inference); [`Var::detach`] stops the gradient of one value.
 //! - [`gradcheck`] holds the finite-difference checks every op's tests use.
 
+#[cfg(feature = "cuda")]
+pub mod cuda;
+pub mod device;
 pub mod element;
 pub mod error;
 pub mod grad_mode;
@@ -18,6 +21,7 @@ pub mod tape;
 pub mod tensor;
 pub mod var;
 
+pub use device::Device;
 pub use element::Float;
 pub use error::{Error, Result};
 pub use grad_mode::{is_grad_enabled, no_grad, NoGradGuard};

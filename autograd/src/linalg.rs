@@ -41,10 +41,27 @@ pub fn gemm<T: Float>(
     alpha: T,
     accumulate: bool,
 ) {
+    #[cfg(feature = "cuda")]
+    if crate::device::current() == crate::device::Device::Cuda
+        && m.saturating_mul(n).saturating_mul(k) >= PARALLEL_GEMM_MIN_FMAS
+        && !crate::parallel::is_in_task()
+    {
+        match T::cuda_gemm(m, n, k, a, ta, b, tb, c, alpha, accumulate) {
+            Ok(()) => return,
+            Err(e) => warn_cuda_fallback(&e),
+        }
+    }
     if use_split_k(m, n, k) {
         return split_k_gemm(m, n, k, a, ta, b, tb, c, alpha, accumulate);
     }
     T::gemm(m, n, k, a, ta, b, tb, c, alpha, accumulate, gemm_par(m, n, k))
+}
+
+/// Reports a failed GPU GEMM once; the product then runs on the CPU.
+#[cfg(feature = "cuda")]
+fn warn_cuda_fallback(e: &str) {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| eprintln!("warning: cuBLAS GEMM failed ({e}); falling back to the CPU for it"));
 }
 
 /// Split-K GEMM: the reduction is cut into fixed pieces of [`SPLIT_K_CHUNK`] (independent of the thread

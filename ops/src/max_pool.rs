@@ -26,37 +26,30 @@ pub fn max_pool_forward<T: Float>(
     if c == 0 || h == 0 {
         return Ok((out, arg));
     }
-    out.par_chunks_mut(ROWS * c)
-        .zip(arg.par_chunks_mut(ROWS * c))
-        .enumerate()
-        .for_each(|(b, (out_blk, arg_blk))| {
-            for (r, (o, a)) in out_blk
-                .chunks_exact_mut(c)
-                .zip(arg_blk.chunks_exact_mut(c))
-                .enumerate()
-            {
-                let row = neighbors.row(b * ROWS + r);
-                for (j, &m) in row.iter().enumerate() {
-                    if m == shadow {
-                        // The shadow row is all zeros.
-                        for (ov, av) in o.iter_mut().zip(a.iter_mut()) {
-                            if j == 0 || T::ZERO > *ov {
-                                *ov = T::ZERO;
-                                *av = j as u32;
-                            }
+    out.par_chunks_mut(ROWS * c).zip(arg.par_chunks_mut(ROWS * c)).enumerate().for_each(|(b, (out_blk, arg_blk))| {
+        for (r, (o, a)) in out_blk.chunks_exact_mut(c).zip(arg_blk.chunks_exact_mut(c)).enumerate() {
+            let row = neighbors.row(b * ROWS + r);
+            for (j, &m) in row.iter().enumerate() {
+                if m == shadow {
+                    // The shadow row is all zeros.
+                    for (ov, av) in o.iter_mut().zip(a.iter_mut()) {
+                        if j == 0 || T::ZERO > *ov {
+                            *ov = T::ZERO;
+                            *av = j as u32;
                         }
-                    } else {
-                        let x = &features[m as usize * c..][..c];
-                        for ((ov, av), &xv) in o.iter_mut().zip(a.iter_mut()).zip(x) {
-                            if j == 0 || xv > *ov {
-                                *ov = xv;
-                                *av = j as u32;
-                            }
+                    }
+                } else {
+                    let x = &features[m as usize * c..][..c];
+                    for ((ov, av), &xv) in o.iter_mut().zip(a.iter_mut()).zip(x) {
+                        if j == 0 || xv > *ov {
+                            *ov = xv;
+                            *av = j as u32;
                         }
                     }
                 }
             }
-        });
+        }
+    });
     Ok((out, arg))
 }
 
@@ -75,10 +68,7 @@ pub fn max_pool_backward<T: Float>(
     if let Some(p) = argmax.iter().position(|&a| a as usize >= h.max(1)) {
         return Err(OpsError::new(
             OP,
-            format!(
-                "argmax[{}] = {} is not a slot of the {h}-slot neighbour list",
-                p, argmax[p]
-            ),
+            format!("argmax[{}] = {} is not a slot of the {h}-slot neighbour list", p, argmax[p]),
         ));
     }
     let mut dx = vec![T::ZERO; neighbors.n_support() * c];
@@ -86,22 +76,20 @@ pub fn max_pool_backward<T: Float>(
         return Ok(dx);
     }
     let inv = neighbors.inverse();
-    dx.par_chunks_mut(ROWS * c)
-        .enumerate()
-        .for_each(|(b, blk)| {
-            for (r, d) in blk.chunks_exact_mut(c).enumerate() {
-                for &slot in inv.slots_of(b * ROWS + r) {
-                    let (i, j) = (slot as usize / h, (slot as usize % h) as u32);
-                    let a = &argmax[i * c..][..c];
-                    let g = &grad_out[i * c..][..c];
-                    for ((dv, &av), &gv) in d.iter_mut().zip(a).zip(g) {
-                        if av == j {
-                            *dv += gv;
-                        }
+    dx.par_chunks_mut(ROWS * c).enumerate().for_each(|(b, blk)| {
+        for (r, d) in blk.chunks_exact_mut(c).enumerate() {
+            for &slot in inv.slots_of(b * ROWS + r) {
+                let (i, j) = (slot as usize / h, (slot as usize % h) as u32);
+                let a = &argmax[i * c..][..c];
+                let g = &grad_out[i * c..][..c];
+                for ((dv, &av), &gv) in d.iter_mut().zip(a).zip(g) {
+                    if av == j {
+                        *dv += gv;
                     }
                 }
             }
-        });
+        }
+    });
     Ok(dx)
 }
 
@@ -140,14 +128,8 @@ mod tests {
 
     #[test]
     fn bad_shapes_are_errors() {
-        assert!(max_pool_forward(&[1.0; 7], 2, &list())
-            .unwrap_err()
-            .message
-            .contains("features has 7"));
-        assert!(max_pool_backward(&[1.0; 6], &[5; 6], 2, &list())
-            .unwrap_err()
-            .message
-            .contains("argmax[0] = 5"));
+        assert!(max_pool_forward(&[1.0; 7], 2, &list()).unwrap_err().message.contains("features has 7"));
+        assert!(max_pool_backward(&[1.0; 6], &[5; 6], 2, &list()).unwrap_err().message.contains("argmax[0] = 5"));
         assert!(max_pool_backward(&[1.0; 5], &[0; 6], 2, &list()).is_err());
     }
 }

@@ -12,20 +12,13 @@ const ROWS: usize = 256;
 
 fn check_list(op: &'static str, up: &NeighborList) -> Result<()> {
     if up.h() == 0 {
-        return Err(OpsError::new(
-            op,
-            "upsamples has 0 columns; column 0 (the nearest point) is read",
-        ));
+        return Err(OpsError::new(op, "upsamples has 0 columns; column 0 (the nearest point) is read"));
     }
     Ok(())
 }
 
 /// Nearest-upsample forward: `out[i] = x[up[i, 0]]` (`[N_fine, C]`), zeros for a shadow entry.
-pub fn nearest_upsample_forward<T: Float>(
-    features: &[T],
-    channels: usize,
-    upsamples: &NeighborList,
-) -> Result<Vec<T>> {
+pub fn nearest_upsample_forward<T: Float>(features: &[T], channels: usize, upsamples: &NeighborList) -> Result<Vec<T>> {
     const OP: &str = "nearest_upsample";
     check_list(OP, upsamples)?;
     check_len(OP, "features", features, upsamples.n_support(), channels)?;
@@ -35,16 +28,14 @@ pub fn nearest_upsample_forward<T: Float>(
         return Ok(out);
     }
     let shadow = upsamples.n_support() as u32;
-    out.par_chunks_mut(ROWS * c)
-        .enumerate()
-        .for_each(|(b, blk)| {
-            for (r, o) in blk.chunks_exact_mut(c).enumerate() {
-                let m = upsamples.row(b * ROWS + r)[0];
-                if m != shadow {
-                    o.copy_from_slice(&features[m as usize * c..][..c]);
-                }
+    out.par_chunks_mut(ROWS * c).enumerate().for_each(|(b, blk)| {
+        for (r, o) in blk.chunks_exact_mut(c).enumerate() {
+            let m = upsamples.row(b * ROWS + r)[0];
+            if m != shadow {
+                o.copy_from_slice(&features[m as usize * c..][..c]);
             }
-        });
+        }
+    });
     Ok(out)
 }
 
@@ -64,19 +55,17 @@ pub fn nearest_upsample_backward<T: Float>(
         return Ok(dx);
     }
     let inv = upsamples.inverse();
-    dx.par_chunks_mut(ROWS * c)
-        .enumerate()
-        .for_each(|(b, blk)| {
-            for (r, d) in blk.chunks_exact_mut(c).enumerate() {
-                for &slot in inv.slots_of(b * ROWS + r) {
-                    let slot = slot as usize;
-                    if slot.is_multiple_of(h) {
-                        let g = &grad_out[slot / h * c..][..c];
-                        d.iter_mut().zip(g).for_each(|(dv, &gv)| *dv += gv);
-                    }
+    dx.par_chunks_mut(ROWS * c).enumerate().for_each(|(b, blk)| {
+        for (r, d) in blk.chunks_exact_mut(c).enumerate() {
+            for &slot in inv.slots_of(b * ROWS + r) {
+                let slot = slot as usize;
+                if slot.is_multiple_of(h) {
+                    let g = &grad_out[slot / h * c..][..c];
+                    d.iter_mut().zip(g).for_each(|(dv, &gv)| *dv += gv);
                 }
             }
-        });
+        }
+    });
     Ok(dx)
 }
 
@@ -99,10 +88,7 @@ mod tests {
     #[test]
     fn bad_shapes_are_errors() {
         let up = NeighborList::new(vec![0, 1], 2, 2, 1).unwrap();
-        assert!(nearest_upsample_forward(&[1.0; 3], 2, &up)
-            .unwrap_err()
-            .message
-            .contains("features has 3"));
+        assert!(nearest_upsample_forward(&[1.0; 3], 2, &up).unwrap_err().message.contains("features has 3"));
         assert!(nearest_upsample_backward(&[1.0; 3], 2, &up).is_err());
         let empty = NeighborList::new(vec![], 2, 2, 0).unwrap();
         assert!(nearest_upsample_forward(&[1.0; 4], 2, &empty).is_err());

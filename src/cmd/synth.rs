@@ -43,9 +43,7 @@ fn parse_sequences(s: &str, default: usize) -> Result<Vec<SequenceSpec>, String>
             };
             match (seq.trim().parse::<u32>(), n) {
                 (Ok(sequence), Some(scans)) if sequence <= 99 => Ok(SequenceSpec { sequence, scans }),
-                _ => Err(format!(
-                    "bad --sequences entry '{item}': expected SS or SS:N, e.g. 00,08:8 (sequences 0-99)"
-                )),
+                _ => Err(format!("bad --sequences entry '{item}': expected SS or SS:N, e.g. 00,08:8 (sequences 0-99)")),
             }
         })
         .collect()
@@ -54,21 +52,11 @@ fn parse_sequences(s: &str, default: usize) -> Result<Vec<SequenceSpec>, String>
 /// The per-class table printed by `--stats`.
 fn stats_table(s: &Summary) -> String {
     let total = s.points.max(1) as f64;
-    let mut out = format!(
-        "{:<14} {:>10} {:>8} {:>10}\n",
-        "class", "points", "share", "instances"
-    );
+    let mut out = format!("{:<14} {:>10} {:>8} {:>10}\n", "class", "points", "share", "instances");
     for (t, name) in CLASS_NAMES.iter().enumerate() {
-        let inst = if (1..=8).contains(&t) {
-            s.class_instances[t].to_string()
-        } else {
-            String::new()
-        };
+        let inst = if (1..=8).contains(&t) { s.class_instances[t].to_string() } else { String::new() };
         let pct = 100.0 * s.class_points[t] as f64 / total;
-        out.push_str(&format!(
-            "{name:<14} {:>10} {pct:>7.2}% {inst:>10}\n",
-            s.class_points[t]
-        ));
+        out.push_str(&format!("{name:<14} {:>10} {pct:>7.2}% {inst:>10}\n", s.class_points[t]));
     }
     out
 }
@@ -106,19 +94,7 @@ mod tests {
     #[test]
     fn sequences_parse_with_and_without_counts() {
         let s = parse_sequences("00, 08:8", 40).unwrap();
-        assert_eq!(
-            s,
-            vec![
-                SequenceSpec {
-                    sequence: 0,
-                    scans: 40
-                },
-                SequenceSpec {
-                    sequence: 8,
-                    scans: 8
-                }
-            ]
-        );
+        assert_eq!(s, vec![SequenceSpec { sequence: 0, scans: 40 }, SequenceSpec { sequence: 8, scans: 8 }]);
         assert!(parse_sequences("x", 1).is_err());
         assert!(parse_sequences("08:", 1).is_err());
         assert!(parse_sequences("100", 1).is_err());

@@ -62,22 +62,12 @@ pub fn run(args: ViewArgs) -> Result<(), String> {
             half_extent: args.range,
             pixels: args.pixels,
             legend: !args.no_legend,
-            title: args
-                .scan
-                .file_name()
-                .map(|n| n.to_string_lossy().into_owned())
-                .unwrap_or_default(),
+            title: args.scan.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
         };
         let img = render_bev(&scan, labels.as_deref(), args.by, &opts)
             .map_err(|e| format!("{}: {e}", args.scan.display()))?;
         write_png(out, &img)?;
-        println!(
-            "wrote {} ({}x{} px, {} points)",
-            out.display(),
-            img.width,
-            img.height,
-            scan.len()
-        );
+        println!("wrote {} ({}x{} px, {} points)", out.display(), img.width, img.height, scan.len());
     }
     if let Some(ply) = &args.ply {
         let colors = point_colors(scan.len(), labels.as_deref(), args.by);

@@ -4,8 +4,7 @@
 use eval::kitti::{list_scans, read_labels, read_scan, CLASS_NAMES};
 use std::path::{Path, PathBuf};
 use train::synth::{
-    ensure_dataset, generate_dataset, scan_seed, simulate_histogram, simulate_scan, SequenceSpec,
-    SynthConfig,
+    ensure_dataset, generate_dataset, scan_seed, simulate_histogram, simulate_scan, SequenceSpec, SynthConfig,
 };
 
 fn temp_dir(name: &str) -> PathBuf {
@@ -17,16 +16,7 @@ fn temp_dir(name: &str) -> PathBuf {
 fn small_config(seed: u64) -> SynthConfig {
     SynthConfig {
         seed,
-        sequences: vec![
-            SequenceSpec {
-                sequence: 3,
-                scans: 2,
-            },
-            SequenceSpec {
-                sequence: 8,
-                scans: 1,
-            },
-        ],
+        sequences: vec![SequenceSpec { sequence: 3, scans: 2 }, SequenceSpec { sequence: 8, scans: 1 }],
         ..SynthConfig::default()
     }
 }
@@ -41,10 +31,7 @@ fn tree(root: &Path) -> Vec<(PathBuf, Vec<u8>)> {
             if p.is_dir() {
                 stack.push(p);
             } else if p.extension().is_some_and(|x| x == "bin" || x == "label") {
-                out.push((
-                    p.strip_prefix(root).unwrap().to_path_buf(),
-                    std::fs::read(&p).unwrap(),
-                ));
+                out.push((p.strip_prefix(root).unwrap().to_path_buf(), std::fs::read(&p).unwrap()));
             }
         }
     }
@@ -53,11 +40,7 @@ fn tree(root: &Path) -> Vec<(PathBuf, Vec<u8>)> {
 }
 
 fn in_pool<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .unwrap()
-        .install(f)
+    rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(f)
 }
 
 #[test]
@@ -69,10 +52,7 @@ fn same_seed_same_bytes_with_one_or_two_threads() {
     let (ta, tb, tc) = (tree(&a), tree(&b), tree(&c));
     assert_eq!(ta.len(), 6, "3 scans and 3 label files");
     assert!(ta == tb, "1 and 2 threads gave different files");
-    assert!(
-        ta.iter().zip(&tc).all(|(x, y)| x.1 != y.1),
-        "another seed gives other scans"
-    );
+    assert!(ta.iter().zip(&tc).all(|(x, y)| x.1 != y.1), "another seed gives other scans");
     for d in [a, b, c] {
         std::fs::remove_dir_all(d).unwrap();
     }
@@ -101,23 +81,14 @@ fn written_scans_read_back_and_complete_datasets_are_reused() {
     let again = ensure_dataset(&cfg, &dir, false).unwrap();
     assert_eq!((again.seconds, again.points), (0.0, summary.points));
     // fewer scans: remade, and the extra frame is gone
-    let fewer = SynthConfig {
-        sequences: vec![SequenceSpec {
-            sequence: 3,
-            scans: 1,
-        }],
-        ..cfg.clone()
-    };
+    let fewer = SynthConfig { sequences: vec![SequenceSpec { sequence: 3, scans: 1 }], ..cfg.clone() };
     let s = ensure_dataset(&fewer, &dir, false).unwrap();
     assert!(s.seconds > 0.0);
     assert_eq!(list_scans(&dir, &[3, 8]).unwrap().len(), 1);
     // a folder with scans that no synthetic run made is refused, naming the folder
     std::fs::remove_file(dir.join("synth.json")).unwrap();
     let err = generate_dataset(&cfg, &dir, false).unwrap_err();
-    assert!(
-        err.contains("velodyne") && err.contains("did not make"),
-        "{err}"
-    );
+    assert!(err.contains("velodyne") && err.contains("did not make"), "{err}");
     // a file where the dataset folder should be is an error naming it, not a panic
     let file = dir.join("not-a-folder");
     std::fs::write(&file, b"x").unwrap();
@@ -137,21 +108,10 @@ fn default_run_has_every_class_in_plausible_shares() {
     for (k, name) in CLASS_NAMES.iter().enumerate().skip(1) {
         assert!(h[k] > 0, "class {name} never appears in the default run");
     }
-    assert!(
-        total as f64 / 48.0 > 90_000.0 && (total as f64 / 48.0) < 140_000.0,
-        "{total} points"
-    );
+    assert!(total as f64 / 48.0 > 90_000.0 && (total as f64 / 48.0) < 140_000.0, "{total} points");
     assert!(share("road") > 0.15, "road {}", share("road"));
     assert!(share("building") > 0.05, "building {}", share("building"));
-    assert!(
-        share("vegetation") > 0.05,
-        "vegetation {}",
-        share("vegetation")
-    );
-    assert!(
-        share("person") < 0.02 && share("person") < share("car") / 5.0,
-        "person {}",
-        share("person")
-    );
+    assert!(share("vegetation") > 0.05, "vegetation {}", share("vegetation"));
+    assert!(share("person") < 0.02 && share("person") < share("car") / 5.0, "person {}", share("person"));
     assert!(share("traffic-sign") < 0.01 && share("pole") < 0.02);
 }

@@ -23,25 +23,15 @@ fn synthetic_class_shares_are_near_the_real_ones() {
     }
     assert_eq!(labeled, 3, "the sample has 3 labeled scans");
     let synth = simulate_histogram(&SynthConfig::default());
-    let (rt, st) = (
-        real.iter().sum::<u64>() as f64,
-        synth.iter().sum::<u64>() as f64,
-    );
+    let (rt, st) = (real.iter().sum::<u64>() as f64, synth.iter().sum::<u64>() as f64);
     println!("{:<14} {:>8} {:>8}", "class", "real", "synth");
     for (k, name) in CLASS_NAMES.iter().enumerate() {
-        println!(
-            "{name:<14} {:>7.2}% {:>7.2}%",
-            100.0 * real[k] as f64 / rt,
-            100.0 * synth[k] as f64 / st
-        );
+        println!("{name:<14} {:>7.2}% {:>7.2}%", 100.0 * real[k] as f64 / rt, 100.0 * synth[k] as f64 / st);
     }
     // the big classes of the real street are big in the simulator too (within a factor of 3)
     for name in ["road", "sidewalk", "building", "vegetation", "car"] {
         let k = CLASS_NAMES.iter().position(|n| *n == name).unwrap();
         let (r, s) = (real[k] as f64 / rt, synth[k] as f64 / st);
-        assert!(
-            s > r / 3.0 && s < r * 3.0,
-            "{name}: real {r:.3} synthetic {s:.3}"
-        );
+        assert!(s > r / 3.0 && s < r * 3.0, "{name}: real {r:.3} synthetic {s:.3}");
     }
 }

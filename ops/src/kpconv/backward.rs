@@ -28,14 +28,7 @@ pub fn kpconv_grad_weights<T: Float>(
     let n = g.query_points.len();
     let kc = g.k() * cin;
     let inf = Influence::new(g.kernel_points, g.sigma);
-    let job = GradW {
-        g,
-        inf: &inf,
-        x: features,
-        dy: grad_out,
-        cin,
-        cout,
-    };
+    let job = GradW { g, inf: &inf, x: features, dy: grad_out, cin, cout };
     let mut sum_t = vec![T::ZERO; cout * kc];
     job.reduce(0, n.div_ceil(GRAD_W_CHUNK), &mut sum_t);
     // [Cout, K*Cin] -> [K*Cin, Cout]
@@ -67,10 +60,7 @@ impl<T: Float> GradW<'_, T> {
             len => {
                 let mid = lo + len / 2;
                 let mut right = vec![T::ZERO; out.len()];
-                rayon::join(
-                    || self.reduce(lo, mid, out),
-                    || self.reduce(mid, hi, &mut right),
-                );
+                rayon::join(|| self.reduce(lo, mid, out), || self.reduce(mid, hi, &mut right));
                 out.iter_mut().zip(&right).for_each(|(o, &r)| *o += r);
             }
         }
@@ -78,11 +68,7 @@ impl<T: Float> GradW<'_, T> {
 
     /// One chunk: its blocks of queries, each a fused gather into `A` then `out += dOut_blk^T A`.
     fn leaf(&self, chunk: usize, out: &mut [T]) {
-        let (n, kc, cout) = (
-            self.g.query_points.len(),
-            self.inf.k() * self.cin,
-            self.cout,
-        );
+        let (n, kc, cout) = (self.g.query_points.len(), self.inf.k() * self.cin, self.cout);
         let mut a = vec![T::ZERO; BLOCK * kc];
         let mut w = vec![T::ZERO; self.inf.scratch_len()];
         let end = ((chunk + 1) * GRAD_W_CHUNK).min(n);
@@ -142,15 +128,7 @@ pub fn kpconv_grad_features<T: Float>(
         |(bm, d2), (b, dx_blk)| {
             let rows = dx_blk.len() / cin;
             let bm = &mut bm[..rows * kco];
-            with_simd(ScatterBlock {
-                g,
-                inf: &inf,
-                grad_out,
-                cout,
-                m0: b * BLOCK,
-                bm: &mut *bm,
-                w: d2,
-            });
+            with_simd(ScatterBlock { g, inf: &inf, grad_out, cout, m0: b * BLOCK, bm: &mut *bm, w: d2 });
             autograd::linalg::gemm(rows, cin, kco, bm, false, &wt, false, dx_blk, T::ONE, false);
         },
     );
@@ -172,15 +150,7 @@ struct ScatterBlock<'a, T> {
 impl<T: Float> SimdBody for ScatterBlock<'_, T> {
     #[inline(always)]
     fn run(self) {
-        let ScatterBlock {
-            g,
-            inf,
-            grad_out,
-            cout,
-            m0,
-            bm,
-            w,
-        } = self;
+        let ScatterBlock { g, inf, grad_out, cout, m0, bm, w } = self;
         let kco = inf.k() * cout;
         let inv = g.neighbors.inverse();
         let h = g.neighbors.h();

@@ -22,15 +22,7 @@ pub(crate) struct AccumulateBlock<'a, T> {
 impl<T: Float> SimdBody for AccumulateBlock<'_, T> {
     #[inline(always)]
     fn run(self) {
-        let AccumulateBlock {
-            g,
-            inf,
-            x,
-            cin,
-            q0,
-            a,
-            w,
-        } = self;
+        let AccumulateBlock { g, inf, x, cin, q0, a, w } = self;
         let kc = inf.k() * cin;
         let shadow = g.neighbors.n_support() as u32;
         a.fill(T::ZERO);
@@ -78,27 +70,8 @@ pub fn kpconv_forward<T: Float>(
         |(a, d2), (b, out_blk)| {
             let rows = out_blk.len() / cout;
             let a = &mut a[..rows * kc];
-            with_simd(AccumulateBlock {
-                g,
-                inf: &inf,
-                x: features,
-                cin,
-                q0: b * BLOCK,
-                a: &mut *a,
-                w: d2,
-            });
-            autograd::linalg::gemm(
-                rows,
-                cout,
-                kc,
-                a,
-                false,
-                weights,
-                false,
-                out_blk,
-                T::ONE,
-                false,
-            );
+            with_simd(AccumulateBlock { g, inf: &inf, x: features, cin, q0: b * BLOCK, a: &mut *a, w: d2 });
+            autograd::linalg::gemm(rows, cout, kc, a, false, weights, false, out_blk, T::ONE, false);
         },
     );
     Ok(out)

@@ -81,10 +81,7 @@ impl<T: Float> KpConvGeometry<'_, T> {
             return Err(OpsError::new(op, "kernel_points is empty ([0, 3])"));
         }
         if !(self.sigma.is_finite() && self.sigma > T::ZERO) {
-            return Err(OpsError::new(
-                op,
-                format!("sigma = {} must be finite and > 0", self.sigma),
-            ));
+            return Err(OpsError::new(op, format!("sigma = {} must be finite and > 0", self.sigma)));
         }
         check_finite_points(op, "query_points", self.query_points)?;
         check_finite_points(op, "support_points", self.support_points)?;
@@ -92,13 +89,7 @@ impl<T: Float> KpConvGeometry<'_, T> {
     }
 
     /// Checks a weight tensor `[K, Cin, Cout]`.
-    pub(crate) fn check_weights(
-        &self,
-        op: &'static str,
-        weights: &[T],
-        cin: usize,
-        cout: usize,
-    ) -> Result<()> {
+    pub(crate) fn check_weights(&self, op: &'static str, weights: &[T], cin: usize, cout: usize) -> Result<()> {
         if cin.checked_mul(cout).and_then(|v| v.checked_mul(self.k())) != Some(weights.len()) {
             return Err(OpsError::new(
                 op,
@@ -118,13 +109,7 @@ impl<T: Float> KpConvGeometry<'_, T> {
     }
 
     /// Checks an output-shaped tensor `[N, Cout]` named `tensor`.
-    pub(crate) fn check_out(
-        &self,
-        op: &'static str,
-        tensor: &str,
-        v: &[T],
-        cout: usize,
-    ) -> Result<()> {
+    pub(crate) fn check_out(&self, op: &'static str, tensor: &str, v: &[T], cout: usize) -> Result<()> {
         check_len(op, tensor, v, self.query_points.len(), cout)
     }
 }

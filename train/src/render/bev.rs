@@ -21,12 +21,7 @@ pub struct BevOptions {
 impl Default for BevOptions {
     /// 50 m around the sensor at 0.1 m per pixel, with a legend.
     fn default() -> Self {
-        BevOptions {
-            half_extent: 50.0,
-            pixels: 1000,
-            legend: true,
-            title: String::new(),
-        }
+        BevOptions { half_extent: 50.0, pixels: 1000, legend: true, title: String::new() }
     }
 }
 
@@ -36,24 +31,13 @@ const RING: [u8; 3] = [238, 238, 238];
 const LEGEND_WIDTH: usize = 270;
 
 /// Renders the scan; `labels` (one per point) may be absent, then every point is grey.
-pub fn render_bev(
-    scan: &Scan,
-    labels: Option<&[u32]>,
-    by: ColorBy,
-    opts: &BevOptions,
-) -> Result<Image, String> {
+pub fn render_bev(scan: &Scan, labels: Option<&[u32]>, by: ColorBy, opts: &BevOptions) -> Result<Image, String> {
     if let Some(l) = labels {
         if l.len() != scan.len() {
-            return Err(format!(
-                "{} labels for a scan of {} points",
-                l.len(),
-                scan.len()
-            ));
+            return Err(format!("{} labels for a scan of {} points", l.len(), scan.len()));
         }
     }
-    let usable = opts.half_extent.is_finite()
-        && opts.half_extent > 0.0
-        && (64..=8192).contains(&opts.pixels);
+    let usable = opts.half_extent.is_finite() && opts.half_extent > 0.0 && (64..=8192).contains(&opts.pixels);
     if !usable {
         return Err(format!(
             "bird's-eye view needs a positive extent and 64 to 8192 pixels, got {} m and {} px",
@@ -67,8 +51,7 @@ pub fn render_bev(
     let to_px = |x: f32, y: f32| -> Option<(usize, usize)> {
         let col = (opts.half_extent - y) * px_per_m;
         let row = (opts.half_extent - x) * px_per_m;
-        (col >= 0.0 && row >= 0.0 && (col as usize) < n && (row as usize) < n)
-            .then_some((col as usize, row as usize))
+        (col >= 0.0 && row >= 0.0 && (col as usize) < n && (row as usize) < n).then_some((col as usize, row as usize))
     };
     // range rings every 10 m
     let c = n as f32 / 2.0;
@@ -111,14 +94,7 @@ fn scale_bar(img: &mut Image, px_per_m: f32) {
     img.text("10 m", x + len / 2 - 24, y - 22, 2, INK);
 }
 
-fn legend(
-    img: &mut Image,
-    x0: usize,
-    scan: &Scan,
-    labels: Option<&[u32]>,
-    by: ColorBy,
-    title: &str,
-) {
+fn legend(img: &mut Image, x0: usize, scan: &Scan, labels: Option<&[u32]>, by: ColorBy, title: &str) {
     img.fill_rect(x0, 0, 2, img.height, [200, 200, 200]);
     let x = x0 + 14;
     let mut y = 14;
@@ -161,12 +137,7 @@ fn legend(
             for t in (1..NUM_TRAIN_IDS).chain([0]) {
                 if points[t] > 0 {
                     let pct = 100.0 * points[t] as f64 / total;
-                    line(
-                        img,
-                        &format!("{:<13}{pct:4.1}%", CLASS_NAMES[t]),
-                        Some(class_color(t as u8)),
-                        &mut y,
-                    );
+                    line(img, &format!("{:<13}{pct:4.1}%", CLASS_NAMES[t]), Some(class_color(t as u8)), &mut y);
                 }
             }
         }
@@ -201,15 +172,9 @@ mod tests {
 
     #[test]
     fn points_land_where_they_should() {
-        let scan = Scan {
-            xyz: vec![[10.0, 0.0, -1.7], [0.0, 20.0, 0.0], [10.0, 0.0, 1.0]],
-            remission: vec![0.0; 3],
-        };
+        let scan = Scan { xyz: vec![[10.0, 0.0, -1.7], [0.0, 20.0, 0.0], [10.0, 0.0, 1.0]], remission: vec![0.0; 3] };
         let labels = [40, 50, pack_label(10, 1)];
-        let opts = BevOptions {
-            legend: false,
-            ..BevOptions::default()
-        };
+        let opts = BevOptions { legend: false, ..BevOptions::default() };
         let img = render_bev(&scan, Some(&labels), ColorBy::Class, &opts).unwrap();
         assert_eq!((img.width, img.height), (1000, 1000));
         // 10 m forward: row 400; the car (higher) is drawn over the road
@@ -217,13 +182,7 @@ mod tests {
         // 20 m to the left: column 300
         assert_eq!(img.get(300, 500), [255, 200, 0]);
         assert!(render_bev(&scan, Some(&labels[..2]), ColorBy::Class, &opts).is_err());
-        let with_legend = render_bev(
-            &scan,
-            Some(&labels),
-            ColorBy::Instance,
-            &BevOptions::default(),
-        )
-        .unwrap();
+        let with_legend = render_bev(&scan, Some(&labels), ColorBy::Instance, &BevOptions::default()).unwrap();
         assert_eq!(with_legend.width, 1000 + LEGEND_WIDTH);
     }
 }

@@ -22,9 +22,7 @@ impl std::str::FromStr for ColorBy {
         match s {
             "class" => Ok(ColorBy::Class),
             "instance" => Ok(ColorBy::Instance),
-            _ => Err(format!(
-                "unknown colouring '{s}': expected class or instance"
-            )),
+            _ => Err(format!("unknown colouring '{s}': expected class or instance")),
         }
     }
 }

@@ -17,11 +17,7 @@ pub struct Image {
 impl Image {
     /// An image filled with `color`.
     pub fn new(width: usize, height: usize, color: [u8; 3]) -> Image {
-        Image {
-            width,
-            height,
-            rgb: vec![color; width * height],
-        }
+        Image { width, height, rgb: vec![color; width * height] }
     }
 
     /// Sets a pixel; outside the image nothing happens.
@@ -59,8 +55,7 @@ impl Image {
             enc.set_depth(png::BitDepth::Eight);
             let mut w = enc.write_header().map_err(|e| format!("png header: {e}"))?;
             let flat: Vec<u8> = self.rgb.iter().flatten().copied().collect();
-            w.write_image_data(&flat)
-                .map_err(|e| format!("png data: {e}"))?;
+            w.write_image_data(&flat).map_err(|e| format!("png data: {e}"))?;
             w.finish().map_err(|e| format!("png end: {e}"))?;
         }
         Ok(out)
@@ -70,8 +65,6 @@ impl Image {
 /// Writes `img` as a PNG file (temporary file, then rename).
 pub fn write_png(path: impl AsRef<Path>, img: &Image) -> Result<(), String> {
     let path = path.as_ref();
-    let bytes = img
-        .encode_png()
-        .map_err(|e| format!("{}: {e}", path.display()))?;
+    let bytes = img.encode_png().map_err(|e| format!("{}: {e}", path.display()))?;
     write_atomic(path, &bytes).map_err(|e| e.to_string())
 }

@@ -24,11 +24,7 @@ pub fn write_ply(
             scan.remission.len()
         ));
     }
-    let format = if ascii {
-        "ascii"
-    } else {
-        "binary_little_endian"
-    };
+    let format = if ascii { "ascii" } else { "binary_little_endian" };
     let mut header = format!(
         "ply\nformat {format} 1.0\ncomment panoster view\nelement vertex {n}\n\
          property float x\nproperty float y\nproperty float z\n\
@@ -43,11 +39,7 @@ pub fn write_ply(
         let mut text = String::with_capacity(n * 48);
         for i in 0..n {
             let (p, c) = (scan.xyz[i], colors[i]);
-            let _ = write!(
-                text,
-                "{} {} {} {} {} {} {}",
-                p[0], p[1], p[2], c[0], c[1], c[2], scan.remission[i]
-            );
+            let _ = write!(text, "{} {} {} {} {} {} {}", p[0], p[1], p[2], c[0], c[1], c[2], scan.remission[i]);
             if let Some(l) = labels {
                 let _ = write!(text, " {}", l[i]);
             }
@@ -77,10 +69,7 @@ mod tests {
     #[test]
     fn binary_and_ascii_ply_have_the_right_size_and_rows() {
         let dir = std::env::temp_dir().join(format!("panoster-ply-{}", std::process::id()));
-        let scan = Scan {
-            xyz: vec![[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]],
-            remission: vec![0.5, 0.25],
-        };
+        let scan = Scan { xyz: vec![[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]], remission: vec![0.5, 0.25] };
         let colors = [[255, 0, 0], [0, 255, 0]];
         let bin = dir.join("a.ply");
         write_ply(&bin, &scan, &colors, Some(&[40, 10]), false).unwrap();

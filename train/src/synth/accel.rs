@@ -60,22 +60,10 @@ fn view_of(b: &Aabb, height: f64) -> (Entry, Option<(f64, f64)>) {
     let dz_near = height.clamp(b.min[2], b.max[2]) - height;
     let near = (rho_near * rho_near + dz_near * dz_near).sqrt();
     let tan = |dz: f64, rho: f64, inf: f64| if rho > 0.0 { dz / rho } else { inf };
-    let tan_lo = if dz_lo < 0.0 {
-        tan(dz_lo, rho_near, f64::NEG_INFINITY)
-    } else {
-        tan(dz_lo, rho_far, f64::NEG_INFINITY)
-    };
-    let tan_hi = if dz_hi > 0.0 {
-        tan(dz_hi, rho_near, f64::INFINITY)
-    } else {
-        tan(dz_hi, rho_far, f64::INFINITY)
-    };
-    let entry = Entry {
-        near,
-        tan_lo,
-        tan_hi,
-        prim: 0,
-    };
+    let tan_lo =
+        if dz_lo < 0.0 { tan(dz_lo, rho_near, f64::NEG_INFINITY) } else { tan(dz_lo, rho_far, f64::NEG_INFINITY) };
+    let tan_hi = if dz_hi > 0.0 { tan(dz_hi, rho_near, f64::INFINITY) } else { tan(dz_hi, rho_far, f64::INFINITY) };
+    let entry = Entry { near, tan_lo, tan_hi, prim: 0 };
     if rho_near == 0.0 {
         return (entry, None);
     }
@@ -119,11 +107,7 @@ impl AzimuthIndex {
             entries.extend(v);
             starts.push(entries.len() as u32);
         }
-        AzimuthIndex {
-            bin_width,
-            starts,
-            entries,
-        }
+        AzimuthIndex { bin_width, starts, entries }
     }
 
     /// The entries a ray with direction `d` may hit, nearest first.

@@ -26,8 +26,7 @@ impl Footprint {
     fn corners(&self) -> [[f64; 2]; 4] {
         let (s, c) = self.yaw.sin_cos();
         let (l, w) = (self.half_len, self.half_wid);
-        [(l, w), (l, -w), (-l, -w), (-l, w)]
-            .map(|(a, b)| [self.u + c * a - s * b, self.v + s * a + c * b])
+        [(l, w), (l, -w), (-l, -w), (-l, w)].map(|(a, b)| [self.u + c * a - s * b, self.v + s * a + c * b])
     }
 
     /// True when the two rectangles overlap (separating-axis test).
@@ -44,9 +43,7 @@ impl Footprint {
                 let proj = |pts: &[[f64; 2]; 4]| {
                     pts.iter()
                         .map(|p| p[0] * axis[0] + p[1] * axis[1])
-                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
-                            (lo.min(x), hi.max(x))
-                        })
+                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| (lo.min(x), hi.max(x)))
                 };
                 let (a0, a1) = proj(&ca);
                 let (b0, b1) = proj(&cb);
@@ -81,13 +78,7 @@ impl SceneBuilder {
     pub fn new() -> SceneBuilder {
         SceneBuilder {
             prims: Vec::new(),
-            footprints: vec![Footprint {
-                u: -0.5,
-                v: 0.0,
-                half_len: 4.5,
-                half_wid: 2.0,
-                yaw: 0.0,
-            }],
+            footprints: vec![Footprint { u: -0.5, v: 0.0, half_len: 4.5, half_wid: 2.0, yaw: 0.0 }],
             next_instance: Vec::new(),
         }
     }
@@ -109,11 +100,7 @@ impl SceneBuilder {
 
     /// Adds a solid with a full label (raw id and instance).
     pub fn add(&mut self, shape: Shape, label: u32, remission: f32) {
-        self.prims.push(Primitive {
-            shape,
-            label,
-            remission,
-        });
+        self.prims.push(Primitive { shape, label, remission });
     }
 
     /// Adds a stuff solid (instance 0).
@@ -141,24 +128,11 @@ impl SceneBuilder {
     }
 
     /// The scene in the sensor frame: everything rotated by the street's yaw about the sensor.
-    pub fn finish(
-        self,
-        mut ground: GroundMap,
-        street_yaw: f64,
-        sensor_height: f64,
-        max_range: f64,
-    ) -> Scene {
+    pub fn finish(self, mut ground: GroundMap, street_yaw: f64, sensor_height: f64, max_range: f64) -> Scene {
         let (sin, cos) = street_yaw.sin_cos();
         ground.cos = cos;
         ground.sin = sin;
-        let prims = self
-            .prims
-            .into_iter()
-            .map(|p| Primitive {
-                shape: p.shape.rotated(cos, sin),
-                ..p
-            })
-            .collect();
+        let prims = self.prims.into_iter().map(|p| Primitive { shape: p.shape.rotated(cos, sin), ..p }).collect();
         Scene::new(prims, ground, sensor_height, max_range)
     }
 }
@@ -169,24 +143,13 @@ mod tests {
 
     #[test]
     fn footprints_overlap_exactly_when_they_touch() {
-        let a = Footprint {
-            u: 0.0,
-            v: 0.0,
-            half_len: 2.0,
-            half_wid: 1.0,
-            yaw: 0.0,
-        };
+        let a = Footprint { u: 0.0, v: 0.0, half_len: 2.0, half_wid: 1.0, yaw: 0.0 };
         let mut b = Footprint { u: 4.5, ..a };
         assert!(!a.overlaps(&b));
         b.u = 3.5;
         assert!(a.overlaps(&b));
         // rotated 90 degrees at (0, 2.5): its half length now spans v from 0.5 to 4.5
-        let c = Footprint {
-            u: 0.0,
-            v: 2.5,
-            yaw: std::f64::consts::FRAC_PI_2,
-            ..a
-        };
+        let c = Footprint { u: 0.0, v: 2.5, yaw: std::f64::consts::FRAC_PI_2, ..a };
         assert!(a.overlaps(&c));
         let d = Footprint { v: 3.5, ..c };
         assert!(!a.overlaps(&d));
@@ -198,10 +161,6 @@ mod tests {
         assert_eq!(b.new_instance(10), pack_label(10, 1));
         assert_eq!(b.new_instance(30), pack_label(30, 1));
         assert_eq!(b.new_instance(10), pack_label(10, 2));
-        assert_eq!(
-            b.new_instance(252),
-            pack_label(252, 3),
-            "moving cars count with cars"
-        );
+        assert_eq!(b.new_instance(252), pack_label(252, 3), "moving cars count with cars");
     }
 }

@@ -2,9 +2,7 @@
 //! manifest (`synth.json`) that lets the training code reuse a complete dataset instead of making it again.
 
 use super::{simulate_scan, SceneConfig};
-use eval::kitti::{
-    raw_to_train, sequence_dir, unpack_label, write_atomic, write_labels, write_scan, NUM_TRAIN_IDS,
-};
+use eval::kitti::{raw_to_train, sequence_dir, unpack_label, write_atomic, write_labels, write_scan, NUM_TRAIN_IDS};
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -42,16 +40,7 @@ impl Default for SynthConfig {
     fn default() -> Self {
         SynthConfig {
             seed: 0,
-            sequences: vec![
-                SequenceSpec {
-                    sequence: 0,
-                    scans: 40,
-                },
-                SequenceSpec {
-                    sequence: 8,
-                    scans: 8,
-                },
-            ],
+            sequences: vec![SequenceSpec { sequence: 0, scans: 40 }, SequenceSpec { sequence: 8, scans: 8 }],
             scene: SceneConfig::default(),
         }
     }
@@ -60,10 +49,7 @@ impl Default for SynthConfig {
 impl SynthConfig {
     /// All (sequence, frame) pairs, in order.
     pub fn jobs(&self) -> Vec<(u32, u32)> {
-        self.sequences
-            .iter()
-            .flat_map(|s| (0..s.scans as u32).map(move |f| (s.sequence, f)))
-            .collect()
+        self.sequences.iter().flat_map(|s| (0..s.scans as u32).map(move |f| (s.sequence, f))).collect()
     }
 
     fn validate(&self) -> Result<(), String> {
@@ -71,16 +57,10 @@ impl SynthConfig {
         let mut seen = std::collections::BTreeSet::new();
         for s in &self.sequences {
             if s.sequence > 99 || !seen.insert(s.sequence) {
-                return Err(format!(
-                    "sequence {} is out of range 0-99 or listed twice",
-                    s.sequence
-                ));
+                return Err(format!("sequence {} is out of range 0-99 or listed twice", s.sequence));
             }
             if s.scans > 999_999 {
-                return Err(format!(
-                    "sequence {:02}: too many scans ({})",
-                    s.sequence, s.scans
-                ));
+                return Err(format!("sequence {:02}: too many scans ({})", s.sequence, s.scans));
             }
         }
         if self.jobs().is_empty() {
@@ -141,9 +121,7 @@ pub fn simulate_histogram(cfg: &SynthConfig) -> [u64; NUM_TRAIN_IDS] {
     let hists: Vec<[u64; NUM_TRAIN_IDS]> = cfg
         .jobs()
         .par_iter()
-        .map(|&(seq, frame)| {
-            class_histogram(&simulate_scan(scan_seed(cfg.seed, seq, frame), &cfg.scene).1)
-        })
+        .map(|&(seq, frame)| class_histogram(&simulate_scan(scan_seed(cfg.seed, seq, frame), &cfg.scene).1))
         .collect();
     let mut total = [0u64; NUM_TRAIN_IDS];
     for h in hists {
@@ -192,11 +170,7 @@ fn prepare(cfg: &SynthConfig, out: &Path) -> Result<(), String> {
     seqs.sort_unstable();
     seqs.dedup();
     for seq in seqs {
-        let keep = cfg
-            .sequences
-            .iter()
-            .find(|s| s.sequence == seq)
-            .map_or(0, |s| s.scans);
+        let keep = cfg.sequences.iter().find(|s| s.sequence == seq).map_or(0, |s| s.scans);
         for (folder, ext) in [("velodyne", "bin"), ("labels", "label")] {
             let dir = sequence_dir(out, seq).join(folder);
             let Ok(entries) = std::fs::read_dir(&dir) else {
@@ -204,10 +178,7 @@ fn prepare(cfg: &SynthConfig, out: &Path) -> Result<(), String> {
             };
             for e in entries.filter_map(|e| e.ok()) {
                 let name = e.file_name().to_string_lossy().into_owned();
-                let Some(frame) = name
-                    .strip_suffix(&format!(".{ext}"))
-                    .and_then(|s| s.parse::<usize>().ok())
-                else {
+                let Some(frame) = name.strip_suffix(&format!(".{ext}")).and_then(|s| s.parse::<usize>().ok()) else {
                     continue;
                 };
                 if old.is_none() {
@@ -227,12 +198,7 @@ fn prepare(cfg: &SynthConfig, out: &Path) -> Result<(), String> {
     write_manifest(out, cfg, &Summary::default(), false)
 }
 
-fn write_manifest(
-    out: &Path,
-    cfg: &SynthConfig,
-    summary: &Summary,
-    complete: bool,
-) -> Result<(), String> {
+fn write_manifest(out: &Path, cfg: &SynthConfig, summary: &Summary, complete: bool) -> Result<(), String> {
     let manifest = Manifest {
         generator: "panoster synth".into(),
         version: GENERATOR_VERSION,
@@ -256,11 +222,10 @@ pub fn generate_dataset(cfg: &SynthConfig, out: &Path, progress: bool) -> Result
     let jobs = cfg.jobs();
     let bar = if progress {
         let bar = ProgressBar::new(jobs.len() as u64);
-        let style = ProgressStyle::with_template(
-            "synth [{bar:32}] {pos}/{len} scans  {per_sec}  elapsed {elapsed}  ETA {eta}",
-        )
-        .map_err(|e| format!("progress bar template: {e}"))?
-        .progress_chars("=> ");
+        let style =
+            ProgressStyle::with_template("synth [{bar:32}] {pos}/{len} scans  {per_sec}  elapsed {elapsed}  ETA {eta}")
+                .map_err(|e| format!("progress bar template: {e}"))?
+                .progress_chars("=> ");
         bar.set_style(style);
         bar
     } else {
@@ -273,24 +238,15 @@ pub fn generate_dataset(cfg: &SynthConfig, out: &Path, progress: bool) -> Result
             let (scan, labels) = simulate_scan(scan_seed(cfg.seed, seq, frame), &cfg.scene);
             let dir = sequence_dir(out, seq);
             let name = format!("{frame:06}");
-            write_scan(dir.join("velodyne").join(format!("{name}.bin")), &scan)
-                .map_err(|e| e.to_string())?;
-            write_labels(dir.join("labels").join(format!("{name}.label")), &labels)
-                .map_err(|e| e.to_string())?;
+            write_scan(dir.join("velodyne").join(format!("{name}.bin")), &scan).map_err(|e| e.to_string())?;
+            write_labels(dir.join("labels").join(format!("{name}.label")), &labels).map_err(|e| e.to_string())?;
             bar.inc(1);
-            Ok((
-                scan.len(),
-                class_histogram(&labels),
-                instance_counts(&labels),
-            ))
+            Ok((scan.len(), class_histogram(&labels), instance_counts(&labels)))
         })
         .collect();
     bar.finish_and_clear();
-    let mut summary = Summary {
-        class_points: vec![0; NUM_TRAIN_IDS],
-        class_instances: vec![0; NUM_TRAIN_IDS],
-        ..Summary::default()
-    };
+    let mut summary =
+        Summary { class_points: vec![0; NUM_TRAIN_IDS], class_instances: vec![0; NUM_TRAIN_IDS], ..Summary::default() };
     for r in results {
         let (n, h, inst) = r?;
         summary.scans += 1;
@@ -311,19 +267,11 @@ pub fn ensure_dataset(cfg: &SynthConfig, out: &Path, progress: bool) -> Result<S
     if let Some(m) = read_manifest(out) {
         let complete = cfg.jobs().iter().all(|&(seq, frame)| {
             let dir = sequence_dir(out, seq);
-            dir.join("velodyne")
-                .join(format!("{frame:06}.bin"))
-                .is_file()
-                && dir
-                    .join("labels")
-                    .join(format!("{frame:06}.label"))
-                    .is_file()
+            dir.join("velodyne").join(format!("{frame:06}.bin")).is_file()
+                && dir.join("labels").join(format!("{frame:06}.label")).is_file()
         });
         if m.complete && m.version == GENERATOR_VERSION && &m.config == cfg && complete {
-            return Ok(Summary {
-                seconds: 0.0,
-                ..m.summary
-            });
+            return Ok(Summary { seconds: 0.0, ..m.summary });
         }
     }
     generate_dataset(cfg, out, progress)

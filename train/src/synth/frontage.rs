@@ -35,14 +35,7 @@ fn verge(b: &mut SceneBuilder, rng: &mut SceneRng, st: &Street, side: &Side) {
         (raw::OTHER_GROUND, rng.random_range(0.2..0.35))
     };
     for u in st.cut((-EXTENT, EXTENT)) {
-        stuff::slab(
-            b,
-            u,
-            st.v_range(side, start, side.front),
-            h.max(0.03),
-            raw_id,
-            rem,
-        );
+        stuff::slab(b, u, st.v_range(side, start, side.front), h.max(0.03), raw_id, rem);
     }
     // a planted strip: bushes along the verge
     if side.front - start > 1.5 && rng.random_bool(0.75) {
@@ -67,22 +60,10 @@ fn urban(b: &mut SceneBuilder, rng: &mut SceneRng, st: &Street, side: &Side, run
         let depth = rng.random_range(8.0..16.0);
         let height = rng.random_range(6.0..22.0);
         let d0 = side.front + setback;
-        stuff::building(
-            b,
-            rng,
-            (u, u + len),
-            st.v_range(side, d0, d0 + depth),
-            height,
-        );
+        stuff::building(b, rng, (u, u + len), st.v_range(side, d0, d0 + depth), height);
         if setback > 1.4 && rng.random_bool(0.45) {
             let h = rng.random_range(0.8..1.8);
-            stuff::hedge(
-                b,
-                rng,
-                (u + 0.5, u + len - 0.5),
-                st.v(side, side.front + 0.65),
-                h,
-            );
+            stuff::hedge(b, rng, (u + 0.5, u + len - 0.5), st.v(side, side.front + 0.65), h);
         }
         u += len;
         if rng.random_bool(0.4) {
@@ -118,22 +99,9 @@ fn suburban(b: &mut SceneBuilder, rng: &mut SceneRng, st: &Street, side: &Side, 
         let depth = rng.random_range(7.0..12.0);
         let d0 = side.front + setback;
         let height = rng.random_range(4.0..9.5);
-        stuff::building(
-            b,
-            rng,
-            (hu, hu + house),
-            st.v_range(side, d0, d0 + depth),
-            height,
-        );
+        stuff::building(b, rng, (hu, hu + house), st.v_range(side, d0, d0 + depth), height);
         let lawn = st.v_range(side, side.front, d0);
-        stuff::slab(
-            b,
-            (u, u + lot),
-            lawn,
-            yard_h.max(0.04),
-            raw::TERRAIN,
-            rng.random_range(0.25..0.4),
-        );
+        stuff::slab(b, (u, u + lot), lawn, yard_h.max(0.04), raw::TERRAIN, rng.random_range(0.25..0.4));
         let line = st.v(side, side.front + 0.3);
         match rng.random_range(0..10) {
             0..=1 => {
@@ -142,13 +110,7 @@ fn suburban(b: &mut SceneBuilder, rng: &mut SceneRng, st: &Street, side: &Side, 
             }
             2..=7 => {
                 let r4 = rng.random_range(1.0..2.2);
-                stuff::hedge(
-                    b,
-                    rng,
-                    (u + 0.3, u + lot - 0.3),
-                    st.v(side, side.front + 0.7),
-                    r4,
-                );
+                stuff::hedge(b, rng, (u + 0.3, u + lot - 0.3), st.v(side, side.front + 0.7), r4);
             }
             _ => {}
         }

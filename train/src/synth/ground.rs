@@ -107,22 +107,8 @@ mod tests {
             cos: 1.0,
             sin: 0.0,
             rects: vec![
-                GroundRect {
-                    u0: -10.0,
-                    u1: 10.0,
-                    v0: -3.0,
-                    v1: 3.0,
-                    raw: ROAD,
-                    remission: 0.2,
-                },
-                GroundRect {
-                    u0: -10.0,
-                    u1: 10.0,
-                    v0: -6.0,
-                    v1: 6.0,
-                    raw: 44,
-                    remission: 0.3,
-                },
+                GroundRect { u0: -10.0, u1: 10.0, v0: -3.0, v1: 3.0, raw: ROAD, remission: 0.2 },
+                GroundRect { u0: -10.0, u1: 10.0, v0: -6.0, v1: 6.0, raw: 44, remission: 0.3 },
             ],
             markings: vec![Marking {
                 along_u: true,
@@ -143,11 +129,7 @@ mod tests {
         assert_eq!(g.material(1.0, 5.0).0, 44);
         assert_eq!(g.material(20.0, 0.0).0, 72);
         // rotated street: yaw 90 degrees puts the street's u along the sensor's y
-        let r = GroundMap {
-            cos: 0.0,
-            sin: 1.0,
-            ..g
-        };
+        let r = GroundMap { cos: 0.0, sin: 1.0, ..g };
         assert_eq!(r.material(0.0, 1.0).0, LANE_MARKING);
         assert_eq!(r.material(5.0, 1.0).0, 44);
     }

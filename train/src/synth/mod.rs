@@ -32,8 +32,8 @@ pub mod things;
 pub mod traffic;
 
 pub use dataset::{
-    class_histogram, ensure_dataset, generate_dataset, scan_seed, simulate_histogram, SequenceSpec,
-    Summary, SynthConfig,
+    class_histogram, ensure_dataset, generate_dataset, scan_seed, simulate_histogram, SequenceSpec, Summary,
+    SynthConfig,
 };
 pub use scene::{Hit, Primitive, Scene};
 pub use sensor::SensorConfig;
@@ -70,10 +70,6 @@ pub fn generate_scene(seed: u64, cfg: &SceneConfig) -> Scene {
     st.slabs(&mut b, &mut rng);
     frontage::build(&mut b, &mut rng, &st);
     traffic::build(&mut b, &mut rng, &st);
-    let yaw = if rng.random_bool(0.8) {
-        rng.random_range(-0.06..0.06)
-    } else {
-        rng.random_range(-0.35..0.35)
-    };
+    let yaw = if rng.random_bool(0.8) { rng.random_range(-0.06..0.06) } else { rng.random_range(-0.35..0.35) };
     b.finish(ground, yaw, cfg.sensor.height, cfg.sensor.max_range)
 }

@@ -23,14 +23,7 @@ impl Pose {
     /// A pose at (u, v) heading `yaw`.
     pub fn new(u: f64, v: f64, yaw: f64) -> Pose {
         let (sin, cos) = yaw.sin_cos();
-        Pose {
-            u,
-            v,
-            yaw,
-            z: 0.0,
-            cos,
-            sin,
-        }
+        Pose { u, v, yaw, z: 0.0, cos, sin }
     }
 
     /// The same pose standing on a surface at height `z`.
@@ -40,10 +33,7 @@ impl Pose {
 
     /// Street (u, v) of the local point (a, c).
     pub fn at(&self, a: f64, c: f64) -> (f64, f64) {
-        (
-            self.u + self.cos * a - self.sin * c,
-            self.v + self.sin * a + self.cos * c,
-        )
+        (self.u + self.cos * a - self.sin * c, self.v + self.sin * a + self.cos * c)
     }
 
     /// The same pose moved by (a, c) in its own frame.
@@ -54,78 +44,28 @@ impl Pose {
 
     /// A box standing on `z0` centred at local (a, c): size (length, width, height).
     #[allow(clippy::too_many_arguments)]
-    pub fn block(
-        &self,
-        b: &mut SceneBuilder,
-        a: f64,
-        c: f64,
-        z0: f64,
-        size: [f64; 3],
-        label: u32,
-        rem: f32,
-    ) {
+    pub fn block(&self, b: &mut SceneBuilder, a: f64, c: f64, z0: f64, size: [f64; 3], label: u32, rem: f32) {
         let (u, v) = self.at(a, c);
         b.add(Shape::block(u, v, z0 + self.z, size, self.yaw), label, rem);
     }
 
     /// An ellipsoid centred at local (a, c, z) with radii along (heading, left, up).
     #[allow(clippy::too_many_arguments)]
-    pub fn ellipsoid(
-        &self,
-        b: &mut SceneBuilder,
-        a: f64,
-        c: f64,
-        z: f64,
-        radii: [f64; 3],
-        label: u32,
-        rem: f32,
-    ) {
+    pub fn ellipsoid(&self, b: &mut SceneBuilder, a: f64, c: f64, z: f64, radii: [f64; 3], label: u32, rem: f32) {
         let (u, v) = self.at(a, c);
-        b.add(
-            Shape::ellipsoid([u, v, z + self.z], radii, self.yaw),
-            label,
-            rem,
-        );
+        b.add(Shape::ellipsoid([u, v, z + self.z], radii, self.yaw), label, rem);
     }
 
     /// A vertical cylinder at local (a, c) from `z0` to `z1`.
     #[allow(clippy::too_many_arguments)]
-    pub fn cylinder(
-        &self,
-        b: &mut SceneBuilder,
-        a: f64,
-        c: f64,
-        radius: f64,
-        z0: f64,
-        z1: f64,
-        label: u32,
-        rem: f32,
-    ) {
+    pub fn cylinder(&self, b: &mut SceneBuilder, a: f64, c: f64, radius: f64, z0: f64, z1: f64, label: u32, rem: f32) {
         let (u, v) = self.at(a, c);
-        b.add(
-            Shape::Cylinder {
-                center: [u, v],
-                radius,
-                z0: z0 + self.z,
-                z1: z1 + self.z,
-            },
-            label,
-            rem,
-        );
+        b.add(Shape::Cylinder { center: [u, v], radius, z0: z0 + self.z, z1: z1 + self.z }, label, rem);
     }
 
     /// A wheel (flat ellipsoid in the heading plane) of radius `r` and half thickness `w` at local (a, c).
     #[allow(clippy::too_many_arguments)]
-    pub fn wheel(
-        &self,
-        b: &mut SceneBuilder,
-        a: f64,
-        c: f64,
-        r: f64,
-        w: f64,
-        label: u32,
-        rem: f32,
-    ) {
+    pub fn wheel(&self, b: &mut SceneBuilder, a: f64, c: f64, r: f64, w: f64, label: u32, rem: f32) {
         self.ellipsoid(b, a, c, r, [r, w, r], label, rem);
     }
 }

@@ -44,21 +44,10 @@ pub struct Scene {
 
 impl Scene {
     /// Builds a scene and its index.
-    pub fn new(
-        prims: Vec<Primitive>,
-        ground: GroundMap,
-        sensor_height: f64,
-        max_range: f64,
-    ) -> Scene {
+    pub fn new(prims: Vec<Primitive>, ground: GroundMap, sensor_height: f64, max_range: f64) -> Scene {
         let bounds: Vec<_> = prims.iter().map(|p| p.shape.bounds()).collect();
         let index = AzimuthIndex::build(&bounds, sensor_height, AZIMUTH_BINS);
-        Scene {
-            prims,
-            ground,
-            sensor_height,
-            max_range,
-            index,
-        }
+        Scene { prims, ground, sensor_height, max_range, index }
     }
 
     /// The sensor position.
@@ -117,20 +106,13 @@ impl Scene {
     }
 
     fn finish(best: (f64, Option<u32>), max_range: f64) -> Option<Hit> {
-        (best.0 <= max_range).then_some(Hit {
-            t: best.0,
-            prim: best.1,
-        })
+        (best.0 <= max_range).then_some(Hit { t: best.0, prim: best.1 })
     }
 
     /// Label, base remission and unit surface normal of a hit along `d`.
     pub fn surface(&self, d: V3, hit: &Hit) -> (u32, f32, V3) {
         let o = self.origin();
-        let p = [
-            o[0] + hit.t * d[0],
-            o[1] + hit.t * d[1],
-            o[2] + hit.t * d[2],
-        ];
+        let p = [o[0] + hit.t * d[0], o[1] + hit.t * d[1], o[2] + hit.t * d[2]];
         match hit.prim {
             None => {
                 let (raw, rem) = self.ground.material(p[0], p[1]);

@@ -66,11 +66,7 @@ impl SensorConfig {
         let lower = self.beams - upper;
         let split = self.top_deg - 0.384 * fov;
         let lower_step = (split - self.bottom_deg) / lower as f64;
-        let upper_step = if upper > 1 {
-            (self.top_deg - split) / (upper - 1) as f64
-        } else {
-            0.0
-        };
+        let upper_step = if upper > 1 { (self.top_deg - split) / (upper - 1) as f64 } else { 0.0 };
         let mut out = Vec::with_capacity(self.beams);
         out.extend((0..upper).map(|i| self.top_deg - i as f64 * upper_step));
         out.extend((0..lower).map(|i| split - (i + 1) as f64 * lower_step));

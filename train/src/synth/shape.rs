@@ -84,12 +84,7 @@ fn slab(o: f64, d: f64, lo: f64, hi: f64) -> Option<(f64, f64)> {
 impl Shape {
     /// A box from its centre, full size (length along yaw, width, height) and yaw.
     pub fn cuboid(center: V3, size: V3, yaw: f64) -> Shape {
-        Shape::Cuboid {
-            center,
-            half: [size[0] / 2.0, size[1] / 2.0, size[2] / 2.0],
-            cos: yaw.cos(),
-            sin: yaw.sin(),
-        }
+        Shape::Cuboid { center, half: [size[0] / 2.0, size[1] / 2.0, size[2] / 2.0], cos: yaw.cos(), sin: yaw.sin() }
     }
 
     /// A box standing on height `z0`: footprint centre (x, y), size (length, width, height), yaw.
@@ -99,24 +94,14 @@ impl Shape {
 
     /// An ellipsoid from its centre, radii and yaw.
     pub fn ellipsoid(center: V3, radii: V3, yaw: f64) -> Shape {
-        Shape::Ellipsoid {
-            center,
-            radii,
-            cos: yaw.cos(),
-            sin: yaw.sin(),
-        }
+        Shape::Ellipsoid { center, radii, cos: yaw.cos(), sin: yaw.sin() }
     }
 
     /// Ray parameter of the first surface hit of `o + t d` with `t > 0`, when the origin is outside.
     #[inline]
     pub fn intersect(&self, o: V3, d: V3) -> Option<f64> {
         match *self {
-            Shape::Cuboid {
-                center,
-                half,
-                cos,
-                sin,
-            } => {
+            Shape::Cuboid { center, half, cos, sin } => {
                 let lo = to_local(sub(o, center), cos, sin);
                 let ld = to_local(d, cos, sin);
                 let mut t0 = f64::NEG_INFINITY;
@@ -128,12 +113,7 @@ impl Shape {
                 }
                 (t0 <= t1 && t0 > T_EPS).then_some(t0)
             }
-            Shape::Cylinder {
-                center,
-                radius,
-                z0,
-                z1,
-            } => {
+            Shape::Cylinder { center, radius, z0, z1 } => {
                 let (px, py) = (o[0] - center[0], o[1] - center[1]);
                 let a = d[0] * d[0] + d[1] * d[1];
                 let (mut t0, mut t1) = if a < 1e-300 {
@@ -156,12 +136,7 @@ impl Shape {
                 t1 = t1.min(zb);
                 (t0 <= t1 && t0 > T_EPS).then_some(t0)
             }
-            Shape::Ellipsoid {
-                center,
-                radii,
-                cos,
-                sin,
-            } => {
+            Shape::Ellipsoid { center, radii, cos, sin } => {
                 let lo = to_local(sub(o, center), cos, sin);
                 let ld = to_local(d, cos, sin);
                 let p = [lo[0] / radii[0], lo[1] / radii[1], lo[2] / radii[2]];
@@ -182,12 +157,7 @@ impl Shape {
     /// Outward unit normal at a surface point `p` (used for the incidence angle of the remission).
     pub fn normal(&self, p: V3) -> V3 {
         let n = match *self {
-            Shape::Cuboid {
-                center,
-                half,
-                cos,
-                sin,
-            } => {
+            Shape::Cuboid { center, half, cos, sin } => {
                 let l = to_local(sub(p, center), cos, sin);
                 let mut k = 0;
                 let mut best = f64::NEG_INFINITY;
@@ -202,12 +172,7 @@ impl Shape {
                 n[k] = l[k].signum();
                 to_world(n, cos, sin)
             }
-            Shape::Cylinder {
-                center,
-                radius,
-                z0,
-                z1,
-            } => {
+            Shape::Cylinder { center, radius, z0, z1 } => {
                 let (dx, dy) = (p[0] - center[0], p[1] - center[1]);
                 let radial = (dx * dx + dy * dy).sqrt();
                 if (p[2] - z1).abs() < 1e-6 && radial < radius * (1.0 - 1e-6) {
@@ -218,18 +183,9 @@ impl Shape {
                     [dx, dy, 0.0]
                 }
             }
-            Shape::Ellipsoid {
-                center,
-                radii,
-                cos,
-                sin,
-            } => {
+            Shape::Ellipsoid { center, radii, cos, sin } => {
                 let l = to_local(sub(p, center), cos, sin);
-                let g = [
-                    l[0] / (radii[0] * radii[0]),
-                    l[1] / (radii[1] * radii[1]),
-                    l[2] / (radii[2] * radii[2]),
-                ];
+                let g = [l[0] / (radii[0] * radii[0]), l[1] / (radii[1] * radii[1]), l[2] / (radii[2] * radii[2])];
                 to_world(g, cos, sin)
             }
         };
@@ -240,34 +196,14 @@ impl Shape {
     /// The tight world-axis-aligned bounding box.
     pub fn bounds(&self) -> Aabb {
         let (c, e) = match *self {
-            Shape::Cuboid {
+            Shape::Cuboid { center, half, cos, sin } => (
                 center,
-                half,
-                cos,
-                sin,
-            } => (
-                center,
-                [
-                    cos.abs() * half[0] + sin.abs() * half[1],
-                    sin.abs() * half[0] + cos.abs() * half[1],
-                    half[2],
-                ],
+                [cos.abs() * half[0] + sin.abs() * half[1], sin.abs() * half[0] + cos.abs() * half[1], half[2]],
             ),
-            Shape::Cylinder {
-                center,
-                radius,
-                z0,
-                z1,
-            } => (
-                [center[0], center[1], (z0 + z1) / 2.0],
-                [radius, radius, (z1 - z0) / 2.0],
-            ),
-            Shape::Ellipsoid {
-                center,
-                radii,
-                cos,
-                sin,
-            } => (
+            Shape::Cylinder { center, radius, z0, z1 } => {
+                ([center[0], center[1], (z0 + z1) / 2.0], [radius, radius, (z1 - z0) / 2.0])
+            }
+            Shape::Ellipsoid { center, radii, cos, sin } => (
                 center,
                 [
                     ((cos * radii[0]).powi(2) + (sin * radii[1]).powi(2)).sqrt(),
@@ -276,10 +212,7 @@ impl Shape {
                 ],
             ),
         };
-        Aabb {
-            min: [c[0] - e[0], c[1] - e[1], c[2] - e[2]],
-            max: [c[0] + e[0], c[1] + e[1], c[2] + e[2]],
-        }
+        Aabb { min: [c[0] - e[0], c[1] - e[1], c[2] - e[2]], max: [c[0] + e[0], c[1] + e[1], c[2] + e[2]] }
     }
 
     /// The same solid rotated by yaw (cos, sin) about the vertical axis through the origin.
@@ -288,47 +221,17 @@ impl Shape {
         // yaw addition: (c1 + i s1)(c2 + i s2)
         let add = |c1: f64, s1: f64| (c1 * cos - s1 * sin, s1 * cos + c1 * sin);
         match *self {
-            Shape::Cuboid {
-                center,
-                half,
-                cos: c,
-                sin: s,
-            } => {
+            Shape::Cuboid { center, half, cos: c, sin: s } => {
                 let (c, s) = add(c, s);
-                Shape::Cuboid {
-                    center: rot(center),
-                    half,
-                    cos: c,
-                    sin: s,
-                }
+                Shape::Cuboid { center: rot(center), half, cos: c, sin: s }
             }
-            Shape::Cylinder {
-                center,
-                radius,
-                z0,
-                z1,
-            } => {
+            Shape::Cylinder { center, radius, z0, z1 } => {
                 let p = rot([center[0], center[1], 0.0]);
-                Shape::Cylinder {
-                    center: [p[0], p[1]],
-                    radius,
-                    z0,
-                    z1,
-                }
+                Shape::Cylinder { center: [p[0], p[1]], radius, z0, z1 }
             }
-            Shape::Ellipsoid {
-                center,
-                radii,
-                cos: c,
-                sin: s,
-            } => {
+            Shape::Ellipsoid { center, radii, cos: c, sin: s } => {
                 let (c, s) = add(c, s);
-                Shape::Ellipsoid {
-                    center: rot(center),
-                    radii,
-                    cos: c,
-                    sin: s,
-                }
+                Shape::Ellipsoid { center: rot(center), radii, cos: c, sin: s }
             }
         }
     }
@@ -350,11 +253,7 @@ mod tests {
         assert_eq!(b.normal([4.0, 0.0, 0.0]), [-1.0, 0.0, 0.0]);
         assert!(b.intersect([0.0, 0.0, 0.0], [0.0, 1.0, 0.0]).is_none());
         // rotated by 45 degrees: the nearest corner is at 5 - sqrt(2)
-        let r = Shape::cuboid(
-            [5.0, 0.0, 0.0],
-            [2.0, 2.0, 2.0],
-            std::f64::consts::FRAC_PI_4,
-        );
+        let r = Shape::cuboid([5.0, 0.0, 0.0], [2.0, 2.0, 2.0], std::f64::consts::FRAC_PI_4);
         let t = r.intersect([0.0, 0.0, 0.0], [1.0, 0.0, 0.0]).unwrap();
         assert!(close(t, 5.0 - 2f64.sqrt()));
         let bb = r.bounds();
@@ -363,12 +262,7 @@ mod tests {
 
     #[test]
     fn cylinder_side_and_cap() {
-        let c = Shape::Cylinder {
-            center: [3.0, 0.0],
-            radius: 0.5,
-            z0: 0.0,
-            z1: 2.0,
-        };
+        let c = Shape::Cylinder { center: [3.0, 0.0], radius: 0.5, z0: 0.0, z1: 2.0 };
         let t = c.intersect([0.0, 0.0, 1.0], [1.0, 0.0, 0.0]).unwrap();
         assert!(close(t, 2.5));
         assert!(c.intersect([0.0, 0.0, 3.0], [1.0, 0.0, 0.0]).is_none());

@@ -19,10 +19,7 @@ pub fn scan_scene(scene: &Scene, sensor: &SensorConfig, seed: u64) -> (Scan, Vec
     rng.set_stream(1); // the scene used stream 0: noise does not change the scene
     let phase: f64 = rng.random();
     let n = sensor.beams * sensor.columns;
-    let mut scan = Scan {
-        xyz: Vec::with_capacity(n),
-        remission: Vec::with_capacity(n),
-    };
+    let mut scan = Scan { xyz: Vec::with_capacity(n), remission: Vec::with_capacity(n) };
     let mut labels = Vec::with_capacity(n);
     let sigma = sensor.range_noise;
     for el in sensor.elevations() {
@@ -43,8 +40,7 @@ pub fn scan_scene(scene: &Scene, sensor: &SensorConfig, seed: u64) -> (Scan, Vec
             let r = (hit.t + sigma * gauss.clamp(-3.0, 3.0)).max(0.0);
             let cos_inc = (normal[0] * d[0] + normal[1] * d[1] + normal[2] * d[2]).abs();
             let rem = base as f64 * (0.7 + 0.3 * cos_inc) * (0.85 + 0.3 * u_rem);
-            scan.xyz
-                .push([(r * d[0]) as f32, (r * d[1]) as f32, (r * d[2]) as f32]);
+            scan.xyz.push([(r * d[0]) as f32, (r * d[1]) as f32, (r * d[2]) as f32]);
             scan.remission.push(rem.clamp(0.0, 0.99) as f32);
             labels.push(label);
         }

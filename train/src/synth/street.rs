@@ -46,8 +46,7 @@ impl Side {
 
     /// Distances (start, end) of the strip pedestrians use: the sidewalk, else the first 2 m of verge.
     pub fn walkway(&self) -> (f64, f64) {
-        self.sidewalk
-            .map_or((self.curb + 0.5, self.curb + 2.5), |s| (self.curb, s.0))
+        self.sidewalk.map_or((self.curb + 0.5, self.curb + 2.5), |s| (self.curb, s.0))
     }
 }
 
@@ -84,11 +83,7 @@ impl Street {
     pub fn random(rng: &mut SceneRng) -> Street {
         let lanes = if rng.random_bool(0.35) { 2 } else { 1 };
         let lane_width = rng.random_range(3.2..3.8);
-        let median = if lanes == 2 && rng.random_bool(0.4) {
-            rng.random_range(1.0..3.0)
-        } else {
-            0.0
-        };
+        let median = if lanes == 2 && rng.random_bool(0.4) { rng.random_range(1.0..3.0) } else { 0.0 };
         let ego_lane = rng.random_range(0..lanes) as f64;
         let centre = median / 2.0 + (ego_lane + 0.5) * lane_width + rng.random_range(-0.3..0.3);
         let edge = median / 2.0 + lanes as f64 * lane_width;
@@ -98,16 +93,10 @@ impl Street {
             _ => Frontage::Open,
         };
         let sides = [-1.0, 1.0].map(|sign| {
-            let parking = rng
-                .random_bool(0.4)
-                .then(|| (edge, edge + rng.random_range(2.0..2.6)));
+            let parking = rng.random_bool(0.4).then(|| (edge, edge + rng.random_range(2.0..2.6)));
             let curb = parking.map_or(edge, |p| p.1);
-            let sidewalk = (kind != Frontage::Open || rng.random_bool(0.4)).then(|| {
-                (
-                    curb + rng.random_range(2.2..5.0),
-                    rng.random_range(0.1..0.17),
-                )
-            });
+            let sidewalk = (kind != Frontage::Open || rng.random_bool(0.4))
+                .then(|| (curb + rng.random_range(2.2..5.0), rng.random_range(0.1..0.17)));
             let front = sidewalk.map_or(curb, |s| s.0) + rng.random_range(0.0..6.0);
             // the two sides mostly match; sometimes one is different
             let frontage = if rng.random_bool(0.75) {
@@ -115,28 +104,14 @@ impl Street {
             } else {
                 [Frontage::Urban, Frontage::Suburban, Frontage::Open][rng.random_range(0..3)]
             };
-            Side {
-                sign,
-                parking,
-                curb,
-                sidewalk,
-                front,
-                frontage,
-            }
+            Side { sign, parking, curb, sidewalk, front, frontage }
         });
         let cross = rng.random_bool(0.4).then(|| Cross {
             u: rng.random_range(-35.0..35.0),
             half: rng.random_range(3.0..7.0),
             sidewalk: rng.random_range(1.8..3.5),
         });
-        Street {
-            centre,
-            median,
-            lanes,
-            lane_width,
-            sides,
-            cross,
-        }
+        Street { centre, median, lanes, lane_width, sides, cross }
     }
 
     /// Distance of the road edge from the centre line.
@@ -158,27 +133,21 @@ impl Street {
     /// Centre distance of lane `i` (0 = next to the centre) and its heading on `side`.
     pub fn lane(&self, side: &Side, i: usize) -> (f64, f64) {
         let d = self.median / 2.0 + (i as f64 + 0.5) * self.lane_width;
-        let yaw = if side.sign < 0.0 {
-            0.0
-        } else {
-            std::f64::consts::PI
-        };
+        let yaw = if side.sign < 0.0 { 0.0 } else { std::f64::consts::PI };
         (d, yaw)
     }
 
     /// The u band the cross street (with its sidewalks) takes, if any.
     pub fn cross_band(&self) -> Option<(f64, f64)> {
-        self.cross
-            .map(|c| (c.u - c.half - c.sidewalk, c.u + c.half + c.sidewalk))
+        self.cross.map(|c| (c.u - c.half - c.sidewalk, c.u + c.half + c.sidewalk))
     }
 
     /// Parts of the u interval `u` outside the cross street band.
     pub fn cut(&self, u: (f64, f64)) -> Vec<(f64, f64)> {
         match self.cross_band() {
-            Some((a, b)) if a < u.1 && b > u.0 => [(u.0, a.min(u.1)), (b.max(u.0), u.1)]
-                .into_iter()
-                .filter(|(x, y)| y - x > 0.5)
-                .collect(),
+            Some((a, b)) if a < u.1 && b > u.0 => {
+                [(u.0, a.min(u.1)), (b.max(u.0), u.1)].into_iter().filter(|(x, y)| y - x > 0.5).collect()
+            }
             _ => vec![u],
         }
     }
@@ -197,12 +166,7 @@ impl Street {
         if let Some(c) = self.cross {
             rects.push(rect((c.u - c.half, c.u + c.half), all, raw::ROAD, road_rem));
         }
-        rects.push(rect(
-            all,
-            (self.centre - e, self.centre + e),
-            raw::ROAD,
-            road_rem,
-        ));
+        rects.push(rect(all, (self.centre - e, self.centre + e), raw::ROAD, road_rem));
         let side_raw = match rng.random_range(0..10) {
             0..=5 => raw::TERRAIN,
             6..=8 => raw::OTHER_GROUND,
@@ -278,25 +242,15 @@ impl Street {
             }
             if let Some(c) = self.cross {
                 let h = s.walk_height().max(0.12);
-                for u in [
-                    (c.u - c.half - c.sidewalk, c.u - c.half),
-                    (c.u + c.half, c.u + c.half + c.sidewalk),
-                ] {
+                for u in [(c.u - c.half - c.sidewalk, c.u - c.half), (c.u + c.half, c.u + c.half + c.sidewalk)] {
                     stuff::slab(b, u, self.v_range(s, s.curb, EXTENT), h, raw::SIDEWALK, rem);
                 }
             }
         }
         if self.median > 0.0 {
-            let v = (
-                self.centre - self.median / 2.0,
-                self.centre + self.median / 2.0,
-            );
+            let v = (self.centre - self.median / 2.0, self.centre + self.median / 2.0);
             let grass = rng.random_bool(0.5);
-            let (raw_id, rem) = if grass {
-                (raw::TERRAIN, 0.3)
-            } else {
-                (raw::OTHER_GROUND, 0.28)
-            };
+            let (raw_id, rem) = if grass { (raw::TERRAIN, 0.3) } else { (raw::OTHER_GROUND, 0.28) };
             for u in self.cut((-EXTENT, EXTENT)) {
                 stuff::slab(b, u, v, 0.15, raw_id, rem);
             }
@@ -305,12 +259,5 @@ impl Street {
 }
 
 fn rect(u: (f64, f64), v: (f64, f64), raw: u16, remission: f32) -> GroundRect {
-    GroundRect {
-        u0: u.0,
-        u1: u.1,
-        v0: v.0,
-        v1: v.1,
-        raw,
-        remission,
-    }
+    GroundRect { u0: u.0, u1: u.1, v0: v.0, v1: v.1, raw, remission }
 }

@@ -37,13 +37,7 @@ pub mod raw {
 }
 
 fn free(b: &mut SceneBuilder, u: f64, v: f64, half_len: f64, half_wid: f64, yaw: f64) -> bool {
-    b.claim(Footprint {
-        u,
-        v,
-        half_len,
-        half_wid,
-        yaw,
-    })
+    b.claim(Footprint { u, v, half_len, half_wid, yaw })
 }
 
 /// A raised slab of ground (sidewalk, lawn, island) over the street-frame rectangle, `height` thick.
@@ -52,33 +46,19 @@ pub fn slab(b: &mut SceneBuilder, u: (f64, f64), v: (f64, f64), height: f64, raw
         return;
     }
     let size = [u.1 - u.0, v.1 - v.0, height];
-    b.stuff(
-        Shape::block((u.0 + u.1) / 2.0, (v.0 + v.1) / 2.0, 0.0, size, 0.0),
-        raw,
-        rem,
-    );
+    b.stuff(Shape::block((u.0 + u.1) / 2.0, (v.0 + v.1) / 2.0, 0.0, size, 0.0), raw, rem);
 }
 
 /// A building over the street-frame footprint, on ground level `z0`: a main block, sometimes a recessed upper
 /// part or a side wing. Returns false when the footprint is taken.
-pub fn building(
-    b: &mut SceneBuilder,
-    rng: &mut SceneRng,
-    u: (f64, f64),
-    v: (f64, f64),
-    height: f64,
-) -> bool {
+pub fn building(b: &mut SceneBuilder, rng: &mut SceneRng, u: (f64, f64), v: (f64, f64), height: f64) -> bool {
     let (cu, cv) = ((u.0 + u.1) / 2.0, (v.0 + v.1) / 2.0);
     let (lu, lv) = (u.1 - u.0, v.1 - v.0);
     if !free(b, cu, cv, lu / 2.0, lv / 2.0, 0.0) {
         return false;
     }
     let rem = rng.random_range(0.3..0.55);
-    b.stuff(
-        Shape::block(cu, cv, 0.0, [lu, lv, height], 0.0),
-        raw::BUILDING,
-        rem,
-    );
+    b.stuff(Shape::block(cu, cv, 0.0, [lu, lv, height], 0.0), raw::BUILDING, rem);
     if rng.random_bool(0.35) && height > 7.0 {
         let top = rng.random_range(2.5..6.0);
         let shrink = rng.random_range(0.6..0.9);
@@ -93,11 +73,7 @@ pub fn building(
         let a = rng.random_range(u.0 + w / 2.0..(u.1 - w / 2.0).max(u.0 + w / 2.0 + 0.01));
         let edge = if side > 0.0 { v.1 } else { v.0 };
         let size = [w, d, rng.random_range(2.5..4.0)];
-        b.stuff(
-            Shape::block(a, edge + side * d / 2.0, 0.0, size, 0.0),
-            raw::BUILDING,
-            rem,
-        );
+        b.stuff(Shape::block(a, edge + side * d / 2.0, 0.0, size, 0.0), raw::BUILDING, rem);
     }
     true
 }
@@ -113,13 +89,7 @@ pub fn mound(b: &mut SceneBuilder, rng: &mut SceneRng, u: f64, v: f64, radius: f
 }
 
 /// A straight fence from (u0, v0) to (u1, v1), `height` tall.
-pub fn fence(
-    b: &mut SceneBuilder,
-    rng: &mut SceneRng,
-    from: (f64, f64),
-    to: (f64, f64),
-    height: f64,
-) {
+pub fn fence(b: &mut SceneBuilder, rng: &mut SceneRng, from: (f64, f64), to: (f64, f64), height: f64) {
     let (du, dv) = (to.0 - from.0, to.1 - from.1);
     let len = du.hypot(dv);
     if len < 0.5 {
@@ -132,11 +102,7 @@ pub fn fence(
     }
     let thick = rng.random_range(0.04..0.12);
     let rem = rng.random_range(0.2..0.4);
-    b.stuff(
-        Shape::block(cu, cv, 0.0, [len, thick, height], yaw),
-        raw::FENCE,
-        rem,
-    );
+    b.stuff(Shape::block(cu, cv, 0.0, [len, thick, height], yaw), raw::FENCE, rem);
 }
 
 /// An irregular vegetation blob (bush): a cluster of overlapping ellipsoids around (u, v) of about `size` m.
@@ -148,19 +114,12 @@ pub fn bush(b: &mut SceneBuilder, rng: &mut SceneRng, u: f64, v: f64, size: f64)
     let n = rng.random_range(3..7);
     for _ in 0..n {
         let r = size * rng.random_range(0.25..0.5);
-        let (ou, ov) = (
-            rng.random_range(-0.35..0.35) * size,
-            rng.random_range(-0.35..0.35) * size,
-        );
+        let (ou, ov) = (rng.random_range(-0.35..0.35) * size, rng.random_range(-0.35..0.35) * size);
         let rz = r * rng.random_range(0.6..1.1);
         let z = rz * rng.random_range(0.3..0.9);
         let yaw = rng.random_range(0.0..std::f64::consts::PI);
         b.stuff(
-            Shape::ellipsoid(
-                [u + ou, v + ov, z],
-                [r, r * rng.random_range(0.6..1.0), rz],
-                yaw,
-            ),
+            Shape::ellipsoid([u + ou, v + ov, z], [r, r * rng.random_range(0.6..1.0), rz], yaw),
             raw::VEGETATION,
             rem,
         );
@@ -181,11 +140,7 @@ pub fn hedge(b: &mut SceneBuilder, rng: &mut SceneRng, u: (f64, f64), v: f64, he
         let r = rng.random_range(0.55..0.8);
         let rz = height / 2.0 * rng.random_range(0.85..1.1);
         b.stuff(
-            Shape::ellipsoid(
-                [cu, v + rng.random_range(-0.1..0.1), rz * 0.9],
-                [r, 0.6, rz],
-                0.0,
-            ),
+            Shape::ellipsoid([cu, v + rng.random_range(-0.1..0.1), rz * 0.9], [r, 0.6, rz], 0.0),
             raw::VEGETATION,
             rem,
         );
@@ -202,22 +157,14 @@ pub fn tree(b: &mut SceneBuilder, rng: &mut SceneRng, u: f64, v: f64) -> bool {
     let base = rng.random_range(1.8..3.5);
     let centre = base + crown_r * 0.9;
     b.stuff(
-        Shape::Cylinder {
-            center: [u, v],
-            radius: trunk_r,
-            z0: 0.0,
-            z1: centre,
-        },
+        Shape::Cylinder { center: [u, v], radius: trunk_r, z0: 0.0, z1: centre },
         raw::TRUNK,
         rng.random_range(0.25..0.38),
     );
     let rem = rng.random_range(0.28..0.45);
     for _ in 0..rng.random_range(2..5) {
         let r = crown_r * rng.random_range(0.6..1.0);
-        let (ou, ov) = (
-            rng.random_range(-0.4..0.4) * crown_r,
-            rng.random_range(-0.4..0.4) * crown_r,
-        );
+        let (ou, ov) = (rng.random_range(-0.4..0.4) * crown_r, rng.random_range(-0.4..0.4) * crown_r);
         let z = centre + rng.random_range(-0.2..0.4) * crown_r;
         b.stuff(
             Shape::ellipsoid(
@@ -240,21 +187,12 @@ pub fn pole(b: &mut SceneBuilder, rng: &mut SceneRng, u: f64, v: f64, toward: f6
     }
     let h = rng.random_range(4.5..9.0);
     let rem = rng.random_range(0.15..0.3);
-    let pole = Shape::Cylinder {
-        center: [u, v],
-        radius: r,
-        z0: 0.0,
-        z1: h,
-    };
+    let pole = Shape::Cylinder { center: [u, v], radius: r, z0: 0.0, z1: h };
     b.stuff(pole, raw::POLE, rem);
     if rng.random_bool(0.7) {
         let arm = rng.random_range(0.8..2.0);
         let size = [0.12, arm, 0.12];
-        b.stuff(
-            Shape::block(u, v + toward * arm / 2.0, h - 0.3, size, 0.0),
-            raw::POLE,
-            rem,
-        );
+        b.stuff(Shape::block(u, v + toward * arm / 2.0, h - 0.3, size, 0.0), raw::POLE, rem);
     }
     true
 }
@@ -266,10 +204,7 @@ pub fn clutter(b: &mut SceneBuilder, rng: &mut SceneRng, u: f64, v: f64, z0: f64
         0 => ([0.6, 0.6, 1.0], raw::OTHER_OBJECT), // bin
         1 => ([1.8, 0.6, 0.9], raw::OTHER_OBJECT), // bench
         2 => ([1.0, 0.5, 1.3], raw::OTHER_OBJECT), // utility box
-        _ => (
-            [rng.random_range(3.0..8.0), 0.3, rng.random_range(0.6..2.5)],
-            raw::OTHER_STRUCTURE,
-        ),
+        _ => ([rng.random_range(3.0..8.0), 0.3, rng.random_range(0.6..2.5)], raw::OTHER_STRUCTURE),
     };
     if !free(b, u, v, size[0] / 2.0 + 0.1, size[1] / 2.0 + 0.1, 0.0) {
         return false;
@@ -286,12 +221,7 @@ pub fn sign(b: &mut SceneBuilder, rng: &mut SceneRng, u: f64, v: f64) -> bool {
     }
     let h = rng.random_range(2.0..2.8);
     b.stuff(
-        Shape::Cylinder {
-            center: [u, v],
-            radius: rng.random_range(0.035..0.06),
-            z0: 0.0,
-            z1: h,
-        },
+        Shape::Cylinder { center: [u, v], radius: rng.random_range(0.035..0.06), z0: 0.0, z1: h },
         raw::POLE,
         rng.random_range(0.15..0.3),
     );
@@ -299,17 +229,9 @@ pub fn sign(b: &mut SceneBuilder, rng: &mut SceneRng, u: f64, v: f64) -> bool {
     let mut top = h + 0.05;
     for _ in 0..plates {
         let w = rng.random_range(0.6..0.9);
-        let hh = if rng.random_bool(0.5) {
-            w
-        } else {
-            rng.random_range(0.35..0.6)
-        };
+        let hh = if rng.random_bool(0.5) { w } else { rng.random_range(0.35..0.6) };
         let size = [0.05, w, hh];
-        b.stuff(
-            Shape::block(u + 0.06, v, top - hh, size, 0.0),
-            raw::TRAFFIC_SIGN,
-            rng.random_range(0.3..0.8),
-        );
+        b.stuff(Shape::block(u + 0.06, v, top - hh, size, 0.0), raw::TRAFFIC_SIGN, rng.random_range(0.3..0.8));
         top -= hh + 0.05;
     }
     true

@@ -41,13 +41,7 @@ fn pick(ids: (u16, u16), moving: bool) -> u16 {
 
 /// Claims a footprint of the given full length and width (plus a small margin) at `pose`.
 fn claim(b: &mut SceneBuilder, pose: &Pose, len: f64, wid: f64) -> bool {
-    b.claim(Footprint {
-        u: pose.u,
-        v: pose.v,
-        half_len: len / 2.0 + 0.1,
-        half_wid: wid / 2.0 + 0.1,
-        yaw: pose.yaw,
-    })
+    b.claim(Footprint { u: pose.u, v: pose.v, half_len: len / 2.0 + 0.1, half_wid: wid / 2.0 + 0.1, yaw: pose.yaw })
 }
 
 /// A car (hatchback to van): body, cabin, wheels, number plates. Returns its length, or `None` when no room.
@@ -66,15 +60,7 @@ pub fn car(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose, moving: bool) -
     let cab_len = rng.random_range(0.45..0.62) * len;
     let cab_off = -rng.random_range(0.0..0.12) * len;
     let top = z_body + body_h;
-    pose.block(
-        b,
-        cab_off,
-        0.0,
-        top,
-        [cab_len, wid - 0.14, hgt - top],
-        label,
-        0.05,
-    );
+    pose.block(b, cab_off, 0.0, top, [cab_len, wid - 0.14, hgt - top], label, 0.05);
     let r = rng.random_range(0.29..0.34);
     for a in [len / 2.0 - 0.8, -len / 2.0 + 0.75] {
         for c in [wid / 2.0 - 0.14, -wid / 2.0 + 0.14] {
@@ -99,26 +85,10 @@ pub fn truck(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose, moving: bool)
     let label = b.new_instance(pick(raw::TRUCK, moving));
     let front = len / 2.0;
     let cab_h = rng.random_range(2.7..3.3);
-    pose.block(
-        b,
-        front - cab / 2.0,
-        0.0,
-        0.6,
-        [cab, wid, cab_h - 0.6],
-        label,
-        rng.random_range(0.15..0.5),
-    );
+    pose.block(b, front - cab / 2.0, 0.0, 0.6, [cab, wid, cab_h - 0.6], label, rng.random_range(0.15..0.5));
     let box_h = rng.random_range(3.0..3.9);
     let rem = rng.random_range(0.25..0.6);
-    pose.block(
-        b,
-        -len / 2.0 + cargo / 2.0,
-        0.0,
-        1.0,
-        [cargo, wid, box_h - 1.0],
-        label,
-        rem,
-    );
+    pose.block(b, -len / 2.0 + cargo / 2.0, 0.0, 1.0, [cargo, wid, box_h - 1.0], label, rem);
     pose.block(b, 0.0, 0.0, 0.55, [len - 0.4, 1.0, 0.45], label, 0.1); // chassis
     let r = 0.5;
     for a in [front - 1.2, -len / 2.0 + 1.6, -len / 2.0 + 2.9] {
@@ -151,12 +121,7 @@ pub fn bus(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose, moving: bool) -
 }
 
 /// An other-vehicle: a caravan or box trailer on one axle with a drawbar. Returns its length, or `None`.
-pub fn other_vehicle(
-    b: &mut SceneBuilder,
-    rng: &mut SceneRng,
-    pose: Pose,
-    moving: bool,
-) -> Option<f64> {
+pub fn other_vehicle(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose, moving: bool) -> Option<f64> {
     let body = rng.random_range(3.0..6.0);
     let len = body + 1.2;
     let wid = rng.random_range(2.0..2.4);
@@ -175,15 +140,7 @@ pub fn other_vehicle(
 }
 
 /// The parts of a two-wheeler at `pose`: wheels of radius `r`, `len` between wheel edges, a frame or body.
-fn two_wheeler(
-    b: &mut SceneBuilder,
-    pose: &Pose,
-    len: f64,
-    r: f64,
-    motor: bool,
-    label: u32,
-    rem: f32,
-) {
+fn two_wheeler(b: &mut SceneBuilder, pose: &Pose, len: f64, r: f64, motor: bool, label: u32, rem: f32) {
     let axle = len / 2.0 - r;
     for a in [axle, -axle] {
         pose.wheel(b, a, 0.0, r, if motor { 0.07 } else { 0.025 }, label, 0.06);
@@ -194,15 +151,8 @@ fn two_wheeler(
     } else {
         pose.block(b, 0.0, 0.0, r + 0.1, [axle * 1.7, 0.04, 0.07], label, rem); // top tube / down tube
         pose.block(b, -0.1, 0.0, r, [0.05, 0.04, 0.5], label, rem); // seat tube
-        pose.block(
-            b,
-            axle * 0.85,
-            0.0,
-            r + 0.55,
-            [0.05, 0.56, 0.04],
-            label,
-            rem,
-        ); // handlebar
+        pose.block(b, axle * 0.85, 0.0, r + 0.55, [0.05, 0.56, 0.04], label, rem);
+        // handlebar
     }
 }
 
@@ -213,15 +163,7 @@ pub fn bicycle(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose) -> Option<f
         return None;
     }
     let label = b.new_instance(raw::BICYCLE);
-    two_wheeler(
-        b,
-        &pose,
-        len,
-        rng.random_range(0.31..0.35),
-        false,
-        label,
-        rng.random_range(0.1..0.5),
-    );
+    two_wheeler(b, &pose, len, rng.random_range(0.31..0.35), false, label, rng.random_range(0.1..0.5));
     Some(len)
 }
 
@@ -232,27 +174,12 @@ pub fn motorcycle(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose) -> Optio
         return None;
     }
     let label = b.new_instance(raw::MOTORCYCLE);
-    two_wheeler(
-        b,
-        &pose,
-        len,
-        rng.random_range(0.27..0.32),
-        true,
-        label,
-        rng.random_range(0.1..0.5),
-    );
+    two_wheeler(b, &pose, len, rng.random_range(0.27..0.32), true, label, rng.random_range(0.1..0.5));
     Some(len)
 }
 
 /// A human body of height `h`: standing (legs, torso, arms, head) or seated on a two-wheeler at `seat`.
-fn body(
-    b: &mut SceneBuilder,
-    rng: &mut SceneRng,
-    pose: &Pose,
-    h: f64,
-    seat: Option<f64>,
-    label: u32,
-) {
+fn body(b: &mut SceneBuilder, rng: &mut SceneRng, pose: &Pose, h: f64, seat: Option<f64>, label: u32) {
     let cloth = rng.random_range(0.08..0.5);
     let (hip, lean) = match seat {
         Some(z) => (z, 0.12 * h),
@@ -272,28 +199,12 @@ fn body(
         }
     }
     let torso = 0.3 * h;
-    pose.ellipsoid(
-        b,
-        lean * 0.5,
-        0.0,
-        hip + torso / 2.0 + 0.03,
-        [0.12, 0.2, torso / 2.0 + 0.05],
-        label,
-        cloth,
-    );
+    pose.ellipsoid(b, lean * 0.5, 0.0, hip + torso / 2.0 + 0.03, [0.12, 0.2, torso / 2.0 + 0.05], label, cloth);
     for c in [0.24, -0.24] {
         pose.cylinder(b, lean, c, 0.045, hip - 0.05, hip + torso, label, cloth);
     }
     let head_z = hip + torso + 0.15;
-    pose.ellipsoid(
-        b,
-        lean,
-        0.0,
-        head_z,
-        [0.1, 0.09, 0.12],
-        label,
-        rng.random_range(0.15..0.45),
-    );
+    pose.ellipsoid(b, lean, 0.0, head_z, [0.1, 0.09, 0.12], label, rng.random_range(0.15..0.45));
 }
 
 /// A standing or walking person. Returns its footprint length, or `None` when no room.
@@ -308,12 +219,7 @@ pub fn person(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose, moving: bool
 }
 
 /// A person riding a bicycle (one instance). Returns its length, or `None` when no room.
-pub fn bicyclist(
-    b: &mut SceneBuilder,
-    rng: &mut SceneRng,
-    pose: Pose,
-    moving: bool,
-) -> Option<f64> {
+pub fn bicyclist(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose, moving: bool) -> Option<f64> {
     let len = rng.random_range(1.65..1.85);
     if !claim(b, &pose, len, 0.7) {
         return None;
@@ -322,24 +228,12 @@ pub fn bicyclist(
     let r = rng.random_range(0.32..0.35);
     two_wheeler(b, &pose, len, r, false, label, rng.random_range(0.1..0.5));
     let h = rng.random_range(1.55..1.9);
-    body(
-        b,
-        rng,
-        &pose.offset(-0.15, 0.0),
-        h * 0.85,
-        Some(r + 0.55),
-        label,
-    );
+    body(b, rng, &pose.offset(-0.15, 0.0), h * 0.85, Some(r + 0.55), label);
     Some(len)
 }
 
 /// A person riding a motorcycle (one instance). Returns its length, or `None` when no room.
-pub fn motorcyclist(
-    b: &mut SceneBuilder,
-    rng: &mut SceneRng,
-    pose: Pose,
-    moving: bool,
-) -> Option<f64> {
+pub fn motorcyclist(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose, moving: bool) -> Option<f64> {
     let len = rng.random_range(1.9..2.2);
     if !claim(b, &pose, len, 0.85) {
         return None;

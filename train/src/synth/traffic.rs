@@ -89,11 +89,7 @@ fn lanes(b: &mut SceneBuilder, rng: &mut SceneRng, st: &Street) {
             continue;
         }
         for _ in 0..6 {
-            let pose = Pose::new(
-                rng.random_range(-40.0..40.0),
-                st.v(side, d),
-                yaw + jitter(rng, 0.03),
-            );
+            let pose = Pose::new(rng.random_range(-40.0..40.0), st.v(side, d), yaw + jitter(rng, 0.03));
             let moving = rng.random_bool(0.7);
             let ok = match k {
                 0 => things::truck(b, rng, pose, moving),
@@ -133,20 +129,12 @@ fn cross_traffic(b: &mut SceneBuilder, rng: &mut SceneRng, st: &Street) {
 
 /// Bicyclists at the road edge and a motorcyclist in a lane.
 fn riders(b: &mut SceneBuilder, rng: &mut SceneRng, st: &Street) {
-    let n = if rng.random_bool(0.7) {
-        rng.random_range(1..3)
-    } else {
-        0
-    };
+    let n = if rng.random_bool(0.7) { rng.random_range(1..3) } else { 0 };
     for _ in 0..n {
         let side = &st.sides[rng.random_range(0..2)];
         let (_, yaw) = st.lane(side, 0);
         for _ in 0..5 {
-            let pose = Pose::new(
-                rng.random_range(-40.0..40.0),
-                st.v(side, st.edge() - 0.7),
-                yaw + jitter(rng, 0.1),
-            );
+            let pose = Pose::new(rng.random_range(-40.0..40.0), st.v(side, st.edge() - 0.7), yaw + jitter(rng, 0.1));
             let moving = rng.random_bool(0.85);
             if things::bicyclist(b, rng, pose, moving).is_some() {
                 break;
@@ -157,11 +145,8 @@ fn riders(b: &mut SceneBuilder, rng: &mut SceneRng, st: &Street) {
         let side = &st.sides[rng.random_range(0..2)];
         let (d, yaw) = st.lane(side, rng.random_range(0..st.lanes));
         for _ in 0..5 {
-            let pose = Pose::new(
-                rng.random_range(-40.0..40.0),
-                st.v(side, d + jitter(rng, 0.8)),
-                yaw + jitter(rng, 0.1),
-            );
+            let pose =
+                Pose::new(rng.random_range(-40.0..40.0), st.v(side, d + jitter(rng, 0.8)), yaw + jitter(rng, 0.1));
             let moving = rng.random_bool(0.8);
             if things::motorcyclist(b, rng, pose, moving).is_some() {
                 break;
@@ -183,15 +168,12 @@ fn pedestrians(b: &mut SceneBuilder, rng: &mut SceneRng, st: &Street) {
         let size = rng.random_range(1..5);
         for k in 0..size {
             let (a, c) = (k as f64 * rng.random_range(0.65..0.95), jitter(rng, 0.3));
-            let pose = Pose::new(u + a, st.v(side, d) + c, heading + jitter(rng, 0.6))
-                .on(side.walk_height());
+            let pose = Pose::new(u + a, st.v(side, d) + c, heading + jitter(rng, 0.6)).on(side.walk_height());
             things::person(b, rng, pose, moving);
         }
     }
     if rng.random_bool(0.3) {
-        let u = st.cross.map_or(rng.random_range(-30.0..30.0), |c| {
-            c.u - c.half - c.sidewalk - 2.0
-        });
+        let u = st.cross.map_or(rng.random_range(-30.0..30.0), |c| c.u - c.half - c.sidewalk - 2.0);
         let v = st.centre + rng.random_range(-st.edge()..st.edge());
         let pose = Pose::new(u, v, FRAC_PI_2 + jitter(rng, 0.3));
         things::person(b, rng, pose, true);
@@ -208,8 +190,7 @@ fn two_wheelers(b: &mut SceneBuilder, rng: &mut SceneRng, st: &Street) {
         let gap = rng.random_range(0.85..1.0);
         let yaw = side.sign * FRAC_PI_2;
         for k in 0..rng.random_range(1..6) {
-            let pose = Pose::new(u0 + k as f64 * gap, st.v(side, d), yaw + jitter(rng, 0.1))
-                .on(side.walk_height());
+            let pose = Pose::new(u0 + k as f64 * gap, st.v(side, d), yaw + jitter(rng, 0.1)).on(side.walk_height());
             things::bicycle(b, rng, pose);
         }
     }
@@ -218,11 +199,8 @@ fn two_wheelers(b: &mut SceneBuilder, rng: &mut SceneRng, st: &Street) {
         for _ in 0..rng.random_range(1..3) {
             let (w0, w1) = side.walkway();
             let d = super::uniform(rng, w0 + 1.1, w1 - 1.0);
-            let pose = Pose::new(
-                rng.random_range(-35.0..35.0),
-                st.v(side, d),
-                side.sign * FRAC_PI_2 + jitter(rng, 0.3),
-            );
+            let pose =
+                Pose::new(rng.random_range(-35.0..35.0), st.v(side, d), side.sign * FRAC_PI_2 + jitter(rng, 0.3));
             things::motorcycle(b, rng, pose.on(side.walk_height()));
         }
     }
