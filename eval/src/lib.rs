@@ -1,3 +1,4 @@
 //! eval: SemanticKITTI I/O and label tables, the official panoptic metric and the post-processing. Knows no autograd.
 
 pub mod kitti;
+pub mod panoptic;

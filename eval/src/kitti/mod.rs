@@ -3,7 +3,9 @@
 mod files;
 mod labels;
 mod layout;
+mod lut;
 
 pub use files::*;
 pub use labels::*;
 pub use layout::*;
+pub use lut::*;
