@@ -1,12 +1,112 @@
-//! `panoster eval` (not built yet: its issue is open).
+//! `panoster eval`: score predictions exactly as the SemanticKITTI panoptic benchmark (`evaluate_panoptic.py`).
 
 use clap::Args;
+use eval::kitti::{parse_split, unknown_ids_warning, write_atomic};
+use eval::panoptic::{evaluate_pairs, pair_files, DEFAULT_MIN_POINTS};
+use std::io::{IsTerminal, Write};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Instant;
 
 /// Arguments of `panoster eval`.
 #[derive(Args, Debug)]
-pub struct EvalArgs {}
+pub struct EvalArgs {
+    /// Dataset root holding `sequences/SS/labels/NNNNNN.label` (and `velodyne/`, used to check counts).
+    #[arg(long, short = 'd')]
+    pub dataset: PathBuf,
+    /// Prediction root holding `sequences/SS/predictions/NNNNNN.label` (default: the dataset itself).
+    #[arg(long, short = 'p')]
+    pub predictions: Option<PathBuf>,
+    /// `valid` (08), `train`, `test` or a comma-separated list of sequences such as `08,09`.
+    #[arg(long, short = 's', default_value = "valid")]
+    pub split: String,
+    /// Unmatched segments smaller than this are neither FN nor FP (the benchmark uses 50).
+    #[arg(long, default_value_t = DEFAULT_MIN_POINTS)]
+    pub min_points: u32,
+    /// Also write the scores (fractions in [0, 1]) as JSON to this file.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+/// A progress line on stderr (only when it is a terminal): bar, count, rate and ETA.
+struct Progress {
+    total: usize,
+    done: AtomicUsize,
+    start: Instant,
+    live: bool,
+}
+
+impl Progress {
+    fn tick(&self) {
+        let done = self.done.fetch_add(1, Ordering::Relaxed) + 1;
+        let step = (self.total / 200).max(1);
+        if !self.live || (done % step != 0 && done != self.total) {
+            return;
+        }
+        let secs = self.start.elapsed().as_secs_f64().max(1e-9);
+        let rate = done as f64 / secs;
+        let eta = (self.total - done.min(self.total)) as f64 / rate.max(1e-9);
+        let filled = done * 30 / self.total.max(1);
+        let bar: String = (0..30)
+            .map(|i| if i < filled { '#' } else { '.' })
+            .collect();
+        eprint!(
+            "\rscoring [{bar}] {done}/{} scans  {rate:.0} scans/s  ETA {eta:.0} s ",
+            self.total
+        );
+        let _ = std::io::stderr().flush();
+    }
+}
 
 /// Runs `panoster eval`.
-pub fn run(_args: EvalArgs) -> Result<(), String> {
-    Err("panoster eval is not implemented yet".into())
+pub fn run(args: EvalArgs) -> Result<(), String> {
+    let sequences = parse_split(&args.split)?;
+    let pool = super::thread_pool(args.threads)?;
+    let pairs = pair_files(&args.dataset, args.predictions.as_deref(), &sequences)?;
+    if pairs.is_empty() {
+        return Err(format!(
+            "{}: no label files in split '{}'",
+            args.dataset.display(),
+            args.split
+        ));
+    }
+    let progress = Progress {
+        total: pairs.len(),
+        done: AtomicUsize::new(0),
+        start: Instant::now(),
+        live: std::io::stderr().is_terminal(),
+    };
+    let result = pool.install(|| evaluate_pairs(&pairs, args.min_points, &|| progress.tick()));
+    if progress.live {
+        eprintln!();
+    }
+    let eval = result?;
+    let secs = progress.start.elapsed().as_secs_f64();
+    let scores = eval.summary();
+    println!(
+        "panoptic evaluation of split '{}' (min points {}), {:.2} s ({:.0} scans/s)",
+        args.split,
+        args.min_points,
+        secs,
+        pairs.len() as f64 / secs.max(1e-9)
+    );
+    print!("{}", scores.report());
+    let warnings = [
+        (eval.unknown_gt_points(), "the ground truth"),
+        (eval.unknown_pred_points(), "the predictions"),
+    ];
+    for (n, what) in warnings {
+        if let Some(w) = unknown_ids_warning(n as usize, what) {
+            eprintln!("{w}");
+        }
+    }
+    if let Some(path) = &args.json {
+        let text = serde_json::to_string_pretty(&scores.to_json()).map_err(|e| e.to_string())?;
+        write_atomic(path, text.as_bytes()).map_err(|e| e.to_string())?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
 }
