@@ -2,3 +2,4 @@
 
 pub mod kitti;
 pub mod panoptic;
+pub mod post;
