@@ -39,7 +39,7 @@ fn labels_of(k: usize, n: usize) -> (Vec<u32>, Vec<u32>) {
             _ => l(60, 0),
         };
         // The prediction is right most of the time, with k-dependent mistakes.
-        let p = if (i * 31 + k * 17) % 13 == 0 {
+        let p = if (i * 31 + k * 17).is_multiple_of(13) {
             l(48, 0)
         } else if g == l(60, 0) {
             l(40, 0)

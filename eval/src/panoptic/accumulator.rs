@@ -10,7 +10,7 @@
 //! (consecutive equal pairs are counted as one run, so the hash map is touched rarely); every
 //! segment area, intersection and confusion count follows from that histogram.
 
-use super::fast_hash::IntMap;
+use super::fast_hash::{IntMap, PairCounter};
 use super::numpy_sum::np_sum;
 use super::scores::Scores;
 use crate::kitti::{raw_lut, NUM_TRAIN_IDS};
@@ -108,13 +108,13 @@ impl PanopticEval {
         Ok(())
     }
 
-    fn add_pairs(&mut self, pairs: &IntMap<u64, u32>) {
+    fn add_pairs(&mut self, pairs: &PairCounter) {
         let lut = raw_lut();
         let mut gt_seg: IntMap<u32, Segment> = IntMap::default();
         let mut pred_seg: IntMap<u32, Segment> = IntMap::default();
         // (gt label, pred label, shared points) of pairs in the same class: the IoU candidates.
         let mut candidates: Vec<(u32, u32, u32)> = Vec::new();
-        for (&key, &n) in pairs {
+        for (key, n) in pairs.iter() {
             let (g, p) = ((key >> 32) as u32, key as u32);
             let (gs, ps) = (lut.train_of_label(g), lut.train_of_label(p));
             self.conf[ps as usize][gs as usize] += n as u64;
@@ -197,24 +197,147 @@ impl PanopticEval {
 }
 
 /// Histogram of (gt label << 32 | pred label) over the points, counting runs of equal pairs at once.
-fn pair_histogram(gt: &[u32], pred: &[u32]) -> IntMap<u64, u32> {
-    let mut pairs: IntMap<u64, u32> = IntMap::default();
-    let mut iter = gt.iter().zip(pred);
-    let Some((&g0, &p0)) = iter.next() else {
+///
+/// Run boundaries are found 64 points at a time as a bit mask (a loop the compiler vectorises, where a
+/// branch per point would be mispredicted at almost every boundary); only each run touches the table.
+fn pair_histogram(gt: &[u32], pred: &[u32]) -> PairCounter {
+    let mut pairs = PairCounter::with_capacity(1024);
+    let n = gt.len().min(pred.len());
+    if n == 0 {
         return pairs;
-    };
-    let mut run_key = ((g0 as u64) << 32) | p0 as u64;
-    let mut run_len = 1u32;
-    for (&g, &p) in iter {
-        let key = ((g as u64) << 32) | p as u64;
-        if key == run_key {
-            run_len += 1;
+    }
+    let key_at = |i: usize| ((gt[i] as u64) << 32) | pred[i] as u64;
+    let mut run_start = 0usize;
+    let mut i0 = 1usize;
+    while i0 < n {
+        let len = (n - i0).min(64);
+        let mask = if len == 64 {
+            boundary_mask_64(
+                gt[i0..i0 + 64].try_into().expect("64 labels"),
+                gt[i0 - 1..i0 + 63].try_into().expect("64 labels"),
+                pred[i0..i0 + 64].try_into().expect("64 labels"),
+                pred[i0 - 1..i0 + 63].try_into().expect("64 labels"),
+            )
         } else {
-            *pairs.entry(run_key).or_insert(0) += run_len;
-            run_key = key;
-            run_len = 1;
+            let mut m = 0u64;
+            for j in 0..len {
+                let i = i0 + j;
+                m |= ((((gt[i] ^ gt[i - 1]) | (pred[i] ^ pred[i - 1])) != 0) as u64) << j;
+            }
+            m
+        };
+        let mut m = mask;
+        while m != 0 {
+            let s = i0 + m.trailing_zeros() as usize;
+            pairs.add(key_at(run_start), (s - run_start) as u32);
+            run_start = s;
+            m &= m - 1;
+        }
+        i0 += len;
+    }
+    pairs.add(key_at(run_start), (n - run_start) as u32);
+    pairs
+}
+
+/// Bit j is set when point j differs from point j - 1 (`*_prev` are the same slices shifted by one).
+#[inline]
+fn boundary_mask_64(g: &[u32; 64], g_prev: &[u32; 64], p: &[u32; 64], p_prev: &[u32; 64]) -> u64 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        boundary_mask_64_sse2(g, g_prev, p, p_prev)
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        boundary_mask_64_portable(g, g_prev, p, p_prev)
+    }
+}
+
+/// The plain version of [`boundary_mask_64`] (the compiler does not turn it into a movemask).
+#[cfg_attr(target_arch = "x86_64", allow(dead_code))]
+fn boundary_mask_64_portable(
+    g: &[u32; 64],
+    g_prev: &[u32; 64],
+    p: &[u32; 64],
+    p_prev: &[u32; 64],
+) -> u64 {
+    let mut m = 0u64;
+    for j in 0..64 {
+        m |= ((((g[j] ^ g_prev[j]) | (p[j] ^ p_prev[j])) != 0) as u64) << j;
+    }
+    m
+}
+
+/// [`boundary_mask_64`] with SSE2 (part of every x86_64 CPU): 4 points per compare and movemask.
+#[cfg(target_arch = "x86_64")]
+fn boundary_mask_64_sse2(
+    g: &[u32; 64],
+    g_prev: &[u32; 64],
+    p: &[u32; 64],
+    p_prev: &[u32; 64],
+) -> u64 {
+    use std::arch::x86_64::*;
+    let mut m = 0u64;
+    // SAFETY: SSE2 is in the x86_64 baseline, and every unaligned 16-byte load reads elements
+    // 4q..4q+4 of a 64-element array, q < 16.
+    unsafe {
+        let zero = _mm_setzero_si128();
+        for q in 0..16 {
+            let o = 4 * q;
+            let load = |a: &[u32; 64]| _mm_loadu_si128(a.as_ptr().add(o) as *const __m128i);
+            let diff = _mm_or_si128(
+                _mm_xor_si128(load(g), load(g_prev)),
+                _mm_xor_si128(load(p), load(p_prev)),
+            );
+            let same = _mm_movemask_ps(_mm_castsi128_ps(_mm_cmpeq_epi32(diff, zero))) as u64;
+            m |= (!same & 0xF) << o;
         }
     }
-    *pairs.entry(run_key).or_insert(0) += run_len;
-    pairs
+    m
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::collections::HashMap;
+
+    #[test]
+    fn pair_histogram_counts_every_pair() {
+        let mut s = 3u64;
+        let mut rnd = |k: u64| {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 33) % k
+        };
+        for n in [0usize, 1, 2, 63, 64, 65, 129, 1000] {
+            let gt: Vec<u32> = (0..n)
+                .map(|_| if rnd(3) == 0 { rnd(5) as u32 } else { 7 })
+                .collect();
+            let pred: Vec<u32> = (0..n)
+                .map(|_| {
+                    if rnd(4) == 0 {
+                        u32::MAX - rnd(2) as u32
+                    } else {
+                        7
+                    }
+                })
+                .collect();
+            let mut want: HashMap<u64, u32> = HashMap::new();
+            for (&g, &p) in gt.iter().zip(&pred) {
+                *want.entry(((g as u64) << 32) | p as u64).or_default() += 1;
+            }
+            let got: HashMap<u64, u32> = pair_histogram(&gt, &pred).iter().collect();
+            assert_eq!(got, want, "n = {n}");
+            if n >= 65 {
+                let a: &[u32; 64] = gt[1..65].try_into().unwrap();
+                let b: &[u32; 64] = gt[..64].try_into().unwrap();
+                let c: &[u32; 64] = pred[1..65].try_into().unwrap();
+                let d: &[u32; 64] = pred[..64].try_into().unwrap();
+                assert_eq!(
+                    boundary_mask_64(a, b, c, d),
+                    boundary_mask_64_portable(a, b, c, d)
+                );
+            }
+        }
+    }
 }
