@@ -164,14 +164,12 @@ fn synth_scan(seed: u64) -> (Vec<u32>, Vec<u32>) {
         }
         for o in objs.iter().filter(|o| r >= o.r0 && r < o.r1) {
             let mid = (o.a0 + o.a1) / 2;
-            for a in o.a0..o.a1 {
-                ring_gt[a] = o.gt;
-            }
+            ring_gt[o.a0..o.a1].fill(o.gt);
             if o.pred_a != 0 {
                 // Borders dilated by up to 2 steps on each side.
-                for a in o.a0.saturating_sub(2)..(o.a1 + 2).min(width) {
-                    ring_pred[a] = if a < mid { o.pred_a } else { o.pred_b };
-                }
+                let (lo, hi) = (o.a0.saturating_sub(2), (o.a1 + 2).min(width));
+                ring_pred[lo..mid].fill(o.pred_a);
+                ring_pred[mid..hi].fill(o.pred_b);
             }
         }
         // Scattered wrong points (about 2 %) and unlabeled gt points (about 3 %).

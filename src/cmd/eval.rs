@@ -43,7 +43,7 @@ impl Progress {
     fn tick(&self) {
         let done = self.done.fetch_add(1, Ordering::Relaxed) + 1;
         let step = (self.total / 200).max(1);
-        if !self.live || (done % step != 0 && done != self.total) {
+        if !self.live || (!done.is_multiple_of(step) && done != self.total) {
             return;
         }
         let secs = self.start.elapsed().as_secs_f64().max(1e-9);

@@ -57,13 +57,9 @@ impl PairCounter {
     }
 
     /// Number of distinct keys.
+    #[cfg(test)]
     pub fn len(&self) -> usize {
         self.len
-    }
-
-    /// True when no key was added.
-    pub fn is_empty(&self) -> bool {
-        self.len == 0
     }
 
     /// Adds `n >= 1` to the count of `key`.
