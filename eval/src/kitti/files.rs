@@ -63,7 +63,11 @@ fn read_bytes(path: &Path) -> Result<Vec<u8>, FileError> {
 /// coordinate (we refuse rather than drop: dropping would silently misalign the label file).
 pub fn read_scan(path: impl AsRef<Path>) -> Result<Scan, FileError> {
     let path = path.as_ref();
-    let bytes = read_bytes(path)?;
+    parse_scan(&read_bytes(path)?, path)
+}
+
+/// Parses the bytes of a `.bin` scan read from `path` (named in errors), with [`read_scan`]'s checks.
+pub fn parse_scan(bytes: &[u8], path: &Path) -> Result<Scan, FileError> {
     if bytes.len() % 16 != 0 {
         return Err(FileError::new(
             path,
@@ -99,7 +103,15 @@ pub fn read_scan(path: impl AsRef<Path>) -> Result<Scan, FileError> {
 /// Reads a `labels/NNNNNN.label` file (little-endian u32 per point); `expected` is the scan's point count.
 pub fn read_labels(path: impl AsRef<Path>, expected: Option<usize>) -> Result<Vec<u32>, FileError> {
     let path = path.as_ref();
-    let bytes = read_bytes(path)?;
+    parse_labels(&read_bytes(path)?, path, expected)
+}
+
+/// Parses the bytes of a `.label` file read from `path` (named in errors), with [`read_labels`]'s checks.
+pub fn parse_labels(
+    bytes: &[u8],
+    path: &Path,
+    expected: Option<usize>,
+) -> Result<Vec<u32>, FileError> {
     if bytes.len() % 4 != 0 {
         return Err(FileError::new(
             path,

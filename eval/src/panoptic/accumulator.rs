@@ -110,8 +110,10 @@ impl PanopticEval {
 
     fn add_pairs(&mut self, pairs: &PairCounter) {
         let lut = raw_lut();
-        let mut gt_seg: IntMap<u32, Segment> = IntMap::default();
-        let mut pred_seg: IntMap<u32, Segment> = IntMap::default();
+        let mut gt_seg: IntMap<u32, Segment> =
+            IntMap::with_capacity_and_hasher(256, Default::default());
+        let mut pred_seg: IntMap<u32, Segment> =
+            IntMap::with_capacity_and_hasher(256, Default::default());
         // (gt label, pred label, shared points) of pairs in the same class: the IoU candidates.
         let mut candidates: Vec<(u32, u32, u32)> = Vec::new();
         for (key, n) in pairs.iter() {
