@@ -248,3 +248,34 @@ fn bad_input_is_an_error_and_changes_nothing() {
     let none = PostConfig::none();
     assert!(!none.splitter.enabled && !none.merger.enabled && !none.cyclists.enabled);
 }
+
+#[test]
+fn splitting_two_merged_cars_raises_their_panoptic_quality() {
+    use eval::kitti::{pack_label, TRAIN_TO_RAW};
+    use eval::panoptic::PanopticEval;
+    let mut s = Scene::default();
+    s.road();
+    let a = s.add(box_points([10.0, 0.0], CAR_SIZE, 0.0, 0.0), CAR, 5);
+    let b = s.add(box_points([15.2, 0.0], CAR_SIZE, 0.0, 0.0), CAR, 5);
+    // Ground truth: two cars, instances 1 and 2; the rest road.
+    let mut gt: Vec<u32> = vec![pack_label(40, 0); s.points.len()];
+    gt[a].fill(pack_label(10, 1));
+    gt[b].fill(pack_label(10, 2));
+    let write = |s: &Scene| -> Vec<u32> {
+        let inst = |i: usize| if s.sem[i] <= 8 { s.inst[i] as u16 } else { 0 };
+        (0..s.points.len())
+            .map(|i| pack_label(TRAIN_TO_RAW[s.sem[i] as usize], inst(i)))
+            .collect()
+    };
+    let score = |pred: &[u32]| {
+        let mut e = PanopticEval::new(50);
+        e.add_scan(&gt, pred).unwrap();
+        e.summary().class(CAR).unwrap().pq
+    };
+    let before = score(&write(&s));
+    s.run(&PostConfig::default());
+    let after = score(&write(&s));
+    // One segment over two equal cars has IoU exactly 0.5 with each: no match at all.
+    assert_eq!(before, 0.0);
+    assert_eq!(after, 1.0);
+}
