@@ -68,7 +68,7 @@ pub fn read_scan(path: impl AsRef<Path>) -> Result<Scan, FileError> {
 
 /// Parses the bytes of a `.bin` scan read from `path` (named in errors), with [`read_scan`]'s checks.
 pub fn parse_scan(bytes: &[u8], path: &Path) -> Result<Scan, FileError> {
-    if bytes.len() % 16 != 0 {
+    if !bytes.len().is_multiple_of(16) {
         return Err(FileError::new(
             path,
             format!(
@@ -112,7 +112,7 @@ pub fn parse_labels(
     path: &Path,
     expected: Option<usize>,
 ) -> Result<Vec<u32>, FileError> {
-    if bytes.len() % 4 != 0 {
+    if !bytes.len().is_multiple_of(4) {
         return Err(FileError::new(
             path,
             format!(

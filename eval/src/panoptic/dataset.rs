@@ -104,7 +104,7 @@ pub fn score_pair(pair: &ScanPair, min_points: u32) -> Result<PanopticEval, Stri
     }
     if let Ok(meta) = std::fs::metadata(&pair.velodyne) {
         let bytes = meta.len();
-        if bytes % 16 != 0 || bytes / 16 != gt.len() as u64 {
+        if !bytes.is_multiple_of(16) || bytes / 16 != gt.len() as u64 {
             return Err(format!(
                 "{}: has {} labels but its scan {} has {} bytes ({} points of 16 bytes)",
                 pair.gt.display(),
