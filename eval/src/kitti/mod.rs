@@ -4,8 +4,10 @@ mod files;
 mod labels;
 mod layout;
 mod lut;
+mod predictions;
 
 pub use files::*;
 pub use labels::*;
 pub use layout::*;
 pub use lut::*;
+pub use predictions::*;
