@@ -38,8 +38,9 @@ pub type IntMap<K, V> = HashMap<K, V, BuildHasherDefault<IntHasher>>;
 /// Counts of u64 keys in an open-addressing table (linear probing, power-of-two size): the per-scan
 /// (gt label, pred label) histogram, the scorer's hot loop. Iteration order depends only on the keys.
 pub struct PairCounter {
-    keys: Vec<u64>,
-    counts: Vec<u32>, // 0 marks an empty slot: every stored key has a count >= 1
+    /// (key, count) per slot, side by side so that a lookup touches one cache line; count 0 marks an
+    /// empty slot (every stored key has a count >= 1).
+    slots: Vec<(u64, u32)>,
     len: usize,
     shift: u32,
 }
@@ -47,12 +48,11 @@ pub struct PairCounter {
 impl PairCounter {
     /// An empty table with room for about `capacity` keys before it grows.
     pub fn with_capacity(capacity: usize) -> Self {
-        let slots = (2 * capacity.max(8)).next_power_of_two();
+        let n = (2 * capacity.max(8)).next_power_of_two();
         PairCounter {
-            keys: vec![0; slots],
-            counts: vec![0; slots],
+            slots: vec![(0, 0); n],
             len: 0,
-            shift: 64 - slots.trailing_zeros(),
+            shift: 64 - n.trailing_zeros(),
         }
     }
 
@@ -65,48 +65,42 @@ impl PairCounter {
     /// Adds `n >= 1` to the count of `key`.
     #[inline(always)]
     pub fn add(&mut self, key: u64, n: u32) {
-        let mask = self.keys.len() - 1;
+        let mask = self.slots.len() - 1;
         let mut h = (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> self.shift) as usize & mask;
         // The common case, a key already in its home slot, is one predictable compare.
-        while self.keys[h] != key || self.counts[h] == 0 {
-            if self.counts[h] == 0 {
+        loop {
+            let slot = &mut self.slots[h];
+            if slot.0 == key && slot.1 > 0 {
+                slot.1 += n;
+                return;
+            }
+            if slot.1 == 0 {
                 self.insert_new(h, key, n);
                 return;
             }
             h = (h + 1) & mask;
         }
-        self.counts[h] += n;
     }
 
     #[cold]
     #[inline(never)]
     fn insert_new(&mut self, h: usize, key: u64, n: u32) {
-        self.keys[h] = key;
-        self.counts[h] = n;
+        self.slots[h] = (key, n);
         self.len += 1;
-        if 2 * self.len > self.keys.len() {
-            self.grow();
+        if 2 * self.len > self.slots.len() {
+            let mut bigger = PairCounter::with_capacity(self.slots.len());
+            for (k, c) in self.iter() {
+                bigger.add(k, c);
+            }
+            *self = bigger;
         }
-    }
-
-    fn grow(&mut self) {
-        let mut bigger = PairCounter::with_capacity(self.keys.len());
-        for (k, n) in self.iter() {
-            bigger.add(k, n);
-        }
-        *self = bigger;
     }
 
     /// The (key, count) pairs, in slot order.
     pub fn iter(&self) -> impl Iterator<Item = (u64, u32)> + '_ {
-        self.keys
-            .iter()
-            .zip(&self.counts)
-            .filter(|(_, &n)| n > 0)
-            .map(|(&k, &n)| (k, n))
+        self.slots.iter().filter(|s| s.1 > 0).copied()
     }
 }
-
 #[cfg(test)]
 mod tests {
     use super::*;
