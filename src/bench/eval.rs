@@ -172,21 +172,37 @@ fn synth_scan(seed: u64) -> (Vec<u32>, Vec<u32>) {
                 ring_pred[mid..hi].fill(o.pred_b);
             }
         }
-        // Scattered wrong points (about 2 %) and unlabeled gt points (about 3 %).
-        let mut a = rng.below(50) as usize;
+        // Wrong predictions in short bursts (1-4 points, about 2.5 % of the points) and unlabeled gt
+        // in bursts of 1-6 (about 3 %): with the borders above, the gt changes label about every 38
+        // points, as in the real sample scans (2.6 % of consecutive gt labels differ).
+        let mut a = rng.below(100) as usize;
         while a < width {
-            ring_pred[a] = label(TRAIN_TO_RAW[1 + rng.below(19) as usize], 0);
-            a += 1 + rng.below(100) as usize;
+            let wrong = label(TRAIN_TO_RAW[1 + rng.below(19) as usize], 0);
+            let end = (a + 1 + rng.below(4) as usize).min(width);
+            ring_pred[a..end].fill(wrong);
+            a = end + rng.below(200) as usize;
         }
-        let mut a = rng.below(60) as usize;
+        let mut a = rng.below(100) as usize;
         while a < width {
-            ring_gt[a] = label(rng.pick(&[0, 0, 1]), 0);
-            a += 1 + rng.below(66) as usize;
+            let end = (a + 1 + rng.below(6) as usize).min(width);
+            ring_gt[a..end].fill(label(rng.pick(&[0, 0, 1]), 0));
+            a = end + rng.below(230) as usize;
         }
         gt.extend_from_slice(&ring_gt);
         pred.extend_from_slice(&ring_pred);
     }
     (gt, pred)
+}
+
+/// Fractions of consecutive points whose gt label changes, and whose (gt, pred) pair changes: the
+/// scorer's work grows with the second.
+fn run_fractions(gt: &[u32], pred: &[u32]) -> (f64, f64) {
+    let n = gt.len().saturating_sub(1).max(1) as f64;
+    let g = gt.windows(2).filter(|w| w[0] != w[1]).count() as f64;
+    let p = (1..gt.len())
+        .filter(|&i| gt[i] != gt[i - 1] || pred[i] != pred[i - 1])
+        .count() as f64;
+    (g / n, p / n)
 }
 
 fn bytes_of(labels: &[u32]) -> Vec<u8> {
@@ -296,13 +312,19 @@ fn bench_scoring(ctx: &Ctx) -> Result<Vec<Measurement>, String> {
     let pairs = write_set(&dir.0, n)?;
     let gen_s = t.elapsed().as_secs_f64();
     let points: usize = read_all(&pairs[..1])? / 2;
+    let (gt_runs, pair_runs) = {
+        let (g, p) = synth_scan(0);
+        run_fractions(&g, &p)
+    };
     let total_mb = pairs
         .iter()
         .map(|p| std::fs::metadata(&p.gt).map(|m| 2 * m.len()).unwrap_or(0))
         .sum::<u64>() as f64
         / 1e6;
     let base = json!({"scans": n, "points_first_scan": points, "files_mb": total_mb.round(),
-                      "generated_in_s": (gen_s * 10.0).round() / 10.0});
+                      "generated_in_s": (gen_s * 10.0).round() / 10.0,
+                      "gt_label_changes": (gt_runs * 1e4).round() / 1e4,
+                      "pair_label_changes": (pair_runs * 1e4).round() / 1e4});
     let with = |extra: serde_json::Value| {
         let mut v = base.clone();
         if let (Some(m), Some(e)) = (v.as_object_mut(), extra.as_object()) {
@@ -413,6 +435,16 @@ mod tests {
         assert_eq!(gt.len(), pred.len());
         assert!((120_000..=128_000).contains(&gt.len()), "{}", gt.len());
         assert_eq!(synth_scan(3), (gt.clone(), pred.clone()));
+        let (gt_runs, pair_runs) = run_fractions(&gt, &pred);
+        // The real sample scans: 2.6 % of consecutive gt labels differ.
+        assert!(
+            (0.015..0.04).contains(&gt_runs),
+            "gt run fraction {gt_runs}"
+        );
+        assert!(
+            pair_runs > gt_runs && pair_runs < 0.1,
+            "pair run fraction {pair_runs}"
+        );
         let mut e = PanopticEval::new(DEFAULT_MIN_POINTS);
         e.add_scan(&gt, &pred).unwrap();
         let s = e.summary();
