@@ -88,6 +88,11 @@ fn design_note_worked_example() {
     assert_close!(s.pq_th, 0.17424242424242425);
     assert_close!(s.pq_st, 0.1351981351981352);
     assert_close!(s.miou, 0.1421911421911422);
+    // Sums and means follow numpy's order, so the totals are bit-identical to the official scorer's.
+    assert_eq!(s.pq, 0.15163783584836218);
+    assert_eq!(s.sq, 0.169181695497485);
+    assert_eq!(s.pq_dagger, 0.159735001840265);
+    assert_eq!(s.miou, 0.1421911421911422);
 }
 
 /// The toy example of `eval_np.py` (He et al.'s figure), with its 4 classes mapped onto SemanticKITTI
