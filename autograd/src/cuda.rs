@@ -159,6 +159,9 @@ impl State {
 /// Element types cuBLAS multiplies.
 pub trait CublasFloat: Copy {
     /// Runs the typed cuBLAS GEMM.
+    ///
+    /// # Safety
+    /// The pointers must be device buffers holding the operands for the given sizes and leading dimensions.
     #[allow(clippy::too_many_arguments)]
     unsafe fn call(
         api: &Api,
@@ -244,8 +247,7 @@ pub fn gemm<T: CublasFloat>(
 ) -> Result<(), String> {
     let Some(Ok(state)) = STATE.get() else { return Err("CUDA is not initialised".into()) };
     let mut st = state.lock().map_err(|_| "CUDA state poisoned".to_string())?;
-    let sz = std::mem::size_of::<T>();
-    let (da, db, dc) = (st.buffer(0, a.len() * sz)?, st.buffer(1, b.len() * sz)?, st.buffer(2, c.len() * sz)?);
+    let (da, db, dc) = (st.buffer(0, std::mem::size_of_val(a))?, st.buffer(1, std::mem::size_of_val(b))?, st.buffer(2, std::mem::size_of_val(c))?);
     let (zero, one) = T::consts();
     let to_int = |v: usize| c_int::try_from(v).map_err(|_| format!("GEMM dimension {v} exceeds cuBLAS's int range"));
     let (mi, ni, ki) = (to_int(m)?, to_int(n)?, to_int(k)?);
@@ -253,10 +255,10 @@ pub fn gemm<T: CublasFloat>(
     unsafe {
         let api = &st.api;
         let check = |rc: c_int, what: &str| if rc == 0 { Ok(()) } else { Err(format!("{what} failed ({rc})")) };
-        check((api.memcpy)(da, a.as_ptr() as *const c_void, a.len() * sz, H2D), "cudaMemcpy A")?;
-        check((api.memcpy)(db, b.as_ptr() as *const c_void, b.len() * sz, H2D), "cudaMemcpy B")?;
+        check((api.memcpy)(da, a.as_ptr() as *const c_void, std::mem::size_of_val(a), H2D), "cudaMemcpy A")?;
+        check((api.memcpy)(db, b.as_ptr() as *const c_void, std::mem::size_of_val(b), H2D), "cudaMemcpy B")?;
         if accumulate {
-            check((api.memcpy)(dc, c.as_ptr() as *const c_void, c.len() * sz, H2D), "cudaMemcpy C")?;
+            check((api.memcpy)(dc, c.as_ptr() as *const c_void, std::mem::size_of_val(c), H2D), "cudaMemcpy C")?;
         }
         let (opb, ldb) = if tb { (OP_T, ki) } else { (OP_N, ni) };
         let (opa, lda) = if ta { (OP_T, mi) } else { (OP_N, ki) };
@@ -264,7 +266,7 @@ pub fn gemm<T: CublasFloat>(
         let rc =
             T::call(api, opb, opa, ni, mi, ki, alpha, db as *const T, ldb, da as *const T, lda, beta, dc as *mut T, ni);
         check(rc, "cublas gemm")?;
-        check((api.memcpy)(c.as_mut_ptr() as *mut c_void, dc, c.len() * sz, D2H), "cudaMemcpy C back")?;
+        check((api.memcpy)(c.as_mut_ptr() as *mut c_void, dc, std::mem::size_of_val(c), D2H), "cudaMemcpy C back")?;
     }
     Ok(())
 }
