@@ -39,6 +39,9 @@ pub struct BenchArgs {
     /// List the entries and exit.
     #[arg(long)]
     pub list: bool,
+    /// Where the GEMMs run: cpu, cuda, or auto (cuda when this build has it and a GPU is present).
+    #[arg(long, default_value = "auto")]
+    pub device: String,
 }
 
 /// What a benchmark entry gets: the options and the thread count in force.
@@ -208,6 +211,7 @@ pub fn run(args: BenchArgs) -> Result<(), String> {
             return Err(format!("unknown bench entry '{want}'; known: {}", names.join(", ")));
         }
     }
+    let device = crate::cmd::select_device(&args.device)?;
     let pool = crate::cmd::thread_pool(args.threads)?;
     let data = args.data.clone().or_else(|| {
         let p = PathBuf::from("../shared/data/semantickitti-sample");
@@ -219,6 +223,7 @@ pub fn run(args: BenchArgs) -> Result<(), String> {
         "{:<22} {:<44} {:>3} {:>11} {:>9} {:>8} {:>11}",
         "op", "params", "thr", "median s", "GFLOP/s", "GB/s", "peak extra"
     );
+    let device_name = if device == ::autograd::Device::Cuda { "cuda" } else { "cpu" };
     for e in entries.iter().filter(|e| args.ops.is_empty() || args.ops.iter().any(|w| w == e.name || w == e.group)) {
         let rows = pool.install(|| (e.run)(&ctx)).map_err(|m| format!("bench {}: {m}", e.name))?;
         for r in rows {
@@ -241,7 +246,16 @@ pub fn run(args: BenchArgs) -> Result<(), String> {
         }
     }
     if let Some(path) = &args.json {
-        let arr = Value::Array(results.iter().map(|r| r.to_json()).collect());
+        let arr = Value::Array(
+            results
+                .iter()
+                .map(|r| {
+                    let mut v = r.to_json();
+                    v["device"] = json!(device_name);
+                    v
+                })
+                .collect(),
+        );
         let text = serde_json::to_string_pretty(&arr).map_err(|e| e.to_string())?;
         ::eval::kitti::write_atomic(path, text.as_bytes()).map_err(|e| e.to_string())?;
         println!("wrote {}", path.display());

@@ -17,3 +17,16 @@ pub fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool, String> 
     }
     b.build().map_err(|e| format!("cannot start {threads:?} threads: {e}"))
 }
+
+/// Applies `--device cpu|cuda|auto`: `cuda` fails cleanly when unavailable; `auto` uses CUDA when this
+/// build has it and a GPU answers, else the CPU (with a one-line notice in CUDA builds).
+pub fn select_device(name: &str) -> Result<autograd::Device, String> {
+    match name {
+        "auto" => Ok(autograd::device::set_auto()),
+        other => {
+            let d: autograd::Device = other.parse()?;
+            autograd::device::set(d).map_err(|e| format!("--device {other}: {e}"))?;
+            Ok(d)
+        }
+    }
+}
