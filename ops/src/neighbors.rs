@@ -8,7 +8,6 @@ use crate::error::{check_finite_points, OpsError, Result};
 use crate::inverse_index::InverseIndex;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use rayon::prelude::*;
-use std::num::NonZeroUsize;
 
 /// A rectangular neighbour list `[n_query, h]` of support indices, shadow-padded, with its inverse index.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -175,8 +174,9 @@ impl<'a> SupportTree<'a> {
     ) -> Result<NeighborList> {
         const OP: &str = "radius_neighbors";
         check_finite_points(OP, "query points", queries)?;
-        let cap = NonZeroUsize::new(h)
-            .ok_or_else(|| OpsError::new(OP, "neighbour limit h is 0; it must be >= 1"))?;
+        if h == 0 {
+            return Err(OpsError::new(OP, "neighbour limit h is 0; it must be >= 1"));
+        }
         if !(radius.is_finite() && radius > 0.0) {
             return Err(OpsError::new(
                 OP,
@@ -190,19 +190,39 @@ impl<'a> SupportTree<'a> {
             idx.par_chunks_mut(h * QUERY_CHUNK)
                 .zip(queries.par_chunks(QUERY_CHUNK))
                 .for_each(|(rows, qs)| {
+                    let mut found: Vec<(f32, u32)> = Vec::with_capacity(4 * h);
                     for (row, q) in rows.chunks_mut(h).zip(qs) {
-                        let mut found = self
-                            .tree
+                        if h == 1 {
+                            // One column (upsampling): the nearest point, kept only within the radius.
+                            let nb = self
+                                .tree
+                                .query(q)
+                                .nearest_one::<SquaredEuclidean<f32>>()
+                                .execute();
+                            if nb.distance < r2 {
+                                row[0] = nb.item;
+                            }
+                            continue;
+                        }
+                        // All points within the radius (strict), then the h nearest in (distance, index)
+                        // order: a total order, so ties at the cut are resolved the same way every time.
+                        found.clear();
+                        self.tree
                             .query(q)
-                            .nearest_n::<SquaredEuclidean<f32>>(cap)
-                            .within(r2)
+                            .within::<SquaredEuclidean<f32>>(r2)
+                            .unsorted()
                             .exclusive_boundaries()
-                            .execute();
-                        found.sort_unstable_by(|a, b| {
-                            a.distance.total_cmp(&b.distance).then(a.item.cmp(&b.item))
-                        });
+                            .visit(|nb| found.push((nb.distance, nb.item)));
+                        let cmp = |a: &(f32, u32), b: &(f32, u32)| {
+                            a.0.total_cmp(&b.0).then(a.1.cmp(&b.1))
+                        };
+                        if found.len() > h {
+                            found.select_nth_unstable_by(h - 1, cmp);
+                            found.truncate(h);
+                        }
+                        found.sort_unstable_by(cmp);
                         for (slot, nb) in row.iter_mut().zip(&found) {
-                            *slot = nb.item;
+                            *slot = nb.1;
                         }
                     }
                 });
