@@ -7,10 +7,7 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use ops::bench_inputs::{scan_or_synthetic, KpConvCase};
-use ops::{
-    grid_subsample, kpconv_forward, kpconv_grad_features, kpconv_grad_weights, Pyramid,
-    PyramidConfig,
-};
+use ops::{grid_subsample, kpconv_forward, kpconv_grad_features, kpconv_grad_weights, Pyramid, PyramidConfig};
 use std::hint::black_box;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -18,30 +15,20 @@ use std::time::Duration;
 fn data_root() -> Option<PathBuf> {
     let p = std::env::var_os("PANOSTER_SAMPLE_DATA")
         .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/semantickitti-sample")
-        });
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/semantickitti-sample"));
     p.exists().then_some(p)
 }
 
 fn geometry(c: &mut Criterion) {
     let (raw, what) = scan_or_synthetic(data_root().as_deref()).unwrap();
-    eprintln!(
-        "scan: {what} ({} points), {} threads",
-        raw.len(),
-        rayon::current_num_threads()
-    );
+    eprintln!("scan: {what} ({} points), {} threads", raw.len(), rayon::current_num_threads());
     let mut g = c.benchmark_group("geometry");
     g.sample_size(20).measurement_time(Duration::from_secs(5));
-    g.bench_function("grid_subsample", |b| {
-        b.iter(|| grid_subsample(black_box(&raw), &[], 0, None, 0.06).unwrap())
-    });
+    g.bench_function("grid_subsample", |b| b.iter(|| grid_subsample(black_box(&raw), &[], 0, None, 0.06).unwrap()));
     let cfg = PyramidConfig::default();
     g.bench_function("subsample+pyramid", |b| {
         b.iter(|| {
-            let p0 = grid_subsample(&raw, &[], 0, None, cfg.first_dl)
-                .unwrap()
-                .points;
+            let p0 = grid_subsample(&raw, &[], 0, None, cfg.first_dl).unwrap().points;
             Pyramid::build(p0, &cfg).unwrap()
         })
     });
@@ -53,9 +40,7 @@ fn kpconv_cases(c: &mut Criterion, name: &str, case: &KpConvCase) {
     let (cin, cout) = (case.cin, case.cout);
     let mut grp = c.benchmark_group(format!("kpconv/{name}/c{cin}"));
     grp.sample_size(10).measurement_time(Duration::from_secs(8));
-    grp.bench_function("fwd", |b| {
-        b.iter(|| kpconv_forward(&g, &case.features, &case.weights, cin, cout).unwrap())
-    });
+    grp.bench_function("fwd", |b| b.iter(|| kpconv_forward(&g, &case.features, &case.weights, cin, cout).unwrap()));
     grp.bench_function("fwd+bwd", |b| {
         b.iter(|| {
             let y = kpconv_forward(&g, &case.features, &case.weights, cin, cout).unwrap();

@@ -9,20 +9,13 @@ use crate::pyramid::{layer_points, PyramidConfig};
 /// have at most `c` neighbours within the layer's conv radius (KPConv's `neighborhood_limits` rule); at
 /// least 1. `clouds` are layer-0 clouds (already subsampled at `cfg.first_dl`); `cfg.neighbor_limits` is
 /// ignored.
-pub fn calibrate_neighbor_limits(
-    clouds: &[Vec<[f32; 3]>],
-    cfg: &PyramidConfig,
-    fraction: f64,
-) -> Result<Vec<usize>> {
+pub fn calibrate_neighbor_limits(clouds: &[Vec<[f32; 3]>], cfg: &PyramidConfig, fraction: f64) -> Result<Vec<usize>> {
     const OP: &str = "calibrate_neighbor_limits";
     if clouds.is_empty() {
         return Err(OpsError::new(OP, "no clouds to calibrate on"));
     }
     if !(fraction > 0.0 && fraction <= 1.0) {
-        return Err(OpsError::new(
-            OP,
-            format!("fraction = {fraction} must be in (0, 1]"),
-        ));
+        return Err(OpsError::new(OP, format!("fraction = {fraction} must be in (0, 1]")));
     }
     let mut hist: Vec<Vec<u64>> = vec![Vec::new(); cfg.layers];
     for cloud in clouds {
@@ -39,10 +32,7 @@ pub fn calibrate_neighbor_limits(
             }
         }
     }
-    Ok(hist
-        .iter()
-        .map(|h| percentile_of_histogram(h, fraction).max(1))
-        .collect())
+    Ok(hist.iter().map(|h| percentile_of_histogram(h, fraction).max(1)).collect())
 }
 
 /// The smallest value `c` with `sum(h[..=c]) >= fraction * sum(h)`.
@@ -76,34 +66,22 @@ mod tests {
 
     #[test]
     fn limits_are_the_90th_percentile_of_counts() {
-        let cfg = PyramidConfig {
-            layers: 3,
-            ..Default::default()
-        };
-        let clouds: Vec<Vec<[f32; 3]>> = (1..3)
-            .map(|s| grid_subsample_points(&crate::pyramid::tests::scene(s), cfg.first_dl).unwrap())
-            .collect();
+        let cfg = PyramidConfig { layers: 3, ..Default::default() };
+        let clouds: Vec<Vec<[f32; 3]>> =
+            (1..3).map(|s| grid_subsample_points(&crate::pyramid::tests::scene(s), cfg.first_dl).unwrap()).collect();
         let lim = calibrate_neighbor_limits(&clouds, &cfg, 0.9).unwrap();
         assert_eq!(lim.len(), 3);
         for (l, &lim_l) in lim.iter().enumerate() {
             let mut all = Vec::new();
             for c in &clouds {
                 let pts = &layer_points(c.clone(), &cfg).unwrap()[l];
-                all.extend(
-                    SupportTree::new(pts)
-                        .unwrap()
-                        .count_within(pts, cfg.radius(l))
-                        .unwrap(),
-                );
+                all.extend(SupportTree::new(pts).unwrap().count_within(pts, cfg.radius(l)).unwrap());
             }
             all.sort_unstable();
             let below = all.iter().filter(|&&c| c as usize <= lim_l).count();
             let strictly_below = all.iter().filter(|&&c| (c as usize) < lim_l).count();
             assert!(below as f64 >= 0.9 * all.len() as f64, "layer {l}");
-            assert!(
-                (strictly_below as f64) < 0.9 * all.len() as f64,
-                "layer {l}"
-            );
+            assert!((strictly_below as f64) < 0.9 * all.len() as f64, "layer {l}");
         }
         assert!(calibrate_neighbor_limits(&[], &cfg, 0.9).is_err());
     }

@@ -14,10 +14,7 @@ pub struct OpsError {
 impl OpsError {
     /// An error of `op` with `message`.
     pub fn new(op: &'static str, message: impl Into<String>) -> Self {
-        OpsError {
-            op,
-            message: message.into(),
-        }
+        OpsError { op, message: message.into() }
     }
 }
 
@@ -33,15 +30,8 @@ impl std::error::Error for OpsError {}
 pub type Result<T> = std::result::Result<T, OpsError>;
 
 /// Checks that every coordinate of `points` is finite; the error names the tensor and the first bad row.
-pub fn check_finite_points<T: autograd::Float>(
-    op: &'static str,
-    tensor: &str,
-    points: &[[T; 3]],
-) -> Result<()> {
-    match points
-        .iter()
-        .position(|p| !(p[0].is_finite() && p[1].is_finite() && p[2].is_finite()))
-    {
+pub fn check_finite_points<T: autograd::Float>(op: &'static str, tensor: &str, points: &[[T; 3]]) -> Result<()> {
+    match points.iter().position(|p| !(p[0].is_finite() && p[1].is_finite() && p[2].is_finite())) {
         None => Ok(()),
         Some(i) => Err(OpsError::new(
             op,
@@ -57,23 +47,19 @@ pub fn check_finite_points<T: autograd::Float>(
 }
 
 /// Checks that a flat row-major buffer holds `rows x cols` values; the error names the tensor and shapes.
-pub fn check_len<T>(
-    op: &'static str,
-    tensor: &str,
-    data: &[T],
-    rows: usize,
-    cols: usize,
-) -> Result<()> {
+pub fn check_len<T>(op: &'static str, tensor: &str, data: &[T], rows: usize, cols: usize) -> Result<()> {
     if rows.checked_mul(cols) == Some(data.len()) {
         Ok(())
     } else {
         Err(OpsError::new(
             op,
-            format!(
-                "{tensor} has {} values, expected [{rows}, {cols}] = {}",
-                data.len(),
-                rows.saturating_mul(cols)
-            ),
+            format!("{tensor} has {} values, expected [{rows}, {cols}] = {}", data.len(), rows.saturating_mul(cols)),
         ))
+    }
+}
+
+impl From<OpsError> for autograd::Error {
+    fn from(e: OpsError) -> Self {
+        autograd::Error::new(e.op, e.message)
     }
 }

@@ -36,16 +36,10 @@ fn voxelize(points: &[[f32; 3]], dl: f32) -> Result<Voxels> {
         return Err(OpsError::new(OP, "points is empty (a scan with no points)"));
     }
     if points.len() > u32::MAX as usize {
-        return Err(OpsError::new(
-            OP,
-            format!("points has {} rows, more than 2^32 - 1", points.len()),
-        ));
+        return Err(OpsError::new(OP, format!("points has {} rows, more than 2^32 - 1", points.len())));
     }
     if !(dl.is_finite() && dl > 0.0) {
-        return Err(OpsError::new(
-            OP,
-            format!("voxel size dl = {dl} must be finite and > 0"),
-        ));
+        return Err(OpsError::new(OP, format!("voxel size dl = {dl} must be finite and > 0")));
     }
     check_finite_points(OP, "points", points)?;
     let dl = dl as f64;
@@ -60,17 +54,11 @@ fn voxelize(points: &[[f32; 3]], dl: f32) -> Result<Voxels> {
     let origin = lo.map(|v| (v / dl).floor() * dl);
     let cell = |v: f64, d: usize| ((v - origin[d]) / dl).floor().max(0.0) as u64;
     let dims: Vec<u64> = (0..3).map(|d| cell(hi[d], d) + 1).collect();
-    let total = dims[0]
-        .checked_mul(dims[1])
-        .and_then(|v| v.checked_mul(dims[2]))
-        .filter(|&v| v < (1u64 << 63));
+    let total = dims[0].checked_mul(dims[1]).and_then(|v| v.checked_mul(dims[2])).filter(|&v| v < (1u64 << 63));
     if total.is_none() {
         return Err(OpsError::new(
             OP,
-            format!(
-                "the cloud spans {:?} voxels of dl = {dl}: too many to index (extent {:?} .. {:?})",
-                dims, lo, hi
-            ),
+            format!("the cloud spans {:?} voxels of dl = {dl}: too many to index (extent {:?} .. {:?})", dims, lo, hi),
         ));
     }
     let mut keyed: Vec<(u64, u32)> = points
@@ -92,10 +80,7 @@ fn voxelize(points: &[[f32; 3]], dl: f32) -> Result<Voxels> {
         }
     }
     starts.push(keyed.len());
-    Ok(Voxels {
-        order: keyed.into_iter().map(|(_, i)| i).collect(),
-        starts,
-    })
+    Ok(Voxels { order: keyed.into_iter().map(|(_, i)| i).collect(), starts })
 }
 
 fn barycentre(points: &[[f32; 3]], members: &[u32]) -> [f32; 3] {
@@ -142,60 +127,38 @@ pub fn grid_subsample(
     check_len(OP, "features", features, points.len(), feature_dim)?;
     if let Some(l) = labels {
         if l.len() != points.len() {
-            return Err(OpsError::new(
-                OP,
-                format!(
-                    "labels has {} entries, points has {} rows",
-                    l.len(),
-                    points.len()
-                ),
-            ));
+            return Err(OpsError::new(OP, format!("labels has {} entries, points has {} rows", l.len(), points.len())));
         }
     }
     let vox = voxelize(points, dl)?;
     let nv = vox.starts.len() - 1;
     let members = |v: usize| &vox.order[vox.starts[v]..vox.starts[v + 1]];
-    let out_points: Vec<[f32; 3]> = (0..nv)
-        .into_par_iter()
-        .map(|v| barycentre(points, members(v)))
-        .collect();
+    let out_points: Vec<[f32; 3]> = (0..nv).into_par_iter().map(|v| barycentre(points, members(v))).collect();
     let mut out_features = vec![0f32; nv * feature_dim];
     if feature_dim > 0 {
-        out_features
-            .par_chunks_mut(feature_dim)
-            .enumerate()
-            .for_each_init(
-                || vec![0f64; feature_dim],
-                |acc, (v, row)| {
-                    acc.iter_mut().for_each(|a| *a = 0.0);
-                    let m = members(v);
-                    for &i in m {
-                        let f = &features[i as usize * feature_dim..][..feature_dim];
-                        for (a, &x) in acc.iter_mut().zip(f) {
-                            *a += x as f64;
-                        }
+        out_features.par_chunks_mut(feature_dim).enumerate().for_each_init(
+            || vec![0f64; feature_dim],
+            |acc, (v, row)| {
+                acc.iter_mut().for_each(|a| *a = 0.0);
+                let m = members(v);
+                for &i in m {
+                    let f = &features[i as usize * feature_dim..][..feature_dim];
+                    for (a, &x) in acc.iter_mut().zip(f) {
+                        *a += x as f64;
                     }
-                    for (o, a) in row.iter_mut().zip(acc.iter()) {
-                        *o = (*a / m.len() as f64) as f32;
-                    }
-                },
-            );
+                }
+                for (o, a) in row.iter_mut().zip(acc.iter()) {
+                    *o = (*a / m.len() as f64) as f32;
+                }
+            },
+        );
     }
     let out_labels = match labels {
         None => Vec::new(),
-        Some(l) => (0..nv)
-            .into_par_iter()
-            .map_init(Vec::new, |scratch, v| majority(l, members(v), scratch))
-            .collect(),
+        Some(l) => (0..nv).into_par_iter().map_init(Vec::new, |scratch, v| majority(l, members(v), scratch)).collect(),
     };
     let counts = (0..nv).map(|v| members(v).len() as u32).collect();
-    Ok(Subsampled {
-        points: out_points,
-        features: out_features,
-        feature_dim,
-        labels: out_labels,
-        counts,
-    })
+    Ok(Subsampled { points: out_points, features: out_features, feature_dim, labels: out_labels, counts })
 }
 
 /// Grid-subsamples points only (the pyramid's pooling layers): the voxel barycentres, in voxel-key order.
@@ -215,21 +178,14 @@ mod tests {
     fn barycentres_means_and_majority_labels() {
         // Two voxels of size 1: {(0.1,0.1,0.1), (0.3,0.5,0.9)} and {(1.5,0.2,0.2)}, plus a third point in
         // the first voxel; labels 7, 3, 3 in voxel 0 (majority 3) and 9 in voxel 1.
-        let pts = [
-            [1.5, 0.2, 0.2],
-            [0.1, 0.1, 0.1],
-            [0.3, 0.5, 0.9],
-            [0.2, 0.3, 0.5],
-        ];
+        let pts = [[1.5, 0.2, 0.2], [0.1, 0.1, 0.1], [0.3, 0.5, 0.9], [0.2, 0.3, 0.5]];
         let feats = [10.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0];
         let labels = [9, 7, 3, 3];
         let s = grid_subsample(&pts, &feats, 2, Some(&labels), 1.0).unwrap();
         assert_eq!(s.points.len(), 2);
         assert_eq!(s.counts, vec![3, 1]);
         let b = s.points[0];
-        assert!(
-            (b[0] - 0.2).abs() < 1e-6 && (b[1] - 0.3).abs() < 1e-6 && (b[2] - 0.5).abs() < 1e-6
-        );
+        assert!((b[0] - 0.2).abs() < 1e-6 && (b[1] - 0.3).abs() < 1e-6 && (b[2] - 0.5).abs() < 1e-6);
         assert_eq!(s.points[1], [1.5, 0.2, 0.2]);
         assert_eq!(s.features, vec![4.0, 5.0, 10.0, 1.0]);
         assert_eq!(s.labels, vec![3, 9]);
@@ -237,12 +193,7 @@ mod tests {
 
     #[test]
     fn label_ties_go_to_the_smallest_label() {
-        let pts = [
-            [0.1, 0.1, 0.1],
-            [0.2, 0.2, 0.2],
-            [0.3, 0.3, 0.3],
-            [0.4, 0.4, 0.4],
-        ];
+        let pts = [[0.1, 0.1, 0.1], [0.2, 0.2, 0.2], [0.3, 0.3, 0.3], [0.4, 0.4, 0.4]];
         let s = grid_subsample(&pts, &[], 0, Some(&[5, 2, 5, 2]), 1.0).unwrap();
         assert_eq!(s.labels, vec![2]);
         let s = grid_subsample(&pts, &[], 0, Some(&[8, 8, 1, 4]), 1.0).unwrap();
@@ -254,11 +205,7 @@ mod tests {
         let mut pts: Vec<[f32; 3]> = (0..5000)
             .map(|i| {
                 let t = i as f32 * 0.37;
-                [
-                    t.sin() * 7.0,
-                    (t * 1.3).cos() * 5.0,
-                    (i % 17) as f32 * 0.11 - 0.9,
-                ]
+                [t.sin() * 7.0, (t * 1.3).cos() * 5.0, (i % 17) as f32 * 0.11 - 0.9]
             })
             .collect();
         let a = grid_subsample_points(&pts, 0.5).unwrap();

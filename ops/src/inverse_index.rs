@@ -27,15 +27,13 @@ impl InverseIndex {
         } else {
             // Counting in fixed chunks, then adding the chunk histograms in order: integers, so any
             // combination order gives the same counts.
-            idx.par_chunks(PARALLEL_MIN_SLOTS)
-                .map(|c| count(c, n_support))
-                .reduce(
-                    || vec![0u32; n_support],
-                    |mut a, b| {
-                        a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
-                        a
-                    },
-                )
+            idx.par_chunks(PARALLEL_MIN_SLOTS).map(|c| count(c, n_support)).reduce(
+                || vec![0u32; n_support],
+                |mut a, b| {
+                    a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
+                    a
+                },
+            )
         };
         let mut offsets = Vec::with_capacity(n_support + 1);
         let mut total = 0u32;
@@ -116,9 +114,7 @@ mod tests {
     #[test]
     fn parallel_build_matches_sequential() {
         let n_support = 1000;
-        let idx: Vec<u32> = (0..300_000u64)
-            .map(|i| ((i * 2654435761) % 1001) as u32)
-            .collect();
+        let idx: Vec<u32> = (0..300_000u64).map(|i| ((i * 2654435761) % 1001) as u32).collect();
         let seq = rayon::ThreadPoolBuilder::new()
             .num_threads(1)
             .build()
@@ -132,9 +128,6 @@ mod tests {
             assert!(s.iter().all(|&k| idx[k as usize] as usize == m));
         }
         let total: usize = (0..n_support).map(|m| par.slots_of(m).len()).sum();
-        assert_eq!(
-            total,
-            idx.iter().filter(|&&m| (m as usize) < n_support).count()
-        );
+        assert_eq!(total, idx.iter().filter(|&&m| (m as usize) < n_support).count());
     }
 }

@@ -21,11 +21,7 @@ pub struct DispositionConfig {
 
 impl Default for DispositionConfig {
     fn default() -> Self {
-        DispositionConfig {
-            candidates: 100,
-            max_steps: 10_000,
-            mean_radius: 0.66,
-        }
+        DispositionConfig { candidates: 100, max_steps: 10_000, mean_radius: 0.66 }
     }
 }
 
@@ -77,9 +73,7 @@ fn optimise_one(k: usize, seed: u64, candidate: usize, max_steps: usize) -> Cand
     let clip = 0.05;
     for _ in 0..max_steps {
         gradients(&p, &mut g, &mut norms);
-        let change = (1..k)
-            .map(|j| (old[j] - norms[j]).abs())
-            .fold(0.0, f64::max);
+        let change = (1..k).map(|j| (old[j] - norms[j]).abs()).fold(0.0, f64::max);
         if change < 1e-5 {
             break;
         }
@@ -93,10 +87,7 @@ fn optimise_one(k: usize, seed: u64, candidate: usize, max_steps: usize) -> Cand
         moving_factor *= 0.9995;
     }
     let max_grad = norms.iter().copied().fold(0.0, f64::max);
-    Candidate {
-        points: p,
-        max_grad,
-    }
+    Candidate { points: p, max_grad }
 }
 
 /// The unit kernel disposition for `k` points (point 0 at the origin), deterministic for `seed`; the
@@ -104,10 +95,7 @@ fn optimise_one(k: usize, seed: u64, candidate: usize, max_steps: usize) -> Cand
 pub fn kernel_disposition(k: usize, seed: u64, cfg: &DispositionConfig) -> Result<Vec<[f64; 3]>> {
     const OP: &str = "kernel_disposition";
     if !(2..=64).contains(&k) {
-        return Err(OpsError::new(
-            OP,
-            format!("k = {k} kernel points: the repulsion optimisation supports 2..=64"),
-        ));
+        return Err(OpsError::new(OP, format!("k = {k} kernel points: the repulsion optimisation supports 2..=64")));
     }
     if cfg.candidates == 0 || !(cfg.mean_radius.is_finite() && cfg.mean_radius > 0.0) {
         return Err(OpsError::new(
@@ -118,10 +106,8 @@ pub fn kernel_disposition(k: usize, seed: u64, cfg: &DispositionConfig) -> Resul
             ),
         ));
     }
-    let cands: Vec<Candidate> = (0..cfg.candidates)
-        .into_par_iter()
-        .map(|c| optimise_one(k, seed, c, cfg.max_steps))
-        .collect();
+    let cands: Vec<Candidate> =
+        (0..cfg.candidates).into_par_iter().map(|c| optimise_one(k, seed, c, cfg.max_steps)).collect();
     // Smallest final gradient; the first such candidate on ties (collect keeps index order).
     let best = cands
         .iter()
@@ -129,11 +115,8 @@ pub fn kernel_disposition(k: usize, seed: u64, cfg: &DispositionConfig) -> Resul
         .min_by(|a, b| a.1.max_grad.total_cmp(&b.1.max_grad).then(a.0.cmp(&b.0)))
         .map(|(_, c)| c)
         .expect("at least one candidate");
-    let mean_r = best.points[1..]
-        .iter()
-        .map(|q| (q[0] * q[0] + q[1] * q[1] + q[2] * q[2]).sqrt())
-        .sum::<f64>()
-        / (k - 1) as f64;
+    let mean_r =
+        best.points[1..].iter().map(|q| (q[0] * q[0] + q[1] * q[1] + q[2] * q[2]).sqrt()).sum::<f64>() / (k - 1) as f64;
     let s = cfg.mean_radius / mean_r;
     Ok(best.points.iter().map(|q| q.map(|v| v * s)).collect())
 }
@@ -147,23 +130,14 @@ fn normal(rng: &mut impl Rng) -> f64 {
 
 /// The kernel points of one convolution: the unit disposition plus Gaussian noise (`noise` at unit scale,
 /// KPConv uses 0.01), scaled by the conv radius, then rotated about z by a uniform angle (KPConv's order).
-pub fn conv_kernel_points<T: Float>(
-    unit: &[[f64; 3]],
-    radius: f64,
-    noise: f64,
-    rng: &mut impl Rng,
-) -> Vec<[T; 3]> {
+pub fn conv_kernel_points<T: Float>(unit: &[[f64; 3]], radius: f64, noise: f64, rng: &mut impl Rng) -> Vec<[T; 3]> {
     let theta = rng.random::<f64>() * std::f64::consts::TAU;
     let (s, c) = theta.sin_cos();
     unit.iter()
         .map(|p| {
             let q: [f64; 3] = std::array::from_fn(|a| (p[a] + noise * normal(rng)) * radius);
             // Row vector times R, R = [[c, -s, 0], [s, c, 0], [0, 0, 1]].
-            [
-                T::from_f64(q[0] * c + q[1] * s),
-                T::from_f64(-q[0] * s + q[1] * c),
-                T::from_f64(q[2]),
-            ]
+            [T::from_f64(q[0] * c + q[1] * s), T::from_f64(-q[0] * s + q[1] * c), T::from_f64(q[2])]
         })
         .collect()
 }
@@ -178,10 +152,7 @@ mod tests {
 
     #[test]
     fn disposition_is_spread_centred_scaled_and_seeded() {
-        let cfg = DispositionConfig {
-            candidates: 16,
-            ..Default::default()
-        };
+        let cfg = DispositionConfig { candidates: 16, ..Default::default() };
         let p = kernel_disposition(15, 42, &cfg).unwrap();
         assert_eq!(p.len(), 15);
         assert_eq!(p[0], [0.0; 3], "the centre point stays at the origin");
@@ -207,10 +178,7 @@ mod tests {
 
     #[test]
     fn conv_points_are_rotated_about_z_noised_and_scaled() {
-        let cfg = DispositionConfig {
-            candidates: 4,
-            ..Default::default()
-        };
+        let cfg = DispositionConfig { candidates: 4, ..Default::default() };
         let unit = kernel_disposition(15, 7, &cfg).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let kp: Vec<[f64; 3]> = conv_kernel_points(&unit, 0.15, 0.0, &mut rng);
@@ -221,10 +189,7 @@ mod tests {
             let rk = (k[0] * k[0] + k[1] * k[1]).sqrt();
             assert!((ru - rk).abs() < 1e-12);
         }
-        let moved = unit
-            .iter()
-            .zip(&kp)
-            .any(|(u, k)| (k[0] - 0.15 * u[0]).abs() > 1e-3);
+        let moved = unit.iter().zip(&kp).any(|(u, k)| (k[0] - 0.15 * u[0]).abs() > 1e-3);
         assert!(moved, "a random rotation moves some point");
         let mut rng = ChaCha8Rng::seed_from_u64(2);
         let noisy: Vec<[f32; 3]> = conv_kernel_points(&unit, 0.15, 0.01, &mut rng);
@@ -235,10 +200,7 @@ mod tests {
     #[test]
     fn bad_sizes_are_errors() {
         assert!(kernel_disposition(1, 0, &DispositionConfig::default()).is_err());
-        let cfg = DispositionConfig {
-            candidates: 0,
-            ..Default::default()
-        };
+        let cfg = DispositionConfig { candidates: 0, ..Default::default() };
         assert!(kernel_disposition(15, 0, &cfg).is_err());
     }
 }

@@ -4,8 +4,10 @@
 
 use crate::error::{check_len, OpsError, Result};
 use crate::neighbors::NeighborList;
-use autograd::Float;
+use crate::tasks::min_len;
+use autograd::{is_recording, record, Float, Tensor, Var};
 use rayon::prelude::*;
+use std::sync::Arc;
 
 /// Rows per rayon task.
 const ROWS: usize = 256;
@@ -26,15 +28,9 @@ pub fn max_pool_forward<T: Float>(
     if c == 0 || h == 0 {
         return Ok((out, arg));
     }
-    out.par_chunks_mut(ROWS * c)
-        .zip(arg.par_chunks_mut(ROWS * c))
-        .enumerate()
-        .for_each(|(b, (out_blk, arg_blk))| {
-            for (r, (o, a)) in out_blk
-                .chunks_exact_mut(c)
-                .zip(arg_blk.chunks_exact_mut(c))
-                .enumerate()
-            {
+    out.par_chunks_mut(ROWS * c).zip(arg.par_chunks_mut(ROWS * c)).enumerate().with_min_len(min_len()).for_each(
+        |(b, (out_blk, arg_blk))| {
+            for (r, (o, a)) in out_blk.chunks_exact_mut(c).zip(arg_blk.chunks_exact_mut(c)).enumerate() {
                 let row = neighbors.row(b * ROWS + r);
                 for (j, &m) in row.iter().enumerate() {
                     if m == shadow {
@@ -56,7 +52,8 @@ pub fn max_pool_forward<T: Float>(
                     }
                 }
             }
-        });
+        },
+    );
     Ok((out, arg))
 }
 
@@ -75,10 +72,7 @@ pub fn max_pool_backward<T: Float>(
     if let Some(p) = argmax.iter().position(|&a| a as usize >= h.max(1)) {
         return Err(OpsError::new(
             OP,
-            format!(
-                "argmax[{}] = {} is not a slot of the {h}-slot neighbour list",
-                p, argmax[p]
-            ),
+            format!("argmax[{}] = {} is not a slot of the {h}-slot neighbour list", p, argmax[p]),
         ));
     }
     let mut dx = vec![T::ZERO; neighbors.n_support() * c];
@@ -86,23 +80,40 @@ pub fn max_pool_backward<T: Float>(
         return Ok(dx);
     }
     let inv = neighbors.inverse();
-    dx.par_chunks_mut(ROWS * c)
-        .enumerate()
-        .for_each(|(b, blk)| {
-            for (r, d) in blk.chunks_exact_mut(c).enumerate() {
-                for &slot in inv.slots_of(b * ROWS + r) {
-                    let (i, j) = (slot as usize / h, (slot as usize % h) as u32);
-                    let a = &argmax[i * c..][..c];
-                    let g = &grad_out[i * c..][..c];
-                    for ((dv, &av), &gv) in d.iter_mut().zip(a).zip(g) {
-                        if av == j {
-                            *dv += gv;
-                        }
+    dx.par_chunks_mut(ROWS * c).enumerate().with_min_len(min_len()).for_each(|(b, blk)| {
+        for (r, d) in blk.chunks_exact_mut(c).enumerate() {
+            for &slot in inv.slots_of(b * ROWS + r) {
+                let (i, j) = (slot as usize / h, (slot as usize % h) as u32);
+                let a = &argmax[i * c..][..c];
+                let g = &grad_out[i * c..][..c];
+                for ((dv, &av), &gv) in d.iter_mut().zip(a).zip(g) {
+                    if av == j {
+                        *dv += gv;
                     }
                 }
             }
-        });
+        }
+    });
     Ok(dx)
+}
+
+/// Max-pool as a differentiable op: `features` `[Ns, C]` over `neighbors` `[N, H]` -> `[N, C]`.
+pub fn max_pool<T: Float>(features: &Var<T>, neighbors: &Arc<NeighborList>) -> autograd::Result<Var<T>> {
+    let c = match features.shape() {
+        [_, c] => *c,
+        s => return Err(autograd::Error::new("max_pool", format!("features must be [Ns, C], got shape {s:?}"))),
+    };
+    let (out, argmax) = max_pool_forward(features.value().data(), c, neighbors)?;
+    let out = Tensor::new(out, &[neighbors.n_query(), c])?;
+    if !is_recording(&[features]) {
+        return Ok(Var::constant(out));
+    }
+    let nb = neighbors.clone();
+    let x_shape = features.shape().to_vec();
+    record("max_pool", &[features], out, move |g, _| {
+        let dx = max_pool_backward(g.data(), &argmax, c, &nb).expect("argmax and grad_out shaped by the forward");
+        vec![Some(Tensor::new(dx, &x_shape).expect("dx has the features' shape"))]
+    })
 }
 
 #[cfg(test)]
@@ -140,14 +151,38 @@ mod tests {
 
     #[test]
     fn bad_shapes_are_errors() {
-        assert!(max_pool_forward(&[1.0; 7], 2, &list())
-            .unwrap_err()
-            .message
-            .contains("features has 7"));
-        assert!(max_pool_backward(&[1.0; 6], &[5; 6], 2, &list())
-            .unwrap_err()
-            .message
-            .contains("argmax[0] = 5"));
+        assert!(max_pool_forward(&[1.0; 7], 2, &list()).unwrap_err().message.contains("features has 7"));
+        assert!(max_pool_backward(&[1.0; 6], &[5; 6], 2, &list()).unwrap_err().message.contains("argmax[0] = 5"));
         assert!(max_pool_backward(&[1.0; 5], &[0; 6], 2, &list()).is_err());
+    }
+
+    #[test]
+    fn max_pool_gradients() {
+        // Values at least 0.05 from 0 and (almost surely) 1e-6 apart: no ties within the finite-difference
+        // step; rows with shadow slots and all-negative real values take the shadow's 0 (zero gradient).
+        let full = crate::kpconv::tests::case(80, 50, 7, 41).nb;
+        // Every fifth row keeps only 2 real neighbours: shadow slots take part in the max.
+        let mut idx = full.indices().to_vec();
+        for i in (0..50).step_by(5) {
+            idx[i * 7 + 2..i * 7 + 7].fill(80);
+        }
+        let nb = Arc::new(NeighborList::new(idx, 50, 80, 7).unwrap());
+        let inputs = vec![autograd::gradcheck::away_from_zero(&[80, 3], 1.0, 0.05, 5)];
+        let r = autograd::check_op!("max_pool", inputs, |v| max_pool(&v[0], &nb)).unwrap();
+        assert_eq!(r.compared, 240);
+        let wide = Arc::new(crate::kpconv::tests::case(3000, 1000, 12, 42).nb);
+        let big = vec![autograd::gradcheck::away_from_zero(&[3000, 16], 1.0, 0.05, 6)];
+        let opts = autograd::gradcheck::Options { fast: Some(true), ..Default::default() };
+        let r = autograd::gradcheck::gradcheck("max_pool (fast)", |v| max_pool(&v[0], &wide), &big, &opts).unwrap();
+        assert!(r.fast);
+    }
+
+    #[test]
+    fn max_pool_op_rejects_bad_shapes() {
+        let nb = Arc::new(list());
+        let x = Var::constant(Tensor::<f64>::zeros(&[4]));
+        assert!(max_pool(&x, &nb).unwrap_err().to_string().contains("[Ns, C]"));
+        let x = Var::constant(Tensor::<f64>::zeros(&[5, 2]));
+        assert!(max_pool(&x, &nb).unwrap_err().to_string().contains("features has 10 values"));
     }
 }

@@ -4,28 +4,23 @@
 
 use crate::error::{check_len, OpsError, Result};
 use crate::neighbors::NeighborList;
-use autograd::Float;
+use crate::tasks::min_len;
+use autograd::{is_recording, record, Float, Tensor, Var};
 use rayon::prelude::*;
+use std::sync::Arc;
 
 /// Rows per rayon task.
 const ROWS: usize = 256;
 
 fn check_list(op: &'static str, up: &NeighborList) -> Result<()> {
     if up.h() == 0 {
-        return Err(OpsError::new(
-            op,
-            "upsamples has 0 columns; column 0 (the nearest point) is read",
-        ));
+        return Err(OpsError::new(op, "upsamples has 0 columns; column 0 (the nearest point) is read"));
     }
     Ok(())
 }
 
 /// Nearest-upsample forward: `out[i] = x[up[i, 0]]` (`[N_fine, C]`), zeros for a shadow entry.
-pub fn nearest_upsample_forward<T: Float>(
-    features: &[T],
-    channels: usize,
-    upsamples: &NeighborList,
-) -> Result<Vec<T>> {
+pub fn nearest_upsample_forward<T: Float>(features: &[T], channels: usize, upsamples: &NeighborList) -> Result<Vec<T>> {
     const OP: &str = "nearest_upsample";
     check_list(OP, upsamples)?;
     check_len(OP, "features", features, upsamples.n_support(), channels)?;
@@ -35,16 +30,14 @@ pub fn nearest_upsample_forward<T: Float>(
         return Ok(out);
     }
     let shadow = upsamples.n_support() as u32;
-    out.par_chunks_mut(ROWS * c)
-        .enumerate()
-        .for_each(|(b, blk)| {
-            for (r, o) in blk.chunks_exact_mut(c).enumerate() {
-                let m = upsamples.row(b * ROWS + r)[0];
-                if m != shadow {
-                    o.copy_from_slice(&features[m as usize * c..][..c]);
-                }
+    out.par_chunks_mut(ROWS * c).enumerate().with_min_len(min_len()).for_each(|(b, blk)| {
+        for (r, o) in blk.chunks_exact_mut(c).enumerate() {
+            let m = upsamples.row(b * ROWS + r)[0];
+            if m != shadow {
+                o.copy_from_slice(&features[m as usize * c..][..c]);
             }
-        });
+        }
+    });
     Ok(out)
 }
 
@@ -64,20 +57,43 @@ pub fn nearest_upsample_backward<T: Float>(
         return Ok(dx);
     }
     let inv = upsamples.inverse();
-    dx.par_chunks_mut(ROWS * c)
-        .enumerate()
-        .for_each(|(b, blk)| {
-            for (r, d) in blk.chunks_exact_mut(c).enumerate() {
-                for &slot in inv.slots_of(b * ROWS + r) {
-                    let slot = slot as usize;
-                    if slot.is_multiple_of(h) {
-                        let g = &grad_out[slot / h * c..][..c];
-                        d.iter_mut().zip(g).for_each(|(dv, &gv)| *dv += gv);
-                    }
+    dx.par_chunks_mut(ROWS * c).enumerate().with_min_len(min_len()).for_each(|(b, blk)| {
+        for (r, d) in blk.chunks_exact_mut(c).enumerate() {
+            for &slot in inv.slots_of(b * ROWS + r) {
+                let slot = slot as usize;
+                if slot.is_multiple_of(h) {
+                    let g = &grad_out[slot / h * c..][..c];
+                    d.iter_mut().zip(g).for_each(|(dv, &gv)| *dv += gv);
                 }
             }
-        });
+        }
+    });
     Ok(dx)
+}
+
+/// Nearest upsampling as a differentiable op: coarse `features` `[N_coarse, C]` -> `[N_fine, C]` through
+/// column 0 of `upsamples` (`[N_fine, H]` over the coarse points).
+pub fn nearest_upsample<T: Float>(features: &Var<T>, upsamples: &Arc<NeighborList>) -> autograd::Result<Var<T>> {
+    let c = match features.shape() {
+        [_, c] => *c,
+        s => {
+            return Err(autograd::Error::new(
+                "nearest_upsample",
+                format!("features must be [N_coarse, C], got shape {s:?}"),
+            ))
+        }
+    };
+    let out = nearest_upsample_forward(features.value().data(), c, upsamples)?;
+    let out = Tensor::new(out, &[upsamples.n_query(), c])?;
+    if !is_recording(&[features]) {
+        return Ok(Var::constant(out));
+    }
+    let up = upsamples.clone();
+    let x_shape = features.shape().to_vec();
+    record("nearest_upsample", &[features], out, move |g, _| {
+        let dx = nearest_upsample_backward(g.data(), c, &up).expect("grad_out shaped by the forward");
+        vec![Some(Tensor::new(dx, &x_shape).expect("dx has the features' shape"))]
+    })
 }
 
 #[cfg(test)]
@@ -99,12 +115,28 @@ mod tests {
     #[test]
     fn bad_shapes_are_errors() {
         let up = NeighborList::new(vec![0, 1], 2, 2, 1).unwrap();
-        assert!(nearest_upsample_forward(&[1.0; 3], 2, &up)
-            .unwrap_err()
-            .message
-            .contains("features has 3"));
+        assert!(nearest_upsample_forward(&[1.0; 3], 2, &up).unwrap_err().message.contains("features has 3"));
         assert!(nearest_upsample_backward(&[1.0; 3], 2, &up).is_err());
         let empty = NeighborList::new(vec![], 2, 2, 0).unwrap();
         assert!(nearest_upsample_forward(&[1.0; 4], 2, &empty).is_err());
+    }
+
+    #[test]
+    fn nearest_upsample_gradients() {
+        // Fine points over a coarse layer, with a shadow entry or two so that zero rows are exercised.
+        let mut idx: Vec<u32> = (0..70u32).map(|i| (i * 7) % 25).collect();
+        idx[3] = 25;
+        idx[40] = 25;
+        let up = Arc::new(NeighborList::new(idx, 70, 25, 1).unwrap());
+        let inputs = vec![autograd::gradcheck::uniform(&[25, 4], -1.0, 1.0, 9)];
+        let r = autograd::check_op!("nearest_upsample", inputs, |v| nearest_upsample(&v[0], &up)).unwrap();
+        assert_eq!(r.compared, 100);
+        let big_idx: Vec<u32> = (0..20_000u32).map(|i| (i * 2654435761u32) % 5000).collect();
+        let big = Arc::new(NeighborList::new(big_idx, 20_000, 5000, 1).unwrap());
+        let opts = autograd::gradcheck::Options { fast: Some(true), ..Default::default() };
+        let x = vec![autograd::gradcheck::uniform(&[5000, 8], -1.0, 1.0, 10)];
+        let r = autograd::gradcheck::gradcheck("nearest_upsample (fast)", |v| nearest_upsample(&v[0], &big), &x, &opts)
+            .unwrap();
+        assert!(r.fast);
     }
 }

@@ -52,13 +52,7 @@ impl NeighborList {
             ));
         }
         let inverse = InverseIndex::build(&idx, n_support);
-        Ok(NeighborList {
-            n_query,
-            n_support,
-            h,
-            idx,
-            inverse,
-        })
+        Ok(NeighborList { n_query, n_support, h, idx, inverse })
     }
 
     /// Converts a signed list (e.g. PyTorch int64); `-1` entries become the shadow index, as in KPConv.
@@ -69,11 +63,7 @@ impl NeighborList {
             if m < 0 || m > n_support as i64 {
                 return Err(OpsError::new(
                     "NeighborList",
-                    format!(
-                        "neighbors[{}, {}] = {v} is out of range 0..={n_support}",
-                        p / h.max(1),
-                        p % h.max(1)
-                    ),
+                    format!("neighbors[{}, {}] = {v} is out of range 0..={n_support}", p / h.max(1), p % h.max(1)),
                 ));
             }
             out.push(m as u32);
@@ -115,9 +105,7 @@ impl NeighborList {
     /// Number of non-shadow entries of each row.
     pub fn valid_counts(&self) -> Vec<u32> {
         let s = self.n_support as u32;
-        (0..self.n_query)
-            .map(|i| self.row(i).iter().filter(|&&m| m < s).count() as u32)
-            .collect()
+        (0..self.n_query).map(|i| self.row(i).iter().filter(|&&m| m < s).count() as u32).collect()
     }
 
     /// Fraction of slots that hold a real (non-shadow) neighbour.
@@ -149,10 +137,7 @@ impl<'a> SupportTree<'a> {
         const OP: &str = "SupportTree";
         check_finite_points(OP, "support points", points)?;
         if points.len() >= u32::MAX as usize {
-            return Err(OpsError::new(
-                OP,
-                format!("{} support points: more than 2^32 - 2", points.len()),
-            ));
+            return Err(OpsError::new(OP, format!("{} support points: more than 2^32 - 2", points.len())));
         }
         let tree = ImmutableKdTree::new_from_slice(points)
             .map_err(|e| OpsError::new(OP, format!("k-d tree construction failed: {e:?}")))?;
@@ -166,66 +151,50 @@ impl<'a> SupportTree<'a> {
 
     /// For each query: the support points with squared distance `< radius^2`, nearest first (ties by index),
     /// at most `h`, padded with the shadow index `n_support`. Parallel over queries, deterministic.
-    pub fn radius_neighbors(
-        &self,
-        queries: &[[f32; 3]],
-        radius: f32,
-        h: usize,
-    ) -> Result<NeighborList> {
+    pub fn radius_neighbors(&self, queries: &[[f32; 3]], radius: f32, h: usize) -> Result<NeighborList> {
         const OP: &str = "radius_neighbors";
         check_finite_points(OP, "query points", queries)?;
         if h == 0 {
             return Err(OpsError::new(OP, "neighbour limit h is 0; it must be >= 1"));
         }
         if !(radius.is_finite() && radius > 0.0) {
-            return Err(OpsError::new(
-                OP,
-                format!("radius = {radius} must be finite and > 0"),
-            ));
+            return Err(OpsError::new(OP, format!("radius = {radius} must be finite and > 0")));
         }
         let ns = self.points.len();
         let r2 = radius * radius;
         let mut idx = vec![ns as u32; queries.len() * h];
         if ns > 0 {
-            idx.par_chunks_mut(h * QUERY_CHUNK)
-                .zip(queries.par_chunks(QUERY_CHUNK))
-                .for_each(|(rows, qs)| {
-                    let mut found: Vec<(f32, u32)> = Vec::with_capacity(4 * h);
-                    for (row, q) in rows.chunks_mut(h).zip(qs) {
-                        if h == 1 {
-                            // One column (upsampling): the nearest point, kept only within the radius.
-                            let nb = self
-                                .tree
-                                .query(q)
-                                .nearest_one::<SquaredEuclidean<f32>>()
-                                .execute();
-                            if nb.distance < r2 {
-                                row[0] = nb.item;
-                            }
-                            continue;
+            idx.par_chunks_mut(h * QUERY_CHUNK).zip(queries.par_chunks(QUERY_CHUNK)).for_each(|(rows, qs)| {
+                let mut found: Vec<(f32, u32)> = Vec::with_capacity(4 * h);
+                for (row, q) in rows.chunks_mut(h).zip(qs) {
+                    if h == 1 {
+                        // One column (upsampling): the nearest point, kept only within the radius.
+                        let nb = self.tree.query(q).nearest_one::<SquaredEuclidean<f32>>().execute();
+                        if nb.distance < r2 {
+                            row[0] = nb.item;
                         }
-                        // All points within the radius (strict), then the h nearest in (distance, index)
-                        // order: a total order, so ties at the cut are resolved the same way every time.
-                        found.clear();
-                        self.tree
-                            .query(q)
-                            .within::<SquaredEuclidean<f32>>(r2)
-                            .unsorted()
-                            .exclusive_boundaries()
-                            .visit(|nb| found.push((nb.distance, nb.item)));
-                        let cmp = |a: &(f32, u32), b: &(f32, u32)| {
-                            a.0.total_cmp(&b.0).then(a.1.cmp(&b.1))
-                        };
-                        if found.len() > h {
-                            found.select_nth_unstable_by(h - 1, cmp);
-                            found.truncate(h);
-                        }
-                        found.sort_unstable_by(cmp);
-                        for (slot, nb) in row.iter_mut().zip(&found) {
-                            *slot = nb.1;
-                        }
+                        continue;
                     }
-                });
+                    // All points within the radius (strict), then the h nearest in (distance, index)
+                    // order: a total order, so ties at the cut are resolved the same way every time.
+                    found.clear();
+                    self.tree
+                        .query(q)
+                        .within::<SquaredEuclidean<f32>>(r2)
+                        .unsorted()
+                        .exclusive_boundaries()
+                        .visit(|nb| found.push((nb.distance, nb.item)));
+                    let cmp = |a: &(f32, u32), b: &(f32, u32)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
+                    if found.len() > h {
+                        found.select_nth_unstable_by(h - 1, cmp);
+                        found.truncate(h);
+                    }
+                    found.sort_unstable_by(cmp);
+                    for (slot, nb) in row.iter_mut().zip(&found) {
+                        *slot = nb.1;
+                    }
+                }
+            });
         }
         NeighborList::new(idx, queries.len(), ns, h)
     }
@@ -235,10 +204,7 @@ impl<'a> SupportTree<'a> {
         const OP: &str = "count_within";
         check_finite_points(OP, "query points", queries)?;
         if !(radius.is_finite() && radius > 0.0) {
-            return Err(OpsError::new(
-                OP,
-                format!("radius = {radius} must be finite and > 0"),
-            ));
+            return Err(OpsError::new(OP, format!("radius = {radius} must be finite and > 0")));
         }
         let r2 = radius * radius;
         Ok(queries
@@ -259,12 +225,7 @@ impl<'a> SupportTree<'a> {
 }
 
 /// Radius neighbours of `queries` among `support` (builds a tree; use [`SupportTree`] to reuse one).
-pub fn radius_neighbors(
-    queries: &[[f32; 3]],
-    support: &[[f32; 3]],
-    radius: f32,
-    h: usize,
-) -> Result<NeighborList> {
+pub fn radius_neighbors(queries: &[[f32; 3]], support: &[[f32; 3]], radius: f32, h: usize) -> Result<NeighborList> {
     SupportTree::new(support)?.radius_neighbors(queries, radius, h)
 }
 
@@ -275,14 +236,10 @@ mod tests {
     fn cloud(n: usize, seed: u64) -> Vec<[f32; 3]> {
         let mut s = seed;
         let mut next = || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             ((s >> 40) as f32) / (1u64 << 24) as f32
         };
-        (0..n)
-            .map(|_| [next() * 2.0, next() * 2.0, next() * 0.5])
-            .collect()
+        (0..n).map(|_| [next() * 2.0, next() * 2.0, next() * 0.5]).collect()
     }
 
     fn brute(q: &[f32; 3], s: &[[f32; 3]], r: f32) -> Vec<(f32, u32)> {
@@ -323,10 +280,7 @@ mod tests {
             padded += (want.len() < h) as usize;
             capped += (want.len() > h) as usize;
         }
-        assert!(
-            padded > 10 && capped > 10,
-            "padded {padded} capped {capped}"
-        );
+        assert!(padded > 10 && capped > 10, "padded {padded} capped {capped}");
     }
 
     #[test]

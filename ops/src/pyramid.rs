@@ -65,26 +65,15 @@ impl PyramidConfig {
     pub fn validate(&self, need_limits: bool) -> Result<()> {
         const OP: &str = "PyramidConfig";
         if !(1..=16).contains(&self.layers) {
-            return Err(OpsError::new(
-                OP,
-                format!("layers = {} must be in 1..=16", self.layers),
-            ));
+            return Err(OpsError::new(OP, format!("layers = {} must be in 1..=16", self.layers)));
         }
-        for (name, v) in [
-            ("first_dl", self.first_dl),
-            ("conv_radius", self.conv_radius),
-            ("kp_extent", self.kp_extent),
-        ] {
+        for (name, v) in [("first_dl", self.first_dl), ("conv_radius", self.conv_radius), ("kp_extent", self.kp_extent)]
+        {
             if !(v.is_finite() && v > 0.0) {
-                return Err(OpsError::new(
-                    OP,
-                    format!("{name} = {v} must be finite and > 0"),
-                ));
+                return Err(OpsError::new(OP, format!("{name} = {v} must be finite and > 0")));
             }
         }
-        if need_limits
-            && (self.neighbor_limits.len() != self.layers || self.neighbor_limits.contains(&0))
-        {
+        if need_limits && (self.neighbor_limits.len() != self.layers || self.neighbor_limits.contains(&0)) {
             return Err(OpsError::new(
                 OP,
                 format!(
@@ -102,10 +91,7 @@ impl PyramidConfig {
 pub fn layer_points(points: Vec<[f32; 3]>, cfg: &PyramidConfig) -> Result<Vec<Vec<[f32; 3]>>> {
     cfg.validate(false)?;
     if points.is_empty() {
-        return Err(OpsError::new(
-            "pyramid",
-            "layer-0 points is empty (a scan with no points)",
-        ));
+        return Err(OpsError::new("pyramid", "layer-0 points is empty (a scan with no points)"));
     }
     let mut layers = vec![points];
     for l in 1..cfg.layers {
@@ -133,10 +119,7 @@ impl Pyramid {
     pub fn build(points: Vec<[f32; 3]>, cfg: &PyramidConfig) -> Result<Self> {
         cfg.validate(true)?;
         let points = layer_points(points, cfg)?;
-        let trees: Vec<SupportTree> = points
-            .par_iter()
-            .map(|p| SupportTree::new(p))
-            .collect::<Result<_>>()?;
+        let trees: Vec<SupportTree> = points.par_iter().map(|p| SupportTree::new(p)).collect::<Result<_>>()?;
         let nl = cfg.layers;
         // One job per list, all independent once the trees exist; each list also runs its queries in
         // parallel. Collected in job order, so the layout is fixed.
@@ -160,12 +143,7 @@ impl Pyramid {
         let pools = it.by_ref().take(nl - 1).collect();
         let upsamples = it.collect();
         drop(trees);
-        Ok(Pyramid {
-            points,
-            neighbors,
-            pools,
-            upsamples,
-        })
+        Ok(Pyramid { points, neighbors, pools, upsamples })
     }
 
     /// Number of layers.
@@ -181,13 +159,8 @@ impl Pyramid {
     /// Heap bytes held (points and lists with their inverse indices).
     pub fn heap_bytes(&self) -> usize {
         let pts: usize = self.points.iter().map(|p| 12 * p.capacity()).sum();
-        let lists: usize = self
-            .neighbors
-            .iter()
-            .chain(&self.pools)
-            .chain(&self.upsamples)
-            .map(NeighborList::heap_bytes)
-            .sum();
+        let lists: usize =
+            self.neighbors.iter().chain(&self.pools).chain(&self.upsamples).map(NeighborList::heap_bytes).sum();
         pts + lists
     }
 }
@@ -201,9 +174,7 @@ pub(crate) mod tests {
     pub(crate) fn scene(seed: u64) -> Vec<[f32; 3]> {
         let mut s = seed;
         let mut next = move || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             ((s >> 40) as f32) / (1u64 << 24) as f32
         };
         let mut v = Vec::new();
@@ -212,11 +183,7 @@ pub(crate) mod tests {
         }
         for w in 0..3 {
             for _ in 0..8000 {
-                v.push([
-                    2.0 + 3.0 * w as f32 + 0.02 * next(),
-                    next() * 6.0,
-                    next() * 2.5,
-                ]);
+                v.push([2.0 + 3.0 * w as f32 + 0.02 * next(), next() * 6.0, next() * 2.5]);
             }
         }
         v
@@ -224,10 +191,7 @@ pub(crate) mod tests {
 
     #[test]
     fn pyramid_layers_and_lists_have_the_documented_shapes() {
-        let cfg = PyramidConfig {
-            neighbor_limits: vec![20, 22, 24, 26, 28],
-            ..Default::default()
-        };
+        let cfg = PyramidConfig { neighbor_limits: vec![20, 22, 24, 26, 28], ..Default::default() };
         let p0 = grid_subsample_points(&scene(1), cfg.first_dl).unwrap();
         let pyr = Pyramid::build(p0.clone(), &cfg).unwrap();
         let sizes = pyr.sizes();
@@ -236,46 +200,25 @@ pub(crate) mod tests {
         assert!(sizes.windows(2).all(|w| w[1] < w[0]), "{sizes:?}");
         for l in 0..5 {
             let nb = &pyr.neighbors[l];
-            assert_eq!(
-                (nb.n_query(), nb.n_support(), nb.h()),
-                (sizes[l], sizes[l], cfg.neighbor_limits[l])
-            );
+            assert_eq!((nb.n_query(), nb.n_support(), nb.h()), (sizes[l], sizes[l], cfg.neighbor_limits[l]));
             // Each point is its own nearest neighbour.
             assert!((0..sizes[l]).all(|i| nb.row(i)[0] as usize == i));
             if l + 1 < 5 {
-                assert_eq!(
-                    pyr.points[l + 1],
-                    grid_subsample_points(&pyr.points[l], cfg.dl(l + 1)).unwrap()
-                );
+                assert_eq!(pyr.points[l + 1], grid_subsample_points(&pyr.points[l], cfg.dl(l + 1)).unwrap());
                 let pl = &pyr.pools[l];
-                assert_eq!(
-                    (pl.n_query(), pl.n_support(), pl.h()),
-                    (sizes[l + 1], sizes[l], cfg.neighbor_limits[l])
-                );
+                assert_eq!((pl.n_query(), pl.n_support(), pl.h()), (sizes[l + 1], sizes[l], cfg.neighbor_limits[l]));
                 assert_eq!(
                     pl,
-                    &radius_neighbors(
-                        &pyr.points[l + 1],
-                        &pyr.points[l],
-                        cfg.radius(l),
-                        cfg.neighbor_limits[l]
-                    )
-                    .unwrap()
+                    &radius_neighbors(&pyr.points[l + 1], &pyr.points[l], cfg.radius(l), cfg.neighbor_limits[l])
+                        .unwrap()
                 );
                 let up = &pyr.upsamples[l];
-                assert_eq!(
-                    (up.n_query(), up.n_support(), up.h()),
-                    (sizes[l], sizes[l + 1], 1)
-                );
+                assert_eq!((up.n_query(), up.n_support(), up.h()), (sizes[l], sizes[l + 1], 1));
                 // The nearest coarse point always exists within 2 r_l.
                 assert!(up.indices().iter().all(|&m| (m as usize) < sizes[l + 1]));
                 for i in (0..sizes[l]).step_by(97) {
                     let q = pyr.points[l][i];
-                    let d = |m: usize| {
-                        (0..3)
-                            .map(|a| (pyr.points[l + 1][m][a] - q[a]).powi(2))
-                            .sum::<f32>()
-                    };
+                    let d = |m: usize| (0..3).map(|a| (pyr.points[l + 1][m][a] - q[a]).powi(2)).sum::<f32>();
                     let best = (0..sizes[l + 1]).map(d).fold(f32::INFINITY, f32::min);
                     assert_eq!(d(up.row(i)[0] as usize), best);
                 }
@@ -293,19 +236,10 @@ pub(crate) mod tests {
 
     #[test]
     fn bad_configs_are_errors() {
-        let cfg = PyramidConfig {
-            neighbor_limits: vec![10, 10],
-            ..Default::default()
-        };
-        assert!(Pyramid::build(vec![[0.0; 3]], &cfg)
-            .unwrap_err()
-            .message
-            .contains("neighbor_limits"));
+        let cfg = PyramidConfig { neighbor_limits: vec![10, 10], ..Default::default() };
+        assert!(Pyramid::build(vec![[0.0; 3]], &cfg).unwrap_err().message.contains("neighbor_limits"));
         assert!(Pyramid::build(Vec::new(), &PyramidConfig::default()).is_err());
-        let cfg = PyramidConfig {
-            first_dl: -1.0,
-            ..Default::default()
-        };
+        let cfg = PyramidConfig { first_dl: -1.0, ..Default::default() };
         assert!(Pyramid::build(vec![[0.0; 3]], &cfg).is_err());
     }
 }

@@ -1,9 +1,7 @@
 //! Cross-check against PyTorch: every KPConv fixture manifest (`*.json` + its `.bin`) in the directory named
 //! by `PANOSTER_KPCONV_FIXTURE` (forward output, feature gradient and weight gradient, f64, 1e-9 relative).
 
-use ops::{
-    kpconv_forward, kpconv_grad_features, kpconv_grad_weights, KpConvGeometry, NeighborList,
-};
+use ops::{kpconv_forward, kpconv_grad_features, kpconv_grad_weights, KpConvGeometry, NeighborList};
 use serde_json::Value;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -20,20 +18,13 @@ fn load(manifest: &Path) -> Result<Fixture, String> {
     let ctx = |m: String| format!("{}: {m}", manifest.display());
     let text = std::fs::read_to_string(manifest).map_err(|e| ctx(e.to_string()))?;
     let v: Value = serde_json::from_str(&text).map_err(|e| ctx(format!("not JSON: {e}")))?;
-    let bin_name = v["binary"]
-        .as_str()
-        .ok_or_else(|| ctx("no \"binary\" field".into()))?;
+    let bin_name = v["binary"].as_str().ok_or_else(|| ctx("no \"binary\" field".into()))?;
     let bin_path = manifest.with_file_name(bin_name);
     let bytes = std::fs::read(&bin_path).map_err(|e| format!("{}: {e}", bin_path.display()))?;
     let mut f64s = HashMap::new();
     let mut i64s = HashMap::new();
-    for t in v["tensors"]
-        .as_array()
-        .ok_or_else(|| ctx("no \"tensors\" list".into()))?
-    {
-        let name = t["name"]
-            .as_str()
-            .ok_or_else(|| ctx("tensor without a name".into()))?;
+    for t in v["tensors"].as_array().ok_or_else(|| ctx("no \"tensors\" list".into()))? {
+        let name = t["name"].as_str().ok_or_else(|| ctx("tensor without a name".into()))?;
         let shape: Vec<usize> = t["shape"]
             .as_array()
             .ok_or_else(|| ctx(format!("{name}: no shape")))?
@@ -41,10 +32,8 @@ fn load(manifest: &Path) -> Result<Fixture, String> {
             .map(|d| d.as_u64().map(|d| d as usize))
             .collect::<Option<_>>()
             .ok_or_else(|| ctx(format!("{name}: bad shape")))?;
-        let (off, nb) = (
-            t["offset"].as_u64().unwrap_or(u64::MAX) as usize,
-            t["nbytes"].as_u64().unwrap_or(u64::MAX) as usize,
-        );
+        let (off, nb) =
+            (t["offset"].as_u64().unwrap_or(u64::MAX) as usize, t["nbytes"].as_u64().unwrap_or(u64::MAX) as usize);
         let count: usize = shape.iter().product();
         if nb != count * 8 || off.checked_add(nb).is_none_or(|e| e > bytes.len()) {
             return Err(ctx(format!(
@@ -58,19 +47,14 @@ fn load(manifest: &Path) -> Result<Fixture, String> {
         let (sum, abs_sum) = match t["dtype"].as_str() {
             Some("f64") => {
                 let vals: Vec<f64> = words.map(f64::from_le_bytes).collect();
-                let s = (
-                    vals.iter().sum::<f64>(),
-                    vals.iter().map(|x| x.abs()).sum::<f64>(),
-                );
+                let s = (vals.iter().sum::<f64>(), vals.iter().map(|x| x.abs()).sum::<f64>());
                 f64s.insert(name.to_string(), (shape, vals));
                 s
             }
             Some("i64") => {
                 let vals: Vec<i64> = words.map(i64::from_le_bytes).collect();
-                let s = (
-                    vals.iter().map(|&x| x as f64).sum::<f64>(),
-                    vals.iter().map(|&x| (x as f64).abs()).sum::<f64>(),
-                );
+                let s =
+                    (vals.iter().map(|&x| x as f64).sum::<f64>(), vals.iter().map(|&x| (x as f64).abs()).sum::<f64>());
                 i64s.insert(name.to_string(), (shape, vals));
                 s
             }
@@ -79,25 +63,17 @@ fn load(manifest: &Path) -> Result<Fixture, String> {
         for (what, got, key) in [("sum", sum, "sum"), ("abs_sum", abs_sum, "abs_sum")] {
             if let Some(want) = t[key].as_f64() {
                 if (got - want).abs() > 1e-9 * want.abs().max(1.0) {
-                    return Err(ctx(format!(
-                        "{name}: {what} {got} but the manifest says {want}"
-                    )));
+                    return Err(ctx(format!("{name}: {what} {got} but the manifest says {want}")));
                 }
             }
         }
     }
-    Ok(Fixture {
-        params: v["params"].clone(),
-        f64s,
-        i64s,
-    })
+    Ok(Fixture { params: v["params"].clone(), f64s, i64s })
 }
 
 impl Fixture {
     fn f(&self, name: &str) -> &(Vec<usize>, Vec<f64>) {
-        self.f64s
-            .get(name)
-            .unwrap_or_else(|| panic!("fixture lacks f64 tensor {name}"))
+        self.f64s.get(name).unwrap_or_else(|| panic!("fixture lacks f64 tensor {name}"))
     }
 
     fn points(&self, name: &str) -> Vec<[f64; 3]> {
@@ -112,20 +88,14 @@ impl Fixture {
 fn rel_diff(got: &[f64], want: &[f64]) -> f64 {
     assert_eq!(got.len(), want.len());
     let scale = want.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    got.iter()
-        .zip(want)
-        .fold(0.0f64, |d, (a, b)| d.max((a - b).abs()))
-        / scale.max(f64::MIN_POSITIVE)
+    got.iter().zip(want).fold(0.0f64, |d, (a, b)| d.max((a - b).abs())) / scale.max(f64::MIN_POSITIVE)
 }
 
 fn check_fixture(manifest: &Path) -> usize {
     let fx = load(manifest).unwrap_or_else(|e| panic!("{e}"));
     let (q, s) = (fx.points("q_pts"), fx.points("s_pts"));
     let kp = fx.points("kernel_points");
-    let (nb_shape, nb) = fx
-        .i64s
-        .get("neighbors")
-        .expect("fixture lacks i64 tensor neighbors");
+    let (nb_shape, nb) = fx.i64s.get("neighbors").expect("fixture lacks i64 tensor neighbors");
     let (x_shape, x) = fx.f("x");
     let (w_shape, w) = fx.f("weights");
     let (_, r) = fx.f("grad_out");
@@ -133,13 +103,7 @@ fn check_fixture(manifest: &Path) -> usize {
     let (cin, cout) = (x_shape[1], w_shape[2]);
     assert_eq!(w_shape, &vec![kp.len(), cin, cout], "weights shape");
     let list = NeighborList::from_i64(nb, nb_shape[0], s.len(), nb_shape[1]).unwrap();
-    let g = KpConvGeometry {
-        query_points: &q,
-        support_points: &s,
-        neighbors: &list,
-        kernel_points: &kp,
-        sigma,
-    };
+    let g = KpConvGeometry { query_points: &q, support_points: &s, neighbors: &list, kernel_points: &kp, sigma };
     let out = kpconv_forward(&g, x, w, cin, cout).unwrap();
     let gx = kpconv_grad_features(&g, w, r, cin, cout).unwrap();
     let gw = kpconv_grad_weights(&g, x, r, cin, cout).unwrap();
@@ -147,15 +111,8 @@ fn check_fixture(manifest: &Path) -> usize {
     for (name, got) in [("out", &out), ("grad_x", &gx), ("grad_weights", &gw)] {
         let want = &fx.f(name).1;
         let d = rel_diff(got, want);
-        println!(
-            "  {name}: {} values, relative difference {d:.3e}",
-            want.len()
-        );
-        assert!(
-            d <= 1e-9,
-            "{}: {name} differs by {d:e} (relative)",
-            manifest.display()
-        );
+        println!("  {name}: {} values, relative difference {d:.3e}", want.len());
+        assert!(d <= 1e-9, "{}: {name} differs by {d:e} (relative)", manifest.display());
         compared += want.len();
     }
     compared

@@ -7,25 +7,16 @@ use std::path::{Path, PathBuf};
 /// The xyz of a velodyne `.bin` (f32 x 4 per point, little-endian).
 fn read_xyz(path: &Path) -> Vec<[f32; 3]> {
     let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    assert_eq!(
-        bytes.len() % 16,
-        0,
-        "{}: not a whole number of points",
-        path.display()
-    );
+    assert_eq!(bytes.len() % 16, 0, "{}: not a whole number of points", path.display());
     bytes
         .chunks_exact(16)
-        .map(|c| {
-            std::array::from_fn(|d| f32::from_le_bytes(c[4 * d..4 * d + 4].try_into().unwrap()))
-        })
+        .map(|c| std::array::from_fn(|d| f32::from_le_bytes(c[4 * d..4 * d + 4].try_into().unwrap())))
         .collect()
 }
 
 fn scans() -> Option<Vec<PathBuf>> {
     let Some(root) = std::env::var_os("PANOSTER_SAMPLE_DATA") else {
-        println!(
-            "sample-scan test not run: set PANOSTER_SAMPLE_DATA to the semantickitti-sample folder"
-        );
+        println!("sample-scan test not run: set PANOSTER_SAMPLE_DATA to the semantickitti-sample folder");
         return None;
     };
     let dir = Path::new(&root).join("sequences/00/velodyne");
@@ -48,33 +39,18 @@ fn real_scan_pyramid_and_neighbor_limits() {
         .map(|p| {
             let raw = read_xyz(p);
             let s = grid_subsample(&raw, &[], 0, None, cfg.first_dl).unwrap();
-            println!(
-                "{}: {} raw points -> {} at dl = {}",
-                p.display(),
-                raw.len(),
-                s.points.len(),
-                cfg.first_dl
-            );
+            println!("{}: {} raw points -> {} at dl = {}", p.display(), raw.len(), s.points.len(), cfg.first_dl);
             assert!(s.points.len() > 20_000 && s.points.len() < raw.len());
             s.points
         })
         .collect();
     let limits = calibrate_neighbor_limits(&clouds, &cfg, 0.9).unwrap();
-    println!(
-        "calibrated neighbour limits (p90) over {} scans: {limits:?}",
-        clouds.len()
-    );
+    println!("calibrated neighbour limits (p90) over {} scans: {limits:?}", clouds.len());
     // The defaults were calibrated on these scans.
-    assert_eq!(
-        limits, cfg.neighbor_limits,
-        "PyramidConfig::default() limits are stale"
-    );
+    assert_eq!(limits, cfg.neighbor_limits, "PyramidConfig::default() limits are stale");
     let pyr = Pyramid::build(clouds[0].clone(), &cfg).unwrap();
     let sizes = pyr.sizes();
-    println!(
-        "pyramid of {}: points per layer {sizes:?}",
-        paths[0].display()
-    );
+    println!("pyramid of {}: points per layer {sizes:?}", paths[0].display());
     for l in 0..sizes.len() {
         println!(
             "  layer {l}: neighbours fill {:.1}% of {} slots",
@@ -83,8 +59,5 @@ fn real_scan_pyramid_and_neighbor_limits() {
         );
     }
     assert!(sizes.windows(2).all(|w| w[1] < w[0]));
-    assert!(
-        pyr.upsamples.iter().all(|u| u.fill_fraction() == 1.0),
-        "every point has a coarse nearest point"
-    );
+    assert!(pyr.upsamples.iter().all(|u| u.fill_fraction() == 1.0), "every point has a coarse nearest point");
 }

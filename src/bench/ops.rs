@@ -8,36 +8,17 @@
 use super::{time_it, Ctx, Entry, Measurement};
 use ops::bench_inputs::{scan_or_synthetic, KpConvCase};
 use ops::kpconv::kpconv_nonzero_influences;
-use ops::{
-    grid_subsample, kpconv_forward, kpconv_grad_features, kpconv_grad_weights, Pyramid,
-    PyramidConfig,
-};
+use ops::{grid_subsample, kpconv_forward, kpconv_grad_features, kpconv_grad_weights, Pyramid, PyramidConfig};
 use serde_json::json;
 use std::path::PathBuf;
 
 /// This crate's entries.
 pub fn entries() -> Vec<Entry> {
     vec![
-        Entry {
-            name: "grid-subsample",
-            group: "geometry",
-            run: grid_subsample_entry,
-        },
-        Entry {
-            name: "pyramid",
-            group: "geometry",
-            run: pyramid_entry,
-        },
-        Entry {
-            name: "kpconv-fwd",
-            group: "kpconv",
-            run: |ctx| kpconv_entry(ctx, false),
-        },
-        Entry {
-            name: "kpconv-fwd-bwd",
-            group: "kpconv",
-            run: |ctx| kpconv_entry(ctx, true),
-        },
+        Entry { name: "grid-subsample", group: "geometry", run: grid_subsample_entry },
+        Entry { name: "pyramid", group: "geometry", run: pyramid_entry },
+        Entry { name: "kpconv-fwd", group: "kpconv", run: |ctx| kpconv_entry(ctx, false) },
+        Entry { name: "kpconv-fwd-bwd", group: "kpconv", run: |ctx| kpconv_entry(ctx, true) },
     ]
 }
 
@@ -84,11 +65,7 @@ fn pyramid_entry(ctx: &Ctx) -> Result<Vec<Measurement>, String> {
 /// Dense flop model of `kpconv_torch_bench.py` (`flop_byte_model`), so GFLOP/s compare with its figures.
 fn dense_flops(n: usize, h: usize, k: usize, cin: usize, cout: usize, bwd: bool) -> f64 {
     let (n, h, k, cin, cout) = (n as f64, h as f64, k as f64, cin as f64, cout as f64);
-    let (infl, wsum, gemm) = (
-        11.0 * n * k * h,
-        2.0 * n * k * h * cin,
-        2.0 * n * k * cin * cout,
-    );
+    let (infl, wsum, gemm) = (11.0 * n * k * h, 2.0 * n * k * h * cin, 2.0 * n * k * cin * cout);
     let fwd = infl + wsum + gemm;
     if bwd {
         fwd + 2.0 * gemm + wsum + n * h * cin
@@ -103,10 +80,7 @@ fn kpconv_entry(ctx: &Ctx, bwd: bool) -> Result<Vec<Measurement>, String> {
     let (n, h) = (80_000, 25);
     let mut rows = Vec::new();
     for c in [64, 128] {
-        let mut cases = vec![(
-            what.clone(),
-            KpConvCase::from_scan(&raw, 0.06, n, h, c, c).map_err(|e| e.to_string())?,
-        )];
+        let mut cases = vec![(what.clone(), KpConvCase::from_scan(&raw, 0.06, n, h, c, c).map_err(|e| e.to_string())?)];
         if let Some(p) = &torch {
             let case = KpConvCase::from_torch_npz(p, c, c).map_err(|e| e.to_string())?;
             cases.push((format!("torch inputs {}", p.display()), case));

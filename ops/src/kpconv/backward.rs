@@ -5,6 +5,8 @@ use super::forward::AccumulateBlock;
 use super::influence::{axpy, with_simd, Influence, SimdBody};
 use super::{KpConvGeometry, BLOCK, GRAD_W_CHUNK};
 use crate::error::Result;
+use crate::tasks::{join, min_len};
+use autograd::parallel::in_task;
 use autograd::Float;
 use rayon::prelude::*;
 
@@ -25,17 +27,21 @@ pub fn kpconv_grad_weights<T: Float>(
     g.validate(OP)?;
     g.check_features(OP, features, cin)?;
     g.check_out(OP, "grad_out", grad_out, cout)?;
+    Ok(grad_weights_unchecked(g, features, grad_out, cin, cout))
+}
+
+/// [`kpconv_grad_weights`] on inputs already validated.
+pub(crate) fn grad_weights_unchecked<T: Float>(
+    g: &KpConvGeometry<T>,
+    features: &[T],
+    grad_out: &[T],
+    cin: usize,
+    cout: usize,
+) -> Vec<T> {
     let n = g.query_points.len();
     let kc = g.k() * cin;
     let inf = Influence::new(g.kernel_points, g.sigma);
-    let job = GradW {
-        g,
-        inf: &inf,
-        x: features,
-        dy: grad_out,
-        cin,
-        cout,
-    };
+    let job = GradW { g, inf: &inf, x: features, dy: grad_out, cin, cout };
     let mut sum_t = vec![T::ZERO; cout * kc];
     job.reduce(0, n.div_ceil(GRAD_W_CHUNK), &mut sum_t);
     // [Cout, K*Cin] -> [K*Cin, Cout]
@@ -45,7 +51,7 @@ pub fn kpconv_grad_weights<T: Float>(
             gw[j * cout + o] = sum_t[o * kc + j];
         }
     }
-    Ok(gw)
+    gw
 }
 
 /// The shared inputs of the weight-gradient tree.
@@ -63,14 +69,11 @@ impl<T: Float> GradW<'_, T> {
     fn reduce(&self, lo: usize, hi: usize, out: &mut [T]) {
         match hi - lo {
             0 => {}
-            1 => self.leaf(lo, out),
+            1 => in_task(|| self.leaf(lo, out)),
             len => {
                 let mid = lo + len / 2;
                 let mut right = vec![T::ZERO; out.len()];
-                rayon::join(
-                    || self.reduce(lo, mid, out),
-                    || self.reduce(mid, hi, &mut right),
-                );
+                join(|| self.reduce(lo, mid, out), || self.reduce(mid, hi, &mut right));
                 out.iter_mut().zip(&right).for_each(|(o, &r)| *o += r);
             }
         }
@@ -78,11 +81,7 @@ impl<T: Float> GradW<'_, T> {
 
     /// One chunk: its blocks of queries, each a fused gather into `A` then `out += dOut_blk^T A`.
     fn leaf(&self, chunk: usize, out: &mut [T]) {
-        let (n, kc, cout) = (
-            self.g.query_points.len(),
-            self.inf.k() * self.cin,
-            self.cout,
-        );
+        let (n, kc, cout) = (self.g.query_points.len(), self.inf.k() * self.cin, self.cout);
         let mut a = vec![T::ZERO; BLOCK * kc];
         let mut w = vec![T::ZERO; self.inf.scratch_len()];
         let end = ((chunk + 1) * GRAD_W_CHUNK).min(n);
@@ -120,12 +119,23 @@ pub fn kpconv_grad_features<T: Float>(
     g.validate(OP)?;
     g.check_weights(OP, weights, cin, cout)?;
     g.check_out(OP, "grad_out", grad_out, cout)?;
+    Ok(grad_features_unchecked(g, weights, grad_out, cin, cout))
+}
+
+/// [`kpconv_grad_features`] on inputs already validated.
+pub(crate) fn grad_features_unchecked<T: Float>(
+    g: &KpConvGeometry<T>,
+    weights: &[T],
+    grad_out: &[T],
+    cin: usize,
+    cout: usize,
+) -> Vec<T> {
     let ns = g.support_points.len();
     let k = g.k();
     let kco = k * cout;
     let mut dx = vec![T::ZERO; ns * cin];
     if cin == 0 {
-        return Ok(dx);
+        return dx;
     }
     // W^T as [K*Cout, Cin]: wt[(k*Cout + o), c] = W[k, c, o].
     let mut wt = vec![T::ZERO; kco * cin];
@@ -137,24 +147,18 @@ pub fn kpconv_grad_features<T: Float>(
         }
     }
     let inf = Influence::new(g.kernel_points, g.sigma);
-    dx.par_chunks_mut(BLOCK * cin).enumerate().for_each_init(
+    dx.par_chunks_mut(BLOCK * cin).enumerate().with_min_len(min_len()).for_each_init(
         || (vec![T::ZERO; BLOCK * kco], vec![T::ZERO; inf.scratch_len()]),
-        |(bm, d2), (b, dx_blk)| {
-            let rows = dx_blk.len() / cin;
-            let bm = &mut bm[..rows * kco];
-            with_simd(ScatterBlock {
-                g,
-                inf: &inf,
-                grad_out,
-                cout,
-                m0: b * BLOCK,
-                bm: &mut *bm,
-                w: d2,
-            });
-            autograd::linalg::gemm(rows, cin, kco, bm, false, &wt, false, dx_blk, T::ONE, false);
+        |(bm, w), (b, dx_blk)| {
+            in_task(|| {
+                let rows = dx_blk.len() / cin;
+                let bm = &mut bm[..rows * kco];
+                with_simd(ScatterBlock { g, inf: &inf, grad_out, cout, m0: b * BLOCK, bm: &mut *bm, w });
+                autograd::linalg::gemm(rows, cin, kco, bm, false, &wt, false, dx_blk, T::ONE, false);
+            })
         },
     );
-    Ok(dx)
+    dx
 }
 
 /// The transposed gather of supports `m0..m0 + rows`: fills `bm` (`[rows, K*Cout]`) with
@@ -172,15 +176,7 @@ struct ScatterBlock<'a, T> {
 impl<T: Float> SimdBody for ScatterBlock<'_, T> {
     #[inline(always)]
     fn run(self) {
-        let ScatterBlock {
-            g,
-            inf,
-            grad_out,
-            cout,
-            m0,
-            bm,
-            w,
-        } = self;
+        let ScatterBlock { g, inf, grad_out, cout, m0, bm, w } = self;
         let kco = inf.k() * cout;
         let inv = g.neighbors.inverse();
         let h = g.neighbors.h();

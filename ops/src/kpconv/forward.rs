@@ -4,6 +4,8 @@
 use super::influence::{axpy, with_simd, Influence, SimdBody};
 use super::{KpConvGeometry, BLOCK};
 use crate::error::Result;
+use crate::tasks::min_len;
+use autograd::parallel::in_task;
 use autograd::Float;
 use rayon::prelude::*;
 
@@ -22,15 +24,7 @@ pub(crate) struct AccumulateBlock<'a, T> {
 impl<T: Float> SimdBody for AccumulateBlock<'_, T> {
     #[inline(always)]
     fn run(self) {
-        let AccumulateBlock {
-            g,
-            inf,
-            x,
-            cin,
-            q0,
-            a,
-            w,
-        } = self;
+        let AccumulateBlock { g, inf, x, cin, q0, a, w } = self;
         let kc = inf.k() * cin;
         let shadow = g.neighbors.n_support() as u32;
         a.fill(T::ZERO);
@@ -66,40 +60,34 @@ pub fn kpconv_forward<T: Float>(
     g.validate(OP)?;
     g.check_features(OP, features, cin)?;
     g.check_weights(OP, weights, cin, cout)?;
+    Ok(forward_unchecked(g, features, weights, cin, cout))
+}
+
+/// [`kpconv_forward`] on inputs already validated.
+pub(crate) fn forward_unchecked<T: Float>(
+    g: &KpConvGeometry<T>,
+    features: &[T],
+    weights: &[T],
+    cin: usize,
+    cout: usize,
+) -> Vec<T> {
     let n = g.query_points.len();
     let kc = g.k() * cin;
     let mut out = vec![T::ZERO; n * cout];
     if cout == 0 {
-        return Ok(out);
+        return out;
     }
     let inf = Influence::new(g.kernel_points, g.sigma);
-    out.par_chunks_mut(BLOCK * cout).enumerate().for_each_init(
+    out.par_chunks_mut(BLOCK * cout).enumerate().with_min_len(min_len()).for_each_init(
         || (vec![T::ZERO; BLOCK * kc], vec![T::ZERO; inf.scratch_len()]),
-        |(a, d2), (b, out_blk)| {
-            let rows = out_blk.len() / cout;
-            let a = &mut a[..rows * kc];
-            with_simd(AccumulateBlock {
-                g,
-                inf: &inf,
-                x: features,
-                cin,
-                q0: b * BLOCK,
-                a: &mut *a,
-                w: d2,
-            });
-            autograd::linalg::gemm(
-                rows,
-                cout,
-                kc,
-                a,
-                false,
-                weights,
-                false,
-                out_blk,
-                T::ONE,
-                false,
-            );
+        |(a, w), (b, out_blk)| {
+            in_task(|| {
+                let rows = out_blk.len() / cout;
+                let a = &mut a[..rows * kc];
+                with_simd(AccumulateBlock { g, inf: &inf, x: features, cin, q0: b * BLOCK, a: &mut *a, w });
+                autograd::linalg::gemm(rows, cout, kc, a, false, weights, false, out_blk, T::ONE, false);
+            })
         },
     );
-    Ok(out)
+    out
 }

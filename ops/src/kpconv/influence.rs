@@ -24,17 +24,9 @@ impl<T: Float> Influence<T> {
         let k = kernel_points.len();
         let padded = k.div_ceil(8) * 8;
         let col = |a: usize| -> Vec<T> {
-            (0..padded)
-                .map(|j| kernel_points.get(j).map_or(T::from_f64(FAR), |p| p[a]))
-                .collect()
+            (0..padded).map(|j| kernel_points.get(j).map_or(T::from_f64(FAR), |p| p[a])).collect()
         };
-        Influence {
-            kx: col(0),
-            ky: col(1),
-            kz: col(2),
-            k,
-            sigma,
-        }
+        Influence { kx: col(0), ky: col(1), kz: col(2), k, sigma }
     }
 
     /// Length of the influence scratch buffer `for_each` needs.

@@ -17,9 +17,11 @@
 mod backward;
 mod forward;
 mod influence;
+mod op;
 
 pub use backward::{kpconv_grad_features, kpconv_grad_weights};
 pub use forward::kpconv_forward;
+pub use op::kpconv;
 
 use crate::error::{check_finite_points, check_len, OpsError, Result};
 use crate::neighbors::NeighborList;
@@ -81,10 +83,7 @@ impl<T: Float> KpConvGeometry<'_, T> {
             return Err(OpsError::new(op, "kernel_points is empty ([0, 3])"));
         }
         if !(self.sigma.is_finite() && self.sigma > T::ZERO) {
-            return Err(OpsError::new(
-                op,
-                format!("sigma = {} must be finite and > 0", self.sigma),
-            ));
+            return Err(OpsError::new(op, format!("sigma = {} must be finite and > 0", self.sigma)));
         }
         check_finite_points(op, "query_points", self.query_points)?;
         check_finite_points(op, "support_points", self.support_points)?;
@@ -92,13 +91,7 @@ impl<T: Float> KpConvGeometry<'_, T> {
     }
 
     /// Checks a weight tensor `[K, Cin, Cout]`.
-    pub(crate) fn check_weights(
-        &self,
-        op: &'static str,
-        weights: &[T],
-        cin: usize,
-        cout: usize,
-    ) -> Result<()> {
+    pub(crate) fn check_weights(&self, op: &'static str, weights: &[T], cin: usize, cout: usize) -> Result<()> {
         if cin.checked_mul(cout).and_then(|v| v.checked_mul(self.k())) != Some(weights.len()) {
             return Err(OpsError::new(
                 op,
@@ -118,13 +111,7 @@ impl<T: Float> KpConvGeometry<'_, T> {
     }
 
     /// Checks an output-shaped tensor `[N, Cout]` named `tensor`.
-    pub(crate) fn check_out(
-        &self,
-        op: &'static str,
-        tensor: &str,
-        v: &[T],
-        cout: usize,
-    ) -> Result<()> {
+    pub(crate) fn check_out(&self, op: &'static str, tensor: &str, v: &[T], cout: usize) -> Result<()> {
         check_len(op, tensor, v, self.query_points.len(), cout)
     }
 }
@@ -155,4 +142,4 @@ pub fn kpconv_nonzero_influences<T: Float>(g: &KpConvGeometry<T>) -> Result<usiz
 }
 
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;

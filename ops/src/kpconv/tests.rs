@@ -45,13 +45,7 @@ pub(crate) fn case(ns: usize, nq: usize, h: usize, seed: u64) -> Case {
         })
         .collect();
     let to64 = |v: &[[f32; 3]]| v.iter().map(|p| p.map(|c| c as f64)).collect::<Vec<_>>();
-    Case {
-        q: to64(&q32),
-        s: to64(&s32),
-        nb,
-        kp,
-        sigma: 0.072,
-    }
+    Case { q: to64(&q32), s: to64(&s32), nb, kp, sigma: 0.072 }
 }
 
 impl Case {
@@ -85,10 +79,7 @@ fn dense_reference(c: &Case, x: &[f64], w: &[f64], cin: usize, cout: usize) -> V
             let m = c.nb.row(i)[j] as usize;
             let y: [f64; 3] = std::array::from_fn(|d| s[m][d] - c.q[i][d]);
             for kk in 0..k {
-                let d: f64 = (0..3)
-                    .map(|d| (y[d] - c.kp[kk][d]).powi(2))
-                    .sum::<f64>()
-                    .sqrt();
+                let d: f64 = (0..3).map(|d| (y[d] - c.kp[kk][d]).powi(2)).sum::<f64>().sqrt();
                 let wt = (1.0 - d / c.sigma).max(0.0);
                 for ci in 0..cin {
                     a[kk * cin + ci] += wt * xs[m * cin + ci];
@@ -104,10 +95,7 @@ fn dense_reference(c: &Case, x: &[f64], w: &[f64], cin: usize, cout: usize) -> V
 
 fn rel_diff(a: &[f64], b: &[f64]) -> f64 {
     let m = b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    a.iter()
-        .zip(b)
-        .fold(0.0f64, |d, (x, y)| d.max((x - y).abs()))
-        / m.max(1e-300)
+    a.iter().zip(b).fold(0.0f64, |d, (x, y)| d.max((x - y).abs())) / m.max(1e-300)
 }
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {
@@ -143,25 +131,14 @@ fn gradients_satisfy_the_adjoint_identities() {
     let gw = kpconv_grad_weights(&g, &x, &r, cin, cout).unwrap();
     let lhs_x = dot(&r, &kpconv_forward(&g, &v, &w, cin, cout).unwrap());
     let lhs_w = dot(&r, &kpconv_forward(&g, &x, &vw, cin, cout).unwrap());
-    assert!(
-        (lhs_x - dot(&gx, &v)).abs() < 1e-10 * lhs_x.abs().max(1.0),
-        "{lhs_x} vs {}",
-        dot(&gx, &v)
-    );
-    assert!(
-        (lhs_w - dot(&gw, &vw)).abs() < 1e-10 * lhs_w.abs().max(1.0),
-        "{lhs_w} vs {}",
-        dot(&gw, &vw)
-    );
+    assert!((lhs_x - dot(&gx, &v)).abs() < 1e-10 * lhs_x.abs().max(1.0), "{lhs_x} vs {}", dot(&gx, &v));
+    assert!((lhs_w - dot(&gw, &vw)).abs() < 1e-10 * lhs_w.abs().max(1.0), "{lhs_w} vs {}", dot(&gw, &vw));
     // And each gradient entry against the dense reference of one basis direction (a few entries).
     for &j in &[0usize, 17, 311, 700 * cin - 1] {
         let mut e = vec![0.0; 700 * cin];
         e[j] = 1.0;
         let want = dot(&r, &dense_reference(&c, &e, &w, cin, cout));
-        assert!(
-            (gx[j] - want).abs() < 1e-12 * want.abs().max(1.0),
-            "grad_x[{j}]"
-        );
+        assert!((gx[j] - want).abs() < 1e-12 * want.abs().max(1.0), "grad_x[{j}]");
     }
 }
 
@@ -172,31 +149,19 @@ fn results_are_bit_identical_across_thread_counts() {
     let (cin, cout) = (16, 8);
     let to32 = |v: &[[f64; 3]]| v.iter().map(|p| p.map(|a| a as f32)).collect::<Vec<_>>();
     let (q, s, kp) = (to32(&c.q), to32(&c.s), to32(&c.kp));
-    let g = KpConvGeometry {
-        query_points: &q,
-        support_points: &s,
-        neighbors: &c.nb,
-        kernel_points: &kp,
-        sigma: 0.072f32,
-    };
+    let g =
+        KpConvGeometry { query_points: &q, support_points: &s, neighbors: &c.nb, kernel_points: &kp, sigma: 0.072f32 };
     let x: Vec<f32> = random(5000 * cin, 11).iter().map(|&v| v as f32).collect();
-    let w: Vec<f32> = random(15 * cin * cout, 12)
-        .iter()
-        .map(|&v| v as f32)
-        .collect();
+    let w: Vec<f32> = random(15 * cin * cout, 12).iter().map(|&v| v as f32).collect();
     let r: Vec<f32> = random(5000 * cout, 13).iter().map(|&v| v as f32).collect();
     let run = |t: usize| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(t)
-            .build()
-            .unwrap()
-            .install(|| {
-                (
-                    kpconv_forward(&g, &x, &w, cin, cout).unwrap(),
-                    kpconv_grad_features(&g, &w, &r, cin, cout).unwrap(),
-                    kpconv_grad_weights(&g, &x, &r, cin, cout).unwrap(),
-                )
-            })
+        rayon::ThreadPoolBuilder::new().num_threads(t).build().unwrap().install(|| {
+            (
+                kpconv_forward(&g, &x, &w, cin, cout).unwrap(),
+                kpconv_grad_features(&g, &w, &r, cin, cout).unwrap(),
+                kpconv_grad_weights(&g, &x, &r, cin, cout).unwrap(),
+            )
+        })
     };
     let one = run(1);
     assert_eq!(one, run(2));
@@ -211,19 +176,11 @@ fn shape_and_value_errors_name_the_tensor() {
     let x = random(200 * 3, 1);
     let w = random(15 * 3 * 2, 2);
     let e = kpconv_forward(&g, &x[..597], &w, 3, 2).unwrap_err();
-    assert!(
-        e.to_string()
-            .contains("features has 597 values, expected [200, 3]"),
-        "{e}"
-    );
+    assert!(e.to_string().contains("features has 597 values, expected [200, 3]"), "{e}");
     let e = kpconv_forward(&g, &x, &w[..80], 3, 2).unwrap_err();
     assert!(e.to_string().contains("weights has 80 values"), "{e}");
     let e = kpconv_grad_features(&g, &w, &random(99 * 2, 3), 3, 2).unwrap_err();
-    assert!(
-        e.to_string()
-            .contains("grad_out has 198 values, expected [100, 2]"),
-        "{e}"
-    );
+    assert!(e.to_string().contains("grad_out has 198 values, expected [100, 2]"), "{e}");
     let mut bad = g;
     bad.query_points = &c.q[..99];
     let e = kpconv_forward(&bad, &x, &w, 3, 2).unwrap_err();
