@@ -188,8 +188,11 @@ impl<T: Float> SimdBody for ScatterBlock<'_, T> {
                 let i = slot as usize / h;
                 let q = g.query_points[i];
                 let dy = &grad_out[i * cout..][..cout];
-                inf.weights([s[0] - q[0], s[1] - q[1], s[2] - q[2]], w);
-                for (k, &wk) in w[..inf.k()].iter().enumerate() {
+                let mut mask = inf.hits([s[0] - q[0], s[1] - q[1], s[2] - q[2]], w);
+                while mask != 0 {
+                    let k = mask.trailing_zeros() as usize;
+                    mask &= mask - 1;
+                    let wk = inf.weight(w, k);
                     if wk > T::ZERO {
                         axpy(&mut bmr[k * cout..][..cout], wk, dy);
                     }

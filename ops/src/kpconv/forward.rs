@@ -37,8 +37,11 @@ impl<T: Float> SimdBody for AccumulateBlock<'_, T> {
                 }
                 let s = g.support_points[m as usize];
                 let xm = &x[m as usize * cin..][..cin];
-                inf.weights([s[0] - q[0], s[1] - q[1], s[2] - q[2]], w);
-                for (k, &wk) in w[..inf.k()].iter().enumerate() {
+                let mut mask = inf.hits([s[0] - q[0], s[1] - q[1], s[2] - q[2]], w);
+                while mask != 0 {
+                    let k = mask.trailing_zeros() as usize;
+                    mask &= mask - 1;
+                    let wk = inf.weight(w, k);
                     if wk > T::ZERO {
                         axpy(&mut ai[k * cin..][..cin], wk, xm);
                     }

@@ -1,8 +1,8 @@
 //! The linear kernel-point influence `max(0, 1 - |y - P_k| / sigma)` of one centred neighbour `y`.
 //!
 //! About 88% of the (neighbour, kernel point) influences are zero on LiDAR clouds: every pass evaluates the
-//! K squared distances (a short loop the compiler vectorises), then touches features only for the kernel
-//! points within sigma.
+//! K squared distances at once (a short loop the compiler vectorises) into a bit mask, then visits only the
+//! set bits: one square root and one feature row update per non-zero influence.
 
 use autograd::Float;
 
@@ -13,20 +13,21 @@ pub(crate) struct Influence<T> {
     kz: Vec<T>,
     k: usize,
     sigma: T,
+    sigma2: T,
 }
 
 /// Padding coordinate: its squared distance to any real offset is far above sigma^2, yet finite in f32.
 const FAR: f64 = 1e15;
 
 impl<T: Float> Influence<T> {
-    /// Prepares the kernel points `[K, 3]` and the influence extent `sigma`.
+    /// Prepares the kernel points `[K, 3]` (K <= 64, checked by the geometry) and the extent `sigma`.
     pub(crate) fn new(kernel_points: &[[T; 3]], sigma: T) -> Self {
         let k = kernel_points.len();
         let padded = k.div_ceil(8) * 8;
         let col = |a: usize| -> Vec<T> {
             (0..padded).map(|j| kernel_points.get(j).map_or(T::from_f64(FAR), |p| p[a])).collect()
         };
-        Influence { kx: col(0), ky: col(1), kz: col(2), k, sigma }
+        Influence { kx: col(0), ky: col(1), kz: col(2), k, sigma, sigma2: sigma * sigma }
     }
 
     /// Length of the influence scratch buffer `for_each` needs.
@@ -40,25 +41,36 @@ impl<T: Float> Influence<T> {
         self.k
     }
 
-    /// Writes the influences of all (padded) kernel points on the centred neighbour `y = s - q` into `w`
-    /// (scratch of [`scratch_len`](Self::scratch_len)); entry `k < K` is non-zero iff it is `> 0`. Straight-line
-    /// code the compiler vectorises, sqrt and division included; the reference form `1 - sqrt(d2) / sigma`.
+    /// The kernel points within sigma of the centred neighbour `y = s - q`, as a bit mask (bit `k` set when
+    /// `|y - P_k|^2 < sigma^2`); `d2` (scratch of [`scratch_len`](Self::scratch_len)) receives the squared
+    /// distances for [`weight`](Self::weight). All K distances at once: a short loop the compiler vectorises.
     #[inline(always)]
-    pub(crate) fn weights(&self, y: [T; 3], w: &mut [T]) {
-        let w = &mut w[..self.kx.len()];
-        for (((wk, &px), &py), &pz) in w.iter_mut().zip(&self.kx).zip(&self.ky).zip(&self.kz) {
+    pub(crate) fn hits(&self, y: [T; 3], d2: &mut [T]) -> u64 {
+        let d2 = &mut d2[..self.kx.len()];
+        for (((d, &px), &py), &pz) in d2.iter_mut().zip(&self.kx).zip(&self.ky).zip(&self.kz) {
             let (dx, dy, dz) = (y[0] - px, y[1] - py, y[2] - pz);
-            *wk = T::ONE - (dx * dx + dy * dy + dz * dz).sqrt() / self.sigma;
+            *d = dx * dx + dy * dy + dz * dz;
         }
+        let mut mask = 0u64;
+        for (k, &d) in d2[..self.k].iter().enumerate() {
+            mask |= ((d < self.sigma2) as u64) << k;
+        }
+        mask
+    }
+
+    /// The influence `1 - sqrt(d2[k]) / sigma` (the reference form, not a multiply by 1/sigma) of a hit `k`;
+    /// it can still round to `<= 0` right at the boundary, so callers keep only `> 0`.
+    #[inline(always)]
+    pub(crate) fn weight(&self, d2: &[T], k: usize) -> T {
+        T::ONE - d2[k].sqrt() / self.sigma
     }
 
     /// The dense influence row `[K]` of `y` (zeros included); for tests and debugging.
     #[cfg(test)]
     pub(crate) fn dense(&self, y: [T; 3]) -> Vec<T> {
-        let mut w = vec![T::ZERO; self.scratch_len()];
-        self.weights(y, &mut w);
-        w.truncate(self.k);
-        w.iter().map(|&v| v.max(T::ZERO)).collect()
+        let mut d2 = vec![T::ZERO; self.scratch_len()];
+        let mask = self.hits(y, &mut d2);
+        (0..self.k).map(|k| if mask >> k & 1 == 1 { self.weight(&d2, k).max(T::ZERO) } else { T::ZERO }).collect()
     }
 }
 

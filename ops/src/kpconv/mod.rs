@@ -79,8 +79,11 @@ impl<T: Float> KpConvGeometry<'_, T> {
                 ),
             ));
         }
-        if self.kernel_points.is_empty() {
-            return Err(OpsError::new(op, "kernel_points is empty ([0, 3])"));
+        if self.kernel_points.is_empty() || self.kernel_points.len() > 64 {
+            return Err(OpsError::new(
+                op,
+                format!("kernel_points has {} rows; 1 to 64 are supported", self.kernel_points.len()),
+            ));
         }
         if !(self.sigma.is_finite() && self.sigma > T::ZERO) {
             return Err(OpsError::new(op, format!("sigma = {} must be finite and > 0", self.sigma)));
@@ -133,8 +136,8 @@ pub fn kpconv_nonzero_influences<T: Float>(g: &KpConvGeometry<T>) -> Result<usiz
         for &m in g.neighbors.row(i) {
             if m != shadow {
                 let s = g.support_points[m as usize];
-                inf.weights([s[0] - q[0], s[1] - q[1], s[2] - q[2]], &mut d2);
-                nnz += d2[..inf.k()].iter().filter(|&&v| v > T::ZERO).count();
+                let mask = inf.hits([s[0] - q[0], s[1] - q[1], s[2] - q[2]], &mut d2);
+                nnz += (0..inf.k()).filter(|&k| mask >> k & 1 == 1 && inf.weight(&d2, k) > T::ZERO).count();
             }
         }
     }
