@@ -10,6 +10,7 @@ use ops::bench_inputs::{scan_or_synthetic, KpConvCase};
 use ops::{grid_subsample, kpconv_forward, kpconv_grad_features, kpconv_grad_weights, Pyramid, PyramidConfig};
 use std::hint::black_box;
 use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
 use std::time::Duration;
 
 fn data_root() -> Option<PathBuf> {
@@ -35,17 +36,34 @@ fn geometry(c: &mut Criterion) {
     g.finish();
 }
 
-fn kpconv_cases(c: &mut Criterion, name: &str, case: &KpConvCase) {
-    let g = case.geometry();
-    let (cin, cout) = (case.cin, case.cout);
-    let mut grp = c.benchmark_group(format!("kpconv/{name}/c{cin}"));
+/// A KPConv case built on first use, so that a filtered-out group costs nothing.
+struct LazyCase<F: Fn() -> KpConvCase> {
+    make: F,
+    case: OnceLock<KpConvCase>,
+}
+
+impl<F: Fn() -> KpConvCase> LazyCase<F> {
+    fn get(&self) -> &KpConvCase {
+        self.case.get_or_init(&self.make)
+    }
+}
+
+fn kpconv_cases(c: &mut Criterion, name: &str, ch: usize, make: impl Fn() -> KpConvCase) {
+    let lazy = LazyCase { make, case: OnceLock::new() };
+    let mut grp = c.benchmark_group(format!("kpconv/{name}/c{ch}"));
     grp.sample_size(10).measurement_time(Duration::from_secs(8));
-    grp.bench_function("fwd", |b| b.iter(|| kpconv_forward(&g, &case.features, &case.weights, cin, cout).unwrap()));
+    grp.bench_function("fwd", |b| {
+        let case = lazy.get();
+        let g = case.geometry();
+        b.iter(|| kpconv_forward(&g, &case.features, &case.weights, ch, ch).unwrap())
+    });
     grp.bench_function("fwd+bwd", |b| {
+        let case = lazy.get();
+        let g = case.geometry();
         b.iter(|| {
-            let y = kpconv_forward(&g, &case.features, &case.weights, cin, cout).unwrap();
-            let gx = kpconv_grad_features(&g, &case.weights, &case.grad_out, cin, cout).unwrap();
-            let gw = kpconv_grad_weights(&g, &case.features, &case.grad_out, cin, cout).unwrap();
+            let y = kpconv_forward(&g, &case.features, &case.weights, ch, ch).unwrap();
+            let gx = kpconv_grad_features(&g, &case.weights, &case.grad_out, ch, ch).unwrap();
+            let gw = kpconv_grad_weights(&g, &case.features, &case.grad_out, ch, ch).unwrap();
             (y, gx, gw)
         })
     });
@@ -55,11 +73,9 @@ fn kpconv_cases(c: &mut Criterion, name: &str, case: &KpConvCase) {
 fn kpconv(c: &mut Criterion) {
     let (raw, _) = scan_or_synthetic(data_root().as_deref()).unwrap();
     for ch in [64, 128] {
-        let case = KpConvCase::from_scan(&raw, 0.06, 80_000, 25, ch, ch).unwrap();
-        kpconv_cases(c, "scan", &case);
+        kpconv_cases(c, "scan", ch, || KpConvCase::from_scan(&raw, 0.06, 80_000, 25, ch, ch).unwrap());
         if let Some(p) = std::env::var_os("PANOSTER_TORCH_INPUTS") {
-            let case = KpConvCase::from_torch_npz(Path::new(&p), ch, ch).unwrap();
-            kpconv_cases(c, "torch-inputs", &case);
+            kpconv_cases(c, "torch-inputs", ch, || KpConvCase::from_torch_npz(Path::new(&p), ch, ch).unwrap());
         }
     }
 }

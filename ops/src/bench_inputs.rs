@@ -245,15 +245,17 @@ fn parse_npy(b: &[u8]) -> Result<NpyArray> {
     Ok(NpyArray { shape, descr: descr.to_string(), data })
 }
 
-/// A synthetic LiDAR-like scan (for machines without the sample data): 64 rings of 1,950 beams over a
-/// ground plane with relief and a few walls, about 124k points like a real HDL-64 scan.
+/// A synthetic LiDAR-like scan (for machines without the sample data): 64 rings of 2,400 beams over a
+/// ground plane with relief and walls, 153,600 points, about 85k after subsampling at 0.06 m (a real
+/// HDL-64 scan: 124k raw, 84k subsampled).
 pub fn synthetic_scan(seed: u64) -> Vec<[f32; 3]> {
+    const BEAMS: usize = 2400;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut pts = Vec::with_capacity(64 * 1950);
+    let mut pts = Vec::with_capacity(64 * BEAMS);
     for ring in 0..64 {
         let elev = (-24.8f32 + ring as f32 * 0.42).to_radians();
-        for b in 0..1950 {
-            let az = b as f32 / 1950.0 * std::f32::consts::TAU + rng.random::<f32>() * 1e-3;
+        for b in 0..BEAMS {
+            let az = b as f32 / BEAMS as f32 * std::f32::consts::TAU + rng.random::<f32>() * 1e-3;
             let (s, c) = az.sin_cos();
             // Distance to the ground from a sensor 1.73 m high, else to a wall ring at 6-30 m.
             let wall = 6.0 + 24.0 * (0.5 + 0.5 * (3.0 * az).sin());
@@ -275,5 +277,26 @@ pub fn scan_or_synthetic(root: Option<&Path>) -> Result<(Vec<[f32; 3]>, String)>
             Ok((read_velodyne_xyz(&p)?, p.display().to_string()))
         }
         None => Ok((synthetic_scan(0), "synthetic".to_string())),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid_subsample::grid_subsample_points;
+
+    #[test]
+    fn synthetic_scan_is_big_enough_for_the_kpconv_benches() {
+        let sub = grid_subsample_points(&synthetic_scan(0), 0.06).unwrap();
+        assert!(sub.len() >= 80_000, "{} points after subsampling", sub.len());
+    }
+
+    #[test]
+    fn npz_reader_rejects_garbage() {
+        let dir = std::env::temp_dir().join(format!("ops-npz-{}", std::process::id()));
+        std::fs::write(&dir, b"not a zip").unwrap();
+        let e = read_npz(&dir).err().unwrap();
+        std::fs::remove_file(&dir).unwrap();
+        assert!(e.message.contains("no .npy members"), "{e}");
     }
 }
