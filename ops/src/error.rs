@@ -57,3 +57,9 @@ pub fn check_len<T>(op: &'static str, tensor: &str, data: &[T], rows: usize, col
         ))
     }
 }
+
+impl From<OpsError> for autograd::Error {
+    fn from(e: OpsError) -> Self {
+        autograd::Error::new(e.op, e.message)
+    }
+}

@@ -5,6 +5,8 @@ use super::forward::AccumulateBlock;
 use super::influence::{axpy, with_simd, Influence, SimdBody};
 use super::{KpConvGeometry, BLOCK, GRAD_W_CHUNK};
 use crate::error::Result;
+use crate::tasks::{join, min_len};
+use autograd::parallel::in_task;
 use autograd::Float;
 use rayon::prelude::*;
 
@@ -25,6 +27,17 @@ pub fn kpconv_grad_weights<T: Float>(
     g.validate(OP)?;
     g.check_features(OP, features, cin)?;
     g.check_out(OP, "grad_out", grad_out, cout)?;
+    Ok(grad_weights_unchecked(g, features, grad_out, cin, cout))
+}
+
+/// [`kpconv_grad_weights`] on inputs already validated.
+pub(crate) fn grad_weights_unchecked<T: Float>(
+    g: &KpConvGeometry<T>,
+    features: &[T],
+    grad_out: &[T],
+    cin: usize,
+    cout: usize,
+) -> Vec<T> {
     let n = g.query_points.len();
     let kc = g.k() * cin;
     let inf = Influence::new(g.kernel_points, g.sigma);
@@ -38,7 +51,7 @@ pub fn kpconv_grad_weights<T: Float>(
             gw[j * cout + o] = sum_t[o * kc + j];
         }
     }
-    Ok(gw)
+    gw
 }
 
 /// The shared inputs of the weight-gradient tree.
@@ -56,11 +69,11 @@ impl<T: Float> GradW<'_, T> {
     fn reduce(&self, lo: usize, hi: usize, out: &mut [T]) {
         match hi - lo {
             0 => {}
-            1 => self.leaf(lo, out),
+            1 => in_task(|| self.leaf(lo, out)),
             len => {
                 let mid = lo + len / 2;
                 let mut right = vec![T::ZERO; out.len()];
-                rayon::join(|| self.reduce(lo, mid, out), || self.reduce(mid, hi, &mut right));
+                join(|| self.reduce(lo, mid, out), || self.reduce(mid, hi, &mut right));
                 out.iter_mut().zip(&right).for_each(|(o, &r)| *o += r);
             }
         }
@@ -106,12 +119,23 @@ pub fn kpconv_grad_features<T: Float>(
     g.validate(OP)?;
     g.check_weights(OP, weights, cin, cout)?;
     g.check_out(OP, "grad_out", grad_out, cout)?;
+    Ok(grad_features_unchecked(g, weights, grad_out, cin, cout))
+}
+
+/// [`kpconv_grad_features`] on inputs already validated.
+pub(crate) fn grad_features_unchecked<T: Float>(
+    g: &KpConvGeometry<T>,
+    weights: &[T],
+    grad_out: &[T],
+    cin: usize,
+    cout: usize,
+) -> Vec<T> {
     let ns = g.support_points.len();
     let k = g.k();
     let kco = k * cout;
     let mut dx = vec![T::ZERO; ns * cin];
     if cin == 0 {
-        return Ok(dx);
+        return dx;
     }
     // W^T as [K*Cout, Cin]: wt[(k*Cout + o), c] = W[k, c, o].
     let mut wt = vec![T::ZERO; kco * cin];
@@ -123,16 +147,18 @@ pub fn kpconv_grad_features<T: Float>(
         }
     }
     let inf = Influence::new(g.kernel_points, g.sigma);
-    dx.par_chunks_mut(BLOCK * cin).enumerate().for_each_init(
+    dx.par_chunks_mut(BLOCK * cin).enumerate().with_min_len(min_len()).for_each_init(
         || (vec![T::ZERO; BLOCK * kco], vec![T::ZERO; inf.scratch_len()]),
-        |(bm, d2), (b, dx_blk)| {
-            let rows = dx_blk.len() / cin;
-            let bm = &mut bm[..rows * kco];
-            with_simd(ScatterBlock { g, inf: &inf, grad_out, cout, m0: b * BLOCK, bm: &mut *bm, w: d2 });
-            autograd::linalg::gemm(rows, cin, kco, bm, false, &wt, false, dx_blk, T::ONE, false);
+        |(bm, w), (b, dx_blk)| {
+            in_task(|| {
+                let rows = dx_blk.len() / cin;
+                let bm = &mut bm[..rows * kco];
+                with_simd(ScatterBlock { g, inf: &inf, grad_out, cout, m0: b * BLOCK, bm: &mut *bm, w });
+                autograd::linalg::gemm(rows, cin, kco, bm, false, &wt, false, dx_blk, T::ONE, false);
+            })
         },
     );
-    Ok(dx)
+    dx
 }
 
 /// The transposed gather of supports `m0..m0 + rows`: fills `bm` (`[rows, K*Cout]`) with
@@ -162,8 +188,11 @@ impl<T: Float> SimdBody for ScatterBlock<'_, T> {
                 let i = slot as usize / h;
                 let q = g.query_points[i];
                 let dy = &grad_out[i * cout..][..cout];
-                inf.weights([s[0] - q[0], s[1] - q[1], s[2] - q[2]], w);
-                for (k, &wk) in w[..inf.k()].iter().enumerate() {
+                let mut mask = inf.hits([s[0] - q[0], s[1] - q[1], s[2] - q[2]], w);
+                while mask != 0 {
+                    let k = mask.trailing_zeros() as usize;
+                    mask &= mask - 1;
+                    let wk = inf.weight(w, k);
                     if wk > T::ZERO {
                         axpy(&mut bmr[k * cout..][..cout], wk, dy);
                     }
