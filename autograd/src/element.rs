@@ -70,6 +70,9 @@ pub trait Float:
         accumulate: bool,
         parallel: bool,
     );
+    /// `C += alpha A^T B` for row-major `A [k, m]`, `B [k, n]`, `C [m, n]` on the calling thread (the
+    /// split-K pieces of weight gradients): our own kernel for f32, faer for f64.
+    fn seq_gemm_atb(m: usize, n: usize, k: usize, a: &[Self], b: &[Self], alpha: Self, c: &mut [Self]);
     /// The same product through cuBLAS on the GPU (builds with the `cuda` feature only).
     #[cfg(feature = "cuda")]
     #[allow(clippy::too_many_arguments)]
@@ -158,6 +161,9 @@ macro_rules! impl_float {
             ) {
                 crate::linalg::faer_gemm::<$t>(m, n, k, a, ta, b, tb, c, alpha, accumulate, parallel)
             }
+            fn seq_gemm_atb(m: usize, n: usize, k: usize, a: &[Self], b: &[Self], alpha: Self, c: &mut [Self]) {
+                seq_gemm_atb_impl(m, n, k, a, b, alpha, c)
+            }
             #[cfg(feature = "cuda")]
             fn cuda_gemm(
                 m: usize,
@@ -175,6 +181,24 @@ macro_rules! impl_float {
             }
         }
     };
+}
+
+fn seq_gemm_atb_impl<T: Float>(m: usize, n: usize, k: usize, a: &[T], b: &[T], alpha: T, c: &mut [T]) {
+    // Reinterpret as f32 only when T is f32 (checked by type id): f32 has our own kernel.
+    if std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>() {
+        // SAFETY: T is f32 (same type, same layout).
+        let (a, b, c, alpha) = unsafe {
+            (
+                std::slice::from_raw_parts(a.as_ptr() as *const f32, a.len()),
+                std::slice::from_raw_parts(b.as_ptr() as *const f32, b.len()),
+                std::slice::from_raw_parts_mut(c.as_mut_ptr() as *mut f32, c.len()),
+                alpha.to_f64() as f32,
+            )
+        };
+        crate::linalg::atb_f32(m, n, k, a, b, alpha, c);
+    } else {
+        T::gemm(m, n, k, a, true, b, false, c, alpha, true, false);
+    }
 }
 
 impl_float!(f32, "f32");

@@ -1,4 +1,9 @@
-//! Dense GEMM on row-major slices through faer, with one explicit parallelism decision.
+//! Dense GEMM on row-major slices through faer (plus our own kernel for the `A^T B` weight-gradient
+//! layout), with one explicit parallelism decision.
+
+mod atb;
+
+pub use atb::atb_f32;
 
 use crate::element::Float;
 use faer::linalg::matmul::matmul;
@@ -19,9 +24,10 @@ const SPLIT_K_CHUNK: usize = 8192;
 
 /// True for products whose reduction dimension dwarfs the output (the weight gradient `A^T dY` of a
 /// layer over 80,000 points): faer can only spread such a product over its few output blocks, so we
-/// split the reduction instead.
+/// split the reduction instead. The decision depends on the sizes only, so the result has the same bits
+/// whatever the thread count (the pieces just run one after the other on one thread).
 fn use_split_k(m: usize, n: usize, k: usize) -> bool {
-    k >= 4 * SPLIT_K_CHUNK && k >= 8 * m.max(n) && gemm_par(m, n, k) && rayon::current_num_threads() > 1
+    k >= 4 * SPLIT_K_CHUNK && k >= 8 * m.max(n) && m.saturating_mul(n).saturating_mul(k) >= PARALLEL_GEMM_MIN_FMAS
 }
 
 /// `C = alpha op(A) op(B) (+ C)` for row-major `A`, `B`, `C`; see [`Float::gemm`] for the argument meaning.
@@ -82,27 +88,33 @@ fn split_k_gemm<T: Float>(
 ) {
     use rayon::prelude::*;
     let pieces = k.div_ceil(SPLIT_K_CHUNK);
-    let partials: Vec<Vec<T>> = (0..pieces)
-        .into_par_iter()
-        .map(|p| {
-            let (p0, p1) = (p * SPLIT_K_CHUNK, ((p + 1) * SPLIT_K_CHUNK).min(k));
-            // A piece of op(A) is columns p0..p1 of op(A): contiguous rows of A when A is stored
-            // transposed, a strided block otherwise (packed here; cheap next to the product).
-            let a_piece: std::borrow::Cow<[T]> = if ta {
-                a[p0 * m..p1 * m].into()
-            } else {
-                (0..m).flat_map(|i| a[i * k + p0..i * k + p1].iter().copied()).collect::<Vec<T>>().into()
-            };
-            let b_piece: std::borrow::Cow<[T]> = if tb {
-                (0..n).flat_map(|j| b[j * k + p0..j * k + p1].iter().copied()).collect::<Vec<T>>().into()
-            } else {
-                b[p0 * n..p1 * n].into()
-            };
-            let mut part = vec![T::ZERO; m * n];
+    let piece = |p: usize| {
+        let (p0, p1) = (p * SPLIT_K_CHUNK, ((p + 1) * SPLIT_K_CHUNK).min(k));
+        // A piece of op(A) is columns p0..p1 of op(A): contiguous rows of A when A is stored
+        // transposed, a strided block otherwise (packed here; cheap next to the product).
+        let a_piece: std::borrow::Cow<[T]> = if ta {
+            a[p0 * m..p1 * m].into()
+        } else {
+            (0..m).flat_map(|i| a[i * k + p0..i * k + p1].iter().copied()).collect::<Vec<T>>().into()
+        };
+        let b_piece: std::borrow::Cow<[T]> = if tb {
+            (0..n).flat_map(|j| b[j * k + p0..j * k + p1].iter().copied()).collect::<Vec<T>>().into()
+        } else {
+            b[p0 * n..p1 * n].into()
+        };
+        let mut part = vec![T::ZERO; m * n];
+        if ta && !tb {
+            T::seq_gemm_atb(m, n, p1 - p0, &a_piece, &b_piece, alpha, &mut part);
+        } else {
             T::gemm(m, n, p1 - p0, &a_piece, ta, &b_piece, tb, &mut part, alpha, false, false);
-            part
-        })
-        .collect();
+        }
+        part
+    };
+    let partials: Vec<Vec<T>> = if crate::parallel::is_in_task() {
+        (0..pieces).map(piece).collect()
+    } else {
+        (0..pieces).into_par_iter().map(|p| crate::parallel::in_task(|| piece(p))).collect()
+    };
     if !accumulate {
         c.iter_mut().for_each(|v| *v = T::ZERO);
     }
@@ -182,7 +194,7 @@ mod tests {
                 let run = |threads: usize| {
                     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
                     pool.install(|| {
-                        assert_eq!(use_split_k(m, n, k), threads > 1);
+                        assert!(use_split_k(m, n, k));
                         let mut c = vec![0.5; m * n];
                         gemm(m, n, k, &a, ta, &b, tb, &mut c, 1.0, true);
                         c
