@@ -161,6 +161,30 @@ pub(crate) fn faer_gemm<T>(
     }
     let par = if parallel { Par::rayon(0) } else { Par::Seq };
     matmul(c_mut, accum, a_ref, b_ref, alpha, par);
+    // faer's x86 kernels return with the upper halves of the vector registers dirty; until a
+    // `vzeroupper`, every later legacy-SSE instruction on that thread (plain x86-64 Rust code, libm's
+    // `exp`) pays a state-transition penalty, measured at up to 25x on a cross-entropy. Clear it here,
+    // and on the pool's workers when faer ran on them.
+    clear_upper_state();
+    if parallel {
+        rayon::broadcast(|_| clear_upper_state());
+    }
+}
+
+/// Executes `vzeroupper` on the calling thread when the CPU has AVX (a no-op elsewhere).
+pub fn clear_upper_state() {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx")]
+        unsafe fn zeroupper() {
+            // SAFETY: only reached when the CPU reports AVX.
+            unsafe { std::arch::x86_64::_mm256_zeroupper() }
+        }
+        if std::arch::is_x86_feature_detected!("avx") {
+            // SAFETY: AVX is present.
+            unsafe { zeroupper() }
+        }
+    }
 }
 
 #[cfg(test)]
