@@ -1,0 +1,102 @@
+//! The total Panoster loss of one scan: `w_sem (wCE + Lovász) + w_imp L_imp + w_fr L_fr`, with the
+//! paper's weights 0.7, 0.2 and 0.05 (decisions.md item 3 reads "their sum weighted 0.7" as
+//! 0.7 (wCE + Lovász)). A scan without thing objects has no soft confusion matrix: its instance terms
+//! are 0 (and the instance logits get no gradient).
+
+use super::cross_entropy::weighted_cross_entropy;
+use super::fragmentation::{fragmentation, FragmentColumns, FragmentDivision};
+use super::impurity::impurity;
+use super::lovasz::lovasz_softmax;
+use super::soft_confusion::{active_columns, soft_confusion};
+use super::targets::ScanTargets;
+use autograd::{Error, Float, Result, Var};
+
+/// Weights and switches of the loss.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LossConfig {
+    /// Weight of `wCE + Lovász` (0.7 for PanosterK).
+    pub semantic: f64,
+    /// Weight of `L_imp` (0.2).
+    pub impurity: f64,
+    /// Weight of `L_fr` (0.05).
+    pub fragmentation: f64,
+    /// How the fragmentation's division is differentiated (stop-gradient denominator by default).
+    pub fragment_division: FragmentDivision,
+    /// Which columns the fragmentation counts (all, as in the paper, by default).
+    pub fragment_columns: FragmentColumns,
+}
+
+impl Default for LossConfig {
+    fn default() -> Self {
+        LossConfig {
+            semantic: 0.7,
+            impurity: 0.2,
+            fragmentation: 0.05,
+            fragment_division: FragmentDivision::StopGradient,
+            fragment_columns: FragmentColumns::All,
+        }
+    }
+}
+
+/// The total loss (on the tape) and the value of each term, for logging.
+#[derive(Clone, Debug)]
+pub struct LossTerms<T: Float> {
+    /// The weighted total, to backpropagate.
+    pub total: Var<T>,
+    /// Weighted cross-entropy.
+    pub cross_entropy: f64,
+    /// Lovász-softmax.
+    pub lovasz: f64,
+    /// Impurity (0 without objects).
+    pub impurity: f64,
+    /// Fragmentation (0 without objects).
+    pub fragmentation: f64,
+    /// Number of ground-truth objects of the scan.
+    pub objects: usize,
+}
+
+/// The loss of one scan from its semantic logits `[N, 19]` and instance logits `[N, clusters]`.
+pub fn panoster_loss<T: Float>(
+    sem_logits: &Var<T>,
+    inst_logits: &Var<T>,
+    targets: &ScanTargets,
+    cfg: &LossConfig,
+) -> Result<LossTerms<T>> {
+    if inst_logits.shape().first() != Some(&targets.len()) {
+        return Err(Error::new(
+            "panoster_loss",
+            format!(
+                "instance logits of shape {:?} for {} points",
+                inst_logits.shape(),
+                targets.len()
+            ),
+        ));
+    }
+    let ce = weighted_cross_entropy(sem_logits, &targets.train_ids, &targets.ce_weights)?;
+    let lov = lovasz_softmax(sem_logits, &targets.train_ids)?;
+    let item = |v: &Var<T>| v.value().data()[0].to_f64();
+    let (ce_v, lov_v) = (item(&ce), item(&lov));
+    let mut total = ce.add(&lov)?.mul_scalar(cfg.semantic);
+    let (mut imp_v, mut fr_v) = (0.0, 0.0);
+    if !targets.objects.is_empty() {
+        let s = soft_confusion(inst_logits, &targets.objects)?;
+        let imp = impurity(&s)?;
+        let active = match cfg.fragment_columns {
+            FragmentColumns::All => None,
+            FragmentColumns::Active => Some(active_columns(inst_logits, &targets.objects)?),
+        };
+        let fr = fragmentation(&s, active.as_deref(), cfg.fragment_division)?;
+        (imp_v, fr_v) = (item(&imp), item(&fr));
+        total = total
+            .add(&imp.mul_scalar(cfg.impurity))?
+            .add(&fr.mul_scalar(cfg.fragmentation))?;
+    }
+    Ok(LossTerms {
+        total,
+        cross_entropy: ce_v,
+        lovasz: lov_v,
+        impurity: imp_v,
+        fragmentation: fr_v,
+        objects: targets.objects.len(),
+    })
+}
