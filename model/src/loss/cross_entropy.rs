@@ -106,7 +106,7 @@ mod tests {
         check_op!(
             "weighted_cross_entropy",
             vec![uniform(&[10, 5], -3.0, 3.0, 1)],
-            |v| { weighted_cross_entropy(&v[0], &targets, &weights) }
+            |v| weighted_cross_entropy(&v[0], &targets, &weights)
         )
         .unwrap();
         // Large enough for the parallel paths.
@@ -122,7 +122,7 @@ mod tests {
         check_op!(
             "weighted_cross_entropy",
             vec![uniform(&[n, 19], -3.0, 3.0, 2)],
-            |v| { weighted_cross_entropy(&v[0], &targets, &weights) }
+            |v| weighted_cross_entropy(&v[0], &targets, &weights)
         )
         .unwrap();
     }

@@ -210,7 +210,7 @@ mod tests {
         gradcheck(
             "fragmentation_frozen",
             |v: &[Var<f64>]| fragmentation_frozen(&v[0], &cells, &denom, 9),
-            &[s.clone()],
+            std::slice::from_ref(&s),
             &opts,
         )
         .unwrap();

@@ -128,7 +128,7 @@ mod tests {
         check_op!(
             "lovasz_softmax",
             vec![uniform(&[12, 5], -2.0, 2.0, 1)],
-            |v| { lovasz_softmax(&v[0], &targets) }
+            |v| lovasz_softmax(&v[0], &targets)
         )
         .unwrap();
         let n = 3000;
@@ -139,7 +139,7 @@ mod tests {
         check_op!(
             "lovasz_softmax",
             vec![uniform(&[n, 19], -2.0, 2.0, 2)],
-            |v| { lovasz_softmax(&v[0], &targets) }
+            |v| lovasz_softmax(&v[0], &targets)
         )
         .unwrap();
     }

@@ -87,7 +87,7 @@ mod tests {
         check_op!(
             "soft_confusion",
             vec![uniform(&[6, 4], -2.0, 2.0, 2)],
-            |v| { soft_confusion(&v[0], &obj) }
+            |v| soft_confusion(&v[0], &obj)
         )
         .unwrap();
         let empty = Objects::from_labels(&[9, 9], &[40, 40]).unwrap();
