@@ -7,6 +7,7 @@
 //! - [`params`]: the parameter store (stable names, trainable tensors and buffers).
 //! - [`npy`]: a minimal `.npy` reader for the cross-check fixtures.
 
+pub mod config;
 pub mod det_sum;
 pub mod loss;
 pub mod nn;

@@ -4,9 +4,9 @@
 
 use autograd::{Tape, Tensor, Var};
 use model::loss::{
-    class_counts, class_weights_from_counts, column_max_rows, fragment_cells, fragmentation,
-    impurity, lovasz_softmax, panoster_loss, soft_confusion, weighted_cross_entropy,
-    FragmentDivision, LossConfig, ScanTargets, SmallInstanceRule,
+    class_counts, class_weights_from_counts, column_max_rows, fragment_cells, fragmentation, impurity, lovasz_softmax,
+    panoster_loss, soft_confusion, weighted_cross_entropy, FragmentDivision, LossConfig, ScanTargets,
+    SmallInstanceRule,
 };
 use model::npy::read_npy;
 use std::path::{Path, PathBuf};
@@ -22,10 +22,7 @@ impl Fixture {
         (a.into_f64(name).unwrap(), shape)
     }
     fn i64(&self, name: &str) -> Vec<i64> {
-        read_npy(&self.dir.join(format!("{name}.npy")))
-            .unwrap()
-            .into_i64(name)
-            .unwrap()
+        read_npy(&self.dir.join(format!("{name}.npy"))).unwrap().into_i64(name).unwrap()
     }
     fn tensor(&self, name: &str) -> Tensor<f64> {
         let (v, s) = self.f64(name);
@@ -37,10 +34,7 @@ impl Fixture {
 fn rel(a: &[f64], b: &[f64]) -> f64 {
     assert_eq!(a.len(), b.len());
     let scale = b.iter().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-300);
-    a.iter()
-        .zip(b)
-        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
-        / scale
+    a.iter().zip(b).fold(0.0f64, |m, (x, y)| m.max((x - y).abs())) / scale
 }
 
 /// The value of a loss term and its gradient with respect to `logits`.
@@ -60,9 +54,7 @@ fn losses_match_the_pytorch_reference() {
         println!("loss fixture cross-check not run (set PANOSTER_LOSS_FIXTURE=../shared/fixtures/losses)");
         return;
     };
-    let fx = Fixture {
-        dir: Path::new(&dir).to_path_buf(),
-    };
+    let fx = Fixture { dir: Path::new(&dir).to_path_buf() };
     let manifest = std::fs::read_to_string(fx.dir.join("manifest.json")).unwrap();
     assert!(manifest.contains("panoster-loss-fixture-v1"));
     let sem = fx.tensor("sem_logits");
@@ -100,9 +92,7 @@ fn losses_match_the_pytorch_reference() {
         assert!(rv < TOL && rg < TOL, "{name} differs from the reference");
     };
 
-    let (v, g) = value_and_grad(&sem, |z| {
-        weighted_cross_entropy(z, &t.train_ids, &t.ce_weights).unwrap()
-    });
+    let (v, g) = value_and_grad(&sem, |z| weighted_cross_entropy(z, &t.train_ids, &t.ce_weights).unwrap());
     check("wce", v, &g, value("wce"), "grad_wce");
     let (v, g) = value_and_grad(&sem, |z| lovasz_softmax(z, &t.train_ids).unwrap());
     check("lovasz", v, &g, value("lovasz"), "grad_lovasz");
@@ -113,10 +103,7 @@ fn losses_match_the_pytorch_reference() {
     let r = rel(s.value().data(), &fx.f64("soft_confusion").0);
     println!("soft confusion: max rel diff {r:.2e}");
     assert!(r < TOL);
-    let rows: Vec<i64> = column_max_rows(s.value().data(), g_obj, k)
-        .iter()
-        .map(|&r| r as i64)
-        .collect();
+    let rows: Vec<i64> = column_max_rows(s.value().data(), g_obj, k).iter().map(|&r| r as i64).collect();
     assert_eq!(rows, fx.i64("colmax_row"));
     let mut mask = vec![0i64; k];
     for (_, j) in fragment_cells(s.value(), None).unwrap() {
@@ -124,29 +111,15 @@ fn losses_match_the_pytorch_reference() {
     }
     assert_eq!(mask, fx.i64("fragment_mask"));
 
-    let (v, g) = value_and_grad(&inst, |z| {
-        impurity(&soft_confusion(z, &t.objects).unwrap()).unwrap()
-    });
+    let (v, g) = value_and_grad(&inst, |z| impurity(&soft_confusion(z, &t.objects).unwrap()).unwrap());
     check("impurity", v, &g, value("impurity"), "grad_impurity");
     let (v, g) = value_and_grad(&inst, |z| {
         let s = soft_confusion(z, &t.objects).unwrap();
         fragmentation(&s, None, FragmentDivision::StopGradient).unwrap()
     });
-    check(
-        "fragmentation",
-        v,
-        &g,
-        value("fragmentation"),
-        "grad_fragmentation",
-    );
+    check("fragmentation", v, &g, value("fragmentation"), "grad_fragmentation");
 
-    let terms = panoster_loss(
-        &Var::constant(sem),
-        &Var::constant(inst),
-        &t,
-        &LossConfig::default(),
-    )
-    .unwrap();
+    let terms = panoster_loss(&Var::constant(sem), &Var::constant(inst), &t, &LossConfig::default()).unwrap();
     let total = terms.total.value().data()[0];
     let want = value("total");
     println!("total: {total:.17} (reference {want:.17})");

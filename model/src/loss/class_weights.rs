@@ -12,10 +12,7 @@ pub fn class_counts(train_ids: &[u32]) -> Result<Vec<u64>> {
             0 => {}
             c if c <= NUM_CLASSES => counts[c - 1] += 1,
             _ => {
-                return Err(Error::new(
-                    "class_counts",
-                    format!("training id {t} of point {n} is above {NUM_CLASSES}"),
-                ))
+                return Err(Error::new("class_counts", format!("training id {t} of point {n} is above {NUM_CLASSES}")))
             }
         }
     }
@@ -28,22 +25,14 @@ pub fn class_counts(train_ids: &[u32]) -> Result<Vec<u64>> {
 pub fn class_weights_from_counts(counts: &[u64]) -> Result<Vec<f64>> {
     const OP: &str = "class_weights_from_counts";
     if counts.len() != NUM_CLASSES {
-        return Err(Error::new(
-            OP,
-            format!("{} counts, expected {NUM_CLASSES}", counts.len()),
-        ));
+        return Err(Error::new(OP, format!("{} counts, expected {NUM_CLASSES}", counts.len())));
     }
     let total: u64 = counts.iter().sum();
     if total == 0 {
-        return Err(Error::new(
-            OP,
-            "no labelled points: class weights are undefined",
-        ));
+        return Err(Error::new(OP, "no labelled points: class weights are undefined"));
     }
-    let raw: Vec<Option<f64>> = counts
-        .iter()
-        .map(|&c| (c > 0).then(|| 1.0 / (c as f64 / total as f64).sqrt()))
-        .collect();
+    let raw: Vec<Option<f64>> =
+        counts.iter().map(|&c| (c > 0).then(|| 1.0 / (c as f64 / total as f64).sqrt())).collect();
     let present = raw.iter().flatten().count() as f64;
     let scale = present / raw.iter().flatten().sum::<f64>();
     Ok(raw.iter().map(|w| w.map_or(1.0, |w| w * scale)).collect())

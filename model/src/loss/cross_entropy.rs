@@ -15,18 +15,12 @@ pub(crate) fn check_logits<T: Float>(op: &str, logits: &Var<T>, targets: &[u32])
         s => {
             return Err(Error::new(
                 op,
-                format!(
-                    "logits of shape {s:?} for {} targets (expected [N, C])",
-                    targets.len()
-                ),
+                format!("logits of shape {s:?} for {} targets (expected [N, C])", targets.len()),
             ))
         }
     };
     if let Some((n, t)) = targets.iter().enumerate().find(|(_, &t)| t as usize > c) {
-        return Err(Error::new(
-            op,
-            format!("target {t} of point {n} is above {c} classes"),
-        ));
+        return Err(Error::new(op, format!("target {t} of point {n} is above {c} classes")));
     }
     Ok(c)
 }
@@ -39,18 +33,11 @@ fn lse<T: Float>(row: &[T]) -> f64 {
 
 /// The weighted mean negative log-likelihood of `logits [N, C]`; `targets[n]` in 0..=C (0 ignored,
 /// t means column t-1), `weights[n] >= 0` per point. A scan with no weighted point gives 0.
-pub fn weighted_cross_entropy<T: Float>(
-    logits: &Var<T>,
-    targets: &Arc<[u32]>,
-    weights: &Arc<[f64]>,
-) -> Result<Var<T>> {
+pub fn weighted_cross_entropy<T: Float>(logits: &Var<T>, targets: &Arc<[u32]>, weights: &Arc<[f64]>) -> Result<Var<T>> {
     const OP: &str = "weighted_cross_entropy";
     let c = check_logits(OP, logits, targets)?;
     if weights.len() != targets.len() {
-        return Err(Error::new(
-            OP,
-            format!("{} weights for {} points", weights.len(), targets.len()),
-        ));
+        return Err(Error::new(OP, format!("{} weights for {} points", weights.len(), targets.len())));
     }
     let w_of = |n: usize| if targets[n] == 0 { 0.0 } else { weights[n] };
     let n = targets.len();
@@ -103,27 +90,17 @@ mod tests {
     fn gradients_with_weights_and_ignored_points() {
         let targets: Arc<[u32]> = vec![1, 0, 3, 5, 2, 0, 5, 4, 1, 3].into();
         let weights: Arc<[f64]> = vec![1.0, 7.0, 0.5, 3.0, 2.0, 1.0, 1.0, 0.0, 1.5, 1.0].into();
-        check_op!(
-            "weighted_cross_entropy",
-            vec![uniform(&[10, 5], -3.0, 3.0, 1)],
-            |v| weighted_cross_entropy(&v[0], &targets, &weights)
-        )
+        check_op!("weighted_cross_entropy", vec![uniform(&[10, 5], -3.0, 3.0, 1)], |v| weighted_cross_entropy(
+            &v[0], &targets, &weights
+        ))
         .unwrap();
         // Large enough for the parallel paths.
         let n = 5000;
-        let targets: Arc<[u32]> = (0..n)
-            .map(|i| ((i * 7) % 20) as u32)
-            .collect::<Vec<_>>()
-            .into();
-        let weights: Arc<[f64]> = (0..n)
-            .map(|i| 0.5 + (i % 3) as f64)
-            .collect::<Vec<_>>()
-            .into();
-        check_op!(
-            "weighted_cross_entropy",
-            vec![uniform(&[n, 19], -3.0, 3.0, 2)],
-            |v| weighted_cross_entropy(&v[0], &targets, &weights)
-        )
+        let targets: Arc<[u32]> = (0..n).map(|i| ((i * 7) % 20) as u32).collect::<Vec<_>>().into();
+        let weights: Arc<[f64]> = (0..n).map(|i| 0.5 + (i % 3) as f64).collect::<Vec<_>>().into();
+        check_op!("weighted_cross_entropy", vec![uniform(&[n, 19], -3.0, 3.0, 2)], |v| weighted_cross_entropy(
+            &v[0], &targets, &weights
+        ))
         .unwrap();
     }
 
@@ -139,17 +116,8 @@ mod tests {
         assert!((l.value().data()[0] - want).abs() < 1e-15);
         let none: Arc<[u32]> = vec![0, 0].into();
         let z = Var::<f64>::constant(Tensor::zeros(&[2, 3]));
-        assert_eq!(
-            weighted_cross_entropy(&z, &none, &w)
-                .unwrap()
-                .value()
-                .data(),
-            &[0.0]
-        );
+        assert_eq!(weighted_cross_entropy(&z, &none, &w).unwrap().value().data(), &[0.0]);
         let bad: Arc<[u32]> = vec![4, 0].into();
-        assert!(weighted_cross_entropy(&z, &bad, &w)
-            .unwrap_err()
-            .to_string()
-            .contains("target 4"));
+        assert!(weighted_cross_entropy(&z, &bad, &w).unwrap_err().to_string().contains("target 4"));
     }
 }

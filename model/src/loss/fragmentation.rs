@@ -36,10 +36,7 @@ pub enum FragmentColumns {
 /// The fragment cells `(row, column)` of `s [G, K]`, in increasing column order. `active` (one flag per
 /// column) restricts the columns; `None` takes all. Ties: a column's maximum is its first maximal row,
 /// and a row's largest maximum its first maximal column.
-pub fn fragment_cells<T: Float>(
-    s: &Tensor<T>,
-    active: Option<&[bool]>,
-) -> Result<Vec<(usize, usize)>> {
+pub fn fragment_cells<T: Float>(s: &Tensor<T>, active: Option<&[bool]>) -> Result<Vec<(usize, usize)>> {
     let (g, k) = match s.shape() {
         [g, k] if *g > 0 && *k > 0 => (*g, *k),
         sh => {
@@ -51,10 +48,7 @@ pub fn fragment_cells<T: Float>(
     };
     if let Some(a) = active {
         if a.len() != k {
-            return Err(Error::new(
-                "fragmentation",
-                format!("{} active flags for {k} columns", a.len()),
-            ));
+            return Err(Error::new("fragmentation", format!("{} active flags for {k} columns", a.len())));
         }
     }
     let d = s.data();
@@ -69,18 +63,11 @@ pub fn fragment_cells<T: Float>(
             _ => keep[i] = Some(j),
         }
     }
-    Ok((0..k)
-        .filter(|&j| counts(j) && keep[rows[j]] != Some(j))
-        .map(|j| (rows[j], j))
-        .collect())
+    Ok((0..k).filter(|&j| counts(j) && keep[rows[j]] != Some(j)).map(|j| (rows[j], j)).collect())
 }
 
 /// `L_fr` of a soft confusion matrix `[G, K]`; `active` as in [`fragment_cells`].
-pub fn fragmentation<T: Float>(
-    s: &Var<T>,
-    active: Option<&[bool]>,
-    division: FragmentDivision,
-) -> Result<Var<T>> {
+pub fn fragmentation<T: Float>(s: &Var<T>, active: Option<&[bool]>, division: FragmentDivision) -> Result<Var<T>> {
     let cells = fragment_cells(s.value(), active)?;
     let k = s.shape()[1];
     // The value is the count: S / S is exactly 1 for every finite non-zero cell (and 0 / 0 is no fragment
@@ -89,10 +76,7 @@ pub fn fragmentation<T: Float>(
     if division == FragmentDivision::Literal || cells.is_empty() || !is_recording(&[s]) {
         return Ok(Var::constant(y));
     }
-    let denom: Vec<f64> = cells
-        .iter()
-        .map(|&(i, j)| s.value().data()[i * k + j].to_f64())
-        .collect();
+    let denom: Vec<f64> = cells.iter().map(|&(i, j)| s.value().data()[i * k + j].to_f64()).collect();
     frozen_op(s, cells, denom, k, y)
 }
 
@@ -107,30 +91,16 @@ pub fn fragmentation_frozen<T: Float>(
 ) -> Result<Var<T>> {
     let (g, k) = match s.shape() {
         [g, k] => (*g, *k),
-        sh => {
-            return Err(Error::new(
-                "fragmentation_frozen",
-                format!("shape {sh:?}, expected [G, K]"),
-            ))
-        }
+        sh => return Err(Error::new("fragmentation_frozen", format!("shape {sh:?}, expected [G, K]"))),
     };
     if cells.len() != denominators.len() || cells.iter().any(|&(i, j)| i >= g || j >= k) {
         return Err(Error::new(
             "fragmentation_frozen",
-            format!(
-                "{} cells, {} denominators for shape {:?}",
-                cells.len(),
-                denominators.len(),
-                s.shape()
-            ),
+            format!("{} cells, {} denominators for shape {:?}", cells.len(), denominators.len(), s.shape()),
         ));
     }
     let d = s.value().data();
-    let v: f64 = cells
-        .iter()
-        .zip(denominators)
-        .map(|(&(i, j), q)| d[i * k + j].to_f64() / q)
-        .sum();
+    let v: f64 = cells.iter().zip(denominators).map(|(&(i, j), q)| d[i * k + j].to_f64() / q).sum();
     let y = Tensor::scalar(T::from_f64(v / n_clusters as f64));
     frozen_op(s, cells.to_vec(), denominators.to_vec(), n_clusters, y)
 }
@@ -170,13 +140,7 @@ mod tests {
     fn fragments_of_the_papers_figure() {
         // 3 objects, 5 clusters. Columns 0 and 1 both peak in row 0 (object 0 split), column 2 in row 1,
         // columns 3 and 4 in row 2 (column 4 is an almost empty cluster).
-        let s = t(
-            &[
-                0.5, 0.4, 0.05, 0.03, 0.02, 0.1, 0.1, 0.7, 0.05, 0.05, 0.05, 0.05, 0.1, 0.7, 0.1,
-            ],
-            3,
-            5,
-        );
+        let s = t(&[0.5, 0.4, 0.05, 0.03, 0.02, 0.1, 0.1, 0.7, 0.05, 0.05, 0.05, 0.05, 0.1, 0.7, 0.1], 3, 5);
         assert_eq!(fragment_cells(&s, None).unwrap(), vec![(0, 1), (2, 4)]);
         let active = [true, true, true, true, false];
         assert_eq!(fragment_cells(&s, Some(&active)).unwrap(), vec![(0, 1)]);

@@ -7,17 +7,7 @@ use autograd::{Error, Float, Result, Var};
 
 /// For each column of `s [G, K]` (row-major), the row of its maximum (first row on ties).
 pub fn column_max_rows<T: Float>(s: &[T], rows: usize, cols: usize) -> Vec<usize> {
-    (0..cols)
-        .map(|j| {
-            (1..rows).fold(0, |b, i| {
-                if s[i * cols + j] > s[b * cols + j] {
-                    i
-                } else {
-                    b
-                }
-            })
-        })
-        .collect()
+    (0..cols).map(|j| (1..rows).fold(0, |b, i| if s[i * cols + j] > s[b * cols + j] { i } else { b })).collect()
 }
 
 /// `L_imp` of a soft confusion matrix `[G, K]` (G, K >= 1).
@@ -25,10 +15,7 @@ pub fn impurity<T: Float>(s: &Var<T>) -> Result<Var<T>> {
     if !matches!(s.shape(), [g, k] if *g > 0 && *k > 0) {
         return Err(Error::new(
             "impurity",
-            format!(
-                "soft confusion matrix of shape {:?}, expected non-empty [G, K]",
-                s.shape()
-            ),
+            format!("soft confusion matrix of shape {:?}, expected non-empty [G, K]", s.shape()),
         ));
     }
     let total = s.sum();
@@ -63,10 +50,7 @@ pub(crate) mod tests {
     #[test]
     fn gradients_away_from_ties() {
         for (g, k, seed) in [(3, 5, 1), (4, 12, 2), (1, 6, 3)] {
-            check_op!("impurity", vec![separated(g, k, 1e-3, seed)], |v| impurity(
-                &v[0]
-            ))
-            .unwrap();
+            check_op!("impurity", vec![separated(g, k, 1e-3, seed)], |v| impurity(&v[0])).unwrap();
         }
     }
 
@@ -74,23 +58,11 @@ pub(crate) mod tests {
     fn values() {
         // Perfect: each column has a single non-zero cell.
         let s = Tensor::new(vec![1.0, 0.0, 0.0, 0.0, 0.5, 0.5], &[2, 3]).unwrap();
-        assert_eq!(
-            impurity(&Var::<f64>::constant(s.clone()))
-                .unwrap()
-                .value()
-                .data(),
-            &[0.0]
-        );
+        assert_eq!(impurity(&Var::<f64>::constant(s.clone())).unwrap().value().data(), &[0.0]);
         assert_eq!(column_max_rows(s.data(), 2, 3), vec![0, 1, 1]);
         // Two objects in one cluster: half of the mass is outside the maxima.
         let merged = Tensor::new(vec![1.0, 0.0, 1.0, 0.0], &[2, 2]).unwrap();
-        assert_eq!(
-            impurity(&Var::<f64>::constant(merged.clone()))
-                .unwrap()
-                .value()
-                .data(),
-            &[0.5]
-        );
+        assert_eq!(impurity(&Var::<f64>::constant(merged.clone())).unwrap().value().data(), &[0.5]);
         assert_eq!(column_max_rows(merged.data(), 2, 2), vec![0, 0]);
         assert!(impurity(&Var::<f64>::constant(Tensor::zeros(&[0, 3]))).is_err());
     }

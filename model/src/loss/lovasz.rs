@@ -50,9 +50,7 @@ fn lovasz_class(probs: &[f64], cols: usize, class: usize, fg: &[bool]) -> (f64, 
 pub fn lovasz_softmax<T: Float>(logits: &Var<T>, targets: &Arc<[u32]>) -> Result<Var<T>> {
     const OP: &str = "lovasz_softmax";
     let c = check_logits(OP, logits, targets)?;
-    let labelled: Vec<u32> = (0..targets.len() as u32)
-        .filter(|&n| targets[n as usize] != 0)
-        .collect();
+    let labelled: Vec<u32> = (0..targets.len() as u32).filter(|&n| targets[n as usize] != 0).collect();
     if labelled.is_empty() {
         return Ok(Var::constant(Tensor::scalar(T::ZERO)));
     }
@@ -76,10 +74,7 @@ pub fn lovasz_softmax<T: Float>(logits: &Var<T>, targets: &Arc<[u32]>) -> Result
     let per_class: Vec<(f64, Vec<f64>)> = classes
         .par_iter()
         .map(|&k| {
-            let fg: Vec<bool> = labelled
-                .iter()
-                .map(|&n| targets[n as usize] as usize == k + 1)
-                .collect();
+            let fg: Vec<bool> = labelled.iter().map(|&n| targets[n as usize] as usize == k + 1).collect();
             lovasz_class(&probs, c, k, &fg)
         })
         .collect();
@@ -125,23 +120,12 @@ mod tests {
     fn gradients_with_ignored_points_and_absent_classes() {
         // Class 4 never appears, and point 2 and 6 are ignored.
         let targets: Arc<[u32]> = vec![1, 2, 0, 3, 5, 1, 0, 2, 5, 3, 1, 2].into();
-        check_op!(
-            "lovasz_softmax",
-            vec![uniform(&[12, 5], -2.0, 2.0, 1)],
-            |v| lovasz_softmax(&v[0], &targets)
-        )
-        .unwrap();
+        check_op!("lovasz_softmax", vec![uniform(&[12, 5], -2.0, 2.0, 1)], |v| lovasz_softmax(&v[0], &targets))
+            .unwrap();
         let n = 3000;
-        let targets: Arc<[u32]> = (0..n)
-            .map(|i| ((i * 13) % 20) as u32)
-            .collect::<Vec<_>>()
-            .into();
-        check_op!(
-            "lovasz_softmax",
-            vec![uniform(&[n, 19], -2.0, 2.0, 2)],
-            |v| lovasz_softmax(&v[0], &targets)
-        )
-        .unwrap();
+        let targets: Arc<[u32]> = (0..n).map(|i| ((i * 13) % 20) as u32).collect::<Vec<_>>().into();
+        check_op!("lovasz_softmax", vec![uniform(&[n, 19], -2.0, 2.0, 2)], |v| lovasz_softmax(&v[0], &targets))
+            .unwrap();
     }
 
     #[test]
@@ -153,18 +137,10 @@ mod tests {
         for (n, &p) in pred.iter().enumerate() {
             z[n * 3 + p - 1] = 60.0;
         }
-        let l = lovasz_softmax(
-            &Var::<f64>::constant(Tensor::new(z, &[6, 3]).unwrap()),
-            &targets,
-        )
-        .unwrap();
+        let l = lovasz_softmax(&Var::<f64>::constant(Tensor::new(z, &[6, 3]).unwrap()), &targets).unwrap();
         // IoU: class 1 = 1/2, class 2 = 2/3, class 3 = 1.
         let want = 1.0 - (0.5 + 2.0 / 3.0 + 1.0) / 3.0;
-        assert!(
-            (l.value().data()[0] - want).abs() < 1e-12,
-            "{}",
-            l.value().data()[0]
-        );
+        assert!((l.value().data()[0] - want).abs() < 1e-12, "{}", l.value().data()[0]);
         let none: Arc<[u32]> = vec![0; 6].into();
         let z = Var::<f64>::constant(Tensor::zeros(&[6, 3]));
         assert_eq!(lovasz_softmax(&z, &none).unwrap().value().data(), &[0.0]);

@@ -12,13 +12,9 @@ pub mod total;
 
 pub use class_weights::{class_counts, class_weights_from_counts};
 pub use cross_entropy::weighted_cross_entropy;
-pub use fragmentation::{
-    fragment_cells, fragmentation, fragmentation_frozen, FragmentColumns, FragmentDivision,
-};
+pub use fragmentation::{fragment_cells, fragmentation, fragmentation_frozen, FragmentColumns, FragmentDivision};
 pub use impurity::{column_max_rows, impurity};
 pub use lovasz::lovasz_softmax;
 pub use soft_confusion::{active_columns, soft_confusion};
-pub use targets::{
-    is_thing, Objects, ScanTargets, SmallInstanceRule, NUM_CLASSES, NUM_THING_CLASSES,
-};
-pub use total::{panoster_loss, LossConfig, LossTerms};
+pub use targets::{is_thing, Objects, ScanTargets, SmallInstanceRule, NUM_CLASSES, NUM_THING_CLASSES};
+pub use total::{panoster_loss, panoster_loss_batch, LossConfig, LossTerms};

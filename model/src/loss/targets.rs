@@ -27,10 +27,7 @@ pub struct SmallInstanceRule {
 
 impl Default for SmallInstanceRule {
     fn default() -> Self {
-        SmallInstanceRule {
-            min_points: 100,
-            factor: 3.0,
-        }
+        SmallInstanceRule { min_points: 100, factor: 3.0 }
     }
 }
 
@@ -54,11 +51,7 @@ impl Objects {
         if train_ids.len() != instance_label.len() {
             return Err(Error::new(
                 "Objects::from_labels",
-                format!(
-                    "{} training ids but {} instance labels",
-                    train_ids.len(),
-                    instance_label.len()
-                ),
+                format!("{} training ids but {} instance labels", train_ids.len(), instance_label.len()),
             ));
         }
         let mut by_label: BTreeMap<u32, usize> = BTreeMap::new();
@@ -67,11 +60,7 @@ impl Objects {
                 *by_label.entry(l).or_default() += 1;
             }
         }
-        let rank: BTreeMap<u32, u32> = by_label
-            .keys()
-            .enumerate()
-            .map(|(i, &l)| (l, i as u32))
-            .collect();
+        let rank: BTreeMap<u32, u32> = by_label.keys().enumerate().map(|(i, &l)| (l, i as u32)).collect();
         let (mut points, mut object_of) = (Vec::new(), Vec::new());
         for (n, (&t, &l)) in train_ids.iter().zip(instance_label).enumerate() {
             if is_thing(t) {
@@ -129,55 +118,23 @@ impl ScanTargets {
     ) -> Result<Self> {
         const OP: &str = "ScanTargets::new";
         if class_weights.len() != NUM_CLASSES {
-            return Err(Error::new(
-                OP,
-                format!(
-                    "{} class weights, expected {NUM_CLASSES}",
-                    class_weights.len()
-                ),
-            ));
+            return Err(Error::new(OP, format!("{} class weights, expected {NUM_CLASSES}", class_weights.len())));
         }
-        if let Some((c, w)) = class_weights
-            .iter()
-            .enumerate()
-            .find(|(_, w)| !(w.is_finite() && **w >= 0.0))
-        {
-            return Err(Error::new(
-                OP,
-                format!("class weight of class {} is {w}", c + 1),
-            ));
+        if let Some((c, w)) = class_weights.iter().enumerate().find(|(_, w)| !(w.is_finite() && **w >= 0.0)) {
+            return Err(Error::new(OP, format!("class weight of class {} is {w}", c + 1)));
         }
-        if let Some((n, t)) = train_ids
-            .iter()
-            .enumerate()
-            .find(|(_, &t)| t as usize > NUM_CLASSES)
-        {
-            return Err(Error::new(
-                OP,
-                format!("training id {t} of point {n} is above {NUM_CLASSES}"),
-            ));
+        if let Some((n, t)) = train_ids.iter().enumerate().find(|(_, &t)| t as usize > NUM_CLASSES) {
+            return Err(Error::new(OP, format!("training id {t} of point {n} is above {NUM_CLASSES}")));
         }
         let objects = Objects::from_labels(train_ids, instance_label)?;
-        let mut ce: Vec<f64> = train_ids
-            .iter()
-            .map(|&t| {
-                if t == 0 {
-                    0.0
-                } else {
-                    class_weights[t as usize - 1]
-                }
-            })
-            .collect();
+        let mut ce: Vec<f64> =
+            train_ids.iter().map(|&t| if t == 0 { 0.0 } else { class_weights[t as usize - 1] }).collect();
         for (&p, &o) in objects.points.iter().zip(objects.object_of.iter()) {
             if objects.sizes[o as usize] < rule.min_points {
                 ce[p as usize] *= rule.factor;
             }
         }
-        Ok(ScanTargets {
-            train_ids: train_ids.into(),
-            objects,
-            ce_weights: ce.into(),
-        })
+        Ok(ScanTargets { train_ids: train_ids.into(), objects, ce_weights: ce.into() })
     }
 
     /// Number of points.
@@ -199,26 +156,12 @@ mod tests {
     fn objects_and_weights() {
         // Points: car instance A (3 points), stuff, ignored, person instance B (1 point), car label C.
         let ids = [1, 1, 9, 0, 6, 1, 1];
-        let labels = [
-            0x0005_000a,
-            0x0005_000a,
-            40,
-            0,
-            0x0002_001e,
-            0x0005_000a,
-            0x0001_000a,
-        ];
+        let labels = [0x0005_000a, 0x0005_000a, 40, 0, 0x0002_001e, 0x0005_000a, 0x0001_000a];
         let mut w = vec![1.0; NUM_CLASSES];
         w[0] = 2.0;
-        let rule = SmallInstanceRule {
-            min_points: 2,
-            factor: 3.0,
-        };
+        let rule = SmallInstanceRule { min_points: 2, factor: 3.0 };
         let t = ScanTargets::new(&ids, &labels, &w, rule).unwrap();
-        assert_eq!(
-            t.objects.labels,
-            vec![0x0001_000a, 0x0002_001e, 0x0005_000a]
-        );
+        assert_eq!(t.objects.labels, vec![0x0001_000a, 0x0002_001e, 0x0005_000a]);
         assert_eq!(t.objects.sizes, vec![1, 1, 3]);
         assert_eq!(&*t.objects.points, &[0, 1, 4, 5, 6]);
         assert_eq!(t.objects.index_per_point(7), vec![2, 2, -1, -1, 1, 2, 0]);
@@ -229,17 +172,12 @@ mod tests {
     fn bad_targets_are_errors() {
         let w = vec![1.0; NUM_CLASSES];
         let r = SmallInstanceRule::default();
-        let e = ScanTargets::new(&[1, 20], &[0, 0], &w, r)
-            .unwrap_err()
-            .to_string();
+        let e = ScanTargets::new(&[1, 20], &[0, 0], &w, r).unwrap_err().to_string();
         assert!(e.contains("training id 20 of point 1"), "{e}");
         assert!(ScanTargets::new(&[1], &[0, 0], &w, r).is_err());
         assert!(ScanTargets::new(&[1], &[0], &w[..5], r).is_err());
         let mut nan = w.clone();
         nan[3] = f64::NAN;
-        assert!(ScanTargets::new(&[1], &[0], &nan, r)
-            .unwrap_err()
-            .to_string()
-            .contains("class 4"));
+        assert!(ScanTargets::new(&[1], &[0], &nan, r).unwrap_err().to_string().contains("class 4"));
     }
 }

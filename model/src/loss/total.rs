@@ -65,11 +65,7 @@ pub fn panoster_loss<T: Float>(
     if inst_logits.shape().first() != Some(&targets.len()) {
         return Err(Error::new(
             "panoster_loss",
-            format!(
-                "instance logits of shape {:?} for {} points",
-                inst_logits.shape(),
-                targets.len()
-            ),
+            format!("instance logits of shape {:?} for {} points", inst_logits.shape(), targets.len()),
         ));
     }
     let ce = weighted_cross_entropy(sem_logits, &targets.train_ids, &targets.ce_weights)?;
@@ -87,9 +83,7 @@ pub fn panoster_loss<T: Float>(
         };
         let fr = fragmentation(&s, active.as_deref(), cfg.fragment_division)?;
         (imp_v, fr_v) = (item(&imp), item(&fr));
-        total = total
-            .add(&imp.mul_scalar(cfg.impurity))?
-            .add(&fr.mul_scalar(cfg.fragmentation))?;
+        total = total.add(&imp.mul_scalar(cfg.impurity))?.add(&fr.mul_scalar(cfg.fragmentation))?;
     }
     Ok(LossTerms {
         total,
@@ -98,5 +92,48 @@ pub fn panoster_loss<T: Float>(
         impurity: imp_v,
         fragmentation: fr_v,
         objects: targets.objects.len(),
+    })
+}
+
+/// The mean of [`panoster_loss`] over scans stacked along the rows (scan s owns the next
+/// `scans[s].len()` rows of both logits). Each scan keeps its own normalisers, Lovász classes and soft
+/// confusion matrix (decisions.md item 5); term values are averaged too, object counts summed.
+pub fn panoster_loss_batch<T: Float>(
+    sem_logits: &Var<T>,
+    inst_logits: &Var<T>,
+    scans: &[ScanTargets],
+    cfg: &LossConfig,
+) -> Result<LossTerms<T>> {
+    let rows: usize = scans.iter().map(ScanTargets::len).sum();
+    if scans.is_empty() || sem_logits.shape().first() != Some(&rows) {
+        return Err(Error::new(
+            "panoster_loss_batch",
+            format!(
+                "semantic logits of shape {:?} for {} scans of {rows} points in all",
+                sem_logits.shape(),
+                scans.len()
+            ),
+        ));
+    }
+    let mut start = 0;
+    let mut parts = Vec::with_capacity(scans.len());
+    for t in scans {
+        let (s, i) = (sem_logits.narrow(0, start, t.len())?, inst_logits.narrow(0, start, t.len())?);
+        parts.push(panoster_loss(&s, &i, t, cfg)?);
+        start += t.len();
+    }
+    let k = 1.0 / scans.len() as f64;
+    let mut total = parts[0].total.clone();
+    for p in &parts[1..] {
+        total = total.add(&p.total)?;
+    }
+    let mean = |f: fn(&LossTerms<T>) -> f64| parts.iter().map(f).sum::<f64>() * k;
+    Ok(LossTerms {
+        total: total.mul_scalar(k),
+        cross_entropy: mean(|p| p.cross_entropy),
+        lovasz: mean(|p| p.lovasz),
+        impurity: mean(|p| p.impurity),
+        fragmentation: mean(|p| p.fragmentation),
+        objects: parts.iter().map(|p| p.objects).sum(),
     })
 }

@@ -20,10 +20,7 @@ pub const BN_MOMENTUM: f64 = 0.02;
 fn check(op: &str, x: &Var<impl Float>, c: usize) -> Result<usize> {
     match x.shape() {
         [n, cc] if *cc == c => Ok(*n),
-        s => Err(Error::new(
-            op,
-            format!("input of shape {s:?}, expected [N, {c}]"),
-        )),
+        s => Err(Error::new(op, format!("input of shape {s:?}, expected [N, {c}]"))),
     }
 }
 
@@ -81,21 +78,14 @@ pub fn batch_norm_train<T: Float>(
     if n < 2 {
         return Err(Error::new(
             OP,
-            format!(
-                "needs at least 2 points per channel in training, got input {:?}",
-                x.shape()
-            ),
+            format!("needs at least 2 points per channel in training, got input {:?}", x.shape()),
         ));
     }
     let (mean, var) = batch_stats(x.value());
     let inv_std: Vec<f64> = var.iter().map(|v| 1.0 / (v + eps).sqrt()).collect();
     let (g, b) = (gamma.value().data(), beta.value().data());
-    let scale: Vec<T> = (0..c)
-        .map(|j| T::from_f64(g[j].to_f64() * inv_std[j]))
-        .collect();
-    let shift: Vec<T> = (0..c)
-        .map(|j| T::from_f64(b[j].to_f64() - mean[j] * g[j].to_f64() * inv_std[j]))
-        .collect();
+    let scale: Vec<T> = (0..c).map(|j| T::from_f64(g[j].to_f64() * inv_std[j])).collect();
+    let shift: Vec<T> = (0..c).map(|j| T::from_f64(b[j].to_f64() - mean[j] * g[j].to_f64() * inv_std[j])).collect();
     let y = affine(x.value(), &scale, &shift);
     let unbiased: Vec<f64> = var.iter().map(|v| v * n as f64 / (n - 1) as f64).collect();
     if !is_recording(&[x, gamma, beta]) {
@@ -124,18 +114,13 @@ pub fn batch_norm_train<T: Float>(
                 let (xr, gr) = (&xd[r * c..(r + 1) * c], &dyd[r * c..(r + 1) * c]);
                 for j in 0..c {
                     let xhat = (xr[j].to_f64() - m[j]) * s[j];
-                    let v =
-                        gr[j].to_f64() - sum_dy[j] / n as f64 - xhat * sum_dy_xhat[j] / n as f64;
+                    let v = gr[j].to_f64() - sum_dy[j] / n as f64 - xhat * sum_dy_xhat[j] / n as f64;
                     row[j] = T::from_f64(k[j] * v);
                 }
             });
             Tensor::new(out, &[n, c]).expect("shape")
         });
-        vec![
-            dx,
-            needs[1].then(|| vec_tensor(sum_dy_xhat)),
-            needs[2].then(|| vec_tensor(sum_dy)),
-        ]
+        vec![dx, needs[1].then(|| vec_tensor(sum_dy_xhat)), needs[2].then(|| vec_tensor(sum_dy))]
     })?;
     Ok((out, mean, unbiased))
 }
@@ -166,17 +151,9 @@ pub fn batch_norm_eval<T: Float>(
     }
     let (g, b) = (gamma.value().data(), beta.value().data());
     let mean: Vec<f64> = running_mean.data().iter().map(|v| v.to_f64()).collect();
-    let inv_std: Vec<f64> = running_var
-        .data()
-        .iter()
-        .map(|v| 1.0 / (v.to_f64() + eps).sqrt())
-        .collect();
-    let scale: Vec<T> = (0..c)
-        .map(|j| T::from_f64(g[j].to_f64() * inv_std[j]))
-        .collect();
-    let shift: Vec<T> = (0..c)
-        .map(|j| T::from_f64(b[j].to_f64() - mean[j] * g[j].to_f64() * inv_std[j]))
-        .collect();
+    let inv_std: Vec<f64> = running_var.data().iter().map(|v| 1.0 / (v.to_f64() + eps).sqrt()).collect();
+    let scale: Vec<T> = (0..c).map(|j| T::from_f64(g[j].to_f64() * inv_std[j])).collect();
+    let shift: Vec<T> = (0..c).map(|j| T::from_f64(b[j].to_f64() - mean[j] * g[j].to_f64() * inv_std[j])).collect();
     let y = affine(x.value(), &scale, &shift);
     if !is_recording(&[x, gamma, beta]) {
         return Ok(Var::constant(y));
@@ -189,10 +166,7 @@ pub fn batch_norm_eval<T: Float>(
             affine(dy, &scale, &zero)
         });
         let dgamma = needs[1].then(|| {
-            let xd = xs
-                .as_ref()
-                .expect("saved when gamma needs a gradient")
-                .data();
+            let xd = xs.as_ref().expect("saved when gamma needs a gradient").data();
             vec_tensor(&column_sums_f64(n, c, |r, acc| {
                 let (xr, gr) = (&xd[r * c..(r + 1) * c], &dyd[r * c..(r + 1) * c]);
                 for j in 0..c {
@@ -241,22 +215,10 @@ impl BatchNorm {
     pub fn new<T: Float>(store: &mut ParamStore<T>, prefix: &str, channels: usize) -> Result<Self> {
         let c = [channels];
         Ok(BatchNorm {
-            gamma: store.add(
-                format!("{prefix}.weight"),
-                Tensor::ones(&c),
-                Role::Trainable,
-            )?,
+            gamma: store.add(format!("{prefix}.weight"), Tensor::ones(&c), Role::Trainable)?,
             beta: store.add(format!("{prefix}.bias"), Tensor::zeros(&c), Role::Trainable)?,
-            running_mean: store.add(
-                format!("{prefix}.running_mean"),
-                Tensor::zeros(&c),
-                Role::Buffer,
-            )?,
-            running_var: store.add(
-                format!("{prefix}.running_var"),
-                Tensor::ones(&c),
-                Role::Buffer,
-            )?,
+            running_mean: store.add(format!("{prefix}.running_mean"), Tensor::zeros(&c), Role::Buffer)?,
+            running_var: store.add(format!("{prefix}.running_var"), Tensor::ones(&c), Role::Buffer)?,
             channels,
             momentum: BN_MOMENTUM,
             eps: BN_EPS,
@@ -274,11 +236,7 @@ impl BatchNorm {
                 let m = self.momentum;
                 let blend = |id: ParamId, new: &[f64]| {
                     let old = ctx.param(id).value().data();
-                    let v: Vec<f64> = old
-                        .iter()
-                        .zip(new)
-                        .map(|(o, n)| (1.0 - m) * o.to_f64() + m * n)
-                        .collect();
+                    let v: Vec<f64> = old.iter().zip(new).map(|(o, n)| (1.0 - m) * o.to_f64() + m * n).collect();
                     vec_tensor::<T>(&v)
                 };
                 ctx.update_buffer(self.running_mean, blend(self.running_mean, &mean));
@@ -304,42 +262,20 @@ mod tests {
         // Shifted, scaled input so the centring matters; gamma away from 1, beta away from 0.
         let x = uniform(&[40, 5], -1.0, 3.0, 1);
         let inputs = vec![x, uniform(&[5], 0.5, 2.0, 2), uniform(&[5], -1.0, 1.0, 3)];
-        check_op!("batch_norm_train", inputs, |v| Ok(batch_norm_train(
-            &v[0], &v[1], &v[2], BN_EPS
-        )?
-        .0))
-        .unwrap();
+        check_op!("batch_norm_train", inputs, |v| Ok(batch_norm_train(&v[0], &v[1], &v[2], BN_EPS)?.0)).unwrap();
         // Large enough for the parallel row blocks.
-        let inputs = vec![
-            uniform(&[3000, 12], -2.0, 1.0, 4),
-            uniform(&[12], 0.5, 2.0, 5),
-            uniform(&[12], -1.0, 1.0, 6),
-        ];
-        check_op!("batch_norm_train", inputs, |v| Ok(batch_norm_train(
-            &v[0], &v[1], &v[2], BN_EPS
-        )?
-        .0))
-        .unwrap();
+        let inputs =
+            vec![uniform(&[3000, 12], -2.0, 1.0, 4), uniform(&[12], 0.5, 2.0, 5), uniform(&[12], -1.0, 1.0, 6)];
+        check_op!("batch_norm_train", inputs, |v| Ok(batch_norm_train(&v[0], &v[1], &v[2], BN_EPS)?.0)).unwrap();
     }
 
     #[test]
     fn eval_mode_gradients() {
         let rm = uniform(&[4], -1.0, 1.0, 7);
         let rv = positive(&[4], 0.2, 3.0, 8);
-        let inputs = vec![
-            uniform(&[30, 4], -1.0, 1.0, 9),
-            uniform(&[4], 0.5, 2.0, 10),
-            uniform(&[4], -1.0, 1.0, 11),
-        ];
-        check_op!("batch_norm_eval", inputs, |v| batch_norm_eval(
-            &v[0],
-            &v[1],
-            &v[2],
-            &rm.cast(),
-            &rv.cast(),
-            BN_EPS
-        ))
-        .unwrap();
+        let inputs = vec![uniform(&[30, 4], -1.0, 1.0, 9), uniform(&[4], 0.5, 2.0, 10), uniform(&[4], -1.0, 1.0, 11)];
+        check_op!("batch_norm_eval", inputs, |v| batch_norm_eval(&v[0], &v[1], &v[2], &rm.cast(), &rv.cast(), BN_EPS))
+            .unwrap();
     }
 
     #[test]
@@ -361,9 +297,7 @@ mod tests {
         assert!((rv[0] - (0.98 + 0.02 * 5.0 / 3.0)).abs() < 1e-15 && (rv[1] - 0.98).abs() < 1e-15);
         // Eval mode uses those running statistics.
         let bound = store.bind(None);
-        let y = bn
-            .forward(&Context::new(&bound, Mode::Eval), &Var::constant(x))
-            .unwrap();
+        let y = bn.forward(&Context::new(&bound, Mode::Eval), &Var::constant(x)).unwrap();
         assert!((y.value().data()[0] - (1.0 - rm[0]) / (rv[0] + BN_EPS).sqrt()).abs() < 1e-15);
     }
 
@@ -374,18 +308,9 @@ mod tests {
         let tape = Tape::new();
         let bound = store.bind(Some(&tape));
         let ctx = Context::new(&bound, Mode::Train);
-        let e = bn
-            .forward(&ctx, &Var::constant(Tensor::zeros(&[5, 2])))
-            .unwrap_err()
-            .to_string();
-        assert!(
-            e.contains("encoder.4.unary1.bn") && e.contains("[5, 2]"),
-            "{e}"
-        );
-        let e = bn
-            .forward(&ctx, &Var::constant(Tensor::zeros(&[1, 3])))
-            .unwrap_err()
-            .to_string();
+        let e = bn.forward(&ctx, &Var::constant(Tensor::zeros(&[5, 2]))).unwrap_err().to_string();
+        assert!(e.contains("encoder.4.unary1.bn") && e.contains("[5, 2]"), "{e}");
+        let e = bn.forward(&ctx, &Var::constant(Tensor::zeros(&[1, 3]))).unwrap_err().to_string();
         assert!(e.contains("at least 2 points"), "{e}");
     }
 }

@@ -26,11 +26,7 @@ pub struct Context<'a, T: Float> {
 impl<'a, T: Float> Context<'a, T> {
     /// A context over bound parameter values.
     pub fn new(params: &'a Bound<T>, mode: Mode) -> Self {
-        Context {
-            params,
-            mode,
-            updates: RefCell::new(Vec::new()),
-        }
+        Context { params, mode, updates: RefCell::new(Vec::new()) }
     }
 
     /// The value of a parameter or buffer.
@@ -55,10 +51,7 @@ impl<'a, T: Float> Context<'a, T> {
 }
 
 /// Writes buffer updates (from [`Context::into_updates`]) into the store.
-pub fn apply_updates<T: Float>(
-    store: &mut ParamStore<T>,
-    updates: Vec<(ParamId, Tensor<T>)>,
-) -> Result<()> {
+pub fn apply_updates<T: Float>(store: &mut ParamStore<T>, updates: Vec<(ParamId, Tensor<T>)>) -> Result<()> {
     for (id, t) in updates {
         store.set(id, t)?;
     }

@@ -1,10 +1,12 @@
 //! Linear layer `y = x W (+ b)` on rows of points. Weights are stored `[in, out]` so the product needs
-//! no transpose; without bias the following batch norm supplies the shift (KPConv's unary layers).
+//! no transpose; without bias the following batch norm supplies the shift (KPConv's unary layers). The
+//! bias, used by the heads only, starts at zero as in KPConv (its `BatchNormBlock` without BN is a zero
+//! bias).
 
 use super::context::Context;
 use super::init::kaiming_uniform;
 use crate::params::{ParamId, ParamStore, Role};
-use autograd::{Error, Float, Result, Var};
+use autograd::{Error, Float, Result, Tensor, Var};
 use rand::Rng;
 
 /// A linear layer.
@@ -12,7 +14,7 @@ use rand::Rng;
 pub struct Linear {
     /// `[in, out]` weights, named `<prefix>.weight`.
     pub weight: ParamId,
-    /// `[out]` bias, named `<prefix>.bias`, if any.
+    /// `[out]` bias, named `<prefix>.bias`, if any (initialised to zeros).
     pub bias: Option<ParamId>,
     /// Input channels.
     pub in_dim: usize,
@@ -22,7 +24,7 @@ pub struct Linear {
 }
 
 impl Linear {
-    /// Adds the layer's tensors under `prefix`, initialised like PyTorch's `nn.Linear`.
+    /// Adds the layer's tensors under `prefix`: weights like PyTorch's `nn.Linear`, bias zeros.
     pub fn new<T: Float>(
         store: &mut ParamStore<T>,
         rng: &mut impl Rng,
@@ -34,18 +36,12 @@ impl Linear {
         let w = kaiming_uniform(&[in_dim, out_dim], in_dim, rng);
         let weight = store.add(format!("{prefix}.weight"), w, Role::Trainable)?;
         let bias = if bias {
-            let b = kaiming_uniform(&[out_dim], in_dim, rng);
+            let b = Tensor::zeros(&[out_dim]);
             Some(store.add(format!("{prefix}.bias"), b, Role::Trainable)?)
         } else {
             None
         };
-        Ok(Linear {
-            weight,
-            bias,
-            in_dim,
-            out_dim,
-            name: prefix.to_string(),
-        })
+        Ok(Linear { weight, bias, in_dim, out_dim, name: prefix.to_string() })
     }
 
     /// `x [N, in] -> [N, out]`.
@@ -53,11 +49,7 @@ impl Linear {
         if x.shape().len() != 2 || x.shape()[1] != self.in_dim {
             return Err(Error::new(
                 format!("linear {}", self.name),
-                format!(
-                    "input of shape {:?}, expected [N, {}]",
-                    x.shape(),
-                    self.in_dim
-                ),
+                format!("input of shape {:?}, expected [N, {}]", x.shape(), self.in_dim),
             ));
         }
         let y = x.matmul(ctx.param(self.weight))?;
@@ -72,8 +64,8 @@ impl Linear {
 mod tests {
     use super::*;
     use crate::nn::Mode;
+    use autograd::check_op;
     use autograd::gradcheck::uniform;
-    use autograd::{check_op, Tensor};
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
 
@@ -85,7 +77,8 @@ mod tests {
             let lin = Linear::new(&mut store, &mut rng, "head.mlp", 5, 3, bias).unwrap();
             let w = store.value(lin.weight).clone();
             assert!(w.max_abs() <= 1.0 / 5f64.sqrt());
-            let b = lin.bias.map(|b| store.value(b).clone());
+            // A non-zero bias so the check sees it.
+            let b = lin.bias.map(|_| uniform(&[3], -1.0, 1.0, 3));
             let n_params = store.len();
             let mut inputs = vec![uniform(&[7, 5], -1.0, 1.0, 2), w];
             inputs.extend(b);
@@ -101,23 +94,10 @@ mod tests {
     #[test]
     fn wrong_input_width_names_the_layer() {
         let mut store = ParamStore::<f32>::new();
-        let lin = Linear::new(
-            &mut store,
-            &mut ChaCha8Rng::seed_from_u64(0),
-            "dec.0",
-            4,
-            2,
-            false,
-        )
-        .unwrap();
+        let lin = Linear::new(&mut store, &mut ChaCha8Rng::seed_from_u64(0), "dec.0", 4, 2, false).unwrap();
         let b = store.bind(None);
-        let e = lin
-            .forward(
-                &Context::new(&b, Mode::Eval),
-                &Var::constant(Tensor::zeros(&[3, 5])),
-            )
-            .unwrap_err()
-            .to_string();
+        let e =
+            lin.forward(&Context::new(&b, Mode::Eval), &Var::constant(Tensor::zeros(&[3, 5]))).unwrap_err().to_string();
         assert!(e.contains("dec.0") && e.contains("[3, 5]"), "{e}");
     }
 }

@@ -1,0 +1,280 @@
+//! The architecture of PanosterK: sizes, the two presets, and the block plan derived from them
+//! (kpconv.md sections 4 and 7).
+
+use autograd::{Error, Result};
+
+/// Architecture and geometry of a PanosterK network.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PanosterConfig {
+    /// Input feature channels (2 = `[1, z]` in KPConv's SemanticKITTI setting).
+    pub in_features: usize,
+    /// Channels of layer 0 (`first_features_dim`); layer l has `first_features * 2^l`.
+    pub first_features: usize,
+    /// Plain `resnetb` blocks per layer (the list's length is the number of layers); every layer but the
+    /// last ends with a `resnetb_strided` block. KPConv's SemanticKITTI list is `[1, 2, 2, 2, 1]`.
+    pub resnet_blocks: Vec<usize>,
+    /// Kernel points per KPConv (15).
+    pub kernel_points: usize,
+    /// Semantic classes (19; training id c is logit column c-1).
+    pub classes: usize,
+    /// Instance clusters N (60).
+    pub clusters: usize,
+    /// Channels of the head MLPs (128).
+    pub head_features: usize,
+    /// Detach the semantic decoder output that enters the instance head (the paper's dashed line).
+    pub detach_semantic_skip: bool,
+    /// Grid size of layer 0, metres; layer l has `first_dl * 2^l` (must match the pyramid).
+    pub first_dl: f64,
+    /// Conv radius in grid cells (2.5): the kernel points of layer l sit at mean `0.66 * conv_radius * dl_l`.
+    pub conv_radius: f64,
+    /// Kernel influence extent in grid cells (1.2): sigma_l = `kp_extent * dl_l`.
+    pub kp_extent: f64,
+    /// Gaussian noise on the unit kernel points before scaling (0.01, as KPConv).
+    pub kernel_noise: f64,
+}
+
+impl PanosterConfig {
+    /// The paper's PanosterK: KPConv's SemanticKITTI KPFCNN (13 encoder blocks, 128 -> 2048 channels),
+    /// two decoders, heads 128 -> 128 -> 19 and 256 -> 128 -> 60. About 22.56 M parameters.
+    pub fn paper() -> Self {
+        PanosterConfig {
+            in_features: 2,
+            first_features: 128,
+            resnet_blocks: vec![1, 2, 2, 2, 1],
+            kernel_points: 15,
+            classes: 19,
+            clusters: 60,
+            head_features: 128,
+            detach_semantic_skip: true,
+            first_dl: 0.06,
+            conv_radius: 2.5,
+            kp_extent: 1.2,
+            kernel_noise: 0.01,
+        }
+    }
+
+    /// A small network for quick runs on 2 cores: the same 5-layer structure with one `resnetb` per
+    /// layer, 16 channels at layer 0 (256 at layer 4) and 32-channel heads.
+    pub fn tiny() -> Self {
+        PanosterConfig { first_features: 16, resnet_blocks: vec![1, 1, 1, 1, 1], head_features: 32, ..Self::paper() }
+    }
+
+    /// The preset called `name` (`paper` or `tiny`).
+    pub fn preset(name: &str) -> Result<Self> {
+        match name {
+            "paper" => Ok(Self::paper()),
+            "tiny" => Ok(Self::tiny()),
+            _ => Err(Error::new("PanosterConfig::preset", format!("unknown preset {name:?} (paper, tiny)"))),
+        }
+    }
+
+    /// Number of layers.
+    pub fn layers(&self) -> usize {
+        self.resnet_blocks.len()
+    }
+
+    /// Channels of layer `l`.
+    pub fn layer_features(&self, l: usize) -> usize {
+        self.first_features << l
+    }
+
+    /// Grid size of layer `l`.
+    pub fn dl(&self, l: usize) -> f64 {
+        self.first_dl * (1u64 << l) as f64
+    }
+
+    /// Checks that the sizes make a network.
+    pub fn validate(&self) -> Result<()> {
+        let err = |m: String| Err(Error::new("PanosterConfig", m));
+        if !(1..=8).contains(&self.layers()) {
+            return err(format!("{} layers (resnet_blocks {:?}); 1..=8 supported", self.layers(), self.resnet_blocks));
+        }
+        if self.first_features < 4 || self.first_features % 4 != 0 {
+            return err(format!(
+                "first_features = {} must be a positive multiple of 4 (bottleneck = out / 4)",
+                self.first_features
+            ));
+        }
+        for (name, v) in [
+            ("in_features", self.in_features),
+            ("kernel_points", self.kernel_points),
+            ("classes", self.classes),
+            ("clusters", self.clusters),
+            ("head_features", self.head_features),
+        ] {
+            if v == 0 {
+                return err(format!("{name} must be at least 1"));
+            }
+        }
+        for (name, v) in [("first_dl", self.first_dl), ("conv_radius", self.conv_radius), ("kp_extent", self.kp_extent)]
+        {
+            if !(v.is_finite() && v > 0.0) {
+                return err(format!("{name} = {v} must be positive and finite"));
+            }
+        }
+        if !(self.kernel_noise.is_finite() && self.kernel_noise >= 0.0) {
+            return err(format!("kernel_noise = {} must be >= 0", self.kernel_noise));
+        }
+        Ok(())
+    }
+
+    /// The encoder's blocks in order.
+    pub fn encoder_plan(&self) -> Vec<BlockSpec> {
+        let mut plan = vec![BlockSpec {
+            kind: BlockKind::Simple,
+            layer: 0,
+            in_dim: self.in_features,
+            out_dim: self.first_features,
+        }];
+        let mut cur = self.first_features / 2;
+        for (l, &n) in self.resnet_blocks.iter().enumerate() {
+            let out = self.layer_features(l);
+            for _ in 0..n {
+                plan.push(BlockSpec { kind: BlockKind::ResnetB, layer: l, in_dim: cur, out_dim: out });
+                cur = out;
+            }
+            if l + 1 < self.layers() {
+                plan.push(BlockSpec { kind: BlockKind::ResnetBStrided, layer: l, in_dim: cur, out_dim: out });
+                cur = out;
+            }
+        }
+        plan
+    }
+
+    /// Channels of the skip saved at each layer but the last (the input of its strided block).
+    pub fn skip_dims(&self) -> Vec<usize> {
+        self.encoder_plan().iter().filter(|b| b.kind == BlockKind::ResnetBStrided).map(|b| b.in_dim).collect()
+    }
+
+    /// Channels of the encoder output (the last layer).
+    pub fn encoder_out_dim(&self) -> usize {
+        self.encoder_plan().last().map_or(0, |b| b.out_features())
+    }
+
+    /// The decoder's unary blocks, from layer L-2 down to 0: `(layer, in_dim, out_dim)`, each after a
+    /// nearest upsample and the concat `[upsampled, skip]`.
+    pub fn decoder_plan(&self) -> Vec<(usize, usize, usize)> {
+        let skips = self.skip_dims();
+        let mut prev = self.encoder_out_dim();
+        (0..self.layers().saturating_sub(1))
+            .rev()
+            .map(|l| {
+                let out = self.layer_features(l);
+                let step = (l, prev + skips[l], out);
+                prev = out;
+                step
+            })
+            .collect()
+    }
+
+    /// Channels of a decoder's output (layer 0).
+    pub fn decoder_out_dim(&self) -> usize {
+        self.decoder_plan().last().map_or(self.encoder_out_dim(), |d| d.2)
+    }
+
+    /// Trainable scalars, counted from the plan (BN gamma and beta included; running statistics and kernel
+    /// points are buffers and not counted).
+    pub fn parameter_count(&self) -> usize {
+        let k = self.kernel_points;
+        let bn = |c: usize| 2 * c;
+        let block = |b: &BlockSpec| match b.kind {
+            BlockKind::Simple => k * b.in_dim * (b.out_dim / 2) + bn(b.out_dim / 2),
+            BlockKind::ResnetB | BlockKind::ResnetBStrided => {
+                let m = b.out_dim / 4;
+                let u1 = if b.in_dim != m { b.in_dim * m + bn(m) } else { 0 };
+                let short = if b.in_dim != b.out_dim { b.in_dim * b.out_dim + bn(b.out_dim) } else { 0 };
+                u1 + k * m * m + bn(m) + m * b.out_dim + bn(b.out_dim) + short
+            }
+        };
+        let encoder: usize = self.encoder_plan().iter().map(block).sum();
+        let decoder: usize = self.decoder_plan().iter().map(|&(_, i, o)| i * o + bn(o)).sum();
+        let (d, h) = (self.decoder_out_dim(), self.head_features);
+        let head = |i: usize, o: usize| i * h + h + h * o + o;
+        encoder + 2 * decoder + head(d, self.classes) + head(2 * d, self.clusters)
+    }
+}
+
+/// The kind of an encoder block.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BlockKind {
+    /// KPConv(in -> out/2) + BN + leaky ReLU.
+    Simple,
+    /// Bottleneck: unary(in -> out/4), KPConv(out/4 -> out/4), unary(out/4 -> out) + shortcut.
+    ResnetB,
+    /// The same from layer l to l+1 (KPConv over `pools[l]`), with a max-pooled shortcut.
+    ResnetBStrided,
+}
+
+/// One encoder block of the plan.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct BlockSpec {
+    /// Its kind.
+    pub kind: BlockKind,
+    /// The layer of its input points (a strided block outputs on layer + 1).
+    pub layer: usize,
+    /// Input channels.
+    pub in_dim: usize,
+    /// The block's `out_dim` argument (a `simple` block outputs `out_dim / 2`).
+    pub out_dim: usize,
+}
+
+impl BlockSpec {
+    /// Channels of the block's output.
+    pub fn out_features(&self) -> usize {
+        if self.kind == BlockKind::Simple {
+            self.out_dim / 2
+        } else {
+            self.out_dim
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_plan_matches_kpconv() {
+        let c = PanosterConfig::paper();
+        c.validate().unwrap();
+        let plan = c.encoder_plan();
+        assert_eq!(plan.len(), 13);
+        let dims: Vec<(usize, usize)> = plan.iter().map(|b| (b.in_dim, b.out_dim)).collect();
+        assert_eq!(
+            dims,
+            vec![
+                (2, 128),
+                (64, 128),
+                (128, 128),
+                (128, 256),
+                (256, 256),
+                (256, 256),
+                (256, 512),
+                (512, 512),
+                (512, 512),
+                (512, 1024),
+                (1024, 1024),
+                (1024, 1024),
+                (1024, 2048),
+            ]
+        );
+        assert_eq!(c.skip_dims(), vec![128, 256, 512, 1024]);
+        assert_eq!(c.decoder_plan(), vec![(3, 3072, 1024), (2, 1536, 512), (1, 768, 256), (0, 384, 128)]);
+        // kpconv.md section 8: encoder 14.14 M, decoder 4.18 M, heads 19.0 K and 40.6 K.
+        assert_eq!(c.parameter_count(), 22_562_767);
+    }
+
+    #[test]
+    fn presets_and_validation() {
+        assert_eq!(PanosterConfig::preset("tiny").unwrap(), PanosterConfig::tiny());
+        assert!(PanosterConfig::preset("huge").is_err());
+        let mut c = PanosterConfig::tiny();
+        c.validate().unwrap();
+        c.first_features = 10;
+        assert!(c.validate().unwrap_err().to_string().contains("multiple of 4"));
+        let one = PanosterConfig { resnet_blocks: vec![2], ..PanosterConfig::tiny() };
+        one.validate().unwrap();
+        assert!(one.decoder_plan().is_empty());
+        assert_eq!(one.decoder_out_dim(), 16);
+    }
+}
