@@ -89,7 +89,7 @@ impl PanosterConfig {
         if !(1..=8).contains(&self.layers()) {
             return err(format!("{} layers (resnet_blocks {:?}); 1..=8 supported", self.layers(), self.resnet_blocks));
         }
-        if self.first_features < 4 || self.first_features % 4 != 0 {
+        if self.first_features < 4 || !self.first_features.is_multiple_of(4) {
             return err(format!(
                 "first_features = {} must be a positive multiple of 4 (bottleneck = out / 4)",
                 self.first_features

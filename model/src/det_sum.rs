@@ -54,13 +54,7 @@ mod tests {
     fn sums_are_thread_independent_and_correct() {
         let n = 100_000;
         let f = |i: usize| ((i * 7919) % 1000) as f64 * 1e-3 - 0.4;
-        let run = |t: usize| {
-            rayon::ThreadPoolBuilder::new()
-                .num_threads(t)
-                .build()
-                .unwrap()
-                .install(|| sum_f64(n, f))
-        };
+        let run = |t: usize| rayon::ThreadPoolBuilder::new().num_threads(t).build().unwrap().install(|| sum_f64(n, f));
         assert_eq!(run(1).to_bits(), run(2).to_bits());
         let naive: f64 = (0..n).map(f).sum();
         assert!((run(2) - naive).abs() < 1e-8);

@@ -64,9 +64,7 @@ pub fn parse_npy(bytes: &[u8]) -> std::result::Result<NpyArray, String> {
         }
         v => return Err(format!("unsupported .npy version {v}")),
     };
-    let header = bytes
-        .get(start..start + header_len)
-        .ok_or("truncated header")?;
+    let header = bytes.get(start..start + header_len).ok_or("truncated header")?;
     let header = std::str::from_utf8(header).map_err(|_| "header is not text")?;
     let descr = dict_value(header, "descr").ok_or("header has no 'descr'")?;
     let fortran = dict_value(header, "fortran_order").ok_or("header has no 'fortran_order'")?;
@@ -81,11 +79,7 @@ pub fn parse_npy(bytes: &[u8]) -> std::result::Result<NpyArray, String> {
     let n: usize = shape.iter().product();
     let body = &bytes[start + header_len..];
     if body.len() != 8 * n {
-        return Err(format!(
-            "body has {} bytes, shape {shape:?} needs {}",
-            body.len(),
-            8 * n
-        ));
+        return Err(format!("body has {} bytes, shape {shape:?} needs {}", body.len(), 8 * n));
     }
     let words = body.chunks_exact(8).map(|c| {
         let mut b = [0u8; 8];
@@ -117,10 +111,7 @@ fn dict_value<'a>(header: &'a str, key: &str) -> Option<&'a str> {
 }
 
 fn parse_shape(s: &str) -> std::result::Result<Vec<usize>, String> {
-    let inner = s
-        .strip_prefix('(')
-        .and_then(|s| s.strip_suffix(')'))
-        .ok_or_else(|| format!("bad shape {s}"))?;
+    let inner = s.strip_prefix('(').and_then(|s| s.strip_suffix(')')).ok_or_else(|| format!("bad shape {s}"))?;
     inner
         .split(',')
         .map(str::trim)
@@ -148,16 +139,10 @@ mod tests {
 
     #[test]
     fn reads_f64_and_i64() {
-        let body: Vec<u8> = [1.5f64, -2.0, 3.25, 0.0, 1e300, -0.5]
-            .iter()
-            .flat_map(|v| v.to_le_bytes())
-            .collect();
+        let body: Vec<u8> = [1.5f64, -2.0, 3.25, 0.0, 1e300, -0.5].iter().flat_map(|v| v.to_le_bytes()).collect();
         let a = parse_npy(&npy("<f8", "(2, 3)", &body)).unwrap();
         assert_eq!(a.shape, vec![2, 3]);
-        assert_eq!(
-            a.data,
-            NpyData::F64(vec![1.5, -2.0, 3.25, 0.0, 1e300, -0.5])
-        );
+        assert_eq!(a.data, NpyData::F64(vec![1.5, -2.0, 3.25, 0.0, 1e300, -0.5]));
         let body: Vec<u8> = [7i64, -1].iter().flat_map(|v| v.to_le_bytes()).collect();
         let a = parse_npy(&npy("<i8", "(2,)", &body)).unwrap();
         assert_eq!(a.shape, vec![2]);
@@ -170,12 +155,8 @@ mod tests {
         let body = 1.0f64.to_le_bytes();
         let e = parse_npy(&npy("<f8", "(2,)", &body)).unwrap_err();
         assert!(e.contains("8 bytes") && e.contains("16"), "{e}");
-        assert!(parse_npy(&npy("<f4", "(2,)", &body))
-            .unwrap_err()
-            .contains("<f4"));
-        let e = read_npy(Path::new("/nonexistent/x.npy"))
-            .unwrap_err()
-            .to_string();
+        assert!(parse_npy(&npy("<f4", "(2,)", &body)).unwrap_err().contains("<f4"));
+        let e = read_npy(Path::new("/nonexistent/x.npy")).unwrap_err().to_string();
         assert!(e.contains("/nonexistent/x.npy"), "{e}");
     }
 }

@@ -43,25 +43,14 @@ pub struct ParamStore<T: Float> {
 impl<T: Float> ParamStore<T> {
     /// An empty store.
     pub fn new() -> Self {
-        ParamStore {
-            params: Vec::new(),
-            index: HashMap::new(),
-        }
+        ParamStore { params: Vec::new(), index: HashMap::new() }
     }
 
     /// Adds a tensor; a name used twice is an error.
-    pub fn add(
-        &mut self,
-        name: impl Into<String>,
-        value: Tensor<T>,
-        role: Role,
-    ) -> Result<ParamId> {
+    pub fn add(&mut self, name: impl Into<String>, value: Tensor<T>, role: Role) -> Result<ParamId> {
         let name = name.into();
         if self.index.contains_key(&name) {
-            return Err(Error::new(
-                "ParamStore::add",
-                format!("duplicate name {name}"),
-            ));
+            return Err(Error::new("ParamStore::add", format!("duplicate name {name}")));
         }
         self.index.insert(name.clone(), self.params.len());
         self.params.push(Param { name, value, role });
@@ -100,10 +89,7 @@ impl<T: Float> ParamStore<T> {
 
     /// Ids of the trainable tensors, in creation order.
     pub fn trainable(&self) -> Vec<ParamId> {
-        self.iter()
-            .filter(|(_, p)| p.role == Role::Trainable)
-            .map(|(id, _)| id)
-            .collect()
+        self.iter().filter(|(_, p)| p.role == Role::Trainable).map(|(id, _)| id).collect()
     }
 
     /// Replaces the value of `id` by a tensor of the same shape.
@@ -112,11 +98,7 @@ impl<T: Float> ParamStore<T> {
         if p.value.shape() != value.shape() {
             return Err(Error::new(
                 format!("ParamStore::set {}", p.name),
-                format!(
-                    "shape {:?} does not match the stored {:?}",
-                    value.shape(),
-                    p.value.shape()
-                ),
+                format!("shape {:?} does not match the stored {:?}", value.shape(), p.value.shape()),
             ));
         }
         p.value = value;
@@ -134,27 +116,17 @@ impl<T: Float> ParamStore<T> {
     }
 
     fn count(&self, role: Role) -> usize {
-        self.params
-            .iter()
-            .filter(|p| p.role == role)
-            .map(|p| p.value.numel())
-            .sum()
+        self.params.iter().filter(|p| p.role == role).map(|p| p.value.numel()).sum()
     }
 
     /// Every tensor (trainable and buffers) with its name, in creation order: what a checkpoint saves.
     pub fn named_tensors(&self) -> Vec<(&str, &Tensor<T>)> {
-        self.params
-            .iter()
-            .map(|p| (p.name.as_str(), &p.value))
-            .collect()
+        self.params.iter().map(|p| (p.name.as_str(), &p.value)).collect()
     }
 
     /// Replaces every tensor from `(name, tensor)` pairs: each stored name exactly once, with its shape.
     /// On error nothing is changed; the message names the tensor.
-    pub fn load_named(
-        &mut self,
-        tensors: impl IntoIterator<Item = (String, Tensor<T>)>,
-    ) -> Result<()> {
+    pub fn load_named(&mut self, tensors: impl IntoIterator<Item = (String, Tensor<T>)>) -> Result<()> {
         const OP: &str = "ParamStore::load_named";
         let mut new: Vec<Option<Tensor<T>>> = vec![None; self.params.len()];
         for (name, t) in tensors {
@@ -164,11 +136,7 @@ impl<T: Float> ParamStore<T> {
             if t.shape() != self.params[i].value.shape() {
                 return Err(Error::new(
                     OP,
-                    format!(
-                        "{name} has shape {:?}, the model expects {:?}",
-                        t.shape(),
-                        self.params[i].value.shape()
-                    ),
+                    format!("{name} has shape {:?}, the model expects {:?}", t.shape(), self.params[i].value.shape()),
                 ));
             }
             if new[i].replace(t).is_some() {
@@ -176,10 +144,7 @@ impl<T: Float> ParamStore<T> {
             }
         }
         if let Some(i) = new.iter().position(Option::is_none) {
-            return Err(Error::new(
-                OP,
-                format!("missing tensor {}", self.params[i].name),
-            ));
+            return Err(Error::new(OP, format!("missing tensor {}", self.params[i].name)));
         }
         for (p, t) in self.params.iter_mut().zip(new) {
             p.value = t.expect("checked above");
@@ -193,11 +158,7 @@ impl<T: Float> ParamStore<T> {
             params: self
                 .params
                 .iter()
-                .map(|p| Param {
-                    name: p.name.clone(),
-                    value: p.value.cast(),
-                    role: p.role,
-                })
+                .map(|p| Param { name: p.name.clone(), value: p.value.cast(), role: p.role })
                 .collect(),
             index: self.index.clone(),
         }
@@ -236,11 +197,7 @@ impl<T: Float> Bound<T> {
         }
         for ((_, p), v) in store.iter().zip(&vars) {
             if v.shape() != p.value.shape() {
-                return Err(Error::shapes(
-                    &format!("Bound::from_vars {}", p.name),
-                    p.value.shape(),
-                    v.shape(),
-                ));
+                return Err(Error::shapes(&format!("Bound::from_vars {}", p.name), p.value.shape(), v.shape()));
             }
         }
         Ok(Bound { vars })
@@ -253,16 +210,8 @@ impl<T: Float> Bound<T> {
 
     /// The gradient of each trainable tensor after `backward` (zeros where none reached it), in the
     /// order of [`ParamStore::trainable`].
-    pub fn gradients(
-        &self,
-        store: &ParamStore<T>,
-        grads: &Gradients<T>,
-    ) -> Vec<(ParamId, Tensor<T>)> {
-        store
-            .trainable()
-            .into_iter()
-            .map(|id| (id, grads.get_or_zeros(&self.vars[id.0])))
-            .collect()
+    pub fn gradients(&self, store: &ParamStore<T>, grads: &Gradients<T>) -> Vec<(ParamId, Tensor<T>)> {
+        store.trainable().into_iter().map(|id| (id, grads.get_or_zeros(&self.vars[id.0]))).collect()
     }
 }
 
@@ -272,47 +221,33 @@ mod tests {
 
     fn store() -> ParamStore<f32> {
         let mut s = ParamStore::new();
-        s.add("a.weight", Tensor::ones(&[2, 3]), Role::Trainable)
-            .unwrap();
-        s.add("a.bn.running_mean", Tensor::zeros(&[3]), Role::Buffer)
-            .unwrap();
+        s.add("a.weight", Tensor::ones(&[2, 3]), Role::Trainable).unwrap();
+        s.add("a.bn.running_mean", Tensor::zeros(&[3]), Role::Buffer).unwrap();
         s
     }
 
     #[test]
     fn names_counts_and_binding() {
         let mut s = store();
-        assert!(s
-            .add("a.weight", Tensor::ones(&[1]), Role::Trainable)
-            .is_err());
+        assert!(s.add("a.weight", Tensor::ones(&[1]), Role::Trainable).is_err());
         assert_eq!((s.num_trainable(), s.num_buffer()), (6, 3));
         let tape = Tape::new();
         let b = s.bind(Some(&tape));
-        let (w, m) = (
-            s.id("a.weight").unwrap(),
-            s.id("a.bn.running_mean").unwrap(),
-        );
+        let (w, m) = (s.id("a.weight").unwrap(), s.id("a.bn.running_mean").unwrap());
         assert!(b.get(w).requires_grad() && !b.get(m).requires_grad());
         let loss = b.get(w).sum();
         let g = tape.backward(&loss).unwrap();
         let grads = b.gradients(&s, &g);
         assert_eq!(grads.len(), 1);
         assert_eq!(grads[0].1.data(), &[1.0; 6]);
-        assert!(s
-            .set(w, Tensor::zeros(&[3, 2]))
-            .unwrap_err()
-            .to_string()
-            .contains("a.weight"));
+        assert!(s.set(w, Tensor::zeros(&[3, 2])).unwrap_err().to_string().contains("a.weight"));
     }
 
     #[test]
     fn load_round_trip_and_errors() {
         let mut s = store();
-        let saved: Vec<(String, Tensor<f32>)> = s
-            .named_tensors()
-            .into_iter()
-            .map(|(n, t)| (n.to_string(), t.map(|v| v + 1.0)))
-            .collect();
+        let saved: Vec<(String, Tensor<f32>)> =
+            s.named_tensors().into_iter().map(|(n, t)| (n.to_string(), t.map(|v| v + 1.0))).collect();
         s.load_named(saved.clone()).unwrap();
         assert_eq!(s.value(ParamId(1)).data(), &[1.0; 3]);
         let e = s.load_named(saved[..1].to_vec()).unwrap_err().to_string();
@@ -323,10 +258,6 @@ mod tests {
         assert!(e.contains("a.weight") && e.contains("[6]"), "{e}");
         let mut unknown = saved;
         unknown.push(("b".into(), Tensor::zeros(&[1])));
-        assert!(s
-            .load_named(unknown)
-            .unwrap_err()
-            .to_string()
-            .contains("unknown tensor b"));
+        assert!(s.load_named(unknown).unwrap_err().to_string().contains("unknown tensor b"));
     }
 }
