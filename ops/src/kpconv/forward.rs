@@ -1,0 +1,105 @@
+//! KPConv forward: per block of queries, the fused gather + influence + `[K, Cin]` accumulation into a
+//! scratch buffer, then one GEMM with the `[K*Cin, Cout]` weights.
+
+use super::influence::{axpy, with_simd, Influence, SimdBody};
+use super::{KpConvGeometry, BLOCK};
+use crate::error::Result;
+use autograd::Float;
+use rayon::prelude::*;
+
+/// The fused gather of queries `q0..q0 + rows`: fills `a` (`[rows, K*Cin]`) with
+/// `A[i,k,:] = sum_h w[i,k,h] x[nb[i,h], :]`, skipping shadow slots and zero influences.
+pub(crate) struct AccumulateBlock<'a, T> {
+    pub g: &'a KpConvGeometry<'a, T>,
+    pub inf: &'a Influence<T>,
+    pub x: &'a [T],
+    pub cin: usize,
+    pub q0: usize,
+    pub a: &'a mut [T],
+    pub w: &'a mut [T],
+}
+
+impl<T: Float> SimdBody for AccumulateBlock<'_, T> {
+    #[inline(always)]
+    fn run(self) {
+        let AccumulateBlock {
+            g,
+            inf,
+            x,
+            cin,
+            q0,
+            a,
+            w,
+        } = self;
+        let kc = inf.k() * cin;
+        let shadow = g.neighbors.n_support() as u32;
+        a.fill(T::ZERO);
+        for (r, ai) in a.chunks_exact_mut(kc).enumerate() {
+            let i = q0 + r;
+            let q = g.query_points[i];
+            for &m in g.neighbors.row(i) {
+                if m == shadow {
+                    continue;
+                }
+                let s = g.support_points[m as usize];
+                let xm = &x[m as usize * cin..][..cin];
+                inf.weights([s[0] - q[0], s[1] - q[1], s[2] - q[2]], w);
+                for (k, &wk) in w[..inf.k()].iter().enumerate() {
+                    if wk > T::ZERO {
+                        axpy(&mut ai[k * cin..][..cin], wk, xm);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// KPConv forward: `features` `[Ns, Cin]`, `weights` `[K, Cin, Cout]` -> output `[N, Cout]`.
+pub fn kpconv_forward<T: Float>(
+    g: &KpConvGeometry<T>,
+    features: &[T],
+    weights: &[T],
+    cin: usize,
+    cout: usize,
+) -> Result<Vec<T>> {
+    const OP: &str = "kpconv";
+    g.validate(OP)?;
+    g.check_features(OP, features, cin)?;
+    g.check_weights(OP, weights, cin, cout)?;
+    let n = g.query_points.len();
+    let kc = g.k() * cin;
+    let mut out = vec![T::ZERO; n * cout];
+    if cout == 0 {
+        return Ok(out);
+    }
+    let inf = Influence::new(g.kernel_points, g.sigma);
+    out.par_chunks_mut(BLOCK * cout).enumerate().for_each_init(
+        || (vec![T::ZERO; BLOCK * kc], vec![T::ZERO; inf.scratch_len()]),
+        |(a, d2), (b, out_blk)| {
+            let rows = out_blk.len() / cout;
+            let a = &mut a[..rows * kc];
+            with_simd(AccumulateBlock {
+                g,
+                inf: &inf,
+                x: features,
+                cin,
+                q0: b * BLOCK,
+                a: &mut *a,
+                w: d2,
+            });
+            autograd::linalg::gemm(
+                rows,
+                cout,
+                kc,
+                a,
+                false,
+                weights,
+                false,
+                out_blk,
+                T::ONE,
+                false,
+            );
+        },
+    );
+    Ok(out)
+}
