@@ -83,6 +83,18 @@ impl PanosterConfig {
         self.first_dl * (1u64 << l) as f64
     }
 
+    /// The pyramid settings matching this network's geometry, with the given neighbour limits (one per
+    /// layer, e.g. `ops::pyramid::DEFAULT_LIMITS` or calibrated ones).
+    pub fn pyramid_config(&self, neighbor_limits: Vec<usize>) -> ops::PyramidConfig {
+        ops::PyramidConfig {
+            layers: self.layers(),
+            first_dl: self.first_dl as f32,
+            conv_radius: self.conv_radius as f32,
+            kp_extent: self.kp_extent as f32,
+            neighbor_limits,
+        }
+    }
+
     /// Checks that the sizes make a network.
     pub fn validate(&self) -> Result<()> {
         let err = |m: String| Err(Error::new("PanosterConfig", m));

@@ -1,5 +1,8 @@
 //! model: PanosterK (the two-branch KPConv network), its building blocks, and the Panoster losses.
 //!
+//! - [`network`]: [`PanosterK`] (`new(&PanosterConfig, seed)`, `forward(tape, &Pyramid, features, mode)`)
+//!   and the panoptic fusion; [`config`]: the architecture and its `paper` / `tiny` presets.
+//! - [`blocks`]: KPConv's `simple`, `resnetb(_strided)`, `unary` blocks and the geometric tape ops.
 //! - [`loss`]: weighted cross-entropy, Lovász-softmax, the soft confusion matrix, impurity and
 //!   fragmentation, their weighted total, and the class weights.
 //! - [`nn`]: batch norm over all points, linear layers, the forward context that carries the mode and
@@ -7,11 +10,16 @@
 //! - [`params`]: the parameter store (stable names, trainable tensors and buffers).
 //! - [`npy`]: a minimal `.npy` reader for the cross-check fixtures.
 
+pub mod blocks;
 pub mod config;
 pub mod det_sum;
 pub mod loss;
+pub mod network;
 pub mod nn;
 pub mod npy;
 pub mod params;
 
+pub use config::PanosterConfig;
+pub use network::{panoptic_fusion, Outputs, Panoptic, PanosterK};
+pub use nn::Mode;
 pub use params::{Bound, ParamId, ParamStore, Role};

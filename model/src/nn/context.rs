@@ -6,6 +6,9 @@ use crate::params::{Bound, ParamId, ParamStore};
 use autograd::{Float, Result, Tensor, Var};
 use std::cell::RefCell;
 
+/// New values of buffers (batch-norm running statistics) produced by a forward pass, in order.
+pub type BufferUpdates<T> = Vec<(ParamId, Tensor<T>)>;
+
 /// Training (batch statistics, running statistics updated) or evaluation (running statistics used).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Mode {
@@ -20,7 +23,7 @@ pub struct Context<'a, T: Float> {
     params: &'a Bound<T>,
     mode: Mode,
     // Modules take `&self` in forward; the updates are collected here and applied by the caller.
-    updates: RefCell<Vec<(ParamId, Tensor<T>)>>,
+    updates: RefCell<BufferUpdates<T>>,
 }
 
 impl<'a, T: Float> Context<'a, T> {
@@ -45,13 +48,13 @@ impl<'a, T: Float> Context<'a, T> {
     }
 
     /// The buffer updates of the pass, in the order they were made.
-    pub fn into_updates(self) -> Vec<(ParamId, Tensor<T>)> {
+    pub fn into_updates(self) -> BufferUpdates<T> {
         self.updates.into_inner()
     }
 }
 
 /// Writes buffer updates (from [`Context::into_updates`]) into the store.
-pub fn apply_updates<T: Float>(store: &mut ParamStore<T>, updates: Vec<(ParamId, Tensor<T>)>) -> Result<()> {
+pub fn apply_updates<T: Float>(store: &mut ParamStore<T>, updates: BufferUpdates<T>) -> Result<()> {
     for (id, t) in updates {
         store.set(id, t)?;
     }

@@ -1,0 +1,79 @@
+//! `resnetb(in, out)` and `resnetb_strided(in, out)`: KPConv's bottleneck residual block.
+//!
+//! `unary1` = Linear(in -> out/4) + BN + LReLU (identity when in == out/4); KPConv(out/4 -> out/4) + BN +
+//! LReLU; `unary2` = Linear(out/4 -> out) + BN (no activation); shortcut = identity when in == out, else
+//! Linear(in -> out) + BN; output = LReLU(unary2 + shortcut). The strided version convolves from layer l
+//! onto the points of layer l+1 (over `pools[l]`, with the radius, sigma and kernel of layer l) and
+//! max-pools the block input over the same lists for the shortcut.
+
+use super::geometry::{Geometry, Support};
+use super::kpconv_layer::KpConvLayer;
+use super::unary::Unary;
+use crate::config::PanosterConfig;
+use crate::nn::{BatchNorm, Context, LEAKY_SLOPE};
+use crate::params::ParamStore;
+use autograd::{Float, Result, Var};
+use rand::Rng;
+
+/// A bottleneck residual block, strided or not.
+#[derive(Clone, Debug)]
+pub struct ResnetB {
+    /// `<prefix>.unary1`, absent when in == out/4.
+    pub unary1: Option<Unary>,
+    /// `<prefix>.kpconv`.
+    pub conv: KpConvLayer,
+    /// `<prefix>.kpconv.bn`.
+    pub conv_bn: BatchNorm,
+    /// `<prefix>.unary2` (no activation).
+    pub unary2: Unary,
+    /// `<prefix>.shortcut` (no activation), absent when in == out.
+    pub shortcut: Option<Unary>,
+    /// Whether the block goes from layer l to l+1.
+    pub strided: bool,
+}
+
+impl ResnetB {
+    /// Adds the block under `prefix`, on input layer `layer`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new<T: Float>(
+        store: &mut ParamStore<T>,
+        rng: &mut impl Rng,
+        prefix: &str,
+        cfg: &PanosterConfig,
+        unit: &[[f64; 3]],
+        layer: usize,
+        in_dim: usize,
+        out_dim: usize,
+        strided: bool,
+    ) -> Result<Self> {
+        let mid = out_dim / 4;
+        let unary1 = (in_dim != mid)
+            .then(|| Unary::new(store, rng, &format!("{prefix}.unary1"), in_dim, mid, true))
+            .transpose()?;
+        let conv = KpConvLayer::new(store, rng, &format!("{prefix}.kpconv"), cfg, unit, layer, mid, mid)?;
+        let conv_bn = BatchNorm::new(store, &format!("{prefix}.kpconv.bn"), mid)?;
+        let unary2 = Unary::new(store, rng, &format!("{prefix}.unary2"), mid, out_dim, false)?;
+        let shortcut = (in_dim != out_dim)
+            .then(|| Unary::new(store, rng, &format!("{prefix}.shortcut"), in_dim, out_dim, false))
+            .transpose()?;
+        Ok(ResnetB { unary1, conv, conv_bn, unary2, shortcut, strided })
+    }
+
+    /// `x [N_l, in] -> [N_l, out]`, or `[N_(l+1), out]` when strided.
+    pub fn forward<T: Float>(&self, ctx: &Context<T>, geo: &Geometry<T>, x: &Var<T>) -> Result<Var<T>> {
+        let support = if self.strided { Support::Pool } else { Support::Same };
+        let h = match &self.unary1 {
+            Some(u) => u.forward(ctx, x)?,
+            None => x.clone(),
+        };
+        let h = self.conv.forward(ctx, geo, support, &h)?;
+        let h = self.conv_bn.forward(ctx, &h)?.leaky_relu(LEAKY_SLOPE);
+        let h = self.unary2.forward(ctx, &h)?;
+        let short = if self.strided { geo.max_pool(self.conv.layer, x)? } else { x.clone() };
+        let short = match &self.shortcut {
+            Some(u) => u.forward(ctx, &short)?,
+            None => short,
+        };
+        Ok(h.add(&short)?.leaky_relu(LEAKY_SLOPE))
+    }
+}

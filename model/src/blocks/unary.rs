@@ -1,0 +1,41 @@
+//! `unary(in, out)`: Linear without bias + batch norm (+ leaky ReLU 0.1), KPConv's 1x1 layer.
+
+use crate::nn::{BatchNorm, Context, Linear, LEAKY_SLOPE};
+use crate::params::ParamStore;
+use autograd::{Float, Result, Var};
+use rand::Rng;
+
+/// Linear + BN, with or without the activation.
+#[derive(Clone, Debug)]
+pub struct Unary {
+    /// The linear map (`<prefix>.weight`).
+    pub linear: Linear,
+    /// Its batch norm (`<prefix>.bn.*`).
+    pub bn: BatchNorm,
+    /// Whether a leaky ReLU follows.
+    pub activation: bool,
+}
+
+impl Unary {
+    /// Adds the layer under `prefix`.
+    pub fn new<T: Float>(
+        store: &mut ParamStore<T>,
+        rng: &mut impl Rng,
+        prefix: &str,
+        in_dim: usize,
+        out_dim: usize,
+        activation: bool,
+    ) -> Result<Self> {
+        Ok(Unary {
+            linear: Linear::new(store, rng, prefix, in_dim, out_dim, false)?,
+            bn: BatchNorm::new(store, &format!("{prefix}.bn"), out_dim)?,
+            activation,
+        })
+    }
+
+    /// `x [N, in] -> [N, out]`.
+    pub fn forward<T: Float>(&self, ctx: &Context<T>, x: &Var<T>) -> Result<Var<T>> {
+        let y = self.bn.forward(ctx, &self.linear.forward(ctx, x)?)?;
+        Ok(if self.activation { y.leaky_relu(LEAKY_SLOPE) } else { y })
+    }
+}

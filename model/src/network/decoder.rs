@@ -1,0 +1,45 @@
+//! A decoder: from the last layer down to layer 0, nearest upsample, concat `[upsampled, skip]`, unary.
+//! PanosterK has two of these (`sem_decoder`, `inst_decoder`) with their own weights and the same skips.
+
+use super::encoder::Encoded;
+use crate::blocks::{Geometry, Unary};
+use crate::config::PanosterConfig;
+use crate::nn::Context;
+use crate::params::ParamStore;
+use autograd::{concat, Float, Result, Var};
+use rand::Rng;
+
+/// A decoder, blocks named `<prefix>.<j>.unary` (j = 0 for the coarsest step).
+#[derive(Clone, Debug)]
+pub struct Decoder {
+    /// `(layer, unary)`: the unary of each step and the layer it outputs on.
+    pub steps: Vec<(usize, Unary)>,
+}
+
+impl Decoder {
+    /// Adds a decoder's tensors under `prefix`.
+    pub fn new<T: Float>(
+        store: &mut ParamStore<T>,
+        rng: &mut impl Rng,
+        prefix: &str,
+        cfg: &PanosterConfig,
+    ) -> Result<Self> {
+        let steps = cfg
+            .decoder_plan()
+            .iter()
+            .enumerate()
+            .map(|(j, &(l, i, o))| Ok((l, Unary::new(store, rng, &format!("{prefix}.{j}.unary"), i, o, true)?)))
+            .collect::<Result<_>>()?;
+        Ok(Decoder { steps })
+    }
+
+    /// Layer-0 features `[N_0, decoder_out_dim]` from the encoder's output.
+    pub fn forward<T: Float>(&self, ctx: &Context<T>, geo: &Geometry<T>, enc: &Encoded<T>) -> Result<Var<T>> {
+        let mut h = enc.features.clone();
+        for (l, unary) in &self.steps {
+            let up = geo.upsample(*l, &h)?;
+            h = unary.forward(ctx, &concat(&[&up, &enc.skips[*l]], 1)?)?;
+        }
+        Ok(h)
+    }
+}

@@ -1,0 +1,11 @@
+//! PanosterK: a shared KPConv encoder, two decoders with the same skips (semantic, instance), the two
+//! heads, and the panoptic fusion of their outputs.
+
+pub mod decoder;
+pub mod encoder;
+pub mod fusion;
+pub mod head;
+pub mod panoster;
+
+pub use fusion::{panoptic_fusion, Panoptic};
+pub use panoster::{Outputs, PanosterK};

@@ -1,0 +1,164 @@
+//! The PanosterK network: its parameters (one [`ParamStore`]), construction from a
+//! [`PanosterConfig`] and a seed, and the forward pass over a point pyramid.
+
+use super::decoder::Decoder;
+use super::encoder::Encoder;
+use super::head::Head;
+use crate::blocks::Geometry;
+use crate::config::PanosterConfig;
+use crate::nn::context::{apply_updates, BufferUpdates};
+use crate::nn::{Context, Mode};
+use crate::params::{Bound, ParamStore};
+use autograd::{concat, Error, Float, Result, Tape, Tensor, Var};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use std::collections::HashMap;
+use std::sync::{Mutex, OnceLock};
+
+/// Seed of the unit kernel disposition shared by every network (KPConv caches one disposition file too;
+/// each convolution still draws its own rotation and noise from the model seed).
+pub const DISPOSITION_SEED: u64 = 42;
+
+/// The unit disposition of `k` kernel points, computed once per process (it takes a second or two).
+fn unit_disposition(k: usize) -> Result<Vec<[f64; 3]>> {
+    static CACHE: OnceLock<Mutex<HashMap<usize, Vec<[f64; 3]>>>> = OnceLock::new();
+    let cache = CACHE.get_or_init(|| Mutex::new(HashMap::new()));
+    let mut map = cache.lock().unwrap_or_else(|p| p.into_inner());
+    if let Some(d) = map.get(&k) {
+        return Ok(d.clone());
+    }
+    let d = ops::kernel_disposition(k, DISPOSITION_SEED, &ops::DispositionConfig::default())
+        .map_err(|e| Error::new("kernel_disposition", e.to_string()))?;
+    map.insert(k, d.clone());
+    Ok(d)
+}
+
+/// PanosterK: shared encoder, semantic and instance decoders, semantic and instance heads.
+#[derive(Clone, Debug)]
+pub struct PanosterK<T: Float> {
+    cfg: PanosterConfig,
+    store: ParamStore<T>,
+    encoder: Encoder,
+    sem_decoder: Decoder,
+    inst_decoder: Decoder,
+    sem_head: Head,
+    inst_head: Head,
+}
+
+/// What a forward pass returns.
+#[derive(Debug)]
+pub struct Outputs<T: Float> {
+    /// Semantic logits `[N_0, classes]` (column c-1 = training class c).
+    pub sem_logits: Var<T>,
+    /// Instance logits `[N_0, clusters]`.
+    pub inst_logits: Var<T>,
+    /// The parameter values used: leaves of the tape when one was given (read their gradients with
+    /// [`Bound::gradients`]).
+    pub params: Bound<T>,
+    /// New batch-norm running statistics (training mode): apply with [`PanosterK::apply_buffer_updates`]
+    /// after the step.
+    pub buffer_updates: BufferUpdates<T>,
+}
+
+impl<T: Float> PanosterK<T> {
+    /// A freshly initialised network (seeded: the same config and seed give the same tensors).
+    pub fn new(cfg: &PanosterConfig, seed: u64) -> Result<Self> {
+        cfg.validate()?;
+        let unit = unit_disposition(cfg.kernel_points)?;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut store = ParamStore::new();
+        let encoder = Encoder::new(&mut store, &mut rng, cfg, &unit)?;
+        let sem_decoder = Decoder::new(&mut store, &mut rng, "sem_decoder", cfg)?;
+        let inst_decoder = Decoder::new(&mut store, &mut rng, "inst_decoder", cfg)?;
+        let (d, h) = (cfg.decoder_out_dim(), cfg.head_features);
+        let sem_head = Head::new(&mut store, &mut rng, "sem_head", d, h, cfg.classes)?;
+        let inst_head = Head::new(&mut store, &mut rng, "inst_head", 2 * d, h, cfg.clusters)?;
+        Ok(PanosterK { cfg: cfg.clone(), store, encoder, sem_decoder, inst_decoder, sem_head, inst_head })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &PanosterConfig {
+        &self.cfg
+    }
+
+    /// The parameters and buffers.
+    pub fn params(&self) -> &ParamStore<T> {
+        &self.store
+    }
+
+    /// The parameters and buffers, for the optimiser and for loading a checkpoint.
+    pub fn params_mut(&mut self) -> &mut ParamStore<T> {
+        &mut self.store
+    }
+
+    /// Number of trainable scalars.
+    pub fn num_parameters(&self) -> usize {
+        self.store.num_trainable()
+    }
+
+    /// The same network with its tensors converted to another float type.
+    pub fn cast<U: Float>(&self) -> PanosterK<U> {
+        PanosterK {
+            cfg: self.cfg.clone(),
+            store: self.store.cast(),
+            encoder: self.encoder.clone(),
+            sem_decoder: self.sem_decoder.clone(),
+            inst_decoder: self.inst_decoder.clone(),
+            sem_head: self.sem_head.clone(),
+            inst_head: self.inst_head.clone(),
+        }
+    }
+
+    /// Forward pass over `pyramid` with input features `[N_0, in_features]`. With a tape the parameters
+    /// are its leaves (training); without one nothing is recorded (use inside `autograd::no_grad()` for
+    /// inference). `mode` selects batch statistics (train) or running statistics (eval) in batch norm.
+    pub fn forward(
+        &self,
+        tape: Option<&Tape<T>>,
+        pyramid: &ops::Pyramid,
+        features: &Tensor<T>,
+        mode: Mode,
+    ) -> Result<Outputs<T>> {
+        let params = self.store.bind(tape);
+        let x = Var::constant(features.clone());
+        let (sem_logits, inst_logits, buffer_updates) = self.forward_bound(&params, pyramid, &x, mode)?;
+        Ok(Outputs { sem_logits, inst_logits, params, buffer_updates })
+    }
+
+    /// Forward pass with explicit parameter values (e.g. the leaves of a gradient check) and features:
+    /// semantic logits, instance logits, buffer updates.
+    pub fn forward_bound(
+        &self,
+        params: &Bound<T>,
+        pyramid: &ops::Pyramid,
+        features: &Var<T>,
+        mode: Mode,
+    ) -> Result<(Var<T>, Var<T>, BufferUpdates<T>)> {
+        let geo = Geometry::new(pyramid, self.cfg.layers())?;
+        let n0 = geo.layer_len(0)?;
+        if features.shape() != [n0, self.cfg.in_features] {
+            return Err(Error::new(
+                "PanosterK::forward",
+                format!(
+                    "features of shape {:?}, expected [{n0}, {}] (layer-0 points, in_features)",
+                    features.shape(),
+                    self.cfg.in_features
+                ),
+            ));
+        }
+        let ctx = Context::new(params, mode);
+        let enc = self.encoder.forward(&ctx, &geo, features)?;
+        let sem = self.sem_decoder.forward(&ctx, &geo, &enc)?;
+        let inst = self.inst_decoder.forward(&ctx, &geo, &enc)?;
+        let sem_logits = self.sem_head.forward(&ctx, &sem)?;
+        // The paper's dashed line: instance losses do not train the semantic decoder through this skip.
+        let sem_skip = if self.cfg.detach_semantic_skip { sem.detach() } else { sem };
+        let inst_logits = self.inst_head.forward(&ctx, &concat(&[&sem_skip, &inst], 1)?)?;
+        Ok((sem_logits, inst_logits, ctx.into_updates()))
+    }
+
+    /// Applies the running-statistics updates of a training forward pass.
+    pub fn apply_buffer_updates(&mut self, updates: BufferUpdates<T>) -> Result<()> {
+        apply_updates(&mut self.store, updates)
+    }
+}
