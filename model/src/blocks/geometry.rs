@@ -4,6 +4,7 @@
 //! The tape's backward closures outlive the borrowed pyramid, so the points (converted to the float type
 //! of the network) and the neighbour lists are held here behind `Arc`s, copied once per forward pass.
 
+use crate::simd_state::clear_upper_state;
 use autograd::{is_recording, record, Error, Float, Result, Tensor, Var};
 use ops::{KpConvGeometry, NeighborList, Pyramid};
 use std::sync::Arc;
@@ -103,7 +104,9 @@ impl<T: Float> Geometry<T> {
             }
         };
         let g = KpConvGeometry { query_points: &q, support_points: &s, neighbors: &nb, kernel_points: &kp, sigma };
-        let y = ops::kpconv_forward(&g, x.value().data(), w.value().data(), cin, cout).map_err(|e| ops_err(OP, e))?;
+        let y = ops::kpconv_forward(&g, x.value().data(), w.value().data(), cin, cout).map_err(|e| ops_err(OP, e));
+        clear_upper_state();
+        let y = y?;
         let y = Tensor::new(y, &[q.len(), cout])?;
         if !is_recording(&[x, w]) {
             return Ok(Var::constant(y));
@@ -126,6 +129,7 @@ impl<T: Float> Geometry<T> {
                     .expect("kpconv: shapes checked in the forward");
                 Tensor::new(d, &w_shape).expect("shape")
             });
+            clear_upper_state();
             vec![dx, dw]
         })
     }

@@ -5,8 +5,12 @@
 
 use super::context::Context;
 use super::init::kaiming_uniform;
+use crate::det_sum::column_sums_f64;
 use crate::params::{ParamId, ParamStore, Role};
-use autograd::{Error, Float, Result, Tensor, Var};
+use crate::simd_state::clear_upper_state;
+use autograd::linalg::gemm;
+use autograd::parallel::for_each_row;
+use autograd::{is_recording, record, Error, Float, Result, Tensor, Var};
 use rand::Rng;
 
 /// A linear layer.
@@ -46,18 +50,73 @@ impl Linear {
 
     /// `x [N, in] -> [N, out]`.
     pub fn forward<T: Float>(&self, ctx: &Context<T>, x: &Var<T>) -> Result<Var<T>> {
-        if x.shape().len() != 2 || x.shape()[1] != self.in_dim {
+        if !matches!(x.shape(), [_, c] if *c == self.in_dim) {
             return Err(Error::new(
                 format!("linear {}", self.name),
                 format!("input of shape {:?}, expected [N, {}]", x.shape(), self.in_dim),
             ));
         }
-        let y = x.matmul(ctx.param(self.weight))?;
-        match self.bias {
-            Some(b) => y.add(ctx.param(b)),
-            None => Ok(y),
+        linear(x, ctx.param(self.weight), self.bias.map(|b| ctx.param(b)))
+    }
+}
+
+/// `x [N, in] @ w [in, out] (+ b [out])` as one tape op: the GEMMs of forward and backward are followed
+/// by [`clear_upper_state`] (see that module for why), and the bias gradient is a column sum.
+pub fn linear<T: Float>(x: &Var<T>, w: &Var<T>, b: Option<&Var<T>>) -> Result<Var<T>> {
+    const OP: &str = "linear";
+    let (n, i, o) = match (x.shape(), w.shape()) {
+        ([n, i], [i2, o]) if i == i2 => (*n, *i, *o),
+        (xs, ws) => {
+            return Err(Error::new(OP, format!("input {xs:?} and weight {ws:?} (expected [N, in], [in, out])")))
+        }
+    };
+    if let Some(b) = b {
+        if b.shape() != [o] {
+            return Err(Error::new(OP, format!("bias of shape {:?}, expected [{o}]", b.shape())));
         }
     }
+    let mut y = vec![T::ZERO; n * o];
+    gemm(n, o, i, x.value().data(), false, w.value().data(), false, &mut y, T::ONE, false);
+    clear_upper_state();
+    if let Some(b) = b {
+        let bd = b.value().data();
+        for_each_row(&mut y, o, |_, row| row.iter_mut().zip(bd).for_each(|(v, &c)| *v += c));
+    }
+    let y = Tensor::new(y, &[n, o])?;
+    let inputs: Vec<&Var<T>> = match b {
+        Some(b) => vec![x, w, b],
+        None => vec![x, w],
+    };
+    if !is_recording(&inputs) {
+        return Ok(Var::constant(y));
+    }
+    // Save each operand only if the other one needs a gradient.
+    let xv = w.requires_grad().then(|| x.value().clone());
+    let wv = x.requires_grad().then(|| w.value().clone());
+    record(OP, &inputs, y, move |g, needs| {
+        let gd = g.data();
+        let dx = needs[0].then(|| {
+            let mut d = vec![T::ZERO; n * i];
+            gemm(n, i, o, gd, false, wv.as_ref().expect("saved").data(), true, &mut d, T::ONE, false);
+            Tensor::new(d, &[n, i]).expect("shape")
+        });
+        let dw = needs[1].then(|| {
+            let mut d = vec![T::ZERO; i * o];
+            gemm(i, o, n, xv.as_ref().expect("saved").data(), true, gd, false, &mut d, T::ONE, false);
+            Tensor::new(d, &[i, o]).expect("shape")
+        });
+        clear_upper_state();
+        let mut out = vec![dx, dw];
+        if needs.len() == 3 {
+            out.push(needs[2].then(|| {
+                let s = column_sums_f64(n, o, |r, acc| {
+                    acc.iter_mut().zip(&gd[r * o..(r + 1) * o]).for_each(|(a, v)| *a += v.to_f64())
+                });
+                Tensor::new(s.into_iter().map(T::from_f64).collect(), &[o]).expect("shape")
+            }));
+        }
+        out
+    })
 }
 
 #[cfg(test)]
