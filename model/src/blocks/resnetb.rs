@@ -10,7 +10,7 @@ use super::geometry::{Geometry, Support};
 use super::kpconv_layer::KpConvLayer;
 use super::unary::Unary;
 use crate::config::PanosterConfig;
-use crate::nn::{BatchNorm, Context, LEAKY_SLOPE};
+use crate::nn::{add_leaky_relu, BatchNorm, Context, LEAKY_SLOPE};
 use crate::params::ParamStore;
 use autograd::{Float, Result, Var};
 use rand::Rng;
@@ -67,13 +67,13 @@ impl ResnetB {
             None => x.clone(),
         };
         let h = self.conv.forward(ctx, geo, support, &h)?;
-        let h = self.conv_bn.forward(ctx, &h)?.leaky_relu(LEAKY_SLOPE);
+        let h = self.conv_bn.forward_act(ctx, &h, Some(LEAKY_SLOPE))?;
         let h = self.unary2.forward(ctx, &h)?;
         let short = if self.strided { geo.max_pool(self.conv.layer, x)? } else { x.clone() };
         let short = match &self.shortcut {
             Some(u) => u.forward(ctx, &short)?,
             None => short,
         };
-        Ok(h.add(&short)?.leaky_relu(LEAKY_SLOPE))
+        add_leaky_relu(&h, &short, LEAKY_SLOPE)
     }
 }

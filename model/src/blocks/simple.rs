@@ -38,6 +38,6 @@ impl Simple {
     /// `x [N_l, in] -> [N_l, out/2]`.
     pub fn forward<T: Float>(&self, ctx: &Context<T>, geo: &Geometry<T>, x: &Var<T>) -> Result<Var<T>> {
         let y = self.conv.forward(ctx, geo, Support::Same, x)?;
-        Ok(self.bn.forward(ctx, &y)?.leaky_relu(LEAKY_SLOPE))
+        self.bn.forward_act(ctx, &y, Some(LEAKY_SLOPE))
     }
 }

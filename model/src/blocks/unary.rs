@@ -35,7 +35,7 @@ impl Unary {
 
     /// `x [N, in] -> [N, out]`.
     pub fn forward<T: Float>(&self, ctx: &Context<T>, x: &Var<T>) -> Result<Var<T>> {
-        let y = self.bn.forward(ctx, &self.linear.forward(ctx, x)?)?;
-        Ok(if self.activation { y.leaky_relu(LEAKY_SLOPE) } else { y })
+        let slope = self.activation.then_some(LEAKY_SLOPE);
+        self.bn.forward_act(ctx, &self.linear.forward(ctx, x)?, slope)
     }
 }

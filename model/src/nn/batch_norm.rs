@@ -24,18 +24,31 @@ fn check(op: &str, x: &Var<impl Float>, c: usize) -> Result<usize> {
     }
 }
 
-/// `y = x * scale + shift` per column.
-fn affine<T: Float>(x: &Tensor<T>, scale: &[T], shift: &[T]) -> Tensor<T> {
+/// `y = act(x * scale + shift)` per column, `act` a leaky ReLU of negative slope `slope` if given.
+fn affine<T: Float>(x: &Tensor<T>, scale: &[T], shift: &[T], slope: Option<f64>) -> Tensor<T> {
     let c = scale.len();
     let xd = x.data();
     let mut y = vec![T::ZERO; xd.len()];
+    let s = T::from_f64(slope.unwrap_or(1.0));
     for_each_row(&mut y, c, |r, row| {
         let xr = &xd[r * c..(r + 1) * c];
         for j in 0..c {
-            row[j] = xr[j] * scale[j] + shift[j];
+            let v = xr[j] * scale[j] + shift[j];
+            row[j] = if v > T::ZERO { v } else { s * v };
         }
     });
     Tensor::new(y, x.shape()).expect("same shape")
+}
+
+/// The upstream gradient through the activation: the output's sign is the pre-activation's (the slope
+/// is positive), so the backward needs the output only, which the next op keeps alive anyway.
+#[inline]
+fn through_act<T: Float>(g: T, y: T, slope: T) -> T {
+    if y > T::ZERO {
+        g
+    } else {
+        slope * g
+    }
 }
 
 fn vec_tensor<T: Float>(v: &[f64]) -> Tensor<T> {
@@ -61,20 +74,27 @@ pub fn batch_stats<T: Float>(x: &Tensor<T>) -> (Vec<f64>, Vec<f64>) {
     (mean, sq.iter().map(|s| s / n as f64).collect())
 }
 
-/// Training-mode batch norm of `x [N, C]` with `gamma`, `beta` `[C]`. Returns the output, the batch
-/// mean and the *unbiased* batch variance (for the running statistics). Needs N >= 2.
+fn check_affine(op: &str, c: usize, gamma: &[usize], beta: &[usize]) -> Result<()> {
+    if gamma != [c] || beta != [c] {
+        return Err(Error::new(op, format!("gamma {gamma:?} and beta {beta:?} must both be [{c}]")));
+    }
+    Ok(())
+}
+
+/// Training-mode batch norm of `x [N, C]` with `gamma`, `beta` `[C]`, followed by a leaky ReLU of
+/// negative slope `slope` when given (fused: one pass, and the pre-activation is never stored). Returns
+/// the output, the batch mean and the *unbiased* batch variance (for the running statistics). Needs N >= 2.
 pub fn batch_norm_train<T: Float>(
     x: &Var<T>,
     gamma: &Var<T>,
     beta: &Var<T>,
     eps: f64,
+    slope: Option<f64>,
 ) -> Result<(Var<T>, Vec<f64>, Vec<f64>)> {
     const OP: &str = "batch_norm (train)";
     let c = gamma.value().numel();
     let n = check(OP, x, c)?;
-    if beta.value().numel() != c || gamma.shape().len() != 1 || beta.shape().len() != 1 {
-        return Err(Error::shapes(OP, gamma.shape(), beta.shape()));
-    }
+    check_affine(OP, c, gamma.shape(), beta.shape())?;
     if n < 2 {
         return Err(Error::new(
             OP,
@@ -86,46 +106,52 @@ pub fn batch_norm_train<T: Float>(
     let (g, b) = (gamma.value().data(), beta.value().data());
     let scale: Vec<T> = (0..c).map(|j| T::from_f64(g[j].to_f64() * inv_std[j])).collect();
     let shift: Vec<T> = (0..c).map(|j| T::from_f64(b[j].to_f64() - mean[j] * g[j].to_f64() * inv_std[j])).collect();
-    let y = affine(x.value(), &scale, &shift);
+    let y = affine(x.value(), &scale, &shift, slope);
     let unbiased: Vec<f64> = var.iter().map(|v| v * n as f64 / (n - 1) as f64).collect();
     if !is_recording(&[x, gamma, beta]) {
         return Ok((Var::constant(y), mean, unbiased));
     }
-    let xs = x.value().clone();
-    let gs = gamma.value().clone();
+    let (xs, ys, gs) = (x.value().clone(), y.clone(), gamma.value().clone());
     let (m, s) = (mean.clone(), inv_std);
+    let sl = T::from_f64(slope.unwrap_or(1.0));
     let out = record(OP, &[x, gamma, beta], y, move |dy, needs| {
-        let (xd, dyd) = (xs.data(), dy.data());
-        // Column sums of dy and of dy * xhat.
+        let (xd, yd, dyd) = (xs.data(), ys.data(), dy.data());
+        // Column sums of dz and of dz * xhat, dz the gradient before the activation.
         let sums = column_sums_f64(n, 2 * c, |r, acc| {
-            let (xr, gr) = (&xd[r * c..(r + 1) * c], &dyd[r * c..(r + 1) * c]);
+            let (xr, yr, gr) = (&xd[r * c..(r + 1) * c], &yd[r * c..(r + 1) * c], &dyd[r * c..(r + 1) * c]);
             for j in 0..c {
-                let gv = gr[j].to_f64();
-                acc[j] += gv;
-                acc[c + j] += gv * (xr[j].to_f64() - m[j]) * s[j];
+                let dz = through_act(gr[j], yr[j], sl).to_f64();
+                acc[j] += dz;
+                acc[c + j] += dz * (xr[j].to_f64() - m[j]) * s[j];
             }
         });
-        let (sum_dy, sum_dy_xhat) = sums.split_at(c);
+        let (sum_dz, sum_dz_xhat) = sums.split_at(c);
         let dx = needs[0].then(|| {
+            // dx = k (dz - mean(dz) - xhat mean(dz xhat)), k = gamma / std, as `a dz + b x + c0` per column.
             let gd = gs.data();
+            let nf = n as f64;
             let k: Vec<f64> = (0..c).map(|j| gd[j].to_f64() * s[j]).collect();
+            let a: Vec<T> = k.iter().map(|&k| T::from_f64(k)).collect();
+            let bx: Vec<T> = (0..c).map(|j| T::from_f64(-k[j] * s[j] * sum_dz_xhat[j] / nf)).collect();
+            let c0: Vec<T> = (0..c)
+                .map(|j| T::from_f64(-k[j] * sum_dz[j] / nf + k[j] * s[j] * sum_dz_xhat[j] / nf * m[j]))
+                .collect();
             let mut out = vec![T::ZERO; n * c];
             for_each_row(&mut out, c, |r, row| {
-                let (xr, gr) = (&xd[r * c..(r + 1) * c], &dyd[r * c..(r + 1) * c]);
+                let (xr, yr, gr) = (&xd[r * c..(r + 1) * c], &yd[r * c..(r + 1) * c], &dyd[r * c..(r + 1) * c]);
                 for j in 0..c {
-                    let xhat = (xr[j].to_f64() - m[j]) * s[j];
-                    let v = gr[j].to_f64() - sum_dy[j] / n as f64 - xhat * sum_dy_xhat[j] / n as f64;
-                    row[j] = T::from_f64(k[j] * v);
+                    row[j] = a[j] * through_act(gr[j], yr[j], sl) + bx[j] * xr[j] + c0[j];
                 }
             });
             Tensor::new(out, &[n, c]).expect("shape")
         });
-        vec![dx, needs[1].then(|| vec_tensor(sum_dy_xhat)), needs[2].then(|| vec_tensor(sum_dy))]
+        vec![dx, needs[1].then(|| vec_tensor(sum_dz_xhat)), needs[2].then(|| vec_tensor(sum_dz))]
     })?;
     Ok((out, mean, unbiased))
 }
 
-/// Evaluation-mode batch norm: normalises with the given running mean and variance (constants).
+/// Evaluation-mode batch norm (and optional fused leaky ReLU): normalises with the given running mean and
+/// variance (constants).
 pub fn batch_norm_eval<T: Float>(
     x: &Var<T>,
     gamma: &Var<T>,
@@ -133,20 +159,16 @@ pub fn batch_norm_eval<T: Float>(
     running_mean: &Tensor<T>,
     running_var: &Tensor<T>,
     eps: f64,
+    slope: Option<f64>,
 ) -> Result<Var<T>> {
     const OP: &str = "batch_norm (eval)";
     let c = gamma.value().numel();
     let n = check(OP, x, c)?;
-    if beta.value().numel() != c || running_mean.numel() != c || running_var.numel() != c {
+    check_affine(OP, c, gamma.shape(), beta.shape())?;
+    if running_mean.shape() != [c] || running_var.shape() != [c] {
         return Err(Error::new(
             OP,
-            format!(
-                "gamma {:?}, beta {:?}, running mean {:?} and var {:?} must all be [{c}]",
-                gamma.shape(),
-                beta.shape(),
-                running_mean.shape(),
-                running_var.shape()
-            ),
+            format!("running mean {:?} and var {:?} must be [{c}]", running_mean.shape(), running_var.shape()),
         ));
     }
     let (g, b) = (gamma.value().data(), beta.value().data());
@@ -154,39 +176,43 @@ pub fn batch_norm_eval<T: Float>(
     let inv_std: Vec<f64> = running_var.data().iter().map(|v| 1.0 / (v.to_f64() + eps).sqrt()).collect();
     let scale: Vec<T> = (0..c).map(|j| T::from_f64(g[j].to_f64() * inv_std[j])).collect();
     let shift: Vec<T> = (0..c).map(|j| T::from_f64(b[j].to_f64() - mean[j] * g[j].to_f64() * inv_std[j])).collect();
-    let y = affine(x.value(), &scale, &shift);
+    let y = affine(x.value(), &scale, &shift, slope);
     if !is_recording(&[x, gamma, beta]) {
         return Ok(Var::constant(y));
     }
-    let xs = needs_x_saved(gamma).then(|| x.value().clone());
+    let xs = gamma.requires_grad().then(|| x.value().clone());
+    let ys = y.clone();
+    let sl = T::from_f64(slope.unwrap_or(1.0));
     record(OP, &[x, gamma, beta], y, move |dy, needs| {
-        let dyd = dy.data();
+        let (yd, dyd) = (ys.data(), dy.data());
         let dx = needs[0].then(|| {
-            let zero = vec![T::ZERO; c];
-            affine(dy, &scale, &zero)
-        });
-        let dgamma = needs[1].then(|| {
-            let xd = xs.as_ref().expect("saved when gamma needs a gradient").data();
-            vec_tensor(&column_sums_f64(n, c, |r, acc| {
-                let (xr, gr) = (&xd[r * c..(r + 1) * c], &dyd[r * c..(r + 1) * c]);
+            let mut out = vec![T::ZERO; n * c];
+            for_each_row(&mut out, c, |r, row| {
+                let (yr, gr) = (&yd[r * c..(r + 1) * c], &dyd[r * c..(r + 1) * c]);
                 for j in 0..c {
-                    acc[j] += gr[j].to_f64() * (xr[j].to_f64() - mean[j]) * inv_std[j];
+                    row[j] = scale[j] * through_act(gr[j], yr[j], sl);
                 }
-            }))
+            });
+            Tensor::new(out, &[n, c]).expect("shape")
         });
-        let dbeta = needs[2].then(|| {
-            vec_tensor(&column_sums_f64(n, c, |r, acc| {
-                for (a, v) in acc.iter_mut().zip(&dyd[r * c..(r + 1) * c]) {
-                    *a += v.to_f64();
+        let sums = (needs[1] || needs[2]).then(|| {
+            column_sums_f64(n, 2 * c, |r, acc| {
+                let (yr, gr) = (&yd[r * c..(r + 1) * c], &dyd[r * c..(r + 1) * c]);
+                for j in 0..c {
+                    let dz = through_act(gr[j], yr[j], sl).to_f64();
+                    acc[j] += dz;
+                    if let Some(xs) = &xs {
+                        acc[c + j] += dz * (xs.data()[r * c + j].to_f64() - mean[j]) * inv_std[j];
+                    }
                 }
-            }))
+            })
         });
+        let (dgamma, dbeta) = match &sums {
+            Some(s) => (needs[1].then(|| vec_tensor(&s[c..])), needs[2].then(|| vec_tensor(&s[..c]))),
+            None => (None, None),
+        };
         vec![dx, dgamma, dbeta]
     })
-}
-
-fn needs_x_saved<T: Float>(gamma: &Var<T>) -> bool {
-    gamma.requires_grad()
 }
 
 /// A batch-norm layer: `<prefix>.weight` (gamma, ones), `<prefix>.bias` (beta, zeros) and the buffers
@@ -228,11 +254,16 @@ impl BatchNorm {
 
     /// Normalises `x [N, C]` in the context's mode; in training also records the new running statistics.
     pub fn forward<T: Float>(&self, ctx: &Context<T>, x: &Var<T>) -> Result<Var<T>> {
+        self.forward_act(ctx, x, None)
+    }
+
+    /// [`BatchNorm::forward`] followed by a fused leaky ReLU of negative slope `slope` when given.
+    pub fn forward_act<T: Float>(&self, ctx: &Context<T>, x: &Var<T>, slope: Option<f64>) -> Result<Var<T>> {
         let named = |e: Error| Error::new(format!("{} ({})", e.op, self.name), e.msg);
         let (gamma, beta) = (ctx.param(self.gamma), ctx.param(self.beta));
         match ctx.mode() {
             Mode::Train => {
-                let (y, mean, var) = batch_norm_train(x, gamma, beta, self.eps).map_err(named)?;
+                let (y, mean, var) = batch_norm_train(x, gamma, beta, self.eps, slope).map_err(named)?;
                 let m = self.momentum;
                 let blend = |id: ParamId, new: &[f64]| {
                     let old = ctx.param(id).value().data();
@@ -245,7 +276,7 @@ impl BatchNorm {
             }
             Mode::Eval => {
                 let (rm, rv) = (ctx.param(self.running_mean), ctx.param(self.running_var));
-                batch_norm_eval(x, gamma, beta, rm.value(), rv.value(), self.eps).map_err(named)
+                batch_norm_eval(x, gamma, beta, rm.value(), rv.value(), self.eps, slope).map_err(named)
             }
         }
     }
@@ -259,23 +290,47 @@ mod tests {
 
     #[test]
     fn training_mode_gradients() {
-        // Shifted, scaled input so the centring matters; gamma away from 1, beta away from 0.
-        let x = uniform(&[40, 5], -1.0, 3.0, 1);
-        let inputs = vec![x, uniform(&[5], 0.5, 2.0, 2), uniform(&[5], -1.0, 1.0, 3)];
-        check_op!("batch_norm_train", inputs, |v| Ok(batch_norm_train(&v[0], &v[1], &v[2], BN_EPS)?.0)).unwrap();
-        // Large enough for the parallel row blocks.
-        let inputs =
-            vec![uniform(&[3000, 12], -2.0, 1.0, 4), uniform(&[12], 0.5, 2.0, 5), uniform(&[12], -1.0, 1.0, 6)];
-        check_op!("batch_norm_train", inputs, |v| Ok(batch_norm_train(&v[0], &v[1], &v[2], BN_EPS)?.0)).unwrap();
+        for slope in [None, Some(0.1)] {
+            // Shifted, scaled input so the centring matters; gamma away from 1, beta away from 0.
+            let x = uniform(&[40, 5], -1.0, 3.0, 1);
+            let inputs = vec![x, uniform(&[5], 0.5, 2.0, 2), uniform(&[5], -1.0, 1.0, 3)];
+            check_op!("batch_norm_train", inputs, |v| Ok(batch_norm_train(&v[0], &v[1], &v[2], BN_EPS, slope)?.0))
+                .unwrap();
+            // Large enough for the parallel row blocks.
+            let inputs =
+                vec![uniform(&[3000, 12], -2.0, 1.0, 4), uniform(&[12], 0.5, 2.0, 5), uniform(&[12], -1.0, 1.0, 6)];
+            check_op!("batch_norm_train", inputs, |v| Ok(batch_norm_train(&v[0], &v[1], &v[2], BN_EPS, slope)?.0))
+                .unwrap();
+        }
     }
 
     #[test]
     fn eval_mode_gradients() {
         let rm = uniform(&[4], -1.0, 1.0, 7);
         let rv = positive(&[4], 0.2, 3.0, 8);
-        let inputs = vec![uniform(&[30, 4], -1.0, 1.0, 9), uniform(&[4], 0.5, 2.0, 10), uniform(&[4], -1.0, 1.0, 11)];
-        check_op!("batch_norm_eval", inputs, |v| batch_norm_eval(&v[0], &v[1], &v[2], &rm.cast(), &rv.cast(), BN_EPS))
+        for slope in [None, Some(0.1)] {
+            let inputs =
+                vec![uniform(&[30, 4], -1.0, 1.0, 9), uniform(&[4], 0.5, 2.0, 10), uniform(&[4], -1.0, 1.0, 11)];
+            check_op!("batch_norm_eval", inputs, |v| batch_norm_eval(
+                &v[0],
+                &v[1],
+                &v[2],
+                &rm.cast(),
+                &rv.cast(),
+                BN_EPS,
+                slope
+            ))
             .unwrap();
+        }
+    }
+
+    #[test]
+    fn fused_activation_is_bn_then_leaky_relu() {
+        let x = Var::constant(uniform(&[50, 3], -2.0, 2.0, 12));
+        let (g, b) = (Var::constant(uniform(&[3], 0.5, 2.0, 13)), Var::constant(uniform(&[3], -1.0, 1.0, 14)));
+        let fused = batch_norm_train(&x, &g, &b, BN_EPS, Some(0.1)).unwrap().0;
+        let plain = batch_norm_train(&x, &g, &b, BN_EPS, None).unwrap().0.leaky_relu(0.1);
+        assert_eq!(fused.value(), plain.value());
     }
 
     #[test]
