@@ -59,7 +59,7 @@ impl PanosterConfig {
     /// The geometry is the paper's (dl_0 = 0.06 m): get a 20k-point scan by cropping (about 8 m on
     /// SemanticKITTI) or set a coarser `first_dl` for both the network and its pyramid.
     pub fn tiny() -> Self {
-        PanosterConfig { first_features: 16, resnet_blocks: vec![1, 1, 1, 1, 1], head_features: 32, ..Self::paper() }
+        PanosterConfig { first_features: 32, resnet_blocks: vec![1, 1, 1, 1, 1], head_features: 32, ..Self::paper() }
     }
 
     /// The preset called `name` (`paper` or `tiny`).

@@ -111,16 +111,19 @@ pub fn batch_norm_train<T: Float>(
     if !is_recording(&[x, gamma, beta]) {
         return Ok((Var::constant(y), mean, unbiased));
     }
-    let (xs, ys, gs) = (x.value().clone(), y.clone(), gamma.value().clone());
+    // The output is kept only when an activation needs its sign.
+    let (xs, ys, gs) = (x.value().clone(), slope.map(|_| y.clone()), gamma.value().clone());
     let (m, s) = (mean.clone(), inv_std);
     let sl = T::from_f64(slope.unwrap_or(1.0));
     let out = record(OP, &[x, gamma, beta], y, move |dy, needs| {
-        let (xd, yd, dyd) = (xs.data(), ys.data(), dy.data());
+        let (xd, dyd) = (xs.data(), dy.data());
+        let yd = ys.as_ref().map(|y| y.data());
+        let dz_at = |i: usize| yd.map_or(dyd[i], |yd| through_act(dyd[i], yd[i], sl));
         // Column sums of dz and of dz * xhat, dz the gradient before the activation.
         let sums = column_sums_f64(n, 2 * c, |r, acc| {
-            let (xr, yr, gr) = (&xd[r * c..(r + 1) * c], &yd[r * c..(r + 1) * c], &dyd[r * c..(r + 1) * c]);
+            let xr = &xd[r * c..(r + 1) * c];
             for j in 0..c {
-                let dz = through_act(gr[j], yr[j], sl).to_f64();
+                let dz = dz_at(r * c + j).to_f64();
                 acc[j] += dz;
                 acc[c + j] += dz * (xr[j].to_f64() - m[j]) * s[j];
             }
@@ -138,9 +141,9 @@ pub fn batch_norm_train<T: Float>(
                 .collect();
             let mut out = vec![T::ZERO; n * c];
             for_each_row(&mut out, c, |r, row| {
-                let (xr, yr, gr) = (&xd[r * c..(r + 1) * c], &yd[r * c..(r + 1) * c], &dyd[r * c..(r + 1) * c]);
+                let xr = &xd[r * c..(r + 1) * c];
                 for j in 0..c {
-                    row[j] = a[j] * through_act(gr[j], yr[j], sl) + bx[j] * xr[j] + c0[j];
+                    row[j] = a[j] * dz_at(r * c + j) + bx[j] * xr[j] + c0[j];
                 }
             });
             Tensor::new(out, &[n, c]).expect("shape")
@@ -181,25 +184,25 @@ pub fn batch_norm_eval<T: Float>(
         return Ok(Var::constant(y));
     }
     let xs = gamma.requires_grad().then(|| x.value().clone());
-    let ys = y.clone();
+    let ys = slope.map(|_| y.clone());
     let sl = T::from_f64(slope.unwrap_or(1.0));
     record(OP, &[x, gamma, beta], y, move |dy, needs| {
-        let (yd, dyd) = (ys.data(), dy.data());
+        let dyd = dy.data();
+        let yd = ys.as_ref().map(|y| y.data());
+        let dz_at = |i: usize| yd.map_or(dyd[i], |yd| through_act(dyd[i], yd[i], sl));
         let dx = needs[0].then(|| {
             let mut out = vec![T::ZERO; n * c];
             for_each_row(&mut out, c, |r, row| {
-                let (yr, gr) = (&yd[r * c..(r + 1) * c], &dyd[r * c..(r + 1) * c]);
                 for j in 0..c {
-                    row[j] = scale[j] * through_act(gr[j], yr[j], sl);
+                    row[j] = scale[j] * dz_at(r * c + j);
                 }
             });
             Tensor::new(out, &[n, c]).expect("shape")
         });
         let sums = (needs[1] || needs[2]).then(|| {
             column_sums_f64(n, 2 * c, |r, acc| {
-                let (yr, gr) = (&yd[r * c..(r + 1) * c], &dyd[r * c..(r + 1) * c]);
                 for j in 0..c {
-                    let dz = through_act(gr[j], yr[j], sl).to_f64();
+                    let dz = dz_at(r * c + j).to_f64();
                     acc[j] += dz;
                     if let Some(xs) = &xs {
                         acc[c + j] += dz * (xs.data()[r * c + j].to_f64() - mean[j]) * inv_std[j];
