@@ -53,7 +53,9 @@ fn main() {
         pyr.sizes(),
         t.elapsed().as_secs_f64()
     );
+    let t = Instant::now();
     let net = PanosterK::<f32>::new(&cfg, 0).unwrap();
+    println!("network built in {:.3} s (includes the unit kernel disposition)", t.elapsed().as_secs_f64());
     let p0 = &pyr.points[0];
     let feats = autograd::Tensor::new(p0.iter().flat_map(|p| [1.0, p[2]]).collect(), &[p0.len(), 2]).unwrap();
     // Synthetic labels: ground is road, everything above 0.5 m in 4 m cells is a car object.
@@ -72,6 +74,9 @@ fn main() {
             assert!(out.sem_logits.value().all_finite());
         }
         let fwd = t.elapsed().as_secs_f64();
+        if r == 0 {
+            println!("peak rss after an inference forward: {:.0} MB", peak_rss_mb());
+        }
         let t = Instant::now();
         let tape = Tape::new();
         let out = net.forward(Some(&tape), &pyr, &feats, Mode::Train).unwrap();

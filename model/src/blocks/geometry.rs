@@ -1,12 +1,12 @@
-//! The point geometry of one forward pass, and the three geometric ops on the tape: KPConv, max-pool and
-//! nearest upsample, thin `autograd::record` wrappers around the fused kernels of `ops`.
+//! The point geometry of one forward pass, and the three geometric tape ops of `ops` (KPConv, max-pool,
+//! nearest upsample) applied on its layers.
 //!
 //! The tape's backward closures outlive the borrowed pyramid, so the points (converted to the float type
 //! of the network) and the neighbour lists are held here behind `Arc`s, copied once per forward pass.
 
 use crate::simd_state::clear_upper_state;
 use autograd::{is_recording, record, Error, Float, Result, Tensor, Var};
-use ops::{KpConvGeometry, NeighborList, Pyramid};
+use ops::{NeighborList, Pyramid};
 use std::sync::Arc;
 
 /// Which neighbour list a KPConv of layer l reads.
@@ -21,14 +21,22 @@ pub enum Support {
 /// Points and neighbour lists of every layer, ready for the tape ops.
 #[derive(Debug)]
 pub struct Geometry<T: Float> {
-    points: Vec<Arc<Vec<[T; 3]>>>,
+    points: Vec<Arc<[[T; 3]]>>,
     neighbors: Vec<Arc<NeighborList>>,
     pools: Vec<Arc<NeighborList>>,
     upsamples: Vec<Arc<NeighborList>>,
 }
 
-fn ops_err(op: &str, e: ops::OpsError) -> Error {
-    Error::new(op, e.to_string())
+/// The identity, whose backward clears the AVX upper state (see [`crate::simd_state`]). Recorded on the
+/// inputs of a GEMM-bearing op, its backward runs right *after* that op's backward.
+fn clear_after_backward<T: Float>(x: &Var<T>) -> Result<Var<T>> {
+    if !is_recording(&[x]) {
+        return Ok(x.clone());
+    }
+    record("clear_upper_state", &[x], x.value().clone(), |g, _| {
+        clear_upper_state();
+        vec![Some(g.clone())]
+    })
 }
 
 impl<T: Float> Geometry<T> {
@@ -43,14 +51,15 @@ impl<T: Float> Geometry<T> {
             return Err(Error::new(
                 "Geometry",
                 format!(
-                    "the network has {layers} layers; the pyramid has {l} point layers, {} neighbour, {} pool and {} upsample lists",
+                    "the network has {layers} layers; the pyramid has {l} point layers, {} neighbour, {} pool and {} \
+                     upsample lists",
                     pyramid.neighbors.len(),
                     pyramid.pools.len(),
                     pyramid.upsamples.len()
                 ),
             ));
         }
-        let conv = |p: &Vec<[f32; 3]>| Arc::new(p.iter().map(|q| q.map(|v| T::from_f64(v as f64))).collect());
+        let conv = |p: &Vec<[f32; 3]>| p.iter().map(|q| q.map(|v| T::from_f64(v as f64))).collect();
         let arcs = |v: &[NeighborList]| v.iter().cloned().map(Arc::new).collect();
         Ok(Geometry {
             points: pyramid.points.iter().map(conv).collect(),
@@ -68,8 +77,8 @@ impl<T: Float> Geometry<T> {
             .ok_or_else(|| Error::new("Geometry", format!("layer {l} out of range ({} layers)", self.points.len())))
     }
 
-    fn list(&self, op: &str, lists: &[Arc<NeighborList>], l: usize) -> Result<Arc<NeighborList>> {
-        lists.get(l).cloned().ok_or_else(|| Error::new(op, format!("no list for layer {l}")))
+    fn get<'a, V>(op: &str, what: &str, v: &'a [V], l: usize) -> Result<&'a V> {
+        v.get(l).ok_or_else(|| Error::new(op, format!("no {what} for layer {l} ({} in the pyramid)", v.len())))
     }
 
     /// KPConv of features `x [N_l, Cin]` with weights `w [K, Cin, Cout]` and kernel points `[K, 3]`,
@@ -84,88 +93,31 @@ impl<T: Float> Geometry<T> {
         w: &Var<T>,
     ) -> Result<Var<T>> {
         const OP: &str = "kpconv";
+        let s = Self::get(OP, "points", &self.points, layer)?;
         let (q, nb) = match support {
-            Support::Same => (self.points[layer].clone(), self.list(OP, &self.neighbors, layer)?),
-            Support::Pool => (
-                self.points.get(layer + 1).cloned().ok_or_else(|| Error::new(OP, "no layer above the last"))?,
-                self.list(OP, &self.pools, layer)?,
-            ),
-        };
-        let s = self.points[layer].clone();
-        let k = kernel_points.shape()[0];
-        let kp: Arc<Vec<[T; 3]>> = Arc::new(kernel_points.data().chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect());
-        let (cin, cout) = match (x.shape(), w.shape()) {
-            ([_, ci], [kk, ci2, co]) if ci == ci2 && *kk == k => (*ci, *co),
-            (xs, ws) => {
-                return Err(Error::new(
-                    OP,
-                    format!("features {xs:?} and weights {ws:?} (expected [N, Cin] and [{k}, Cin, Cout])"),
-                ))
+            Support::Same => (s, Self::get(OP, "neighbour list", &self.neighbors, layer)?),
+            Support::Pool => {
+                (Self::get(OP, "points", &self.points, layer + 1)?, Self::get(OP, "pool list", &self.pools, layer)?)
             }
         };
-        let g = KpConvGeometry { query_points: &q, support_points: &s, neighbors: &nb, kernel_points: &kp, sigma };
-        let y = ops::kpconv_forward(&g, x.value().data(), w.value().data(), cin, cout).map_err(|e| ops_err(OP, e));
-        clear_upper_state();
-        let y = y?;
-        let y = Tensor::new(y, &[q.len(), cout])?;
-        if !is_recording(&[x, w]) {
-            return Ok(Var::constant(y));
+        if kernel_points.rank() != 2 || kernel_points.shape()[1] != 3 {
+            return Err(Error::new(OP, format!("kernel points of shape {:?}, expected [K, 3]", kernel_points.shape())));
         }
-        // Save each operand only if the other one needs a gradient.
-        let xv = w.requires_grad().then(|| x.value().clone());
-        let wv = x.requires_grad().then(|| w.value().clone());
-        let (x_shape, w_shape) = (x.shape().to_vec(), w.shape().to_vec());
-        record(OP, &[x, w], y, move |grad, needs| {
-            let g = KpConvGeometry { query_points: &q, support_points: &s, neighbors: &nb, kernel_points: &kp, sigma };
-            let dx = needs[0].then(|| {
-                let wv = wv.as_ref().expect("weights saved when features need a gradient");
-                let d = ops::kpconv_grad_features(&g, wv.data(), grad.data(), cin, cout)
-                    .expect("kpconv: shapes checked in the forward");
-                Tensor::new(d, &x_shape).expect("shape")
-            });
-            let dw = needs[1].then(|| {
-                let xv = xv.as_ref().expect("features saved when weights need a gradient");
-                let d = ops::kpconv_grad_weights(&g, xv.data(), grad.data(), cin, cout)
-                    .expect("kpconv: shapes checked in the forward");
-                Tensor::new(d, &w_shape).expect("shape")
-            });
-            clear_upper_state();
-            vec![dx, dw]
-        })
+        let kp: Arc<[[T; 3]]> = kernel_points.data().chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+        let (x, w) = (clear_after_backward(x)?, clear_after_backward(w)?);
+        let y = ops::kpconv(q, s, nb, &x, &w, &kp, sigma);
+        clear_upper_state();
+        y
     }
 
     /// Max-pool of layer-l features `[N_l, C]` onto layer l+1 over `pools[l]` (shadow slots read as 0).
     pub fn max_pool(&self, layer: usize, x: &Var<T>) -> Result<Var<T>> {
-        const OP: &str = "max_pool";
-        let nb = self.list(OP, &self.pools, layer)?;
-        let c = *x.shape().get(1).ok_or_else(|| Error::new(OP, format!("features of shape {:?}", x.shape())))?;
-        let (y, arg) = ops::max_pool_forward(x.value().data(), c, &nb).map_err(|e| ops_err(OP, e))?;
-        let y = Tensor::new(y, &[nb.n_query(), c])?;
-        if !is_recording(&[x]) {
-            return Ok(Var::constant(y));
-        }
-        let shape = x.shape().to_vec();
-        record(OP, &[x], y, move |g, _| {
-            let d = ops::max_pool_backward(g.data(), &arg, c, &nb).expect("max_pool: shapes checked in the forward");
-            vec![Some(Tensor::new(d, &shape).expect("shape"))]
-        })
+        ops::max_pool(x, Self::get("max_pool", "pool list", &self.pools, layer)?)
     }
 
     /// Nearest upsample of layer-(l+1) features `[N_(l+1), C]` onto layer l over `upsamples[l]`.
     pub fn upsample(&self, layer: usize, x: &Var<T>) -> Result<Var<T>> {
-        const OP: &str = "nearest_upsample";
-        let nb = self.list(OP, &self.upsamples, layer)?;
-        let c = *x.shape().get(1).ok_or_else(|| Error::new(OP, format!("features of shape {:?}", x.shape())))?;
-        let y = ops::nearest_upsample_forward(x.value().data(), c, &nb).map_err(|e| ops_err(OP, e))?;
-        let y = Tensor::new(y, &[nb.n_query(), c])?;
-        if !is_recording(&[x]) {
-            return Ok(Var::constant(y));
-        }
-        let shape = x.shape().to_vec();
-        record(OP, &[x], y, move |g, _| {
-            let d = ops::nearest_upsample_backward(g.data(), c, &nb).expect("upsample: shapes checked in the forward");
-            vec![Some(Tensor::new(d, &shape).expect("shape"))]
-        })
+        ops::nearest_upsample(x, Self::get("nearest_upsample", "upsample list", &self.upsamples, layer)?)
     }
 }
 
