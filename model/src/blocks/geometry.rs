@@ -1,0 +1,175 @@
+//! The point geometry of one forward pass, and the three geometric tape ops of `ops` (KPConv, max-pool,
+//! nearest upsample) applied on its layers.
+//!
+//! The tape's backward closures outlive the borrowed pyramid, so the points (converted to the float type
+//! of the network) and the neighbour lists are held here behind `Arc`s, copied once per forward pass.
+
+use crate::simd_state::clear_upper_state;
+use autograd::{is_recording, record, Error, Float, Result, Tensor, Var};
+use ops::{NeighborList, Pyramid};
+use std::sync::Arc;
+
+/// Which neighbour list a KPConv of layer l reads.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Support {
+    /// Layer-l queries over `neighbors[l]`.
+    Same,
+    /// Layer-(l+1) queries over `pools[l]` (a strided block).
+    Pool,
+}
+
+/// Points and neighbour lists of every layer, ready for the tape ops.
+#[derive(Debug)]
+pub struct Geometry<T: Float> {
+    points: Vec<Arc<[[T; 3]]>>,
+    neighbors: Vec<Arc<NeighborList>>,
+    pools: Vec<Arc<NeighborList>>,
+    upsamples: Vec<Arc<NeighborList>>,
+}
+
+/// The identity, whose backward clears the AVX upper state (see [`crate::simd_state`]). Recorded on the
+/// inputs of a GEMM-bearing op, its backward runs right *after* that op's backward.
+fn clear_after_backward<T: Float>(x: &Var<T>) -> Result<Var<T>> {
+    if !is_recording(&[x]) {
+        return Ok(x.clone());
+    }
+    record("clear_upper_state", &[x], x.value().clone(), |g, _| {
+        clear_upper_state();
+        vec![Some(g.clone())]
+    })
+}
+
+impl<T: Float> Geometry<T> {
+    /// The geometry of `pyramid`, which must have `layers` layers.
+    pub fn new(pyramid: &Pyramid, layers: usize) -> Result<Self> {
+        let l = pyramid.layers();
+        if l != layers
+            || pyramid.neighbors.len() != l
+            || pyramid.pools.len() + 1 != l
+            || pyramid.upsamples.len() + 1 != l
+        {
+            return Err(Error::new(
+                "Geometry",
+                format!(
+                    "the network has {layers} layers; the pyramid has {l} point layers, {} neighbour, {} pool and {} \
+                     upsample lists",
+                    pyramid.neighbors.len(),
+                    pyramid.pools.len(),
+                    pyramid.upsamples.len()
+                ),
+            ));
+        }
+        let conv = |p: &Vec<[f32; 3]>| p.iter().map(|q| q.map(|v| T::from_f64(v as f64))).collect();
+        let arcs = |v: &[NeighborList]| v.iter().cloned().map(Arc::new).collect();
+        Ok(Geometry {
+            points: pyramid.points.iter().map(conv).collect(),
+            neighbors: arcs(&pyramid.neighbors),
+            pools: arcs(&pyramid.pools),
+            upsamples: arcs(&pyramid.upsamples),
+        })
+    }
+
+    /// Number of points of layer `l`.
+    pub fn layer_len(&self, l: usize) -> Result<usize> {
+        self.points
+            .get(l)
+            .map(|p| p.len())
+            .ok_or_else(|| Error::new("Geometry", format!("layer {l} out of range ({} layers)", self.points.len())))
+    }
+
+    fn get<'a, V>(op: &str, what: &str, v: &'a [V], l: usize) -> Result<&'a V> {
+        v.get(l).ok_or_else(|| Error::new(op, format!("no {what} for layer {l} ({} in the pyramid)", v.len())))
+    }
+
+    /// KPConv of features `x [N_l, Cin]` with weights `w [K, Cin, Cout]` and kernel points `[K, 3]`,
+    /// onto the layer-l queries (`Same`) or the layer-(l+1) queries (`Pool`).
+    pub fn kpconv(
+        &self,
+        layer: usize,
+        support: Support,
+        kernel_points: &Tensor<T>,
+        sigma: T,
+        x: &Var<T>,
+        w: &Var<T>,
+    ) -> Result<Var<T>> {
+        const OP: &str = "kpconv";
+        let s = Self::get(OP, "points", &self.points, layer)?;
+        let (q, nb) = match support {
+            Support::Same => (s, Self::get(OP, "neighbour list", &self.neighbors, layer)?),
+            Support::Pool => {
+                (Self::get(OP, "points", &self.points, layer + 1)?, Self::get(OP, "pool list", &self.pools, layer)?)
+            }
+        };
+        if kernel_points.rank() != 2 || kernel_points.shape()[1] != 3 {
+            return Err(Error::new(OP, format!("kernel points of shape {:?}, expected [K, 3]", kernel_points.shape())));
+        }
+        let kp: Arc<[[T; 3]]> = kernel_points.data().chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+        let (x, w) = (clear_after_backward(x)?, clear_after_backward(w)?);
+        let y = ops::kpconv(q, s, nb, &x, &w, &kp, sigma);
+        clear_upper_state();
+        y
+    }
+
+    /// Max-pool of layer-l features `[N_l, C]` onto layer l+1 over `pools[l]` (shadow slots read as 0).
+    pub fn max_pool(&self, layer: usize, x: &Var<T>) -> Result<Var<T>> {
+        ops::max_pool(x, Self::get("max_pool", "pool list", &self.pools, layer)?)
+    }
+
+    /// Nearest upsample of layer-(l+1) features `[N_(l+1), C]` onto layer l over `upsamples[l]`.
+    pub fn upsample(&self, layer: usize, x: &Var<T>) -> Result<Var<T>> {
+        ops::nearest_upsample(x, Self::get("nearest_upsample", "upsample list", &self.upsamples, layer)?)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use autograd::check_op;
+    use autograd::gradcheck::uniform;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// A two-layer pyramid over random points in a 1 m box (grid 0.1 m).
+    fn pyramid() -> Pyramid {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let raw: Vec<[f32; 3]> = (0..600).map(|_| std::array::from_fn(|_| rng.random_range(0.0..1.0f32))).collect();
+        let pts = ops::grid_subsample_points(&raw, 0.1).unwrap();
+        let cfg = ops::PyramidConfig {
+            layers: 2,
+            first_dl: 0.1,
+            conv_radius: 2.5,
+            kp_extent: 1.2,
+            neighbor_limits: vec![12, 12],
+        };
+        Pyramid::build(pts, &cfg).unwrap()
+    }
+
+    #[test]
+    fn tape_ops_gradients() {
+        let pyr = pyramid();
+        let (n0, n1) = (pyr.points[0].len(), pyr.points[1].len());
+        assert!(n1 >= 4 && n1 < n0, "{n0} -> {n1}");
+        let unit =
+            ops::kernel_disposition(15, 1, &ops::DispositionConfig { candidates: 4, ..Default::default() }).unwrap();
+        let kp: Vec<[f64; 3]> = ops::conv_kernel_points(&unit, 0.25, 0.01, &mut ChaCha8Rng::seed_from_u64(2));
+        let kp = Tensor::new(kp.iter().flatten().copied().collect(), &[15, 3]).unwrap();
+        for support in [Support::Same, Support::Pool] {
+            let inputs = vec![uniform(&[n0, 3], -1.0, 1.0, 3), uniform(&[15, 3, 4], -0.5, 0.5, 4)];
+            check_op!("kpconv", inputs, |v| {
+                let geo = Geometry::new(&pyr, 2)?;
+                geo.kpconv(0, support, &kp.cast(), autograd::Float::from_f64(0.12), &v[0], &v[1])
+            })
+            .unwrap();
+        }
+        check_op!("max_pool", vec![uniform(&[n0, 5], -1.0, 1.0, 5)], |v| Geometry::new(&pyr, 2)?.max_pool(0, &v[0]))
+            .unwrap();
+        check_op!("nearest_upsample", vec![uniform(&[n1, 5], -1.0, 1.0, 6)], |v| Geometry::new(&pyr, 2)?
+            .upsample(0, &v[0]))
+        .unwrap();
+        let geo = Geometry::<f32>::new(&pyr, 2).unwrap();
+        let x = Var::constant(Tensor::zeros(&[n0 + 1, 3]));
+        let w = Var::constant(Tensor::zeros(&[15, 3, 4]));
+        assert!(geo.kpconv(0, Support::Same, &kp.cast(), 0.12, &x, &w).is_err());
+        assert!(Geometry::<f32>::new(&pyr, 3).unwrap_err().to_string().contains("3 layers"));
+    }
+}

@@ -1,0 +1,162 @@
+//! Linear layer `y = x W (+ b)` on rows of points. Weights are stored `[in, out]` so the product needs
+//! no transpose; without bias the following batch norm supplies the shift (KPConv's unary layers). The
+//! bias, used by the heads only, starts at zero as in KPConv (its `BatchNormBlock` without BN is a zero
+//! bias).
+
+use super::context::Context;
+use super::init::kaiming_uniform;
+use crate::det_sum::column_sums_f64;
+use crate::params::{ParamId, ParamStore, Role};
+use crate::simd_state::clear_upper_state;
+use autograd::linalg::gemm;
+use autograd::parallel::for_each_row;
+use autograd::{is_recording, record, Error, Float, Result, Tensor, Var};
+use rand::Rng;
+
+/// A linear layer.
+#[derive(Clone, Debug)]
+pub struct Linear {
+    /// `[in, out]` weights, named `<prefix>.weight`.
+    pub weight: ParamId,
+    /// `[out]` bias, named `<prefix>.bias`, if any (initialised to zeros).
+    pub bias: Option<ParamId>,
+    /// Input channels.
+    pub in_dim: usize,
+    /// Output channels.
+    pub out_dim: usize,
+    name: String,
+}
+
+impl Linear {
+    /// Adds the layer's tensors under `prefix`: weights like PyTorch's `nn.Linear`, bias zeros.
+    pub fn new<T: Float>(
+        store: &mut ParamStore<T>,
+        rng: &mut impl Rng,
+        prefix: &str,
+        in_dim: usize,
+        out_dim: usize,
+        bias: bool,
+    ) -> Result<Self> {
+        let w = kaiming_uniform(&[in_dim, out_dim], in_dim, rng);
+        let weight = store.add(format!("{prefix}.weight"), w, Role::Trainable)?;
+        let bias = if bias {
+            let b = Tensor::zeros(&[out_dim]);
+            Some(store.add(format!("{prefix}.bias"), b, Role::Trainable)?)
+        } else {
+            None
+        };
+        Ok(Linear { weight, bias, in_dim, out_dim, name: prefix.to_string() })
+    }
+
+    /// `x [N, in] -> [N, out]`.
+    pub fn forward<T: Float>(&self, ctx: &Context<T>, x: &Var<T>) -> Result<Var<T>> {
+        if !matches!(x.shape(), [_, c] if *c == self.in_dim) {
+            return Err(Error::new(
+                format!("linear {}", self.name),
+                format!("input of shape {:?}, expected [N, {}]", x.shape(), self.in_dim),
+            ));
+        }
+        linear(x, ctx.param(self.weight), self.bias.map(|b| ctx.param(b)))
+    }
+}
+
+/// `x [N, in] @ w [in, out] (+ b [out])` as one tape op: the GEMMs of forward and backward are followed
+/// by [`clear_upper_state`] (see that module for why), and the bias gradient is a column sum.
+pub fn linear<T: Float>(x: &Var<T>, w: &Var<T>, b: Option<&Var<T>>) -> Result<Var<T>> {
+    const OP: &str = "linear";
+    let (n, i, o) = match (x.shape(), w.shape()) {
+        ([n, i], [i2, o]) if i == i2 => (*n, *i, *o),
+        (xs, ws) => {
+            return Err(Error::new(OP, format!("input {xs:?} and weight {ws:?} (expected [N, in], [in, out])")))
+        }
+    };
+    if let Some(b) = b {
+        if b.shape() != [o] {
+            return Err(Error::new(OP, format!("bias of shape {:?}, expected [{o}]", b.shape())));
+        }
+    }
+    let mut y = vec![T::ZERO; n * o];
+    gemm(n, o, i, x.value().data(), false, w.value().data(), false, &mut y, T::ONE, false);
+    clear_upper_state();
+    if let Some(b) = b {
+        let bd = b.value().data();
+        for_each_row(&mut y, o, |_, row| row.iter_mut().zip(bd).for_each(|(v, &c)| *v += c));
+    }
+    let y = Tensor::new(y, &[n, o])?;
+    let inputs: Vec<&Var<T>> = match b {
+        Some(b) => vec![x, w, b],
+        None => vec![x, w],
+    };
+    if !is_recording(&inputs) {
+        return Ok(Var::constant(y));
+    }
+    // Save each operand only if the other one needs a gradient.
+    let xv = w.requires_grad().then(|| x.value().clone());
+    let wv = x.requires_grad().then(|| w.value().clone());
+    record(OP, &inputs, y, move |g, needs| {
+        let gd = g.data();
+        let dx = needs[0].then(|| {
+            let mut d = vec![T::ZERO; n * i];
+            gemm(n, i, o, gd, false, wv.as_ref().expect("saved").data(), true, &mut d, T::ONE, false);
+            Tensor::new(d, &[n, i]).expect("shape")
+        });
+        let dw = needs[1].then(|| {
+            let mut d = vec![T::ZERO; i * o];
+            gemm(i, o, n, xv.as_ref().expect("saved").data(), true, gd, false, &mut d, T::ONE, false);
+            Tensor::new(d, &[i, o]).expect("shape")
+        });
+        clear_upper_state();
+        let mut out = vec![dx, dw];
+        if needs.len() == 3 {
+            out.push(needs[2].then(|| {
+                let s = column_sums_f64(n, o, |r, acc| {
+                    acc.iter_mut().zip(&gd[r * o..(r + 1) * o]).for_each(|(a, v)| *a += v.to_f64())
+                });
+                Tensor::new(s.into_iter().map(T::from_f64).collect(), &[o]).expect("shape")
+            }));
+        }
+        out
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nn::Mode;
+    use autograd::check_op;
+    use autograd::gradcheck::uniform;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn linear_with_and_without_bias() {
+        for bias in [false, true] {
+            let mut store = ParamStore::<f64>::new();
+            let mut rng = ChaCha8Rng::seed_from_u64(1);
+            let lin = Linear::new(&mut store, &mut rng, "head.mlp", 5, 3, bias).unwrap();
+            let w = store.value(lin.weight).clone();
+            assert!(w.max_abs() <= 1.0 / 5f64.sqrt());
+            // A non-zero bias so the check sees it.
+            let b = lin.bias.map(|_| uniform(&[3], -1.0, 1.0, 3));
+            let n_params = store.len();
+            let mut inputs = vec![uniform(&[7, 5], -1.0, 1.0, 2), w];
+            inputs.extend(b);
+            check_op!("linear", inputs, |v| {
+                let st = store.cast();
+                let bound = crate::Bound::from_vars(&st, v[1..1 + n_params].to_vec())?;
+                lin.forward(&Context::new(&bound, Mode::Train), &v[0])
+            })
+            .unwrap();
+        }
+    }
+
+    #[test]
+    fn wrong_input_width_names_the_layer() {
+        let mut store = ParamStore::<f32>::new();
+        let lin = Linear::new(&mut store, &mut ChaCha8Rng::seed_from_u64(0), "dec.0", 4, 2, false).unwrap();
+        let b = store.bind(None);
+        let e =
+            lin.forward(&Context::new(&b, Mode::Eval), &Var::constant(Tensor::zeros(&[3, 5]))).unwrap_err().to_string();
+        assert!(e.contains("dec.0") && e.contains("[3, 5]"), "{e}");
+    }
+}
