@@ -1,6 +1,7 @@
-//! Shows the cost of the dirty AVX upper state that faer's GEMM kernels leave behind (see
-//! `model::simd_state`): the weighted cross-entropy on 80k points, on fresh threads, after one f32 GEMM
-//! through `autograd`'s `matmul`, and after `clear_upper_state`.
+//! Checks that the dirty AVX upper state faer's GEMM kernels leave behind is cleared (see
+//! `autograd::linalg::clear_upper_state`): the weighted cross-entropy on 80k points, on fresh threads and
+//! after one f32 GEMM through `autograd`'s `matmul`, should take the same time (it took up to 25x longer
+//! before `autograd::linalg::gemm` cleared the state).
 //!
 //! `cargo run --release -p model --example upper_state`
 
@@ -29,6 +30,4 @@ fn main() {
     let b = Var::constant(uniform(&[256, 256], -1.0, 1.0, 4).cast::<f32>());
     a.matmul(&b).unwrap();
     time("after one f32 GEMM");
-    model::simd_state::clear_upper_state();
-    time("after clear_upper_state");
 }

@@ -18,7 +18,6 @@ pub mod network;
 pub mod nn;
 pub mod npy;
 pub mod params;
-pub mod simd_state;
 
 pub use config::PanosterConfig;
 pub use network::{panoptic_fusion, Outputs, Panoptic, PanosterK};

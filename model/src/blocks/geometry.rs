@@ -4,8 +4,7 @@
 //! The tape's backward closures outlive the borrowed pyramid, so the points (converted to the float type
 //! of the network) and the neighbour lists are held here behind `Arc`s, copied once per forward pass.
 
-use crate::simd_state::clear_upper_state;
-use autograd::{is_recording, record, Error, Float, Result, Tensor, Var};
+use autograd::{Error, Float, Result, Tensor, Var};
 use ops::{NeighborList, Pyramid};
 use std::sync::Arc;
 
@@ -25,18 +24,6 @@ pub struct Geometry<T: Float> {
     neighbors: Vec<Arc<NeighborList>>,
     pools: Vec<Arc<NeighborList>>,
     upsamples: Vec<Arc<NeighborList>>,
-}
-
-/// The identity, whose backward clears the AVX upper state (see [`crate::simd_state`]). Recorded on the
-/// inputs of a GEMM-bearing op, its backward runs right *after* that op's backward.
-fn clear_after_backward<T: Float>(x: &Var<T>) -> Result<Var<T>> {
-    if !is_recording(&[x]) {
-        return Ok(x.clone());
-    }
-    record("clear_upper_state", &[x], x.value().clone(), |g, _| {
-        clear_upper_state();
-        vec![Some(g.clone())]
-    })
 }
 
 impl<T: Float> Geometry<T> {
@@ -104,10 +91,7 @@ impl<T: Float> Geometry<T> {
             return Err(Error::new(OP, format!("kernel points of shape {:?}, expected [K, 3]", kernel_points.shape())));
         }
         let kp: Arc<[[T; 3]]> = kernel_points.data().chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
-        let (x, w) = (clear_after_backward(x)?, clear_after_backward(w)?);
-        let y = ops::kpconv(q, s, nb, &x, &w, &kp, sigma);
-        clear_upper_state();
-        y
+        ops::kpconv(q, s, nb, x, w, &kp, sigma)
     }
 
     /// Max-pool of layer-l features `[N_l, C]` onto layer l+1 over `pools[l]` (shadow slots read as 0).

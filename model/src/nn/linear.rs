@@ -7,7 +7,6 @@ use super::context::Context;
 use super::init::kaiming_uniform;
 use crate::det_sum::column_sums_f64;
 use crate::params::{ParamId, ParamStore, Role};
-use crate::simd_state::clear_upper_state;
 use autograd::linalg::gemm;
 use autograd::parallel::for_each_row;
 use autograd::{is_recording, record, Error, Float, Result, Tensor, Var};
@@ -61,7 +60,7 @@ impl Linear {
 }
 
 /// `x [N, in] @ w [in, out] (+ b [out])` as one tape op: the GEMMs of forward and backward are followed
-/// by [`clear_upper_state`] (see that module for why), and the bias gradient is a column sum.
+/// by a bias broadcast, and the bias gradient is a column sum.
 pub fn linear<T: Float>(x: &Var<T>, w: &Var<T>, b: Option<&Var<T>>) -> Result<Var<T>> {
     const OP: &str = "linear";
     let (n, i, o) = match (x.shape(), w.shape()) {
@@ -77,7 +76,6 @@ pub fn linear<T: Float>(x: &Var<T>, w: &Var<T>, b: Option<&Var<T>>) -> Result<Va
     }
     let mut y = vec![T::ZERO; n * o];
     gemm(n, o, i, x.value().data(), false, w.value().data(), false, &mut y, T::ONE, false);
-    clear_upper_state();
     if let Some(b) = b {
         let bd = b.value().data();
         for_each_row(&mut y, o, |_, row| row.iter_mut().zip(bd).for_each(|(v, &c)| *v += c));
@@ -105,7 +103,6 @@ pub fn linear<T: Float>(x: &Var<T>, w: &Var<T>, b: Option<&Var<T>>) -> Result<Va
             gemm(i, o, n, xv.as_ref().expect("saved").data(), true, gd, false, &mut d, T::ONE, false);
             Tensor::new(d, &[i, o]).expect("shape")
         });
-        clear_upper_state();
         let mut out = vec![dx, dw];
         if needs.len() == 3 {
             out.push(needs[2].then(|| {
