@@ -31,12 +31,14 @@ fn matmul(ctx: &Ctx) -> Result<Vec<Measurement>, String> {
         let a = rand(&[n, kc], 1);
         let w = rand(&[kc, c], 2);
         let dy = rand(&[n, c], 3);
-        let shapes: [(&str, usize, usize, usize, &Tensor<f32>, bool, &Tensor<f32>, bool); 3] = [
-            ("y = A W", n, c, kc, &a, false, &w, false),
-            ("dW = A^T dY", kc, c, n, &a, true, &dy, false),
-            ("dA = dY W^T", n, kc, c, &dy, false, &w, true),
+        // (what, m, n, k, lhs, lhs transposed, rhs, rhs transposed)
+        type Case<'a> = (&'static str, [usize; 3], (&'a Tensor<f32>, bool), (&'a Tensor<f32>, bool));
+        let shapes: [Case; 3] = [
+            ("y = A W", [n, c, kc], (&a, false), (&w, false)),
+            ("dW = A^T dY", [kc, c, n], (&a, true), (&dy, false)),
+            ("dA = dY W^T", [n, kc, c], (&dy, false), (&w, true)),
         ];
-        for (what, m, nn, k, x, tx, y, ty) in shapes {
+        for (what, [m, nn, k], (x, tx), (y, ty)) in shapes {
             let mut dst = vec![0f32; m * nn];
             let t = time_it(ctx, || gemm(m, nn, k, x.data(), tx, y.data(), ty, &mut dst, 1.0, false));
             let params = json!({"m": m, "n": nn, "k": k, "what": what, "dtype": "f32"});
