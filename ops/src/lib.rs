@@ -1,7 +1,7 @@
 //! Point-cloud ops for KPConv: grid subsampling, radius neighbours, the multi-scale pyramid, kernel point
 //! dispositions, and the KPConv, max-pool and nearest-upsample kernels (forward and backward).
 //!
-//! Geometry (outside the tape, f32 points): [`grid_subsample`], [`SupportTree`] / [`radius_neighbors`]
+//! Geometry (outside the tape, f32 points): [`grid_subsample()`], [`SupportTree`] / [`radius_neighbors`]
 //! (kiddo 6, nearest first, shadow-padded [`NeighborList`]s carrying their [`InverseIndex`]),
 //! [`calibrate_neighbor_limits`], [`Pyramid::build`], [`kernel_disposition`] and [`conv_kernel_points`].
 //!
@@ -9,9 +9,9 @@
 //!
 //! | op | gradients | checks |
 //! |---|---|---|
-//! | [`kpconv`] | features, weights | dense reference and adjoint identities; f64 gradcheck (full and fast); f32 vs f64; 1 vs 2/3 threads; PyTorch fixtures (`tests/kpconv_fixture.rs`) |
-//! | [`max_pool`] | features | gradcheck (full and fast) with shadow slots; f32 vs f64; threads |
-//! | [`nearest_upsample`] | features | gradcheck (full and fast) with shadow entries; f32 vs f64; threads |
+//! | [`kpconv()`] | features, weights | dense reference and adjoint identities; f64 gradcheck (full and fast); f32 vs f64; 1 vs 2/3 threads; PyTorch fixtures (`tests/kpconv_fixture.rs`) |
+//! | [`max_pool()`] | features | gradcheck (full and fast) with shadow slots; f32 vs f64; threads |
+//! | [`nearest_upsample()`] | features | gradcheck (full and fast) with shadow entries; f32 vs f64; threads |
 //!
 //! `tests/pyramid_ops.rs` checks them together on a pyramid, end to end. The slice-level kernels
 //! ([`kpconv_forward`], [`kpconv_grad_features`], ...) are public too, for benchmarks and other callers.

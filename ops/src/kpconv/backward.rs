@@ -12,7 +12,7 @@ use rayon::prelude::*;
 
 /// Gradient of the loss with respect to the weights, `[K, Cin, Cout]`, given `grad_out` `[N, Cout]`.
 ///
-/// `dW = sum_i A[i]^T dOut[i]`, with `A` recomputed per block of queries. Chunks of [`GRAD_W_CHUNK`]
+/// `dW = sum_i A[i]^T dOut[i]`, with `A` recomputed per block of queries. Chunks of `GRAD_W_CHUNK` (1024)
 /// queries are the leaves of a binary tree fixed by `N` alone; each leaf accumulates its blocks into a
 /// partial `dW^T` (`[Cout, K*Cin]`, the faster GEMM shape), and each inner node adds its right half into
 /// its left. The sum is the same for any thread count, and only a few partials are alive at a time.
