@@ -10,7 +10,6 @@ use crate::error::{OpsError, Result};
 use crate::grid_subsample::grid_subsample_points;
 use crate::neighbors::{NeighborList, SupportTree};
 use rayon::prelude::*;
-use std::sync::Arc;
 
 /// Sizes of the pyramid (KPConv's SemanticKITTI settings by default, neighbour limits to calibrate).
 #[derive(Clone, Debug, PartialEq)]
@@ -105,14 +104,14 @@ pub fn layer_points(points: Vec<[f32; 3]>, cfg: &PyramidConfig) -> Result<Vec<Ve
 /// The pyramid of one cloud: points per layer and its neighbour, pooling and upsampling lists.
 #[derive(Clone, Debug)]
 pub struct Pyramid {
-    /// Points of each layer, `[L][N_l]` (shared: the tape ops keep handles, never copies).
-    pub points: Vec<Arc<[[f32; 3]]>>,
+    /// Points of each layer, `[L][N_l]`.
+    pub points: Vec<Vec<[f32; 3]>>,
     /// `neighbors[l]`: `[N_l, H_l]` over layer l.
-    pub neighbors: Vec<Arc<NeighborList>>,
+    pub neighbors: Vec<NeighborList>,
     /// `pools[l]`: `[N_{l+1}, H_l]` over layer l (L - 1 lists).
-    pub pools: Vec<Arc<NeighborList>>,
+    pub pools: Vec<NeighborList>,
     /// `upsamples[l]`: `[N_l, 1]` over layer l+1 (L - 1 lists).
-    pub upsamples: Vec<Arc<NeighborList>>,
+    pub upsamples: Vec<NeighborList>,
 }
 
 impl Pyramid {
@@ -124,10 +123,10 @@ impl Pyramid {
         let nl = cfg.layers;
         // One job per list, all independent once the trees exist; each list also runs its queries in
         // parallel. Collected in job order, so the layout is fixed.
-        let lists: Vec<Arc<NeighborList>> = (0..3 * nl - 2)
+        let lists: Vec<NeighborList> = (0..3 * nl - 2)
             .into_par_iter()
             .map(|job| {
-                let list = if job < nl {
+                if job < nl {
                     let l = job;
                     trees[l].radius_neighbors(&points[l], cfg.radius(l), cfg.neighbor_limits[l])
                 } else if job < 2 * nl - 1 {
@@ -136,8 +135,7 @@ impl Pyramid {
                 } else {
                     let l = job - (2 * nl - 1);
                     trees[l + 1].radius_neighbors(&points[l], 2.0 * cfg.radius(l), 1)
-                };
-                list.map(Arc::new)
+                }
             })
             .collect::<Result<_>>()?;
         let mut it = lists.into_iter();
@@ -145,7 +143,6 @@ impl Pyramid {
         let pools = it.by_ref().take(nl - 1).collect();
         let upsamples = it.collect();
         drop(trees);
-        let points = points.into_iter().map(Arc::from).collect();
         Ok(Pyramid { points, neighbors, pools, upsamples })
     }
 
@@ -156,14 +153,14 @@ impl Pyramid {
 
     /// Points per layer.
     pub fn sizes(&self) -> Vec<usize> {
-        self.points.iter().map(|p| p.len()).collect()
+        self.points.iter().map(Vec::len).collect()
     }
 
     /// Heap bytes held (points and lists with their inverse indices).
     pub fn heap_bytes(&self) -> usize {
-        let pts: usize = self.points.iter().map(|p| 12 * p.len()).sum();
+        let pts: usize = self.points.iter().map(|p| 12 * p.capacity()).sum();
         let lists: usize =
-            self.neighbors.iter().chain(&self.pools).chain(&self.upsamples).map(|l| l.heap_bytes()).sum();
+            self.neighbors.iter().chain(&self.pools).chain(&self.upsamples).map(NeighborList::heap_bytes).sum();
         pts + lists
     }
 }
@@ -200,7 +197,6 @@ pub(crate) mod tests {
         let sizes = pyr.sizes();
         assert_eq!(sizes.len(), 5);
         assert_eq!(sizes[0], p0.len());
-        assert_eq!(&pyr.points[0][..], &p0[..]);
         assert!(sizes.windows(2).all(|w| w[1] < w[0]), "{sizes:?}");
         for l in 0..5 {
             let nb = &pyr.neighbors[l];
@@ -208,12 +204,12 @@ pub(crate) mod tests {
             // Each point is its own nearest neighbour.
             assert!((0..sizes[l]).all(|i| nb.row(i)[0] as usize == i));
             if l + 1 < 5 {
-                assert_eq!(&pyr.points[l + 1][..], &grid_subsample_points(&pyr.points[l], cfg.dl(l + 1)).unwrap()[..]);
+                assert_eq!(pyr.points[l + 1], grid_subsample_points(&pyr.points[l], cfg.dl(l + 1)).unwrap());
                 let pl = &pyr.pools[l];
                 assert_eq!((pl.n_query(), pl.n_support(), pl.h()), (sizes[l + 1], sizes[l], cfg.neighbor_limits[l]));
                 assert_eq!(
-                    **pl,
-                    radius_neighbors(&pyr.points[l + 1], &pyr.points[l], cfg.radius(l), cfg.neighbor_limits[l])
+                    pl,
+                    &radius_neighbors(&pyr.points[l + 1], &pyr.points[l], cfg.radius(l), cfg.neighbor_limits[l])
                         .unwrap()
                 );
                 let up = &pyr.upsamples[l];

@@ -7,7 +7,7 @@ use autograd::{Float, Result, Var};
 use ops::bench_inputs::synthetic_scan;
 use ops::{
     conv_kernel_points, grid_subsample_points, kernel_disposition, kpconv, max_pool, nearest_upsample,
-    DispositionConfig, Pyramid, PyramidConfig,
+    DispositionConfig, NeighborList, Pyramid, PyramidConfig,
 };
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -15,6 +15,7 @@ use std::sync::Arc;
 
 struct Setup {
     pyr: Pyramid,
+    lists: [Arc<NeighborList>; 3],
     kp0: Vec<[f64; 3]>,
     kp1: Vec<[f64; 3]>,
     sigma: f64,
@@ -31,7 +32,9 @@ fn setup() -> Setup {
     let r0 = cfg.radius(0) as f64;
     let kp0 = conv_kernel_points(&unit, r0, 0.01, &mut rng);
     let kp1 = conv_kernel_points(&unit, r0, 0.01, &mut rng);
-    Setup { pyr, kp0, kp1, sigma: cfg.sigma(0) as f64 }
+    // The tape ops share their lists through `Arc`s (a network would wrap them once per scan).
+    let lists = [pyr.neighbors[0].clone(), pyr.pools[0].clone(), pyr.upsamples[0].clone()].map(Arc::new);
+    Setup { pyr, lists, kp0, kp1, sigma: cfg.sigma(0) as f64 }
 }
 
 fn pts<T: Float>(p: &[[f32; 3]]) -> Arc<[[T; 3]]> {
@@ -47,10 +50,10 @@ fn kps<T: Float>(p: &[[f64; 3]]) -> Arc<[[T; 3]]> {
 fn block<T: Float>(s: &Setup, v: &[Var<T>]) -> Result<Var<T>> {
     let (p0, p1) = (pts::<T>(&s.pyr.points[0]), pts::<T>(&s.pyr.points[1]));
     let sigma = T::from_f64(s.sigma);
-    let conv0 = kpconv(&p0, &p0, &s.pyr.neighbors[0], &v[0], &v[1], &kps(&s.kp0), sigma)?;
-    let strided = kpconv(&p1, &p0, &s.pyr.pools[0], &conv0, &v[2], &kps(&s.kp1), sigma)?;
-    let coarse = strided.add(&max_pool(&conv0, &s.pyr.pools[0])?)?;
-    conv0.add(&nearest_upsample(&coarse, &s.pyr.upsamples[0])?)
+    let conv0 = kpconv(&p0, &p0, &s.lists[0], &v[0], &v[1], &kps(&s.kp0), sigma)?;
+    let strided = kpconv(&p1, &p0, &s.lists[1], &conv0, &v[2], &kps(&s.kp1), sigma)?;
+    let coarse = strided.add(&max_pool(&conv0, &s.lists[1])?)?;
+    conv0.add(&nearest_upsample(&coarse, &s.lists[2])?)
 }
 
 #[test]
