@@ -27,15 +27,3 @@ where
         rayon::join(a, b)
     }
 }
-
-/// Runs `vzeroupper` on this thread (a no-op without AVX): faer's GEMM micro-kernels leave the upper halves
-/// of the vector registers dirty, and until they are cleared every later legacy-SSE instruction on the
-/// thread (all baseline x86-64 code: our reductions, other ops, libm) pays a transition penalty. Called at
-/// the end of every task of ours that ran a GEMM; it changes no value.
-#[inline]
-pub(crate) fn clear_upper_state() {
-    #[cfg(target_arch = "x86_64")]
-    if let Some(simd) = pulp::x86::V3::try_new() {
-        simd.avx._mm256_zeroupper();
-    }
-}

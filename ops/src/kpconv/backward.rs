@@ -5,7 +5,7 @@ use super::forward::AccumulateBlock;
 use super::influence::{axpy, with_simd, Influence, SimdBody};
 use super::{KpConvGeometry, BLOCK, GRAD_W_CHUNK};
 use crate::error::Result;
-use crate::tasks::{clear_upper_state, join, min_len};
+use crate::tasks::{join, min_len};
 use autograd::parallel::in_task;
 use autograd::Float;
 use rayon::prelude::*;
@@ -101,7 +101,6 @@ impl<T: Float> GradW<'_, T> {
             // out[o, :] += sum_r dy[r, o] a[r, :]
             autograd::linalg::gemm(cout, kc, rows, dy, true, a, false, out, T::ONE, true);
         }
-        clear_upper_state();
     }
 }
 
@@ -156,7 +155,6 @@ pub(crate) fn grad_features_unchecked<T: Float>(
                 let bm = &mut bm[..rows * kco];
                 with_simd(ScatterBlock { g, inf: &inf, grad_out, cout, m0: b * BLOCK, bm: &mut *bm, w });
                 autograd::linalg::gemm(rows, cin, kco, bm, false, &wt, false, dx_blk, T::ONE, false);
-                clear_upper_state();
             })
         },
     );

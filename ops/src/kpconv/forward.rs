@@ -4,7 +4,7 @@
 use super::influence::{axpy, with_simd, Influence, SimdBody};
 use super::{KpConvGeometry, BLOCK};
 use crate::error::Result;
-use crate::tasks::{clear_upper_state, min_len};
+use crate::tasks::min_len;
 use autograd::parallel::in_task;
 use autograd::Float;
 use rayon::prelude::*;
@@ -89,7 +89,6 @@ pub(crate) fn forward_unchecked<T: Float>(
                 let a = &mut a[..rows * kc];
                 with_simd(AccumulateBlock { g, inf: &inf, x: features, cin, q0: b * BLOCK, a: &mut *a, w });
                 autograd::linalg::gemm(rows, cout, kc, a, false, weights, false, out_blk, T::ONE, false);
-                clear_upper_state();
             })
         },
     );
