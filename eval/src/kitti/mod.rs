@@ -3,7 +3,11 @@
 mod files;
 mod labels;
 mod layout;
+mod lut;
+mod predictions;
 
 pub use files::*;
 pub use labels::*;
 pub use layout::*;
+pub use lut::*;
+pub use predictions::*;
