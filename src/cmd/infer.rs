@@ -1,12 +1,56 @@
-//! `panoster infer` (not built yet: its issue is open).
+//! `panoster infer`: whole-scan panoptic predictions in the official SemanticKITTI layout.
 
 use clap::Args;
+use std::path::PathBuf;
 
 /// Arguments of `panoster infer`.
 #[derive(Args, Debug)]
-pub struct InferArgs {}
+pub struct InferArgs {
+    /// A training checkpoint (`RUN/best.safetensors` or `RUN/last.safetensors`).
+    #[arg(long)]
+    pub checkpoint: PathBuf,
+    /// Dataset root in the SemanticKITTI layout.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Split (`valid`, `train`, `test`) or sequence numbers (`08,09`).
+    #[arg(long, default_value = "valid")]
+    pub split: String,
+    /// Predictions root: writes OUT/sequences/SS/predictions/NNNNNN.label.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Apply the paper's post-processing (post_cyclists, post_splitter, post_merger).
+    #[arg(long)]
+    pub post: bool,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
 
 /// Runs `panoster infer`.
-pub fn run(_args: InferArgs) -> Result<(), String> {
-    Err("panoster infer is not implemented yet".into())
+pub fn run(args: InferArgs) -> Result<(), String> {
+    let pool = crate::cmd::thread_pool(args.threads)?;
+    let opts = train::infer::InferOptions {
+        checkpoint: args.checkpoint,
+        data: args.data,
+        split: args.split,
+        out: args.out.clone(),
+        post: args.post,
+        progress: true,
+    };
+    let o = pool.install(|| train::infer::run(&opts))?;
+    println!(
+        "wrote {} scans ({} points) to {}: {:.2} scans/s overall, forward passes {:.2} scans/s",
+        o.scans,
+        o.points,
+        args.out.join("sequences").display(),
+        o.scans_per_second(),
+        o.scans as f64 / o.forward_seconds.max(1e-9)
+    );
+    if args.post {
+        println!(
+            "post-processing: {} bicyclists relabelled, {} instances split off, {} merged",
+            o.post.cyclists_relabelled, o.post.instances_split_off, o.post.instances_merged
+        );
+    }
+    Ok(())
 }

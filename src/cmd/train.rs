@@ -1,12 +1,82 @@
-//! `panoster train` (not built yet: its issue is open).
+//! `panoster train`: trains PanosterK (see `train::run` for the run folder and what it holds).
 
 use clap::Args;
+use std::path::PathBuf;
+use std::sync::Arc;
 
 /// Arguments of `panoster train`.
 #[derive(Args, Debug)]
-pub struct TrainArgs {}
+pub struct TrainArgs {
+    /// Dataset root in the SemanticKITTI layout; without it the built-in synthetic dataset is made once
+    /// (into --cache) and used.
+    #[arg(long)]
+    pub data: Option<PathBuf>,
+    /// Preset of every hyper-parameter: `tiny` (default, ~10 min on 2 cores) or `paper`.
+    #[arg(long)]
+    pub preset: Option<String>,
+    /// TOML file of hyper-parameters merged over the preset (see `--dry-run` for every key).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Run folder (default: runs/<preset>-<UTC date-time>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Training steps (overrides run.steps).
+    #[arg(long)]
+    pub steps: Option<u64>,
+    /// Seed of the initialisation, scan order and augmentation (overrides run.seed).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Continue the run in --out from its last checkpoint (same losses, bit for bit, with the same threads).
+    #[arg(long)]
+    pub resume: bool,
+    /// Print the parameter count and the resolved config, then exit.
+    #[arg(long)]
+    pub dry_run: bool,
+    /// Folder of the synthetic dataset cache.
+    #[arg(long, default_value = ".panoster-cache")]
+    pub cache: PathBuf,
+    /// No progress bars or per-step lines (the summary is still printed).
+    #[arg(long)]
+    pub quiet: bool,
+}
 
 /// Runs `panoster train`.
-pub fn run(_args: TrainArgs) -> Result<(), String> {
-    Err("panoster train is not implemented yet".into())
+pub fn run(args: TrainArgs) -> Result<(), String> {
+    let pool = Arc::new(crate::cmd::thread_pool(args.threads)?);
+    let opts = train::run::TrainOptions {
+        data: args.data,
+        preset: args.preset,
+        config: args.config,
+        out: args.out,
+        steps: args.steps,
+        seed: args.seed,
+        resume: args.resume,
+        dry_run: args.dry_run,
+        cache_dir: Some(args.cache),
+        pool: Some(pool.clone()),
+        progress: !args.quiet,
+    };
+    let o = pool.install(|| train::run::run(opts))?;
+    if o.run_dir.as_os_str().is_empty() {
+        return Ok(());
+    }
+    match &o.scores {
+        Some(s) => println!(
+            "done: {} steps in {:.1} min; final validation PQ {:.3}, PQ-dagger {:.3}, RQ_th {:.3}, SQ {:.3}, mIoU {:.3}\n\
+             run folder {} (curves.svg, metrics.jsonl, last/best.safetensors, scores.json)",
+            o.step,
+            o.seconds / 60.0,
+            s.pq,
+            s.pq_dagger,
+            s.rq_th,
+            s.sq,
+            s.miou,
+            o.run_dir.display()
+        ),
+        None => println!("stopped at step {} after {:.1} min; run folder {}", o.step, o.seconds / 60.0, o.run_dir.display()),
+    }
+    Ok(())
 }

@@ -1,6 +1,21 @@
 //! train: the data pipeline, the built-in LiDAR simulator, rendering, training, inference and checkpoints.
+//!
+//! - [`run::run`] is `panoster train`: run folder, data, statistics, the loop, validation, checkpoints.
+//! - [`infer::run`] is `panoster infer`: whole-scan predictions in the official layout.
+//! - [`data`]: the input pipeline; [`step`]: one training step; [`state`]: checkpointed training state.
 
 pub mod checkpoint;
+pub mod config;
+pub mod curves;
+pub mod data;
+pub mod infer;
+pub mod interrupt;
+pub mod metrics;
 pub mod optim;
+pub mod predict;
 pub mod render;
+pub mod run;
+pub mod state;
+pub mod step;
 pub mod synth;
+pub mod validate;

@@ -1,0 +1,526 @@
+//! The training configuration: every hyper-parameter of the model, data, augmentation, optimiser, loss
+//! and run, read from TOML over a preset (`tiny` or `paper`), saved resolved in the run folder.
+//!
+//! Defaults are KPConv's SemanticKITTI values and the paper's (kpconv.md sections 4-7, decisions.md);
+//! the `tiny` preset changes only what a 10-minute run on 2 cores needs (sizes, grid, schedule), and says
+//! why next to each change in [`TrainConfig::tiny`].
+
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// The whole configuration of a training run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    /// The preset these values started from (`tiny` or `paper`); informational once resolved.
+    pub preset: String,
+    /// Network architecture and the pyramid geometry it is built for.
+    pub model: ModelConfig,
+    /// Which scans and how they are turned into network inputs.
+    pub data: DataConfig,
+    /// Training-time augmentation of the coordinates fed to the network.
+    pub augment: AugmentConfig,
+    /// Optimiser, learning-rate schedule and gradient clipping.
+    pub optim: OptimConfig,
+    /// Loss weights and switches.
+    pub loss: LossSettings,
+    /// Length, validation, checkpoints and seed.
+    pub run: RunConfig,
+    /// The built-in synthetic dataset used when no `--data` is given.
+    pub synthetic: SyntheticConfig,
+}
+
+/// Network sizes (see `model::config::PanosterConfig`) and the geometry shared with the pyramid.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelConfig {
+    /// Channels of layer 0 (KPConv `first_features_dim`, 128); layer l has `first_features * 2^l`.
+    pub first_features: usize,
+    /// Plain `resnetb` blocks per layer; the length is the number of layers (KPConv: [1, 2, 2, 2, 1]).
+    pub resnet_blocks: Vec<usize>,
+    /// Kernel points per KPConv (15).
+    pub kernel_points: usize,
+    /// Instance clusters N (60; the paper found N = 90 no better).
+    pub clusters: usize,
+    /// Channels of the head MLPs (128).
+    pub head_features: usize,
+    /// Detach the semantic decoder output entering the instance head (the paper's dashed line, decisions 2).
+    pub detach_semantic_skip: bool,
+    /// Grid size of layer 0 in metres (KPConv 0.06); layer l has `first_dl * 2^l`.
+    pub first_dl: f64,
+    /// Conv radius in grid cells (2.5).
+    pub conv_radius: f64,
+    /// Kernel point influence extent in grid cells (1.2).
+    pub kp_extent: f64,
+    /// Gaussian noise on the unit kernel points (0.01).
+    pub kernel_noise: f64,
+}
+
+/// Input features per point.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Features {
+    /// `[1]`.
+    One,
+    /// `[1, z]`: z is the sensor-frame height, not augmented (KPConv's SemanticKITTI setting).
+    Z,
+    /// `[1, z, remission]`.
+    ZRemission,
+}
+
+impl Features {
+    /// Number of feature columns.
+    pub fn dim(self) -> usize {
+        match self {
+            Features::One => 1,
+            Features::Z => 2,
+            Features::ZRemission => 3,
+        }
+    }
+}
+
+/// Data selection and preprocessing.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DataConfig {
+    /// Training split: `train`, `valid`, `test` or sequence numbers like `00,01`.
+    pub train_split: String,
+    /// Validation split (same syntax).
+    pub valid_split: String,
+    /// Points farther than this from the sensor (metres, 3-D) are dropped (Panoster: 50).
+    pub crop_radius: f64,
+    /// At most this many points per training scan after subsampling; a random subset if more (80,000).
+    pub max_points: usize,
+    /// Input features.
+    pub features: Features,
+    /// Percentile of neighbour counts used as the neighbour limit of each layer (KPConv: 0.9).
+    pub neighbor_percentile: f64,
+    /// Training scans the neighbour limits are calibrated on (spread over the split; 0 = all).
+    pub calibration_scans: usize,
+    /// Samples prepared ahead by the background loader.
+    pub prefetch: usize,
+}
+
+/// Augmentation of the training coordinates (KPConv: vertical rotation, scale 0.8-1.2 per axis, x flip,
+/// noise 1 mm, remission dropped with probability 0.2).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AugmentConfig {
+    /// Master switch.
+    pub enabled: bool,
+    /// Random rotation about z, uniform over the full turn.
+    pub rotate: bool,
+    /// Smallest per-axis scale factor.
+    pub scale_min: f64,
+    /// Largest per-axis scale factor.
+    pub scale_max: f64,
+    /// Probability of negating x.
+    pub flip_x: f64,
+    /// Standard deviation of the Gaussian noise added to every coordinate, metres.
+    pub noise_sigma: f64,
+    /// Probability of zeroing the remission feature of a scan (KPConv `augment_color` 0.8 keeps it).
+    pub remission_drop: f64,
+}
+
+/// Which optimiser.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OptimizerKind {
+    /// SGD with momentum and L2 weight decay (KPConv).
+    Sgd,
+    /// Adam (betas 0.9, 0.999) with L2 weight decay.
+    Adam,
+}
+
+/// Optimiser and schedule: `lr(step) = lr * lr_decay ^ (floor(step / lr_decay_every) * lr_decay_every /
+/// lr_decay_steps)`; KPConv multiplies by 0.1^(1/150) after each 500-step epoch, i.e. x0.1 every 75,000 steps.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OptimConfig {
+    /// SGD (KPConv) or Adam.
+    pub optimizer: OptimizerKind,
+    /// Initial learning rate (1e-2).
+    pub lr: f64,
+    /// SGD momentum (0.98).
+    pub momentum: f64,
+    /// L2 weight decay on every parameter, batch norm included (1e-3).
+    pub weight_decay: f64,
+    /// Gradient values are clipped to +-this before the update (100; KPConv clips values, not the norm).
+    pub grad_clip: f64,
+    /// Factor the learning rate is multiplied by every `lr_decay_steps` steps (0.1).
+    pub lr_decay: f64,
+    /// Steps over which the learning rate is multiplied by `lr_decay` (75,000).
+    pub lr_decay_steps: u64,
+    /// The decay is applied in jumps every this many steps (500 = KPConv's epoch; 1 = smooth).
+    pub lr_decay_every: u64,
+}
+
+/// Whether the fragmentation loss's division differentiates (decisions 1).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Division {
+    /// `F / stopgrad(F)`: the value counts fragments, each fragment cell gets gradient 1 / (N F).
+    StopGradient,
+    /// `F / F` literally: zero gradient (ablation only).
+    Literal,
+}
+
+/// Which columns the fragmentation loss counts (decisions 8).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Columns {
+    /// All N columns (the paper's definition).
+    All,
+    /// Only columns that are the arg-max of at least one thing point of the scan.
+    Active,
+}
+
+/// Loss weights (paper: 0.7 (wCE + Lovász) + 0.2 L_imp + 0.05 L_fr) and switches.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LossSettings {
+    /// Weight of wCE + Lovász (0.7).
+    pub semantic: f64,
+    /// Weight of the impurity loss (0.2).
+    pub impurity: f64,
+    /// Weight of the fragmentation loss (0.05).
+    pub fragmentation: f64,
+    /// The fragmentation's division.
+    pub fragment_division: Division,
+    /// The fragmentation's columns. Measured on the synthetic validation set (see the run's README
+    /// figures in `train/src/config.rs` `tiny()`); the better of the two is the default.
+    pub fragment_columns: Columns,
+    /// Objects with fewer points than this (after subsampling) are small (100).
+    pub small_instance_points: usize,
+    /// Cross-entropy weight multiplier on points of small objects (3).
+    pub small_instance_factor: f64,
+}
+
+/// Run length, validation and checkpoints.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    /// Training steps (one scan per step).
+    pub steps: u64,
+    /// Seed of the initialisation, the scan order and the augmentation.
+    pub seed: u64,
+    /// Validate every this many steps (and always at the end); 0 = only at the end.
+    pub validate_every: u64,
+    /// Validation scans used at the periodic validations (0 = all); the final validation uses all.
+    pub validate_scans: usize,
+    /// Write `last.safetensors` every this many steps (and at the end and on Ctrl-C).
+    pub checkpoint_every: u64,
+    /// Minimum size of an unmatched segment in the panoptic metric (the benchmark's 50).
+    pub min_points: u32,
+}
+
+/// The synthetic dataset made when no `--data` is given.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SyntheticConfig {
+    /// Seed of the simulator.
+    pub seed: u64,
+    /// Scans in the training sequence 00.
+    pub train_scans: usize,
+    /// Scans in the validation sequence 08.
+    pub valid_scans: usize,
+}
+
+impl TrainConfig {
+    /// KPConv's and the paper's values: PanosterK at full width, dl_0 = 0.06 m, 80k points, SGD 1e-2 decayed
+    /// x0.1 every 75k steps, 200k steps.
+    pub fn paper() -> Self {
+        TrainConfig {
+            preset: "paper".into(),
+            model: ModelConfig {
+                first_features: 128,
+                resnet_blocks: vec![1, 2, 2, 2, 1],
+                kernel_points: 15,
+                clusters: 60,
+                head_features: 128,
+                detach_semantic_skip: true,
+                first_dl: 0.06,
+                conv_radius: 2.5,
+                kp_extent: 1.2,
+                kernel_noise: 0.01,
+            },
+            data: DataConfig {
+                train_split: "train".into(),
+                valid_split: "valid".into(),
+                crop_radius: 50.0,
+                max_points: 80_000,
+                features: Features::Z,
+                neighbor_percentile: 0.9,
+                calibration_scans: 50,
+                prefetch: 2,
+            },
+            augment: AugmentConfig {
+                enabled: true,
+                rotate: true,
+                scale_min: 0.8,
+                scale_max: 1.2,
+                flip_x: 0.5,
+                noise_sigma: 0.001,
+                remission_drop: 0.2,
+            },
+            optim: OptimConfig {
+                optimizer: OptimizerKind::Sgd,
+                lr: 1e-2,
+                momentum: 0.98,
+                weight_decay: 1e-3,
+                grad_clip: 100.0,
+                lr_decay: 0.1,
+                lr_decay_steps: 75_000,
+                lr_decay_every: 500,
+            },
+            loss: LossSettings {
+                semantic: 0.7,
+                impurity: 0.2,
+                fragmentation: 0.05,
+                fragment_division: Division::StopGradient,
+                fragment_columns: Columns::All,
+                small_instance_points: 100,
+                small_instance_factor: 3.0,
+            },
+            run: RunConfig {
+                steps: 200_000,
+                seed: 0,
+                validate_every: 5_000,
+                validate_scans: 200,
+                checkpoint_every: 500,
+                min_points: 50,
+            },
+            synthetic: SyntheticConfig { seed: 0, train_scans: 40, valid_scans: 8 },
+        }
+    }
+
+    /// The default: a small PanosterK that learns the synthetic data in about 10 minutes on 2 cores.
+    pub fn tiny() -> Self {
+        let mut c = Self::paper();
+        c.preset = "tiny".into();
+        c.model.first_features = 16;
+        c.model.resnet_blocks = vec![1, 1, 1, 1, 1];
+        c.model.head_features = 32;
+        // decisions.md item 9: a small budget takes a coarser first grid, not a random subset (which would
+        // thin the neighbourhoods): 0.2 m gives about 21k points per 50 m synthetic scan.
+        c.model.first_dl = 0.2;
+        c.run.steps = 600;
+        c.run.validate_every = 200;
+        c.run.validate_scans = 0;
+        c.run.checkpoint_every = 50;
+        c.optim.lr_decay_steps = 600;
+        c.optim.lr_decay_every = 1;
+        c.data.calibration_scans = 20;
+        c
+    }
+
+    /// The preset called `name`.
+    pub fn preset(name: &str) -> Result<Self, String> {
+        match name {
+            "tiny" => Ok(Self::tiny()),
+            "paper" => Ok(Self::paper()),
+            _ => Err(format!("unknown preset '{name}' (tiny, paper)")),
+        }
+    }
+
+    /// The preset (from `preset_override`, else the file's `preset` key, else `tiny`) with the TOML text
+    /// `overrides` merged over it (tables merge key by key; unknown keys are errors naming them).
+    pub fn resolve(preset_override: Option<&str>, overrides: Option<(&str, &Path)>) -> Result<Self, String> {
+        let (file_value, file_name) = match overrides {
+            Some((text, path)) => {
+                let v: toml::Table =
+                    toml::from_str(text).map_err(|e| format!("{}: not a valid config: {e}", path.display()))?;
+                (Some(v), path.display().to_string())
+            }
+            None => (None, String::new()),
+        };
+        let file_preset = file_value.as_ref().and_then(|v| v.get("preset")).and_then(|p| p.as_str());
+        let name = preset_override.or(file_preset).unwrap_or("tiny").to_string();
+        let base = Self::preset(&name)?;
+        let Some(mut over) = file_value else {
+            return Ok(base);
+        };
+        over.insert("preset".into(), toml::Value::String(name));
+        let mut merged = toml::Table::try_from(&base).map_err(|e| format!("config: {e}"))?;
+        merge(&mut merged, over);
+        let cfg: TrainConfig = toml::Value::Table(merged)
+            .try_into()
+            .map_err(|e| format!("{file_name}: {e}"))?;
+        cfg.validate().map_err(|e| format!("{file_name}: {e}"))?;
+        Ok(cfg)
+    }
+
+    /// Reads a resolved config saved by [`TrainConfig::to_toml`].
+    pub fn from_toml(text: &str, path: &Path) -> Result<Self, String> {
+        let cfg: TrainConfig = toml::from_str(text).map_err(|e| format!("{}: {e}", path.display()))?;
+        cfg.validate().map_err(|e| format!("{}: {e}", path.display()))?;
+        Ok(cfg)
+    }
+
+    /// The config as TOML (every key present).
+    pub fn to_toml(&self) -> Result<String, String> {
+        toml::to_string(self).map_err(|e| format!("config: cannot write TOML: {e}"))
+    }
+
+    /// Checks the values that would otherwise fail deep inside a run.
+    pub fn validate(&self) -> Result<(), String> {
+        let m = &self.model;
+        let pos = |name: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(format!("{name} = {v} must be positive and finite"))
+            }
+        };
+        pos("model.first_dl", m.first_dl)?;
+        pos("model.conv_radius", m.conv_radius)?;
+        pos("model.kp_extent", m.kp_extent)?;
+        pos("data.crop_radius", self.data.crop_radius)?;
+        pos("optim.lr", self.optim.lr)?;
+        pos("optim.grad_clip", self.optim.grad_clip)?;
+        pos("optim.lr_decay", self.optim.lr_decay)?;
+        if m.resnet_blocks.is_empty() {
+            return Err("model.resnet_blocks must list at least one layer".into());
+        }
+        if self.data.max_points < 2 {
+            return Err(format!("data.max_points = {} must be at least 2", self.data.max_points));
+        }
+        if !(self.data.neighbor_percentile > 0.0 && self.data.neighbor_percentile <= 1.0) {
+            return Err(format!("data.neighbor_percentile = {} must be in (0, 1]", self.data.neighbor_percentile));
+        }
+        let a = &self.augment;
+        if !(a.scale_min > 0.0 && a.scale_min <= a.scale_max && a.scale_max.is_finite()) {
+            return Err(format!("augment.scale_min/max = {}/{} must satisfy 0 < min <= max", a.scale_min, a.scale_max));
+        }
+        for (name, p) in [("augment.flip_x", a.flip_x), ("augment.remission_drop", a.remission_drop)] {
+            if !(0.0..=1.0).contains(&p) {
+                return Err(format!("{name} = {p} is a probability and must be in [0, 1]"));
+            }
+        }
+        if !(a.noise_sigma >= 0.0 && a.noise_sigma.is_finite()) {
+            return Err(format!("augment.noise_sigma = {} must be >= 0", a.noise_sigma));
+        }
+        if !(0.0..1.0).contains(&self.optim.momentum) {
+            return Err(format!("optim.momentum = {} must be in [0, 1)", self.optim.momentum));
+        }
+        if self.optim.lr_decay_steps == 0 || self.optim.lr_decay_every == 0 {
+            return Err("optim.lr_decay_steps and optim.lr_decay_every must be at least 1".into());
+        }
+        if self.run.checkpoint_every == 0 {
+            return Err("run.checkpoint_every must be at least 1".into());
+        }
+        self.model_config().validate().map_err(|e| e.to_string())?;
+        Ok(())
+    }
+
+    /// The network's configuration.
+    pub fn model_config(&self) -> model::config::PanosterConfig {
+        let m = &self.model;
+        model::config::PanosterConfig {
+            in_features: self.data.features.dim(),
+            first_features: m.first_features,
+            resnet_blocks: m.resnet_blocks.clone(),
+            kernel_points: m.kernel_points,
+            classes: model::loss::NUM_CLASSES,
+            clusters: m.clusters,
+            head_features: m.head_features,
+            detach_semantic_skip: m.detach_semantic_skip,
+            first_dl: m.first_dl,
+            conv_radius: m.conv_radius,
+            kp_extent: m.kp_extent,
+            kernel_noise: m.kernel_noise,
+        }
+    }
+
+    /// The pyramid geometry of the network (neighbour limits still to be calibrated).
+    pub fn pyramid_config(&self, neighbor_limits: Vec<usize>) -> ops::PyramidConfig {
+        ops::PyramidConfig {
+            layers: self.model.resnet_blocks.len(),
+            first_dl: self.model.first_dl as f32,
+            conv_radius: self.model.conv_radius as f32,
+            kp_extent: self.model.kp_extent as f32,
+            neighbor_limits,
+        }
+    }
+
+    /// The losses' configuration.
+    pub fn loss_config(&self) -> model::loss::LossConfig {
+        use model::loss::{FragmentColumns, FragmentDivision};
+        let l = &self.loss;
+        model::loss::LossConfig {
+            semantic: l.semantic,
+            impurity: l.impurity,
+            fragmentation: l.fragmentation,
+            fragment_division: match l.fragment_division {
+                Division::StopGradient => FragmentDivision::StopGradient,
+                Division::Literal => FragmentDivision::Literal,
+            },
+            fragment_columns: match l.fragment_columns {
+                Columns::All => FragmentColumns::All,
+                Columns::Active => FragmentColumns::Active,
+            },
+        }
+    }
+
+    /// The learning rate at `step` (0-based).
+    pub fn lr_at(&self, step: u64) -> f64 {
+        let o = &self.optim;
+        let applied = (step / o.lr_decay_every) * o.lr_decay_every;
+        o.lr * o.lr_decay.powf(applied as f64 / o.lr_decay_steps as f64)
+    }
+}
+
+/// Merges `over` into `base`: tables recursively, other values replaced.
+fn merge(base: &mut toml::Table, over: toml::Table) {
+    for (k, v) in over {
+        match (base.get_mut(&k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
+            (_, v) => {
+                base.insert(k, v);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_round_trip_through_toml() {
+        for c in [TrainConfig::tiny(), TrainConfig::paper()] {
+            c.validate().unwrap();
+            let text = c.to_toml().unwrap();
+            assert_eq!(TrainConfig::from_toml(&text, Path::new("x.toml")).unwrap(), c);
+        }
+        assert_eq!(TrainConfig::paper().model_config().parameter_count(), 22_562_767);
+    }
+
+    #[test]
+    fn overrides_merge_over_the_preset() {
+        let p = Path::new("my.toml");
+        let c = TrainConfig::resolve(None, Some(("[optim]\nlr = 0.5\n[run]\nsteps = 7\n", p))).unwrap();
+        assert_eq!((c.optim.lr, c.run.steps, c.preset.as_str()), (0.5, 7, "tiny"));
+        assert_eq!(c.optim.momentum, 0.98);
+        let c = TrainConfig::resolve(None, Some(("preset = \"paper\"\n", p))).unwrap();
+        assert_eq!(c.model.first_features, 128);
+        let c = TrainConfig::resolve(Some("tiny"), Some(("preset = \"paper\"\n", p))).unwrap();
+        assert_eq!(c.model.first_features, 16);
+        let e = TrainConfig::resolve(None, Some(("[optim]\nlearning_rate = 1\n", p))).unwrap_err();
+        assert!(e.contains("my.toml") && e.contains("learning_rate"), "{e}");
+        let e = TrainConfig::resolve(None, Some(("[augment]\nflip_x = 2.0\n", p))).unwrap_err();
+        assert!(e.contains("flip_x"), "{e}");
+        assert!(TrainConfig::resolve(Some("huge"), None).unwrap_err().contains("huge"));
+    }
+
+    #[test]
+    fn learning_rate_schedule() {
+        let mut c = TrainConfig::paper();
+        assert_eq!(c.lr_at(0), 1e-2);
+        assert_eq!(c.lr_at(499), 1e-2);
+        assert!((c.lr_at(500) / 1e-2 - 0.1f64.powf(1.0 / 150.0)).abs() < 1e-12);
+        assert!((c.lr_at(75_000) - 1e-3).abs() < 1e-12);
+        c.optim.lr_decay_every = 1;
+        assert!(c.lr_at(1) < c.lr_at(0));
+    }
+}

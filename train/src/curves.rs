@@ -1,0 +1,177 @@
+//! The loss and score curves of a run as an SVG picture (`curves.svg` in the run folder): the training
+//! loss terms per step (a moving average over the noisy per-scan values) and the validation scores.
+
+use crate::metrics::Record;
+use std::fmt::Write;
+
+/// File name of the picture in the run folder.
+pub const CURVES_FILE: &str = "curves.svg";
+
+const W: f64 = 760.0;
+const PANEL_H: f64 = 250.0;
+const LEFT: f64 = 60.0;
+const RIGHT: f64 = 150.0;
+
+/// Centred moving average over `window` values (shorter at the ends).
+pub fn moving_average(v: &[f64], window: usize) -> Vec<f64> {
+    let h = window / 2;
+    (0..v.len())
+        .map(|i| {
+            let (a, b) = (i.saturating_sub(h), (i + h + 1).min(v.len()));
+            v[a..b].iter().sum::<f64>() / (b - a) as f64
+        })
+        .collect()
+}
+
+struct Panel<'a> {
+    top: f64,
+    title: &'a str,
+    x_max: f64,
+    y_max: f64,
+}
+
+impl Panel<'_> {
+    fn x(&self, v: f64) -> f64 {
+        LEFT + v / self.x_max.max(1.0) * (W - LEFT - RIGHT)
+    }
+
+    fn y(&self, v: f64) -> f64 {
+        self.top + PANEL_H - 30.0 - (v / self.y_max).clamp(0.0, 1.05) * (PANEL_H - 60.0)
+    }
+
+    fn frame(&self, s: &mut String) {
+        let (x0, x1) = (self.x(0.0), self.x(self.x_max));
+        let (y0, y1) = (self.y(0.0), self.y(self.y_max));
+        let _ = writeln!(s, r#"<text x="{LEFT}" y="{}" font-size="14" font-weight="bold">{}</text>"#, self.top + 18.0, self.title);
+        let _ = writeln!(s, r##"<rect x="{x0}" y="{y1}" width="{}" height="{}" fill="none" stroke="#888"/>"##, x1 - x0, y0 - y1);
+        for k in 0..=4 {
+            let v = self.y_max * k as f64 / 4.0;
+            let y = self.y(v);
+            let _ = writeln!(s, r##"<line x1="{x0}" y1="{y}" x2="{x1}" y2="{y}" stroke="#eee"/><text x="{}" y="{}" font-size="10" text-anchor="end">{}</text>"##, x0 - 4.0, y + 3.0, fmt_num(v));
+        }
+        for k in 0..=4 {
+            let v = self.x_max * k as f64 / 4.0;
+            let _ = writeln!(s, r#"<text x="{}" y="{}" font-size="10" text-anchor="middle">{}</text>"#, self.x(v), y0 + 14.0, v.round());
+        }
+        let _ = writeln!(s, r#"<text x="{}" y="{}" font-size="10" text-anchor="middle">step</text>"#, (x0 + x1) / 2.0, y0 + 26.0);
+    }
+
+    fn line(&self, s: &mut String, pts: &[(f64, f64)], colour: &str, width: f64, opacity: f64) {
+        if pts.is_empty() {
+            return;
+        }
+        let path: Vec<String> = pts.iter().map(|&(x, y)| format!("{:.1},{:.1}", self.x(x), self.y(y))).collect();
+        let _ = writeln!(s, r#"<polyline points="{}" fill="none" stroke="{colour}" stroke-width="{width}" stroke-opacity="{opacity}"/>"#, path.join(" "));
+    }
+
+    fn legend(&self, s: &mut String, row: usize, colour: &str, text: &str) {
+        let (x, y) = (W - RIGHT + 12.0, self.top + 44.0 + 16.0 * row as f64);
+        let _ = writeln!(s, r#"<rect x="{x}" y="{}" width="12" height="4" fill="{colour}"/><text x="{}" y="{}" font-size="11">{text}</text>"#, y - 4.0, x + 16.0, y);
+    }
+}
+
+fn fmt_num(v: f64) -> String {
+    if v >= 10.0 {
+        format!("{v:.0}")
+    } else {
+        format!("{v:.2}")
+    }
+}
+
+/// The SVG text of the curves of `records`.
+pub fn render_svg(records: &[Record]) -> String {
+    let train: Vec<_> = records.iter().filter_map(|r| if let Record::Train(t) = r { Some(t) } else { None }).collect();
+    let valid: Vec<_> = records.iter().filter_map(|r| if let Record::Valid(v) = r { Some(v) } else { None }).collect();
+    let x_max = records.iter().map(|r| r.step()).max().unwrap_or(1) as f64;
+    let mut s = String::new();
+    let _ = writeln!(s, r#"<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{}" font-family="sans-serif">"#, 2.0 * PANEL_H);
+    let _ = writeln!(s, r#"<rect width="100%" height="100%" fill="white"/>"#);
+    let window = (train.len() / 25).clamp(1, 51);
+    let steps: Vec<f64> = train.iter().map(|t| t.step as f64).collect();
+    type Term = (&'static str, &'static str, fn(&crate::metrics::StepRecord) -> f64);
+    let terms: [Term; 5] = [
+        ("total loss", "#000000", |t| t.loss),
+        ("cross-entropy", "#1f77b4", |t| t.cross_entropy),
+        ("Lovász", "#2ca02c", |t| t.lovasz),
+        ("impurity", "#d62728", |t| t.impurity),
+        ("fragmentation", "#9467bd", |t| t.fragmentation),
+    ];
+    let y_max = train.iter().map(|t| t.loss.max(t.cross_entropy).max(t.lovasz)).filter(|v| v.is_finite()).fold(1.0f64, f64::max);
+    let p = Panel { top: 0.0, title: &format!("training loss (moving average over {window} steps)"), x_max, y_max };
+    p.frame(&mut s);
+    let raw: Vec<(f64, f64)> = train.iter().map(|t| (t.step as f64, t.loss)).collect();
+    p.line(&mut s, &raw, "#000000", 0.6, 0.2);
+    for (row, (name, colour, f)) in terms.iter().enumerate() {
+        let v: Vec<f64> = train.iter().map(|t| f(t)).collect();
+        let avg = moving_average(&v, window);
+        p.line(&mut s, &steps.iter().copied().zip(avg).collect::<Vec<_>>(), colour, 1.6, 1.0);
+        p.legend(&mut s, row, colour, name);
+    }
+    let q = Panel { top: PANEL_H, title: "validation", x_max, y_max: 1.0 };
+    q.frame(&mut s);
+    type Score = (&'static str, &'static str, fn(&crate::metrics::ValidRecord) -> f64);
+    let scores: [Score; 4] = [
+        ("PQ", "#000000", |v| v.pq),
+        ("PQ-dagger", "#ff7f0e", |v| v.pq_dagger),
+        ("RQ things", "#d62728", |v| v.rq_th),
+        ("mIoU", "#1f77b4", |v| v.miou),
+    ];
+    for (row, (name, colour, f)) in scores.iter().enumerate() {
+        let pts: Vec<(f64, f64)> = valid.iter().map(|v| (v.step as f64, f(v))).collect();
+        q.line(&mut s, &pts, colour, 1.6, 1.0);
+        for &(x, y) in &pts {
+            let _ = writeln!(s, r#"<circle cx="{:.1}" cy="{:.1}" r="3" fill="{colour}"/>"#, q.x(x), q.y(y));
+        }
+        let last = pts.last().map(|p| format!(" {:.3}", p.1)).unwrap_or_default();
+        q.legend(&mut s, row, colour, &format!("{name}{last}"));
+    }
+    s.push_str("</svg>\n");
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::metrics::{StepRecord, ValidRecord};
+
+    #[test]
+    fn moving_average_and_svg() {
+        assert_eq!(moving_average(&[1.0, 2.0, 3.0, 4.0], 3), vec![1.5, 2.0, 3.0, 3.5]);
+        let mut recs: Vec<Record> = (1..=20)
+            .map(|s| {
+                Record::Train(StepRecord {
+                    step: s,
+                    sequence: 0,
+                    frame: 0,
+                    loss: 3.0 / s as f64,
+                    cross_entropy: 2.0,
+                    lovasz: 0.5,
+                    impurity: 0.1,
+                    fragmentation: 0.9,
+                    lr: 0.01,
+                    points: 1,
+                    objects: 1,
+                    clipped: 0,
+                    seconds: 0.1,
+                })
+            })
+            .collect();
+        recs.push(Record::Valid(ValidRecord {
+            step: 20,
+            scans: 2,
+            pq: 0.25,
+            pq_dagger: 0.3,
+            pq_th: 0.1,
+            rq_th: 0.2,
+            pq_st: 0.3,
+            sq: 0.6,
+            rq: 0.4,
+            miou: 0.5,
+            seconds: 1.0,
+        }));
+        let svg = render_svg(&recs);
+        assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
+        assert_eq!(svg.matches("<polyline").count(), 1 + 5 + 4);
+        assert!(svg.contains("PQ 0.250") && svg.contains("mIoU 0.500"));
+    }
+}

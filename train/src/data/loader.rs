@@ -1,0 +1,157 @@
+//! The sample of each training step, and the background thread that prepares the next ones.
+//!
+//! A step's sample is a pure function of (seed, step): the scan is the `step % n`-th of a permutation of
+//! the training scans drawn for epoch `step / n`, and the point subset and augmentation come from a
+//! generator seeded by (seed, step). A resumed run therefore sees exactly the data of an uninterrupted one,
+//! and no generator state needs saving beyond the step.
+
+use super::prepare::{cap_points, subsample_scan};
+use super::sample::{build_sample, DataRng, Sample};
+use super::source::{read_raw, RawScan};
+use crate::config::TrainConfig;
+use eval::kitti::ScanRef;
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{sync_channel, Receiver};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+
+/// SplitMix64 of two words: independent seeds for (seed, step) and (seed, epoch) pairs.
+pub fn step_seed(seed: u64, step: u64) -> u64 {
+    let mix = |mut z: u64| {
+        z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    };
+    mix(seed ^ mix(step))
+}
+
+/// Index of the training scan used at `step` (0-based) among `n` scans: every epoch of `n` steps visits
+/// each scan once, in an order drawn for that epoch.
+pub fn scan_for_step(seed: u64, step: u64, n: usize) -> usize {
+    let epoch = step / n as u64;
+    let mut order: Vec<usize> = (0..n).collect();
+    order.shuffle(&mut DataRng::seed_from_u64(step_seed(seed ^ 0x5CA9_0DE7, epoch)));
+    order[(step % n as u64) as usize]
+}
+
+/// The training sample of `step`: its scan cropped, subsampled, capped and augmented, with its pyramid.
+pub fn train_sample(
+    scans: &[ScanRef],
+    cfg: &TrainConfig,
+    pyramid: &ops::PyramidConfig,
+    step: u64,
+) -> Result<Sample, String> {
+    let s = &scans[scan_for_step(cfg.run.seed, step, scans.len())];
+    let mut rng = DataRng::seed_from_u64(step_seed(cfg.run.seed, step));
+    let raw = read_raw(s, true)?;
+    let mut p = subsample_scan(&raw, cfg.data.crop_radius, cfg.model.first_dl, &s.velodyne.display().to_string())?;
+    cap_points(&mut p, cfg.data.max_points, &mut rng);
+    build_sample(p, (s.sequence, s.frame), cfg.data.features, Some((&cfg.augment, &mut rng)), pyramid)
+        .map_err(|e| format!("{}: {e}", s.velodyne.display()))
+}
+
+/// The sample of a whole scan for validation or inference (no cap, no augmentation), with the raw scan
+/// it came from (labels read when `with_labels`).
+pub fn eval_sample(
+    s: &ScanRef,
+    cfg: &TrainConfig,
+    pyramid: &ops::PyramidConfig,
+    with_labels: bool,
+) -> Result<(Sample, RawScan), String> {
+    let raw = read_raw(s, with_labels)?;
+    let p = subsample_scan(&raw, cfg.data.crop_radius, cfg.model.first_dl, &s.velodyne.display().to_string())?;
+    let sample = build_sample(p, (s.sequence, s.frame), cfg.data.features, None, pyramid)
+        .map_err(|e| format!("{}: {e}", s.velodyne.display()))?;
+    Ok((sample, raw))
+}
+
+/// Prepares the samples of steps `first..last` in a background thread, `prefetch` ahead.
+pub struct Loader {
+    rx: Option<Receiver<(u64, Result<Sample, String>)>>,
+    stop: Arc<AtomicBool>,
+    handle: Option<JoinHandle<()>>,
+    next_step: u64,
+}
+
+impl Loader {
+    /// Starts the thread. Work runs inside `pool` when given (so `--threads` bounds it too).
+    pub fn spawn(
+        scans: Arc<Vec<ScanRef>>,
+        cfg: Arc<TrainConfig>,
+        pyramid: ops::PyramidConfig,
+        steps: std::ops::Range<u64>,
+        pool: Option<Arc<rayon::ThreadPool>>,
+    ) -> Loader {
+        let (tx, rx) = sync_channel(cfg.data.prefetch.saturating_sub(1));
+        let stop = Arc::new(AtomicBool::new(false));
+        let stop_t = stop.clone();
+        let first = steps.start;
+        let handle = std::thread::Builder::new()
+            .name("panoster-loader".into())
+            .spawn(move || {
+                for step in steps {
+                    if stop_t.load(Ordering::Relaxed) {
+                        return;
+                    }
+                    let make = || train_sample(&scans, &cfg, &pyramid, step);
+                    let sample = match &pool {
+                        Some(p) => p.install(make),
+                        None => make(),
+                    };
+                    let failed = sample.is_err();
+                    if tx.send((step, sample)).is_err() || failed {
+                        return;
+                    }
+                }
+            })
+            .ok();
+        Loader { rx: Some(rx), stop, handle, next_step: first }
+    }
+
+    /// The sample of the next step (blocks until it is ready).
+    pub fn next_sample(&mut self) -> Result<Sample, String> {
+        let rx = self.rx.as_ref().ok_or("loader: stopped")?;
+        let (step, sample) = rx.recv().map_err(|_| {
+            format!("loader: the background thread stopped before step {} (no more steps planned?)", self.next_step)
+        })?;
+        if step != self.next_step {
+            return Err(format!("loader: got the sample of step {step}, expected {}", self.next_step));
+        }
+        self.next_step += 1;
+        sample
+    }
+}
+
+impl Drop for Loader {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        // Dropping the receiver unblocks a send in progress; then the thread sees `stop` and ends.
+        drop(self.rx.take());
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_epoch_visits_every_scan_once() {
+        for n in [1usize, 3, 10] {
+            for epoch in 0..4u64 {
+                let mut seen: Vec<usize> = (0..n as u64).map(|i| scan_for_step(7, epoch * n as u64 + i, n)).collect();
+                seen.sort_unstable();
+                assert_eq!(seen, (0..n).collect::<Vec<_>>());
+            }
+        }
+        let a: Vec<usize> = (0..10).map(|s| scan_for_step(7, s, 10)).collect();
+        let b: Vec<usize> = (10..20).map(|s| scan_for_step(7, s, 10)).collect();
+        assert_ne!(a, b, "epochs are shuffled differently");
+        assert_ne!(step_seed(1, 2), step_seed(1, 3));
+    }
+}

@@ -1,0 +1,149 @@
+//! One network input: the pyramid of the (augmented) layer-0 points, the input features and the targets.
+
+use super::augment::{augment_points, draw};
+use super::prepare::Prepared;
+use crate::config::{AugmentConfig, Features};
+use autograd::Tensor;
+use eval::kitti::{is_thing, raw_lut};
+use std::collections::BTreeMap;
+
+/// The generator of the data pipeline's draws (subset and augmentation), seeded per step.
+pub type DataRng = rand_chacha::ChaCha8Rng;
+
+/// A scan ready for a forward pass.
+#[derive(Clone, Debug)]
+pub struct Sample {
+    /// Sequence of the scan.
+    pub sequence: u32,
+    /// Frame of the scan.
+    pub frame: u32,
+    /// Pyramid over the layer-0 points as the network sees them (augmented in training).
+    pub pyramid: ops::Pyramid,
+    /// Input features `[N_0, features.dim()]`.
+    pub features: Tensor<f32>,
+    /// Layer-0 points in the sensor frame, not augmented (for mapping predictions back to raw points).
+    pub sensor_points: Vec<[f32; 3]>,
+    /// Training id 0..=19 of each layer-0 point (0 = ignored); empty without labels.
+    pub train_ids: Vec<u32>,
+    /// Full 32-bit label of each layer-0 point (the segment id the metric and the losses group by).
+    pub labels: Vec<u32>,
+    /// Instance id per point, unique in the scan: 1..=G for the G thing objects (ordered by full label),
+    /// 0 on stuff and ignored points; empty without labels.
+    pub instance_ids: Vec<u32>,
+    /// Labelled points whose raw id is not in the SemanticKITTI table (trained as ignored).
+    pub unknown_ids: usize,
+}
+
+impl Sample {
+    /// Number of layer-0 points.
+    pub fn len(&self) -> usize {
+        self.sensor_points.len()
+    }
+
+    /// True when the sample has no point.
+    pub fn is_empty(&self) -> bool {
+        self.sensor_points.is_empty()
+    }
+}
+
+/// Training ids and per-scan instance ids of full labels; also the count of unknown raw ids.
+pub fn targets_of_labels(labels: &[u32]) -> (Vec<u32>, Vec<u32>, usize) {
+    let lut = raw_lut();
+    let train: Vec<u32> = labels.iter().map(|&l| lut.train_of_label(l) as u32).collect();
+    let unknown = labels.iter().filter(|&&l| lut.is_unknown(l)).count();
+    let mut rank: BTreeMap<u32, u32> = BTreeMap::new();
+    for (&l, &t) in labels.iter().zip(&train) {
+        if is_thing(t as u8) {
+            rank.insert(l, 0);
+        }
+    }
+    for (i, v) in rank.values_mut().enumerate() {
+        *v = i as u32 + 1;
+    }
+    let inst = labels.iter().zip(&train).map(|(l, &t)| if is_thing(t as u8) { rank[l] } else { 0 }).collect();
+    (train, inst, unknown)
+}
+
+/// Builds the sample of a prepared scan: features, targets, augmentation (when `augment` is given) and
+/// the pyramid with `pyramid_cfg` (neighbour limits included).
+pub fn build_sample(
+    p: Prepared,
+    (sequence, frame): (u32, u32),
+    features: Features,
+    augment: Option<(&AugmentConfig, &mut DataRng)>,
+    pyramid_cfg: &ops::PyramidConfig,
+) -> Result<Sample, String> {
+    let what = format!("scan {sequence:02}/{frame:06}");
+    if p.is_empty() {
+        return Err(format!("{what}: no point left after subsampling"));
+    }
+    let (net_points, drop_remission) = match augment {
+        Some((cfg, rng)) if cfg.enabled => {
+            let d = draw(cfg, rng);
+            (augment_points(&p.points, &d, cfg.noise_sigma, rng), d.drop_remission)
+        }
+        _ => (p.points.clone(), false),
+    };
+    let n = p.len();
+    let dim = features.dim();
+    let mut f = Vec::with_capacity(n * dim);
+    for (pt, &r) in p.points.iter().zip(&p.remission) {
+        f.push(1.0);
+        if dim >= 2 {
+            f.push(pt[2]);
+        }
+        if dim >= 3 {
+            f.push(if drop_remission { 0.0 } else { r });
+        }
+    }
+    let features = Tensor::new(f, &[n, dim]).map_err(|e| format!("{what}: {e}"))?;
+    let pyramid = ops::Pyramid::build(net_points, pyramid_cfg).map_err(|e| format!("{what}: {e}"))?;
+    let (train_ids, instance_ids, unknown_ids) = targets_of_labels(&p.labels);
+    Ok(Sample {
+        sequence,
+        frame,
+        pyramid,
+        features,
+        sensor_points: p.points,
+        train_ids,
+        labels: p.labels,
+        instance_ids,
+        unknown_ids,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::TrainConfig;
+    use rand::SeedableRng;
+
+    #[test]
+    fn targets_number_objects_per_scan() {
+        // car A, road, person B, car A, unlabeled, car C (moving car 252), unknown raw id 7.
+        let labels = [(5 << 16) | 10, 40, (2 << 16) | 30, (5 << 16) | 10, 0, (1 << 16) | 252, 7];
+        let (t, i, unknown) = targets_of_labels(&labels);
+        assert_eq!(t, vec![1, 9, 6, 1, 0, 1, 0]);
+        // Ordered by full label: 0x0001_00fc (C) < 0x0002_001e (B) < 0x0005_000a (A).
+        assert_eq!(i, vec![3, 0, 2, 3, 0, 1, 0]);
+        assert_eq!(unknown, 1);
+    }
+
+    #[test]
+    fn features_and_pyramid() {
+        let cfg = TrainConfig::tiny();
+        let pts: Vec<[f32; 3]> = (0..400).map(|i| [(i % 20) as f32 * 0.3, (i / 20) as f32 * 0.3, 0.5]).collect();
+        let p = Prepared { points: pts.clone(), remission: vec![0.25; 400], labels: vec![40; 400] };
+        let pc = ops::PyramidConfig { first_dl: 0.3, neighbor_limits: vec![10; 5], ..cfg.pyramid_config(vec![]) };
+        let mut rng = DataRng::seed_from_u64(1);
+        let s = build_sample(p.clone(), (8, 3), Features::ZRemission, Some((&cfg.augment, &mut rng)), &pc).unwrap();
+        assert_eq!(s.features.shape(), &[400, 3]);
+        assert_eq!(&s.features.data()[..3], &[1.0, 0.5, if s.features.data()[2] == 0.0 { 0.0 } else { 0.25 }]);
+        assert_eq!(s.sensor_points, pts);
+        assert_ne!(s.pyramid.points[0], pts, "training coordinates are augmented");
+        assert_eq!(s.train_ids, vec![9; 400]);
+        let plain = build_sample(p, (8, 3), Features::Z, None, &pc).unwrap();
+        assert_eq!(plain.pyramid.points[0], pts);
+        assert_eq!(plain.features.shape(), &[400, 2]);
+    }
+}

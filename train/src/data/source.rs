@@ -1,0 +1,86 @@
+//! Which scans a split holds, and reading one scan with its labels (errors name the file).
+
+use eval::kitti::{list_scans, parse_split, read_labels, read_scan, ScanRef};
+use std::path::Path;
+
+/// One scan as read from disk: sensor-frame points, remission, and the full 32-bit labels when asked for.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RawScan {
+    /// Point coordinates, metres, sensor frame.
+    pub xyz: Vec<[f32; 3]>,
+    /// Remission per point.
+    pub remission: Vec<f32>,
+    /// Raw labels (semantic id low 16 bits, instance high 16), one per point; empty when not read.
+    pub labels: Vec<u32>,
+}
+
+/// The scans of `split` (`train`, `valid`, `test` or `00,08`) under `root` that have a label file, and
+/// the number of scans skipped for having none. Errors when the split has no scan or no labelled scan.
+pub fn labeled_scans(root: &Path, split: &str) -> Result<(Vec<ScanRef>, usize), String> {
+    let sequences = parse_split(split)?;
+    let all = list_scans(root, &sequences).map_err(|e| e.to_string())?;
+    let total = all.len();
+    let labeled: Vec<ScanRef> = all.into_iter().filter(|s| s.labels.is_file()).collect();
+    if labeled.is_empty() {
+        return Err(format!(
+            "{}: none of the {total} scans of split '{split}' has a label file (sequences/SS/labels/NNNNNN.label)",
+            root.display()
+        ));
+    }
+    let skipped = total - labeled.len();
+    Ok((labeled, skipped))
+}
+
+/// Reads a scan and, when `with_labels`, its label file (which must hold one label per point).
+pub fn read_raw(scan: &ScanRef, with_labels: bool) -> Result<RawScan, String> {
+    let s = read_scan(&scan.velodyne).map_err(|e| e.to_string())?;
+    let labels = if with_labels {
+        if !scan.labels.is_file() {
+            return Err(format!("{}: missing label file for scan {}", scan.labels.display(), scan.velodyne.display()));
+        }
+        read_labels(&scan.labels, Some(s.len())).map_err(|e| e.to_string())?
+    } else {
+        Vec::new()
+    };
+    Ok(RawScan { xyz: s.xyz, remission: s.remission, labels })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use eval::kitti::{sequence_dir, write_labels, write_scan, Scan};
+
+    fn dir(name: &str) -> std::path::PathBuf {
+        let d = std::env::temp_dir().join(format!("panoster-source-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        d
+    }
+
+    fn scan(n: usize) -> Scan {
+        Scan { xyz: (0..n).map(|i| [i as f32, 1.0, 0.0]).collect(), remission: vec![0.5; n] }
+    }
+
+    #[test]
+    fn splits_skip_unlabeled_scans_and_errors_name_the_file() {
+        let root = dir("split");
+        let seq = sequence_dir(&root, 0);
+        for f in 0..3 {
+            write_scan(seq.join(format!("velodyne/{f:06}.bin")), &scan(4)).unwrap();
+        }
+        write_labels(seq.join("labels/000000.label"), &[10, 10, 40, 40]).unwrap();
+        write_labels(seq.join("labels/000002.label"), &[10, 40]).unwrap();
+        let (scans, skipped) = labeled_scans(&root, "00").unwrap();
+        assert_eq!((scans.len(), skipped), (2, 1));
+        let raw = read_raw(&scans[0], true).unwrap();
+        assert_eq!((raw.xyz.len(), raw.labels.len()), (4, 4));
+        let e = read_raw(&scans[1], true).unwrap_err();
+        assert!(e.contains("000002.label") && e.contains("2 labels"), "{e}");
+        std::fs::write(seq.join("velodyne/000000.bin"), [0u8; 7]).unwrap();
+        let e = read_raw(&scans[0], true).unwrap_err();
+        assert!(e.contains("000000.bin") && e.contains("multiple of 16"), "{e}");
+        let e = labeled_scans(&root, "08").unwrap_err();
+        assert!(e.contains("08"), "{e}");
+        let e = labeled_scans(&root, "nonsense").unwrap_err();
+        assert!(e.contains("nonsense"), "{e}");
+    }
+}

@@ -1,0 +1,98 @@
+//! `panoster infer`: panoptic predictions for whole scans, written in the official layout
+//! (`PRED/sequences/SS/predictions/NNNNNN.label`, raw ids, instance in the high 16 bits, 0 on stuff) so
+//! that `panoster eval` and the official SemanticKITTI scorer read them; optional post-processing.
+
+use crate::data::loader::eval_sample;
+use crate::predict::{predict_layer0, to_raw_points};
+use crate::state::load_for_inference;
+use eval::kitti::{list_scans, parse_split, prediction_labels, write_labels};
+use eval::post::{PostConfig, PostStats};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// What to predict.
+#[derive(Clone, Debug)]
+pub struct InferOptions {
+    /// A training checkpoint (`last.safetensors` or `best.safetensors`).
+    pub checkpoint: PathBuf,
+    /// Dataset root (SemanticKITTI layout).
+    pub data: PathBuf,
+    /// Split or sequences (`valid`, `train`, `test`, `08,09`).
+    pub split: String,
+    /// Predictions root.
+    pub out: PathBuf,
+    /// Run the paper's post-processing (post_cyclists, post_splitter, post_merger with their defaults).
+    pub post: bool,
+    /// Show a progress bar.
+    pub progress: bool,
+}
+
+/// What a run of `infer` did.
+#[derive(Clone, Debug, Default)]
+pub struct InferOutcome {
+    /// Scans predicted.
+    pub scans: usize,
+    /// Raw points labelled.
+    pub points: u64,
+    /// Seconds spent on the scans (reading, forward, writing), model loading excluded.
+    pub seconds: f64,
+    /// Seconds of the forward passes alone.
+    pub forward_seconds: f64,
+    /// What the post-processing changed, summed over scans.
+    pub post: PostStats,
+}
+
+impl InferOutcome {
+    /// Scans per second, everything included.
+    pub fn scans_per_second(&self) -> f64 {
+        self.scans as f64 / self.seconds.max(1e-9)
+    }
+}
+
+/// Runs `panoster infer`.
+pub fn run(opts: &InferOptions) -> Result<InferOutcome, String> {
+    let (model, cfg, stats, step) = load_for_inference(&opts.checkpoint)?;
+    let sequences = parse_split(&opts.split)?;
+    let scans = list_scans(&opts.data, &sequences).map_err(|e| e.to_string())?;
+    if opts.progress {
+        println!(
+            "predicting {} scans of '{}' with {} (preset '{}', step {step}){}",
+            scans.len(),
+            opts.split,
+            opts.checkpoint.display(),
+            cfg.preset,
+            if opts.post { ", with post-processing" } else { "" }
+        );
+    }
+    let pyramid = cfg.pyramid_config(stats.neighbor_limits.clone());
+    let post = PostConfig::default();
+    let bar = if opts.progress { ProgressBar::new(scans.len() as u64) } else { ProgressBar::hidden() };
+    if let Ok(style) = ProgressStyle::with_template("infer [{bar:28}] {pos}/{len} scans  {per_sec}  ETA {eta}") {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    let start = Instant::now();
+    let mut out = InferOutcome::default();
+    for s in &scans {
+        let (sample, raw) = eval_sample(s, &cfg, &pyramid, false)?;
+        let t = Instant::now();
+        let layer0 = predict_layer0(&model, &sample)?;
+        out.forward_seconds += t.elapsed().as_secs_f64();
+        let mut pred = to_raw_points(&sample.sensor_points, &layer0, &raw.xyz)?;
+        if opts.post {
+            let st = eval::post::apply(&post, &raw.xyz, &mut pred.semantic, &mut pred.instance)
+                .map_err(|e| format!("{}: {e}", s.velodyne.display()))?;
+            out.post.cyclists_relabelled += st.cyclists_relabelled;
+            out.post.instances_split_off += st.instances_split_off;
+            out.post.instances_merged += st.instances_merged;
+        }
+        let labels = prediction_labels(&pred.semantic, &pred.instance)?;
+        write_labels(s.prediction(&opts.out), &labels).map_err(|e| e.to_string())?;
+        out.scans += 1;
+        out.points += labels.len() as u64;
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    out.seconds = start.elapsed().as_secs_f64();
+    Ok(out)
+}

@@ -1,0 +1,42 @@
+//! Ctrl-C (SIGINT) handling for training: the first interrupt raises a flag that the training loop checks
+//! after each step (it then writes a checkpoint and exits cleanly); a second one exits at once (a checkpoint
+//! being written is still safe: checkpoints are written to a temporary file and renamed).
+
+use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
+use std::sync::OnceLock;
+
+static INTERRUPTS: AtomicU32 = AtomicU32::new(0);
+static FLAG: AtomicBool = AtomicBool::new(false);
+static INSTALLED: OnceLock<Result<(), String>> = OnceLock::new();
+
+/// Installs the handler (once per process; later calls return the first result).
+pub fn install() -> Result<(), String> {
+    INSTALLED
+        .get_or_init(|| {
+            ctrlc::set_handler(|| {
+                if INTERRUPTS.fetch_add(1, Ordering::SeqCst) >= 1 {
+                    eprintln!("\nsecond interrupt: exiting now (the last checkpoint on disk is intact)");
+                    std::process::exit(130);
+                }
+                FLAG.store(true, Ordering::SeqCst);
+            })
+            .map_err(|e| format!("cannot install the Ctrl-C handler: {e}"))
+        })
+        .clone()
+}
+
+/// True once an interrupt was received.
+pub fn requested() -> bool {
+    FLAG.load(Ordering::SeqCst)
+}
+
+/// Raises the flag as an interrupt would (for tests and for callers that stop a run programmatically).
+pub fn request() {
+    FLAG.store(true, Ordering::SeqCst);
+}
+
+/// Lowers the flag (a new run in the same process).
+pub fn clear() {
+    FLAG.store(false, Ordering::SeqCst);
+    INTERRUPTS.store(0, Ordering::SeqCst);
+}

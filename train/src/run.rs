@@ -1,0 +1,392 @@
+//! A whole training run (`panoster train`): the run folder, the data (the built-in synthetic dataset when
+//! none is given), the cached dataset statistics, the training loop with its progress bar, metrics log,
+//! periodic validation and checkpoints, Ctrl-C and NaN handling, and `--resume`.
+//!
+//! Run folder: `config.toml` (the resolved config), `run.json` (data root), `dataset_stats.json`,
+//! `metrics.jsonl`, `curves.svg`, `last.safetensors`, `best.safetensors` (best validation PQ) and
+//! `scores.json` (the final validation in the `panoster eval --json` format).
+
+use crate::config::TrainConfig;
+use crate::curves::{render_svg, CURVES_FILE};
+use crate::data::loader::Loader;
+use crate::data::{labeled_scans, stats};
+use crate::metrics::{read_log, MetricsLog, Record, METRICS_FILE};
+use crate::state::{TrainState, BEST, LAST};
+use crate::step::{train_step, StepError};
+use crate::validate::{record, spread, validate};
+use crate::{interrupt, synth};
+use eval::kitti::write_atomic;
+use eval::panoptic::Scores;
+use indicatif::{ProgressBar, ProgressStyle};
+use serde::{Deserialize, Serialize};
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+/// What `panoster train` was asked to do.
+#[derive(Clone, Debug, Default)]
+pub struct TrainOptions {
+    /// Dataset root (SemanticKITTI layout); `None` uses the built-in synthetic dataset.
+    pub data: Option<PathBuf>,
+    /// Preset name (`tiny` by default).
+    pub preset: Option<String>,
+    /// TOML file merged over the preset.
+    pub config: Option<PathBuf>,
+    /// Run folder; `None` makes `runs/<preset>-<UTC date-time>`.
+    pub out: Option<PathBuf>,
+    /// Overrides `run.steps`.
+    pub steps: Option<u64>,
+    /// Overrides `run.seed`.
+    pub seed: Option<u64>,
+    /// Continue the run in `out` from its `last.safetensors`.
+    pub resume: bool,
+    /// Print the parameter count and the config, then stop.
+    pub dry_run: bool,
+    /// Where the synthetic dataset is made (default `.panoster-cache`).
+    pub cache_dir: Option<PathBuf>,
+    /// The pool the background loader works in (the caller's `--threads` pool).
+    pub pool: Option<Arc<rayon::ThreadPool>>,
+    /// Show progress bars (they are drawn only on a terminal anyway).
+    pub progress: bool,
+}
+
+/// How a run ended.
+#[derive(Clone, Debug)]
+pub struct Outcome {
+    /// The run folder.
+    pub run_dir: PathBuf,
+    /// Steps completed.
+    pub step: u64,
+    /// True when stopped by Ctrl-C (a checkpoint was written).
+    pub interrupted: bool,
+    /// The final validation (absent after an interrupt or a dry run).
+    pub scores: Option<Scores>,
+    /// Wall-clock seconds of this invocation.
+    pub seconds: f64,
+}
+
+/// What the run folder remembers besides the config.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+struct RunInfo {
+    /// Dataset root trained on.
+    data: PathBuf,
+    /// True when it is the built-in synthetic dataset.
+    synthetic: bool,
+}
+
+const RUN_FILE: &str = "run.json";
+const CONFIG_FILE: &str = "config.toml";
+const SCORES_FILE: &str = "scores.json";
+
+/// `YYYYmmdd-HHMMSS` in UTC, for default run folder names.
+fn utc_stamp() -> String {
+    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+    let (days, rem) = ((secs / 86_400) as i64, secs % 86_400);
+    // Civil date from days since 1970-01-01 (H. Hinnant's algorithm).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + (m <= 2) as i64;
+    format!("{y:04}{m:02}{d:02}-{:02}{:02}{:02}", rem / 3600, rem / 60 % 60, rem % 60)
+}
+
+/// The synthetic dataset of `cfg`: its folder under `cache` and the simulator's config.
+pub fn synthetic_dataset(cfg: &TrainConfig, cache: &Path) -> (PathBuf, synth::SynthConfig) {
+    let s = &cfg.synthetic;
+    let sc = synth::SynthConfig {
+        seed: s.seed,
+        sequences: vec![
+            synth::SequenceSpec { sequence: 0, scans: s.train_scans },
+            synth::SequenceSpec { sequence: 8, scans: s.valid_scans },
+        ],
+        scene: synth::SceneConfig::default(),
+    };
+    let name = format!(
+        "synthetic-v{}-seed{}-{}x{}",
+        synth::dataset::GENERATOR_VERSION,
+        s.seed,
+        s.train_scans,
+        s.valid_scans
+    );
+    (cache.join(name), sc)
+}
+
+fn write_text(path: &Path, text: &str) -> Result<(), String> {
+    write_atomic(path, text.as_bytes()).map_err(|e| e.to_string())
+}
+
+/// The config of a new run (preset, file, command-line overrides) or of the run being resumed.
+fn resolve_config(opts: &TrainOptions, run_dir: Option<&Path>) -> Result<TrainConfig, String> {
+    let mut cfg = if opts.resume {
+        if opts.preset.is_some() || opts.config.is_some() || opts.seed.is_some() {
+            return Err("--resume continues a run with the config saved in its folder: drop --preset, --config \
+                        and --seed (only --steps may change)"
+                .into());
+        }
+        let path = run_dir.ok_or("--resume needs --out RUN_DIR (the run to continue)")?.join(CONFIG_FILE);
+        let text = std::fs::read_to_string(&path)
+            .map_err(|e| format!("{}: cannot read the run's config ({e}): nothing to resume", path.display()))?;
+        TrainConfig::from_toml(&text, &path)?
+    } else {
+        let text = match &opts.config {
+            Some(p) => Some(std::fs::read_to_string(p).map_err(|e| format!("{}: cannot read: {e}", p.display()))?),
+            None => None,
+        };
+        let over = text.as_deref().zip(opts.config.as_deref());
+        TrainConfig::resolve(opts.preset.as_deref(), over)?
+    };
+    if let Some(s) = opts.steps {
+        cfg.run.steps = s;
+    }
+    if let Some(s) = opts.seed {
+        cfg.run.seed = s;
+    }
+    cfg.validate()?;
+    Ok(cfg)
+}
+
+fn dry_run(cfg: &TrainConfig, opts: &TrainOptions) -> Result<Outcome, String> {
+    let model = model::PanosterK::<f32>::new(&cfg.model_config(), cfg.run.seed).map_err(|e| e.to_string())?;
+    println!("# panoster train --dry-run: preset '{}'", cfg.preset);
+    println!("# parameters: {} trainable scalars", model.num_parameters());
+    println!("# buffers (batch-norm statistics, kernel points): {} scalars", model.params().num_buffer());
+    match &opts.data {
+        Some(d) => println!("# data: {}", d.display()),
+        None => println!("# data: the built-in synthetic dataset (made on first use)"),
+    }
+    println!("{}", cfg.to_toml()?);
+    Ok(Outcome { run_dir: PathBuf::new(), step: 0, interrupted: false, scores: None, seconds: 0.0 })
+}
+
+/// The data root of the run, making the synthetic dataset if needed.
+fn data_root(cfg: &TrainConfig, opts: &TrainOptions, saved: Option<RunInfo>) -> Result<RunInfo, String> {
+    if let Some(d) = &opts.data {
+        return Ok(RunInfo { data: d.clone(), synthetic: false });
+    }
+    if let Some(info) = saved.filter(|i| !i.synthetic) {
+        return Ok(info);
+    }
+    let cache = opts.cache_dir.clone().unwrap_or_else(|| PathBuf::from(".panoster-cache"));
+    let (dir, sc) = synthetic_dataset(cfg, &cache);
+    println!("data: the built-in synthetic dataset in {} (made once, then reused)", dir.display());
+    let summary = synth::ensure_dataset(&sc, &dir, opts.progress)?;
+    if summary.seconds > 0.0 {
+        println!("  made {} scans in {:.1} s ({:.1} scans/s)", summary.scans, summary.seconds, summary.scans_per_second());
+    }
+    Ok(RunInfo { data: dir, synthetic: true })
+}
+
+/// Runs `panoster train` with `opts`.
+pub fn run(opts: TrainOptions) -> Result<Outcome, String> {
+    let start = Instant::now();
+    if opts.resume && opts.out.is_none() {
+        return Err("--resume needs --out RUN_DIR (the run to continue)".into());
+    }
+    let cfg = resolve_config(&opts, opts.out.as_deref())?;
+    if opts.dry_run {
+        return dry_run(&cfg, &opts);
+    }
+    let run_dir = opts.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{}", cfg.preset, utc_stamp())));
+    let last_path = run_dir.join(LAST);
+    if !opts.resume && last_path.exists() {
+        return Err(format!(
+            "{} already holds a run: pass --resume to continue it, or choose another --out",
+            run_dir.display()
+        ));
+    }
+    if opts.resume && !last_path.exists() {
+        return Err(format!("{}: no checkpoint to resume from", last_path.display()));
+    }
+    std::fs::create_dir_all(&run_dir).map_err(|e| format!("{}: cannot create: {e}", run_dir.display()))?;
+    let saved: Option<RunInfo> =
+        std::fs::read_to_string(run_dir.join(RUN_FILE)).ok().and_then(|t| serde_json::from_str(&t).ok());
+    let info = data_root(&cfg, &opts, saved)?;
+    write_text(&run_dir.join(CONFIG_FILE), &cfg.to_toml()?)?;
+    write_text(&run_dir.join(RUN_FILE), &serde_json::to_string_pretty(&info).map_err(|e| e.to_string())?)?;
+    let (train_scans, skipped) = labeled_scans(&info.data, &cfg.data.train_split)?;
+    let (valid_scans, vskipped) = labeled_scans(&info.data, &cfg.data.valid_split)?;
+    println!(
+        "run folder: {}\ntraining on {} scans (split '{}'), validating on {} (split '{}')",
+        run_dir.display(),
+        train_scans.len(),
+        cfg.data.train_split,
+        valid_scans.len(),
+        cfg.data.valid_split
+    );
+    if skipped + vskipped > 0 {
+        println!("  note: {} scans without a label file were skipped", skipped + vskipped);
+    }
+    let (mut state, stats) = if opts.resume {
+        let (s, st) = TrainState::load(&last_path, &cfg)?;
+        println!("resuming from {} at step {}", last_path.display(), s.step);
+        (s, st)
+    } else {
+        let (st, computed) = stats::load_or_compute(&run_dir, &info.data, &train_scans, &cfg, opts.progress)?;
+        if computed {
+            println!(
+                "dataset statistics: neighbour limits {:?}, {:.0} points per scan after subsampling",
+                st.neighbor_limits, st.mean_points
+            );
+        }
+        if st.unknown_ids > 0 {
+            println!("  warning: {} labelled points have raw ids outside the SemanticKITTI table (ignored)", st.unknown_ids);
+        }
+        (TrainState::new(&cfg)?, st)
+    };
+    println!(
+        "PanosterK preset '{}': {} parameters; {} steps, SGD lr {} (optimizer {:?})",
+        cfg.preset,
+        state.model.num_parameters(),
+        cfg.run.steps,
+        cfg.optim.lr,
+        cfg.optim.optimizer
+    );
+    let mut log = MetricsLog::open(&run_dir, opts.resume.then_some(state.step))?;
+    interrupt::install()?;
+    interrupt::clear();
+    let outcome = train_loop(&mut state, &cfg, &stats, &run_dir, &train_scans, &valid_scans, &mut log, &opts);
+    if let Ok(records) = read_log(&run_dir.join(METRICS_FILE)) {
+        let _ = write_text(&run_dir.join(CURVES_FILE), &render_svg(&records));
+    }
+    let (interrupted, scores) = outcome?;
+    Ok(Outcome { run_dir, step: state.step, interrupted, scores, seconds: start.elapsed().as_secs_f64() })
+}
+
+fn bar_style() -> ProgressStyle {
+    ProgressStyle::with_template("{bar:28} {pos}/{len} {msg} | ETA {eta}")
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> ")
+}
+
+fn scores_line(step: u64, s: &Scores, seconds: f64) -> String {
+    format!(
+        "step {step}: validation PQ {:.3}  PQ-dagger {:.3}  RQ_th {:.3}  SQ {:.3}  mIoU {:.3}  ({} scans, {seconds:.1} s)",
+        s.pq, s.pq_dagger, s.rq_th, s.sq, s.miou, s.scans
+    )
+}
+
+#[allow(clippy::too_many_arguments)]
+fn train_loop(
+    state: &mut TrainState,
+    cfg: &TrainConfig,
+    stats: &crate::data::DatasetStats,
+    run_dir: &Path,
+    train_scans: &[eval::kitti::ScanRef],
+    valid_scans: &[eval::kitti::ScanRef],
+    log: &mut MetricsLog,
+    opts: &TrainOptions,
+) -> Result<(bool, Option<Scores>), String> {
+    let last_path = run_dir.join(LAST);
+    let total = cfg.run.steps;
+    let terminal = opts.progress && std::io::stderr().is_terminal();
+    let bar = if terminal { ProgressBar::new(total) } else { ProgressBar::hidden() };
+    bar.set_style(bar_style());
+    bar.set_position(state.step);
+    bar.reset_eta();
+    let say = |m: String| if terminal { bar.println(m) } else { println!("{m}") };
+    let text_every = (total / 20).max(1);
+    let pyramid = cfg.pyramid_config(stats.neighbor_limits.clone());
+    let mut loader = Loader::spawn(
+        Arc::new(train_scans.to_vec()),
+        Arc::new(cfg.clone()),
+        pyramid,
+        state.step..total,
+        opts.pool.clone(),
+    );
+    let mut saved_step = if opts.resume { Some(state.step) } else { None };
+    let periodic = spread(valid_scans, cfg.run.validate_scans);
+    let started = Instant::now();
+    let first = state.step;
+    while state.step < total {
+        let sample = loader.next_sample()?;
+        let rec = match train_step(state, &sample, cfg, stats) {
+            Ok(r) => r,
+            Err(StepError::NonFinite(m)) => {
+                bar.abandon();
+                let kept = match saved_step {
+                    Some(s) => format!("the last checkpoint {} (step {s}) is intact", last_path.display()),
+                    None => "no checkpoint had been written yet".into(),
+                };
+                return Err(format!("{m}; {kept}. Try a lower optim.lr or check the data."));
+            }
+            Err(StepError::Other(m)) => return Err(m),
+        };
+        log.append(&Record::Train(rec.clone()))?;
+        let step = state.step;
+        let pts = rec.points as f64 / rec.seconds.max(1e-9);
+        bar.set_message(format!(
+            "loss {:.3} (ce {:.3} lov {:.3} imp {:.3} fr {:.3}) lr {:.2e} {:.1}k pts/s",
+            rec.loss,
+            rec.cross_entropy,
+            rec.lovasz,
+            rec.impurity,
+            rec.fragmentation,
+            rec.lr,
+            pts / 1000.0
+        ));
+        bar.set_position(step);
+        if !terminal && opts.progress && (step % text_every == 0 || step == first + 1) {
+            let per = started.elapsed().as_secs_f64() / (step - first) as f64;
+            println!(
+                "step {step}/{total}: loss {:.3} (ce {:.3} lov {:.3} imp {:.3} fr {:.3}) lr {:.2e} {:.1}k pts/s ETA {:.0} s",
+                rec.loss, rec.cross_entropy, rec.lovasz, rec.impurity, rec.fragmentation, rec.lr, pts / 1000.0,
+                per * (total - step) as f64
+            );
+        }
+        let last_step = step == total;
+        if cfg.run.validate_every > 0 && step % cfg.run.validate_every == 0 && !last_step {
+            let (s, secs) = validate(&state.model, cfg, stats, &periodic, false)?;
+            say(scores_line(step, &s, secs));
+            log.append(&Record::Valid(record(step, &s, secs)))?;
+            keep_best(state, cfg, stats, run_dir, &s, step, &say)?;
+        }
+        if interrupt::requested() {
+            state.save(&last_path, cfg, stats, None)?;
+            bar.abandon();
+            println!(
+                "interrupted: checkpoint written at step {step} to {}; continue with --resume --out {}",
+                last_path.display(),
+                run_dir.display()
+            );
+            return Ok((true, None));
+        }
+        if step % cfg.run.checkpoint_every == 0 && !last_step {
+            state.save(&last_path, cfg, stats, None)?;
+            saved_step = Some(step);
+        }
+    }
+    drop(loader);
+    bar.finish_and_clear();
+    let (s, secs) = validate(&state.model, cfg, stats, valid_scans, opts.progress)?;
+    println!("{}", scores_line(state.step, &s, secs));
+    log.append(&Record::Valid(record(state.step, &s, secs)))?;
+    keep_best(state, cfg, stats, run_dir, &s, state.step, &|m| println!("{m}"))?;
+    let json = s.to_json();
+    state.save(&last_path, cfg, stats, Some(&json))?;
+    write_text(&run_dir.join(SCORES_FILE), &serde_json::to_string_pretty(&json).map_err(|e| e.to_string())?)?;
+    Ok((false, Some(s)))
+}
+
+/// Saves `best.safetensors` when `s` beats the best PQ so far.
+fn keep_best(
+    state: &mut TrainState,
+    cfg: &TrainConfig,
+    stats: &crate::data::DatasetStats,
+    run_dir: &Path,
+    s: &Scores,
+    step: u64,
+    say: &dyn Fn(String),
+) -> Result<(), String> {
+    if state.best.is_none_or(|(pq, _)| s.pq > pq) {
+        state.best = Some((s.pq, step));
+        state.save(&run_dir.join(BEST), cfg, stats, Some(&s.to_json()))?;
+        say(format!("  new best PQ {:.3}: {}", s.pq, run_dir.join(BEST).display()));
+    }
+    Ok(())
+}

@@ -1,0 +1,188 @@
+//! The state of a training run and its checkpoint file: the network's tensors under their own names
+//! (`encoder.3.kpconv.weights`, `encoder.0.bn.running_mean`), the optimiser state under
+//! `optim.<kind>.<parameter name>`, and metadata (format, step, seed, resolved config, dataset statistics,
+//! best PQ, scores). The data pipeline's randomness is a function of (seed, step) (see `data::loader`), so
+//! the step *is* the generator state: `data_rng` in the metadata records that.
+
+use crate::checkpoint::{self, Checkpoint};
+use crate::config::{OptimizerKind, TrainConfig};
+use crate::data::DatasetStats;
+use crate::optim::{Adam, Optimizer, Sgd};
+use autograd::Tensor;
+use model::{ParamId, PanosterK};
+use std::path::Path;
+
+/// Value of the `format` metadata of a training checkpoint.
+pub const FORMAT: &str = "panoster-train-v1";
+/// Name of the checkpoint written regularly, at the end and on Ctrl-C.
+pub const LAST: &str = "last.safetensors";
+/// Name of the checkpoint with the best validation PQ so far.
+pub const BEST: &str = "best.safetensors";
+
+/// Everything that changes during training.
+pub struct TrainState {
+    /// The network (weights and batch-norm statistics).
+    pub model: PanosterK<f32>,
+    /// The optimiser and its per-parameter state.
+    pub optimizer: Box<dyn Optimizer + Send>,
+    /// Steps completed.
+    pub step: u64,
+    /// Best validation PQ so far and the step it was reached at.
+    pub best: Option<(f64, u64)>,
+}
+
+/// A fresh optimiser of the configured kind for `model`.
+pub fn new_optimizer(cfg: &TrainConfig, model: &PanosterK<f32>) -> Box<dyn Optimizer + Send> {
+    let ids = model.params().trainable();
+    match cfg.optim.optimizer {
+        OptimizerKind::Sgd => Box::new(Sgd::new(ids.len(), cfg.optim.momentum, cfg.optim.weight_decay)),
+        OptimizerKind::Adam => {
+            let shapes: Vec<Vec<usize>> = ids.iter().map(|&id| model.params().value(id).shape().to_vec()).collect();
+            Box::new(Adam::new(&shapes, cfg.optim.weight_decay))
+        }
+    }
+}
+
+impl TrainState {
+    /// A freshly initialised network (seeded by `cfg.run.seed`) and optimiser at step 0.
+    pub fn new(cfg: &TrainConfig) -> Result<Self, String> {
+        let model = PanosterK::<f32>::new(&cfg.model_config(), cfg.run.seed).map_err(|e| e.to_string())?;
+        let optimizer = new_optimizer(cfg, &model);
+        Ok(TrainState { model, optimizer, step: 0, best: None })
+    }
+
+    /// The checkpoint of this state.
+    pub fn to_checkpoint(
+        &self,
+        cfg: &TrainConfig,
+        stats: &DatasetStats,
+        scores: Option<&serde_json::Value>,
+    ) -> Result<Checkpoint, String> {
+        let mut c = Checkpoint::default();
+        for (name, t) in self.model.params().named_tensors() {
+            c.tensors.insert(name.to_string(), t.clone());
+        }
+        let names = trainable_names(&self.model);
+        for (kind, tensors) in self.optimizer.state() {
+            for (i, t) in tensors.into_iter().enumerate() {
+                let key = optim_key(&kind, &names, i, self.optimizer_len(&kind));
+                c.tensors.insert(key, t);
+            }
+        }
+        let m = &mut c.metadata;
+        m.insert("format".into(), FORMAT.into());
+        m.insert("step".into(), self.step.to_string());
+        m.insert("seed".into(), cfg.run.seed.to_string());
+        m.insert("data_rng".into(), "ChaCha8 seeded by (seed, step): see train::data::loader".into());
+        m.insert("config".into(), cfg.to_toml()?);
+        m.insert("dataset_stats".into(), serde_json::to_string(stats).map_err(|e| e.to_string())?);
+        if let Some((pq, step)) = self.best {
+            m.insert("best_pq".into(), format!("{pq}"));
+            m.insert("best_step".into(), step.to_string());
+        }
+        if let Some(s) = scores {
+            m.insert("scores".into(), s.to_string());
+        }
+        m.insert("parameters".into(), self.model.num_parameters().to_string());
+        Ok(c)
+    }
+
+    fn optimizer_len(&self, kind: &str) -> usize {
+        self.optimizer.state().into_iter().find(|(k, _)| k == kind).map_or(0, |(_, v)| v.len())
+    }
+
+    /// Writes the checkpoint of this state to `path` atomically.
+    pub fn save(
+        &self,
+        path: &Path,
+        cfg: &TrainConfig,
+        stats: &DatasetStats,
+        scores: Option<&serde_json::Value>,
+    ) -> Result<(), String> {
+        checkpoint::save(path, &self.to_checkpoint(cfg, stats, scores)?)
+    }
+
+    /// Restores a state saved by [`TrainState::save`] for the run configured by `cfg` (same architecture and
+    /// optimiser). Errors name the file and the tensor.
+    pub fn load(path: &Path, cfg: &TrainConfig) -> Result<(Self, DatasetStats), String> {
+        let c = checkpoint::load(path)?;
+        let file = path.display();
+        check_format(&c, path)?;
+        let mut state = TrainState::new(cfg)?;
+        let (model_tensors, optim_tensors): (Vec<_>, Vec<_>) =
+            c.tensors.iter().map(|(k, t)| (k.clone(), t.clone())).partition(|(k, _)| !k.starts_with("optim."));
+        state.model.params_mut().load_named(model_tensors).map_err(|e| format!("{file}: {e}"))?;
+        let names = trainable_names(&state.model);
+        let mut restored = Vec::new();
+        for (kind, tensors) in state.optimizer.state() {
+            let n = tensors.len();
+            let mut v = Vec::with_capacity(n);
+            for i in 0..n {
+                let key = optim_key(&kind, &names, i, n);
+                let t = optim_tensors
+                    .iter()
+                    .find(|(k, _)| *k == key)
+                    .map(|(_, t)| t.clone())
+                    .ok_or_else(|| format!("{file}: no optimiser tensor '{key}' (saved with another optimiser?)"))?;
+                v.push(t);
+            }
+            restored.push((kind, v));
+        }
+        state.optimizer.load_state(restored).map_err(|e| format!("{file}: {e}"))?;
+        state.step = c.meta("step")?.parse().map_err(|e| format!("{file}: bad step: {e}"))?;
+        if let (Ok(pq), Ok(step)) = (c.meta("best_pq"), c.meta("best_step")) {
+            let pq: f64 = pq.parse().map_err(|e| format!("{file}: bad best_pq: {e}"))?;
+            let step: u64 = step.parse().map_err(|e| format!("{file}: bad best_step: {e}"))?;
+            state.best = Some((pq, step));
+        }
+        let stats = stats_of(&c, path)?;
+        Ok((state, stats))
+    }
+
+    /// Values of the trainable tensors, in the order of `ParamStore::trainable`.
+    pub fn trainable_values(&self) -> Vec<(ParamId, Tensor<f32>)> {
+        let p = self.model.params();
+        p.trainable().into_iter().map(|id| (id, p.value(id).clone())).collect()
+    }
+}
+
+fn check_format(c: &Checkpoint, path: &Path) -> Result<(), String> {
+    match c.metadata.get("format").map(String::as_str) {
+        Some(FORMAT) => Ok(()),
+        Some(f) => Err(format!("{}: checkpoint format '{f}', expected '{FORMAT}'", path.display())),
+        None => Err(format!("{}: not a panoster training checkpoint (no 'format' metadata)", path.display())),
+    }
+}
+
+fn stats_of(c: &Checkpoint, path: &Path) -> Result<DatasetStats, String> {
+    serde_json::from_str(c.meta("dataset_stats")?)
+        .map_err(|e| format!("{}: bad dataset_stats metadata: {e}", path.display()))
+}
+
+fn trainable_names(model: &PanosterK<f32>) -> Vec<String> {
+    let p = model.params();
+    p.trainable().into_iter().map(|id| p.get(id).name.clone()).collect()
+}
+
+/// `optim.<kind>.<parameter name>` for per-parameter state, `optim.<kind>.<i>` for anything else.
+fn optim_key(kind: &str, names: &[String], i: usize, len: usize) -> String {
+    if len == names.len() {
+        format!("optim.{kind}.{}", names[i])
+    } else {
+        format!("optim.{kind}.{i}")
+    }
+}
+
+/// A trained network read from a checkpoint for inference: the network, the config it was trained with,
+/// and the dataset statistics (neighbour limits) its pyramid needs.
+pub fn load_for_inference(path: &Path) -> Result<(PanosterK<f32>, TrainConfig, DatasetStats, u64), String> {
+    let c = checkpoint::load(path)?;
+    check_format(&c, path)?;
+    let cfg = TrainConfig::from_toml(c.meta("config")?, path)?;
+    let stats = stats_of(&c, path)?;
+    let mut model = PanosterK::<f32>::new(&cfg.model_config(), cfg.run.seed).map_err(|e| e.to_string())?;
+    let tensors = c.tensors.into_iter().filter(|(k, _)| !k.starts_with("optim."));
+    model.params_mut().load_named(tensors).map_err(|e| format!("{}: {e}", path.display()))?;
+    let step = c.metadata.get("step").and_then(|s| s.parse().ok()).unwrap_or(0);
+    Ok((model, cfg, stats, step))
+}
