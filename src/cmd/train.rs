@@ -56,10 +56,10 @@ pub fn run(args: TrainArgs) -> Result<(), String> {
         resume: args.resume,
         dry_run: args.dry_run,
         cache_dir: Some(args.cache),
-        pool: Some(pool.clone()),
+        pool: Some(pool),
         progress: !args.quiet,
     };
-    let o = pool.install(|| train::run::run(opts))?;
+    let o = train::run::run(opts)?;
     if o.run_dir.as_os_str().is_empty() {
         return Ok(());
     }

@@ -343,9 +343,7 @@ impl TrainConfig {
         over.insert("preset".into(), toml::Value::String(name));
         let mut merged = toml::Table::try_from(&base).map_err(|e| format!("config: {e}"))?;
         merge(&mut merged, over);
-        let cfg: TrainConfig = toml::Value::Table(merged)
-            .try_into()
-            .map_err(|e| format!("{file_name}: {e}"))?;
+        let cfg: TrainConfig = toml::Value::Table(merged).try_into().map_err(|e| format!("{file_name}: {e}"))?;
         cfg.validate().map_err(|e| format!("{file_name}: {e}"))?;
         Ok(cfg)
     }

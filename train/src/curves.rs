@@ -42,18 +42,45 @@ impl Panel<'_> {
     fn frame(&self, s: &mut String) {
         let (x0, x1) = (self.x(0.0), self.x(self.x_max));
         let (y0, y1) = (self.y(0.0), self.y(self.y_max));
-        let _ = writeln!(s, r#"<text x="{LEFT}" y="{}" font-size="14" font-weight="bold">{}</text>"#, self.top + 18.0, self.title);
-        let _ = writeln!(s, r##"<rect x="{x0}" y="{y1}" width="{}" height="{}" fill="none" stroke="#888"/>"##, x1 - x0, y0 - y1);
+        let _ = writeln!(
+            s,
+            r#"<text x="{LEFT}" y="{}" font-size="14" font-weight="bold">{}</text>"#,
+            self.top + 18.0,
+            self.title
+        );
+        let _ = writeln!(
+            s,
+            r##"<rect x="{x0}" y="{y1}" width="{}" height="{}" fill="none" stroke="#888"/>"##,
+            x1 - x0,
+            y0 - y1
+        );
         for k in 0..=4 {
             let v = self.y_max * k as f64 / 4.0;
             let y = self.y(v);
-            let _ = writeln!(s, r##"<line x1="{x0}" y1="{y}" x2="{x1}" y2="{y}" stroke="#eee"/><text x="{}" y="{}" font-size="10" text-anchor="end">{}</text>"##, x0 - 4.0, y + 3.0, fmt_num(v));
+            let _ = writeln!(
+                s,
+                r##"<line x1="{x0}" y1="{y}" x2="{x1}" y2="{y}" stroke="#eee"/><text x="{}" y="{}" font-size="10" text-anchor="end">{}</text>"##,
+                x0 - 4.0,
+                y + 3.0,
+                fmt_num(v)
+            );
         }
         for k in 0..=4 {
             let v = self.x_max * k as f64 / 4.0;
-            let _ = writeln!(s, r#"<text x="{}" y="{}" font-size="10" text-anchor="middle">{}</text>"#, self.x(v), y0 + 14.0, v.round());
+            let _ = writeln!(
+                s,
+                r#"<text x="{}" y="{}" font-size="10" text-anchor="middle">{}</text>"#,
+                self.x(v),
+                y0 + 14.0,
+                v.round()
+            );
         }
-        let _ = writeln!(s, r#"<text x="{}" y="{}" font-size="10" text-anchor="middle">step</text>"#, (x0 + x1) / 2.0, y0 + 26.0);
+        let _ = writeln!(
+            s,
+            r#"<text x="{}" y="{}" font-size="10" text-anchor="middle">step</text>"#,
+            (x0 + x1) / 2.0,
+            y0 + 26.0
+        );
     }
 
     fn line(&self, s: &mut String, pts: &[(f64, f64)], colour: &str, width: f64, opacity: f64) {
@@ -61,12 +88,22 @@ impl Panel<'_> {
             return;
         }
         let path: Vec<String> = pts.iter().map(|&(x, y)| format!("{:.1},{:.1}", self.x(x), self.y(y))).collect();
-        let _ = writeln!(s, r#"<polyline points="{}" fill="none" stroke="{colour}" stroke-width="{width}" stroke-opacity="{opacity}"/>"#, path.join(" "));
+        let _ = writeln!(
+            s,
+            r#"<polyline points="{}" fill="none" stroke="{colour}" stroke-width="{width}" stroke-opacity="{opacity}"/>"#,
+            path.join(" ")
+        );
     }
 
     fn legend(&self, s: &mut String, row: usize, colour: &str, text: &str) {
         let (x, y) = (W - RIGHT + 12.0, self.top + 44.0 + 16.0 * row as f64);
-        let _ = writeln!(s, r#"<rect x="{x}" y="{}" width="12" height="4" fill="{colour}"/><text x="{}" y="{}" font-size="11">{text}</text>"#, y - 4.0, x + 16.0, y);
+        let _ = writeln!(
+            s,
+            r#"<rect x="{x}" y="{}" width="12" height="4" fill="{colour}"/><text x="{}" y="{}" font-size="11">{text}</text>"#,
+            y - 4.0,
+            x + 16.0,
+            y
+        );
     }
 }
 
@@ -84,7 +121,11 @@ pub fn render_svg(records: &[Record]) -> String {
     let valid: Vec<_> = records.iter().filter_map(|r| if let Record::Valid(v) = r { Some(v) } else { None }).collect();
     let x_max = records.iter().map(|r| r.step()).max().unwrap_or(1) as f64;
     let mut s = String::new();
-    let _ = writeln!(s, r#"<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{}" font-family="sans-serif">"#, 2.0 * PANEL_H);
+    let _ = writeln!(
+        s,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{}" font-family="sans-serif">"#,
+        2.0 * PANEL_H
+    );
     let _ = writeln!(s, r#"<rect width="100%" height="100%" fill="white"/>"#);
     let window = (train.len() / 25).clamp(1, 51);
     let steps: Vec<f64> = train.iter().map(|t| t.step as f64).collect();
@@ -96,7 +137,11 @@ pub fn render_svg(records: &[Record]) -> String {
         ("impurity", "#d62728", |t| t.impurity),
         ("fragmentation", "#9467bd", |t| t.fragmentation),
     ];
-    let y_max = train.iter().map(|t| t.loss.max(t.cross_entropy).max(t.lovasz)).filter(|v| v.is_finite()).fold(1.0f64, f64::max);
+    let y_max = train
+        .iter()
+        .map(|t| t.loss.max(t.cross_entropy).max(t.lovasz))
+        .filter(|v| v.is_finite())
+        .fold(1.0f64, f64::max);
     let p = Panel { top: 0.0, title: &format!("training loss (moving average over {window} steps)"), x_max, y_max };
     p.frame(&mut s);
     let raw: Vec<(f64, f64)> = train.iter().map(|t| (t.step as f64, t.loss)).collect();

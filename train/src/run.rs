@@ -45,7 +45,9 @@ pub struct TrainOptions {
     pub dry_run: bool,
     /// Where the synthetic dataset is made (default `.panoster-cache`).
     pub cache_dir: Option<PathBuf>,
-    /// The pool the background loader works in (the caller's `--threads` pool).
+    /// The pool all compute runs in (the caller's `--threads` pool; rayon's global pool when `None`). The
+    /// loop itself runs on the calling thread, outside the pool, so that waiting for the background loader
+    /// never holds a worker the loader needs (with one thread that would deadlock).
     pub pool: Option<Arc<rayon::ThreadPool>>,
     /// Show progress bars (they are drawn only on a terminal anyway).
     pub progress: bool,
@@ -107,14 +109,17 @@ pub fn synthetic_dataset(cfg: &TrainConfig, cache: &Path) -> (PathBuf, synth::Sy
         ],
         scene: synth::SceneConfig::default(),
     };
-    let name = format!(
-        "synthetic-v{}-seed{}-{}x{}",
-        synth::dataset::GENERATOR_VERSION,
-        s.seed,
-        s.train_scans,
-        s.valid_scans
-    );
+    let name =
+        format!("synthetic-v{}-seed{}-{}x{}", synth::dataset::GENERATOR_VERSION, s.seed, s.train_scans, s.valid_scans);
     (cache.join(name), sc)
+}
+
+/// Runs `f` in `pool` (or on the calling thread's default pool).
+fn exec<R: Send>(pool: &Option<Arc<rayon::ThreadPool>>, f: impl FnOnce() -> R + Send) -> R {
+    match pool {
+        Some(p) => p.install(f),
+        None => f(),
+    }
 }
 
 fn write_text(path: &Path, text: &str) -> Result<(), String> {
@@ -175,9 +180,14 @@ fn data_root(cfg: &TrainConfig, opts: &TrainOptions, saved: Option<RunInfo>) -> 
     let cache = opts.cache_dir.clone().unwrap_or_else(|| PathBuf::from(".panoster-cache"));
     let (dir, sc) = synthetic_dataset(cfg, &cache);
     println!("data: the built-in synthetic dataset in {} (made once, then reused)", dir.display());
-    let summary = synth::ensure_dataset(&sc, &dir, opts.progress)?;
+    let summary = exec(&opts.pool, || synth::ensure_dataset(&sc, &dir, opts.progress))?;
     if summary.seconds > 0.0 {
-        println!("  made {} scans in {:.1} s ({:.1} scans/s)", summary.scans, summary.seconds, summary.scans_per_second());
+        println!(
+            "  made {} scans in {:.1} s ({:.1} scans/s)",
+            summary.scans,
+            summary.seconds,
+            summary.scans_per_second()
+        );
     }
     Ok(RunInfo { data: dir, synthetic: true })
 }
@@ -192,7 +202,8 @@ pub fn run(opts: TrainOptions) -> Result<Outcome, String> {
     if opts.dry_run {
         return dry_run(&cfg, &opts);
     }
-    let run_dir = opts.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{}", cfg.preset, utc_stamp())));
+    let run_dir =
+        opts.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{}", cfg.preset, utc_stamp())));
     let last_path = run_dir.join(LAST);
     if !opts.resume && last_path.exists() {
         return Err(format!(
@@ -223,11 +234,12 @@ pub fn run(opts: TrainOptions) -> Result<Outcome, String> {
         println!("  note: {} scans without a label file were skipped", skipped + vskipped);
     }
     let (mut state, stats) = if opts.resume {
-        let (s, st) = TrainState::load(&last_path, &cfg)?;
+        let (s, st) = exec(&opts.pool, || TrainState::load(&last_path, &cfg))?;
         println!("resuming from {} at step {}", last_path.display(), s.step);
         (s, st)
     } else {
-        let (st, computed) = stats::load_or_compute(&run_dir, &info.data, &train_scans, &cfg, opts.progress)?;
+        let (st, computed) =
+            exec(&opts.pool, || stats::load_or_compute(&run_dir, &info.data, &train_scans, &cfg, opts.progress))?;
         if computed {
             println!(
                 "dataset statistics: neighbour limits {:?}, {:.0} points per scan after subsampling",
@@ -235,9 +247,12 @@ pub fn run(opts: TrainOptions) -> Result<Outcome, String> {
             );
         }
         if st.unknown_ids > 0 {
-            println!("  warning: {} labelled points have raw ids outside the SemanticKITTI table (ignored)", st.unknown_ids);
+            println!(
+                "  warning: {} labelled points have raw ids outside the SemanticKITTI table (ignored)",
+                st.unknown_ids
+            );
         }
-        (TrainState::new(&cfg)?, st)
+        (exec(&opts.pool, || TrainState::new(&cfg))?, st)
     };
     println!(
         "PanosterK preset '{}': {} parameters; {} steps, SGD lr {} (optimizer {:?})",
@@ -305,7 +320,7 @@ fn train_loop(
     let first = state.step;
     while state.step < total {
         let sample = loader.next_sample()?;
-        let rec = match train_step(state, &sample, cfg, stats) {
+        let rec = match exec(&opts.pool, || train_step(state, &sample, cfg, stats)) {
             Ok(r) => r,
             Err(StepError::NonFinite(m)) => {
                 bar.abandon();
@@ -341,13 +356,13 @@ fn train_loop(
         }
         let last_step = step == total;
         if cfg.run.validate_every > 0 && step % cfg.run.validate_every == 0 && !last_step {
-            let (s, secs) = validate(&state.model, cfg, stats, &periodic, false)?;
+            let (s, secs) = exec(&opts.pool, || validate(&state.model, cfg, stats, &periodic, false))?;
             say(scores_line(step, &s, secs));
             log.append(&Record::Valid(record(step, &s, secs)))?;
             keep_best(state, cfg, stats, run_dir, &s, step, &say)?;
         }
         if interrupt::requested() {
-            state.save(&last_path, cfg, stats, None)?;
+            exec(&opts.pool, || state.save(&last_path, cfg, stats, None))?;
             bar.abandon();
             println!(
                 "interrupted: checkpoint written at step {step} to {}; continue with --resume --out {}",
@@ -363,7 +378,7 @@ fn train_loop(
     }
     drop(loader);
     bar.finish_and_clear();
-    let (s, secs) = validate(&state.model, cfg, stats, valid_scans, opts.progress)?;
+    let (s, secs) = exec(&opts.pool, || validate(&state.model, cfg, stats, valid_scans, opts.progress))?;
     println!("{}", scores_line(state.step, &s, secs));
     log.append(&Record::Valid(record(state.step, &s, secs)))?;
     keep_best(state, cfg, stats, run_dir, &s, state.step, &|m| println!("{m}"))?;

@@ -9,7 +9,7 @@ use crate::config::{OptimizerKind, TrainConfig};
 use crate::data::DatasetStats;
 use crate::optim::{Adam, Optimizer, Sgd};
 use autograd::Tensor;
-use model::{ParamId, PanosterK};
+use model::{PanosterK, ParamId};
 use std::path::Path;
 
 /// Value of the `format` metadata of a training checkpoint.
@@ -24,7 +24,7 @@ pub struct TrainState {
     /// The network (weights and batch-norm statistics).
     pub model: PanosterK<f32>,
     /// The optimiser and its per-parameter state.
-    pub optimizer: Box<dyn Optimizer + Send>,
+    pub optimizer: Box<dyn Optimizer + Send + Sync>,
     /// Steps completed.
     pub step: u64,
     /// Best validation PQ so far and the step it was reached at.
@@ -32,7 +32,7 @@ pub struct TrainState {
 }
 
 /// A fresh optimiser of the configured kind for `model`.
-pub fn new_optimizer(cfg: &TrainConfig, model: &PanosterK<f32>) -> Box<dyn Optimizer + Send> {
+pub fn new_optimizer(cfg: &TrainConfig, model: &PanosterK<f32>) -> Box<dyn Optimizer + Send + Sync> {
     let ids = model.params().trainable();
     match cfg.optim.optimizer {
         OptimizerKind::Sgd => Box::new(Sgd::new(ids.len(), cfg.optim.momentum, cfg.optim.weight_decay)),
@@ -119,11 +119,10 @@ impl TrainState {
             let mut v = Vec::with_capacity(n);
             for i in 0..n {
                 let key = optim_key(&kind, &names, i, n);
-                let t = optim_tensors
-                    .iter()
-                    .find(|(k, _)| *k == key)
-                    .map(|(_, t)| t.clone())
-                    .ok_or_else(|| format!("{file}: no optimiser tensor '{key}' (saved with another optimiser?)"))?;
+                let t =
+                    optim_tensors.iter().find(|(k, _)| *k == key).map(|(_, t)| t.clone()).ok_or_else(|| {
+                        format!("{file}: no optimiser tensor '{key}' (saved with another optimiser?)")
+                    })?;
                 v.push(t);
             }
             restored.push((kind, v));

@@ -70,7 +70,8 @@ pub fn compute(root: &Path, scans: &[ScanRef], cfg: &TrainConfig, progress: bool
         .enumerate()
         .map(|(i, s)| {
             let raw = read_raw(s, true)?;
-            let mut p = subsample_scan(&raw, cfg.data.crop_radius, cfg.model.first_dl, &s.velodyne.display().to_string())?;
+            let mut p =
+                subsample_scan(&raw, cfg.data.crop_radius, cfg.model.first_dl, &s.velodyne.display().to_string())?;
             cap_points(&mut p, cfg.data.max_points, &mut DataRng::seed_from_u64(i as u64));
             let (train, _, unknown) = targets_of_labels(&p.labels);
             let mut counts = vec![0u64; model::loss::NUM_CLASSES];
