@@ -143,10 +143,17 @@ fn sigkill_never_leaves_a_corrupt_checkpoint() {
     }
     assert_eq!(kills, 6);
     eprintln!("{mid_write} of {kills} kills landed while a checkpoint was being written");
-    // The run still resumes after all that.
+    // The run still resumes after all that, and cleans up the temporary files the kills left.
     let done = steps_done(&run);
     let o = train(&["--resume", "--out", run.to_str().unwrap(), "--steps", &(done + 1).to_string()]);
     assert!(o.status.success(), "{}", text(&o));
+    let left: Vec<String> = std::fs::read_dir(&run)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.contains(".tmp"))
+        .collect();
+    assert!(left.is_empty(), "{left:?}");
 }
 
 #[test]

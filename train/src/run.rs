@@ -192,6 +192,18 @@ fn data_root(cfg: &TrainConfig, opts: &TrainOptions, saved: Option<RunInfo>) -> 
     Ok(RunInfo { data: dir, synthetic: true })
 }
 
+/// Removes temporary checkpoint files a killed run left behind (`.last.safetensors.tmp<pid>`); the
+/// checkpoints themselves are never partial, since they are renamed into place only once complete.
+fn remove_stale_temporaries(run_dir: &Path) {
+    let Ok(entries) = std::fs::read_dir(run_dir) else { return };
+    for e in entries.filter_map(|e| e.ok()) {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if name.starts_with('.') && name.contains(".safetensors.tmp") {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
+}
+
 /// Runs `panoster train` with `opts`.
 pub fn run(opts: TrainOptions) -> Result<Outcome, String> {
     let start = Instant::now();
@@ -215,6 +227,7 @@ pub fn run(opts: TrainOptions) -> Result<Outcome, String> {
         return Err(format!("{}: no checkpoint to resume from", last_path.display()));
     }
     std::fs::create_dir_all(&run_dir).map_err(|e| format!("{}: cannot create: {e}", run_dir.display()))?;
+    remove_stale_temporaries(&run_dir);
     let saved: Option<RunInfo> =
         std::fs::read_to_string(run_dir.join(RUN_FILE)).ok().and_then(|t| serde_json::from_str(&t).ok());
     let info = data_root(&cfg, &opts, saved)?;
