@@ -13,6 +13,23 @@ fn steps_done(run: &Path) -> usize {
     train_losses(run).len()
 }
 
+/// The learning check: a few dozen steps of the tiny preset on a small synthetic set make the
+/// total loss fall clearly (mean of the last 8 steps at most 85% of the first 8's).
+#[test]
+fn tiny_training_makes_the_loss_fall_clearly() {
+    let dir = temp_dir("learns");
+    let cfg = config(&dir, &[("run.checkpoint_every", "100")]);
+    let run = dir.join("run");
+    let o = train(&["--config", cfg.to_str().unwrap(), "--out", run.to_str().unwrap(), "--steps", "40"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let losses: Vec<f64> = train_losses(&run).iter().map(|r| r.1).collect();
+    assert_eq!(losses.len(), 40);
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let (first, last) = (mean(&losses[..8]), mean(&losses[32..]));
+    eprintln!("total loss: first 8 steps {first:.3}, last 8 steps {last:.3} ({:.0}%)", 100.0 * last / first);
+    assert!(last < 0.85 * first, "the loss did not fall clearly: {first:.3} -> {last:.3}");
+}
+
 #[test]
 fn resume_continues_bit_for_bit() {
     let dir = temp_dir("resume");

@@ -187,8 +187,7 @@ pub struct LossSettings {
     pub fragmentation: f64,
     /// The fragmentation's division.
     pub fragment_division: Division,
-    /// The fragmentation's columns. Measured on the synthetic validation set (see the run's README
-    /// figures in `train/src/config.rs` `tiny()`); the better of the two is the default.
+    /// The fragmentation's columns: `active` by default (see the measurement in [`TrainConfig::paper`]).
     pub fragment_columns: Columns,
     /// Objects with fewer points than this (after subsampling) are small (100).
     pub small_instance_points: usize,
@@ -278,7 +277,12 @@ impl TrainConfig {
                 impurity: 0.2,
                 fragmentation: 0.05,
                 fragment_division: Division::StopGradient,
-                fragment_columns: Columns::All,
+                // decisions.md item 8, measured: with `all`, the default tiny run on the synthetic data
+                // stopped at step 163 on a NaN gradient (validation at its step-150 checkpoint: PQ 0.010,
+                // mIoU 0.065), and so did the real-scan overfitting run at step 92: the ~50 unused columns'
+                // maxima are pushed towards 0 until their 1/(N S) gradient overflows. With `active` the same
+                // run finished (see the training README for its PQ / RQ_th). So `active` is the default.
+                fragment_columns: Columns::Active,
                 small_instance_points: 100,
                 small_instance_factor: 3.0,
             },
@@ -304,11 +308,15 @@ impl TrainConfig {
         // decisions.md item 9: a small budget takes a coarser first grid, not a random subset (which would
         // thin the neighbourhoods): 0.2 m gives about 21k points per 50 m synthetic scan.
         c.model.first_dl = 0.2;
-        c.run.steps = 600;
+        // The 10-minute budget: 800 steps (20 passes over the 40 synthetic training scans) at a larger
+        // learning rate than KPConv's 1e-2, decayed smoothly by x0.1 over the run. In a side-by-side sweep of
+        // 100 steps, SGD lr 0.1 reached validation mIoU 0.13 where lr 0.01 reached 0.04 and Adam 3e-3 0.06.
+        c.run.steps = 800;
         c.run.validate_every = 200;
         c.run.validate_scans = 0;
         c.run.checkpoint_every = 50;
-        c.optim.lr_decay_steps = 600;
+        c.optim.lr = 0.1;
+        c.optim.lr_decay_steps = 800;
         c.optim.lr_decay_every = 1;
         c.data.calibration_scans = 20;
         c

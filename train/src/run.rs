@@ -244,7 +244,7 @@ pub fn run(opts: TrainOptions) -> Result<Outcome, String> {
         cfg.data.valid_split
     );
     if skipped + vskipped > 0 {
-        println!("  note: {} scans without a label file were skipped", skipped + vskipped);
+        println!("  note: scans without a label file are skipped ({skipped} in training, {vskipped} in validation)");
     }
     let (mut state, stats) = if opts.resume {
         let (s, st) = exec(&opts.pool, || TrainState::load(&last_path, &cfg))?;
@@ -359,7 +359,7 @@ fn train_loop(
             pts / 1000.0
         ));
         bar.set_position(step);
-        if !terminal && opts.progress && (step % text_every == 0 || step == first + 1) {
+        if !terminal && opts.progress && (step.is_multiple_of(text_every) || step == first + 1) {
             let per = started.elapsed().as_secs_f64() / (step - first) as f64;
             println!(
                 "step {step}/{total}: loss {:.3} (ce {:.3} lov {:.3} imp {:.3} fr {:.3}) lr {:.2e} {:.1}k pts/s ETA {:.0} s",
@@ -368,7 +368,7 @@ fn train_loop(
             );
         }
         let last_step = step == total;
-        if cfg.run.validate_every > 0 && step % cfg.run.validate_every == 0 && !last_step {
+        if cfg.run.validate_every > 0 && step.is_multiple_of(cfg.run.validate_every) && !last_step {
             let (s, secs) = exec(&opts.pool, || validate(&state.model, cfg, stats, &periodic, false))?;
             say(scores_line(step, &s, secs));
             log.append(&Record::Valid(record(step, &s, secs)))?;
@@ -384,7 +384,7 @@ fn train_loop(
             );
             return Ok((true, None));
         }
-        if step % cfg.run.checkpoint_every == 0 && !last_step {
+        if step.is_multiple_of(cfg.run.checkpoint_every) && !last_step {
             state.save(&last_path, cfg, stats, None)?;
             saved_step = Some(step);
         }

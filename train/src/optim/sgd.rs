@@ -81,8 +81,8 @@ mod tests {
                 vr[i] = if step == 0 { d } else { mu * vr[i] + d };
                 pr[i] -= lr * vr[i];
             }
-            for i in 0..2 {
-                assert!((p[0].data()[i] as f64 - pr[i]).abs() < 1e-6, "step {step}: {} vs {}", p[0].data()[i], pr[i]);
+            for (got, want) in p[0].data().iter().zip(&pr) {
+                assert!((*got as f64 - want).abs() < 1e-6, "step {step}: {got} vs {want}");
             }
         }
         // Saving and restoring the state continues identically.
