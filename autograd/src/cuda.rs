@@ -247,7 +247,11 @@ pub fn gemm<T: CublasFloat>(
 ) -> Result<(), String> {
     let Some(Ok(state)) = STATE.get() else { return Err("CUDA is not initialised".into()) };
     let mut st = state.lock().map_err(|_| "CUDA state poisoned".to_string())?;
-    let (da, db, dc) = (st.buffer(0, std::mem::size_of_val(a))?, st.buffer(1, std::mem::size_of_val(b))?, st.buffer(2, std::mem::size_of_val(c))?);
+    let (da, db, dc) = (
+        st.buffer(0, std::mem::size_of_val(a))?,
+        st.buffer(1, std::mem::size_of_val(b))?,
+        st.buffer(2, std::mem::size_of_val(c))?,
+    );
     let (zero, one) = T::consts();
     let to_int = |v: usize| c_int::try_from(v).map_err(|_| format!("GEMM dimension {v} exceeds cuBLAS's int range"));
     let (mi, ni, ki) = (to_int(m)?, to_int(n)?, to_int(k)?);

@@ -12,7 +12,12 @@ fn main() {
             let out = model.forward(None, &sample.pyramid, &sample.features, mode).unwrap();
             let p = model::panoptic_fusion(out.sem_logits.value(), out.inst_logits.value()).unwrap();
             let (mut ok, mut n) = (0, 0);
-            for (a, &b) in p.semantic.iter().zip(&sample.train_ids) { if b > 0 { n += 1; ok += (*a == b) as usize; } }
+            for (a, &b) in p.semantic.iter().zip(&sample.train_ids) {
+                if b > 0 {
+                    n += 1;
+                    ok += (*a == b) as usize;
+                }
+            }
             println!("step {step} scan {} {:?}: accuracy {:.3}", s.frame, mode, ok as f64 / n as f64);
         }
     }

@@ -211,6 +211,9 @@ pub struct RunConfig {
     pub checkpoint_every: u64,
     /// Minimum size of an unmatched segment in the panoptic metric (the benchmark's 50).
     pub min_points: u32,
+    /// Training scans the batch-norm running statistics are re-estimated on before each validation
+    /// (see `bn_recalibration`; 0 keeps KPConv's running averages).
+    pub bn_recalibration_scans: usize,
 }
 
 /// The synthetic dataset made when no `--data` is given.
@@ -293,6 +296,7 @@ impl TrainConfig {
                 validate_scans: 200,
                 checkpoint_every: 500,
                 min_points: 50,
+                bn_recalibration_scans: 16,
             },
             synthetic: SyntheticConfig { seed: 0, train_scans: 40, valid_scans: 8 },
         }

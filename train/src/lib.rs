@@ -4,6 +4,7 @@
 //! - [`infer::run`] is `panoster infer`: whole-scan predictions in the official layout.
 //! - [`data`]: the input pipeline; [`step`]: one training step; [`state`]: checkpointed training state.
 
+pub mod bn_recalibration;
 pub mod checkpoint;
 pub mod config;
 pub mod curves;

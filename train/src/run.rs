@@ -6,6 +6,7 @@
 //! `metrics.jsonl`, `curves.svg`, `last.safetensors`, `best.safetensors` (best validation PQ) and
 //! `scores.json` (the final validation in the `panoster eval --json` format).
 
+use crate::bn_recalibration::recalibrate;
 use crate::config::TrainConfig;
 use crate::curves::{render_svg, CURVES_FILE};
 use crate::data::loader::Loader;
@@ -329,6 +330,8 @@ fn train_loop(
     );
     let mut saved_step = if opts.resume { Some(state.step) } else { None };
     let periodic = spread(valid_scans, cfg.run.validate_scans);
+    let calibration = spread(train_scans, cfg.run.bn_recalibration_scans.max(1));
+    let calibration = if cfg.run.bn_recalibration_scans == 0 { Vec::new() } else { calibration };
     let started = Instant::now();
     let first = state.step;
     while state.step < total {
@@ -369,6 +372,7 @@ fn train_loop(
         }
         let last_step = step == total;
         if cfg.run.validate_every > 0 && step.is_multiple_of(cfg.run.validate_every) && !last_step {
+            exec(&opts.pool, || recalibrate(&mut state.model, cfg, stats, &calibration))?;
             let (s, secs) = exec(&opts.pool, || validate(&state.model, cfg, stats, &periodic, false))?;
             say(scores_line(step, &s, secs));
             log.append(&Record::Valid(record(step, &s, secs)))?;
@@ -391,6 +395,7 @@ fn train_loop(
     }
     drop(loader);
     bar.finish_and_clear();
+    exec(&opts.pool, || recalibrate(&mut state.model, cfg, stats, &calibration))?;
     let (s, secs) = exec(&opts.pool, || validate(&state.model, cfg, stats, valid_scans, opts.progress))?;
     println!("{}", scores_line(state.step, &s, secs));
     log.append(&Record::Valid(record(state.step, &s, secs)))?;

@@ -1,0 +1,80 @@
+//! Batch-norm statistics re-estimated for the current weights before each validation ("precise BN").
+//!
+//! Why: training normalises with each scan's own statistics, evaluation with the running statistics, an
+//! exponential average with momentum 0.02 (KPConv) over the last ~50 steps, taken while the weights were
+//! still moving. Measured on the real-scan overfitting run (tiny, step 300): layer-0 accuracy 98.6% with
+//! batch statistics but 83.7% with the running ones. So before validating, every running mean and variance
+//! is replaced by the average over a fixed set of training scans of the batch statistics the current
+//! weights produce (no augmentation, no tape). Training itself never reads the running statistics (it
+//! normalises with batch statistics), so this changes no training loss and a resumed run stays bit for bit.
+
+use crate::config::TrainConfig;
+use crate::data::loader::eval_sample;
+use crate::data::DatasetStats;
+use autograd::{no_grad, Tensor};
+use eval::kitti::ScanRef;
+use model::nn::batch_norm::BN_MOMENTUM;
+use model::{Mode, PanosterK, ParamId};
+use std::collections::BTreeMap;
+
+/// Replaces the running statistics of `model` by the mean batch statistics over `scans`.
+pub fn recalibrate(
+    model: &mut PanosterK<f32>,
+    cfg: &TrainConfig,
+    stats: &DatasetStats,
+    scans: &[ScanRef],
+) -> Result<(), String> {
+    if scans.is_empty() {
+        return Ok(());
+    }
+    let pyramid = cfg.pyramid_config(stats.neighbor_limits.clone());
+    let mut sums: BTreeMap<ParamId, Vec<f64>> = BTreeMap::new();
+    let mut zeroed = model.clone();
+    let mut ids: Option<Vec<ParamId>> = None;
+    for s in scans {
+        let (sample, _) = eval_sample(s, cfg, &pyramid, false)?;
+        let updates = {
+            let _g = no_grad();
+            zeroed
+                .forward(None, &sample.pyramid, &sample.features, Mode::Train)
+                .map_err(|e| format!("batch-norm recalibration on {}: {e}", s.velodyne.display()))?
+                .buffer_updates
+        };
+        if ids.is_none() {
+            // The running statistics are the buffers a training pass updates: zero them, so that an update
+            // `(1 - m) running + m batch` yields `m batch` exactly.
+            let list: Vec<ParamId> = updates.iter().map(|(id, _)| *id).collect();
+            for &id in &list {
+                let shape = zeroed.params().value(id).shape().to_vec();
+                zeroed.params_mut().set(id, Tensor::zeros(&shape)).map_err(|e| e.to_string())?;
+            }
+            ids = Some(list);
+            // Redo this scan with the zeroed statistics.
+            let _g = no_grad();
+            let again = zeroed
+                .forward(None, &sample.pyramid, &sample.features, Mode::Train)
+                .map_err(|e| e.to_string())?
+                .buffer_updates;
+            accumulate(&mut sums, again);
+            continue;
+        }
+        accumulate(&mut sums, updates);
+    }
+    let n = scans.len() as f64;
+    for (id, sum) in sums {
+        let shape = model.params().value(id).shape().to_vec();
+        let v: Vec<f32> = sum.iter().map(|s| (s / BN_MOMENTUM / n) as f32).collect();
+        let t = Tensor::new(v, &shape).map_err(|e| e.to_string())?;
+        model.params_mut().set(id, t).map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+fn accumulate(sums: &mut BTreeMap<ParamId, Vec<f64>>, updates: Vec<(ParamId, Tensor<f32>)>) {
+    for (id, t) in updates {
+        let e = sums.entry(id).or_insert_with(|| vec![0.0; t.numel()]);
+        for (a, &v) in e.iter_mut().zip(t.data()) {
+            *a += v as f64;
+        }
+    }
+}
