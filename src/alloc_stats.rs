@@ -40,6 +40,11 @@ unsafe impl GlobalAlloc for CountingAlloc {
     }
 }
 
+/// Bytes currently allocated on the heap.
+pub fn live_bytes() -> usize {
+    LIVE.load(Ordering::Relaxed)
+}
+
 /// Resets the peak to the current live size and returns that baseline.
 pub fn reset_peak() -> usize {
     let now = LIVE.load(Ordering::Relaxed);
