@@ -53,13 +53,13 @@ impl PanosterConfig {
         }
     }
 
-    /// A small network for quick runs on 2 cores: the same 5-layer structure with one `resnetb` per
-    /// layer, 32 channels at layer 0 (512 at layer 4) and 32-channel heads, about 1.29 M parameters. One
-    /// training step on a ~20k-point scan takes about 0.65 s on 2 shared cores (`examples/step.rs`).
-    /// The geometry is the paper's (dl_0 = 0.06 m): get a 20k-point scan by cropping (about 8 m on
-    /// SemanticKITTI) or set a coarser `first_dl` for both the network and its pyramid.
+    /// A small network for quick runs on 2 cores, the sizes of `panoster train --preset tiny`: the same
+    /// 5-layer structure with one `resnetb` per layer, 16 channels at layer 0 (256 at layer 4) and
+    /// 32-channel heads, 328,687 parameters. The geometry here is the paper's (dl_0 = 0.06 m); the
+    /// training preset sets a coarser `first_dl` (0.2 m, about 21k points per scan) for both the network
+    /// and its pyramid.
     pub fn tiny() -> Self {
-        PanosterConfig { first_features: 32, resnet_blocks: vec![1, 1, 1, 1, 1], head_features: 32, ..Self::paper() }
+        PanosterConfig { first_features: 16, resnet_blocks: vec![1, 1, 1, 1, 1], head_features: 32, ..Self::paper() }
     }
 
     /// The preset called `name` (`paper` or `tiny`).

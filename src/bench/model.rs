@@ -1,8 +1,56 @@
-//! `panoster bench` entries of the `model` crate.
+//! `panoster bench` entries of the `model` crate: `forward-paper` and `forward-tiny`, one inference forward
+//! pass (no tape, evaluation-mode batch norm, both heads) of a freshly initialised PanosterK on the same
+//! 80k-point scan as the `train-step-*` entries, with its time, peak extra heap and peak resident memory.
 
-use super::Entry;
+use super::train::{bench_setup, peak_rss, reset_peak_rss};
+use super::{time_it, Ctx, Entry, Measurement};
+use serde_json::json;
+use train::state::TrainState;
 
 /// This crate's entries.
 pub fn entries() -> Vec<Entry> {
-    Vec::new()
+    vec![
+        Entry { name: "forward-tiny", group: "model", run: tiny },
+        Entry { name: "forward-paper", group: "model", run: paper },
+    ]
+}
+
+fn run(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>, String> {
+    let (cfg, sample, _, source) = bench_setup(ctx, preset)?;
+    let state = TrainState::new(&cfg)?;
+    let model = &state.model;
+    let forward = || {
+        let _g = autograd::no_grad();
+        model.forward(None, &sample.pyramid, &sample.features, model::Mode::Eval).map(|o| o.sem_logits.value().clone())
+    };
+    // One untimed pass: faer's per-thread workspaces and the pools are set up on first use.
+    forward().map_err(|e| e.to_string())?;
+    let rss_ok = reset_peak_rss();
+    let mut failed = None;
+    let t = time_it(ctx, || {
+        if let Err(e) = forward() {
+            failed = Some(e.to_string());
+        }
+    });
+    if let Some(e) = failed {
+        return Err(format!("forward-{preset}: {e}"));
+    }
+    let params = json!({
+        "preset": preset,
+        "points": sample.len(),
+        "layers": sample.pyramid.sizes(),
+        "scan": source,
+        "parameters": model.num_parameters(),
+        "peak_rss_mib": if rss_ok { peak_rss().map(|b| b as f64 / (1u64 << 20) as f64) } else { None },
+    });
+    let name = if preset == "paper" { "forward-paper" } else { "forward-tiny" };
+    Ok(vec![Measurement::new(name, params, ctx.threads, t).items(sample.len() as f64, "points")])
+}
+
+fn tiny(ctx: &Ctx) -> Result<Vec<Measurement>, String> {
+    run(ctx, "tiny")
+}
+
+fn paper(ctx: &Ctx) -> Result<Vec<Measurement>, String> {
+    run(ctx, "paper")
 }

@@ -1,4 +1,4 @@
-//! `panoster bench` entries of the `train` crate: the memory of whole training steps (forward, losses,
+//! `panoster bench` entries of the `train` crate (`train-step-tiny`, `train-step-paper`): time and memory of whole training steps (forward, losses,
 //! backward, clipping, SGD update, exactly `train::step::train_step`) of the `tiny` and `paper` presets on an
 //! 80k-point scan, and whether the live heap grows from step to step (it must not: the tape is consumed by
 //! backward, so a step frees everything it made).
@@ -12,19 +12,19 @@ use crate::alloc_stats;
 use rand::SeedableRng;
 use serde_json::json;
 use train::config::TrainConfig;
-use train::data::{build_sample, prepare, DatasetStats, RawScan};
+use train::data::{build_sample, prepare, DatasetStats, RawScan, Sample};
 use train::state::TrainState;
 
 /// This crate's entries.
 pub fn entries() -> Vec<Entry> {
     vec![
-        Entry { name: "train-memory-tiny", group: "train", run: tiny },
-        Entry { name: "train-memory-paper", group: "train", run: paper },
+        Entry { name: "train-step-tiny", group: "train", run: tiny },
+        Entry { name: "train-step-paper", group: "train", run: paper },
     ]
 }
 
 /// Peak resident set size of the process since the last [`reset_peak_rss`], bytes (Linux; None elsewhere).
-fn peak_rss() -> Option<usize> {
+pub(super) fn peak_rss() -> Option<usize> {
     let s = std::fs::read_to_string("/proc/self/status").ok()?;
     let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
     let kb: usize = line.split_whitespace().nth(1)?.parse().ok()?;
@@ -32,7 +32,7 @@ fn peak_rss() -> Option<usize> {
 }
 
 /// Resets the kernel's peak-RSS counter (writing 5 to `/proc/self/clear_refs`).
-fn reset_peak_rss() -> bool {
+pub(super) fn reset_peak_rss() -> bool {
     std::fs::write("/proc/self/clear_refs", "5").is_ok()
 }
 
@@ -47,7 +47,12 @@ fn bench_scan(ctx: &Ctx) -> Result<(RawScan, &'static str), String> {
     Ok((RawScan { xyz: scan.xyz, remission: scan.remission, labels }, "synthetic seed 1"))
 }
 
-fn run(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>, String> {
+/// The benchmark input of `preset`: its config at dl_0 = 0.06 m, one augmented 80k-point sample, and
+/// dataset statistics with unit class weights and the default neighbour limits.
+pub(super) fn bench_setup(
+    ctx: &Ctx,
+    preset: &str,
+) -> Result<(TrainConfig, Sample, DatasetStats, &'static str), String> {
     let mut cfg = TrainConfig::preset(preset)?;
     cfg.model.first_dl = 0.06;
     let (raw, source) = bench_scan(ctx)?;
@@ -66,6 +71,11 @@ fn run(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>, String> {
         mean_points: sample.len() as f64,
         unknown_ids: 0,
     };
+    Ok((cfg, sample, stats, source))
+}
+
+fn run(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>, String> {
+    let (cfg, sample, stats, source) = bench_setup(ctx, preset)?;
     let mut state = TrainState::new(&cfg)?;
     // One untimed step first, so the optimiser's momentum buffers exist (they are part of the steady state).
     train::step::train_step(&mut state, &sample, &cfg, &stats).map_err(|e| e.to_string())?;
@@ -99,7 +109,7 @@ fn run(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>, String> {
         "live_heap_growth_bytes": growth,
         "live_heap_after_each_step_mib": live.iter().map(|&b| (b as f64 / (1u64 << 20) as f64 * 100.0).round() / 100.0).collect::<Vec<_>>(),
     });
-    let name = if preset == "paper" { "train-memory-paper" } else { "train-memory-tiny" };
+    let name = if preset == "paper" { "train-step-paper" } else { "train-step-tiny" };
     Ok(vec![Measurement::new(name, params, ctx.threads, t).items(sample.len() as f64, "points")])
 }
 

@@ -21,6 +21,10 @@ pub struct InferArgs {
     /// Apply the paper's post-processing (post_cyclists, post_splitter, post_merger).
     #[arg(long)]
     pub post: bool,
+    /// Where the GEMMs run: cpu, cuda, or auto (cuda when this build has the `cuda` feature and a GPU
+    /// answers, else cpu with a one-line notice).
+    #[arg(long, default_value = "auto")]
+    pub device: String,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -28,6 +32,7 @@ pub struct InferArgs {
 
 /// Runs `panoster infer`.
 pub fn run(args: InferArgs) -> Result<(), String> {
+    crate::cmd::select_device(&args.device)?;
     let pool = crate::cmd::thread_pool(args.threads)?;
     let opts = train::infer::InferOptions {
         checkpoint: args.checkpoint,

@@ -38,6 +38,10 @@ pub struct TrainArgs {
     /// Folder of the synthetic dataset cache.
     #[arg(long, default_value = ".panoster-cache")]
     pub cache: PathBuf,
+    /// Where the GEMMs run: cpu, cuda, or auto (cuda when this build has the `cuda` feature and a GPU
+    /// answers, else cpu with a one-line notice).
+    #[arg(long, default_value = "auto")]
+    pub device: String,
     /// No progress bars or per-step lines (the summary is still printed).
     #[arg(long)]
     pub quiet: bool,
@@ -45,6 +49,7 @@ pub struct TrainArgs {
 
 /// Runs `panoster train`.
 pub fn run(args: TrainArgs) -> Result<(), String> {
+    crate::cmd::select_device(&args.device)?;
     let pool = Arc::new(crate::cmd::thread_pool(args.threads)?);
     let opts = train::run::TrainOptions {
         data: args.data,

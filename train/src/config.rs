@@ -504,6 +504,11 @@ mod tests {
             assert_eq!(TrainConfig::from_toml(&text, Path::new("x.toml")).unwrap(), c);
         }
         assert_eq!(TrainConfig::paper().model_config().parameter_count(), 22_562_767);
+        assert_eq!(TrainConfig::tiny().model_config().parameter_count(), 328_687);
+        // The model crate's presets are the same networks (up to the training grid of `tiny`).
+        let tiny = model::config::PanosterConfig { first_dl: 0.2, ..model::config::PanosterConfig::tiny() };
+        assert_eq!(TrainConfig::tiny().model_config(), tiny);
+        assert_eq!(TrainConfig::paper().model_config(), model::config::PanosterConfig::paper());
     }
 
     #[test]
