@@ -312,15 +312,17 @@ impl TrainConfig {
         // decisions.md item 9: a small budget takes a coarser first grid, not a random subset (which would
         // thin the neighbourhoods): 0.2 m gives about 21k points per 50 m synthetic scan.
         c.model.first_dl = 0.2;
-        // The 10-minute budget: 800 steps (20 passes over the 40 synthetic training scans) at a larger
-        // learning rate than KPConv's 1e-2, decayed smoothly by x0.1 over the run. In a side-by-side sweep of
-        // 100 steps, SGD lr 0.1 reached validation mIoU 0.13 where lr 0.01 reached 0.04 and Adam 3e-3 0.06.
-        c.run.steps = 800;
-        c.run.validate_every = 200;
+        // The 10-minute budget: 1600 steps (40 passes over the 40 synthetic training scans, about 0.33 s
+        // each on 2 cores) at a larger learning rate than KPConv's 1e-2, decayed smoothly by x0.1 over the
+        // run. In a side-by-side sweep of 100 steps, SGD lr 0.1 reached validation mIoU 0.13 where lr 0.01
+        // reached 0.04 and Adam 3e-3 0.06. Measured on the default data: 800 steps (4.5 min) ended at
+        // validation PQ 0.215, mIoU 0.377; 1600 steps (7.4 min) at PQ 0.281, mIoU 0.465.
+        c.run.steps = 1600;
+        c.run.validate_every = 400;
         c.run.validate_scans = 0;
         c.run.checkpoint_every = 50;
         c.optim.lr = 0.1;
-        c.optim.lr_decay_steps = 800;
+        c.optim.lr_decay_steps = 1600;
         c.optim.lr_decay_every = 1;
         c.data.calibration_scans = 20;
         c
