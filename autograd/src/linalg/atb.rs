@@ -93,44 +93,10 @@ fn blocked<const MR: usize, const NR: usize>(
     }
 }
 
-/// The register tiles, with explicit intrinsics: 8 x 32 (16 zmm accumulators) for AVX-512, 6 x 16 (12 ymm)
-/// for AVX2. Written out because LLVM's auto-vectorised tile spilled its accumulators.
+/// The AVX2 register tile, with explicit intrinsics: 6 x 16 (12 ymm accumulators). Written out because LLVM's auto-vectorised tile spilled its accumulators.
 #[cfg(target_arch = "x86_64")]
 mod x86 {
     use std::arch::x86_64::*;
-
-    #[target_feature(enable = "avx512f")]
-    pub unsafe fn tile_8x32(
-        kc: usize,
-        a: *const f32,
-        lda: usize,
-        b: *const f32,
-        ldb: usize,
-        alpha: f32,
-        c: *mut f32,
-        ldc: usize,
-    ) {
-        unsafe {
-            let mut acc = [[_mm512_setzero_ps(); 2]; 8];
-            for p in 0..kc {
-                let bp = b.add(p * ldb);
-                let (b0, b1) = (_mm512_loadu_ps(bp), _mm512_loadu_ps(bp.add(16)));
-                let ap = a.add(p * lda);
-                for (r, row) in acc.iter_mut().enumerate() {
-                    let av = _mm512_set1_ps(*ap.add(r));
-                    row[0] = _mm512_fmadd_ps(av, b0, row[0]);
-                    row[1] = _mm512_fmadd_ps(av, b1, row[1]);
-                }
-            }
-            let al = _mm512_set1_ps(alpha);
-            for (r, row) in acc.iter().enumerate() {
-                for (h, v) in row.iter().enumerate() {
-                    let dst = c.add(r * ldc + 16 * h);
-                    _mm512_storeu_ps(dst, _mm512_fmadd_ps(al, *v, _mm512_loadu_ps(dst)));
-                }
-            }
-        }
-    }
 
     #[target_feature(enable = "avx2,fma")]
     pub unsafe fn tile_6x16(
@@ -160,6 +126,166 @@ mod x86 {
                 for (h, v) in row.iter().enumerate() {
                     let dst = c.add(r * ldc + 8 * h);
                     _mm256_storeu_ps(dst, _mm256_fmadd_ps(al, *v, _mm256_loadu_ps(dst)));
+                }
+            }
+        }
+    }
+}
+
+/// The AVX-512 path: a 6 x 64 register tile (24 zmm accumulators, four `B` vectors and six broadcasts of
+/// `A` per reduction step), `KC = 128` so that the `KC x 64` block of `B` the tiles share stays in L1,
+/// `A` packed per block into zero-padded 6-wide panels, and masked loads and stores for the columns of a
+/// last partial tile (so edges run through the vector kernel too). While a block is computed, its tiles
+/// prefetch the next block of `A` and `B` into L2: packing then reads L2 instead of waiting on memory.
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    use std::arch::x86_64::*;
+
+    /// Rows of `C` (columns of `A`) per tile.
+    pub const MR: usize = 6;
+    /// Columns of `C` per tile: four zmm vectors.
+    pub const NR: usize = 64;
+    /// Reduction rows per cache block.
+    pub const KC: usize = 128;
+
+    /// `C[rows, cols] += alpha * panel^T B` for one tile: `a` is a packed `[kc][MR]` panel (zero-padded
+    /// past `rows`), `b` has `16 (NV - 1) < cols <= 16 NV` valid columns (`mask` selects those of the last
+    /// vector). Prefetches `npf` lines from `pf` (64 bytes apart) on the way.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    unsafe fn tile<const NV: usize>(
+        kc: usize,
+        a: *const f32,
+        b: *const f32,
+        ldb: usize,
+        mask: __mmask16,
+        rows: usize,
+        alpha: f32,
+        c: *mut f32,
+        ldc: usize,
+        pf: *const u8,
+        npf: usize,
+    ) {
+        unsafe {
+            let mut acc = [[_mm512_setzero_ps(); NV]; MR];
+            for p in 0..kc {
+                if p < npf {
+                    _mm_prefetch::<_MM_HINT_T1>(pf.wrapping_add(64 * p) as *const i8);
+                }
+                let bp = b.add(p * ldb);
+                let mut bv = [_mm512_setzero_ps(); NV];
+                for (v, x) in bv.iter_mut().enumerate() {
+                    *x = if v + 1 == NV {
+                        _mm512_maskz_loadu_ps(mask, bp.add(16 * v))
+                    } else {
+                        _mm512_loadu_ps(bp.add(16 * v))
+                    };
+                }
+                let ap = a.add(p * MR);
+                for (r, row) in acc.iter_mut().enumerate() {
+                    let av = _mm512_set1_ps(*ap.add(r));
+                    for (x, y) in row.iter_mut().zip(bv.iter()) {
+                        *x = _mm512_fmadd_ps(av, *y, *x);
+                    }
+                }
+            }
+            let al = _mm512_set1_ps(alpha);
+            for (r, row) in acc.iter().enumerate() {
+                if r < rows {
+                    for (v, x) in row.iter().enumerate() {
+                        let m = if v + 1 == NV { mask } else { 0xffff };
+                        let dst = c.add(r * ldc + 16 * v);
+                        _mm512_mask_storeu_ps(dst, m, _mm512_fmadd_ps(al, *x, _mm512_maskz_loadu_ps(m, dst)));
+                    }
+                }
+            }
+        }
+    }
+
+    /// A tile kernel: `(kc, panel, b, ldb, mask, rows, alpha, c, ldc, prefetch from, lines to prefetch)`.
+    type Tile = unsafe fn(usize, *const f32, *const f32, usize, __mmask16, usize, f32, *mut f32, usize, *const u8, usize);
+
+    /// Packs rows `0..kc` of `a` (`[kc, m]`, row-major) into `MR`-wide panels:
+    /// `panel[(t kc + p) MR + r] = a[p m + t MR + r]`, zero past column `m`.
+    #[inline]
+    fn pack(kc: usize, m: usize, a: &[f32], panel: &mut [f32]) {
+        let (full, rem) = (m / MR, m % MR);
+        for p in 0..kc {
+            let row = &a[p * m..(p + 1) * m];
+            for (t, src) in row.chunks_exact(MR).enumerate() {
+                let at = (t * kc + p) * MR;
+                let dst: &mut [f32; MR] = (&mut panel[at..at + MR]).try_into().unwrap();
+                *dst = src.try_into().unwrap();
+            }
+            if rem > 0 {
+                let at = (full * kc + p) * MR;
+                let dst = &mut panel[at..at + MR];
+                dst[..rem].copy_from_slice(&row[full * MR..]);
+                dst[rem..].fill(0.0);
+            }
+        }
+    }
+
+    /// `c += alpha a^T b`, as [`super::atb_f32`].
+    #[target_feature(enable = "avx512f")]
+    pub unsafe fn blocked(m: usize, n: usize, k: usize, a: &[f32], b: &[f32], alpha: f32, c: &mut [f32]) {
+        if m == 0 || n == 0 {
+            return;
+        }
+        let tiles = m.div_ceil(MR);
+        let chunks = n.div_ceil(NR);
+        let mut panel = vec![0f32; tiles * MR * KC];
+        for p0 in (0..k).step_by(KC) {
+            let kc = KC.min(k - p0);
+            pack(kc, m, &a[p0 * m..], &mut panel);
+            // The next block, as lines to prefetch: first its rows of A, then those of B (each contiguous).
+            let next = p0 + kc;
+            let nkc = KC.min(k - next);
+            let (pa, pb) = (a[next * m..].as_ptr() as *const u8, b[next * n..].as_ptr() as *const u8);
+            let (la, lb) = ((nkc * m * 4).div_ceil(64), (nkc * n * 4).div_ceil(64));
+            let quota = (la + lb).div_ceil(tiles * chunks);
+            let mut call = 0;
+            for jc in 0..chunks {
+                let j0 = jc * NR;
+                let cols = NR.min(n - j0);
+                let nv = cols.div_ceil(16);
+                let last = cols - 16 * (nv - 1);
+                let mask: __mmask16 = if last == 16 { 0xffff } else { (1u16 << last) - 1 };
+                let kernel: Tile = match nv {
+                    1 => tile::<1>,
+                    2 => tile::<2>,
+                    3 => tile::<3>,
+                    _ => tile::<4>,
+                };
+                for t in 0..tiles {
+                    let rows = MR.min(m - t * MR);
+                    let start = call * quota;
+                    call += 1;
+                    let (pf, npf) = if start < la {
+                        (pa.wrapping_add(64 * start), quota.min(la - start))
+                    } else if start - la < lb {
+                        (pb.wrapping_add(64 * (start - la)), quota.min(lb - (start - la)))
+                    } else {
+                        (pa, 0)
+                    };
+                    // SAFETY: the panel holds kc x MR values for tile t; B has kc rows of `cols` valid
+                    // columns from (p0, j0) (the rest are masked off); C has `rows` rows of `cols` columns
+                    // from (t MR, j0); prefetches never fault.
+                    unsafe {
+                        kernel(
+                            kc,
+                            panel[t * kc * MR..].as_ptr(),
+                            b[p0 * n + j0..].as_ptr(),
+                            n,
+                            mask,
+                            rows,
+                            alpha,
+                            c[t * MR * n + j0..].as_mut_ptr(),
+                            n,
+                            pf,
+                            npf,
+                        )
+                    }
                 }
             }
         }
@@ -233,7 +359,8 @@ pub fn atb_f32(m: usize, n: usize, k: usize, a: &[f32], b: &[f32], alpha: f32, c
     {
         // The tiles are only called after checking that the CPU has their features.
         if std::arch::is_x86_feature_detected!("avx512f") {
-            return blocked_with(8, 32, x86::tile_8x32, m, n, k, a, b, alpha, c);
+            // SAFETY: the CPU has AVX-512F; the slice lengths were checked above.
+            return unsafe { avx512::blocked(m, n, k, a, b, alpha, c) };
         }
         if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
             return blocked_with(6, 16, x86::tile_6x16, m, n, k, a, b, alpha, c);
