@@ -156,6 +156,7 @@ mod avx512 {
     unsafe fn tile<const NV: usize>(
         kc: usize,
         a: *const f32,
+        lda: usize,
         b: *const f32,
         ldb: usize,
         mask: __mmask16,
@@ -181,7 +182,7 @@ mod avx512 {
                         _mm512_loadu_ps(bp.add(16 * v))
                     };
                 }
-                let ap = a.add(p * MR);
+                let ap = a.add(p * lda);
                 for (r, row) in acc.iter_mut().enumerate() {
                     let av = _mm512_set1_ps(*ap.add(r));
                     for (x, y) in row.iter_mut().zip(bv.iter()) {
@@ -203,26 +204,16 @@ mod avx512 {
     }
 
     /// A tile kernel: `(kc, panel, b, ldb, mask, rows, alpha, c, ldc, prefetch from, lines to prefetch)`.
-    type Tile = unsafe fn(usize, *const f32, *const f32, usize, __mmask16, usize, f32, *mut f32, usize, *const u8, usize);
+    type Tile = unsafe fn(usize, *const f32, usize, *const f32, usize, __mmask16, usize, f32, *mut f32, usize, *const u8, usize);
 
-    /// Packs rows `0..kc` of `a` (`[kc, m]`, row-major) into `MR`-wide panels:
-    /// `panel[(t kc + p) MR + r] = a[p m + t MR + r]`, zero past column `m`.
-    #[inline]
-    fn pack(kc: usize, m: usize, a: &[f32], panel: &mut [f32]) {
-        let (full, rem) = (m / MR, m % MR);
+    /// Packs the last, partial `MR` columns of rows `0..kc` of `a` (`[kc, m]`, row-major), zero-padded:
+    /// `panel[p MR + r] = a[p m + (m / MR) MR + r]`.
+    fn pack_tail(kc: usize, m: usize, a: &[f32], panel: &mut [f32]) {
+        let (i0, rem) = (m / MR * MR, m % MR);
         for p in 0..kc {
-            let row = &a[p * m..(p + 1) * m];
-            for (t, src) in row.chunks_exact(MR).enumerate() {
-                let at = (t * kc + p) * MR;
-                let dst: &mut [f32; MR] = (&mut panel[at..at + MR]).try_into().unwrap();
-                *dst = src.try_into().unwrap();
-            }
-            if rem > 0 {
-                let at = (full * kc + p) * MR;
-                let dst = &mut panel[at..at + MR];
-                dst[..rem].copy_from_slice(&row[full * MR..]);
-                dst[rem..].fill(0.0);
-            }
+            let dst = &mut panel[p * MR..(p + 1) * MR];
+            dst[..rem].copy_from_slice(&a[p * m + i0..(p + 1) * m]);
+            dst[rem..].fill(0.0);
         }
     }
 
@@ -233,20 +224,11 @@ mod avx512 {
             return;
         }
         let tiles = m.div_ceil(MR);
-        let chunks = n.div_ceil(NR);
-        let mut panel = vec![0f32; tiles * MR * KC];
-        for p0 in (0..k).step_by(KC) {
-            let kc = KC.min(k - p0);
-            pack(kc, m, &a[p0 * m..], &mut panel);
-            // The next block, as lines to prefetch: first its rows of A, then those of B (each contiguous).
-            let next = p0 + kc;
-            let nkc = KC.min(k - next);
-            let (pa, pb) = (a[next * m..].as_ptr() as *const u8, b[next * n..].as_ptr() as *const u8);
-            let (la, lb) = ((nkc * m * 4).div_ceil(64), (nkc * n * 4).div_ceil(64));
-            let quota = (la + lb).div_ceil(tiles * chunks);
-            let mut call = 0;
-            for jc in 0..chunks {
-                let j0 = jc * NR;
+        let full = m / MR;
+        // Per column chunk of NR: its first column, the mask of its last vector and its kernel.
+        let chunks: Vec<(usize, __mmask16, Tile)> = (0..n)
+            .step_by(NR)
+            .map(|j0| {
                 let cols = NR.min(n - j0);
                 let nv = cols.div_ceil(16);
                 let last = cols - 16 * (nv - 1);
@@ -257,8 +239,28 @@ mod avx512 {
                     3 => tile::<3>,
                     _ => tile::<4>,
                 };
-                for t in 0..tiles {
-                    let rows = MR.min(m - t * MR);
+                (j0, mask, kernel)
+            })
+            .collect();
+        // The B block (kc x n) should stay in L1 across all tiles.
+        let kc_max = (KC * NR / n.max(NR)).max(16);
+        let mut panel = vec![0f32; MR * kc_max];
+        for p0 in (0..k).step_by(kc_max) {
+            let kc = kc_max.min(k - p0);
+            if full < tiles {
+                pack_tail(kc, m, &a[p0 * m..], &mut panel);
+            }
+            // The next block, as lines to prefetch: first its rows of A, then those of B (each contiguous).
+            let next = p0 + kc;
+            let nkc = kc_max.min(k - next);
+            let (pa, pb) = (a[next * m..].as_ptr() as *const u8, b[next * n..].as_ptr() as *const u8);
+            let (la, lb) = ((nkc * m * 4).div_ceil(64), (nkc * n * 4).div_ceil(64));
+            let quota = (la + lb).div_ceil(tiles * chunks.len());
+            let mut call = 0;
+            for t in 0..tiles {
+                let rows = MR.min(m - t * MR);
+                let (ap, lda) = if t < full { (a[p0 * m + t * MR..].as_ptr(), m) } else { (panel.as_ptr(), MR) };
+                for &(j0, mask, kernel) in &chunks {
                     let start = call * quota;
                     call += 1;
                     let (pf, npf) = if start < la {
@@ -268,13 +270,14 @@ mod avx512 {
                     } else {
                         (pa, 0)
                     };
-                    // SAFETY: the panel holds kc x MR values for tile t; B has kc rows of `cols` valid
-                    // columns from (p0, j0) (the rest are masked off); C has `rows` rows of `cols` columns
-                    // from (t MR, j0); prefetches never fault.
+                    // SAFETY: A (or the tail panel) holds kc rows of MR values from `ap`, `lda` apart; B has
+                    // kc rows of the chunk's valid columns from (p0, j0) (the rest are masked off); C has
+                    // `rows` rows of those columns from (t MR, j0); prefetches never fault.
                     unsafe {
                         kernel(
                             kc,
-                            panel[t * kc * MR..].as_ptr(),
+                            ap,
+                            lda,
                             b[p0 * n + j0..].as_ptr(),
                             n,
                             mask,
