@@ -2,7 +2,7 @@
 //! `X^T dY` of every linear and KPConv layer over a point cloud. faer handles this layout poorly (its
 //! parallel path barely scales on it), so this is a small register-tiled kernel of our own: for each
 //! reduction step `p`, a tile of `C` gains the outer product of a slice of row `p` of `A` and of `B`; both
-//! slices are contiguous, so nothing needs packing. Compiled for AVX-512 and AVX2+FMA and picked at run
+//! slices are contiguous. Compiled for AVX-512 and AVX2+FMA and picked at run
 //! time, with a portable fallback.
 
 // BLAS-style kernels take sizes, pointers and leading dimensions: many arguments by nature.
@@ -93,7 +93,8 @@ fn blocked<const MR: usize, const NR: usize>(
     }
 }
 
-/// The AVX2 register tile, with explicit intrinsics: 6 x 16 (12 ymm accumulators). Written out because LLVM's auto-vectorised tile spilled its accumulators.
+/// The AVX2 register tile, with explicit intrinsics: 6 x 16 (12 ymm accumulators). Written out because
+/// LLVM's auto-vectorised tile spilled its accumulators.
 #[cfg(target_arch = "x86_64")]
 mod x86 {
     use std::arch::x86_64::*;
@@ -132,11 +133,14 @@ mod x86 {
     }
 }
 
-/// The AVX-512 path: a 6 x 64 register tile (24 zmm accumulators, four `B` vectors and six broadcasts of
-/// `A` per reduction step), `KC = 128` so that the `KC x 64` block of `B` the tiles share stays in L1,
-/// `A` packed per block into zero-padded 6-wide panels, and masked loads and stores for the columns of a
-/// last partial tile (so edges run through the vector kernel too). While a block is computed, its tiles
-/// prefetch the next block of `A` and `B` into L2: packing then reads L2 instead of waiting on memory.
+/// The AVX-512 path: a 6 x 64 register tile (24 zmm accumulators; per reduction step four `B` vectors and
+/// six broadcasts of `A`), so a 64-wide `C` is one tile column and each `B` vector feeds six FMAs. `A` is
+/// read in place (only a last partial 6-wide strip is copied, zero-padded); the column chunks of a tile
+/// run back to back so its `A` lines are still in L1 for all of them; the reduction block is small
+/// (`KC`, 64 rows at n = 64) so the `B` block every tile shares stays in L1. While a block is computed, its tiles prefetch
+/// the next block of `A` and `B` into L2 (without that, the strided reads of `A` wait on memory: half the
+/// speed at n = 64). Masked loads and stores cover the columns of a last partial chunk, so edges run
+/// through the vector kernel too.
 #[cfg(target_arch = "x86_64")]
 mod avx512 {
     use std::arch::x86_64::*;
@@ -145,8 +149,10 @@ mod avx512 {
     pub const MR: usize = 6;
     /// Columns of `C` per tile: four zmm vectors.
     pub const NR: usize = 64;
-    /// Reduction rows per cache block.
-    pub const KC: usize = 128;
+    /// Reduction rows per cache block for `n <= NR`; scaled by `NR / n` beyond, so the `kc x n` block of
+    /// `B` (16 KiB) stays in L1 while every tile of the block reads it. Measured on a Xeon (AVX-512, 48 KiB
+    /// L1d) at m = 960, n = 64: 64 rows beat 128 by ~15% and 256 by ~60%.
+    pub const KC: usize = 64;
 
     /// `C[rows, cols] += alpha * panel^T B` for one tile: `a` is a packed `[kc][MR]` panel (zero-padded
     /// past `rows`), `b` has `16 (NV - 1) < cols <= 16 NV` valid columns (`mask` selects those of the last
@@ -204,7 +210,20 @@ mod avx512 {
     }
 
     /// A tile kernel: `(kc, panel, b, ldb, mask, rows, alpha, c, ldc, prefetch from, lines to prefetch)`.
-    type Tile = unsafe fn(usize, *const f32, usize, *const f32, usize, __mmask16, usize, f32, *mut f32, usize, *const u8, usize);
+    type Tile = unsafe fn(
+        usize,
+        *const f32,
+        usize,
+        *const f32,
+        usize,
+        __mmask16,
+        usize,
+        f32,
+        *mut f32,
+        usize,
+        *const u8,
+        usize,
+    );
 
     /// Packs the last, partial `MR` columns of rows `0..kc` of `a` (`[kc, m]`, row-major), zero-padded:
     /// `panel[p MR + r] = a[p m + (m / MR) MR + r]`.
@@ -378,7 +397,22 @@ mod tests {
 
     #[test]
     fn matches_a_naive_product_with_edge_tiles() {
-        for (m, n, k) in [(17, 37, 600), (8, 32, 256), (3, 5, 7), (40, 64, 1000)] {
+        // Edges of the AVX-512 6 x 64 tile: m % 6 != 0, partial and several column chunks (n = 130: a
+        // 2-column last chunk, n = 80: a 16-wide one), k off the block size, k = 0.
+        for (m, n, k) in [
+            (17, 37, 600),
+            (8, 32, 256),
+            (3, 5, 7),
+            (40, 64, 1000),
+            (13, 130, 300),
+            (6, 64, 128),
+            (1, 1, 1),
+            (61, 64, 257),
+            (12, 80, 129),
+            (7, 16, 33),
+            (5, 9, 0),
+            (960, 64, 200),
+        ] {
             let a: Vec<f32> = (0..k * m).map(|i| ((i * 31 % 17) as f32 - 8.0) / 8.0).collect();
             let b: Vec<f32> = (0..k * n).map(|i| ((i * 7 % 13) as f32 - 6.0) / 8.0).collect();
             let mut c = vec![1.0f32; m * n];
