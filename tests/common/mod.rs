@@ -7,8 +7,37 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::OnceLock;
 
-/// A fresh temporary folder for one test.
-pub fn temp_dir(name: &str) -> PathBuf {
+/// A fresh temporary folder for one test, removed when the test passes (kept after a failure, to look at).
+pub struct TempDir(PathBuf);
+
+impl std::ops::Deref for TempDir {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<std::ffi::OsStr> for TempDir {
+    fn as_ref(&self) -> &std::ffi::OsStr {
+        self.0.as_os_str()
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        if !std::thread::panicking() {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+}
+
+/// A fresh temporary folder for one test (see [`TempDir`]).
+pub fn temp_dir(name: &str) -> TempDir {
+    TempDir(fresh_dir(name))
+}
+
+/// An empty folder `panoster-it-<pid>-<name>` in the system's temporary folder.
+fn fresh_dir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("panoster-it-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
@@ -19,7 +48,8 @@ pub fn temp_dir(name: &str) -> PathBuf {
 pub fn dataset() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
     DIR.get_or_init(|| {
-        let d = temp_dir("data");
+        // Shared by every test of the binary, so never removed (a few MB per test run).
+        let d = fresh_dir("data");
         let cfg = train::synth::SynthConfig {
             seed: 5,
             sequences: vec![
