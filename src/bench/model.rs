@@ -5,7 +5,6 @@
 use super::train::{bench_setup, peak_rss, reset_peak_rss};
 use super::{time_it, Ctx, Entry, Measurement};
 use serde_json::json;
-use train::state::TrainState;
 
 /// This crate's entries.
 pub fn entries() -> Vec<Entry> {
@@ -17,8 +16,8 @@ pub fn entries() -> Vec<Entry> {
 
 fn run(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>, String> {
     let (cfg, sample, _, source) = bench_setup(ctx, preset)?;
-    let state = TrainState::new(&cfg)?;
-    let model = &state.model;
+    // The network a training run starts from (same seed), without the optimiser state a step needs.
+    let model = &model::PanosterK::<f32>::new(&cfg.model_config(), cfg.run.seed).map_err(|e| e.to_string())?;
     let forward = || {
         let _g = autograd::no_grad();
         model.forward(None, &sample.pyramid, &sample.features, model::Mode::Eval).map(|o| o.sem_logits.value().clone())
