@@ -10,7 +10,7 @@
 
 use crate::config::TrainConfig;
 use crate::data::loader::eval_sample;
-use crate::data::DatasetStats;
+use crate::data::{DatasetStats, Sample};
 use autograd::{no_grad, Tensor};
 use eval::kitti::ScanRef;
 use model::nn::batch_norm::BN_MOMENTUM;
@@ -24,41 +24,29 @@ pub fn recalibrate(
     stats: &DatasetStats,
     scans: &[ScanRef],
 ) -> Result<(), String> {
-    if scans.is_empty() {
+    let Some(first) = scans.first() else {
         return Ok(());
-    }
+    };
     let pyramid = cfg.pyramid_config(stats.neighbor_limits.clone());
-    let mut sums: BTreeMap<ParamId, Vec<f64>> = BTreeMap::new();
+    let sample_of = |s: &ScanRef| eval_sample(s, cfg, &pyramid, false).map(|(sample, _)| sample);
+    // The running-statistics updates of one training-mode pass (no tape).
+    let updates = |m: &PanosterK<f32>, s: &ScanRef, sample: &Sample| -> Result<Vec<(ParamId, Tensor<f32>)>, String> {
+        let _g = no_grad();
+        let out = m.forward(None, &sample.pyramid, &sample.features, Mode::Train);
+        Ok(out.map_err(|e| format!("batch-norm recalibration on {}: {e}", s.velodyne.display()))?.buffer_updates)
+    };
+    // The running statistics are the buffers a training pass updates: zero them, so that an update
+    // `(1 - m) running + m batch` yields `m batch` exactly.
     let mut zeroed = model.clone();
-    let mut ids: Option<Vec<ParamId>> = None;
-    for s in scans {
-        let (sample, _) = eval_sample(s, cfg, &pyramid, false)?;
-        let updates = {
-            let _g = no_grad();
-            zeroed
-                .forward(None, &sample.pyramid, &sample.features, Mode::Train)
-                .map_err(|e| format!("batch-norm recalibration on {}: {e}", s.velodyne.display()))?
-                .buffer_updates
-        };
-        if ids.is_none() {
-            // The running statistics are the buffers a training pass updates: zero them, so that an update
-            // `(1 - m) running + m batch` yields `m batch` exactly.
-            let list: Vec<ParamId> = updates.iter().map(|(id, _)| *id).collect();
-            for &id in &list {
-                let shape = zeroed.params().value(id).shape().to_vec();
-                zeroed.params_mut().set(id, Tensor::zeros(&shape)).map_err(|e| e.to_string())?;
-            }
-            ids = Some(list);
-            // Redo this scan with the zeroed statistics.
-            let _g = no_grad();
-            let again = zeroed
-                .forward(None, &sample.pyramid, &sample.features, Mode::Train)
-                .map_err(|e| e.to_string())?
-                .buffer_updates;
-            accumulate(&mut sums, again);
-            continue;
-        }
-        accumulate(&mut sums, updates);
+    let first_sample = sample_of(first)?;
+    for (id, _) in updates(&zeroed, first, &first_sample)? {
+        let shape = zeroed.params().value(id).shape().to_vec();
+        zeroed.params_mut().set(id, Tensor::zeros(&shape)).map_err(|e| e.to_string())?;
+    }
+    let mut sums: BTreeMap<ParamId, Vec<f64>> = BTreeMap::new();
+    accumulate(&mut sums, updates(&zeroed, first, &first_sample)?);
+    for s in &scans[1..] {
+        accumulate(&mut sums, updates(&zeroed, s, &sample_of(s)?)?);
     }
     let n = scans.len() as f64;
     for (id, sum) in sums {

@@ -330,8 +330,11 @@ fn train_loop(
     );
     let mut saved_step = if opts.resume { Some(state.step) } else { None };
     let periodic = spread(valid_scans, cfg.run.validate_scans);
-    let calibration = spread(train_scans, cfg.run.bn_recalibration_scans.max(1));
-    let calibration = if cfg.run.bn_recalibration_scans == 0 { Vec::new() } else { calibration };
+    // `spread` takes 0 as "all"; here 0 switches the recalibration off.
+    let calibration = match cfg.run.bn_recalibration_scans {
+        0 => Vec::new(),
+        n => spread(train_scans, n),
+    };
     let started = Instant::now();
     let first = state.step;
     while state.step < total {
