@@ -43,10 +43,10 @@ fn main() {
         cfg.first_dl = dl;
     }
     let pts = ops::grid_subsample_points(&raw, cfg.first_dl as f32).unwrap();
-    let pcfg = cfg.pyramid_config(vec![1; cfg.layers()]);
+    let pcfg = cfg.model.pyramid_config(vec![1; cfg.layers()]);
     let limits = ops::calibrate_neighbor_limits(std::slice::from_ref(&pts), &pcfg, 0.9).unwrap();
     let t = Instant::now();
-    let pyr = ops::Pyramid::build(pts, &cfg.pyramid_config(limits.clone())).unwrap();
+    let pyr = ops::Pyramid::build(pts, &cfg.model.pyramid_config(limits.clone())).unwrap();
     println!(
         "{preset}: {} params, layers {:?}, limits {limits:?}, pyramid {:.3} s",
         cfg.parameter_count(),

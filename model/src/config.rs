@@ -1,12 +1,17 @@
 //! The architecture of PanosterK: sizes, the two presets, and the block plan derived from them
-//! (kpconv.md sections 4 and 7).
+//! (kpconv.md sections 4 and 7). [`PanosterConfig`] is also the `[model]` table of the training config
+//! (`train::config::TrainConfig` embeds it), so its field names are the TOML keys a user writes.
 
 use autograd::{Error, Result};
+use serde::{Deserialize, Serialize};
 
-/// Architecture and geometry of a PanosterK network.
-#[derive(Clone, Debug, PartialEq)]
+/// Architecture and geometry of a PanosterK network; the `[model]` table of a training config.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct PanosterConfig {
-    /// Input feature channels (2 = `[1, z]` in KPConv's SemanticKITTI setting).
+    /// Input feature channels (2 = `[1, z]` in KPConv's SemanticKITTI setting). Not a TOML key: a training
+    /// config derives it from `data.features`, so it reads as 0 until then (and `validate` rejects 0).
+    #[serde(skip)]
     pub in_features: usize,
     /// Channels of layer 0 (`first_features_dim`); layer l has `first_features * 2^l`.
     pub first_features: usize,
@@ -15,7 +20,9 @@ pub struct PanosterConfig {
     pub resnet_blocks: Vec<usize>,
     /// Kernel points per KPConv (15).
     pub kernel_points: usize,
-    /// Semantic classes (19; training id c is logit column c-1).
+    /// Semantic classes (19; training id c is logit column c-1). Not a TOML key: fixed by the label
+    /// mapping (`model::loss::NUM_CLASSES`), set by the training config like `in_features`.
+    #[serde(skip)]
     pub classes: usize,
     /// Instance clusters N (60).
     pub clusters: usize,
@@ -53,21 +60,26 @@ impl PanosterConfig {
         }
     }
 
-    /// A small network for quick runs on 2 cores, the sizes of `panoster train --preset tiny`: the same
+    /// A small network for quick runs on 2 cores, the network of `panoster train --preset tiny`: the same
     /// 5-layer structure with one `resnetb` per layer, 16 channels at layer 0 (256 at layer 4) and
-    /// 32-channel heads, 328,687 parameters. The geometry here is the paper's (dl_0 = 0.06 m); the
-    /// training preset sets a coarser `first_dl` (0.2 m, about 21k points per scan) for both the network
-    /// and its pyramid.
+    /// 32-channel heads, 328,687 parameters. A small budget takes a coarser first grid rather than a random
+    /// subset, which would thin the neighbourhoods (docs/decisions.md, the grid of the small preset):
+    /// dl_0 = 0.2 m gives about 21k points per 50 m synthetic scan.
     pub fn tiny() -> Self {
-        PanosterConfig { first_features: 16, resnet_blocks: vec![1, 1, 1, 1, 1], head_features: 32, ..Self::paper() }
+        PanosterConfig {
+            first_features: 16,
+            resnet_blocks: vec![1, 1, 1, 1, 1],
+            head_features: 32,
+            first_dl: 0.2,
+            ..Self::paper()
+        }
     }
 
-    /// The preset called `name` (`paper` or `tiny`).
-    pub fn preset(name: &str) -> Result<Self> {
-        match name {
-            "paper" => Ok(Self::paper()),
-            "tiny" => Ok(Self::tiny()),
-            _ => Err(Error::new("PanosterConfig::preset", format!("unknown preset {name:?} (paper, tiny)"))),
+    /// The network of a preset.
+    pub fn preset(preset: Preset) -> Self {
+        match preset {
+            Preset::Tiny => Self::tiny(),
+            Preset::Paper => Self::paper(),
         }
     }
 
@@ -209,6 +221,36 @@ impl PanosterConfig {
     }
 }
 
+/// The named presets: the one table of names, shared by the network and the training config.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Preset {
+    /// [`PanosterConfig::tiny`]: quick runs on 2 cores (the default of `panoster train`).
+    Tiny,
+    /// [`PanosterConfig::paper`]: the paper's PanosterK.
+    Paper,
+}
+
+impl Preset {
+    /// Every preset.
+    pub const ALL: [Preset; 2] = [Preset::Tiny, Preset::Paper];
+
+    /// Its name, as written after `--preset` or in `preset = ".."`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Preset::Tiny => "tiny",
+            Preset::Paper => "paper",
+        }
+    }
+
+    /// The preset called `name`.
+    pub fn from_name(name: &str) -> Result<Self> {
+        Self::ALL.into_iter().find(|p| p.name() == name).ok_or_else(|| {
+            let names: Vec<&str> = Self::ALL.iter().map(|p| p.name()).collect();
+            Error::new("Preset::from_name", format!("unknown preset {name:?} ({})", names.join(", ")))
+        })
+    }
+}
+
 /// The kind of an encoder block.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum BlockKind {
@@ -281,8 +323,10 @@ mod tests {
 
     #[test]
     fn presets_and_validation() {
-        assert_eq!(PanosterConfig::preset("tiny").unwrap(), PanosterConfig::tiny());
-        assert!(PanosterConfig::preset("huge").is_err());
+        assert_eq!(PanosterConfig::preset(Preset::from_name("tiny").unwrap()), PanosterConfig::tiny());
+        assert_eq!(Preset::from_name("paper").unwrap().name(), "paper");
+        let e = Preset::from_name("huge").unwrap_err().to_string();
+        assert!(e.contains("huge") && e.contains("tiny, paper"), "{e}");
         let mut c = PanosterConfig::tiny();
         c.validate().unwrap();
         c.first_features = 10;

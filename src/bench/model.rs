@@ -17,7 +17,7 @@ pub fn entries() -> Vec<Entry> {
 fn run(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>, String> {
     let (cfg, sample, _, source) = bench_setup(ctx, preset)?;
     // The network a training run starts from (same seed), without the optimiser state a step needs.
-    let model = &model::PanosterK::<f32>::new(&cfg.model_config(), cfg.run.seed).map_err(|e| e.to_string())?;
+    let model = &model::PanosterK::<f32>::new(&cfg.model, cfg.run.seed).map_err(|e| e.to_string())?;
     let forward = || {
         let _g = autograd::no_grad();
         model.forward(None, &sample.pyramid, &sample.features, model::Mode::Eval).map(|o| o.sem_logits.value().clone())

@@ -53,14 +53,14 @@ pub(super) fn bench_setup(
     ctx: &Ctx,
     preset: &str,
 ) -> Result<(TrainConfig, Sample, DatasetStats, &'static str), String> {
-    let mut cfg = TrainConfig::preset(preset)?;
+    let mut cfg = TrainConfig::preset(model::config::Preset::from_name(preset).map_err(|e| e.to_string())?);
     cfg.model.first_dl = 0.06;
     let (raw, source) = bench_scan(ctx)?;
     let mut p = prepare::subsample_scan(&raw, cfg.data.crop_radius, cfg.model.first_dl, source)?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
     prepare::cap_points(&mut p, cfg.data.max_points, &mut rng);
     let limits = ops::pyramid::DEFAULT_LIMITS.to_vec();
-    let pyramid = cfg.pyramid_config(limits.clone());
+    let pyramid = cfg.model.pyramid_config(limits.clone());
     let sample = build_sample(p, (0, 0), cfg.data.features, Some((&cfg.augment, &mut rng)), &pyramid)?;
     let stats = DatasetStats {
         key: String::new(),

@@ -4,7 +4,7 @@ fn main() {
     let data = std::path::PathBuf::from(std::env::args().nth(2).unwrap());
     let (model, cfg, stats, step) = train::state::load_for_inference(&ck).unwrap();
     let (scans, _) = train::data::labeled_scans(&data, &cfg.data.valid_split).unwrap();
-    let pyr = cfg.pyramid_config(stats.neighbor_limits.clone());
+    let pyr = cfg.model.pyramid_config(stats.neighbor_limits.clone());
     for s in scans.iter().take(2) {
         let (sample, _) = eval_sample(s, &cfg, &pyr, true).unwrap();
         for mode in [model::Mode::Train, model::Mode::Eval] {

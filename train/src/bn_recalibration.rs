@@ -27,7 +27,7 @@ pub fn recalibrate(
     let Some(first) = scans.first() else {
         return Ok(());
     };
-    let pyramid = cfg.pyramid_config(stats.neighbor_limits.clone());
+    let pyramid = cfg.model.pyramid_config(stats.neighbor_limits.clone());
     let sample_of = |s: &ScanRef| eval_sample(s, cfg, &pyramid, false).map(|(sample, _)| sample);
     // The running-statistics updates of one training-mode pass (no tape).
     let updates = |m: &PanosterK<f32>, s: &ScanRef, sample: &Sample| -> Result<Vec<(ParamId, Tensor<f32>)>, String> {

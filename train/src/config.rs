@@ -5,6 +5,8 @@
 //! the `tiny` preset changes only what a 10-minute run on 2 cores needs (sizes, grid, schedule), and says
 //! why next to each change in [`TrainConfig::tiny`].
 
+use model::config::{PanosterConfig, Preset};
+use model::loss::{FragmentColumns, LossConfig, NUM_CLASSES};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -14,46 +16,21 @@ use std::path::Path;
 pub struct TrainConfig {
     /// The preset these values started from (`tiny` or `paper`); informational once resolved.
     pub preset: String,
-    /// Network architecture and the pyramid geometry it is built for.
-    pub model: ModelConfig,
+    /// Network architecture and the pyramid geometry it is built for (the model crate's own type: its
+    /// fields are the `[model]` keys; `in_features` and `classes` follow from `data.features` and the labels).
+    pub model: PanosterConfig,
     /// Which scans and how they are turned into network inputs.
     pub data: DataConfig,
     /// Training-time augmentation of the coordinates fed to the network.
     pub augment: AugmentConfig,
     /// Optimiser, learning-rate schedule and gradient clipping.
     pub optim: OptimConfig,
-    /// Loss weights and switches.
-    pub loss: LossSettings,
+    /// Loss weights and switches (the model crate's own type: its fields are the `[loss]` keys).
+    pub loss: LossConfig,
     /// Length, validation, checkpoints and seed.
     pub run: RunConfig,
     /// The built-in synthetic dataset used when no `--data` is given.
     pub synthetic: SyntheticConfig,
-}
-
-/// Network sizes (see `model::config::PanosterConfig`) and the geometry shared with the pyramid.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ModelConfig {
-    /// Channels of layer 0 (KPConv `first_features_dim`, 128); layer l has `first_features * 2^l`.
-    pub first_features: usize,
-    /// Plain `resnetb` blocks per layer; the length is the number of layers (KPConv: [1, 2, 2, 2, 1]).
-    pub resnet_blocks: Vec<usize>,
-    /// Kernel points per KPConv (15).
-    pub kernel_points: usize,
-    /// Instance clusters N (60; the paper found N = 90 no better).
-    pub clusters: usize,
-    /// Channels of the head MLPs (128).
-    pub head_features: usize,
-    /// Detach the semantic decoder output entering the instance head (the paper's dashed line, decisions 2).
-    pub detach_semantic_skip: bool,
-    /// Grid size of layer 0 in metres (KPConv 0.06); layer l has `first_dl * 2^l`.
-    pub first_dl: f64,
-    /// Conv radius in grid cells (2.5).
-    pub conv_radius: f64,
-    /// Kernel point influence extent in grid cells (1.2).
-    pub kp_extent: f64,
-    /// Gaussian noise on the unit kernel points (0.01).
-    pub kernel_noise: f64,
 }
 
 /// Input features per point.
@@ -155,46 +132,6 @@ pub struct OptimConfig {
     pub lr_decay_every: u64,
 }
 
-/// Whether the fragmentation loss's division differentiates (decisions 1).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Division {
-    /// `F / stopgrad(F)`: the value counts fragments, each fragment cell gets gradient 1 / (N F).
-    StopGradient,
-    /// `F / F` literally: zero gradient (ablation only).
-    Literal,
-}
-
-/// Which columns the fragmentation loss counts (decisions 8).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Columns {
-    /// All N columns (the paper's definition).
-    All,
-    /// Only columns that are the arg-max of at least one thing point of the scan.
-    Active,
-}
-
-/// Loss weights (paper: 0.7 (wCE + Lovász) + 0.2 L_imp + 0.05 L_fr) and switches.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct LossSettings {
-    /// Weight of wCE + Lovász (0.7).
-    pub semantic: f64,
-    /// Weight of the impurity loss (0.2).
-    pub impurity: f64,
-    /// Weight of the fragmentation loss (0.05).
-    pub fragmentation: f64,
-    /// The fragmentation's division.
-    pub fragment_division: Division,
-    /// The fragmentation's columns: `active` by default (see the measurement in [`TrainConfig::paper`]).
-    pub fragment_columns: Columns,
-    /// Objects with fewer points than this (after subsampling) are small (100).
-    pub small_instance_points: usize,
-    /// Cross-entropy weight multiplier on points of small objects (3).
-    pub small_instance_factor: f64,
-}
-
 /// Run length, validation and checkpoints.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -233,19 +170,8 @@ impl TrainConfig {
     /// x0.1 every 75k steps, 200k steps.
     pub fn paper() -> Self {
         TrainConfig {
-            preset: "paper".into(),
-            model: ModelConfig {
-                first_features: 128,
-                resnet_blocks: vec![1, 2, 2, 2, 1],
-                kernel_points: 15,
-                clusters: 60,
-                head_features: 128,
-                detach_semantic_skip: true,
-                first_dl: 0.06,
-                conv_radius: 2.5,
-                kp_extent: 1.2,
-                kernel_noise: 0.01,
-            },
+            preset: Preset::Paper.name().into(),
+            model: PanosterConfig::paper(),
             data: DataConfig {
                 train_split: "train".into(),
                 valid_split: "valid".into(),
@@ -275,19 +201,15 @@ impl TrainConfig {
                 lr_decay_steps: 75_000,
                 lr_decay_every: 500,
             },
-            loss: LossSettings {
-                semantic: 0.7,
-                impurity: 0.2,
-                fragmentation: 0.05,
-                fragment_division: Division::StopGradient,
-                // decisions.md item 8, measured: with `all`, the default tiny run on the synthetic data
-                // stopped at step 163 on a NaN gradient (validation at its step-150 checkpoint: PQ 0.010,
-                // mIoU 0.065), and so did the real-scan overfitting run at step 92: the ~50 unused columns'
-                // maxima are pushed towards 0 until their 1/(N S) gradient overflows. With `active` the same
-                // run finished (see the training README for its PQ / RQ_th). So `active` is the default.
-                fragment_columns: Columns::Active,
-                small_instance_points: 100,
-                small_instance_factor: 3.0,
+            loss: LossConfig {
+                // docs/decisions.md (the fragmentation's columns), measured: with `all`, the default tiny run
+                // on the synthetic data stopped at step 163 on a NaN gradient (validation at its step-150
+                // checkpoint: PQ 0.010, mIoU 0.065), and so did the real-scan overfitting run at step 92: the
+                // ~50 unused columns' maxima are pushed towards 0 until their 1/(N S) gradient overflows. With
+                // `active` the same run finished (see the training README for its PQ / RQ_th). So `active`
+                // is the default here, while the model crate's `LossConfig::default()` keeps the paper's `all`.
+                fragment_columns: FragmentColumns::Active,
+                ..LossConfig::default()
             },
             run: RunConfig {
                 steps: 200_000,
@@ -305,13 +227,9 @@ impl TrainConfig {
     /// The default: a small PanosterK that learns the synthetic data in about 10 minutes on 2 cores.
     pub fn tiny() -> Self {
         let mut c = Self::paper();
-        c.preset = "tiny".into();
-        c.model.first_features = 16;
-        c.model.resnet_blocks = vec![1, 1, 1, 1, 1];
-        c.model.head_features = 32;
-        // decisions.md item 9: a small budget takes a coarser first grid, not a random subset (which would
-        // thin the neighbourhoods): 0.2 m gives about 21k points per 50 m synthetic scan.
-        c.model.first_dl = 0.2;
+        c.preset = Preset::Tiny.name().into();
+        // The network (and its coarser first grid) is the model crate's preset.
+        c.model = PanosterConfig::tiny();
         // The 10-minute budget: 1600 steps (40 passes over the 40 synthetic training scans, about 0.33 s
         // each on 2 cores) at a larger learning rate than KPConv's 1e-2, decayed smoothly by x0.1 over the
         // run. In a side-by-side sweep of 100 steps, SGD lr 0.1 reached validation mIoU 0.13 where lr 0.01
@@ -328,13 +246,20 @@ impl TrainConfig {
         c
     }
 
-    /// The preset called `name`.
-    pub fn preset(name: &str) -> Result<Self, String> {
-        match name {
-            "tiny" => Ok(Self::tiny()),
-            "paper" => Ok(Self::paper()),
-            _ => Err(format!("unknown preset '{name}' (tiny, paper)")),
+    /// The training config of a preset.
+    pub fn preset(preset: Preset) -> Self {
+        match preset {
+            Preset::Tiny => Self::tiny(),
+            Preset::Paper => Self::paper(),
         }
+    }
+
+    /// Sets the network sizes that are not TOML keys: `model.in_features` from `data.features`, and
+    /// `model.classes` from the label mapping.
+    fn with_derived_sizes(mut self) -> Self {
+        self.model.in_features = self.data.features.dim();
+        self.model.classes = NUM_CLASSES;
+        self
     }
 
     /// The preset (from `preset_override`, else the file's `preset` key, else `tiny`) with the TOML text
@@ -350,7 +275,7 @@ impl TrainConfig {
         };
         let file_preset = file_value.as_ref().and_then(|v| v.get("preset")).and_then(|p| p.as_str());
         let name = preset_override.or(file_preset).unwrap_or("tiny").to_string();
-        let base = Self::preset(&name)?;
+        let base = Self::preset(Preset::from_name(&name).map_err(|e| e.to_string())?);
         let Some(mut over) = file_value else {
             return Ok(base);
         };
@@ -358,6 +283,7 @@ impl TrainConfig {
         let mut merged = toml::Table::try_from(&base).map_err(|e| format!("config: {e}"))?;
         merge(&mut merged, over);
         let cfg: TrainConfig = toml::Value::Table(merged).try_into().map_err(|e| format!("{file_name}: {e}"))?;
+        let cfg = cfg.with_derived_sizes();
         cfg.validate().map_err(|e| format!("{file_name}: {e}"))?;
         Ok(cfg)
     }
@@ -365,6 +291,7 @@ impl TrainConfig {
     /// Reads a resolved config saved by [`TrainConfig::to_toml`].
     pub fn from_toml(text: &str, path: &Path) -> Result<Self, String> {
         let cfg: TrainConfig = toml::from_str(text).map_err(|e| format!("{}: {e}", path.display()))?;
+        let cfg = cfg.with_derived_sizes();
         cfg.validate().map_err(|e| format!("{}: {e}", path.display()))?;
         Ok(cfg)
     }
@@ -376,7 +303,6 @@ impl TrainConfig {
 
     /// Checks the values that would otherwise fail deep inside a run.
     pub fn validate(&self) -> Result<(), String> {
-        let m = &self.model;
         let pos = |name: &str, v: f64| {
             if v.is_finite() && v > 0.0 {
                 Ok(())
@@ -384,16 +310,10 @@ impl TrainConfig {
                 Err(format!("{name} = {v} must be positive and finite"))
             }
         };
-        pos("model.first_dl", m.first_dl)?;
-        pos("model.conv_radius", m.conv_radius)?;
-        pos("model.kp_extent", m.kp_extent)?;
         pos("data.crop_radius", self.data.crop_radius)?;
         pos("optim.lr", self.optim.lr)?;
         pos("optim.grad_clip", self.optim.grad_clip)?;
         pos("optim.lr_decay", self.optim.lr_decay)?;
-        if m.resnet_blocks.is_empty() {
-            return Err("model.resnet_blocks must list at least one layer".into());
-        }
         if self.data.max_points < 2 {
             return Err(format!("data.max_points = {} must be at least 2", self.data.max_points));
         }
@@ -421,57 +341,18 @@ impl TrainConfig {
         if self.run.checkpoint_every == 0 {
             return Err("run.checkpoint_every must be at least 1".into());
         }
-        self.model_config().validate().map_err(|e| e.to_string())?;
+        if (self.model.in_features, self.model.classes) != (self.data.features.dim(), NUM_CLASSES) {
+            return Err(format!(
+                "model.in_features = {} and model.classes = {} do not match data.features ({} columns) and the {} \
+                 classes",
+                self.model.in_features,
+                self.model.classes,
+                self.data.features.dim(),
+                NUM_CLASSES
+            ));
+        }
+        self.model.validate().map_err(|e| format!("[model]: {e}"))?;
         Ok(())
-    }
-
-    /// The network's configuration.
-    pub fn model_config(&self) -> model::config::PanosterConfig {
-        let m = &self.model;
-        model::config::PanosterConfig {
-            in_features: self.data.features.dim(),
-            first_features: m.first_features,
-            resnet_blocks: m.resnet_blocks.clone(),
-            kernel_points: m.kernel_points,
-            classes: model::loss::NUM_CLASSES,
-            clusters: m.clusters,
-            head_features: m.head_features,
-            detach_semantic_skip: m.detach_semantic_skip,
-            first_dl: m.first_dl,
-            conv_radius: m.conv_radius,
-            kp_extent: m.kp_extent,
-            kernel_noise: m.kernel_noise,
-        }
-    }
-
-    /// The pyramid geometry of the network (neighbour limits still to be calibrated).
-    pub fn pyramid_config(&self, neighbor_limits: Vec<usize>) -> ops::PyramidConfig {
-        ops::PyramidConfig {
-            layers: self.model.resnet_blocks.len(),
-            first_dl: self.model.first_dl as f32,
-            conv_radius: self.model.conv_radius as f32,
-            kp_extent: self.model.kp_extent as f32,
-            neighbor_limits,
-        }
-    }
-
-    /// The losses' configuration.
-    pub fn loss_config(&self) -> model::loss::LossConfig {
-        use model::loss::{FragmentColumns, FragmentDivision};
-        let l = &self.loss;
-        model::loss::LossConfig {
-            semantic: l.semantic,
-            impurity: l.impurity,
-            fragmentation: l.fragmentation,
-            fragment_division: match l.fragment_division {
-                Division::StopGradient => FragmentDivision::StopGradient,
-                Division::Literal => FragmentDivision::Literal,
-            },
-            fragment_columns: match l.fragment_columns {
-                Columns::All => FragmentColumns::All,
-                Columns::Active => FragmentColumns::Active,
-            },
-        }
     }
 
     /// The learning rate at `step` (0-based).
@@ -505,12 +386,8 @@ mod tests {
             let text = c.to_toml().unwrap();
             assert_eq!(TrainConfig::from_toml(&text, Path::new("x.toml")).unwrap(), c);
         }
-        assert_eq!(TrainConfig::paper().model_config().parameter_count(), 22_562_767);
-        assert_eq!(TrainConfig::tiny().model_config().parameter_count(), 328_687);
-        // The model crate's presets are the same networks (up to the training grid of `tiny`).
-        let tiny = model::config::PanosterConfig { first_dl: 0.2, ..model::config::PanosterConfig::tiny() };
-        assert_eq!(TrainConfig::tiny().model_config(), tiny);
-        assert_eq!(TrainConfig::paper().model_config(), model::config::PanosterConfig::paper());
+        assert_eq!(TrainConfig::paper().model.parameter_count(), 22_562_767);
+        assert_eq!(TrainConfig::tiny().model.parameter_count(), 328_687);
     }
 
     #[test]
@@ -528,6 +405,15 @@ mod tests {
         let e = TrainConfig::resolve(None, Some(("[augment]\nflip_x = 2.0\n", p))).unwrap_err();
         assert!(e.contains("flip_x"), "{e}");
         assert!(TrainConfig::resolve(Some("huge"), None).unwrap_err().contains("huge"));
+        // The keys a user writes reach the model crate's types; derived sizes are not keys.
+        let c =
+            TrainConfig::resolve(None, Some(("[model]\nfirst_features = 8\n[loss]\nfragment_columns = \"all\"\n", p)))
+                .unwrap();
+        assert_eq!((c.model.first_features, c.loss.fragment_columns), (8, FragmentColumns::All));
+        let c = TrainConfig::resolve(None, Some(("[data]\nfeatures = \"z_remission\"\n", p))).unwrap();
+        assert_eq!(c.model.in_features, 3);
+        let e = TrainConfig::resolve(None, Some(("[model]\nin_features = 3\n", p))).unwrap_err();
+        assert!(e.contains("in_features"), "{e}");
     }
 
     #[test]

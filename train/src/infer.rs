@@ -65,7 +65,7 @@ pub fn run(opts: &InferOptions) -> Result<InferOutcome, String> {
             if opts.post { ", with post-processing" } else { "" }
         );
     }
-    let pyramid = cfg.pyramid_config(stats.neighbor_limits.clone());
+    let pyramid = cfg.model.pyramid_config(stats.neighbor_limits.clone());
     let post = PostConfig::default();
     let bar = if opts.progress { ProgressBar::new(scans.len() as u64) } else { ProgressBar::hidden() };
     if let Ok(style) = ProgressStyle::with_template("infer [{bar:28}] {pos}/{len} scans  {per_sec}  ETA {eta}") {

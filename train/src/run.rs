@@ -158,7 +158,7 @@ fn resolve_config(opts: &TrainOptions, run_dir: Option<&Path>) -> Result<TrainCo
 }
 
 fn dry_run(cfg: &TrainConfig, opts: &TrainOptions) -> Result<Outcome, String> {
-    let model = model::PanosterK::<f32>::new(&cfg.model_config(), cfg.run.seed).map_err(|e| e.to_string())?;
+    let model = model::PanosterK::<f32>::new(&cfg.model, cfg.run.seed).map_err(|e| e.to_string())?;
     println!("# panoster train --dry-run: preset '{}'", cfg.preset);
     println!("# parameters: {} trainable scalars", model.num_parameters());
     println!("# buffers (batch-norm statistics, kernel points): {} scalars", model.params().num_buffer());
@@ -320,7 +320,7 @@ fn train_loop(
     bar.reset_eta();
     let say = |m: String| if terminal { bar.println(m) } else { println!("{m}") };
     let text_every = (total / 20).max(1);
-    let pyramid = cfg.pyramid_config(stats.neighbor_limits.clone());
+    let pyramid = cfg.model.pyramid_config(stats.neighbor_limits.clone());
     let mut loader = Loader::spawn(
         Arc::new(train_scans.to_vec()),
         Arc::new(cfg.clone()),

@@ -46,7 +46,7 @@ pub fn new_optimizer(cfg: &TrainConfig, model: &PanosterK<f32>) -> Box<dyn Optim
 impl TrainState {
     /// A freshly initialised network (seeded by `cfg.run.seed`) and optimiser at step 0.
     pub fn new(cfg: &TrainConfig) -> Result<Self, String> {
-        let model = PanosterK::<f32>::new(&cfg.model_config(), cfg.run.seed).map_err(|e| e.to_string())?;
+        let model = PanosterK::<f32>::new(&cfg.model, cfg.run.seed).map_err(|e| e.to_string())?;
         let optimizer = new_optimizer(cfg, &model);
         Ok(TrainState { model, optimizer, step: 0, best: None })
     }
@@ -179,7 +179,7 @@ pub fn load_for_inference(path: &Path) -> Result<(PanosterK<f32>, TrainConfig, D
     check_format(&c, path)?;
     let cfg = TrainConfig::from_toml(c.meta("config")?, path)?;
     let stats = stats_of(&c, path)?;
-    let mut model = PanosterK::<f32>::new(&cfg.model_config(), cfg.run.seed).map_err(|e| e.to_string())?;
+    let mut model = PanosterK::<f32>::new(&cfg.model, cfg.run.seed).map_err(|e| e.to_string())?;
     let tensors = c.tensors.into_iter().filter(|(k, _)| !k.starts_with("optim."));
     model.params_mut().load_named(tensors).map_err(|e| format!("{}: {e}", path.display()))?;
     let step = c.metadata.get("step").and_then(|s| s.parse().ok()).unwrap_or(0);

@@ -8,7 +8,7 @@ use crate::metrics::StepRecord;
 use crate::optim::clip_grad_values;
 use crate::state::TrainState;
 use autograd::{Tape, Tensor};
-use model::loss::{panoster_loss, ScanTargets, SmallInstanceRule};
+use model::loss::{panoster_loss, ScanTargets};
 use model::Mode;
 use std::time::Instant;
 
@@ -31,7 +31,7 @@ impl std::fmt::Display for StepError {
 
 /// The loss targets of a sample.
 pub fn targets(sample: &Sample, cfg: &TrainConfig, stats: &DatasetStats) -> Result<ScanTargets, String> {
-    let rule = SmallInstanceRule { min_points: cfg.loss.small_instance_points, factor: cfg.loss.small_instance_factor };
+    let rule = cfg.loss.small_instance_rule();
     ScanTargets::new(&sample.train_ids, &sample.labels, &stats.class_weights, rule)
         .map_err(|e| format!("scan {:02}/{:06}: {e}", sample.sequence, sample.frame))
 }
@@ -61,8 +61,7 @@ pub fn train_step(
         .model
         .forward(Some(&tape), &sample.pyramid, &sample.features, Mode::Train)
         .map_err(|e| other(e.to_string()))?;
-    let terms =
-        panoster_loss(&out.sem_logits, &out.inst_logits, &t, &cfg.loss_config()).map_err(|e| other(e.to_string()))?;
+    let terms = panoster_loss(&out.sem_logits, &out.inst_logits, &t, &cfg.loss).map_err(|e| other(e.to_string()))?;
     let total = terms.total.value().data()[0] as f64;
     for (name, v) in [
         ("cross_entropy", terms.cross_entropy),

@@ -21,7 +21,7 @@ pub fn validate(
     progress: bool,
 ) -> Result<(Scores, f64), String> {
     let start = Instant::now();
-    let pyramid = cfg.pyramid_config(stats.neighbor_limits.clone());
+    let pyramid = cfg.model.pyramid_config(stats.neighbor_limits.clone());
     let bar = if progress { ProgressBar::new(scans.len() as u64) } else { ProgressBar::hidden() };
     if let Ok(style) = ProgressStyle::with_template("  validating [{bar:24}] {pos}/{len} scans  {per_sec}") {
         bar.set_style(style.progress_chars("=> "));

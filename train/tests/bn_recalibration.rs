@@ -22,7 +22,7 @@ fn recalibrated_statistics_reproduce_batch_statistics() {
     let st = stats::compute(&root, &scans, &cfg, false).unwrap();
     let mut state = train::state::TrainState::new(&cfg).unwrap();
     // A few steps, so that the weights are no longer at their initial values.
-    let pyr = cfg.pyramid_config(st.neighbor_limits.clone());
+    let pyr = cfg.model.pyramid_config(st.neighbor_limits.clone());
     for step in 0..3 {
         let s = train::data::loader::train_sample(&scans, &cfg, &pyr, step).unwrap();
         train::step::train_step(&mut state, &s, &cfg, &st).unwrap();

@@ -16,7 +16,8 @@ use super::impurity::column_max_rows;
 use autograd::{is_recording, record, Error, Float, Result, Tensor, Var};
 
 /// How the Hadamard division of `L_fr` is differentiated.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum FragmentDivision {
     /// `F / stopgrad(F)`: each fragment contributes 1 to the value and `1 / (N F)` to the gradient.
     StopGradient,
@@ -25,7 +26,8 @@ pub enum FragmentDivision {
 }
 
 /// Which columns take part in the column maxima of `L_fr`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum FragmentColumns {
     /// All N clusters (the paper's definition).
     All,

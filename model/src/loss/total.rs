@@ -8,11 +8,13 @@ use super::fragmentation::{fragmentation, FragmentColumns, FragmentDivision};
 use super::impurity::impurity;
 use super::lovasz::lovasz_softmax;
 use super::soft_confusion::{active_columns, soft_confusion};
-use super::targets::ScanTargets;
+use super::targets::{ScanTargets, SmallInstanceRule};
 use autograd::{Error, Float, Result, Var};
+use serde::{Deserialize, Serialize};
 
-/// Weights and switches of the loss.
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// Weights and switches of the loss; the `[loss]` table of a training config (field names are its keys).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct LossConfig {
     /// Weight of `wCE + Lovász` (0.7 for PanosterK).
     pub semantic: f64,
@@ -24,6 +26,17 @@ pub struct LossConfig {
     pub fragment_division: FragmentDivision,
     /// Which columns the fragmentation counts (all, as in the paper, by default).
     pub fragment_columns: FragmentColumns,
+    /// Objects with fewer points than this (after subsampling) are small (100); see [`SmallInstanceRule`].
+    pub small_instance_points: usize,
+    /// Cross-entropy weight multiplier on points of small objects (3).
+    pub small_instance_factor: f64,
+}
+
+impl LossConfig {
+    /// The small-instance weighting of the cross-entropy targets.
+    pub fn small_instance_rule(&self) -> SmallInstanceRule {
+        SmallInstanceRule { min_points: self.small_instance_points, factor: self.small_instance_factor }
+    }
 }
 
 impl Default for LossConfig {
@@ -34,6 +47,8 @@ impl Default for LossConfig {
             fragmentation: 0.05,
             fragment_division: FragmentDivision::StopGradient,
             fragment_columns: FragmentColumns::All,
+            small_instance_points: SmallInstanceRule::default().min_points,
+            small_instance_factor: SmallInstanceRule::default().factor,
         }
     }
 }

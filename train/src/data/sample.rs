@@ -134,7 +134,7 @@ mod tests {
         let cfg = TrainConfig::tiny();
         let pts: Vec<[f32; 3]> = (0..400).map(|i| [(i % 20) as f32 * 0.3, (i / 20) as f32 * 0.3, 0.5]).collect();
         let p = Prepared { points: pts.clone(), remission: vec![0.25; 400], labels: vec![40; 400] };
-        let pc = ops::PyramidConfig { first_dl: 0.3, neighbor_limits: vec![10; 5], ..cfg.pyramid_config(vec![]) };
+        let pc = ops::PyramidConfig { first_dl: 0.3, neighbor_limits: vec![10; 5], ..cfg.model.pyramid_config(vec![]) };
         let mut rng = DataRng::seed_from_u64(1);
         let s = build_sample(p.clone(), (8, 3), Features::ZRemission, Some((&cfg.augment, &mut rng)), &pc).unwrap();
         assert_eq!(s.features.shape(), &[400, 3]);

@@ -96,7 +96,7 @@ pub fn compute(root: &Path, scans: &[ScanRef], cfg: &TrainConfig, progress: bool
         points += len;
         clouds.extend(cloud);
     }
-    let pyr = cfg.pyramid_config(Vec::new());
+    let pyr = cfg.model.pyramid_config(Vec::new());
     let neighbor_limits = ops::calibrate_neighbor_limits(&clouds, &pyr, cfg.data.neighbor_percentile)
         .map_err(|e| format!("neighbour-limit calibration: {e}"))?;
     let class_weights = model::loss::class_weights_from_counts(&counts)
