@@ -193,6 +193,18 @@ fn data_root(cfg: &TrainConfig, opts: &TrainOptions, saved: Option<RunInfo>) -> 
     Ok(RunInfo { data: dir, synthetic: true })
 }
 
+/// The `run.json` of `run_dir`: `None` when there is none (a new run), an error naming the file when it
+/// cannot be read or parsed (never treated as absent).
+fn saved_run_info(run_dir: &Path) -> Result<Option<RunInfo>, String> {
+    let path = run_dir.join(RUN_FILE);
+    let text = match std::fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(format!("{}: cannot read: {e}", path.display())),
+    };
+    serde_json::from_str(&text).map(Some).map_err(|e| format!("{}: not a valid run file: {e}", path.display()))
+}
+
 /// Removes temporary checkpoint files a killed run left behind (`.last.safetensors.tmp<pid>`); the
 /// checkpoints themselves are never partial, since they are renamed into place only once complete.
 fn remove_stale_temporaries(run_dir: &Path) {
@@ -229,8 +241,14 @@ pub fn run(opts: TrainOptions) -> Result<Outcome, String> {
     }
     std::fs::create_dir_all(&run_dir).map_err(|e| format!("{}: cannot create: {e}", run_dir.display()))?;
     remove_stale_temporaries(&run_dir);
-    let saved: Option<RunInfo> =
-        std::fs::read_to_string(run_dir.join(RUN_FILE)).ok().and_then(|t| serde_json::from_str(&t).ok());
+    let saved = saved_run_info(&run_dir)?;
+    if opts.resume && opts.data.is_none() && saved.is_none() {
+        // Without it the run would silently continue on the synthetic dataset.
+        return Err(format!(
+            "{}: missing, so the data this run trained on is unknown: pass --data to resume it",
+            run_dir.join(RUN_FILE).display()
+        ));
+    }
     let info = data_root(&cfg, &opts, saved)?;
     write_text(&run_dir.join(CONFIG_FILE), &cfg.to_toml()?)?;
     write_text(&run_dir.join(RUN_FILE), &serde_json::to_string_pretty(&info).map_err(|e| e.to_string())?)?;
@@ -425,4 +443,38 @@ fn keep_best(
         say(format!("  new best PQ {:.3}: {}", s.pq, run_dir.join(BEST).display()));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A run folder under the temporary directory, empty.
+    fn run_folder(name: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("panoster-run-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        dir
+    }
+
+    #[test]
+    fn a_corrupt_run_file_is_an_error_naming_it() {
+        let dir = run_folder("corrupt");
+        std::fs::write(dir.join(RUN_FILE), "{\"data\": ").unwrap();
+        let opts = TrainOptions { out: Some(dir.clone()), steps: Some(1), ..Default::default() };
+        let e = run(opts).unwrap_err();
+        assert!(e.contains("run.json") && e.contains("not a valid run file"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn resuming_without_data_or_run_file_is_an_error() {
+        let dir = run_folder("resume");
+        std::fs::write(dir.join(CONFIG_FILE), TrainConfig::tiny().to_toml().unwrap()).unwrap();
+        std::fs::write(dir.join(LAST), b"").unwrap();
+        let opts = TrainOptions { out: Some(dir.clone()), resume: true, ..Default::default() };
+        let e = run(opts).unwrap_err();
+        assert!(e.contains("run.json") && e.contains("--data"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

@@ -128,7 +128,7 @@ impl TrainState {
             restored.push((kind, v));
         }
         state.optimizer.load_state(restored).map_err(|e| format!("{file}: {e}"))?;
-        state.step = c.meta("step")?.parse().map_err(|e| format!("{file}: bad step: {e}"))?;
+        state.step = step_of(&c, path)?;
         if let (Ok(pq), Ok(step)) = (c.meta("best_pq"), c.meta("best_step")) {
             let pq: f64 = pq.parse().map_err(|e| format!("{file}: bad best_pq: {e}"))?;
             let step: u64 = step.parse().map_err(|e| format!("{file}: bad best_step: {e}"))?;
@@ -179,9 +179,48 @@ pub fn load_for_inference(path: &Path) -> Result<(PanosterK<f32>, TrainConfig, D
     check_format(&c, path)?;
     let cfg = TrainConfig::from_toml(c.meta("config")?, path)?;
     let stats = stats_of(&c, path)?;
+    let step = step_of(&c, path)?;
     let mut model = PanosterK::<f32>::new(&cfg.model, cfg.run.seed).map_err(|e| e.to_string())?;
     let tensors = c.tensors.into_iter().filter(|(k, _)| !k.starts_with("optim."));
     model.params_mut().load_named(tensors).map_err(|e| format!("{}: {e}", path.display()))?;
-    let step = c.metadata.get("step").and_then(|s| s.parse().ok()).unwrap_or(0);
     Ok((model, cfg, stats, step))
+}
+
+/// The `step` metadata of a checkpoint: missing or unparsable is an error naming the file (never step 0).
+fn step_of(c: &Checkpoint, path: &Path) -> Result<u64, String> {
+    let text = c.meta("step").map_err(|e| format!("{}: {e}", path.display()))?;
+    text.parse().map_err(|e| format!("{}: bad step metadata {text:?}: {e}", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_unparsable_or_missing_step_is_an_error_naming_the_file() {
+        let dir = std::env::temp_dir().join(format!("panoster-state-step-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("bad.safetensors");
+        let cfg = TrainConfig::tiny();
+        let stats = DatasetStats {
+            key: String::new(),
+            neighbor_limits: vec![8; cfg.model.layers()],
+            class_counts: vec![1; 19],
+            class_weights: vec![1.0; 19],
+            scans: 1,
+            mean_points: 1.0,
+            unknown_ids: 0,
+        };
+        let mut c = TrainState::new(&cfg).unwrap().to_checkpoint(&cfg, &stats, None).unwrap();
+        c.metadata.insert("step".into(), "12x".into());
+        checkpoint::save(&path, &c).unwrap();
+        for e in [load_for_inference(&path).err().unwrap(), TrainState::load(&path, &cfg).err().unwrap()] {
+            assert!(e.contains("bad.safetensors") && e.contains("12x"), "{e}");
+        }
+        c.metadata.remove("step");
+        checkpoint::save(&path, &c).unwrap();
+        let e = load_for_inference(&path).err().unwrap();
+        assert!(e.contains("bad.safetensors") && e.contains("step"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
