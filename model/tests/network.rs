@@ -40,7 +40,7 @@ fn scene(cfg: &PanosterConfig, n: usize, seed: u64) -> (ops::Pyramid, Tensor<f64
         })
         .collect();
     let pts = ops::grid_subsample_points(&raw, cfg.first_dl as f32).unwrap();
-    let pyr = ops::Pyramid::build(pts, &cfg.model.pyramid_config(vec![16; cfg.layers()])).unwrap();
+    let pyr = ops::Pyramid::build(pts, &cfg.pyramid_config(vec![16; cfg.layers()])).unwrap();
     let p0 = &pyr.points[0];
     let feats = Tensor::new(p0.iter().flat_map(|p| [1.0, p[2] as f64]).collect(), &[p0.len(), 2]).unwrap();
     let (mut ids, mut labels) = (Vec::new(), Vec::new());

@@ -175,15 +175,6 @@ impl<T: Float> Var<T> {
     }
 }
 
-/// Checks that a unary op's result stays finite: a helper for callers that validate losses.
-pub fn check_finite<T: Float>(name: &str, v: &Var<T>) -> Result<()> {
-    if v.value().all_finite() {
-        Ok(())
-    } else {
-        Err(crate::Error::new(name, format!("non-finite value in tensor of shape {:?}", v.shape())))
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use crate::check_op;

@@ -119,12 +119,6 @@ impl<T: Float> KpConvGeometry<'_, T> {
     }
 }
 
-/// Floating-point operations of one KPConv forward, counting only non-zero influences as the kernels do
-/// (`nnz` = number of non-zero `w[i,k,h]`): the weighted gather plus the weight GEMM.
-pub fn kpconv_forward_flops(n: usize, k: usize, cin: usize, cout: usize, nnz: usize) -> f64 {
-    2.0 * (nnz * cin) as f64 + 2.0 * (n * k * cin * cout) as f64
-}
-
 /// Number of non-zero influences `w[i,k,h]` of a geometry (for flop counts and statistics).
 pub fn kpconv_nonzero_influences<T: Float>(g: &KpConvGeometry<T>) -> Result<usize> {
     g.validate("kpconv_nonzero_influences")?;
