@@ -1,5 +1,5 @@
 //! The architecture of PanosterK: sizes, the two presets, and the block plan derived from them
-//! (kpconv.md sections 4 and 7). [`PanosterConfig`] is also the `[model]` table of the training config
+//! (docs/kpconv.md sections 4 and 7). [`PanosterConfig`] is also the `[model]` table of the training config
 //! (`train::config::TrainConfig` embeds it), so its field names are the TOML keys a user writes.
 
 use autograd::{Error, Result};
@@ -63,7 +63,7 @@ impl PanosterConfig {
     /// A small network for quick runs on 2 cores, the network of `panoster train --preset tiny`: the same
     /// 5-layer structure with one `resnetb` per layer, 16 channels at layer 0 (256 at layer 4) and
     /// 32-channel heads, 328,687 parameters. A small budget takes a coarser first grid rather than a random
-    /// subset, which would thin the neighbourhoods (docs/decisions.md, the grid of the small preset):
+    /// subset, which would thin the neighbourhoods (docs/decisions.md item 9):
     /// dl_0 = 0.2 m gives about 21k points per 50 m synthetic scan.
     pub fn tiny() -> Self {
         PanosterConfig {
@@ -317,7 +317,7 @@ mod tests {
         );
         assert_eq!(c.skip_dims(), vec![128, 256, 512, 1024]);
         assert_eq!(c.decoder_plan(), vec![(3, 3072, 1024), (2, 1536, 512), (1, 768, 256), (0, 384, 128)]);
-        // kpconv.md section 8: encoder 14.14 M, decoder 4.18 M, heads 19.0 K and 40.6 K.
+        // docs/kpconv.md section 8: encoder 14.14 M, decoder 4.18 M, heads 19.0 K and 40.6 K.
         assert_eq!(c.parameter_count(), 22_562_767);
     }
 

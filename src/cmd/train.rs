@@ -11,7 +11,7 @@ pub struct TrainArgs {
     /// (into --cache) and used.
     #[arg(long)]
     pub data: Option<PathBuf>,
-    /// Preset of every hyper-parameter: `tiny` (default, ~10 min on 2 cores) or `paper`.
+    /// Preset of every hyper-parameter: `tiny` (default, 7.5 to 9 min on 2 cores) or `paper`.
     #[arg(long)]
     pub preset: Option<String>,
     /// TOML file of hyper-parameters merged over the preset (see `--dry-run` for every key).

@@ -1,8 +1,8 @@
 //! The training configuration: every hyper-parameter of the model, data, augmentation, optimiser, loss
 //! and run, read from TOML over a preset (`tiny` or `paper`), saved resolved in the run folder.
 //!
-//! Defaults are KPConv's SemanticKITTI values and the paper's (kpconv.md sections 4-7, decisions.md);
-//! the `tiny` preset changes only what a 10-minute run on 2 cores needs (sizes, grid, schedule), and says
+//! Defaults are KPConv's SemanticKITTI values and the paper's (docs/kpconv.md sections 4 and 7, docs/decisions.md);
+//! the `tiny` preset changes only what a run of under 10 minutes on 2 cores needs (sizes, grid, schedule), and says
 //! why next to each change in [`TrainConfig::tiny`].
 
 use model::config::{PanosterConfig, Preset};
@@ -202,7 +202,7 @@ impl TrainConfig {
                 lr_decay_every: 500,
             },
             loss: LossConfig {
-                // docs/decisions.md (the fragmentation's columns), measured: with `all`, the default tiny run
+                // docs/decisions.md item 8, measured: with `all`, the default tiny run
                 // on the synthetic data stopped at step 163 on a NaN gradient (validation at its step-150
                 // checkpoint: PQ 0.010, mIoU 0.065), and so did the real-scan overfitting run at step 92: the
                 // ~50 unused columns' maxima are pushed towards 0 until their 1/(N S) gradient overflows. With
@@ -224,17 +224,18 @@ impl TrainConfig {
         }
     }
 
-    /// The default: a small PanosterK that learns the synthetic data in about 10 minutes on 2 cores.
+    /// The default: a small PanosterK that learns the synthetic data in 7.5 to 9 minutes on 2 cores (README).
     pub fn tiny() -> Self {
         let mut c = Self::paper();
         c.preset = Preset::Tiny.name().into();
         // The network (and its coarser first grid) is the model crate's preset.
         c.model = PanosterConfig::tiny();
-        // The 10-minute budget: 1600 steps (40 passes over the 40 synthetic training scans, about 0.33 s
-        // each on 2 cores) at a larger learning rate than KPConv's 1e-2, decayed smoothly by x0.1 over the
-        // run. In a side-by-side sweep of 100 steps, SGD lr 0.1 reached validation mIoU 0.13 where lr 0.01
-        // reached 0.04 and Adam 3e-3 0.06. Measured on the default data: 800 steps (4.5 min) ended at
-        // validation PQ 0.215, mIoU 0.377; 1600 steps (7.4 min) at PQ 0.281, mIoU 0.465.
+        // A budget of under 10 minutes: 1600 steps (40 passes over the 40 synthetic training scans, about
+        // 0.33 s each on 2 cores) at a larger learning rate than KPConv's 1e-2, decayed smoothly by x0.1
+        // over the run. In a side-by-side sweep of 100 steps, SGD lr 0.1 reached validation mIoU 0.13 where
+        // lr 0.01 reached 0.04 and Adam 3e-3 0.06. Measured on the default data: 800 steps (4.5 min) ended
+        // at validation PQ 0.215, mIoU 0.377; 1600 steps at PQ 0.281, mIoU 0.465 (7.4 min that time, 7.5
+        // to 9 min over later runs of the default `panoster train`: the README's range).
         c.run.steps = 1600;
         c.run.validate_every = 400;
         c.run.validate_scans = 0;

@@ -1,5 +1,5 @@
 //! Cross-entropy class weights from label counts: inverse square root of the class frequency,
-//! normalised to mean 1 (decisions.md item 3). Computed once from the training data, stored with the run.
+//! normalised to mean 1 (docs/decisions.md item 3). Computed once from the training data, stored with the run.
 
 use super::targets::NUM_CLASSES;
 use autograd::{Error, Result};

@@ -2,13 +2,13 @@
 //! column maxima of a row other than that row's largest column maximum (an object split over clusters).
 //!
 //! **The division.** Literally `x / x` is 1 with zero gradient and would train nothing. The project's
-//! reading (decisions.md item 1) holds the denominator constant: `F / stopgrad(F)`. The value counts the
+//! reading (docs/decisions.md item 1) holds the denominator constant: `F / stopgrad(F)`. The value counts the
 //! fragments over N, and each fragment cell `S[i][j]` gets gradient `1 / (N S[i][j])`: pushing it down in
 //! log space, which through the softmax stays bounded on the logits. [`FragmentDivision::Literal`] keeps
 //! the zero-gradient reading for ablation.
 //!
 //! **Columns.** The paper takes the maxima over all N columns, so unused clusters count as fragments
-//! (decisions.md item 8). [`FragmentColumns::Active`] keeps only the columns that are the arg-max of at
+//! (docs/decisions.md item 8). [`FragmentColumns::Active`] keeps only the columns that are the arg-max of at
 //! least one object point; the result is still divided by N (the number of clusters), so both modes
 //! weigh one fragment alike and their values compare directly.
 

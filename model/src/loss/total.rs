@@ -1,5 +1,5 @@
 //! The total Panoster loss of one scan: `w_sem (wCE + Lovász) + w_imp L_imp + w_fr L_fr`, with the
-//! paper's weights 0.7, 0.2 and 0.05 (decisions.md item 3 reads "their sum weighted 0.7" as
+//! paper's weights 0.7, 0.2 and 0.05 (docs/decisions.md item 3 reads "their sum weighted 0.7" as
 //! 0.7 (wCE + Lovász)). A scan without thing objects has no soft confusion matrix: its instance terms
 //! are 0 (and the instance logits get no gradient).
 
@@ -112,7 +112,7 @@ pub fn panoster_loss<T: Float>(
 
 /// The mean of [`panoster_loss`] over scans stacked along the rows (scan s owns the next
 /// `scans[s].len()` rows of both logits). Each scan keeps its own normalisers, Lovász classes and soft
-/// confusion matrix (decisions.md item 5); term values are averaged too, object counts summed.
+/// confusion matrix (docs/decisions.md item 5); term values are averaged too, object counts summed.
 pub fn panoster_loss_batch<T: Float>(
     sem_logits: &Var<T>,
     inst_logits: &Var<T>,

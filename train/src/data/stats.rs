@@ -1,6 +1,6 @@
 //! Dataset statistics computed once per run and cached in the run folder: the neighbour limit of each
-//! pyramid layer (the calibrated percentile of neighbour counts, decisions 6) and the class frequencies the
-//! cross-entropy weights come from (inverse square root, mean 1, decisions 3).
+//! pyramid layer (the calibrated percentile of neighbour counts, docs/decisions.md item 6) and the class
+//! frequencies the cross-entropy weights come from (inverse square root, mean 1, docs/decisions.md item 3).
 
 use super::prepare::{cap_points, subsample_scan};
 use super::sample::{targets_of_labels, DataRng};
