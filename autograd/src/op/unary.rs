@@ -2,7 +2,6 @@
 //! scalar ops. Each backward saves either the input or the output, whichever its derivative needs.
 
 use crate::element::Float;
-use crate::error::Result;
 use crate::tensor::Tensor;
 use crate::var::{is_recording, record, Var};
 
