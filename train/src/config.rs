@@ -18,6 +18,8 @@ pub struct TrainConfig {
     pub preset: String,
     /// Network architecture and the pyramid geometry it is built for (the model crate's own type: its
     /// fields are the `[model]` keys; `in_features` and `classes` follow from `data.features` and the labels).
+    /// A second architecture (PanosterS) goes here as the model crate's type too, chosen by a `model.arch`
+    /// key, so that this crate never copies a network's fields.
     pub model: PanosterConfig,
     /// Which scans and how they are turned into network inputs.
     pub data: DataConfig,
