@@ -231,7 +231,8 @@ impl CublasFloat for f64 {
     }
 }
 
-/// Row-major `C = alpha op(A) op(B) (+ C)` on the GPU (copies in, cuBLAS, copies out).
+/// Row-major `C = alpha op(A) op(B) (+ C)` on the GPU (copies in, cuBLAS, copies out). On an error C is
+/// unchanged when `accumulate` (and undefined otherwise), so the caller can rerun the product on the CPU.
 #[allow(clippy::too_many_arguments)]
 pub fn gemm<T: CublasFloat>(
     m: usize,
@@ -270,7 +271,17 @@ pub fn gemm<T: CublasFloat>(
         let rc =
             T::call(api, opb, opa, ni, mi, ki, alpha, db as *const T, ldb, da as *const T, lda, beta, dc as *mut T, ni);
         check(rc, "cublas gemm")?;
-        check((api.memcpy)(c.as_mut_ptr() as *mut c_void, dc, std::mem::size_of_val(c), D2H), "cudaMemcpy C back")?;
+        if accumulate {
+            // The product went in on top of C: copy it back through a staging buffer, so that a failed
+            // copy leaves C as it was and the caller's CPU rerun adds into the original C exactly once.
+            let mut staged: Vec<T> = c.to_vec();
+            let bytes = std::mem::size_of_val(c);
+            check((api.memcpy)(staged.as_mut_ptr() as *mut c_void, dc, bytes, D2H), "cudaMemcpy C back")?;
+            c.copy_from_slice(&staged);
+        } else {
+            // C is overwritten (beta = 0): a partial copy is harmless, the CPU rerun replaces all of C.
+            check((api.memcpy)(c.as_mut_ptr() as *mut c_void, dc, std::mem::size_of_val(c), D2H), "cudaMemcpy C back")?;
+        }
     }
     Ok(())
 }

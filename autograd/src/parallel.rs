@@ -14,10 +14,20 @@ thread_local! {
 /// Runs `f` marked as the body of a parallel task: GEMMs (and our other kernels) called inside run
 /// sequentially, so parallelism stays at one level. Wrap the per-task closure of your own `par_iter`s in it.
 pub fn in_task<R>(f: impl FnOnce() -> R) -> R {
-    let was = IN_TASK.with(|t| t.replace(true));
-    let r = f();
-    IN_TASK.with(|t| t.set(was));
-    r
+    let _restore = TaskFlagGuard { was: IN_TASK.with(|t| t.replace(true)) };
+    f()
+}
+
+/// Restores the worker's task flag when dropped, also when the task panics (rayon re-raises the panic
+/// on the caller, but the worker thread lives on and must not stay marked).
+struct TaskFlagGuard {
+    was: bool,
+}
+
+impl Drop for TaskFlagGuard {
+    fn drop(&mut self) {
+        IN_TASK.with(|t| t.set(self.was));
+    }
 }
 
 /// True inside [`in_task`].
@@ -136,19 +146,35 @@ pub fn for_each_row<T: Send>(out: &mut [T], row_len: usize, f: impl Fn(usize, &m
 /// Column sums of a row-major `[rows, cols]` matrix: partial sums over fixed blocks of rows, added in
 /// block order (deterministic whatever the thread count).
 pub fn column_sums<T: Float>(a: &[T], rows: usize, cols: usize) -> Vec<T> {
-    const BLOCK_ROWS: usize = 512;
+    column_sums_by(rows, cols, 512, |r, acc| {
+        for (s, &v) in acc.iter_mut().zip(&a[r * cols..(r + 1) * cols]) {
+            *s += v;
+        }
+    })
+}
+
+/// Rows per block of the f64 statistics column sums (batch-norm moments, linear bias gradients).
+pub const STAT_BLOCK_ROWS: usize = 256;
+
+/// Column sums of per-row terms: `add_row(r, acc)` adds row `r` into the `cols`-long `acc`; blocks of
+/// `block_rows` rows are summed separately (parallel when large) and added in block order, so the result
+/// depends on `block_rows` but never on the thread count.
+pub fn column_sums_by<T: Float>(
+    rows: usize,
+    cols: usize,
+    block_rows: usize,
+    add_row: impl Fn(usize, &mut [T]) + Sync,
+) -> Vec<T> {
     let block = |b: usize| {
         let mut acc = vec![T::ZERO; cols];
-        let end = ((b + 1) * BLOCK_ROWS).min(rows);
-        for r in b * BLOCK_ROWS..end {
-            for (s, &v) in acc.iter_mut().zip(&a[r * cols..(r + 1) * cols]) {
-                *s += v;
-            }
+        let end = ((b + 1) * block_rows).min(rows);
+        for r in b * block_rows..end {
+            add_row(r, &mut acc);
         }
         acc
     };
-    let nblocks = rows.div_ceil(BLOCK_ROWS);
-    let parts: Vec<Vec<T>> = if worth_parallel(a.len()) {
+    let nblocks = rows.div_ceil(block_rows);
+    let parts: Vec<Vec<T>> = if worth_parallel(rows * cols) {
         (0..nblocks).into_par_iter().map(block).collect()
     } else {
         (0..nblocks).map(block).collect()
@@ -160,4 +186,82 @@ pub fn column_sums<T: Float>(a: &[T], rows: usize, cols: usize) -> Vec<T> {
         }
     }
     out
+}
+
+/// `sum_{i < n} term(i)` over fixed chunks of [`CHUNK`] items (parallel when large), added in chunk order.
+pub fn sum_by<T: Float>(n: usize, term: impl Fn(usize) -> T + Sync) -> T {
+    let chunk = |c: usize| {
+        let end = ((c + 1) * CHUNK).min(n);
+        (c * CHUNK..end).fold(T::ZERO, |s, i| s + term(i))
+    };
+    let chunks = n.div_ceil(CHUNK);
+    if worth_parallel(n) {
+        let parts: Vec<T> = (0..chunks).into_par_iter().map(chunk).collect();
+        parts.into_iter().fold(T::ZERO, |s, v| s + v)
+    } else {
+        (0..chunks).map(chunk).fold(T::ZERO, |s, v| s + v)
+    }
+}
+
+/// Minimum rayon split length for callers' own `par_iter`s: 1 normally, `usize::MAX` (no split: run on
+/// this thread) inside a task, so parallelism stays at one level.
+pub fn split_min_len() -> usize {
+    if is_in_task() {
+        usize::MAX
+    } else {
+        1
+    }
+}
+
+/// `rayon::join`, or the two closures one after the other inside a task.
+pub fn join<A, B, RA, RB>(a: A, b: B) -> (RA, RB)
+where
+    A: FnOnce() -> RA + Send,
+    B: FnOnce() -> RB + Send,
+    RA: Send,
+    RB: Send,
+{
+    if is_in_task() {
+        (a(), b())
+    } else {
+        rayon::join(a, b)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sums_are_thread_independent_and_correct() {
+        let n = 100_000;
+        let f = |i: usize| ((i * 7919) % 1000) as f64 * 1e-3 - 0.4;
+        let run = |t: usize| rayon::ThreadPoolBuilder::new().num_threads(t).build().unwrap().install(|| sum_by(n, f));
+        assert_eq!(run(1).to_bits(), run(2).to_bits());
+        let naive: f64 = (0..n).map(f).sum();
+        assert!((run(2) - naive).abs() < 1e-8);
+        let cs = column_sums_by(3000, 3, 256, |r, acc: &mut [f64]| {
+            for (c, a) in acc.iter_mut().enumerate() {
+                *a += (r * (c + 1)) as f64;
+            }
+        });
+        let s = (0..3000).sum::<usize>() as f64;
+        assert_eq!(cs, vec![s, 2.0 * s, 3.0 * s]);
+        let m: Vec<f64> = (0..3000 * 3).map(|i| (i % 3 * (i / 3)) as f64).collect();
+        assert_eq!(column_sums(&m, 3000, 3), vec![0.0, s, 2.0 * s]);
+    }
+
+    #[test]
+    fn in_task_flag_is_restored_after_a_panic() {
+        assert!(!is_in_task());
+        let caught = std::panic::catch_unwind(|| in_task(|| panic!("task failed")));
+        assert!(caught.is_err());
+        assert!(!is_in_task(), "the flag stayed set on this thread after the panic");
+        in_task(|| {
+            assert!(is_in_task());
+            let _ = std::panic::catch_unwind(|| in_task(|| panic!("nested")));
+            assert!(is_in_task(), "a nested panic must restore the outer task's flag, not clear it");
+        });
+        assert!(!is_in_task());
+    }
 }

@@ -106,6 +106,18 @@ where
     T: Float,
     F: FnOnce(&Tensor<T>, &[bool]) -> Vec<Option<Tensor<T>>> + 'static,
 {
+    record_with(op, inputs, value, |_| backward)
+}
+
+/// [`record`] with the backward built by `make_backward(&value)` only when the op is recorded: whatever
+/// the backward saves (inputs, the output, intermediate tensors) is prepared inside `make_backward`, so
+/// no-grad mode and constant inputs cost nothing beyond the forward, by construction.
+pub fn record_with<T, F, M>(op: &'static str, inputs: &[&Var<T>], value: Tensor<T>, make_backward: M) -> Result<Var<T>>
+where
+    T: Float,
+    F: FnOnce(&Tensor<T>, &[bool]) -> Vec<Option<Tensor<T>>> + 'static,
+    M: FnOnce(&Tensor<T>) -> F,
+{
     if !is_grad_enabled() {
         return Ok(Var::constant(value));
     }
@@ -128,7 +140,7 @@ where
     let node = Node {
         op,
         inputs: inputs.iter().map(|v| v.node.as_ref().map(|r| r.id)).collect(),
-        backward: Some(Box::new(backward)),
+        backward: Some(Box::new(make_backward(&value))),
         shape: value.shape().to_vec(),
         is_leaf: false,
     };

@@ -12,7 +12,6 @@
 
 pub mod blocks;
 pub mod config;
-pub mod det_sum;
 pub mod loss;
 pub mod network;
 pub mod nn;

@@ -201,7 +201,7 @@ pub fn read_npz(path: &Path) -> Result<HashMap<String, NpyArray>> {
         let end =
             data.checked_add(csize).filter(|&x| x <= b.len()).ok_or_else(|| bad("truncated zip member".into()))?;
         let name = String::from_utf8_lossy(&b[o + 30..name_end]).trim_end_matches(".npy").to_string();
-        out.insert(name, parse_npy(&b[data..end]).map_err(|m| bad(m.message))?);
+        out.insert(name, parse_npy(&b[data..end]).map_err(|m| bad(m.message().to_string()))?);
         o = end;
     }
     if out.is_empty() {
@@ -297,6 +297,6 @@ mod tests {
         std::fs::write(&dir, b"not a zip").unwrap();
         let e = read_npz(&dir).err().unwrap();
         std::fs::remove_file(&dir).unwrap();
-        assert!(e.message.contains("no .npy members"), "{e}");
+        assert!(e.message().contains("no .npy members"), "{e}");
     }
 }

@@ -1,30 +1,38 @@
 //! The error type of the point-cloud ops: which op or tensor failed and why, with the shapes or values.
 
-use std::fmt;
-
-/// An error from an `ops` function: the op (or tensor) name and a message with the offending shapes/values.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct OpsError {
-    /// The op or structure that rejected its input (e.g. `kpconv`, `grid_subsample`).
-    pub op: &'static str,
-    /// What is wrong, naming the tensor and the shapes or values involved.
-    pub message: String,
+/// An error from an `ops` function; the message names the op or tensor and the offending shapes/values.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum OpsError {
+    /// An op rejected its input (a wrong length, a non-finite point, an out-of-range index, ...).
+    #[error("{op}: {message}")]
+    Invalid {
+        /// The op or structure that rejected its input (e.g. `kpconv`, `grid_subsample`).
+        op: &'static str,
+        /// What is wrong, naming the tensor and the shapes or values involved.
+        message: String,
+    },
 }
 
 impl OpsError {
     /// An error of `op` with `message`.
     pub fn new(op: &'static str, message: impl Into<String>) -> Self {
-        OpsError { op, message: message.into() }
+        OpsError::Invalid { op, message: message.into() }
+    }
+
+    /// The op or structure that failed.
+    pub fn op(&self) -> &'static str {
+        match self {
+            OpsError::Invalid { op, .. } => op,
+        }
+    }
+
+    /// What is wrong (the message without the op name).
+    pub fn message(&self) -> &str {
+        match self {
+            OpsError::Invalid { message, .. } => message,
+        }
     }
 }
-
-impl fmt::Display for OpsError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}: {}", self.op, self.message)
-    }
-}
-
-impl std::error::Error for OpsError {}
 
 /// Result of an `ops` function.
 pub type Result<T> = std::result::Result<T, OpsError>;
@@ -58,8 +66,9 @@ pub fn check_len<T>(op: &'static str, tensor: &str, data: &[T], rows: usize, col
     }
 }
 
+/// A point-cloud op's error on the tape: carried whole (same message; match `Error::Foreign` to get it back).
 impl From<OpsError> for autograd::Error {
     fn from(e: OpsError) -> Self {
-        autograd::Error::new(e.op, e.message)
+        autograd::Error::foreign(e)
     }
 }

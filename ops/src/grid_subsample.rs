@@ -237,14 +237,14 @@ mod tests {
     #[test]
     fn bad_input_is_an_error_naming_the_problem() {
         let e = grid_subsample(&[], &[], 0, None, 0.1).unwrap_err();
-        assert!(e.message.contains("empty"), "{e}");
+        assert!(e.message().contains("empty"), "{e}");
         let e = grid_subsample(&[[0.0, f32::NAN, 0.0]], &[], 0, None, 0.1).unwrap_err();
-        assert!(e.message.contains("points row 0"), "{e}");
+        assert!(e.message().contains("points row 0"), "{e}");
         let e = grid_subsample(&[[0.0; 3]], &[1.0], 2, None, 0.1).unwrap_err();
-        assert!(e.message.contains("features has 1 values"), "{e}");
+        assert!(e.message().contains("features has 1 values"), "{e}");
         let e = grid_subsample(&[[0.0; 3]], &[], 0, Some(&[1, 2]), 0.1).unwrap_err();
-        assert!(e.message.contains("labels has 2"), "{e}");
+        assert!(e.message().contains("labels has 2"), "{e}");
         let e = grid_subsample(&[[0.0; 3]], &[], 0, None, 0.0).unwrap_err();
-        assert!(e.message.contains("dl"), "{e}");
+        assert!(e.message().contains("dl"), "{e}");
     }
 }

@@ -4,8 +4,8 @@
 
 use crate::error::{check_len, OpsError, Result};
 use crate::neighbors::NeighborList;
-use crate::tasks::min_len;
-use autograd::{is_recording, record, Float, Tensor, Var};
+use autograd::parallel::split_min_len as min_len;
+use autograd::{record_with, Float, Tensor, Var};
 use rayon::prelude::*;
 use std::sync::Arc;
 
@@ -105,14 +105,13 @@ pub fn max_pool<T: Float>(features: &Var<T>, neighbors: &Arc<NeighborList>) -> a
     };
     let (out, argmax) = max_pool_forward(features.value().data(), c, neighbors)?;
     let out = Tensor::new(out, &[neighbors.n_query(), c])?;
-    if !is_recording(&[features]) {
-        return Ok(Var::constant(out));
-    }
-    let nb = neighbors.clone();
-    let x_shape = features.shape().to_vec();
-    record("max_pool", &[features], out, move |g, _| {
-        let dx = max_pool_backward(g.data(), &argmax, c, &nb).expect("argmax and grad_out shaped by the forward");
-        vec![Some(Tensor::new(dx, &x_shape).expect("dx has the features' shape"))]
+    record_with("max_pool", &[features], out, |_| {
+        let nb = neighbors.clone();
+        let x_shape = features.shape().to_vec();
+        move |g, _| {
+            let dx = max_pool_backward(g.data(), &argmax, c, &nb).expect("argmax and grad_out shaped by the forward");
+            vec![Some(Tensor::new(dx, &x_shape).expect("dx has the features' shape"))]
+        }
     })
 }
 
@@ -151,8 +150,8 @@ mod tests {
 
     #[test]
     fn bad_shapes_are_errors() {
-        assert!(max_pool_forward(&[1.0; 7], 2, &list()).unwrap_err().message.contains("features has 7"));
-        assert!(max_pool_backward(&[1.0; 6], &[5; 6], 2, &list()).unwrap_err().message.contains("argmax[0] = 5"));
+        assert!(max_pool_forward(&[1.0; 7], 2, &list()).unwrap_err().message().contains("features has 7"));
+        assert!(max_pool_backward(&[1.0; 6], &[5; 6], 2, &list()).unwrap_err().message().contains("argmax[0] = 5"));
         assert!(max_pool_backward(&[1.0; 5], &[0; 6], 2, &list()).is_err());
     }
 

@@ -4,8 +4,8 @@
 
 use crate::error::{check_len, OpsError, Result};
 use crate::neighbors::NeighborList;
-use crate::tasks::min_len;
-use autograd::{is_recording, record, Float, Tensor, Var};
+use autograd::parallel::split_min_len as min_len;
+use autograd::{record_with, Float, Tensor, Var};
 use rayon::prelude::*;
 use std::sync::Arc;
 
@@ -85,14 +85,13 @@ pub fn nearest_upsample<T: Float>(features: &Var<T>, upsamples: &Arc<NeighborLis
     };
     let out = nearest_upsample_forward(features.value().data(), c, upsamples)?;
     let out = Tensor::new(out, &[upsamples.n_query(), c])?;
-    if !is_recording(&[features]) {
-        return Ok(Var::constant(out));
-    }
-    let up = upsamples.clone();
-    let x_shape = features.shape().to_vec();
-    record("nearest_upsample", &[features], out, move |g, _| {
-        let dx = nearest_upsample_backward(g.data(), c, &up).expect("grad_out shaped by the forward");
-        vec![Some(Tensor::new(dx, &x_shape).expect("dx has the features' shape"))]
+    record_with("nearest_upsample", &[features], out, |_| {
+        let up = upsamples.clone();
+        let x_shape = features.shape().to_vec();
+        move |g, _| {
+            let dx = nearest_upsample_backward(g.data(), c, &up).expect("grad_out shaped by the forward");
+            vec![Some(Tensor::new(dx, &x_shape).expect("dx has the features' shape"))]
+        }
     })
 }
 
@@ -115,7 +114,7 @@ mod tests {
     #[test]
     fn bad_shapes_are_errors() {
         let up = NeighborList::new(vec![0, 1], 2, 2, 1).unwrap();
-        assert!(nearest_upsample_forward(&[1.0; 3], 2, &up).unwrap_err().message.contains("features has 3"));
+        assert!(nearest_upsample_forward(&[1.0; 3], 2, &up).unwrap_err().message().contains("features has 3"));
         assert!(nearest_upsample_backward(&[1.0; 3], 2, &up).is_err());
         let empty = NeighborList::new(vec![], 2, 2, 0).unwrap();
         assert!(nearest_upsample_forward(&[1.0; 4], 2, &empty).is_err());

@@ -5,7 +5,7 @@
 //! is built once, with the list.
 
 use crate::error::{check_finite_points, OpsError, Result};
-use crate::inverse_index::InverseIndex;
+use autograd::InverseIndex;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use rayon::prelude::*;
 
@@ -312,16 +312,16 @@ mod tests {
     #[test]
     fn bad_lists_and_points_are_errors() {
         let e = NeighborList::new(vec![0, 1, 5], 1, 3, 3).unwrap_err();
-        assert!(e.message.contains("neighbors[0, 2] = 5"), "{e}");
+        assert!(e.message().contains("neighbors[0, 2] = 5"), "{e}");
         let e = NeighborList::new(vec![0, 1], 1, 3, 3).unwrap_err();
-        assert!(e.message.contains("expected [1, 3]"), "{e}");
+        assert!(e.message().contains("expected [1, 3]"), "{e}");
         let l = NeighborList::from_i64(&[2, -1], 1, 3, 2).unwrap();
         assert_eq!(l.row(0), &[2, 3]);
         assert!(NeighborList::from_i64(&[-2, 0], 1, 3, 2).is_err());
         let e = radius_neighbors(&[[0.0, f32::NAN, 0.0]], &[[0.0; 3]], 0.1, 4).unwrap_err();
-        assert!(e.message.contains("query points row 0"), "{e}");
+        assert!(e.message().contains("query points row 0"), "{e}");
         let e = radius_neighbors(&[[0.0; 3]], &[[f32::INFINITY, 0.0, 0.0]], 0.1, 4).unwrap_err();
-        assert!(e.message.contains("support points row 0"), "{e}");
+        assert!(e.message().contains("support points row 0"), "{e}");
         assert!(radius_neighbors(&[[0.0; 3]], &[[0.0; 3]], 0.1, 0).is_err());
     }
 }

@@ -237,7 +237,7 @@ pub(crate) mod tests {
     #[test]
     fn bad_configs_are_errors() {
         let cfg = PyramidConfig { neighbor_limits: vec![10, 10], ..Default::default() };
-        assert!(Pyramid::build(vec![[0.0; 3]], &cfg).unwrap_err().message.contains("neighbor_limits"));
+        assert!(Pyramid::build(vec![[0.0; 3]], &cfg).unwrap_err().message().contains("neighbor_limits"));
         assert!(Pyramid::build(Vec::new(), &PyramidConfig::default()).is_err());
         let cfg = PyramidConfig { first_dl: -1.0, ..Default::default() };
         assert!(Pyramid::build(vec![[0.0; 3]], &cfg).is_err());

@@ -63,11 +63,22 @@ pub fn gemm<T: Float>(
     T::gemm(m, n, k, a, ta, b, tb, c, alpha, accumulate, gemm_par(m, n, k))
 }
 
-/// Reports a failed GPU GEMM once; the product then runs on the CPU.
+/// GPU GEMMs that failed and were rerun on the CPU in this process.
+#[cfg(feature = "cuda")]
+static CUDA_FALLBACKS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+/// Number of GPU GEMMs that failed and ran on the CPU instead, since the process started.
+#[cfg(feature = "cuda")]
+pub fn cuda_fallback_count() -> u64 {
+    CUDA_FALLBACKS.load(std::sync::atomic::Ordering::Relaxed)
+}
+
+/// Reports every failed GPU GEMM with the running count; the product then runs on the CPU (exactly:
+/// `cuda::gemm` leaves an accumulated C untouched when it fails).
 #[cfg(feature = "cuda")]
 fn warn_cuda_fallback(e: &str) {
-    static ONCE: std::sync::Once = std::sync::Once::new();
-    ONCE.call_once(|| eprintln!("warning: cuBLAS GEMM failed ({e}); falling back to the CPU for it"));
+    let n = CUDA_FALLBACKS.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+    eprintln!("warning: cuBLAS GEMM failed ({e}); ran it on the CPU instead (GPU fallback #{n} in this run)");
 }
 
 /// Split-K GEMM: the reduction is cut into fixed pieces of [`SPLIT_K_CHUNK`] (independent of the thread

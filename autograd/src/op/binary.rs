@@ -4,7 +4,7 @@ use super::broadcast::{broadcast_shape, sum_to_shape, zip_broadcast};
 use crate::element::Float;
 use crate::error::{Error, Result};
 use crate::tensor::Tensor;
-use crate::var::{is_recording, record, Var};
+use crate::var::{record_with, Var};
 
 #[derive(Clone, Copy, Debug)]
 enum BinOp {
@@ -34,41 +34,40 @@ fn binary<T: Float>(op: BinOp, a: &Var<T>, b: &Var<T>) -> Result<Var<T>> {
         BinOp::Mul => zip_broadcast(av, bv, &shape, |x, y| x * y),
         BinOp::Div => zip_broadcast(av, bv, &shape, |x, y| x / y),
     };
-    if !is_recording(&[a, b]) {
-        return Ok(Var::constant(y));
-    }
-    let (sa, sb) = (a.shape().to_vec(), b.shape().to_vec());
-    // Save only what the derivative reads: add/sub nothing, mul the other operand, div both.
-    let (keep_a, keep_b) = match op {
-        BinOp::Add | BinOp::Sub => (None, None),
-        BinOp::Mul => (b.requires_grad().then(|| av.clone()), a.requires_grad().then(|| bv.clone())),
-        BinOp::Div => (None, Some(bv.clone())),
-    };
-    let keep_y = matches!(op, BinOp::Div).then(|| y.clone());
-    record(op.name(), &[a, b], y, move |g: &Tensor<T>, needs| {
-        let out = g.shape().to_vec();
-        let ga = needs[0].then(|| {
-            let full = match op {
-                BinOp::Add | BinOp::Sub => g.clone(),
-                BinOp::Mul => zip_broadcast(g, keep_b.as_ref().unwrap(), &out, |g, b| g * b),
-                BinOp::Div => zip_broadcast(g, keep_b.as_ref().unwrap(), &out, |g, b| g / b),
-            };
-            sum_to_shape(&full, &sa)
-        });
-        let gb = needs[1].then(|| {
-            let full = match op {
-                BinOp::Add => g.clone(),
-                BinOp::Sub => g.map(|v| -v),
-                BinOp::Mul => zip_broadcast(g, keep_a.as_ref().unwrap(), &out, |g, a| g * a),
-                // d(a/b)/db = -y / b.
-                BinOp::Div => {
-                    let gy = g.zip_map(keep_y.as_ref().unwrap(), |g, y| g * y);
-                    zip_broadcast(&gy, keep_b.as_ref().unwrap(), &out, |gy, b| -gy / b)
-                }
-            };
-            sum_to_shape(&full, &sb)
-        });
-        vec![ga, gb]
+    record_with(op.name(), &[a, b], y, |y| {
+        let (sa, sb) = (a.shape().to_vec(), b.shape().to_vec());
+        // Save only what the derivative reads: add/sub nothing, mul the other operand, div both.
+        let (keep_a, keep_b) = match op {
+            BinOp::Add | BinOp::Sub => (None, None),
+            BinOp::Mul => (b.requires_grad().then(|| av.clone()), a.requires_grad().then(|| bv.clone())),
+            BinOp::Div => (None, Some(bv.clone())),
+        };
+        let keep_y = matches!(op, BinOp::Div).then(|| y.clone());
+        move |g: &Tensor<T>, needs| {
+            let out = g.shape().to_vec();
+            let ga = needs[0].then(|| {
+                let full = match op {
+                    BinOp::Add | BinOp::Sub => g.clone(),
+                    BinOp::Mul => zip_broadcast(g, keep_b.as_ref().unwrap(), &out, |g, b| g * b),
+                    BinOp::Div => zip_broadcast(g, keep_b.as_ref().unwrap(), &out, |g, b| g / b),
+                };
+                sum_to_shape(&full, &sa)
+            });
+            let gb = needs[1].then(|| {
+                let full = match op {
+                    BinOp::Add => g.clone(),
+                    BinOp::Sub => g.map(|v| -v),
+                    BinOp::Mul => zip_broadcast(g, keep_a.as_ref().unwrap(), &out, |g, a| g * a),
+                    // d(a/b)/db = -y / b.
+                    BinOp::Div => {
+                        let gy = g.zip_map(keep_y.as_ref().unwrap(), |g, y| g * y);
+                        zip_broadcast(&gy, keep_b.as_ref().unwrap(), &out, |gy, b| -gy / b)
+                    }
+                };
+                sum_to_shape(&full, &sb)
+            });
+            vec![ga, gb]
+        }
     })
 }
 

@@ -1,64 +1,16 @@
 //! Row gather by an index list and its adjoint, the row scatter-add; both are each other's backward.
 //!
-//! Scatter-add runs through an [`InverseIndex`] (a CSR transpose of the index list): every output row is
+//! Scatter-add runs through an [`InverseIndex`](crate::InverseIndex) (a CSR transpose of the index list): every output row is
 //! owned by one task, which adds its contributions in increasing source order. No atomics, so the result
 //! is bit-identical whatever the thread count.
 
 use crate::element::Float;
 use crate::error::{Error, Result};
+use crate::inverse_index::InverseIndex;
 use crate::parallel;
 use crate::tensor::Tensor;
 use crate::var::{record, Var};
 use std::sync::Arc;
-
-/// For each target row, the positions of the index list that point at it (CSR layout).
-#[derive(Clone, Debug)]
-pub struct InverseIndex {
-    /// `positions[offsets[r]..offsets[r + 1]]` are the positions `p` with `index[p] == r`, increasing.
-    pub offsets: Vec<usize>,
-    /// See `offsets`.
-    pub positions: Vec<u32>,
-}
-
-impl InverseIndex {
-    /// Builds the inverse of `index` over `n_rows` target rows (entries `>= n_rows` are skipped: this
-    /// is how a shadow/padding index contributes nothing).
-    pub fn new(index: &[u32], n_rows: usize) -> Self {
-        let mut offsets = vec![0usize; n_rows + 1];
-        for &r in index {
-            if (r as usize) < n_rows {
-                offsets[r as usize + 1] += 1;
-            }
-        }
-        for r in 0..n_rows {
-            offsets[r + 1] += offsets[r];
-        }
-        let mut fill = offsets.clone();
-        let mut positions = vec![0u32; offsets[n_rows]];
-        for (p, &r) in index.iter().enumerate() {
-            if (r as usize) < n_rows {
-                positions[fill[r as usize]] = p as u32;
-                fill[r as usize] += 1;
-            }
-        }
-        InverseIndex { offsets, positions }
-    }
-
-    /// `out[r] = sum over p pointing at r of src[p]`, rows of `cols` elements.
-    pub fn scatter_add<T: Float>(&self, src: &[T], cols: usize) -> Vec<T> {
-        let n_rows = self.offsets.len() - 1;
-        let mut out = vec![T::ZERO; n_rows * cols];
-        parallel::for_each_row(&mut out, cols, |r, row| {
-            for &p in &self.positions[self.offsets[r]..self.offsets[r + 1]] {
-                let s = &src[p as usize * cols..(p as usize + 1) * cols];
-                for (o, &v) in row.iter_mut().zip(s) {
-                    *o += v;
-                }
-            }
-        });
-        out
-    }
-}
 
 fn check_index(op: &str, index: &[u32], n_rows: usize) -> Result<()> {
     if let Some((p, &r)) = index.iter().enumerate().find(|(_, &r)| r as usize >= n_rows) {
@@ -94,7 +46,7 @@ impl<T: Float> Var<T> {
         let index = index.clone();
         record("gather_rows", &[self], y, move |g, _| {
             let (_, cols) = g.rows_cols();
-            let inv = InverseIndex::new(&index, n_rows);
+            let inv = InverseIndex::build(&index, n_rows);
             vec![Some(Tensor::from_vec(inv.scatter_add(g.data(), cols), &in_shape))]
         })
     }
@@ -111,7 +63,7 @@ impl<T: Float> Var<T> {
         let (_, cols) = self.value().rows_cols();
         let mut shape = self.shape().to_vec();
         shape[0] = n_rows;
-        let inv = InverseIndex::new(index, n_rows);
+        let inv = InverseIndex::build(index, n_rows);
         let y = Tensor::from_vec(inv.scatter_add(self.value().data(), cols), &shape);
         let index = index.clone();
         record("scatter_add_rows", &[self], y, move |g, _| vec![Some(gather_tensor(g, &index))])

@@ -8,7 +8,7 @@ use crate::element::Float;
 use crate::error::{Error, Result};
 use crate::linalg::gemm;
 use crate::tensor::Tensor;
-use crate::var::{is_recording, record, Var};
+use crate::var::{record_with, Var};
 
 /// (rows, cols) of `op(X)` for a 2-D `X`, or an error naming the operand.
 fn dims2(op: &str, which: &str, shape: &[usize], t: bool) -> Result<(usize, usize)> {
@@ -43,38 +43,37 @@ impl<T: Float> Var<T> {
     /// `op(self) @ op(other)` where `op` transposes when its flag is set (e.g. `x @ w^T`).
     pub fn matmul_t(&self, ta: bool, other: &Var<T>, tb: bool) -> Result<Var<T>> {
         let y = matmul_tensors(self.value(), ta, other.value(), tb)?;
-        if !is_recording(&[self, other]) {
-            return Ok(Var::constant(y));
-        }
         let (m, k) = dims2("matmul", "lhs", self.shape(), ta)?;
         let n = y.shape()[1];
-        let (a_shape, b_shape) = (self.shape().to_vec(), other.shape().to_vec());
-        // Save each operand only if the *other* one needs a gradient.
-        let a = other.requires_grad().then(|| self.value().clone());
-        let b = self.requires_grad().then(|| other.value().clone());
-        record("matmul", &[self, other], y, move |g, needs| {
-            let gd = g.data();
-            let ga = needs[0].then(|| {
-                let b = b.as_ref().unwrap().data();
-                let mut da = vec![T::ZERO; m * k];
-                if ta {
-                    gemm(k, m, n, b, tb, gd, true, &mut da, T::ONE, false);
-                } else {
-                    gemm(m, k, n, gd, false, b, !tb, &mut da, T::ONE, false);
-                }
-                Tensor::from_vec(da, &a_shape)
-            });
-            let gb = needs[1].then(|| {
-                let a = a.as_ref().unwrap().data();
-                let mut db = vec![T::ZERO; k * n];
-                if tb {
-                    gemm(n, k, m, gd, true, a, ta, &mut db, T::ONE, false);
-                } else {
-                    gemm(k, n, m, a, !ta, gd, false, &mut db, T::ONE, false);
-                }
-                Tensor::from_vec(db, &b_shape)
-            });
-            vec![ga, gb]
+        record_with("matmul", &[self, other], y, |_| {
+            let (a_shape, b_shape) = (self.shape().to_vec(), other.shape().to_vec());
+            // Save each operand only if the *other* one needs a gradient.
+            let a = other.requires_grad().then(|| self.value().clone());
+            let b = self.requires_grad().then(|| other.value().clone());
+            move |g, needs| {
+                let gd = g.data();
+                let ga = needs[0].then(|| {
+                    let b = b.as_ref().unwrap().data();
+                    let mut da = vec![T::ZERO; m * k];
+                    if ta {
+                        gemm(k, m, n, b, tb, gd, true, &mut da, T::ONE, false);
+                    } else {
+                        gemm(m, k, n, gd, false, b, !tb, &mut da, T::ONE, false);
+                    }
+                    Tensor::from_vec(da, &a_shape)
+                });
+                let gb = needs[1].then(|| {
+                    let a = a.as_ref().unwrap().data();
+                    let mut db = vec![T::ZERO; k * n];
+                    if tb {
+                        gemm(n, k, m, gd, true, a, ta, &mut db, T::ONE, false);
+                    } else {
+                        gemm(k, n, m, a, !ta, gd, false, &mut db, T::ONE, false);
+                    }
+                    Tensor::from_vec(db, &b_shape)
+                });
+                vec![ga, gb]
+            }
         })
     }
 }

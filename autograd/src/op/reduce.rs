@@ -4,7 +4,7 @@ use crate::element::Float;
 use crate::error::{Error, Result};
 use crate::parallel;
 use crate::tensor::{numel, Tensor};
-use crate::var::{is_recording, record, Var};
+use crate::var::{record, record_with, Var};
 
 /// Splits `shape` around `axis` into (outer, axis length, inner) element counts.
 pub(crate) fn split_axis(op: &str, shape: &[usize], axis: usize) -> Result<(usize, usize, usize)> {
@@ -125,17 +125,16 @@ impl<T: Float> Var<T> {
         let vals: Vec<T> =
             arg.iter().enumerate().map(|(oi, &a)| x[((oi / inner) * len + a) * inner + oi % inner]).collect();
         let y = Tensor::from_vec(vals, &reduced_shape(self.shape(), axis, keepdim));
-        if !is_recording(&[self]) {
-            return Ok((Var::constant(y), arg));
-        }
-        let in_shape = self.shape().to_vec();
-        let saved = arg.clone();
-        let v = record("max_axis", &[self], y, move |g, _| {
-            let mut dx = vec![T::ZERO; numel(&in_shape)];
-            for (oi, (&a, &gv)) in saved.iter().zip(g.data()).enumerate() {
-                dx[((oi / inner) * len + a) * inner + oi % inner] = gv;
+        let v = record_with("max_axis", &[self], y, |_| {
+            let in_shape = self.shape().to_vec();
+            let saved = arg.clone();
+            move |g, _| {
+                let mut dx = vec![T::ZERO; numel(&in_shape)];
+                for (oi, (&a, &gv)) in saved.iter().zip(g.data()).enumerate() {
+                    dx[((oi / inner) * len + a) * inner + oi % inner] = gv;
+                }
+                vec![Some(Tensor::from_vec(dx, &in_shape))]
             }
-            vec![Some(Tensor::from_vec(dx, &in_shape))]
         })?;
         Ok((v, arg))
     }

@@ -5,7 +5,7 @@ use crate::element::Float;
 use crate::error::{Error, Result};
 use crate::parallel;
 use crate::tensor::Tensor;
-use crate::var::{is_recording, record, Var};
+use crate::var::{record_with, Var};
 
 fn last_axis<T: Float>(op: &str, x: &Var<T>) -> Result<usize> {
     match x.shape().last() {
@@ -47,21 +47,20 @@ impl<T: Float> Var<T> {
     pub fn softmax(&self) -> Result<Var<T>> {
         let cols = last_axis("softmax", self)?;
         let y = Tensor::from_vec(softmax_rows(self.value().data(), cols), self.shape());
-        if !is_recording(&[self]) {
-            return Ok(Var::constant(y));
-        }
-        let saved = y.clone();
-        record("softmax", &[self], y, move |g, _| {
-            let mut dx = g.data().to_vec();
-            let yd = saved.data();
-            parallel::for_each_row(&mut dx, cols, |r, row| {
-                let yr = &yd[r * cols..(r + 1) * cols];
-                let dot = row.iter().zip(yr).fold(T::ZERO, |s, (&g, &y)| s + g * y);
-                for (d, &y) in row.iter_mut().zip(yr) {
-                    *d = y * (*d - dot);
-                }
-            });
-            vec![Some(Tensor::from_vec(dx, saved.shape()))]
+        record_with("softmax", &[self], y, |y| {
+            let saved = y.clone();
+            move |g, _| {
+                let mut dx = g.data().to_vec();
+                let yd = saved.data();
+                parallel::for_each_row(&mut dx, cols, |r, row| {
+                    let yr = &yd[r * cols..(r + 1) * cols];
+                    let dot = row.iter().zip(yr).fold(T::ZERO, |s, (&g, &y)| s + g * y);
+                    for (d, &y) in row.iter_mut().zip(yr) {
+                        *d = y * (*d - dot);
+                    }
+                });
+                vec![Some(Tensor::from_vec(dx, saved.shape()))]
+            }
         })
     }
 
@@ -69,21 +68,20 @@ impl<T: Float> Var<T> {
     pub fn log_softmax(&self) -> Result<Var<T>> {
         let cols = last_axis("log_softmax", self)?;
         let y = Tensor::from_vec(log_softmax_rows(self.value().data(), cols), self.shape());
-        if !is_recording(&[self]) {
-            return Ok(Var::constant(y));
-        }
-        let saved = y.clone();
-        record("log_softmax", &[self], y, move |g, _| {
-            let mut dx = g.data().to_vec();
-            let yd = saved.data();
-            parallel::for_each_row(&mut dx, cols, |r, row| {
-                let yr = &yd[r * cols..(r + 1) * cols];
-                let s = row.iter().fold(T::ZERO, |s, &g| s + g);
-                for (d, &y) in row.iter_mut().zip(yr) {
-                    *d -= y.exp() * s;
-                }
-            });
-            vec![Some(Tensor::from_vec(dx, saved.shape()))]
+        record_with("log_softmax", &[self], y, |y| {
+            let saved = y.clone();
+            move |g, _| {
+                let mut dx = g.data().to_vec();
+                let yd = saved.data();
+                parallel::for_each_row(&mut dx, cols, |r, row| {
+                    let yr = &yd[r * cols..(r + 1) * cols];
+                    let s = row.iter().fold(T::ZERO, |s, &g| s + g);
+                    for (d, &y) in row.iter_mut().zip(yr) {
+                        *d -= y.exp() * s;
+                    }
+                });
+                vec![Some(Tensor::from_vec(dx, saved.shape()))]
+            }
         })
     }
 }

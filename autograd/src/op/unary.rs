@@ -4,7 +4,7 @@
 use crate::element::Float;
 use crate::error::Result;
 use crate::tensor::Tensor;
-use crate::var::{is_recording, record, Var};
+use crate::var::{record_with, Var};
 
 /// What a unary backward reads: the op's input `x` or its output `y`.
 #[derive(Clone, Copy)]
@@ -22,20 +22,19 @@ where
     D: Fn(T, T) -> T + Sync + 'static,
 {
     let y = x.value().map(f);
-    if !is_recording(&[x]) {
-        return Var::constant(y);
-    }
-    let keep = match saved {
-        Saved::Input => Some(x.value().clone()),
-        Saved::Output => Some(y.clone()),
-        Saved::Nothing => None,
-    };
-    record(op, &[x], y, move |g: &Tensor<T>, _| {
-        let dx = match &keep {
-            Some(s) => s.zip_map(g, &d),
-            None => g.map(|gv| d(T::ZERO, gv)),
+    record_with(op, &[x], y, |y| {
+        let keep = match saved {
+            Saved::Input => Some(x.value().clone()),
+            Saved::Output => Some(y.clone()),
+            Saved::Nothing => None,
         };
-        vec![Some(dx)]
+        move |g: &Tensor<T>, _| {
+            let dx = match &keep {
+                Some(s) => s.zip_map(g, &d),
+                None => g.map(|gv| d(T::ZERO, gv)),
+            };
+            vec![Some(dx)]
+        }
     })
     .expect("unary op: a single input cannot disagree with itself")
 }

@@ -84,6 +84,6 @@ impl KpConvLayer {
         }
         let kp = ctx.param(self.kernel_points).value();
         geo.kpconv(self.layer, support, kp, T::from_f64(self.sigma), x, ctx.param(self.weights))
-            .map_err(|e| Error::new(format!("kpconv {}", self.name), e.to_string()))
+            .map_err(|e| Error::within(format!("kpconv {}", self.name), e))
     }
 }

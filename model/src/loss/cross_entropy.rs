@@ -3,9 +3,9 @@
 //! normaliser, like PyTorch's `ignore_index` with class weights). Fusing saves the `[N, 19]` log-probability
 //! tensor; the backward recomputes the softmax from the logits the tape keeps anyway.
 
-use crate::det_sum::sum_f64;
 use autograd::parallel::for_each_row;
-use autograd::{is_recording, record, Error, Float, Result, Tensor, Var};
+use autograd::parallel::sum_by;
+use autograd::{record_with, Error, Float, Result, Tensor, Var};
 use std::sync::Arc;
 
 /// Checks `[N, C]` logits against per-point targets (0..=C) and returns C.
@@ -41,12 +41,12 @@ pub fn weighted_cross_entropy<T: Float>(logits: &Var<T>, targets: &Arc<[u32]>, w
     }
     let w_of = |n: usize| if targets[n] == 0 { 0.0 } else { weights[n] };
     let n = targets.len();
-    let total_w = sum_f64(n, w_of);
+    let total_w = sum_by::<f64>(n, w_of);
     if total_w <= 0.0 {
         return Ok(Var::constant(Tensor::scalar(T::ZERO)));
     }
     let z = logits.value().data();
-    let nll = sum_f64(n, |i| {
+    let nll = sum_by::<f64>(n, |i| {
         let w = w_of(i);
         if w == 0.0 {
             return 0.0;
@@ -55,28 +55,27 @@ pub fn weighted_cross_entropy<T: Float>(logits: &Var<T>, targets: &Arc<[u32]>, w
         w * (lse(row) - row[targets[i] as usize - 1].to_f64())
     });
     let y = Tensor::scalar(T::from_f64(nll / total_w));
-    if !is_recording(&[logits]) {
-        return Ok(Var::constant(y));
-    }
-    let (zs, targets, weights) = (logits.value().clone(), targets.clone(), weights.clone());
-    record(OP, &[logits], y, move |g, _| {
-        let scale = g.data()[0].to_f64() / total_w;
-        let z = zs.data();
-        let mut dz = vec![T::ZERO; z.len()];
-        for_each_row(&mut dz, c, |i, out| {
-            let t = targets[i] as usize;
-            if t == 0 || weights[i] == 0.0 {
-                return;
-            }
-            let row = &z[i * c..(i + 1) * c];
-            let l = lse(row);
-            let k = scale * weights[i];
-            for j in 0..c {
-                let p = (row[j].to_f64() - l).exp();
-                out[j] = T::from_f64(k * (p - if j + 1 == t { 1.0 } else { 0.0 }));
-            }
-        });
-        vec![Some(Tensor::new(dz, zs.shape()).expect("shape"))]
+    record_with(OP, &[logits], y, |_| {
+        let (zs, targets, weights) = (logits.value().clone(), targets.clone(), weights.clone());
+        move |g, _| {
+            let scale = g.data()[0].to_f64() / total_w;
+            let z = zs.data();
+            let mut dz = vec![T::ZERO; z.len()];
+            for_each_row(&mut dz, c, |i, out| {
+                let t = targets[i] as usize;
+                if t == 0 || weights[i] == 0.0 {
+                    return;
+                }
+                let row = &z[i * c..(i + 1) * c];
+                let l = lse(row);
+                let k = scale * weights[i];
+                for j in 0..c {
+                    let p = (row[j].to_f64() - l).exp();
+                    out[j] = T::from_f64(k * (p - if j + 1 == t { 1.0 } else { 0.0 }));
+                }
+            });
+            vec![Some(Tensor::new(dz, zs.shape()).expect("shape"))]
+        }
     })
 }
 

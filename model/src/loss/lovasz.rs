@@ -9,7 +9,7 @@
 
 use super::cross_entropy::check_logits;
 use autograd::parallel::for_each_row;
-use autograd::{is_recording, record, Float, Result, Tensor, Var};
+use autograd::{record_with, Float, Result, Tensor, Var};
 use rayon::prelude::*;
 use std::sync::Arc;
 
@@ -81,32 +81,31 @@ pub fn lovasz_softmax<T: Float>(logits: &Var<T>, targets: &Arc<[u32]>) -> Result
     let n_present = classes.len() as f64;
     let loss = per_class.iter().fold(0.0, |s, (l, _)| s + l) / n_present;
     let y = Tensor::scalar(T::from_f64(loss));
-    if !is_recording(&[logits]) {
-        return Ok(Var::constant(y));
-    }
-    let shape = logits.shape().to_vec();
-    record(OP, &[logits], y, move |g, _| {
-        let scale = g.data()[0].to_f64() / n_present;
-        // d loss / d p, then through the softmax: dz = p * (dp - sum(dp * p)).
-        let mut dz_rows = vec![0.0f64; labelled.len() * c];
-        for_each_row(&mut dz_rows, c, |r, row| {
-            for (&k, (_, gk)) in classes.iter().zip(&per_class) {
-                row[k] = scale * gk[r];
+    record_with(OP, &[logits], y, |_| {
+        let shape = logits.shape().to_vec();
+        move |g, _| {
+            let scale = g.data()[0].to_f64() / n_present;
+            // d loss / d p, then through the softmax: dz = p * (dp - sum(dp * p)).
+            let mut dz_rows = vec![0.0f64; labelled.len() * c];
+            for_each_row(&mut dz_rows, c, |r, row| {
+                for (&k, (_, gk)) in classes.iter().zip(&per_class) {
+                    row[k] = scale * gk[r];
+                }
+                let pr = &probs[r * c..(r + 1) * c];
+                let dot: f64 = row.iter().zip(pr).map(|(d, p)| d * p).sum();
+                for (d, p) in row.iter_mut().zip(pr) {
+                    *d = p * (*d - dot);
+                }
+            });
+            let mut dz = vec![T::ZERO; shape.iter().product()];
+            for (r, &n) in labelled.iter().enumerate() {
+                let out = &mut dz[n as usize * c..(n as usize + 1) * c];
+                for (o, v) in out.iter_mut().zip(&dz_rows[r * c..(r + 1) * c]) {
+                    *o = T::from_f64(*v);
+                }
             }
-            let pr = &probs[r * c..(r + 1) * c];
-            let dot: f64 = row.iter().zip(pr).map(|(d, p)| d * p).sum();
-            for (d, p) in row.iter_mut().zip(pr) {
-                *d = p * (*d - dot);
-            }
-        });
-        let mut dz = vec![T::ZERO; shape.iter().product()];
-        for (r, &n) in labelled.iter().enumerate() {
-            let out = &mut dz[n as usize * c..(n as usize + 1) * c];
-            for (o, v) in out.iter_mut().zip(&dz_rows[r * c..(r + 1) * c]) {
-                *o = T::from_f64(*v);
-            }
+            vec![Some(Tensor::new(dz, &shape).expect("shape"))]
         }
-        vec![Some(Tensor::new(dz, &shape).expect("shape"))]
     })
 }
 

@@ -27,8 +27,7 @@ fn unit_disposition(k: usize) -> Result<Vec<[f64; 3]>> {
     if let Some(d) = map.get(&k) {
         return Ok(d.clone());
     }
-    let d = ops::kernel_disposition(k, DISPOSITION_SEED, &ops::DispositionConfig::default())
-        .map_err(|e| Error::new("kernel_disposition", e.to_string()))?;
+    let d = ops::kernel_disposition(k, DISPOSITION_SEED, &ops::DispositionConfig::default()).map_err(Error::foreign)?;
     map.insert(k, d.clone());
     Ok(d)
 }

@@ -2,7 +2,7 @@
 //! the output's sign only, so the sum before the activation is never stored.
 
 use autograd::parallel;
-use autograd::{is_recording, record, Error, Float, Result, Tensor, Var};
+use autograd::{record_with, Error, Float, Result, Tensor, Var};
 
 /// `y = a + b` where positive, `slope (a + b)` elsewhere; `a` and `b` have one shape (no broadcasting).
 pub fn add_leaky_relu<T: Float>(a: &Var<T>, b: &Var<T>, slope: f64) -> Result<Var<T>> {
@@ -18,16 +18,17 @@ pub fn add_leaky_relu<T: Float>(a: &Var<T>, b: &Var<T>, slope: f64) -> Result<Va
             s * v
         }
     });
-    if !is_recording(&[a, b]) {
-        return Ok(Var::constant(y));
-    }
-    let ys = y.clone();
-    record("add_leaky_relu", &[a, b], y, move |g, needs| {
-        let (gd, yd) = (g.data(), ys.data());
-        let dz =
-            Tensor::new(parallel::map_index(gd.len(), |i| if yd[i] > T::ZERO { gd[i] } else { s * gd[i] }), g.shape())
-                .expect("shape");
-        vec![needs[0].then(|| dz.clone()), needs[1].then_some(dz)]
+    record_with("add_leaky_relu", &[a, b], y, |y| {
+        let ys = y.clone();
+        move |g, needs| {
+            let (gd, yd) = (g.data(), ys.data());
+            let dz = Tensor::new(
+                parallel::map_index(gd.len(), |i| if yd[i] > T::ZERO { gd[i] } else { s * gd[i] }),
+                g.shape(),
+            )
+            .expect("shape");
+            vec![needs[0].then(|| dz.clone()), needs[1].then_some(dz)]
+        }
     })
 }
 

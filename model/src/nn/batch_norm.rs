@@ -7,10 +7,10 @@
 //! training keeps its accuracy over 80k points and results do not depend on the thread count.
 
 use super::context::{Context, Mode};
-use crate::det_sum::column_sums_f64;
 use crate::params::{ParamId, ParamStore, Role};
 use autograd::parallel::for_each_row;
-use autograd::{is_recording, record, Error, Float, Result, Tensor, Var};
+use autograd::parallel::{column_sums_by, STAT_BLOCK_ROWS};
+use autograd::{record_with, Error, Float, Result, Tensor, Var};
 
 /// PyTorch's default epsilon.
 pub const BN_EPS: f64 = 1e-5;
@@ -59,13 +59,13 @@ fn vec_tensor<T: Float>(v: &[f64]) -> Tensor<T> {
 pub fn batch_stats<T: Float>(x: &Tensor<T>) -> (Vec<f64>, Vec<f64>) {
     let (n, c) = (x.shape()[0], x.shape()[1]);
     let xd = x.data();
-    let sums = column_sums_f64(n, c, |r, acc| {
+    let sums = column_sums_by(n, c, STAT_BLOCK_ROWS, |r, acc: &mut [f64]| {
         for (a, v) in acc.iter_mut().zip(&xd[r * c..(r + 1) * c]) {
             *a += v.to_f64();
         }
     });
     let mean: Vec<f64> = sums.iter().map(|s| s / n as f64).collect();
-    let sq = column_sums_f64(n, c, |r, acc| {
+    let sq = column_sums_by(n, c, STAT_BLOCK_ROWS, |r, acc: &mut [f64]| {
         for ((a, v), m) in acc.iter_mut().zip(&xd[r * c..(r + 1) * c]).zip(&mean) {
             let d = v.to_f64() - m;
             *a += d * d;
@@ -108,47 +108,46 @@ pub fn batch_norm_train<T: Float>(
     let shift: Vec<T> = (0..c).map(|j| T::from_f64(b[j].to_f64() - mean[j] * g[j].to_f64() * inv_std[j])).collect();
     let y = affine(x.value(), &scale, &shift, slope);
     let unbiased: Vec<f64> = var.iter().map(|v| v * n as f64 / (n - 1) as f64).collect();
-    if !is_recording(&[x, gamma, beta]) {
-        return Ok((Var::constant(y), mean, unbiased));
-    }
-    // The output is kept only when an activation needs its sign.
-    let (xs, ys, gs) = (x.value().clone(), slope.map(|_| y.clone()), gamma.value().clone());
-    let (m, s) = (mean.clone(), inv_std);
-    let sl = T::from_f64(slope.unwrap_or(1.0));
-    let out = record(OP, &[x, gamma, beta], y, move |dy, needs| {
-        let (xd, dyd) = (xs.data(), dy.data());
-        let yd = ys.as_ref().map(|y| y.data());
-        let dz_at = |i: usize| yd.map_or(dyd[i], |yd| through_act(dyd[i], yd[i], sl));
-        // Column sums of dz and of dz * xhat, dz the gradient before the activation.
-        let sums = column_sums_f64(n, 2 * c, |r, acc| {
-            let xr = &xd[r * c..(r + 1) * c];
-            for j in 0..c {
-                let dz = dz_at(r * c + j).to_f64();
-                acc[j] += dz;
-                acc[c + j] += dz * (xr[j].to_f64() - m[j]) * s[j];
-            }
-        });
-        let (sum_dz, sum_dz_xhat) = sums.split_at(c);
-        let dx = needs[0].then(|| {
-            // dx = k (dz - mean(dz) - xhat mean(dz xhat)), k = gamma / std, as `a dz + b x + c0` per column.
-            let gd = gs.data();
-            let nf = n as f64;
-            let k: Vec<f64> = (0..c).map(|j| gd[j].to_f64() * s[j]).collect();
-            let a: Vec<T> = k.iter().map(|&k| T::from_f64(k)).collect();
-            let bx: Vec<T> = (0..c).map(|j| T::from_f64(-k[j] * s[j] * sum_dz_xhat[j] / nf)).collect();
-            let c0: Vec<T> = (0..c)
-                .map(|j| T::from_f64(-k[j] * sum_dz[j] / nf + k[j] * s[j] * sum_dz_xhat[j] / nf * m[j]))
-                .collect();
-            let mut out = vec![T::ZERO; n * c];
-            for_each_row(&mut out, c, |r, row| {
+    let out = record_with(OP, &[x, gamma, beta], y, |y| {
+        // The output is kept only when an activation needs its sign.
+        let (xs, ys, gs) = (x.value().clone(), slope.map(|_| y.clone()), gamma.value().clone());
+        let (m, s) = (mean.clone(), inv_std);
+        let sl = T::from_f64(slope.unwrap_or(1.0));
+        move |dy, needs| {
+            let (xd, dyd) = (xs.data(), dy.data());
+            let yd = ys.as_ref().map(|y| y.data());
+            let dz_at = |i: usize| yd.map_or(dyd[i], |yd| through_act(dyd[i], yd[i], sl));
+            // Column sums of dz and of dz * xhat, dz the gradient before the activation.
+            let sums = column_sums_by(n, 2 * c, STAT_BLOCK_ROWS, |r, acc: &mut [f64]| {
                 let xr = &xd[r * c..(r + 1) * c];
                 for j in 0..c {
-                    row[j] = a[j] * dz_at(r * c + j) + bx[j] * xr[j] + c0[j];
+                    let dz = dz_at(r * c + j).to_f64();
+                    acc[j] += dz;
+                    acc[c + j] += dz * (xr[j].to_f64() - m[j]) * s[j];
                 }
             });
-            Tensor::new(out, &[n, c]).expect("shape")
-        });
-        vec![dx, needs[1].then(|| vec_tensor(sum_dz_xhat)), needs[2].then(|| vec_tensor(sum_dz))]
+            let (sum_dz, sum_dz_xhat) = sums.split_at(c);
+            let dx = needs[0].then(|| {
+                // dx = k (dz - mean(dz) - xhat mean(dz xhat)), k = gamma / std, as `a dz + b x + c0` per column.
+                let gd = gs.data();
+                let nf = n as f64;
+                let k: Vec<f64> = (0..c).map(|j| gd[j].to_f64() * s[j]).collect();
+                let a: Vec<T> = k.iter().map(|&k| T::from_f64(k)).collect();
+                let bx: Vec<T> = (0..c).map(|j| T::from_f64(-k[j] * s[j] * sum_dz_xhat[j] / nf)).collect();
+                let c0: Vec<T> = (0..c)
+                    .map(|j| T::from_f64(-k[j] * sum_dz[j] / nf + k[j] * s[j] * sum_dz_xhat[j] / nf * m[j]))
+                    .collect();
+                let mut out = vec![T::ZERO; n * c];
+                for_each_row(&mut out, c, |r, row| {
+                    let xr = &xd[r * c..(r + 1) * c];
+                    for j in 0..c {
+                        row[j] = a[j] * dz_at(r * c + j) + bx[j] * xr[j] + c0[j];
+                    }
+                });
+                Tensor::new(out, &[n, c]).expect("shape")
+            });
+            vec![dx, needs[1].then(|| vec_tensor(sum_dz_xhat)), needs[2].then(|| vec_tensor(sum_dz))]
+        }
     })?;
     Ok((out, mean, unbiased))
 }
@@ -180,41 +179,40 @@ pub fn batch_norm_eval<T: Float>(
     let scale: Vec<T> = (0..c).map(|j| T::from_f64(g[j].to_f64() * inv_std[j])).collect();
     let shift: Vec<T> = (0..c).map(|j| T::from_f64(b[j].to_f64() - mean[j] * g[j].to_f64() * inv_std[j])).collect();
     let y = affine(x.value(), &scale, &shift, slope);
-    if !is_recording(&[x, gamma, beta]) {
-        return Ok(Var::constant(y));
-    }
-    let xs = gamma.requires_grad().then(|| x.value().clone());
-    let ys = slope.map(|_| y.clone());
-    let sl = T::from_f64(slope.unwrap_or(1.0));
-    record(OP, &[x, gamma, beta], y, move |dy, needs| {
-        let dyd = dy.data();
-        let yd = ys.as_ref().map(|y| y.data());
-        let dz_at = |i: usize| yd.map_or(dyd[i], |yd| through_act(dyd[i], yd[i], sl));
-        let dx = needs[0].then(|| {
-            let mut out = vec![T::ZERO; n * c];
-            for_each_row(&mut out, c, |r, row| {
-                for j in 0..c {
-                    row[j] = scale[j] * dz_at(r * c + j);
-                }
-            });
-            Tensor::new(out, &[n, c]).expect("shape")
-        });
-        let sums = (needs[1] || needs[2]).then(|| {
-            column_sums_f64(n, 2 * c, |r, acc| {
-                for j in 0..c {
-                    let dz = dz_at(r * c + j).to_f64();
-                    acc[j] += dz;
-                    if let Some(xs) = &xs {
-                        acc[c + j] += dz * (xs.data()[r * c + j].to_f64() - mean[j]) * inv_std[j];
+    record_with(OP, &[x, gamma, beta], y, |y| {
+        let xs = gamma.requires_grad().then(|| x.value().clone());
+        let ys = slope.map(|_| y.clone());
+        let sl = T::from_f64(slope.unwrap_or(1.0));
+        move |dy, needs| {
+            let dyd = dy.data();
+            let yd = ys.as_ref().map(|y| y.data());
+            let dz_at = |i: usize| yd.map_or(dyd[i], |yd| through_act(dyd[i], yd[i], sl));
+            let dx = needs[0].then(|| {
+                let mut out = vec![T::ZERO; n * c];
+                for_each_row(&mut out, c, |r, row| {
+                    for j in 0..c {
+                        row[j] = scale[j] * dz_at(r * c + j);
                     }
-                }
-            })
-        });
-        let (dgamma, dbeta) = match &sums {
-            Some(s) => (needs[1].then(|| vec_tensor(&s[c..])), needs[2].then(|| vec_tensor(&s[..c]))),
-            None => (None, None),
-        };
-        vec![dx, dgamma, dbeta]
+                });
+                Tensor::new(out, &[n, c]).expect("shape")
+            });
+            let sums = (needs[1] || needs[2]).then(|| {
+                column_sums_by(n, 2 * c, STAT_BLOCK_ROWS, |r, acc: &mut [f64]| {
+                    for j in 0..c {
+                        let dz = dz_at(r * c + j).to_f64();
+                        acc[j] += dz;
+                        if let Some(xs) = &xs {
+                            acc[c + j] += dz * (xs.data()[r * c + j].to_f64() - mean[j]) * inv_std[j];
+                        }
+                    }
+                })
+            });
+            let (dgamma, dbeta) = match &sums {
+                Some(s) => (needs[1].then(|| vec_tensor(&s[c..])), needs[2].then(|| vec_tensor(&s[..c]))),
+                None => (None, None),
+            };
+            vec![dx, dgamma, dbeta]
+        }
     })
 }
 
@@ -262,7 +260,7 @@ impl BatchNorm {
 
     /// [`BatchNorm::forward`] followed by a fused leaky ReLU of negative slope `slope` when given.
     pub fn forward_act<T: Float>(&self, ctx: &Context<T>, x: &Var<T>, slope: Option<f64>) -> Result<Var<T>> {
-        let named = |e: Error| Error::new(format!("{} ({})", e.op, self.name), e.msg);
+        let named = |e: Error| e.qualified(&self.name);
         let (gamma, beta) = (ctx.param(self.gamma), ctx.param(self.beta));
         match ctx.mode() {
             Mode::Train => {

@@ -5,11 +5,11 @@
 
 use super::context::Context;
 use super::init::kaiming_uniform;
-use crate::det_sum::column_sums_f64;
 use crate::params::{ParamId, ParamStore, Role};
 use autograd::linalg::gemm;
 use autograd::parallel::for_each_row;
-use autograd::{is_recording, record, Error, Float, Result, Tensor, Var};
+use autograd::parallel::{column_sums_by, STAT_BLOCK_ROWS};
+use autograd::{record_with, Error, Float, Result, Tensor, Var};
 use rand::Rng;
 
 /// A linear layer.
@@ -85,34 +85,33 @@ pub fn linear<T: Float>(x: &Var<T>, w: &Var<T>, b: Option<&Var<T>>) -> Result<Va
         Some(b) => vec![x, w, b],
         None => vec![x, w],
     };
-    if !is_recording(&inputs) {
-        return Ok(Var::constant(y));
-    }
-    // Save each operand only if the other one needs a gradient.
-    let xv = w.requires_grad().then(|| x.value().clone());
-    let wv = x.requires_grad().then(|| w.value().clone());
-    record(OP, &inputs, y, move |g, needs| {
-        let gd = g.data();
-        let dx = needs[0].then(|| {
-            let mut d = vec![T::ZERO; n * i];
-            gemm(n, i, o, gd, false, wv.as_ref().expect("saved").data(), true, &mut d, T::ONE, false);
-            Tensor::new(d, &[n, i]).expect("shape")
-        });
-        let dw = needs[1].then(|| {
-            let mut d = vec![T::ZERO; i * o];
-            gemm(i, o, n, xv.as_ref().expect("saved").data(), true, gd, false, &mut d, T::ONE, false);
-            Tensor::new(d, &[i, o]).expect("shape")
-        });
-        let mut out = vec![dx, dw];
-        if needs.len() == 3 {
-            out.push(needs[2].then(|| {
-                let s = column_sums_f64(n, o, |r, acc| {
-                    acc.iter_mut().zip(&gd[r * o..(r + 1) * o]).for_each(|(a, v)| *a += v.to_f64())
-                });
-                Tensor::new(s.into_iter().map(T::from_f64).collect(), &[o]).expect("shape")
-            }));
+    record_with(OP, &inputs, y, |_| {
+        // Save each operand only if the other one needs a gradient.
+        let xv = w.requires_grad().then(|| x.value().clone());
+        let wv = x.requires_grad().then(|| w.value().clone());
+        move |g, needs| {
+            let gd = g.data();
+            let dx = needs[0].then(|| {
+                let mut d = vec![T::ZERO; n * i];
+                gemm(n, i, o, gd, false, wv.as_ref().expect("saved").data(), true, &mut d, T::ONE, false);
+                Tensor::new(d, &[n, i]).expect("shape")
+            });
+            let dw = needs[1].then(|| {
+                let mut d = vec![T::ZERO; i * o];
+                gemm(i, o, n, xv.as_ref().expect("saved").data(), true, gd, false, &mut d, T::ONE, false);
+                Tensor::new(d, &[i, o]).expect("shape")
+            });
+            let mut out = vec![dx, dw];
+            if needs.len() == 3 {
+                out.push(needs[2].then(|| {
+                    let s = column_sums_by(n, o, STAT_BLOCK_ROWS, |r, acc: &mut [f64]| {
+                        acc.iter_mut().zip(&gd[r * o..(r + 1) * o]).for_each(|(a, v)| *a += v.to_f64())
+                    });
+                    Tensor::new(s.into_iter().map(T::from_f64).collect(), &[o]).expect("shape")
+                }));
+            }
+            out
         }
-        out
     })
 }
 

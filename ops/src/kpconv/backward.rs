@@ -5,8 +5,8 @@ use super::forward::AccumulateBlock;
 use super::influence::{axpy, with_simd, Influence, SimdBody};
 use super::{KpConvGeometry, BLOCK, GRAD_W_CHUNK};
 use crate::error::Result;
-use crate::tasks::{join, min_len};
 use autograd::parallel::in_task;
+use autograd::parallel::{join, split_min_len as min_len};
 use autograd::Float;
 use rayon::prelude::*;
 

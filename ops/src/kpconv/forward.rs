@@ -4,8 +4,8 @@
 use super::influence::{axpy, with_simd, Influence, SimdBody};
 use super::{KpConvGeometry, BLOCK};
 use crate::error::Result;
-use crate::tasks::min_len;
 use autograd::parallel::in_task;
+use autograd::parallel::split_min_len as min_len;
 use autograd::Float;
 use rayon::prelude::*;
 

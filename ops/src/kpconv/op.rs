@@ -9,7 +9,7 @@ use super::backward::{grad_features_unchecked, grad_weights_unchecked};
 use super::forward::forward_unchecked;
 use super::KpConvGeometry;
 use crate::neighbors::NeighborList;
-use autograd::{is_recording, record, Error, Float, Result, Tensor, Var};
+use autograd::{record_with, Error, Float, Result, Tensor, Var};
 use std::sync::Arc;
 
 const OP: &str = "kpconv";
@@ -52,28 +52,27 @@ pub fn kpconv<T: Float>(
     let n = query_points.len();
     let out = forward_unchecked(&geometry, features.value().data(), weights.value().data(), cin, cout);
     let out = Tensor::new(out, &[n, cout])?;
-    if !is_recording(&[features, weights]) {
-        return Ok(Var::constant(out));
-    }
-    let x = weights.requires_grad().then(|| features.value().clone());
-    let w = features.requires_grad().then(|| weights.value().clone());
-    let (q, s, nb, kp) = (query_points.clone(), support_points.clone(), neighbors.clone(), kernel_points.clone());
-    let (x_shape, w_shape) = (features.shape().to_vec(), weights.shape().to_vec());
-    record(OP, &[features, weights], out, move |g, needs| {
-        let geometry =
-            KpConvGeometry { query_points: &q, support_points: &s, neighbors: &nb, kernel_points: &kp, sigma };
-        let gd = g.data();
-        let gx = needs[0].then(|| {
-            let w = w.as_ref().expect("weights saved when features need a gradient");
-            let dx = grad_features_unchecked(&geometry, w.data(), gd, cin, cout);
-            Tensor::new(dx, &x_shape).expect("grad_features has the features' shape")
-        });
-        let gw = needs[1].then(|| {
-            let x = x.as_ref().expect("features saved when weights need a gradient");
-            let dw = grad_weights_unchecked(&geometry, x.data(), gd, cin, cout);
-            Tensor::new(dw, &w_shape).expect("grad_weights has the weights' shape")
-        });
-        vec![gx, gw]
+    record_with(OP, &[features, weights], out, |_| {
+        let x = weights.requires_grad().then(|| features.value().clone());
+        let w = features.requires_grad().then(|| weights.value().clone());
+        let (q, s, nb, kp) = (query_points.clone(), support_points.clone(), neighbors.clone(), kernel_points.clone());
+        let (x_shape, w_shape) = (features.shape().to_vec(), weights.shape().to_vec());
+        move |g, needs| {
+            let geometry =
+                KpConvGeometry { query_points: &q, support_points: &s, neighbors: &nb, kernel_points: &kp, sigma };
+            let gd = g.data();
+            let gx = needs[0].then(|| {
+                let w = w.as_ref().expect("weights saved when features need a gradient");
+                let dx = grad_features_unchecked(&geometry, w.data(), gd, cin, cout);
+                Tensor::new(dx, &x_shape).expect("grad_features has the features' shape")
+            });
+            let gw = needs[1].then(|| {
+                let x = x.as_ref().expect("features saved when weights need a gradient");
+                let dw = grad_weights_unchecked(&geometry, x.data(), gd, cin, cout);
+                Tensor::new(dw, &w_shape).expect("grad_weights has the weights' shape")
+            });
+            vec![gx, gw]
+        }
     })
 }
 
