@@ -1,4 +1,4 @@
-//! KPConv's blocks (kpconv.md section 4): `simple`, `resnetb`, `resnetb_strided`, `unary` and
+//! KPConv's blocks (docs/kpconv.md section 4): `simple`, `resnetb`, `resnetb_strided`, `unary` and
 //! `nearest_upsample`, on the layers of a point pyramid.
 
 pub mod geometry;
