@@ -45,6 +45,12 @@ pub struct TrainArgs {
     /// No progress bars or per-step lines (the summary is still printed).
     #[arg(long)]
     pub quiet: bool,
+    /// Scans per step (overrides optim.batch_scans); under mpirun they are split between the ranks.
+    #[arg(long)]
+    pub batch_scans: Option<usize>,
+    /// Run as one rank of an MPI job (automatic when started by mpirun; needs the `mpi` feature).
+    #[arg(long)]
+    pub mpi: bool,
 }
 
 /// Runs `panoster train`.
@@ -63,8 +69,11 @@ pub fn run(args: TrainArgs) -> Result<(), String> {
         cache_dir: Some(args.cache),
         pool: Some(pool),
         progress: !args.quiet,
+        batch_scans: args.batch_scans,
     };
-    let o = train::run::run(opts)?;
+    let Some(o) = run_distributed_or_not(opts, args.mpi)? else {
+        return Ok(());
+    };
     if o.run_dir.as_os_str().is_empty() {
         return Ok(());
     }
@@ -84,4 +93,52 @@ pub fn run(args: TrainArgs) -> Result<(), String> {
         None => println!("stopped at step {} after {:.1} min; run folder {}", o.step, o.seconds / 60.0, o.run_dir.display()),
     }
     Ok(())
+}
+
+/// Whether the environment says this process is one of several MPI ranks (`mpirun -np R` with R > 1).
+#[cfg(not(feature = "mpi"))]
+fn mpi_world_size() -> Option<usize> {
+    ["OMPI_COMM_WORLD_SIZE", "PMI_SIZE"].iter().find_map(|v| std::env::var(v).ok()?.trim().parse().ok())
+}
+
+/// Trains in this process, or as one rank of an MPI job when asked (`--mpi`) or started by mpirun. `None`
+/// on ranks other than 0, which print nothing on success.
+#[cfg(feature = "mpi")]
+fn run_distributed_or_not(opts: train::run::TrainOptions, flag: bool) -> Result<Option<train::run::Outcome>, String> {
+    use train::distributed::mpi::{initialize, launched_by_mpirun};
+    use train::distributed::GradSync;
+    if !(flag || launched_by_mpirun()) {
+        return train::run::run(opts).map(Some);
+    }
+    let job = initialize()?;
+    let rank = job.sync.rank();
+    match train::run::run_with(opts, &job.sync) {
+        Ok(o) => Ok((rank == 0).then_some(o)),
+        Err(e) => {
+            // MPI_Abort, not MPI_Finalize: a rank that merely returned would leave the others waiting in
+            // their next collective call. A failure every rank agrees on (a NaN, a bad scan: the step's
+            // status exchange) is printed by rank 0, which aborts at once; the other ranks wait a moment
+            // so that rank 0's message comes first, and abort themselves only when rank 0 did not.
+            if rank == 0 {
+                eprintln!("error: {e}");
+            } else {
+                eprintln!("error: {}", e.lines().next().unwrap_or("stopped"));
+                std::thread::sleep(std::time::Duration::from_secs(5));
+            }
+            job.sync.abort(1)
+        }
+    }
+}
+
+/// Trains in this process; refuses to run as R independent copies under `mpirun -np R` without MPI.
+#[cfg(not(feature = "mpi"))]
+fn run_distributed_or_not(opts: train::run::TrainOptions, flag: bool) -> Result<Option<train::run::Outcome>, String> {
+    match mpi_world_size() {
+        _ if flag => Err("--mpi: this panoster was built without MPI; rebuild with `cargo build --release --features mpi`".into()),
+        Some(n) if n > 1 => Err(format!(
+            "started as one of {n} MPI ranks, but this panoster was built without MPI: the ranks would train \
+             {n} independent copies into one folder. Rebuild with `cargo build --release --features mpi`"
+        )),
+        _ => train::run::run(opts).map(Some),
+    }
 }

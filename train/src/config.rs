@@ -153,6 +153,15 @@ pub struct OptimConfig {
     pub lr_decay_steps: u64,
     /// The decay is applied in jumps every this many steps (500 = KPConv's epoch; 1 = smooth).
     pub lr_decay_every: u64,
+    /// Scans per step (1 for PanosterK): the step's gradient is the mean over them, the learning rate
+    /// applies per step (see `train::batch`). In a data-parallel run the ranks split these scans.
+    #[serde(default = "one_scan")]
+    pub batch_scans: usize,
+}
+
+/// One scan per step: the default of `optim.batch_scans` (and its value in configs saved before it).
+fn one_scan() -> usize {
+    1
 }
 
 /// Whether the fragmentation loss's division differentiates (decisions 1).
@@ -274,6 +283,7 @@ impl TrainConfig {
                 lr_decay: 0.1,
                 lr_decay_steps: 75_000,
                 lr_decay_every: 500,
+                batch_scans: 1,
             },
             loss: LossSettings {
                 semantic: 0.7,
@@ -417,6 +427,9 @@ impl TrainConfig {
         }
         if self.optim.lr_decay_steps == 0 || self.optim.lr_decay_every == 0 {
             return Err("optim.lr_decay_steps and optim.lr_decay_every must be at least 1".into());
+        }
+        if self.optim.batch_scans == 0 {
+            return Err("optim.batch_scans must be at least 1 (scans per step)".into());
         }
         if self.run.checkpoint_every == 0 {
             return Err("run.checkpoint_every must be at least 1".into());

@@ -2,13 +2,16 @@
 //!
 //! - [`run::run`] is `panoster train`: run folder, data, statistics, the loop, validation, checkpoints.
 //! - [`infer::run`] is `panoster infer`: whole-scan predictions in the official layout.
-//! - [`data`]: the input pipeline; [`step`]: one training step; [`state`]: checkpointed training state.
+//! - [`data`]: the input pipeline; [`step`]: one training step; [`batch`]: a step over several scans;
+//!   [`distributed`]: data parallelism across ranks; [`state`]: checkpointed training state.
 
+pub mod batch;
 pub mod bn_recalibration;
 pub mod checkpoint;
 pub mod config;
 pub mod curves;
 pub mod data;
+pub mod distributed;
 pub mod infer;
 pub mod interrupt;
 pub mod metrics;

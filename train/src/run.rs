@@ -6,14 +6,16 @@
 //! `metrics.jsonl`, `curves.svg`, `last.safetensors`, `best.safetensors` (best validation PQ) and
 //! `scores.json` (the final validation in the `panoster eval --json` format).
 
+use crate::batch::{apply_update, exchange, local_pass};
 use crate::bn_recalibration::recalibrate;
 use crate::config::TrainConfig;
 use crate::curves::{render_svg, CURVES_FILE};
 use crate::data::loader::Loader;
-use crate::data::{labeled_scans, stats};
+use crate::data::{labeled_scans, stats, DatasetStats};
+use crate::distributed::{sample_index, shard, GradSync, SingleProcess};
 use crate::metrics::{read_log, MetricsLog, Record, METRICS_FILE};
 use crate::state::{TrainState, BEST, LAST};
-use crate::step::{train_step, StepError};
+use crate::step::StepError;
 use crate::validate::{record, spread, validate};
 use crate::{interrupt, synth};
 use eval::kitti::write_atomic;
@@ -52,6 +54,8 @@ pub struct TrainOptions {
     pub pool: Option<Arc<rayon::ThreadPool>>,
     /// Show progress bars (they are drawn only on a terminal anyway).
     pub progress: bool,
+    /// Overrides `optim.batch_scans` (scans per step, split between the ranks of a distributed run).
+    pub batch_scans: Option<usize>,
 }
 
 /// How a run ended.
@@ -153,6 +157,15 @@ fn resolve_config(opts: &TrainOptions, run_dir: Option<&Path>) -> Result<TrainCo
     if let Some(s) = opts.seed {
         cfg.run.seed = s;
     }
+    if let Some(b) = opts.batch_scans {
+        if opts.resume && b != cfg.optim.batch_scans {
+            return Err(format!(
+                "--resume continues with the run's optim.batch_scans = {}: drop --batch-scans {b}",
+                cfg.optim.batch_scans
+            ));
+        }
+        cfg.optim.batch_scans = b;
+    }
     cfg.validate()?;
     Ok(cfg)
 }
@@ -205,14 +218,39 @@ fn remove_stale_temporaries(run_dir: &Path) {
     }
 }
 
-/// Runs `panoster train` with `opts`.
+/// Runs `panoster train` with `opts` in one process.
 pub fn run(opts: TrainOptions) -> Result<Outcome, String> {
+    run_with(opts, &SingleProcess)
+}
+
+/// Runs `panoster train` with `opts` as one rank of a data-parallel job: every rank trains on its block of
+/// each step's scans and `sync` sums the gradients; rank 0 alone writes the run folder (config, logs,
+/// checkpoints) and validates. The run folder and the data are read by every rank (a shared file system).
+pub fn run_with(mut opts: TrainOptions, sync: &dyn GradSync) -> Result<Outcome, String> {
+    let rank = sync.rank();
+    if rank != 0 {
+        opts.progress = false;
+    }
+    let result = run_rank(opts, sync);
+    match result {
+        Err(e) if rank != 0 => Err(format!("rank {rank}: stopped ({e})")),
+        r => r,
+    }
+}
+
+fn run_rank(opts: TrainOptions, sync: &dyn GradSync) -> Result<Outcome, String> {
     let start = Instant::now();
+    let (rank, lead) = (sync.rank(), sync.rank() == 0);
+    let sync_err = |e: crate::distributed::SyncError| e.to_string();
     if opts.resume && opts.out.is_none() {
         return Err("--resume needs --out RUN_DIR (the run to continue)".into());
     }
     let cfg = resolve_config(&opts, opts.out.as_deref())?;
+    let _ = shard(cfg.optim.batch_scans, sync.ranks(), rank)?;
     if opts.dry_run {
+        if !lead {
+            return Ok(Outcome { run_dir: PathBuf::new(), step: 0, interrupted: false, scores: None, seconds: 0.0 });
+        }
         return dry_run(&cfg, &opts);
     }
     let run_dir =
@@ -227,40 +265,61 @@ pub fn run(opts: TrainOptions) -> Result<Outcome, String> {
     if opts.resume && !last_path.exists() {
         return Err(format!("{}: no checkpoint to resume from", last_path.display()));
     }
-    std::fs::create_dir_all(&run_dir).map_err(|e| format!("{}: cannot create: {e}", run_dir.display()))?;
-    remove_stale_temporaries(&run_dir);
+    // A default run folder has the start time in its name: every rank takes rank 0's.
+    let run_dir = PathBuf::from(
+        String::from_utf8(sync.share_from_rank0(run_dir.to_string_lossy().as_bytes()).map_err(sync_err)?)
+            .map_err(|e| format!("the run folder's name from rank 0: {e}"))?,
+    );
+    let last_path = run_dir.join(LAST);
+    if lead {
+        std::fs::create_dir_all(&run_dir).map_err(|e| format!("{}: cannot create: {e}", run_dir.display()))?;
+        remove_stale_temporaries(&run_dir);
+    }
     let saved: Option<RunInfo> =
         std::fs::read_to_string(run_dir.join(RUN_FILE)).ok().and_then(|t| serde_json::from_str(&t).ok());
+    // Rank 0 makes the synthetic dataset (if needed) before the others look for it.
+    if !lead {
+        sync.barrier().map_err(sync_err)?;
+    }
     let info = data_root(&cfg, &opts, saved)?;
-    write_text(&run_dir.join(CONFIG_FILE), &cfg.to_toml()?)?;
-    write_text(&run_dir.join(RUN_FILE), &serde_json::to_string_pretty(&info).map_err(|e| e.to_string())?)?;
+    if lead {
+        sync.barrier().map_err(sync_err)?;
+        write_text(&run_dir.join(CONFIG_FILE), &cfg.to_toml()?)?;
+        write_text(&run_dir.join(RUN_FILE), &serde_json::to_string_pretty(&info).map_err(|e| e.to_string())?)?;
+    }
     let (train_scans, skipped) = labeled_scans(&info.data, &cfg.data.train_split)?;
     let (valid_scans, vskipped) = labeled_scans(&info.data, &cfg.data.valid_split)?;
-    println!(
+    let say = |m: String| {
+        if lead {
+            println!("{m}")
+        }
+    };
+    say(format!(
         "run folder: {}\ntraining on {} scans (split '{}'), validating on {} (split '{}')",
         run_dir.display(),
         train_scans.len(),
         cfg.data.train_split,
         valid_scans.len(),
         cfg.data.valid_split
-    );
+    ));
     if skipped + vskipped > 0 {
-        println!("  note: scans without a label file are skipped ({skipped} in training, {vskipped} in validation)");
+        say(format!("  note: scans without a label file are skipped ({skipped} in training, {vskipped} in validation)"));
+    }
+    if sync.ranks() > 1 {
+        say(format!(
+            "data parallel: {} ranks, {} scans per step ({} per rank), gradients summed in rank order",
+            sync.ranks(),
+            cfg.optim.batch_scans,
+            cfg.optim.batch_scans / sync.ranks()
+        ));
     }
     let (mut state, stats) = if opts.resume {
         let (s, st) = exec(&opts.pool, || TrainState::load(&last_path, &cfg))?;
-        println!("resuming from {} at step {}", last_path.display(), s.step);
+        say(format!("resuming from {} at step {}", last_path.display(), s.step));
         (s, st)
     } else {
-        let (st, computed) =
-            exec(&opts.pool, || stats::load_or_compute(&run_dir, &info.data, &train_scans, &cfg, opts.progress))?;
-        if computed {
-            println!(
-                "dataset statistics: neighbour limits {:?}, {:.0} points per scan after subsampling",
-                st.neighbor_limits, st.mean_points
-            );
-        }
-        if st.unknown_ids > 0 {
+        let st = shared_stats(&opts, sync, &run_dir, &info, &train_scans, &cfg)?;
+        if lead && st.unknown_ids > 0 {
             println!(
                 "  warning: {} labelled points have raw ids outside the SemanticKITTI table (ignored)",
                 st.unknown_ids
@@ -268,23 +327,56 @@ pub fn run(opts: TrainOptions) -> Result<Outcome, String> {
         }
         (exec(&opts.pool, || TrainState::new(&cfg))?, st)
     };
-    println!(
-        "PanosterK preset '{}': {} parameters; {} steps, SGD lr {} (optimizer {:?})",
+    say(format!(
+        "PanosterK preset '{}': {} parameters; {} steps of {} scan(s), SGD lr {} per step (optimizer {:?})",
         cfg.preset,
         state.model.num_parameters(),
         cfg.run.steps,
+        cfg.optim.batch_scans,
         cfg.optim.lr,
         cfg.optim.optimizer
-    );
-    let mut log = MetricsLog::open(&run_dir, opts.resume.then_some(state.step))?;
+    ));
+    let mut log = if lead { Some(MetricsLog::open(&run_dir, opts.resume.then_some(state.step))?) } else { None };
     interrupt::install()?;
     interrupt::clear();
-    let outcome = train_loop(&mut state, &cfg, &stats, &run_dir, &train_scans, &valid_scans, &mut log, &opts);
-    if let Ok(records) = read_log(&run_dir.join(METRICS_FILE)) {
-        let _ = write_text(&run_dir.join(CURVES_FILE), &render_svg(&records));
+    let outcome =
+        train_loop(&mut state, &cfg, &stats, &run_dir, &train_scans, &valid_scans, log.as_mut(), &opts, sync);
+    if lead {
+        if let Ok(records) = read_log(&run_dir.join(METRICS_FILE)) {
+            let _ = write_text(&run_dir.join(CURVES_FILE), &render_svg(&records));
+        }
     }
     let (interrupted, scores) = outcome?;
     Ok(Outcome { run_dir, step: state.step, interrupted, scores, seconds: start.elapsed().as_secs_f64() })
+}
+
+/// The dataset statistics, computed (or read from the run folder's cache) by rank 0 and sent to the others,
+/// so every rank builds the same pyramids without writing the cache itself.
+fn shared_stats(
+    opts: &TrainOptions,
+    sync: &dyn GradSync,
+    run_dir: &Path,
+    info: &RunInfo,
+    train_scans: &[eval::kitti::ScanRef],
+    cfg: &TrainConfig,
+) -> Result<DatasetStats, String> {
+    let mut text = Vec::new();
+    if sync.rank() == 0 {
+        let (st, c) =
+            exec(&opts.pool, || stats::load_or_compute(run_dir, &info.data, train_scans, cfg, opts.progress))?;
+        if c {
+            println!(
+                "dataset statistics: neighbour limits {:?}, {:.0} points per scan after subsampling",
+                st.neighbor_limits, st.mean_points
+            );
+        }
+        text = serde_json::to_vec(&st).map_err(|e| e.to_string())?;
+        if sync.ranks() == 1 {
+            return Ok(st);
+        }
+    }
+    let bytes = sync.share_from_rank0(&text).map_err(|e| e.to_string())?;
+    serde_json::from_slice(&bytes).map_err(|e| format!("dataset statistics from rank 0: {e}"))
 }
 
 fn bar_style() -> ProgressStyle {
@@ -304,13 +396,15 @@ fn scores_line(step: u64, s: &Scores, seconds: f64) -> String {
 fn train_loop(
     state: &mut TrainState,
     cfg: &TrainConfig,
-    stats: &crate::data::DatasetStats,
+    stats: &DatasetStats,
     run_dir: &Path,
     train_scans: &[eval::kitti::ScanRef],
     valid_scans: &[eval::kitti::ScanRef],
-    log: &mut MetricsLog,
+    mut log: Option<&mut MetricsLog>,
     opts: &TrainOptions,
+    sync: &dyn GradSync,
 ) -> Result<(bool, Option<Scores>), String> {
+    let lead = sync.rank() == 0;
     let last_path = run_dir.join(LAST);
     let total = cfg.run.steps;
     let terminal = opts.progress && std::io::stderr().is_terminal();
@@ -321,13 +415,12 @@ fn train_loop(
     let say = |m: String| if terminal { bar.println(m) } else { println!("{m}") };
     let text_every = (total / 20).max(1);
     let pyramid = cfg.pyramid_config(stats.neighbor_limits.clone());
-    let mut loader = Loader::spawn(
-        Arc::new(train_scans.to_vec()),
-        Arc::new(cfg.clone()),
-        pyramid,
-        state.step..total,
-        opts.pool.clone(),
-    );
+    // This rank's slots of every step's batch, as sample indices in the order they are trained on.
+    let batch = cfg.optim.batch_scans;
+    let slots = shard(batch, sync.ranks(), sync.rank())?;
+    let local_scans = slots.len();
+    let indices = (state.step..total).flat_map(move |s| slots.clone().map(move |b| sample_index(s, b, batch)));
+    let mut loader = Loader::spawn(Arc::new(train_scans.to_vec()), Arc::new(cfg.clone()), pyramid, indices, opts.pool.clone());
     let mut saved_step = if opts.resume { Some(state.step) } else { None };
     let periodic = spread(valid_scans, cfg.run.validate_scans);
     // `spread` takes 0 as "all"; here 0 switches the recalibration off.
@@ -338,8 +431,15 @@ fn train_loop(
     let started = Instant::now();
     let first = state.step;
     while state.step < total {
-        let sample = loader.next_sample()?;
-        let rec = match exec(&opts.pool, || train_step(state, &sample, cfg, stats)) {
+        // A sample that cannot be read is this rank's failure of the step, told to the others below.
+        let samples: Result<Vec<_>, String> = (0..local_scans).map(|_| loader.next_sample()).collect();
+        let start = Instant::now();
+        let local = match samples {
+            Ok(samples) => exec(&opts.pool, || local_pass(state, &samples, cfg, stats)),
+            Err(m) => Err(StepError::Other(format!("step {}: {m}", state.step + 1))),
+        };
+        let summed = exchange(local, sync, state.step + 1);
+        let rec = match summed.and_then(|sum| exec(&opts.pool, || apply_update(state, sum, cfg, start))) {
             Ok(r) => r,
             Err(StepError::NonFinite(m)) => {
                 bar.abandon();
@@ -351,7 +451,9 @@ fn train_loop(
             }
             Err(StepError::Other(m)) => return Err(m),
         };
-        log.append(&Record::Train(rec.clone()))?;
+        if let Some(log) = log.as_deref_mut() {
+            log.append(&Record::Train(rec.clone()))?;
+        }
         let step = state.step;
         let pts = rec.points as f64 / rec.seconds.max(1e-9);
         bar.set_message(format!(
@@ -375,38 +477,64 @@ fn train_loop(
         }
         let last_step = step == total;
         if cfg.run.validate_every > 0 && step.is_multiple_of(cfg.run.validate_every) && !last_step {
+            // Every rank recalibrates (the running statistics must stay identical); rank 0 validates.
             exec(&opts.pool, || recalibrate(&mut state.model, cfg, stats, &calibration))?;
-            let (s, secs) = exec(&opts.pool, || validate(&state.model, cfg, stats, &periodic, false))?;
-            say(scores_line(step, &s, secs));
-            log.append(&Record::Valid(record(step, &s, secs)))?;
-            keep_best(state, cfg, stats, run_dir, &s, step, &say)?;
+            if lead {
+                let (s, secs) = exec(&opts.pool, || validate(&state.model, cfg, stats, &periodic, false))?;
+                say(scores_line(step, &s, secs));
+                if let Some(log) = log.as_deref_mut() {
+                    log.append(&Record::Valid(record(step, &s, secs)))?;
+                }
+                keep_best(state, cfg, stats, run_dir, &s, step, &say)?;
+            }
         }
-        if interrupt::requested() {
-            exec(&opts.pool, || state.save(&last_path, cfg, stats, None))?;
+        if interrupted_anywhere(sync)? {
+            if lead {
+                exec(&opts.pool, || state.save(&last_path, cfg, stats, None))?;
+            }
             bar.abandon();
-            println!(
-                "interrupted: checkpoint written at step {step} to {}; continue with --resume --out {}",
-                last_path.display(),
-                run_dir.display()
-            );
+            if lead {
+                println!(
+                    "interrupted: checkpoint written at step {step} to {}; continue with --resume --out {}",
+                    last_path.display(),
+                    run_dir.display()
+                );
+            }
             return Ok((true, None));
         }
         if step.is_multiple_of(cfg.run.checkpoint_every) && !last_step {
-            state.save(&last_path, cfg, stats, None)?;
+            if lead {
+                state.save(&last_path, cfg, stats, None)?;
+            }
             saved_step = Some(step);
         }
     }
     drop(loader);
     bar.finish_and_clear();
     exec(&opts.pool, || recalibrate(&mut state.model, cfg, stats, &calibration))?;
+    if !lead {
+        return Ok((false, None));
+    }
     let (s, secs) = exec(&opts.pool, || validate(&state.model, cfg, stats, valid_scans, opts.progress))?;
     println!("{}", scores_line(state.step, &s, secs));
-    log.append(&Record::Valid(record(state.step, &s, secs)))?;
+    if let Some(log) = log {
+        log.append(&Record::Valid(record(state.step, &s, secs)))?;
+    }
     keep_best(state, cfg, stats, run_dir, &s, state.step, &|m| println!("{m}"))?;
     let json = s.to_json();
     state.save(&last_path, cfg, stats, Some(&json))?;
     write_text(&run_dir.join(SCORES_FILE), &serde_json::to_string_pretty(&json).map_err(|e| e.to_string())?)?;
     Ok((false, Some(s)))
+}
+
+/// Whether Ctrl-C reached any rank (all ranks stop at the same step; one process asks nobody).
+fn interrupted_anywhere(sync: &dyn GradSync) -> Result<bool, String> {
+    let here = interrupt::requested();
+    if sync.ranks() == 1 {
+        return Ok(here);
+    }
+    let all = sync.all_gather_bytes(&[here as u8]).map_err(|e| e.to_string())?;
+    Ok(all.iter().any(|b| b.first() == Some(&1)))
 }
 
 /// Saves `best.safetensors` when `s` beats the best PQ so far.

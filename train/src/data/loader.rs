@@ -68,27 +68,31 @@ pub fn eval_sample(
     Ok((sample, raw))
 }
 
-/// Prepares the samples of steps `first..last` in a background thread, `prefetch` ahead.
+/// Prepares the samples of a sequence of sample indices (the steps `first..last` with one scan per step;
+/// see `distributed::sample_index` for batches) in a background thread, `max(prefetch, batch_scans)` ahead.
 pub struct Loader {
     rx: Option<Receiver<(u64, Result<Sample, String>)>>,
     stop: Arc<AtomicBool>,
     handle: Option<JoinHandle<()>>,
-    next_step: u64,
+    expected: Box<dyn Iterator<Item = u64> + Send>,
 }
 
 impl Loader {
     /// Starts the thread. Work runs inside `pool` when given (so `--threads` bounds it too).
-    pub fn spawn(
+    pub fn spawn<I>(
         scans: Arc<Vec<ScanRef>>,
         cfg: Arc<TrainConfig>,
         pyramid: ops::PyramidConfig,
-        steps: std::ops::Range<u64>,
+        steps: I,
         pool: Option<Arc<rayon::ThreadPool>>,
-    ) -> Loader {
-        let (tx, rx) = sync_channel(cfg.data.prefetch.saturating_sub(1));
+    ) -> Loader
+    where
+        I: Iterator<Item = u64> + Clone + Send + 'static,
+    {
+        let (tx, rx) = sync_channel(cfg.data.prefetch.max(cfg.optim.batch_scans).saturating_sub(1));
         let stop = Arc::new(AtomicBool::new(false));
         let stop_t = stop.clone();
-        let first = steps.start;
+        let expected = Box::new(steps.clone());
         let handle = std::thread::Builder::new()
             .name("panoster-loader".into())
             .spawn(move || {
@@ -108,19 +112,21 @@ impl Loader {
                 }
             })
             .ok();
-        Loader { rx: Some(rx), stop, handle, next_step: first }
+        Loader { rx: Some(rx), stop, handle, expected }
     }
 
-    /// The sample of the next step (blocks until it is ready).
+    /// The next sample (blocks until it is ready).
     pub fn next_sample(&mut self) -> Result<Sample, String> {
         let rx = self.rx.as_ref().ok_or("loader: stopped")?;
+        let Some(want) = self.expected.next() else {
+            return Err("loader: no more samples planned".into());
+        };
         let (step, sample) = rx.recv().map_err(|_| {
-            format!("loader: the background thread stopped before step {} (no more steps planned?)", self.next_step)
+            format!("loader: the background thread stopped before sample {want} (no more steps planned?)")
         })?;
-        if step != self.next_step {
-            return Err(format!("loader: got the sample of step {step}, expected {}", self.next_step));
+        if step != want {
+            return Err(format!("loader: got sample {step}, expected {want}"));
         }
-        self.next_step += 1;
         sample
     }
 }

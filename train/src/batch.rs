@@ -1,0 +1,347 @@
+//! A training step over a batch of `B` scans (`optim.batch_scans`), on one process or split between the
+//! ranks of a data-parallel run (see [`crate::distributed`]).
+//!
+//! Each scan has its own pyramid, its own batch-norm batch statistics and its own soft confusion matrix:
+//! the scans are run one after another, never stacked, so memory stays that of one scan plus one gradient
+//! accumulator. The step's gradient is `(g_0 + g_1 + ... + g_{B-1}) / B`, added left to right in slot
+//! order (on several ranks: each rank's block in slot order, then the ranks' sums in rank order) and divided
+//! once. The learning rate applies per step, not per scan: `lr` moves the weights by `lr` times the *mean*
+//! gradient, so a larger `B` lowers the gradient noise at the same step size (scale `optim.lr` yourself if
+//! you want the linear-scaling rule).
+//!
+//! Batch-norm running statistics, the rule: every scan's training forward proposes
+//! `u_b = (1 - m) running + m stat_b` from the running value at the start of the step, and the step sets
+//! `running = (u_0 + ... + u_{B-1}) / B`, summed in the same order as the gradients (and through the same
+//! exchange). That is one momentum-`m` move per step towards the mean of the scans' statistics, as PyTorch
+//! does for a stacked batch; it does not depend on how the scans are split between ranks, and with `B = 1`
+//! it is exactly the one-scan update.
+//!
+//! Nothing in the state changes unless the whole step succeeds on every rank: a NaN, a bad scan or a
+//! failed exchange on any rank is reported by every rank before any weight moves.
+
+use crate::config::TrainConfig;
+use crate::data::{DatasetStats, Sample};
+use crate::distributed::GradSync;
+use crate::metrics::StepRecord;
+use crate::optim::clip_grad_values;
+use crate::state::TrainState;
+use crate::step::{targets, StepError};
+use autograd::{Tape, Tensor};
+use model::loss::panoster_loss;
+use model::{Mode, ParamId};
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// The logged figures of one scan of a step.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ScanReport {
+    /// Sequence of the scan.
+    pub sequence: u32,
+    /// Frame of the scan.
+    pub frame: u32,
+    /// Weighted total loss.
+    pub loss: f64,
+    /// Weighted cross-entropy.
+    pub cross_entropy: f64,
+    /// Lovász-softmax.
+    pub lovasz: f64,
+    /// Impurity.
+    pub impurity: f64,
+    /// Fragmentation.
+    pub fragmentation: f64,
+    /// Layer-0 points.
+    pub points: usize,
+    /// Ground-truth thing objects.
+    pub objects: usize,
+}
+
+/// What a rank tells the others after its local scans.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+enum RankReport {
+    /// Finite gradients of these scans, `values` numbers to sum.
+    Done { scans: Vec<ScanReport>, values: usize },
+    /// A loss term or gradient was not finite.
+    NonFinite(String),
+    /// Anything else failed (a bad scan, shapes).
+    Failed(String),
+}
+
+/// One scan's contribution: gradients of the trainable tensors (in `ParamStore::trainable` order) and the
+/// proposed batch-norm running statistics.
+pub struct ScanGradient {
+    /// The scan's figures.
+    pub report: ScanReport,
+    /// The gradients.
+    pub grads: Vec<Tensor<f32>>,
+    /// Proposed running statistics (`(1 - m) running + m stat`), in forward order.
+    pub buffers: Vec<(ParamId, Tensor<f32>)>,
+}
+
+fn describe(v: f64) -> &'static str {
+    if v.is_nan() {
+        "NaN"
+    } else {
+        "infinite"
+    }
+}
+
+/// Forward, loss and backward of `sample` at 1-based step `step`, with the finiteness checks.
+pub fn scan_gradient(
+    state: &TrainState,
+    sample: &Sample,
+    cfg: &TrainConfig,
+    stats: &DatasetStats,
+    step: u64,
+) -> Result<ScanGradient, StepError> {
+    let other = |e: String| StepError::Other(format!("step {step}: {e}"));
+    let t = targets(sample, cfg, stats).map_err(other)?;
+    let tape = Tape::<f32>::new();
+    let out = state
+        .model
+        .forward(Some(&tape), &sample.pyramid, &sample.features, Mode::Train)
+        .map_err(|e| other(e.to_string()))?;
+    let terms =
+        panoster_loss(&out.sem_logits, &out.inst_logits, &t, &cfg.loss_config()).map_err(|e| other(e.to_string()))?;
+    let total = terms.total.value().data()[0] as f64;
+    for (name, v) in [
+        ("cross_entropy", terms.cross_entropy),
+        ("lovasz", terms.lovasz),
+        ("impurity", terms.impurity),
+        ("fragmentation", terms.fragmentation),
+        ("total", total),
+    ] {
+        if !v.is_finite() {
+            return Err(StepError::NonFinite(format!(
+                "step {step} (scan {:02}/{:06}): the loss term '{name}' is {}; stopped before updating the weights",
+                sample.sequence,
+                sample.frame,
+                describe(v)
+            )));
+        }
+    }
+    let grads = tape.backward(&terms.total).map_err(|e| other(e.to_string()))?;
+    let named = out.params.gradients(state.model.params(), &grads);
+    drop(grads);
+    let buffers = out.buffer_updates;
+    drop(out.params);
+    let mut g = Vec::with_capacity(named.len());
+    for (id, grad) in named {
+        if !grad.all_finite() {
+            let bad = grad.data().iter().find(|v| !v.is_finite()).copied().unwrap_or(f32::NAN);
+            return Err(StepError::NonFinite(format!(
+                "step {step} (scan {:02}/{:06}): the gradient of '{}' holds a {} value (loss terms were finite: \
+                 total {total}); stopped before updating the weights",
+                sample.sequence,
+                sample.frame,
+                state.model.params().get(id).name,
+                describe(bad as f64)
+            )));
+        }
+        g.push(grad);
+    }
+    let report = ScanReport {
+        sequence: sample.sequence,
+        frame: sample.frame,
+        loss: total,
+        cross_entropy: terms.cross_entropy,
+        lovasz: terms.lovasz,
+        impurity: terms.impurity,
+        fragmentation: terms.fragmentation,
+        points: sample.len(),
+        objects: terms.objects,
+    };
+    Ok(ScanGradient { report, grads: g, buffers })
+}
+
+/// The running sum of a step's scan gradients, flattened: trainable gradients first, then the proposed
+/// running statistics, so one exchange carries both.
+pub struct BatchSum {
+    /// Flat values; after [`exchange`] the sum over every scan of the step.
+    pub values: Vec<f32>,
+    grad_shapes: Vec<Vec<usize>>,
+    buffers: Vec<(ParamId, Vec<usize>)>,
+    /// Figures of the scans added, in slot order (after [`exchange`]: every rank's, in rank order).
+    pub reports: Vec<ScanReport>,
+}
+
+impl BatchSum {
+    fn first(g: ScanGradient) -> BatchSum {
+        let grad_shapes = g.grads.iter().map(|t| t.shape().to_vec()).collect();
+        let buffers = g.buffers.iter().map(|(id, t)| (*id, t.shape().to_vec())).collect();
+        let mut values = Vec::with_capacity(g.grads.iter().chain(g.buffers.iter().map(|(_, t)| t)).map(Tensor::numel).sum());
+        for t in g.grads.iter().chain(g.buffers.iter().map(|(_, t)| t)) {
+            values.extend_from_slice(t.data());
+        }
+        BatchSum { values, grad_shapes, buffers, reports: vec![g.report] }
+    }
+
+    fn add(&mut self, g: ScanGradient) -> Result<(), String> {
+        let same = g.grads.len() == self.grad_shapes.len()
+            && g.grads.iter().zip(&self.grad_shapes).all(|(t, s)| t.shape() == s.as_slice())
+            && g.buffers.len() == self.buffers.len()
+            && g.buffers.iter().zip(&self.buffers).all(|((i, t), (j, s))| i == j && t.shape() == s.as_slice());
+        if !same {
+            return Err("a scan's gradients or batch-norm updates differ in layout from the first scan's".into());
+        }
+        let mut at = 0;
+        for t in g.grads.iter().chain(g.buffers.iter().map(|(_, t)| t)) {
+            for (a, v) in self.values[at..at + t.numel()].iter_mut().zip(t.data()) {
+                *a += *v;
+            }
+            at += t.numel();
+        }
+        self.reports.push(g.report);
+        Ok(())
+    }
+}
+
+/// The gradients of this rank's `samples` (its block of the batch) added in slot order.
+pub fn local_pass(
+    state: &TrainState,
+    samples: &[Sample],
+    cfg: &TrainConfig,
+    stats: &DatasetStats,
+) -> Result<BatchSum, StepError> {
+    let step = state.step + 1;
+    let mut sum: Option<BatchSum> = None;
+    for sample in samples {
+        let g = scan_gradient(state, sample, cfg, stats, step)?;
+        match sum.as_mut() {
+            None => sum = Some(BatchSum::first(g)),
+            Some(s) => s.add(g).map_err(|e| StepError::Other(format!("step {step}: {e}")))?,
+        }
+    }
+    sum.ok_or_else(|| StepError::Other(format!("step {step}: no scan to train on")))
+}
+
+/// Tells every rank how every rank fared, then sums the ranks' [`BatchSum`]s in rank order. Every rank
+/// gets the same result: the summed batch, or the same error naming the ranks that failed.
+pub fn exchange(local: Result<BatchSum, StepError>, sync: &dyn GradSync, step: u64) -> Result<BatchSum, StepError> {
+    let report = match &local {
+        Ok(s) => RankReport::Done { scans: s.reports.clone(), values: s.values.len() },
+        Err(StepError::NonFinite(m)) => RankReport::NonFinite(m.clone()),
+        Err(StepError::Other(m)) => RankReport::Failed(m.clone()),
+    };
+    let sync_err = |e: crate::distributed::SyncError| StepError::Other(format!("step {step}: {e}"));
+    let bytes = serde_json::to_vec(&report).map_err(|e| StepError::Other(format!("step {step}: {e}")))?;
+    let all = sync.all_gather_bytes(&bytes).map_err(sync_err)?;
+    let reports: Vec<RankReport> = all
+        .iter()
+        .enumerate()
+        .map(|(r, b)| {
+            serde_json::from_slice(b)
+                .map_err(|e| StepError::Other(format!("step {step}: unreadable report from rank {r}: {e}")))
+        })
+        .collect::<Result<_, _>>()?;
+    let ranked = |r: usize, m: &str| if sync.ranks() == 1 { m.to_string() } else { format!("rank {r}: {m}") };
+    let mut failures = Vec::new();
+    let mut non_finite = false;
+    for (r, rep) in reports.iter().enumerate() {
+        match rep {
+            RankReport::NonFinite(m) => {
+                non_finite = true;
+                failures.push(ranked(r, m));
+            }
+            RankReport::Failed(m) => failures.push(ranked(r, m)),
+            RankReport::Done { .. } => {}
+        }
+    }
+    if !failures.is_empty() {
+        let m = failures.join("; ");
+        return Err(if non_finite { StepError::NonFinite(m) } else { StepError::Other(m) });
+    }
+    let mut sum = local?;
+    let mut scans = Vec::new();
+    for (r, rep) in reports.into_iter().enumerate() {
+        if let RankReport::Done { scans: s, values } = rep {
+            if values != sum.values.len() {
+                return Err(StepError::Other(format!(
+                    "step {step}: rank {r} has {values} gradient values, rank {} {} (different networks?)",
+                    sync.rank(),
+                    sum.values.len()
+                )));
+            }
+            scans.extend(s);
+        }
+    }
+    sync.sum_in_rank_order(&mut sum.values).map_err(sync_err)?;
+    sum.reports = scans;
+    Ok(sum)
+}
+
+/// Divides the summed batch by its number of scans, clips, and applies the optimiser and the running
+/// statistics to `state`. `start` is when the step began (for its duration).
+pub fn apply_update(
+    state: &mut TrainState,
+    mut sum: BatchSum,
+    cfg: &TrainConfig,
+    start: Instant,
+) -> Result<StepRecord, StepError> {
+    let step = state.step + 1;
+    let other = |e: String| StepError::Other(format!("step {step}: {e}"));
+    let scans = sum.reports.len();
+    let n = scans as f32;
+    for v in sum.values.iter_mut() {
+        *v /= n;
+    }
+    if let Some(bad) = sum.values.iter().find(|v| !v.is_finite()) {
+        return Err(StepError::NonFinite(format!(
+            "step {step}: the mean gradient of the {scans} scans holds a {} value although every scan's was \
+             finite; stopped before updating the weights",
+            describe(*bad as f64)
+        )));
+    }
+    let mut at = 0;
+    let mut take = |shape: &[usize]| {
+        let len: usize = shape.iter().product();
+        let t = Tensor::new(sum.values[at..at + len].to_vec(), shape);
+        at += len;
+        t.map_err(|e| other(e.to_string()))
+    };
+    let mut g: Vec<Tensor<f32>> = sum.grad_shapes.iter().map(|s| take(s)).collect::<Result<_, _>>()?;
+    let buffers: Vec<(ParamId, Tensor<f32>)> =
+        sum.buffers.iter().map(|(id, s)| take(s).map(|t| (*id, t))).collect::<Result<_, _>>()?;
+    let clipped = clip_grad_values(&mut g, cfg.optim.grad_clip as f32);
+    let lr = cfg.lr_at(state.step);
+    let (ids, mut values): (Vec<_>, Vec<_>) = state.trainable_values().into_iter().unzip();
+    state.optimizer.step(lr, &mut values, &g).map_err(other)?;
+    let store = state.model.params_mut();
+    for (id, v) in ids.into_iter().zip(values) {
+        store.set(id, v).map_err(|e| other(e.to_string()))?;
+    }
+    state.model.apply_buffer_updates(buffers).map_err(|e| other(e.to_string()))?;
+    state.step = step;
+    let r = &sum.reports;
+    // Folded from the first value (not from 0.0, which would turn a -0.0 into 0.0).
+    let mean = |f: fn(&ScanReport) -> f64| r[1..].iter().fold(f(&r[0]), |a, s| a + f(s)) / scans as f64;
+    Ok(StepRecord {
+        step,
+        sequence: r[0].sequence,
+        frame: r[0].frame,
+        loss: mean(|s| s.loss),
+        cross_entropy: mean(|s| s.cross_entropy),
+        lovasz: mean(|s| s.lovasz),
+        impurity: mean(|s| s.impurity),
+        fragmentation: mean(|s| s.fragmentation),
+        lr,
+        points: r.iter().map(|s| s.points).sum(),
+        objects: r.iter().map(|s| s.objects).sum(),
+        clipped,
+        seconds: start.elapsed().as_secs_f64(),
+    })
+}
+
+/// Step `state.step + 1` on this rank's `samples`, exchanged through `sync` (use
+/// [`crate::distributed::SingleProcess`] for a one-process batch).
+pub fn batch_step(
+    state: &mut TrainState,
+    samples: &[Sample],
+    cfg: &TrainConfig,
+    stats: &DatasetStats,
+    sync: &dyn GradSync,
+) -> Result<StepRecord, StepError> {
+    let start = Instant::now();
+    let local = local_pass(state, samples, cfg, stats);
+    let sum = exchange(local, sync, state.step + 1)?;
+    apply_update(state, sum, cfg, start)
+}
