@@ -27,6 +27,7 @@ fi
 cargo build --release --features mpi --bin panoster
 work="${WORK:-$(mktemp -d -t panoster-mpi-check.XXXXXX)}"
 mkdir -p "$work"
+rm -rf "$work/one" "$work/two" "$work/resumed" "$work/killed" "$work/k.rc"
 # A copy, so that a later build without the feature does not swap the binary under the runs.
 bin="$work/panoster-mpi"
 cp target/release/panoster "$bin"

@@ -130,7 +130,7 @@ impl GradSync for MpiSync {
 
     fn sum_in_rank_order(&self, values: &mut [f32]) -> Result<(), SyncError> {
         let (n, r) = (values.len(), self.ranks);
-        if r == 1 {
+        if r == 1 || n == 0 {
             return Ok(());
         }
         let buckets: Vec<_> = (0..r).map(|j| bucket(n, r, j)).collect();
@@ -139,18 +139,20 @@ impl GradSync for MpiSync {
         let mine = buckets[self.rank].len();
         let recv_counts = vec![count(mine, "gradient bucket")?; r];
         let recv_displs: Vec<Count> = (0..r).map(|i| count(i * mine, "gradient offset")).collect::<Result<_, _>>()?;
-        let mut received = vec![0f32; mine * r];
+        // One spare element each: OpenMPI rejects a send and a receive buffer at the same address, which two
+        // empty vectors (the same dangling pointer) would be when there are fewer values than ranks.
+        let mut received = vec![0f32; mine * r + 1];
         self.watched("exchanging gradient buckets (all-to-all)", || {
             let send = Partition::new(&values[..], &counts[..], &displs[..]);
-            let mut recv = PartitionMut::new(&mut received[..], &recv_counts[..], &recv_displs[..]);
+            let mut recv = PartitionMut::new(&mut received[..mine * r], &recv_counts[..], &recv_displs[..]);
             self.world.all_to_all_varcount_into(&send, &mut recv);
         });
         let parts: Vec<&[f32]> = (0..r).map(|i| &received[i * mine..(i + 1) * mine]).collect();
-        let mut summed = vec![0f32; mine];
-        sum_in_rank_order(&parts, &mut summed);
+        let mut summed = vec![0f32; mine + 1];
+        sum_in_rank_order(&parts, &mut summed[..mine]);
         self.watched("gathering the summed buckets (all-gather)", || {
             let mut all = PartitionMut::new(values, &counts[..], &displs[..]);
-            self.world.all_gather_varcount_into(&summed[..], &mut all);
+            self.world.all_gather_varcount_into(&summed[..mine], &mut all);
         });
         Ok(())
     }
@@ -166,10 +168,13 @@ impl GradSync for MpiSync {
             displs.push(count(at, "message offset")?);
             at += usize::try_from(l).map_err(|_| SyncError(format!("negative message length {l}")))?;
         }
-        let mut buf = vec![0u8; at];
+        // Distinct addresses even when empty (see `sum_in_rank_order`): a spare byte, a stack pad.
+        let mut buf = vec![0u8; at + 1];
+        let pad = [0u8; 1];
+        let send = if local.is_empty() { &pad[..0] } else { local };
         self.watched("receiving the other ranks' step reports", || {
-            let mut all = PartitionMut::new(&mut buf[..], &lens[..], &displs[..]);
-            self.world.all_gather_varcount_into(local, &mut all);
+            let mut all = PartitionMut::new(&mut buf[..at], &lens[..], &displs[..]);
+            self.world.all_gather_varcount_into(send, &mut all);
         });
         Ok((0..r)
             .map(|i| {
