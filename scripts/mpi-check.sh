@@ -2,12 +2,13 @@
 # Data-parallel training over MPI, checked bit for bit: 2 ranks x 1 scan x 1 thread on loopback against one
 # process with optim.batch_scans = 2, on the tiny preset and a small synthetic dataset. Every tensor of the
 # two final checkpoints (weights, batch-norm statistics, optimiser state) must be identical, and so must
-# every logged loss. Then a resumed distributed run must equal the uninterrupted one, and a rank killed
-# with SIGKILL must end the job (no hang) with the last checkpoint intact. Prints the throughput of each.
+# every logged loss. Then a resumed distributed run must equal the uninterrupted one, a rank killed with
+# SIGKILL must end the job (no hang) with the last checkpoint intact, and a bad scan on one rank must stop
+# the job with rank 0's message. Prints the throughput of each.
 #
 # Installs OpenMPI and libclang with apt when missing (as root). Environment: STEPS (default 20),
 # WORK (scratch folder, default a temporary one), THREADS_ONE (threads of the one-process run, default 2),
-# SKIP_FAULTS=1 to skip the resume and SIGKILL checks.
+# SKIP_FAULTS=1 to skip the resume, SIGKILL and bad-scan checks.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 steps="${STEPS:-20}"
@@ -42,15 +43,15 @@ bn_recalibration_scans = 2
 train_scans = 8
 valid_scans = 2
 TOML
-common=(--config "$work/config.toml" --cache "$work/cache" --steps "$steps" --batch-scans 2 --quiet)
+common=(--config "$work/config.toml" --cache "$work/cache" --batch-scans 2 --quiet)
 # As root mpirun wants both variables (or --allow-run-as-root); 2 ranks on 2 cores, unbound.
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
 mpi=(mpirun -np 2 --oversubscribe --bind-to none --mca btl self,tcp --mca btl_tcp_if_include lo)
 
 t0=$(date +%s.%N)
-"$bin" train "${common[@]}" --out "$work/one" --threads "$threads_one" > "$work/one.log" 2>&1 || { cat "$work/one.log"; exit 1; }
+"$bin" train "${common[@]}" --steps "$steps" --out "$work/one" --threads "$threads_one" > "$work/one.log" 2>&1 || { cat "$work/one.log"; exit 1; }
 t1=$(date +%s.%N)
-"${mpi[@]}" "$bin" train "${common[@]}" --out "$work/two" --threads 1 > "$work/two.log" 2>&1 || { cat "$work/two.log"; exit 1; }
+"${mpi[@]}" "$bin" train "${common[@]}" --steps "$steps" --out "$work/two" --threads 1 > "$work/two.log" 2>&1 || { cat "$work/two.log"; exit 1; }
 t2=$(date +%s.%N)
 
 python3 - "$work" "$steps" "$t0" "$t1" "$t2" "$threads_one" <<'PY'
@@ -114,15 +115,19 @@ PY
 
 # SIGKILL one rank mid-run: the job must end (no hang) and last.safetensors must stay loadable.
 rm -rf "$work/killed"
-( "${mpi[@]}" "$bin" train "${common[@]}" --out "$work/killed" --threads 1 --steps 100000 > "$work/k.log" 2>&1; echo $? > "$work/k.rc" ) &
+( rc=0; "${mpi[@]}" "$bin" train "${common[@]}" --out "$work/killed" --threads 1 --steps 100000 > "$work/k.log" 2>&1 || rc=$?
+  echo "$rc" > "$work/k.rc" ) &
 for _ in $(seq 1 600); do [ -f "$work/killed/last.safetensors" ] && break; sleep 0.5; done
 [ -f "$work/killed/last.safetensors" ] || { echo "mpi-check: FAIL: no checkpoint within 300 s"; cat "$work/k.log"; exit 1; }
 # The ranks, not mpirun: their command line starts with the binary.
 victim=$(pgrep -f "^$bin train .*$work/killed" | tail -n 1)
+[ -n "$victim" ] || { echo "mpi-check: FAIL: no rank process found"; exit 1; }
 kill -KILL "$victim"
+killed_at=$(date +%s.%N)
 for _ in $(seq 1 120); do [ -f "$work/k.rc" ] && break; sleep 0.5; done
 if [ ! -f "$work/k.rc" ]; then echo "mpi-check: FAIL: the job still runs 60 s after a rank was killed"; exit 1; fi
 rc=$(cat "$work/k.rc")
+echo "mpi-check: the job ended $(python3 -c "import sys; print(f'{float(sys.argv[2]) - float(sys.argv[1]):.1f}')" "$killed_at" "$(date +%s.%N)") s after the SIGKILL, exit code $rc"
 [ "$rc" != 0 ] || { echo "mpi-check: FAIL: the job exited 0 after a rank was killed"; exit 1; }
 python3 - "$work/killed/last.safetensors" <<'PY'
 import json, struct, sys
@@ -135,4 +140,18 @@ if 8 + n + end != len(data):
 print(f"mpi-check: OK: a rank killed with SIGKILL ended the job (exit code given), the last checkpoint "
       f"(step {header['__metadata__']['step']}) is intact")
 PY
-grep -m1 -i "mpirun noticed\|rank" "$work/k.log" || true
+grep -m1 "mpirun noticed" "$work/k.log" || true
+
+# A bad scan on one rank: every rank stops at that step, rank 0 names the rank and the file, no hang.
+rm -rf "$work/bad" "$work/badrun"
+cp -r "$work/cache/"synthetic-* "$work/bad"
+# One step on the intact copy (the dataset statistics read every scan), then break a scan and resume.
+"${mpi[@]}" "$bin" train "${common[@]}" --data "$work/bad" --out "$work/badrun" --threads 1 --steps 1 > "$work/bad.log" 2>&1 || { cat "$work/bad.log"; exit 1; }
+printf 'trunc' > "$work/bad/sequences/00/velodyne/000003.bin"
+rc=0
+timeout 120 "${mpi[@]}" "$bin" train --resume --out "$work/badrun" --threads 1 --steps 9 --quiet > "$work/bad.log" 2>&1 || rc=$?
+if [ "$rc" = 0 ] || [ "$rc" = 124 ] || ! grep -q "^error: rank [01]: step .*000003.bin" "$work/bad.log"; then
+  echo "mpi-check: FAIL: a bad scan on one rank did not stop the job with rank 0's message (exit $rc)"; cat "$work/bad.log"; exit 1
+fi
+echo "mpi-check: OK: a bad scan on one rank stopped the job (exit $rc) with rank 0's message:"
+grep -m1 "^error: rank [01]: step .*000003.bin" "$work/bad.log" | cut -c1-240

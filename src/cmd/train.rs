@@ -118,12 +118,12 @@ fn run_distributed_or_not(opts: train::run::TrainOptions, flag: bool) -> Result<
             // MPI_Abort, not MPI_Finalize: a rank that merely returned would leave the others waiting in
             // their next collective call. A failure every rank agrees on (a NaN, a bad scan: the step's
             // status exchange) is printed by rank 0, which aborts at once; the other ranks wait a moment
-            // so that rank 0's message comes first, and abort themselves only when rank 0 did not.
+            // first, so they speak (and abort) only when rank 0 did not.
             if rank == 0 {
                 eprintln!("error: {e}");
             } else {
-                eprintln!("error: {}", e.lines().next().unwrap_or("stopped"));
                 std::thread::sleep(std::time::Duration::from_secs(5));
+                eprintln!("error: {}", e.lines().next().unwrap_or("stopped"));
             }
             job.sync.abort(1)
         }
