@@ -175,6 +175,18 @@ fn dry_run(cfg: &TrainConfig, opts: &TrainOptions) -> Result<Outcome, String> {
     println!("# panoster train --dry-run: preset '{}'", cfg.preset);
     println!("# parameters: {} trainable scalars", model.num_parameters());
     println!("# buffers (batch-norm statistics, kernel points): {} scalars", model.params().num_buffer());
+    let running: usize = model
+        .params()
+        .named_tensors()
+        .into_iter()
+        .filter(|(name, _)| name.ends_with(".running_mean") || name.ends_with(".running_var"))
+        .map(|(_, t)| t.numel())
+        .sum();
+    let values = model.num_parameters() + running;
+    println!(
+        "# summed across ranks per step (gradients + batch-norm running statistics): {values} f32 = {:.1} MB",
+        values as f64 * 4.0 / 1e6
+    );
     match &opts.data {
         Some(d) => println!("# data: {}", d.display()),
         None => println!("# data: the built-in synthetic dataset (made on first use)"),
