@@ -134,7 +134,10 @@ fn run_distributed_or_not(opts: train::run::TrainOptions, flag: bool) -> Result<
 #[cfg(not(feature = "mpi"))]
 fn run_distributed_or_not(opts: train::run::TrainOptions, flag: bool) -> Result<Option<train::run::Outcome>, String> {
     match mpi_world_size() {
-        _ if flag => Err("--mpi: this panoster was built without MPI; rebuild with `cargo build --release --features mpi`".into()),
+        _ if flag => {
+            Err("--mpi: this panoster was built without MPI; rebuild with `cargo build --release --features mpi`"
+                .into())
+        }
         Some(n) if n > 1 => Err(format!(
             "started as one of {n} MPI ranks, but this panoster was built without MPI: the ranks would train \
              {n} independent copies into one folder. Rebuild with `cargo build --release --features mpi`"

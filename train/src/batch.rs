@@ -168,7 +168,8 @@ impl BatchSum {
     fn first(g: ScanGradient) -> BatchSum {
         let grad_shapes = g.grads.iter().map(|t| t.shape().to_vec()).collect();
         let buffers = g.buffers.iter().map(|(id, t)| (*id, t.shape().to_vec())).collect();
-        let mut values = Vec::with_capacity(g.grads.iter().chain(g.buffers.iter().map(|(_, t)| t)).map(Tensor::numel).sum());
+        let mut values =
+            Vec::with_capacity(g.grads.iter().chain(g.buffers.iter().map(|(_, t)| t)).map(Tensor::numel).sum());
         for t in g.grads.iter().chain(g.buffers.iter().map(|(_, t)| t)) {
             values.extend_from_slice(t.data());
         }

@@ -315,7 +315,9 @@ fn run_rank(opts: TrainOptions, sync: &dyn GradSync) -> Result<Outcome, String> 
         cfg.data.valid_split
     ));
     if skipped + vskipped > 0 {
-        say(format!("  note: scans without a label file are skipped ({skipped} in training, {vskipped} in validation)"));
+        say(format!(
+            "  note: scans without a label file are skipped ({skipped} in training, {vskipped} in validation)"
+        ));
     }
     if sync.ranks() > 1 {
         say(format!(
@@ -351,8 +353,7 @@ fn run_rank(opts: TrainOptions, sync: &dyn GradSync) -> Result<Outcome, String> 
     let mut log = if lead { Some(MetricsLog::open(&run_dir, opts.resume.then_some(state.step))?) } else { None };
     interrupt::install()?;
     interrupt::clear();
-    let outcome =
-        train_loop(&mut state, &cfg, &stats, &run_dir, &train_scans, &valid_scans, log.as_mut(), &opts, sync);
+    let outcome = train_loop(&mut state, &cfg, &stats, &run_dir, &train_scans, &valid_scans, log.as_mut(), &opts, sync);
     if lead {
         if let Ok(records) = read_log(&run_dir.join(METRICS_FILE)) {
             let _ = write_text(&run_dir.join(CURVES_FILE), &render_svg(&records));
@@ -432,7 +433,8 @@ fn train_loop(
     let slots = shard(batch, sync.ranks(), sync.rank())?;
     let local_scans = slots.len();
     let indices = (state.step..total).flat_map(move |s| slots.clone().map(move |b| sample_index(s, b, batch)));
-    let mut loader = Loader::spawn(Arc::new(train_scans.to_vec()), Arc::new(cfg.clone()), pyramid, indices, opts.pool.clone());
+    let mut loader =
+        Loader::spawn(Arc::new(train_scans.to_vec()), Arc::new(cfg.clone()), pyramid, indices, opts.pool.clone());
     let mut saved_step = if opts.resume { Some(state.step) } else { None };
     let periodic = spread(valid_scans, cfg.run.validate_scans);
     // `spread` takes 0 as "all"; here 0 switches the recalibration off.

@@ -73,7 +73,12 @@ fn reference_step(state: &mut TrainState, sample: &Sample, cfg: &TrainConfig, st
     apply(state, g, out.buffer_updates, cfg);
 }
 
-fn apply(state: &mut TrainState, mut g: Vec<Tensor<f32>>, buffers: Vec<(model::ParamId, Tensor<f32>)>, cfg: &TrainConfig) {
+fn apply(
+    state: &mut TrainState,
+    mut g: Vec<Tensor<f32>>,
+    buffers: Vec<(model::ParamId, Tensor<f32>)>,
+    cfg: &TrainConfig,
+) {
     clip_grad_values(&mut g, cfg.optim.grad_clip as f32);
     let (ids, mut values): (Vec<_>, Vec<_>) = state.trainable_values().into_iter().unzip();
     state.optimizer.step(cfg.lr_at(state.step), &mut values, &g).unwrap();
