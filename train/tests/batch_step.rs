@@ -55,8 +55,11 @@ impl Setup {
     }
 }
 
+/// Every tensor of a checkpoint by name, as bits.
+type Bits = Vec<(String, Vec<u32>)>;
+
 /// Every tensor of the state's checkpoint (weights, batch-norm statistics, optimiser state) as bits.
-fn bits(state: &TrainState, s: &Setup) -> Vec<(String, Vec<u32>)> {
+fn bits(state: &TrainState, s: &Setup) -> Bits {
     let c = state.to_checkpoint(&s.cfg, &s.stats, None).unwrap();
     c.tensors.into_iter().map(|(k, t)| (k, t.data().iter().map(|v| v.to_bits()).collect())).collect()
 }
@@ -171,7 +174,7 @@ fn a_nan_on_one_rank_stops_every_rank_before_any_update() {
     let s = setup("nan");
     let fresh = bits(&TrainState::new(&s.cfg).unwrap(), &s);
     let group = LocalRanks::group(2);
-    let results: Vec<(Result<_, StepError>, Vec<(String, Vec<u32>)>)> = std::thread::scope(|scope| {
+    let results: Vec<(Result<_, StepError>, Bits)> = std::thread::scope(|scope| {
         let handles: Vec<_> = group
             .iter()
             .map(|sync| {
