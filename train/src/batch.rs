@@ -35,20 +35,10 @@ use std::time::Instant;
 /// The logged figures of one scan of a step.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ScanReport {
-    /// Sequence of the scan.
-    pub sequence: u32,
-    /// Frame of the scan.
-    pub frame: u32,
-    /// Weighted total loss.
-    pub loss: f64,
-    /// Weighted cross-entropy.
-    pub cross_entropy: f64,
-    /// Lovász-softmax.
-    pub lovasz: f64,
-    /// Impurity.
-    pub impurity: f64,
-    /// Fragmentation.
-    pub fragmentation: f64,
+    /// (sequence, frame) of the scan.
+    pub scan: (u32, u32),
+    /// The loss terms in [`StepRecord`]'s order: total, cross-entropy, Lovász, impurity, fragmentation.
+    pub terms: [f64; 5],
     /// Layer-0 points.
     pub points: usize,
     /// Ground-truth thing objects.
@@ -140,13 +130,8 @@ pub fn scan_gradient(
         g.push(grad);
     }
     let report = ScanReport {
-        sequence: sample.sequence,
-        frame: sample.frame,
-        loss: total,
-        cross_entropy: terms.cross_entropy,
-        lovasz: terms.lovasz,
-        impurity: terms.impurity,
-        fragmentation: terms.fragmentation,
+        scan: (sample.sequence, sample.frame),
+        terms: [total, terms.cross_entropy, terms.lovasz, terms.impurity, terms.fragmentation],
         points: sample.len(),
         objects: terms.objects,
     };
@@ -314,16 +299,16 @@ pub fn apply_update(
     state.step = step;
     let r = &sum.reports;
     // Folded from the first value (not from 0.0, which would turn a -0.0 into 0.0).
-    let mean = |f: fn(&ScanReport) -> f64| r[1..].iter().fold(f(&r[0]), |a, s| a + f(s)) / scans as f64;
+    let mean = |i: usize| r[1..].iter().fold(r[0].terms[i], |a, s| a + s.terms[i]) / scans as f64;
     Ok(StepRecord {
         step,
-        sequence: r[0].sequence,
-        frame: r[0].frame,
-        loss: mean(|s| s.loss),
-        cross_entropy: mean(|s| s.cross_entropy),
-        lovasz: mean(|s| s.lovasz),
-        impurity: mean(|s| s.impurity),
-        fragmentation: mean(|s| s.fragmentation),
+        sequence: r[0].scan.0,
+        frame: r[0].scan.1,
+        loss: mean(0),
+        cross_entropy: mean(1),
+        lovasz: mean(2),
+        impurity: mean(3),
+        fragmentation: mean(4),
         lr,
         points: r.iter().map(|s| s.points).sum(),
         objects: r.iter().map(|s| s.objects).sum(),

@@ -122,7 +122,7 @@ fn a_batch_of_two_is_the_mean_of_two_one_scan_gradients() {
     let mut by_hand = TrainState::new(&s.cfg).unwrap();
     let g0: ScanGradient = scan_gradient(&by_hand, &s0, &s.cfg, &s.stats, 1).unwrap();
     let g1: ScanGradient = scan_gradient(&by_hand, &s1, &s.cfg, &s.stats, 1).unwrap();
-    assert!((rec.loss - (g0.report.loss + g1.report.loss) / 2.0).abs() < 1e-12);
+    assert!((rec.loss - (g0.report.terms[0] + g1.report.terms[0]) / 2.0).abs() < 1e-12);
     let g: Vec<_> = g0.grads.iter().zip(&g1.grads).map(|(a, b)| mean2(a, b)).collect();
     let buffers: Vec<_> = g0.buffers.iter().zip(&g1.buffers).map(|((id, a), (_, b))| (*id, mean2(a, b))).collect();
     apply(&mut by_hand, g, buffers, &s.cfg);
