@@ -23,6 +23,8 @@ pub struct PanosterConfig {
     pub head_features: usize,
     /// Detach the semantic decoder output that enters the instance head (the paper's dashed line).
     pub detach_semantic_skip: bool,
+    /// Point coordinates appended to the instance head's input (beyond the paper; `None` in both presets).
+    pub instance_coordinates: InstanceCoordinates,
     /// Grid size of layer 0, metres; layer l has `first_dl * 2^l` (must match the pyramid).
     pub first_dl: f64,
     /// Conv radius in grid cells (2.5): the kernel points of layer l sit at mean `0.66 * conv_radius * dl_l`.
@@ -31,6 +33,32 @@ pub struct PanosterConfig {
     pub kp_extent: f64,
     /// Gaussian noise on the unit kernel points before scaling (0.01, as KPConv).
     pub kernel_noise: f64,
+}
+
+/// What the instance head sees of where a point is, besides the two decoders' features.
+///
+/// Why: KPConv features are translation equivariant and the inputs are `[1, z]`, so two alike objects in
+/// alike surroundings get alike features and the head's arg-max gives them one id; only the point's
+/// position can break that tie (docs/clustering.md has the measurements).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum InstanceCoordinates {
+    /// The paper's head input `[semantic decoder, instance decoder]`.
+    None,
+    /// Also the layer-0 point's `(x, y, z)` in the network's (augmented) frame divided by `scale` metres.
+    Absolute {
+        /// Metres per input unit.
+        scale: f64,
+    },
+}
+
+impl InstanceCoordinates {
+    /// Extra input channels of the instance head.
+    pub fn channels(self) -> usize {
+        match self {
+            InstanceCoordinates::None => 0,
+            InstanceCoordinates::Absolute { .. } => 3,
+        }
+    }
 }
 
 impl PanosterConfig {
@@ -46,6 +74,7 @@ impl PanosterConfig {
             clusters: 60,
             head_features: 128,
             detach_semantic_skip: true,
+            instance_coordinates: InstanceCoordinates::None,
             first_dl: 0.06,
             conv_radius: 2.5,
             kp_extent: 1.2,
@@ -130,6 +159,11 @@ impl PanosterConfig {
         if !(self.kernel_noise.is_finite() && self.kernel_noise >= 0.0) {
             return err(format!("kernel_noise = {} must be >= 0", self.kernel_noise));
         }
+        if let InstanceCoordinates::Absolute { scale } = self.instance_coordinates {
+            if !(scale.is_finite() && scale > 0.0) {
+                return err(format!("instance coordinate scale = {scale} must be positive and finite"));
+            }
+        }
         Ok(())
     }
 
@@ -205,7 +239,12 @@ impl PanosterConfig {
         let decoder: usize = self.decoder_plan().iter().map(|&(_, i, o)| i * o + bn(o)).sum();
         let (d, h) = (self.decoder_out_dim(), self.head_features);
         let head = |i: usize, o: usize| i * h + h + h * o + o;
-        encoder + 2 * decoder + head(d, self.classes) + head(2 * d, self.clusters)
+        encoder + 2 * decoder + head(d, self.classes) + head(self.instance_head_in_dim(), self.clusters)
+    }
+
+    /// Input channels of the instance head: both decoders' outputs and the coordinates, if any.
+    pub fn instance_head_in_dim(&self) -> usize {
+        2 * self.decoder_out_dim() + self.instance_coordinates.channels()
     }
 }
 

@@ -19,7 +19,7 @@ pub mod nn;
 pub mod npy;
 pub mod params;
 
-pub use config::PanosterConfig;
+pub use config::{InstanceCoordinates, PanosterConfig};
 pub use network::{panoptic_fusion, Outputs, Panoptic, PanosterK};
 pub use nn::Mode;
 pub use params::{Bound, ParamId, ParamStore, Role};

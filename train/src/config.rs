@@ -46,6 +46,11 @@ pub struct ModelConfig {
     pub head_features: usize,
     /// Detach the semantic decoder output entering the instance head (the paper's dashed line, decisions 2).
     pub detach_semantic_skip: bool,
+    /// Point coordinates appended to the instance head's input (beyond the paper): `none` or `absolute`
+    /// (see `model::InstanceCoordinates` and the measurements in [`TrainConfig::tiny`]).
+    pub instance_coordinates: Coordinates,
+    /// Metres per unit of the coordinates fed to the instance head (with `absolute`).
+    pub instance_coordinate_scale: f64,
     /// Grid size of layer 0 in metres (KPConv 0.06); layer l has `first_dl * 2^l`.
     pub first_dl: f64,
     /// Conv radius in grid cells (2.5).
@@ -155,6 +160,26 @@ pub struct OptimConfig {
     pub lr_decay_every: u64,
 }
 
+/// Coordinates the instance head sees (`model::InstanceCoordinates`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Coordinates {
+    /// None (the paper).
+    None,
+    /// The layer-0 point's (x, y, z) in the network frame over `instance_coordinate_scale`.
+    Absolute,
+}
+
+/// The form of the impurity loss (`model::loss::ImpurityForm`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ImpurityKind {
+    /// The paper's share of S outside the column maxima.
+    Share,
+    /// `-mean_i ln own_i`.
+    Log,
+}
+
 /// Whether the fragmentation loss's division differentiates (decisions 1).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -183,6 +208,9 @@ pub struct LossSettings {
     pub semantic: f64,
     /// Weight of the impurity loss (0.2).
     pub impurity: f64,
+    /// The impurity's form: `share` (the paper's Eq. 1) or `log` (`-mean ln own_i`, beyond the paper;
+    /// see `model::loss::impurity` and the measurements in [`TrainConfig::tiny`]).
+    pub impurity_form: ImpurityKind,
     /// Weight of the fragmentation loss (0.05).
     pub fragmentation: f64,
     /// The fragmentation's division.
@@ -241,6 +269,8 @@ impl TrainConfig {
                 clusters: 60,
                 head_features: 128,
                 detach_semantic_skip: true,
+                instance_coordinates: Coordinates::None,
+                instance_coordinate_scale: 10.0,
                 first_dl: 0.06,
                 conv_radius: 2.5,
                 kp_extent: 1.2,
@@ -278,6 +308,7 @@ impl TrainConfig {
             loss: LossSettings {
                 semantic: 0.7,
                 impurity: 0.2,
+                impurity_form: ImpurityKind::Share,
                 fragmentation: 0.05,
                 fragment_division: Division::StopGradient,
                 // decisions.md item 8, measured: with `all`, the default tiny run on the synthetic data
@@ -437,6 +468,10 @@ impl TrainConfig {
             clusters: m.clusters,
             head_features: m.head_features,
             detach_semantic_skip: m.detach_semantic_skip,
+            instance_coordinates: match m.instance_coordinates {
+                Coordinates::None => model::InstanceCoordinates::None,
+                Coordinates::Absolute => model::InstanceCoordinates::Absolute { scale: m.instance_coordinate_scale },
+            },
             first_dl: m.first_dl,
             conv_radius: m.conv_radius,
             kp_extent: m.kp_extent,
@@ -462,6 +497,10 @@ impl TrainConfig {
         model::loss::LossConfig {
             semantic: l.semantic,
             impurity: l.impurity,
+            impurity_form: match l.impurity_form {
+                ImpurityKind::Share => model::loss::ImpurityForm::Share,
+                ImpurityKind::Log => model::loss::ImpurityForm::Log,
+            },
             fragmentation: l.fragmentation,
             fragment_division: match l.fragment_division {
                 Division::StopGradient => FragmentDivision::StopGradient,

@@ -1,7 +1,7 @@
 //! The loss and score curves of a run as an SVG picture (`curves.svg` in the run folder): the training
 //! loss terms per step (a moving average over the noisy per-scan values) and the validation scores.
 
-use crate::metrics::Record;
+use crate::metrics::{Record, ValidRecord};
 use std::fmt::Write;
 
 /// File name of the picture in the run folder.
@@ -115,6 +115,30 @@ fn fmt_num(v: f64) -> String {
     }
 }
 
+type Score = (&'static str, &'static str, fn(&ValidRecord) -> f64);
+
+/// One line with dots per score over the validations, the last value in the legend.
+fn score_panel(s: &mut String, q: &Panel, valid: &[&ValidRecord], scores: &[Score]) {
+    q.frame(s);
+    for (row, (name, colour, f)) in scores.iter().enumerate() {
+        let pts: Vec<(f64, f64)> = valid.iter().map(|v| (v.step as f64, f(v))).collect();
+        q.line(s, &pts, colour, 1.6, 1.0);
+        for &(x, y) in &pts {
+            let _ = writeln!(s, r#"<circle cx="{:.1}" cy="{:.1}" r="3" fill="{colour}"/>"#, q.x(x), q.y(y));
+        }
+        let last = pts.last().map(|p| format!(" {}", fmt_value(p.1))).unwrap_or_default();
+        q.legend(s, row, colour, &format!("{name}{last}"));
+    }
+}
+
+fn fmt_value(v: f64) -> String {
+    if v >= 2.0 {
+        format!("{v:.1}")
+    } else {
+        format!("{v:.3}")
+    }
+}
+
 /// The SVG text of the curves of `records`.
 pub fn render_svg(records: &[Record]) -> String {
     let train: Vec<_> = records.iter().filter_map(|r| if let Record::Train(t) = r { Some(t) } else { None }).collect();
@@ -124,7 +148,7 @@ pub fn render_svg(records: &[Record]) -> String {
     let _ = writeln!(
         s,
         r#"<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{}" font-family="sans-serif">"#,
-        2.0 * PANEL_H
+        4.0 * PANEL_H
     );
     let _ = writeln!(s, r#"<rect width="100%" height="100%" fill="white"/>"#);
     let window = (train.len() / 25).clamp(1, 51);
@@ -153,23 +177,27 @@ pub fn render_svg(records: &[Record]) -> String {
         p.legend(&mut s, row, colour, name);
     }
     let q = Panel { top: PANEL_H, title: "validation", x_max, y_max: 1.0 };
-    q.frame(&mut s);
-    type Score = (&'static str, &'static str, fn(&crate::metrics::ValidRecord) -> f64);
     let scores: [Score; 4] = [
         ("PQ", "#000000", |v| v.pq),
         ("PQ-dagger", "#ff7f0e", |v| v.pq_dagger),
         ("RQ things", "#d62728", |v| v.rq_th),
         ("mIoU", "#1f77b4", |v| v.miou),
     ];
-    for (row, (name, colour, f)) in scores.iter().enumerate() {
-        let pts: Vec<(f64, f64)> = valid.iter().map(|v| (v.step as f64, f(v))).collect();
-        q.line(&mut s, &pts, colour, 1.6, 1.0);
-        for &(x, y) in &pts {
-            let _ = writeln!(s, r#"<circle cx="{:.1}" cy="{:.1}" r="3" fill="{colour}"/>"#, q.x(x), q.y(y));
-        }
-        let last = pts.last().map(|p| format!(" {:.3}", p.1)).unwrap_or_default();
-        q.legend(&mut s, row, colour, &format!("{name}{last}"));
-    }
+    score_panel(&mut s, &q, &valid, &scores);
+    let q = Panel { top: 2.0 * PANEL_H, title: "instance branch: without / with post-processing", x_max, y_max: 1.0 };
+    let scores: [Score; 5] = [
+        ("RQ things", "#d62728", |v| v.rq_th),
+        ("+ post", "#ff9896", |v| v.post_rq_th),
+        ("car RQ", "#1f77b4", |v| v.car_rq),
+        ("+ post", "#aec7e8", |v| v.post_car_rq),
+        ("PQ + post", "#7f7f7f", |v| v.post_pq),
+    ];
+    score_panel(&mut s, &q, &valid, &scores);
+    let y_max = valid.iter().map(|v| v.clusters_per_scan.max(v.objects_per_scan)).fold(1.0f64, f64::max);
+    let q = Panel { top: 3.0 * PANEL_H, title: "per validation scan: instance ids used, objects", x_max, y_max };
+    let scores: [Score; 2] =
+        [("ids on things", "#9467bd", |v| v.clusters_per_scan), ("gt objects", "#2ca02c", |v| v.objects_per_scan)];
+    score_panel(&mut s, &q, &valid, &scores);
     s.push_str("</svg>\n");
     s
 }
@@ -177,7 +205,7 @@ pub fn render_svg(records: &[Record]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::metrics::{StepRecord, ValidRecord};
+    use crate::metrics::StepRecord;
 
     #[test]
     fn moving_average_and_svg() {
@@ -213,10 +241,25 @@ mod tests {
             rq: 0.4,
             miou: 0.5,
             seconds: 1.0,
+            car_rq: 0.125,
+            thing_tp: 3,
+            thing_fp: 1,
+            thing_fn: 2,
+            clusters_per_scan: 4.5,
+            objects_per_scan: 6.0,
+            post_pq: 0.375,
+            post_pq_th: 0.2,
+            post_rq_th: 0.4,
+            post_car_rq: 0.625,
+            post_thing_tp: 4,
+            post_thing_fp: 1,
+            post_thing_fn: 1,
         }));
         let svg = render_svg(&recs);
         assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
-        assert_eq!(svg.matches("<polyline").count(), 1 + 5 + 4);
+        assert_eq!(svg.matches("<polyline").count(), 1 + 5 + 4 + 5 + 2);
         assert!(svg.contains("PQ 0.250") && svg.contains("mIoU 0.500"));
+        assert!(svg.contains("car RQ 0.125") && svg.contains("PQ + post 0.375"));
+        assert!(svg.contains("ids on things 4.5") && svg.contains("gt objects 6.0"));
     }
 }

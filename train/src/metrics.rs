@@ -66,6 +66,45 @@ pub struct ValidRecord {
     pub miou: f64,
     /// Seconds the validation took.
     pub seconds: f64,
+    /// RQ of the car class.
+    #[serde(default)]
+    pub car_rq: f64,
+    /// Thing true positives (summed over the thing classes), no post-processing.
+    #[serde(default)]
+    pub thing_tp: u64,
+    /// Thing false positives, no post-processing.
+    #[serde(default)]
+    pub thing_fp: u64,
+    /// Thing false negatives, no post-processing.
+    #[serde(default)]
+    pub thing_fn: u64,
+    /// Mean distinct instance ids per scan on the layer-0 points predicted as things (cluster usage).
+    #[serde(default)]
+    pub clusters_per_scan: f64,
+    /// Mean ground-truth thing objects per scan on the layer-0 points.
+    #[serde(default)]
+    pub objects_per_scan: f64,
+    /// Mean PQ after the post-processing.
+    #[serde(default)]
+    pub post_pq: f64,
+    /// Mean PQ over things after the post-processing.
+    #[serde(default)]
+    pub post_pq_th: f64,
+    /// Mean RQ over things after the post-processing.
+    #[serde(default)]
+    pub post_rq_th: f64,
+    /// Car RQ after the post-processing.
+    #[serde(default)]
+    pub post_car_rq: f64,
+    /// Thing true positives after the post-processing.
+    #[serde(default)]
+    pub post_thing_tp: u64,
+    /// Thing false positives after the post-processing.
+    #[serde(default)]
+    pub post_thing_fp: u64,
+    /// Thing false negatives after the post-processing.
+    #[serde(default)]
+    pub post_thing_fn: u64,
 }
 
 /// A line of the log.

@@ -14,7 +14,7 @@ use crate::data::{labeled_scans, stats};
 use crate::metrics::{read_log, MetricsLog, Record, METRICS_FILE};
 use crate::state::{TrainState, BEST, LAST};
 use crate::step::{train_step, StepError};
-use crate::validate::{record, spread, validate};
+use crate::validate::{car_rq, record, spread, thing_counts, validate, Validation};
 use crate::{interrupt, synth};
 use eval::kitti::write_atomic;
 use eval::panoptic::Scores;
@@ -293,10 +293,26 @@ fn bar_style() -> ProgressStyle {
         .progress_chars("=> ")
 }
 
-fn scores_line(step: u64, s: &Scores, seconds: f64) -> String {
+fn scores_line(step: u64, v: &Validation) -> String {
+    let (s, p) = (&v.scores, &v.post);
+    let ([tp, fp, fn_], [ptp, pfp, pfn]) = (thing_counts(s), thing_counts(p));
     format!(
-        "step {step}: validation PQ {:.3}  PQ-dagger {:.3}  RQ_th {:.3}  SQ {:.3}  mIoU {:.3}  ({} scans, {seconds:.1} s)",
-        s.pq, s.pq_dagger, s.rq_th, s.sq, s.miou, s.scans
+        "step {step}: validation PQ {:.3}  PQ-dagger {:.3}  RQ_th {:.3}  SQ {:.3}  mIoU {:.3}  car RQ {:.3}  \
+         things TP/FP/FN {tp}/{fp}/{fn_}  clusters/scan {:.1} (objects {:.1})  ({} scans, {:.1} s)\n  \
+         with post: PQ {:.3}  RQ_th {:.3}  car RQ {:.3}  things TP/FP/FN {ptp}/{pfp}/{pfn}",
+        s.pq,
+        s.pq_dagger,
+        s.rq_th,
+        s.sq,
+        s.miou,
+        car_rq(s),
+        v.clusters_per_scan,
+        v.objects_per_scan,
+        s.scans,
+        v.seconds,
+        p.pq,
+        p.rq_th,
+        car_rq(p)
     )
 }
 
@@ -376,10 +392,10 @@ fn train_loop(
         let last_step = step == total;
         if cfg.run.validate_every > 0 && step.is_multiple_of(cfg.run.validate_every) && !last_step {
             exec(&opts.pool, || recalibrate(&mut state.model, cfg, stats, &calibration))?;
-            let (s, secs) = exec(&opts.pool, || validate(&state.model, cfg, stats, &periodic, false))?;
-            say(scores_line(step, &s, secs));
-            log.append(&Record::Valid(record(step, &s, secs)))?;
-            keep_best(state, cfg, stats, run_dir, &s, step, &say)?;
+            let v = exec(&opts.pool, || validate(&state.model, cfg, stats, &periodic, false))?;
+            say(scores_line(step, &v));
+            log.append(&Record::Valid(record(step, &v)))?;
+            keep_best(state, cfg, stats, run_dir, &v.scores, step, &say)?;
         }
         if interrupt::requested() {
             exec(&opts.pool, || state.save(&last_path, cfg, stats, None))?;
@@ -399,9 +415,10 @@ fn train_loop(
     drop(loader);
     bar.finish_and_clear();
     exec(&opts.pool, || recalibrate(&mut state.model, cfg, stats, &calibration))?;
-    let (s, secs) = exec(&opts.pool, || validate(&state.model, cfg, stats, valid_scans, opts.progress))?;
-    println!("{}", scores_line(state.step, &s, secs));
-    log.append(&Record::Valid(record(state.step, &s, secs)))?;
+    let v = exec(&opts.pool, || validate(&state.model, cfg, stats, valid_scans, opts.progress))?;
+    println!("{}", scores_line(state.step, &v));
+    log.append(&Record::Valid(record(state.step, &v)))?;
+    let s = v.scores;
     keep_best(state, cfg, stats, run_dir, &s, state.step, &|m| println!("{m}"))?;
     let json = s.to_json();
     state.save(&last_path, cfg, stats, Some(&json))?;

@@ -1,5 +1,7 @@
 //! Validation during training: whole validation scans predicted (no tape, evaluation mode), carried to
-//! every raw point, and scored with the official panoptic metric of the `eval` crate.
+//! every raw point, and scored with the official panoptic metric of the `eval` crate, both as the network
+//! predicts them and after the paper's post-processing (`eval::post` with its defaults, as `infer --post`),
+//! so that the log shows what the instance branch does on its own.
 
 use crate::config::TrainConfig;
 use crate::data::loader::eval_sample;
@@ -7,10 +9,30 @@ use crate::data::DatasetStats;
 use crate::metrics::ValidRecord;
 use crate::predict::{predict_layer0, to_raw_points};
 use eval::kitti::{prediction_labels, ScanRef};
-use eval::panoptic::{PanopticEval, Scores};
+use eval::panoptic::{PanopticEval, Scores, THINGS_ORDER};
+use eval::post::PostConfig;
 use indicatif::{ProgressBar, ProgressStyle};
 use model::PanosterK;
+use std::collections::BTreeSet;
 use std::time::Instant;
+
+/// Training id of `car`.
+const CAR: u8 = 1;
+
+/// What one validation measured.
+#[derive(Clone, Debug)]
+pub struct Validation {
+    /// Scores of the network's own predictions (the run's metric, `best.safetensors` follows its PQ).
+    pub scores: Scores,
+    /// Scores after the post-processing.
+    pub post: Scores,
+    /// Mean over scans of the distinct instance ids on the layer-0 points predicted as things.
+    pub clusters_per_scan: f64,
+    /// Mean over scans of the ground-truth thing objects among the layer-0 points.
+    pub objects_per_scan: f64,
+    /// Seconds the validation took.
+    pub seconds: f64,
+}
 
 /// Scores `model` on `scans` (their labels must exist); shows a bar when `progress`.
 pub fn validate(
@@ -19,28 +41,57 @@ pub fn validate(
     stats: &DatasetStats,
     scans: &[ScanRef],
     progress: bool,
-) -> Result<(Scores, f64), String> {
+) -> Result<Validation, String> {
     let start = Instant::now();
     let pyramid = cfg.pyramid_config(stats.neighbor_limits.clone());
     let bar = if progress { ProgressBar::new(scans.len() as u64) } else { ProgressBar::hidden() };
     if let Ok(style) = ProgressStyle::with_template("  validating [{bar:24}] {pos}/{len} scans  {per_sec}") {
         bar.set_style(style.progress_chars("=> "));
     }
+    let post_cfg = PostConfig::default();
     let mut acc = PanopticEval::new(cfg.run.min_points);
+    let mut acc_post = PanopticEval::new(cfg.run.min_points);
+    let (mut clusters, mut objects) = (0usize, 0usize);
     for s in scans {
         let (sample, raw) = eval_sample(s, cfg, &pyramid, true)?;
         let layer0 = predict_layer0(model, &sample)?;
-        let pred = to_raw_points(&sample.sensor_points, &layer0, &raw.xyz)?;
+        clusters += layer0.instance.iter().filter(|&&i| i != 0).collect::<BTreeSet<_>>().len();
+        objects += sample.instance_ids.iter().filter(|&&i| i != 0).collect::<BTreeSet<_>>().len();
+        let mut pred = to_raw_points(&sample.sensor_points, &layer0, &raw.xyz)?;
         let labels = prediction_labels(&pred.semantic, &pred.instance)?;
         acc.add_scan(&raw.labels, &labels).map_err(|e| format!("{}: {e}", s.labels.display()))?;
+        eval::post::apply(&post_cfg, &raw.xyz, &mut pred.semantic, &mut pred.instance)
+            .map_err(|e| format!("{}: {e}", s.velodyne.display()))?;
+        let labels = prediction_labels(&pred.semantic, &pred.instance)?;
+        acc_post.add_scan(&raw.labels, &labels).map_err(|e| format!("{}: {e}", s.labels.display()))?;
         bar.inc(1);
     }
     bar.finish_and_clear();
-    Ok((acc.summary(), start.elapsed().as_secs_f64()))
+    let per_scan = |n: usize| n as f64 / scans.len().max(1) as f64;
+    Ok(Validation {
+        scores: acc.summary(),
+        post: acc_post.summary(),
+        clusters_per_scan: per_scan(clusters),
+        objects_per_scan: per_scan(objects),
+        seconds: start.elapsed().as_secs_f64(),
+    })
+}
+
+/// Thing true positives, false positives and false negatives summed over the 8 thing classes.
+pub fn thing_counts(s: &Scores) -> [u64; 3] {
+    THINGS_ORDER.iter().filter_map(|&c| s.class(c)).fold([0; 3], |a, c| [a[0] + c.tp, a[1] + c.fp, a[2] + c.fn_])
+}
+
+/// RQ of the car class (0 when absent).
+pub fn car_rq(s: &Scores) -> f64 {
+    s.class(CAR).map_or(0.0, |c| c.rq)
 }
 
 /// The log record of a validation.
-pub fn record(step: u64, s: &Scores, seconds: f64) -> ValidRecord {
+pub fn record(step: u64, v: &Validation) -> ValidRecord {
+    let s = &v.scores;
+    let [tp, fp, fn_] = thing_counts(s);
+    let [post_tp, post_fp, post_fn] = thing_counts(&v.post);
     ValidRecord {
         step,
         scans: s.scans,
@@ -52,7 +103,20 @@ pub fn record(step: u64, s: &Scores, seconds: f64) -> ValidRecord {
         sq: s.sq,
         rq: s.rq,
         miou: s.miou,
-        seconds,
+        seconds: v.seconds,
+        car_rq: car_rq(s),
+        thing_tp: tp,
+        thing_fp: fp,
+        thing_fn: fn_,
+        clusters_per_scan: v.clusters_per_scan,
+        objects_per_scan: v.objects_per_scan,
+        post_pq: v.post.pq,
+        post_pq_th: v.post.pq_th,
+        post_rq_th: v.post.rq_th,
+        post_car_rq: car_rq(&v.post),
+        post_thing_tp: post_tp,
+        post_thing_fp: post_fp,
+        post_thing_fn: post_fn,
     }
 }
 

@@ -13,7 +13,7 @@ pub mod total;
 pub use class_weights::{class_counts, class_weights_from_counts};
 pub use cross_entropy::weighted_cross_entropy;
 pub use fragmentation::{fragment_cells, fragmentation, fragmentation_frozen, FragmentColumns, FragmentDivision};
-pub use impurity::{column_max_rows, impurity};
+pub use impurity::{column_max_rows, impurity, impurity_of, own_shares, ImpurityForm, OWN_FLOOR};
 pub use lovasz::lovasz_softmax;
 pub use soft_confusion::{active_columns, soft_confusion};
 pub use targets::{is_thing, Objects, ScanTargets, SmallInstanceRule, NUM_CLASSES, NUM_THING_CLASSES};

@@ -5,7 +5,7 @@
 
 use super::cross_entropy::weighted_cross_entropy;
 use super::fragmentation::{fragmentation, FragmentColumns, FragmentDivision};
-use super::impurity::impurity;
+use super::impurity::{impurity_of, ImpurityForm};
 use super::lovasz::lovasz_softmax;
 use super::soft_confusion::{active_columns, soft_confusion};
 use super::targets::ScanTargets;
@@ -18,6 +18,8 @@ pub struct LossConfig {
     pub semantic: f64,
     /// Weight of `L_imp` (0.2).
     pub impurity: f64,
+    /// The form of `L_imp`: the paper's share by default, or its log form (beyond the paper).
+    pub impurity_form: ImpurityForm,
     /// Weight of `L_fr` (0.05).
     pub fragmentation: f64,
     /// How the fragmentation's division is differentiated (stop-gradient denominator by default).
@@ -31,6 +33,7 @@ impl Default for LossConfig {
         LossConfig {
             semantic: 0.7,
             impurity: 0.2,
+            impurity_form: ImpurityForm::Share,
             fragmentation: 0.05,
             fragment_division: FragmentDivision::StopGradient,
             fragment_columns: FragmentColumns::All,
@@ -76,7 +79,7 @@ pub fn panoster_loss<T: Float>(
     let (mut imp_v, mut fr_v) = (0.0, 0.0);
     if !targets.objects.is_empty() {
         let s = soft_confusion(inst_logits, &targets.objects)?;
-        let imp = impurity(&s)?;
+        let imp = impurity_of(&s, cfg.impurity_form)?;
         let active = match cfg.fragment_columns {
             FragmentColumns::All => None,
             FragmentColumns::Active => Some(active_columns(inst_logits, &targets.objects)?),

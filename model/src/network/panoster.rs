@@ -5,7 +5,7 @@ use super::decoder::Decoder;
 use super::encoder::Encoder;
 use super::head::Head;
 use crate::blocks::Geometry;
-use crate::config::PanosterConfig;
+use crate::config::{InstanceCoordinates, PanosterConfig};
 use crate::nn::context::{apply_updates, BufferUpdates};
 use crate::nn::{Context, Mode};
 use crate::params::{Bound, ParamStore};
@@ -31,6 +31,13 @@ fn unit_disposition(k: usize) -> Result<Vec<[f64; 3]>> {
         .map_err(|e| Error::new("kernel_disposition", e.to_string()))?;
     map.insert(k, d.clone());
     Ok(d)
+}
+
+/// Points `[N, 3]` divided by `scale` (the instance head's coordinate input).
+fn scaled_coordinates<T: Float>(points: &[[f32; 3]], scale: f64) -> Result<Tensor<T>> {
+    let inv = 1.0 / scale;
+    let data = points.iter().flat_map(|p| p.map(|v| T::from_f64(v as f64 * inv))).collect();
+    Tensor::new(data, &[points.len(), 3])
 }
 
 /// PanosterK: shared encoder, semantic and instance decoders, semantic and instance heads.
@@ -72,7 +79,7 @@ impl<T: Float> PanosterK<T> {
         let inst_decoder = Decoder::new(&mut store, &mut rng, "inst_decoder", cfg)?;
         let (d, h) = (cfg.decoder_out_dim(), cfg.head_features);
         let sem_head = Head::new(&mut store, &mut rng, "sem_head", d, h, cfg.classes)?;
-        let inst_head = Head::new(&mut store, &mut rng, "inst_head", 2 * d, h, cfg.clusters)?;
+        let inst_head = Head::new(&mut store, &mut rng, "inst_head", cfg.instance_head_in_dim(), h, cfg.clusters)?;
         Ok(PanosterK { cfg: cfg.clone(), store, encoder, sem_decoder, inst_decoder, sem_head, inst_head })
     }
 
@@ -153,7 +160,14 @@ impl<T: Float> PanosterK<T> {
         let sem_logits = self.sem_head.forward(&ctx, &sem)?;
         // The paper's dashed line: instance losses do not train the semantic decoder through this skip.
         let sem_skip = if self.cfg.detach_semantic_skip { sem.detach() } else { sem };
-        let inst_logits = self.inst_head.forward(&ctx, &concat(&[&sem_skip, &inst], 1)?)?;
+        let head_in = match self.cfg.instance_coordinates {
+            InstanceCoordinates::None => concat(&[&sem_skip, &inst], 1)?,
+            InstanceCoordinates::Absolute { scale } => {
+                let xyz = scaled_coordinates::<T>(&pyramid.points[0], scale)?;
+                concat(&[&sem_skip, &inst, &Var::constant(xyz)], 1)?
+            }
+        };
+        let inst_logits = self.inst_head.forward(&ctx, &head_in)?;
         Ok((sem_logits, inst_logits, ctx.into_updates()))
     }
 
