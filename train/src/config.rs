@@ -356,6 +356,11 @@ impl TrainConfig {
         c.optim.lr_decay_steps = 1600;
         c.optim.lr_decay_every = 1;
         c.data.calibration_scans = 20;
+        // Issue 12 (docs/clustering.md): `model.instance_coordinates = "absolute"` (10 m) alone lifted the
+        // 1600-step run from PQ 0.281, RQ_th 0.222, car RQ 0.196 to PQ 0.310, RQ_th 0.357, car RQ 0.194
+        // (with post: PQ 0.381 -> 0.405), one seed; adding `loss.impurity_form = "log"` at the paper's
+        // weight 0.2 over-split (22 ids per validation scan for 14 objects at step 800, PQ 0.181). Neither
+        // reaches the issue's goal, so both stay off here until a second seed confirms the first.
         c
     }
 

@@ -76,13 +76,14 @@ fn argmax_rows(t: &Tensor<f32>) -> Vec<usize> {
     t.data().chunks(k).map(|r| (1..k).fold(0, |b, j| if r[j] > r[b] { j } else { b })).collect()
 }
 
-#[test]
-fn a_short_training_gives_alike_cars_distinct_ids() {
+/// Trains the tiny network for 150 steps on the four-cars scene with the given head input and impurity
+/// form; per car, the share of its points with its majority (car, id) and that id.
+fn train_four_cars(coordinates: Coordinates, impurity: ImpurityKind) -> Vec<(f64, usize)> {
     let cars = 4;
     let mut cfg = TrainConfig::tiny();
     cfg.model.first_dl = GRID as f64;
-    cfg.model.instance_coordinates = Coordinates::Absolute;
-    cfg.loss.impurity_form = ImpurityKind::Log;
+    cfg.model.instance_coordinates = coordinates;
+    cfg.loss.impurity_form = impurity;
     let steps = 150;
     cfg.optim.lr_decay_steps = steps;
     let pyramid = cfg.pyramid_config(vec![24; cfg.model.resnet_blocks.len()]);
@@ -106,11 +107,31 @@ fn a_short_training_gives_alike_cars_distinct_ids() {
         state.model.forward(None, &sample.pyramid, &sample.features, model::Mode::Train).unwrap()
     };
     let (semantic, instance) = (argmax_rows(out.sem_logits.value()), argmax_rows(out.inst_logits.value()));
-    let found = majority_ids(&sample, &semantic, &instance, cars);
+    majority_ids(&sample, &semantic, &instance, cars)
+}
+
+fn distinct_ids(found: &[(f64, usize)]) -> usize {
+    found.iter().map(|f| f.1).collect::<std::collections::BTreeSet<_>>().len()
+}
+
+#[test]
+fn a_short_training_gives_alike_cars_distinct_ids() {
+    let found = train_four_cars(Coordinates::Absolute, ImpurityKind::Log);
     eprintln!("per car (share of its points with its majority id, id): {found:?}");
     for (c, &(share, _)) in found.iter().enumerate() {
         assert!(share >= 0.8, "car {c}: only {share:.2} of its points share one predicted car id ({found:?})");
     }
-    let ids: std::collections::BTreeSet<usize> = found.iter().map(|f| f.1).collect();
-    assert_eq!(ids.len(), cars, "the cars share predicted ids: {found:?}");
+    assert_eq!(distinct_ids(&found), found.len(), "the cars share predicted ids: {found:?}");
+}
+
+/// The ablation of docs/clustering.md (not an assertion: run with `--ignored --nocapture`).
+#[test]
+#[ignore]
+fn ablation_of_head_input_and_impurity_form() {
+    for coordinates in [Coordinates::None, Coordinates::Absolute] {
+        for impurity in [ImpurityKind::Share, ImpurityKind::Log] {
+            let found = train_four_cars(coordinates, impurity);
+            eprintln!("{coordinates:?} {impurity:?}: {} distinct ids for 4 cars {found:?}", distinct_ids(&found));
+        }
+    }
 }
