@@ -356,11 +356,11 @@ impl TrainConfig {
         c.optim.lr_decay_steps = 1600;
         c.optim.lr_decay_every = 1;
         c.data.calibration_scans = 20;
-        // Issue 12 (docs/clustering.md): `model.instance_coordinates = "absolute"` (10 m) alone lifted the
-        // 1600-step run from PQ 0.281, RQ_th 0.222, car RQ 0.196 to PQ 0.310, RQ_th 0.357, car RQ 0.194
-        // (with post: PQ 0.381 -> 0.405), one seed; adding `loss.impurity_form = "log"` at the paper's
-        // weight 0.2 over-split (22 ids per validation scan for 14 objects at step 800, PQ 0.181). Neither
-        // reaches the issue's goal, so both stay off here until a second seed confirms the first.
+        // Issue 12 (docs/clustering.md), 1600 steps, one seed: `model.instance_coordinates = "absolute"`
+        // (10 m) moved PQ / RQ_th / car RQ from 0.281 / 0.222 / 0.196 to 0.310 / 0.357 / 0.194 (ids merge:
+        // 4.8 per validation scan for 13.9 objects); adding `loss.impurity_form = "log"` to 0.328 / 0.348 /
+        // 0.377 (now over-split: 25 ids per scan; mIoU 0.465 -> 0.366). Neither reaches the issue's goal
+        // and each trades something away, so both stay off until a second seed and a weight sweep decide.
         c
     }
 
