@@ -109,7 +109,7 @@ pub(crate) mod tests {
         // Column maxima: 0.9 (row 0), 0.7 and 0.1 (row 1): own = [0.9, 0.8].
         assert!((v(ImpurityForm::Share) - (1.0 - 0.85)).abs() < 1e-12);
         assert!((v(ImpurityForm::Log) + (0.9f64.ln() + 0.8f64.ln()) / 2.0).abs() < 1e-12);
-        let pure = Tensor::new(vec![1.0, 0.0, 0.0, 0.5, 0.5, 0.0], &[2, 3]).unwrap();
+        let pure = Tensor::new(vec![1.0, 0.0, 0.0, 0.0, 0.5, 0.5], &[2, 3]).unwrap();
         assert_eq!(impurity_of(&Var::<f64>::constant(pure), ImpurityForm::Log).unwrap().value().data(), &[0.0]);
         // An object that leads no column sits at the floor, not at infinity.
         let merged = Tensor::new(vec![0.6, 0.4, 0.5, 0.3], &[2, 2]).unwrap();
