@@ -16,7 +16,7 @@ use crate::distributed::{sample_index, shard, GradSync, SingleProcess};
 use crate::metrics::{read_log, MetricsLog, Record, METRICS_FILE};
 use crate::state::{TrainState, BEST, LAST};
 use crate::step::StepError;
-use crate::validate::{record, spread, validate};
+use crate::validate::{car_rq, record, spread, thing_counts, validate, Validation};
 use crate::{interrupt, synth};
 use eval::kitti::write_atomic;
 use eval::panoptic::Scores;
@@ -416,10 +416,26 @@ fn bar_style() -> ProgressStyle {
         .progress_chars("=> ")
 }
 
-fn scores_line(step: u64, s: &Scores, seconds: f64) -> String {
+fn scores_line(step: u64, v: &Validation) -> String {
+    let (s, p) = (&v.scores, &v.post);
+    let ([tp, fp, fn_], [ptp, pfp, pfn]) = (thing_counts(s), thing_counts(p));
     format!(
-        "step {step}: validation PQ {:.3}  PQ-dagger {:.3}  RQ_th {:.3}  SQ {:.3}  mIoU {:.3}  ({} scans, {seconds:.1} s)",
-        s.pq, s.pq_dagger, s.rq_th, s.sq, s.miou, s.scans
+        "step {step}: validation PQ {:.3}  PQ-dagger {:.3}  RQ_th {:.3}  SQ {:.3}  mIoU {:.3}  car RQ {:.3}  \
+         things TP/FP/FN {tp}/{fp}/{fn_}  clusters/scan {:.1} (objects {:.1})  ({} scans, {:.1} s)\n  \
+         with post: PQ {:.3}  RQ_th {:.3}  car RQ {:.3}  things TP/FP/FN {ptp}/{pfp}/{pfn}",
+        s.pq,
+        s.pq_dagger,
+        s.rq_th,
+        s.sq,
+        s.miou,
+        car_rq(s),
+        v.clusters_per_scan,
+        v.objects_per_scan,
+        s.scans,
+        v.seconds,
+        p.pq,
+        p.rq_th,
+        car_rq(p)
     )
 }
 
@@ -512,12 +528,12 @@ fn train_loop(
             // Every rank recalibrates (the running statistics must stay identical); rank 0 validates.
             exec(&opts.pool, || recalibrate(&mut state.model, cfg, stats, &calibration))?;
             if lead {
-                let (s, secs) = exec(&opts.pool, || validate(&state.model, cfg, stats, &periodic, false))?;
-                say(scores_line(step, &s, secs));
+                let v = exec(&opts.pool, || validate(&state.model, cfg, stats, &periodic, false))?;
+                say(scores_line(step, &v));
                 if let Some(log) = log.as_deref_mut() {
-                    log.append(&Record::Valid(record(step, &s, secs)))?;
+                    log.append(&Record::Valid(record(step, &v)))?;
                 }
-                keep_best(state, cfg, stats, run_dir, &s, step, &say)?;
+                keep_best(state, cfg, stats, run_dir, &v.scores, step, &say)?;
             }
         }
         if interrupted_anywhere(sync)? {
@@ -547,11 +563,12 @@ fn train_loop(
     if !lead {
         return Ok((false, None));
     }
-    let (s, secs) = exec(&opts.pool, || validate(&state.model, cfg, stats, valid_scans, opts.progress))?;
-    println!("{}", scores_line(state.step, &s, secs));
+    let v = exec(&opts.pool, || validate(&state.model, cfg, stats, valid_scans, opts.progress))?;
+    println!("{}", scores_line(state.step, &v));
     if let Some(log) = log {
-        log.append(&Record::Valid(record(state.step, &s, secs)))?;
+        log.append(&Record::Valid(record(state.step, &v)))?;
     }
+    let s = v.scores;
     keep_best(state, cfg, stats, run_dir, &s, state.step, &|m| println!("{m}"))?;
     let json = s.to_json();
     state.save(&last_path, cfg, stats, Some(&json))?;
