@@ -13,6 +13,8 @@
 //! | [`max_pool()`] | features | gradcheck (full and fast) with shadow slots; f32 vs f64; threads |
 //! | [`nearest_upsample()`] | features | gradcheck (full and fast) with shadow entries; f32 vs f64; threads |
 //!
+//! | [`image::conv2d()`], [`image::avg_pool2d()`], [`image::pixel_shuffle()`], [`image::dropout2d()`] | input (and weights, bias) | direct reference; gradcheck (full and fast); f32 vs f64; threads |
+//!
 //! `tests/pyramid_ops.rs` checks them together on a pyramid, end to end. The slice-level kernels
 //! ([`kpconv_forward`], [`kpconv_grad_features`], ...) are public too, for benchmarks and other callers.
 
@@ -20,6 +22,7 @@ pub mod bench_inputs;
 pub mod calibration;
 pub mod error;
 pub mod grid_subsample;
+pub mod image;
 pub mod inverse_index;
 pub mod kernel_points;
 pub mod kpconv;
