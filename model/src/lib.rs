@@ -18,8 +18,10 @@ pub mod network;
 pub mod nn;
 pub mod npy;
 pub mod params;
+pub mod salsanext;
 
 pub use config::PanosterConfig;
 pub use network::{panoptic_fusion, Outputs, Panoptic, PanosterK};
 pub use nn::Mode;
 pub use params::{Bound, ParamId, ParamStore, Role};
+pub use salsanext::{PanosterS, SalsaNextConfig};

@@ -1,0 +1,152 @@
+//! SalsaNext's three blocks (`ResContextBlock`, `ResBlock`, `UpBlock`), tensor for tensor as in its
+//! published code: every convolution but the 1x1 shortcut is followed by a leaky ReLU then batch norm.
+
+use super::layers::{Conv, ConvActBn, Dropout, SALSA_LEAKY_SLOPE};
+use crate::nn::Context;
+use crate::params::ParamStore;
+use autograd::{concat, Float, Result, Var};
+use ops::image::{avg_pool2d, pixel_shuffle, Conv2dSpec, PoolSpec};
+use rand::Rng;
+
+/// 1x1.
+const POINT: Conv2dSpec = Conv2dSpec { kh: 1, kw: 1, pad_h: 0, pad_w: 0, dilation: 1 };
+/// 3x3, padding 1.
+const DENSE3: Conv2dSpec = Conv2dSpec { kh: 3, kw: 3, pad_h: 1, pad_w: 1, dilation: 1 };
+/// 3x3, dilation 2, padding 2.
+const DILATED3: Conv2dSpec = Conv2dSpec { kh: 3, kw: 3, pad_h: 2, pad_w: 2, dilation: 2 };
+/// 2x2, dilation 2, padding 1 (same size out).
+const DILATED2: Conv2dSpec = Conv2dSpec { kh: 2, kw: 2, pad_h: 1, pad_w: 1, dilation: 2 };
+
+/// `ResContextBlock(cin, cout)`: a 1x1 shortcut, then 3x3 and dilated 3x3 units added to it.
+#[derive(Clone, Debug)]
+pub struct ResContextBlock {
+    shortcut: Conv,
+    unit2: ConvActBn,
+    unit3: ConvActBn,
+}
+
+impl ResContextBlock {
+    /// Adds the block's tensors under `prefix`.
+    pub fn new<T: Float>(
+        s: &mut ParamStore<T>,
+        r: &mut impl Rng,
+        p: &str,
+        cin: usize,
+        cout: usize,
+        m: f64,
+    ) -> Result<Self> {
+        Ok(ResContextBlock {
+            shortcut: Conv::new(s, r, &format!("{p}.conv1"), cin, cout, POINT)?,
+            unit2: ConvActBn::new(s, r, &format!("{p}.unit2"), (cout, cout), DENSE3, m)?,
+            unit3: ConvActBn::new(s, r, &format!("{p}.unit3"), (cout, cout), DILATED3, m)?,
+        })
+    }
+
+    /// `[H, W, cin] -> [H, W, cout]`.
+    pub fn forward<T: Float>(&self, ctx: &Context<T>, x: &Var<T>) -> Result<Var<T>> {
+        let shortcut = self.shortcut.forward(ctx, x)?.leaky_relu(SALSA_LEAKY_SLOPE);
+        let a1 = self.unit2.forward(ctx, &shortcut)?;
+        let a2 = self.unit3.forward(ctx, &a1)?;
+        shortcut.add(&a2)
+    }
+}
+
+/// `ResBlock(cin, cout)`: shortcut plus the 1x1 fusion of three chained units (3x3, dilated 3x3, dilated
+/// 2x2), then optional Dropout2d and 3x3 / 2 average pooling.
+#[derive(Clone, Debug)]
+pub struct ResBlock {
+    shortcut: Conv,
+    unit2: ConvActBn,
+    unit3: ConvActBn,
+    unit4: ConvActBn,
+    unit5: ConvActBn,
+    pooling: bool,
+    dropout: bool,
+}
+
+/// A `ResBlock`'s outputs: the pooled (or, without pooling, dropped-out) result and the skip before it.
+pub struct ResOut<T: Float> {
+    /// Input of the next block.
+    pub next: Var<T>,
+    /// The un-pooled result, the decoder's skip.
+    pub skip: Var<T>,
+}
+
+impl ResBlock {
+    /// Adds the block's tensors under `prefix`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new<T: Float>(
+        s: &mut ParamStore<T>,
+        r: &mut impl Rng,
+        p: &str,
+        cin: usize,
+        cout: usize,
+        pooling: bool,
+        dropout: bool,
+        m: f64,
+    ) -> Result<Self> {
+        Ok(ResBlock {
+            shortcut: Conv::new(s, r, &format!("{p}.conv1"), cin, cout, POINT)?,
+            unit2: ConvActBn::new(s, r, &format!("{p}.unit2"), (cin, cout), DENSE3, m)?,
+            unit3: ConvActBn::new(s, r, &format!("{p}.unit3"), (cout, cout), DILATED3, m)?,
+            unit4: ConvActBn::new(s, r, &format!("{p}.unit4"), (cout, cout), DILATED2, m)?,
+            unit5: ConvActBn::new(s, r, &format!("{p}.unit5"), (3 * cout, cout), POINT, m)?,
+            pooling,
+            dropout,
+        })
+    }
+
+    /// `[H, W, cin] -> next [H/2, W/2, cout]` (or `[H, W, cout]` without pooling) and skip `[H, W, cout]`.
+    pub fn forward<T: Float>(&self, ctx: &Context<T>, drop: &Dropout, x: &Var<T>) -> Result<ResOut<T>> {
+        let shortcut = self.shortcut.forward(ctx, x)?.leaky_relu(SALSA_LEAKY_SLOPE);
+        let a1 = self.unit2.forward(ctx, x)?;
+        let a2 = self.unit3.forward(ctx, &a1)?;
+        let a3 = self.unit4.forward(ctx, &a2)?;
+        let fused = self.unit5.forward(ctx, &concat(&[&a1, &a2, &a3], 2)?)?;
+        let skip = shortcut.add(&fused)?;
+        let b = if self.dropout { drop.apply(&skip)? } else { skip.clone() };
+        let next = if self.pooling { avg_pool2d(&b, PoolSpec::SALSANEXT)? } else { b };
+        Ok(ResOut { next, skip })
+    }
+}
+
+/// `UpBlock(cin, cout)`: pixel shuffle x2, concat with the skip, three chained units fused by a 1x1 unit.
+#[derive(Clone, Debug)]
+pub struct UpBlock {
+    unit1: ConvActBn,
+    unit2: ConvActBn,
+    unit3: ConvActBn,
+    unit4: ConvActBn,
+    dropout: bool,
+}
+
+impl UpBlock {
+    /// Adds the block's tensors under `prefix`; the skip has `2 cout` channels.
+    pub fn new<T: Float>(
+        s: &mut ParamStore<T>,
+        r: &mut impl Rng,
+        p: &str,
+        (cin, cout): (usize, usize),
+        dropout: bool,
+        m: f64,
+    ) -> Result<Self> {
+        Ok(UpBlock {
+            unit1: ConvActBn::new(s, r, &format!("{p}.unit1"), (cin / 4 + 2 * cout, cout), DENSE3, m)?,
+            unit2: ConvActBn::new(s, r, &format!("{p}.unit2"), (cout, cout), DILATED3, m)?,
+            unit3: ConvActBn::new(s, r, &format!("{p}.unit3"), (cout, cout), DILATED2, m)?,
+            unit4: ConvActBn::new(s, r, &format!("{p}.unit4"), (3 * cout, cout), POINT, m)?,
+            dropout,
+        })
+    }
+
+    /// `x [H, W, cin]` and `skip [2H, 2W, 2 cout]` -> `[2H, 2W, cout]`.
+    pub fn forward<T: Float>(&self, ctx: &Context<T>, drop: &Dropout, x: &Var<T>, skip: &Var<T>) -> Result<Var<T>> {
+        let maybe = |v: Var<T>| if self.dropout { drop.apply(&v) } else { Ok(v) };
+        let up = maybe(pixel_shuffle(x, 2)?)?;
+        let joined = maybe(concat(&[&up, skip], 2)?)?;
+        let e1 = self.unit1.forward(ctx, &joined)?;
+        let e2 = self.unit2.forward(ctx, &e1)?;
+        let e3 = self.unit3.forward(ctx, &e2)?;
+        maybe(self.unit4.forward(ctx, &concat(&[&e1, &e2, &e3], 2)?)?)
+    }
+}

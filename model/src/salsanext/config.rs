@@ -1,0 +1,91 @@
+//! The architecture of PanosterS (SalsaNext on a range image): channel width, image size, heads, dropout,
+//! with the `paper` and `tiny` presets. Serde, so a training config can embed it as a table.
+
+use autograd::{Error, Result};
+use serde::{Deserialize, Serialize};
+
+/// Architecture of a SalsaNext / PanosterS network.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SalsaNextConfig {
+    /// Input channels of the range image (5: range, x, y, z, remission).
+    pub in_channels: usize,
+    /// Channels of the context blocks (SalsaNext: 32); the encoder widens to 2x, 4x, 8x this.
+    pub base_channels: usize,
+    /// Semantic classes (19; training id c is logit column c-1).
+    pub classes: usize,
+    /// Instance clusters N (60); unused when `panoptic` is false.
+    pub clusters: usize,
+    /// Add the instance decoder and head (PanosterS); false builds semantic-only SalsaNext.
+    pub panoptic: bool,
+    /// Detach the semantic decoder output entering the instance head (the paper's dashed line).
+    pub detach_semantic_skip: bool,
+    /// Dropout2d probability of the blocks that have it (SalsaNext: 0.2).
+    pub dropout: f64,
+    /// Batch-norm momentum (PyTorch's default 0.1, which SalsaNext keeps).
+    pub bn_momentum: f64,
+    /// Range-image rows (64 beams of the HDL-64E).
+    pub height: usize,
+    /// Range-image columns (2048).
+    pub width: usize,
+}
+
+/// Pooling steps of the encoder: the image must divide by 2^4.
+pub const POOLINGS: u32 = 4;
+
+impl SalsaNextConfig {
+    /// The paper's PanosterS: SalsaNext at width 32 on 64 x 2048 images, 19 classes, N = 60.
+    pub fn paper() -> Self {
+        SalsaNextConfig {
+            in_channels: 5,
+            base_channels: 32,
+            classes: 19,
+            clusters: 60,
+            panoptic: true,
+            detach_semantic_skip: true,
+            dropout: 0.2,
+            bn_momentum: 0.1,
+            height: 64,
+            width: 2048,
+        }
+    }
+
+    /// A small PanosterS for a 10-minute CPU run: width 8 (1/4) on 32 x 512 images (1/8 of the pixels;
+    /// each pixel then covers 0.7 x 0.9 degrees, so the synthetic scans still fill most of the image).
+    pub fn tiny() -> Self {
+        SalsaNextConfig { base_channels: 8, height: 32, width: 512, ..Self::paper() }
+    }
+
+    /// Semantic-only SalsaNext as published (20 classes including "unlabeled").
+    pub fn salsanext_semantic() -> Self {
+        SalsaNextConfig { classes: 20, panoptic: false, ..Self::paper() }
+    }
+
+    /// Checks the sizes the network relies on.
+    pub fn validate(&self) -> Result<()> {
+        let err = |m: String| Err(Error::new("SalsaNextConfig", m));
+        if self.in_channels == 0 || self.base_channels == 0 || self.classes == 0 {
+            return err(format!(
+                "in_channels {}, base_channels {} and classes {} must be positive",
+                self.in_channels, self.base_channels, self.classes
+            ));
+        }
+        if self.panoptic && self.clusters == 0 {
+            return err("clusters must be positive for PanosterS".into());
+        }
+        let m = 1usize << POOLINGS;
+        if self.height == 0 || self.width == 0 || self.height % m != 0 || self.width % m != 0 {
+            return err(format!(
+                "image {} x {} must be a positive multiple of {m} on both sides",
+                self.height, self.width
+            ));
+        }
+        if !(0.0..1.0).contains(&self.dropout) {
+            return err(format!("dropout {} must be in [0, 1)", self.dropout));
+        }
+        if !(self.bn_momentum > 0.0 && self.bn_momentum <= 1.0) {
+            return err(format!("bn_momentum {} must be in (0, 1]", self.bn_momentum));
+        }
+        Ok(())
+    }
+}

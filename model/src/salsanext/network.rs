@@ -1,0 +1,257 @@
+//! PanosterS: SalsaNext's encoder shared by a semantic and an instance decoder (same shape), a 1x1
+//! semantic head to the classes and a 1x1 instance head on concat(semantic decoder output, detached;
+//! instance decoder output) to the N clusters. With `panoptic = false` it is semantic-only SalsaNext.
+
+use super::blocks::{ResBlock, ResContextBlock, UpBlock};
+use super::config::SalsaNextConfig;
+use super::layers::{Conv, Dropout};
+use crate::network::Outputs;
+use crate::nn::context::{apply_updates, BufferUpdates};
+use crate::nn::{Context, Mode};
+use crate::params::{Bound, ParamStore};
+use autograd::{concat, Error, Float, Result, Tape, Tensor, Var};
+use ops::image::Conv2dSpec;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+/// The encoder: three context blocks and five residual blocks.
+#[derive(Clone, Debug)]
+struct Encoder {
+    context: Vec<ResContextBlock>,
+    res: Vec<ResBlock>,
+}
+
+/// A decoder: four up blocks.
+#[derive(Clone, Debug)]
+struct Decoder {
+    up: Vec<UpBlock>,
+}
+
+/// SalsaNext / PanosterS.
+#[derive(Clone, Debug)]
+pub struct PanosterS<T: Float> {
+    cfg: SalsaNextConfig,
+    store: ParamStore<T>,
+    encoder: Encoder,
+    sem_decoder: Decoder,
+    sem_head: Conv,
+    instance: Option<(Decoder, Conv)>,
+}
+
+impl Encoder {
+    fn new<T: Float>(s: &mut ParamStore<T>, r: &mut ChaCha8Rng, cfg: &SalsaNextConfig) -> Result<Self> {
+        let (b, m) = (cfg.base_channels, cfg.bn_momentum);
+        let mut context = Vec::new();
+        for (i, cin) in [cfg.in_channels, b, b].into_iter().enumerate() {
+            context.push(ResContextBlock::new(s, r, &format!("encoder.context{}", i + 1), cin, b, m)?);
+        }
+        // (in, out, pooling, dropout) of resBlock1..5.
+        let plan = [
+            (b, 2 * b, true, false),
+            (2 * b, 4 * b, true, true),
+            (4 * b, 8 * b, true, true),
+            (8 * b, 8 * b, true, true),
+            (8 * b, 8 * b, false, true),
+        ];
+        let mut res = Vec::new();
+        for (i, (cin, cout, pool, drop)) in plan.into_iter().enumerate() {
+            res.push(ResBlock::new(s, r, &format!("encoder.res{}", i + 1), cin, cout, pool, drop, m)?);
+        }
+        Ok(Encoder { context, res })
+    }
+
+    /// The bottleneck and the four skips (finest first).
+    fn forward<T: Float>(&self, ctx: &Context<T>, drop: &Dropout, x: &Var<T>) -> Result<(Var<T>, Vec<Var<T>>)> {
+        let mut h = x.clone();
+        for blk in &self.context {
+            h = blk.forward(ctx, &h)?;
+        }
+        let mut skips = Vec::new();
+        for (i, blk) in self.res.iter().enumerate() {
+            let out = blk.forward(ctx, drop, &h)?;
+            if i + 1 < self.res.len() {
+                skips.push(out.skip);
+            }
+            h = out.next;
+        }
+        Ok((h, skips))
+    }
+}
+
+impl Decoder {
+    fn new<T: Float>(s: &mut ParamStore<T>, r: &mut ChaCha8Rng, prefix: &str, cfg: &SalsaNextConfig) -> Result<Self> {
+        let (b, m) = (cfg.base_channels, cfg.bn_momentum);
+        let plan = [(8 * b, 4 * b, true), (4 * b, 4 * b, true), (4 * b, 2 * b, true), (2 * b, b, false)];
+        let up = plan
+            .into_iter()
+            .enumerate()
+            .map(|(i, (cin, cout, drop))| UpBlock::new(s, r, &format!("{prefix}.up{}", i + 1), (cin, cout), drop, m))
+            .collect::<Result<_>>()?;
+        Ok(Decoder { up })
+    }
+
+    fn forward<T: Float>(&self, ctx: &Context<T>, drop: &Dropout, bottom: &Var<T>, skips: &[Var<T>]) -> Result<Var<T>> {
+        let mut h = bottom.clone();
+        for (blk, skip) in self.up.iter().zip(skips.iter().rev()) {
+            h = blk.forward(ctx, drop, &h, skip)?;
+        }
+        Ok(h)
+    }
+}
+
+impl<T: Float> PanosterS<T> {
+    /// A freshly initialised network (seeded).
+    pub fn new(cfg: &SalsaNextConfig, seed: u64) -> Result<Self> {
+        cfg.validate()?;
+        if cfg.base_channels % 2 != 0 {
+            return Err(Error::new(
+                "PanosterS",
+                format!("base_channels {} must be even (pixel shuffle)", cfg.base_channels),
+            ));
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut store = ParamStore::new();
+        let encoder = Encoder::new(&mut store, &mut rng, cfg)?;
+        let sem_decoder = Decoder::new(&mut store, &mut rng, "sem_decoder", cfg)?;
+        let b = cfg.base_channels;
+        let point = Conv2dSpec::square(1, 0, 1);
+        let sem_head = Conv::new(&mut store, &mut rng, "sem_head", b, cfg.classes, point)?;
+        let instance = if cfg.panoptic {
+            let dec = Decoder::new(&mut store, &mut rng, "inst_decoder", cfg)?;
+            let head = Conv::new(&mut store, &mut rng, "inst_head", 2 * b, cfg.clusters, point)?;
+            Some((dec, head))
+        } else {
+            None
+        };
+        Ok(PanosterS { cfg: cfg.clone(), store, encoder, sem_decoder, sem_head, instance })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &SalsaNextConfig {
+        &self.cfg
+    }
+
+    /// The parameters and buffers.
+    pub fn params(&self) -> &ParamStore<T> {
+        &self.store
+    }
+
+    /// The parameters and buffers, for the optimiser and for loading a checkpoint.
+    pub fn params_mut(&mut self) -> &mut ParamStore<T> {
+        &mut self.store
+    }
+
+    /// Number of trainable scalars.
+    pub fn num_parameters(&self) -> usize {
+        self.store.num_trainable()
+    }
+
+    /// Forward pass over a range image `[H, W, in_channels]`: logits per pixel, row-major
+    /// (`[H W, classes]`, `[H W, clusters]`). `dropout_seed` switches Dropout2d on in training mode.
+    pub fn forward(
+        &self,
+        tape: Option<&Tape<T>>,
+        image: &Tensor<T>,
+        mode: Mode,
+        dropout_seed: Option<u64>,
+    ) -> Result<Outputs<T>> {
+        let params = self.store.bind(tape);
+        let (sem_logits, inst_logits, buffer_updates) =
+            self.forward_bound(&params, &Var::constant(image.clone()), mode, dropout_seed)?;
+        let inst_logits =
+            inst_logits.ok_or_else(|| Error::new("PanosterS::forward", "semantic-only network: no instance logits"))?;
+        Ok(Outputs { sem_logits, inst_logits, params, buffer_updates })
+    }
+
+    /// Forward pass with explicit parameter values: semantic logits, instance logits (PanosterS only) and
+    /// the batch-norm updates.
+    pub fn forward_bound(
+        &self,
+        params: &Bound<T>,
+        image: &Var<T>,
+        mode: Mode,
+        dropout_seed: Option<u64>,
+    ) -> Result<(Var<T>, Option<Var<T>>, BufferUpdates<T>)> {
+        let c = &self.cfg;
+        if image.shape() != [c.height, c.width, c.in_channels] {
+            return Err(Error::new(
+                "PanosterS::forward",
+                format!(
+                    "range image of shape {:?}, expected [{}, {}, {}]",
+                    image.shape(),
+                    c.height,
+                    c.width,
+                    c.in_channels
+                ),
+            ));
+        }
+        let ctx = Context::new(params, mode);
+        let drop = Dropout::new(mode, dropout_seed, c.dropout);
+        let (bottom, skips) = self.encoder.forward(&ctx, &drop, image)?;
+        let sem = self.sem_decoder.forward(&ctx, &drop, &bottom, &skips)?;
+        let pixels = c.height * c.width;
+        let sem_logits = self.sem_head.forward(&ctx, &sem)?.reshape(&[pixels, c.classes])?;
+        let inst_logits = match &self.instance {
+            Some((dec, head)) => {
+                let inst = dec.forward(&ctx, &drop, &bottom, &skips)?;
+                let skip = if c.detach_semantic_skip { sem.detach() } else { sem };
+                Some(head.forward(&ctx, &concat(&[&skip, &inst], 2)?)?.reshape(&[pixels, c.clusters])?)
+            }
+            None => None,
+        };
+        Ok((sem_logits, inst_logits, ctx.into_updates()))
+    }
+
+    /// Applies the running-statistics updates of a training forward pass.
+    pub fn apply_buffer_updates(&mut self, updates: BufferUpdates<T>) -> Result<()> {
+        apply_updates(&mut self.store, updates)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use autograd::gradcheck::uniform;
+
+    #[test]
+    fn salsanext_has_its_published_parameter_count() {
+        let net = PanosterS::<f32>::new(&SalsaNextConfig::salsanext_semantic(), 0).unwrap();
+        assert_eq!(net.num_parameters(), 6_711_572);
+    }
+
+    #[test]
+    fn panoster_s_forward_shapes_and_modes() {
+        let cfg = SalsaNextConfig { base_channels: 4, height: 16, width: 32, ..SalsaNextConfig::paper() };
+        let net = PanosterS::<f32>::new(&cfg, 1).unwrap();
+        let image = uniform(&[16, 32, 5], -1.0, 1.0, 2).cast();
+        let tape = Tape::new();
+        let out = net.forward(Some(&tape), &image, Mode::Train, Some(3)).unwrap();
+        assert_eq!(out.sem_logits.shape(), &[512, 19]);
+        assert_eq!(out.inst_logits.shape(), &[512, 60]);
+        assert!(!out.buffer_updates.is_empty());
+        // Dropout makes the training pass depend on its seed; evaluation is deterministic and seed-free.
+        let other = net.forward(None, &image, Mode::Train, Some(4)).unwrap();
+        assert_ne!(other.sem_logits.value(), out.sem_logits.value());
+        let e1 = net.forward(None, &image, Mode::Eval, Some(3)).unwrap();
+        let e2 = net.forward(None, &image, Mode::Eval, None).unwrap();
+        assert_eq!(e1.sem_logits.value(), e2.sem_logits.value());
+        let bad = net.forward(None, &Tensor::zeros(&[16, 16, 5]), Mode::Eval, None).unwrap_err();
+        assert!(bad.to_string().contains("[16, 32, 5]"), "{bad}");
+    }
+
+    #[test]
+    fn detached_skip_keeps_instance_gradients_out_of_the_semantic_decoder() {
+        let cfg = SalsaNextConfig { base_channels: 2, height: 16, width: 32, dropout: 0.0, ..SalsaNextConfig::paper() };
+        let net = PanosterS::<f64>::new(&cfg, 5).unwrap();
+        let image = uniform(&[16, 32, 5], -1.0, 1.0, 6);
+        let tape = Tape::new();
+        let out = net.forward(Some(&tape), &image, Mode::Train, None).unwrap();
+        let grads = tape.backward(&out.inst_logits.sum()).unwrap();
+        let named = out.params.gradients(net.params(), &grads);
+        let has = |prefix: &str| {
+            named.iter().any(|(id, g)| net.params().get(*id).name.starts_with(prefix) && g.max_abs() > 0.0)
+        };
+        assert!(has("inst_decoder") && has("encoder") && has("inst_head"));
+        assert!(!has("sem_decoder") && !has("sem_head"));
+    }
+}
