@@ -11,6 +11,7 @@
 pub mod augment;
 pub mod loader;
 pub mod prepare;
+pub mod range_image;
 pub mod sample;
 pub mod source;
 pub mod stats;
