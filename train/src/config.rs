@@ -28,12 +28,19 @@ pub struct TrainConfig {
     pub run: RunConfig,
     /// The built-in synthetic dataset used when no `--data` is given.
     pub synthetic: SyntheticConfig,
+    /// PanosterS's architecture and image size (read when `model.arch = "salsanext"`).
+    #[serde(default = "model::SalsaNextConfig::tiny")]
+    pub salsanext: model::SalsaNextConfig,
 }
 
 /// Network sizes (see `model::config::PanosterConfig`) and the geometry shared with the pyramid.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ModelConfig {
+    /// Which network: `kpconv` (PanosterK, the default) or `salsanext` (PanosterS on a range image, sized by
+    /// the `[salsanext]` table).
+    #[serde(default)]
+    pub arch: Arch,
     /// Channels of layer 0 (KPConv `first_features_dim`, 128); layer l has `first_features * 2^l`.
     pub first_features: usize,
     /// Plain `resnetb` blocks per layer; the length is the number of layers (KPConv: [1, 2, 2, 2, 1]).
@@ -54,6 +61,17 @@ pub struct ModelConfig {
     pub kp_extent: f64,
     /// Gaussian noise on the unit kernel points (0.01).
     pub kernel_noise: f64,
+}
+
+/// The network family.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Arch {
+    /// PanosterK: KPConv on the point pyramid.
+    #[default]
+    Kpconv,
+    /// PanosterS: SalsaNext on the spherical range image.
+    Salsanext,
 }
 
 /// Input features per point.
@@ -235,6 +253,7 @@ impl TrainConfig {
         TrainConfig {
             preset: "paper".into(),
             model: ModelConfig {
+                arch: Arch::Kpconv,
                 first_features: 128,
                 resnet_blocks: vec![1, 2, 2, 2, 1],
                 kernel_points: 15,
@@ -299,6 +318,7 @@ impl TrainConfig {
                 bn_recalibration_scans: 16,
             },
             synthetic: SyntheticConfig { seed: 0, train_scans: 40, valid_scans: 8 },
+            salsanext: model::SalsaNextConfig::paper(),
         }
     }
 
@@ -328,12 +348,46 @@ impl TrainConfig {
         c
     }
 
+    /// PanosterS as the paper trains it: SalsaNext at width 32 on 64 x 2048 images, wCE + Lovász at weight
+    /// 1.0 without the small-instance factor, SGD momentum 0.9, weight decay 1e-4, lr 1e-3.
+    pub fn paper_s() -> Self {
+        let mut c = Self::paper();
+        c.preset = "paper-s".into();
+        c.model.arch = Arch::Salsanext;
+        c.salsanext = model::SalsaNextConfig::paper();
+        c.loss.semantic = 1.0;
+        c.loss.small_instance_factor = 1.0;
+        c.optim.momentum = 0.9;
+        c.optim.weight_decay = 1e-4;
+        c.optim.lr = 1e-3;
+        c
+    }
+
+    /// A small PanosterS for a few minutes on 2 cores: width 8 on 32 x 512 images; the schedule of `tiny`
+    /// (a larger, smoothly decayed learning rate, since the run is 1000x shorter than the paper's).
+    pub fn tiny_s() -> Self {
+        let mut c = Self::paper_s();
+        c.preset = "tiny-s".into();
+        c.salsanext = model::SalsaNextConfig::tiny();
+        let t = Self::tiny();
+        c.run = t.run;
+        c.run.steps = 800;
+        c.run.validate_every = 0;
+        c.run.bn_recalibration_scans = 0;
+        c.optim.lr = 0.02;
+        c.optim.lr_decay_steps = c.run.steps;
+        c.optim.lr_decay_every = 1;
+        c
+    }
+
     /// The preset called `name`.
     pub fn preset(name: &str) -> Result<Self, String> {
         match name {
             "tiny" => Ok(Self::tiny()),
             "paper" => Ok(Self::paper()),
-            _ => Err(format!("unknown preset '{name}' (tiny, paper)")),
+            "tiny-s" => Ok(Self::tiny_s()),
+            "paper-s" => Ok(Self::paper_s()),
+            _ => Err(format!("unknown preset '{name}' (tiny, paper, tiny-s, paper-s)")),
         }
     }
 
@@ -422,6 +476,9 @@ impl TrainConfig {
             return Err("run.checkpoint_every must be at least 1".into());
         }
         self.model_config().validate().map_err(|e| e.to_string())?;
+        if self.model.arch == Arch::Salsanext {
+            self.salsanext.validate().map_err(|e| format!("[salsanext]: {e}"))?;
+        }
         Ok(())
     }
 
@@ -500,7 +557,7 @@ mod tests {
 
     #[test]
     fn presets_round_trip_through_toml() {
-        for c in [TrainConfig::tiny(), TrainConfig::paper()] {
+        for c in [TrainConfig::tiny(), TrainConfig::paper(), TrainConfig::tiny_s(), TrainConfig::paper_s()] {
             c.validate().unwrap();
             let text = c.to_toml().unwrap();
             assert_eq!(TrainConfig::from_toml(&text, Path::new("x.toml")).unwrap(), c);

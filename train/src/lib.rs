@@ -14,6 +14,7 @@ pub mod interrupt;
 pub mod metrics;
 pub mod optim;
 pub mod predict;
+pub mod range;
 pub mod range_knn;
 pub mod render;
 pub mod run;

@@ -7,7 +7,7 @@
 //! `scores.json` (the final validation in the `panoster eval --json` format).
 
 use crate::bn_recalibration::recalibrate;
-use crate::config::TrainConfig;
+use crate::config::{Arch, TrainConfig};
 use crate::curves::{render_svg, CURVES_FILE};
 use crate::data::loader::Loader;
 use crate::data::{labeled_scans, stats};
@@ -158,10 +158,17 @@ fn resolve_config(opts: &TrainOptions, run_dir: Option<&Path>) -> Result<TrainCo
 }
 
 fn dry_run(cfg: &TrainConfig, opts: &TrainOptions) -> Result<Outcome, String> {
-    let model = model::PanosterK::<f32>::new(&cfg.model_config(), cfg.run.seed).map_err(|e| e.to_string())?;
     println!("# panoster train --dry-run: preset '{}'", cfg.preset);
-    println!("# parameters: {} trainable scalars", model.num_parameters());
-    println!("# buffers (batch-norm statistics, kernel points): {} scalars", model.params().num_buffer());
+    let (params, buffers) = if cfg.model.arch == Arch::Salsanext {
+        let s = model::PanosterS::<f32>::new(&cfg.salsanext, cfg.run.seed).map_err(|e| e.to_string())?;
+        println!("# network: PanosterS (SalsaNext) on {} x {} range images", cfg.salsanext.height, cfg.salsanext.width);
+        (s.num_parameters(), s.params().num_buffer())
+    } else {
+        let k = model::PanosterK::<f32>::new(&cfg.model_config(), cfg.run.seed).map_err(|e| e.to_string())?;
+        (k.num_parameters(), k.params().num_buffer())
+    };
+    println!("# parameters: {params} trainable scalars");
+    println!("# buffers (batch-norm statistics, kernel points): {buffers} scalars");
     match &opts.data {
         Some(d) => println!("# data: {}", d.display()),
         None => println!("# data: the built-in synthetic dataset (made on first use)"),
@@ -246,6 +253,20 @@ pub fn run(opts: TrainOptions) -> Result<Outcome, String> {
     );
     if skipped + vskipped > 0 {
         println!("  note: scans without a label file are skipped ({skipped} in training, {vskipped} in validation)");
+    }
+    if cfg.model.arch == Arch::Salsanext {
+        if opts.resume {
+            return Err("--resume is not supported for model.arch = \"salsanext\" yet".into());
+        }
+        let s = exec(&opts.pool, || crate::range::run::train_s(&cfg, &run_dir, &train_scans, &valid_scans))?;
+        let step = cfg.run.steps;
+        return Ok(Outcome {
+            run_dir,
+            step,
+            interrupted: false,
+            scores: Some(s),
+            seconds: start.elapsed().as_secs_f64(),
+        });
     }
     let (mut state, stats) = if opts.resume {
         let (s, st) = exec(&opts.pool, || TrainState::load(&last_path, &cfg))?;

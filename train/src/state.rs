@@ -9,7 +9,7 @@ use crate::config::{OptimizerKind, TrainConfig};
 use crate::data::DatasetStats;
 use crate::optim::{Adam, Optimizer, Sgd};
 use autograd::Tensor;
-use model::{PanosterK, ParamId};
+use model::{PanosterK, ParamId, ParamStore};
 use std::path::Path;
 
 /// Value of the `format` metadata of a training checkpoint.
@@ -31,13 +31,13 @@ pub struct TrainState {
     pub best: Option<(f64, u64)>,
 }
 
-/// A fresh optimiser of the configured kind for `model`.
-pub fn new_optimizer(cfg: &TrainConfig, model: &PanosterK<f32>) -> Box<dyn Optimizer + Send + Sync> {
-    let ids = model.params().trainable();
+/// A fresh optimiser of the configured kind for the trainable tensors of `params`.
+pub fn new_optimizer(cfg: &TrainConfig, params: &ParamStore<f32>) -> Box<dyn Optimizer + Send + Sync> {
+    let ids = params.trainable();
     match cfg.optim.optimizer {
         OptimizerKind::Sgd => Box::new(Sgd::new(ids.len(), cfg.optim.momentum, cfg.optim.weight_decay)),
         OptimizerKind::Adam => {
-            let shapes: Vec<Vec<usize>> = ids.iter().map(|&id| model.params().value(id).shape().to_vec()).collect();
+            let shapes: Vec<Vec<usize>> = ids.iter().map(|&id| params.value(id).shape().to_vec()).collect();
             Box::new(Adam::new(&shapes, cfg.optim.weight_decay))
         }
     }
@@ -47,7 +47,7 @@ impl TrainState {
     /// A freshly initialised network (seeded by `cfg.run.seed`) and optimiser at step 0.
     pub fn new(cfg: &TrainConfig) -> Result<Self, String> {
         let model = PanosterK::<f32>::new(&cfg.model_config(), cfg.run.seed).map_err(|e| e.to_string())?;
-        let optimizer = new_optimizer(cfg, &model);
+        let optimizer = new_optimizer(cfg, model.params());
         Ok(TrainState { model, optimizer, step: 0, best: None })
     }
 

@@ -1,0 +1,38 @@
+//! PanosterS's predictions for every raw point: one forward pass in evaluation mode, the panoptic fusion
+//! per pixel, then back to the points by RangeNet++'s kNN vote (class and instance id separately; stuff
+//! points keep instance 0), or, without it, each point takes its own pixel's label.
+
+use super::sample::RangeSample;
+use crate::predict::PointPredictions;
+use crate::range_knn::{knn_labels, KnnConfig};
+use autograd::no_grad;
+use model::loss::is_thing;
+use model::{panoptic_fusion, Mode, PanosterS};
+
+/// Per-point predictions of `sample` (whose image holds every raw point); `knn` selects the vote.
+pub fn predict_points(
+    model: &PanosterS<f32>,
+    sample: &RangeSample,
+    knn: Option<&KnnConfig>,
+) -> Result<PointPredictions, String> {
+    let _guard = no_grad();
+    let what = format!("scan {:02}/{:06}", sample.sequence, sample.frame);
+    let out =
+        model.forward(None, &sample.image.input, Mode::Eval, None).map_err(|e| format!("{what}: forward pass: {e}"))?;
+    let fused = panoptic_fusion(out.sem_logits.value(), out.inst_logits.value()).map_err(|e| e.to_string())?;
+    let img = &sample.image;
+    // Empty pixels carry no vote.
+    let mask = |v: &[u32]| -> Vec<u32> {
+        v.iter().zip(&img.point_of_pixel).map(|(&l, p)| if p.is_some() { l } else { 0 }).collect()
+    };
+    let (sem_px, inst_px) = (mask(&fused.semantic), mask(&fused.instance));
+    let (semantic, instance) = match knn {
+        Some(k) => (knn_labels(img, &sem_px, k)?, knn_labels(img, &inst_px, k)?),
+        None => {
+            let at = |v: &[u32]| img.pixel_of_point.iter().map(|&p| v[p as usize]).collect::<Vec<u32>>();
+            (at(&sem_px), at(&inst_px))
+        }
+    };
+    let instance = instance.iter().zip(&semantic).map(|(&i, &c)| if is_thing(c) { i } else { 0 }).collect();
+    Ok(PointPredictions { semantic: semantic.iter().map(|&c| c as u8).collect(), instance })
+}

@@ -1,0 +1,56 @@
+//! A range-image sample: the (augmented) scan projected, with the targets of the pixels that show a point.
+
+use crate::config::TrainConfig;
+use crate::data::range_image::{project, salsanext_augment, Projection, RangeImage};
+use crate::data::sample::{targets_of_labels, DataRng};
+use crate::data::RawScan;
+use std::sync::Arc;
+
+/// One projected scan ready for PanosterS.
+#[derive(Clone, Debug)]
+pub struct RangeSample {
+    /// Sequence of the scan.
+    pub sequence: u32,
+    /// Frame of the scan.
+    pub frame: u32,
+    /// The projection (input tensor, pixel of each raw point).
+    pub image: RangeImage,
+    /// The pixels that show a point (the rows the losses see).
+    pub valid: Arc<[u32]>,
+    /// Training id of each valid pixel (0 = ignored); empty without labels.
+    pub train_ids: Vec<u32>,
+    /// Full label of each valid pixel; empty without labels.
+    pub labels: Vec<u32>,
+}
+
+/// The projection of `cfg`'s PanosterS.
+pub fn projection(cfg: &TrainConfig) -> Projection {
+    Projection::hdl64(cfg.salsanext.height, cfg.salsanext.width)
+}
+
+/// Projects `raw` (augmented as SalsaNext when `augment` is given and enabled in `cfg`).
+pub fn range_sample(
+    raw: &RawScan,
+    cfg: &TrainConfig,
+    augment: Option<&mut DataRng>,
+    (sequence, frame): (u32, u32),
+) -> Result<RangeSample, String> {
+    let what = format!("scan {sequence:02}/{frame:06}");
+    if raw.xyz.is_empty() {
+        return Err(format!("{what}: the scan has no point"));
+    }
+    let points = match augment {
+        Some(rng) if cfg.augment.enabled => salsanext_augment(&raw.xyz, rng),
+        _ => raw.xyz.clone(),
+    };
+    let image = project(&points, &raw.remission, &projection(cfg), &what)?;
+    let valid: Arc<[u32]> = image.valid_pixels().into();
+    let (train_ids, labels) = if raw.labels.is_empty() {
+        (Vec::new(), Vec::new())
+    } else {
+        let pixel_labels = image.project_values(&raw.labels, 0);
+        let labels: Vec<u32> = valid.iter().map(|&p| pixel_labels[p as usize]).collect();
+        (targets_of_labels(&labels).0, labels)
+    };
+    Ok(RangeSample { sequence, frame, image, valid, train_ids, labels })
+}
