@@ -7,6 +7,7 @@ mod autograd;
 mod eval;
 mod model;
 mod ops;
+mod salsanext;
 mod train;
 
 use crate::alloc_stats;
@@ -185,6 +186,7 @@ fn registry() -> Vec<Entry> {
     all.extend(model::entries());
     all.extend(train::entries());
     all.extend(eval::entries());
+    all.extend(salsanext::entries());
     all
 }
 

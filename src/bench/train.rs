@@ -36,7 +36,8 @@ pub(super) fn reset_peak_rss() -> bool {
     std::fs::write("/proc/self/clear_refs", "5").is_ok()
 }
 
-fn bench_scan(ctx: &Ctx) -> Result<(RawScan, &'static str), String> {
+/// The scan the bench entries run on: the first labelled scan of `--data`, else a simulated one.
+pub(super) fn bench_scan(ctx: &Ctx) -> Result<(RawScan, &'static str), String> {
     if let Some(root) = &ctx.data {
         let scans = eval::kitti::list_scans(root, &[0]).map_err(|e| e.to_string())?;
         if let Some(s) = scans.iter().find(|s| s.labels.is_file()) {

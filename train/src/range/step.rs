@@ -98,3 +98,36 @@ pub fn range_train_step(
         seconds: start.elapsed().as_secs_f64(),
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::data::RawScan;
+    use crate::range::predict::predict_points;
+    use crate::range::sample::range_sample;
+    use crate::range_knn::KnnConfig;
+
+    #[test]
+    fn a_small_panoster_s_learns_a_scan_and_predicts_every_point() {
+        let mut cfg = TrainConfig::tiny_s();
+        cfg.salsanext.base_channels = 4;
+        (cfg.salsanext.height, cfg.salsanext.width) = (16, 128);
+        cfg.optim.lr = 0.05;
+        let (scan, labels) = crate::synth::simulate_scan(1, &Default::default());
+        let raw = RawScan { xyz: scan.xyz, remission: scan.remission, labels };
+        let sample = range_sample(&raw, &cfg, None, (0, 1)).unwrap();
+        assert!(sample.valid.len() > 1000 && sample.train_ids.len() == sample.valid.len());
+        let mut state = RangeState::new(&cfg).unwrap();
+        let weights = vec![1.0; model::loss::NUM_CLASSES];
+        let losses: Vec<f64> =
+            (0..8).map(|_| range_train_step(&mut state, &sample, &cfg, &weights).unwrap().loss).collect();
+        assert_eq!(state.step, 8);
+        assert!(losses[7] < 0.9 * losses[0], "loss {losses:?}");
+        for knn in [None, Some(&KnnConfig::default())] {
+            let p = predict_points(&state.model, &sample, knn).unwrap();
+            assert_eq!((p.semantic.len(), p.instance.len()), (raw.xyz.len(), raw.xyz.len()));
+            assert!(p.semantic.iter().all(|&c| c <= 19));
+            assert!(p.semantic.iter().zip(&p.instance).all(|(&c, &i)| i == 0 || model::loss::is_thing(c as u32)));
+        }
+    }
+}
