@@ -35,6 +35,11 @@ pub struct TrainArgs {
     /// Print the parameter count and the resolved config, then exit.
     #[arg(long)]
     pub dry_run: bool,
+    /// Start from the network weights of another run's checkpoint (same architecture; the optimiser and
+    /// the step start fresh): e.g. panoptic fine-tuning after a semantic pre-training run trained with
+    /// `loss.impurity = 0` and `loss.fragmentation = 0`.
+    #[arg(long)]
+    pub init_from: Option<PathBuf>,
     /// Folder of the synthetic dataset cache.
     #[arg(long, default_value = ".panoster-cache")]
     pub cache: PathBuf,
@@ -60,6 +65,7 @@ pub fn run(args: TrainArgs) -> Result<(), String> {
         seed: args.seed,
         resume: args.resume,
         dry_run: args.dry_run,
+        init_from: args.init_from,
         cache_dir: Some(args.cache),
         pool: Some(pool),
         progress: !args.quiet,

@@ -12,7 +12,7 @@ use crate::curves::{render_svg, CURVES_FILE};
 use crate::data::loader::Loader;
 use crate::data::{labeled_scans, stats};
 use crate::metrics::{read_log, MetricsLog, Record, METRICS_FILE};
-use crate::state::{TrainState, BEST, LAST};
+use crate::state::{init_weights_from, TrainState, BEST, LAST};
 use crate::step::{train_step, StepError};
 use crate::validate::{record, spread, validate};
 use crate::{interrupt, synth};
@@ -44,6 +44,8 @@ pub struct TrainOptions {
     pub resume: bool,
     /// Print the parameter count and the config, then stop.
     pub dry_run: bool,
+    /// Network weights to start from (another run's checkpoint; optimiser and step start fresh).
+    pub init_from: Option<PathBuf>,
     /// Where the synthetic dataset is made (default `.panoster-cache`).
     pub cache_dir: Option<PathBuf>,
     /// The pool all compute runs in (the caller's `--threads` pool; rayon's global pool when `None`). The
@@ -258,7 +260,8 @@ pub fn run(opts: TrainOptions) -> Result<Outcome, String> {
         if opts.resume {
             return Err("--resume is not supported for model.arch = \"salsanext\" yet".into());
         }
-        let s = exec(&opts.pool, || crate::range::run::train_s(&cfg, &run_dir, &train_scans, &valid_scans))?;
+        let init = opts.init_from.as_deref();
+        let s = exec(&opts.pool, || crate::range::run::train_s(&cfg, &run_dir, &train_scans, &valid_scans, init))?;
         let step = cfg.run.steps;
         return Ok(Outcome {
             run_dir,
@@ -287,7 +290,12 @@ pub fn run(opts: TrainOptions) -> Result<Outcome, String> {
                 st.unknown_ids
             );
         }
-        (exec(&opts.pool, || TrainState::new(&cfg))?, st)
+        let mut state = exec(&opts.pool, || TrainState::new(&cfg))?;
+        if let Some(p) = &opts.init_from {
+            init_weights_from(p, state.model.params_mut())?;
+            println!("network weights from {}", p.display());
+        }
+        (state, st)
     };
     println!(
         "PanosterK preset '{}': {} parameters; {} steps, SGD lr {} (optimizer {:?})",

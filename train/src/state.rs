@@ -145,6 +145,18 @@ impl TrainState {
     }
 }
 
+/// Loads the network tensors of the checkpoint at `path` (a PanosterK or PanosterS training checkpoint of
+/// the same architecture) into `store`; optimiser state and metadata are ignored.
+pub fn init_weights_from(path: &Path, store: &mut ParamStore<f32>) -> Result<(), String> {
+    let c = checkpoint::load(path)?;
+    match c.metadata.get("format").map(String::as_str) {
+        Some(FORMAT) | Some(crate::range::run::FORMAT_S) => {}
+        _ => return Err(format!("{}: not a panoster training checkpoint", path.display())),
+    }
+    let tensors = c.tensors.into_iter().filter(|(k, _)| !k.starts_with("optim."));
+    store.load_named(tensors).map_err(|e| format!("--init-from {}: {e}", path.display()))
+}
+
 fn check_format(c: &Checkpoint, path: &Path) -> Result<(), String> {
     match c.metadata.get("format").map(String::as_str) {
         Some(FORMAT) => Ok(()),

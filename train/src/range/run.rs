@@ -76,12 +76,17 @@ pub fn train_s(
     run_dir: &Path,
     train_scans: &[ScanRef],
     valid_scans: &[ScanRef],
+    init_from: Option<&Path>,
 ) -> Result<Scores, String> {
     if train_scans.is_empty() || valid_scans.is_empty() {
         return Err("PanosterS needs labelled training and validation scans".into());
     }
     let weights = class_weights(train_scans)?;
     let mut state = RangeState::new(cfg)?;
+    if let Some(p) = init_from {
+        crate::state::init_weights_from(p, state.model.params_mut())?;
+        println!("network weights from {}", p.display());
+    }
     println!(
         "PanosterS preset '{}': {} parameters, {} x {} range image; {} steps, lr {}",
         cfg.preset,
