@@ -47,7 +47,7 @@ pub fn knn_labels(image: &RangeImage, pixel_labels: &[u32], cfg: &KnnConfig) -> 
     if pixel_labels.len() != h * w {
         return Err(format!("knn_labels: {} pixel labels for a {h} x {w} image", pixel_labels.len()));
     }
-    if cfg.window % 2 == 0 || cfg.k == 0 {
+    if cfg.window.is_multiple_of(2) || cfg.k == 0 {
         return Err(format!("knn_labels: window {} must be odd and k {} positive", cfg.window, cfg.k));
     }
     let weights = inverse_gaussian(cfg.window, cfg.sigma);

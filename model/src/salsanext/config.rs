@@ -74,7 +74,7 @@ impl SalsaNextConfig {
             return err("clusters must be positive for PanosterS".into());
         }
         let m = 1usize << POOLINGS;
-        if self.height == 0 || self.width == 0 || self.height % m != 0 || self.width % m != 0 {
+        if self.height == 0 || self.width == 0 || !self.height.is_multiple_of(m) || !self.width.is_multiple_of(m) {
             return err(format!(
                 "image {} x {} must be a positive multiple of {m} on both sides",
                 self.height, self.width

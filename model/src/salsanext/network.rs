@@ -14,6 +14,9 @@ use ops::image::Conv2dSpec;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
+/// Semantic logits, instance logits (PanosterS only) and the batch-norm updates of a forward pass.
+pub type BoundOutputs<T> = (Var<T>, Option<Var<T>>, BufferUpdates<T>);
+
 /// The encoder: three context blocks and five residual blocks.
 #[derive(Clone, Debug)]
 struct Encoder {
@@ -103,7 +106,7 @@ impl<T: Float> PanosterS<T> {
     /// A freshly initialised network (seeded).
     pub fn new(cfg: &SalsaNextConfig, seed: u64) -> Result<Self> {
         cfg.validate()?;
-        if cfg.base_channels % 2 != 0 {
+        if !cfg.base_channels.is_multiple_of(2) {
             return Err(Error::new(
                 "PanosterS",
                 format!("base_channels {} must be even (pixel shuffle)", cfg.base_channels),
@@ -171,7 +174,7 @@ impl<T: Float> PanosterS<T> {
         image: &Var<T>,
         mode: Mode,
         dropout_seed: Option<u64>,
-    ) -> Result<(Var<T>, Option<Var<T>>, BufferUpdates<T>)> {
+    ) -> Result<BoundOutputs<T>> {
         let c = &self.cfg;
         if image.shape() != [c.height, c.width, c.in_channels] {
             return Err(Error::new(

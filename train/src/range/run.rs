@@ -139,6 +139,6 @@ pub fn train_s(
     save(&state, cfg, &run_dir.join(crate::state::LAST), Some(&with))?;
     let json = serde_json::json!({"knn": with.to_json(), "without_knn": without.to_json()});
     let text = serde_json::to_string_pretty(&json).map_err(|e| e.to_string())?;
-    write_atomic(&run_dir.join("scores.json"), text.as_bytes()).map_err(|e| e.to_string())?;
+    write_atomic(run_dir.join("scores.json"), text.as_bytes()).map_err(|e| e.to_string())?;
     Ok(with)
 }
