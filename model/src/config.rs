@@ -9,6 +9,10 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PanosterConfig {
+    /// Which network: `kpconv` (PanosterK, the default; the fields below size it) or `salsanext` (PanosterS on
+    /// a range image, sized by the training config's `[salsanext]` table, `crate::SalsaNextConfig`).
+    #[serde(default)]
+    pub arch: Arch,
     /// Input feature channels (2 = `[1, z]` in KPConv's SemanticKITTI setting). Not a TOML key: a training
     /// config derives it from `data.features`, so it reads as 0 until then (and `validate` rejects 0).
     #[serde(skip)]
@@ -82,6 +86,7 @@ impl PanosterConfig {
     /// two decoders, heads 128 -> 128 -> 19 and 256 -> 128 -> 60. About 22.56 M parameters.
     pub fn paper() -> Self {
         PanosterConfig {
+            arch: Arch::Kpconv,
             in_features: 2,
             first_features: 128,
             resnet_blocks: vec![1, 2, 2, 2, 1],
@@ -119,6 +124,8 @@ impl PanosterConfig {
         match preset {
             Preset::Tiny => Self::tiny(),
             Preset::Paper => Self::paper(),
+            Preset::TinyS => PanosterConfig { arch: Arch::Salsanext, ..Self::tiny() },
+            Preset::PaperS => PanosterConfig { arch: Arch::Salsanext, ..Self::paper() },
         }
     }
 
@@ -269,6 +276,17 @@ impl PanosterConfig {
     }
 }
 
+/// The network family a config builds.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Arch {
+    /// PanosterK: KPConv on the point pyramid.
+    #[default]
+    Kpconv,
+    /// PanosterS: SalsaNext on the spherical range image.
+    Salsanext,
+}
+
 /// The named presets: the one table of names, shared by the network and the training config.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Preset {
@@ -276,17 +294,23 @@ pub enum Preset {
     Tiny,
     /// [`PanosterConfig::paper`]: the paper's PanosterK.
     Paper,
+    /// PanosterS for quick runs on 2 cores (`crate::SalsaNextConfig::tiny`).
+    TinyS,
+    /// The paper's PanosterS (`crate::SalsaNextConfig::paper`).
+    PaperS,
 }
 
 impl Preset {
     /// Every preset.
-    pub const ALL: [Preset; 2] = [Preset::Tiny, Preset::Paper];
+    pub const ALL: [Preset; 4] = [Preset::Tiny, Preset::Paper, Preset::TinyS, Preset::PaperS];
 
     /// Its name, as written after `--preset` or in `preset = ".."`.
     pub fn name(self) -> &'static str {
         match self {
             Preset::Tiny => "tiny",
             Preset::Paper => "paper",
+            Preset::TinyS => "tiny-s",
+            Preset::PaperS => "paper-s",
         }
     }
 
@@ -374,7 +398,7 @@ mod tests {
         assert_eq!(PanosterConfig::preset(Preset::from_name("tiny").unwrap()), PanosterConfig::tiny());
         assert_eq!(Preset::from_name("paper").unwrap().name(), "paper");
         let e = Preset::from_name("huge").unwrap_err().to_string();
-        assert!(e.contains("huge") && e.contains("tiny, paper"), "{e}");
+        assert!(e.contains("huge") && e.contains("tiny, paper, tiny-s, paper-s"), "{e}");
         let mut c = PanosterConfig::tiny();
         c.validate().unwrap();
         c.first_features = 10;

@@ -5,7 +5,7 @@
 //! the `tiny` preset changes only what a run of under 10 minutes on 2 cores needs (sizes, grid, schedule), and says
 //! why next to each change in [`TrainConfig::tiny`].
 
-use model::config::{PanosterConfig, Preset};
+use model::config::{Arch, PanosterConfig, Preset};
 use model::loss::{FragmentColumns, LossConfig, NUM_CLASSES};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -33,6 +33,9 @@ pub struct TrainConfig {
     pub run: RunConfig,
     /// The built-in synthetic dataset used when no `--data` is given.
     pub synthetic: SyntheticConfig,
+    /// PanosterS's architecture and image size (read when `model.arch = "salsanext"`).
+    #[serde(default = "model::SalsaNextConfig::tiny")]
+    pub salsanext: model::SalsaNextConfig,
 }
 
 /// Input features per point.
@@ -233,6 +236,7 @@ impl TrainConfig {
                 bn_recalibration_scans: 16,
             },
             synthetic: SyntheticConfig { seed: 0, train_scans: 40, valid_scans: 8 },
+            salsanext: model::SalsaNextConfig::paper(),
         }
     }
 
@@ -264,11 +268,45 @@ impl TrainConfig {
         c
     }
 
+    /// PanosterS as the paper trains it: SalsaNext at width 32 on 64 x 2048 images, wCE + Lovász at weight
+    /// 1.0 without the small-instance factor, SGD momentum 0.9, weight decay 1e-4, lr 1e-3.
+    pub fn paper_s() -> Self {
+        let mut c = Self::paper();
+        c.preset = Preset::PaperS.name().into();
+        c.model.arch = Arch::Salsanext;
+        c.salsanext = model::SalsaNextConfig::paper();
+        c.loss.semantic = 1.0;
+        c.loss.small_instance_factor = 1.0;
+        c.optim.momentum = 0.9;
+        c.optim.weight_decay = 1e-4;
+        c.optim.lr = 1e-3;
+        c
+    }
+
+    /// A small PanosterS for a few minutes on 2 cores: width 8 on 32 x 512 images; the schedule of `tiny`
+    /// (a larger, smoothly decayed learning rate, since the run is 1000x shorter than the paper's).
+    pub fn tiny_s() -> Self {
+        let mut c = Self::paper_s();
+        c.preset = Preset::TinyS.name().into();
+        c.salsanext = model::SalsaNextConfig::tiny();
+        let t = Self::tiny();
+        c.run = t.run;
+        c.run.steps = 800;
+        c.run.validate_every = 0;
+        c.run.bn_recalibration_scans = 0;
+        c.optim.lr = 0.02;
+        c.optim.lr_decay_steps = c.run.steps;
+        c.optim.lr_decay_every = 1;
+        c
+    }
+
     /// The training config of a preset.
     pub fn preset(preset: Preset) -> Self {
         match preset {
             Preset::Tiny => Self::tiny(),
             Preset::Paper => Self::paper(),
+            Preset::TinyS => Self::tiny_s(),
+            Preset::PaperS => Self::paper_s(),
         }
     }
 
@@ -373,6 +411,9 @@ impl TrainConfig {
             ));
         }
         self.model.validate().map_err(|e| format!("[model]: {e}"))?;
+        if self.model.arch == Arch::Salsanext {
+            self.salsanext.validate().map_err(|e| format!("[salsanext]: {e}"))?;
+        }
         Ok(())
     }
 
@@ -402,7 +443,7 @@ mod tests {
 
     #[test]
     fn presets_round_trip_through_toml() {
-        for c in [TrainConfig::tiny(), TrainConfig::paper()] {
+        for c in [TrainConfig::tiny(), TrainConfig::paper(), TrainConfig::tiny_s(), TrainConfig::paper_s()] {
             c.validate().unwrap();
             let text = c.to_toml().unwrap();
             assert_eq!(TrainConfig::from_toml(&text, Path::new("x.toml")).unwrap(), c);

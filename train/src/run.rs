@@ -9,12 +9,13 @@
 use crate::batch::{apply_update, exchange, local_pass};
 use crate::bn_recalibration::recalibrate;
 use crate::config::TrainConfig;
+use model::config::Arch;
 use crate::curves::{render_svg, CURVES_FILE};
 use crate::data::loader::Loader;
 use crate::data::{labeled_scans, stats, DatasetStats};
 use crate::distributed::{sample_index, shard, GradSync, SingleProcess};
 use crate::metrics::{read_log, MetricsLog, Record, METRICS_FILE};
-use crate::state::{TrainState, BEST, LAST};
+use crate::state::{init_weights_from, TrainState, BEST, LAST};
 use crate::step::StepError;
 use crate::validate::{car_rq, record, spread, thing_counts, validate, Validation};
 use crate::{interrupt, synth};
@@ -46,6 +47,8 @@ pub struct TrainOptions {
     pub resume: bool,
     /// Print the parameter count and the config, then stop.
     pub dry_run: bool,
+    /// Network weights to start from (another run's checkpoint; optimiser and step start fresh).
+    pub init_from: Option<PathBuf>,
     /// Where the synthetic dataset is made (default `.panoster-cache`).
     pub cache_dir: Option<PathBuf>,
     /// The pool all compute runs in (the caller's `--threads` pool; rayon's global pool when `None`). The
@@ -171,22 +174,29 @@ fn resolve_config(opts: &TrainOptions, run_dir: Option<&Path>) -> Result<TrainCo
 }
 
 fn dry_run(cfg: &TrainConfig, opts: &TrainOptions) -> Result<Outcome, String> {
-    let model = model::PanosterK::<f32>::new(&cfg.model, cfg.run.seed).map_err(|e| e.to_string())?;
     println!("# panoster train --dry-run: preset '{}'", cfg.preset);
-    println!("# parameters: {} trainable scalars", model.num_parameters());
-    println!("# buffers (batch-norm statistics, kernel points): {} scalars", model.params().num_buffer());
-    let running: usize = model
-        .params()
-        .named_tensors()
-        .into_iter()
-        .filter(|(name, _)| name.ends_with(".running_mean") || name.ends_with(".running_var"))
-        .map(|(_, t)| t.numel())
-        .sum();
-    let values = model.num_parameters() + running;
-    println!(
-        "# summed across ranks per step (gradients + batch-norm running statistics): {values} f32 = {:.1} MB",
-        values as f64 * 4.0 / 1e6
-    );
+    if cfg.model.arch == Arch::Salsanext {
+        let s = model::PanosterS::<f32>::new(&cfg.salsanext, cfg.run.seed).map_err(|e| e.to_string())?;
+        println!("# network: PanosterS (SalsaNext) on {} x {} range images", cfg.salsanext.height, cfg.salsanext.width);
+        println!("# parameters: {} trainable scalars", s.num_parameters());
+        println!("# buffers (batch-norm statistics): {} scalars", s.params().num_buffer());
+    } else {
+        let model = model::PanosterK::<f32>::new(&cfg.model, cfg.run.seed).map_err(|e| e.to_string())?;
+        println!("# parameters: {} trainable scalars", model.num_parameters());
+        println!("# buffers (batch-norm statistics, kernel points): {} scalars", model.params().num_buffer());
+        let running: usize = model
+            .params()
+            .named_tensors()
+            .into_iter()
+            .filter(|(name, _)| name.ends_with(".running_mean") || name.ends_with(".running_var"))
+            .map(|(_, t)| t.numel())
+            .sum();
+        let values = model.num_parameters() + running;
+        println!(
+            "# summed across ranks per step (gradients + batch-norm running statistics): {values} f32 = {:.1} MB",
+            values as f64 * 4.0 / 1e6
+        );
+    }
     match &opts.data {
         Some(d) => println!("# data: {}", d.display()),
         None => println!("# data: the built-in synthetic dataset (made on first use)"),
@@ -345,6 +355,21 @@ fn run_rank(opts: TrainOptions, sync: &dyn GradSync) -> Result<Outcome, String> 
             cfg.optim.batch_scans / sync.ranks()
         ));
     }
+    if cfg.model.arch == Arch::Salsanext {
+        if opts.resume {
+            return Err("--resume is not supported for model.arch = \"salsanext\" yet".into());
+        }
+        let init = opts.init_from.as_deref();
+        let s = exec(&opts.pool, || crate::range::run::train_s(&cfg, &run_dir, &train_scans, &valid_scans, init))?;
+        let step = cfg.run.steps;
+        return Ok(Outcome {
+            run_dir,
+            step,
+            interrupted: false,
+            scores: Some(s),
+            seconds: start.elapsed().as_secs_f64(),
+        });
+    }
     let (mut state, stats) = if opts.resume {
         let (s, st) = exec(&opts.pool, || TrainState::load(&last_path, &cfg))?;
         say(format!("resuming from {} at step {}", last_path.display(), s.step));
@@ -357,7 +382,12 @@ fn run_rank(opts: TrainOptions, sync: &dyn GradSync) -> Result<Outcome, String> 
                 st.unknown_ids
             );
         }
-        (exec(&opts.pool, || TrainState::new(&cfg))?, st)
+        let mut state = exec(&opts.pool, || TrainState::new(&cfg))?;
+        if let Some(p) = &opts.init_from {
+            init_weights_from(p, state.model.params_mut())?;
+            println!("network weights from {}", p.display());
+        }
+        (state, st)
     };
     say(format!(
         "PanosterK preset '{}': {} parameters; {} steps of {} scan(s), SGD lr {} per step (optimizer {:?})",

@@ -9,7 +9,7 @@ use crate::config::{OptimizerKind, TrainConfig};
 use crate::data::DatasetStats;
 use crate::optim::{Adam, Optimizer, Sgd};
 use autograd::Tensor;
-use model::{PanosterK, ParamId};
+use model::{PanosterK, ParamId, ParamStore};
 use std::path::Path;
 
 /// Value of the `format` metadata of a training checkpoint.
@@ -31,13 +31,13 @@ pub struct TrainState {
     pub best: Option<(f64, u64)>,
 }
 
-/// A fresh optimiser of the configured kind for `model`.
-pub fn new_optimizer(cfg: &TrainConfig, model: &PanosterK<f32>) -> Box<dyn Optimizer + Send + Sync> {
-    let ids = model.params().trainable();
+/// A fresh optimiser of the configured kind for the trainable tensors of `params`.
+pub fn new_optimizer(cfg: &TrainConfig, params: &ParamStore<f32>) -> Box<dyn Optimizer + Send + Sync> {
+    let ids = params.trainable();
     match cfg.optim.optimizer {
         OptimizerKind::Sgd => Box::new(Sgd::new(ids.len(), cfg.optim.momentum, cfg.optim.weight_decay)),
         OptimizerKind::Adam => {
-            let shapes: Vec<Vec<usize>> = ids.iter().map(|&id| model.params().value(id).shape().to_vec()).collect();
+            let shapes: Vec<Vec<usize>> = ids.iter().map(|&id| params.value(id).shape().to_vec()).collect();
             Box::new(Adam::new(&shapes, cfg.optim.weight_decay))
         }
     }
@@ -47,7 +47,7 @@ impl TrainState {
     /// A freshly initialised network (seeded by `cfg.run.seed`) and optimiser at step 0.
     pub fn new(cfg: &TrainConfig) -> Result<Self, String> {
         let model = PanosterK::<f32>::new(&cfg.model, cfg.run.seed).map_err(|e| e.to_string())?;
-        let optimizer = new_optimizer(cfg, &model);
+        let optimizer = new_optimizer(cfg, model.params());
         Ok(TrainState { model, optimizer, step: 0, best: None })
     }
 
@@ -143,6 +143,18 @@ impl TrainState {
         let p = self.model.params();
         p.trainable().into_iter().map(|id| (id, p.value(id).clone())).collect()
     }
+}
+
+/// Loads the network tensors of the checkpoint at `path` (a PanosterK or PanosterS training checkpoint of
+/// the same architecture) into `store`; optimiser state and metadata are ignored.
+pub fn init_weights_from(path: &Path, store: &mut ParamStore<f32>) -> Result<(), String> {
+    let c = checkpoint::load(path)?;
+    match c.metadata.get("format").map(String::as_str) {
+        Some(FORMAT) | Some(crate::range::run::FORMAT_S) => {}
+        _ => return Err(format!("{}: not a panoster training checkpoint", path.display())),
+    }
+    let tensors = c.tensors.into_iter().filter(|(k, _)| !k.starts_with("optim."));
+    store.load_named(tensors).map_err(|e| format!("--init-from {}: {e}", path.display()))
 }
 
 fn check_format(c: &Checkpoint, path: &Path) -> Result<(), String> {
