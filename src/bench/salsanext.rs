@@ -66,7 +66,7 @@ fn conv_entry(ctx: &Ctx) -> Result<Vec<Measurement>, String> {
 }
 
 fn setup(ctx: &Ctx, preset: &str) -> Result<(TrainConfig, RangeSample, &'static str), String> {
-    let cfg = TrainConfig::preset(preset)?;
+    let cfg = TrainConfig::preset(model::config::Preset::from_name(preset).map_err(|e| e.to_string())?);
     let (raw, source) = super::train::bench_scan(ctx)?;
     let sample = range_sample(&raw, &cfg, None, (0, 0))?;
     Ok((cfg, sample, source))

@@ -9,7 +9,6 @@
 use crate::batch::{apply_update, exchange, local_pass};
 use crate::bn_recalibration::recalibrate;
 use crate::config::TrainConfig;
-use model::config::Arch;
 use crate::curves::{render_svg, CURVES_FILE};
 use crate::data::loader::Loader;
 use crate::data::{labeled_scans, stats, DatasetStats};
@@ -22,6 +21,7 @@ use crate::{interrupt, synth};
 use eval::kitti::write_atomic;
 use eval::panoptic::Scores;
 use indicatif::{ProgressBar, ProgressStyle};
+use model::config::Arch;
 use serde::{Deserialize, Serialize};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};

@@ -89,9 +89,25 @@ pub fn car_rq(s: &Scores) -> f64 {
 
 /// The log record of a validation.
 pub fn record(step: u64, v: &Validation) -> ValidRecord {
-    let s = &v.scores;
-    let [tp, fp, fn_] = thing_counts(s);
     let [post_tp, post_fp, post_fn] = thing_counts(&v.post);
+    ValidRecord {
+        clusters_per_scan: v.clusters_per_scan,
+        objects_per_scan: v.objects_per_scan,
+        post_pq: v.post.pq,
+        post_pq_th: v.post.pq_th,
+        post_rq_th: v.post.rq_th,
+        post_car_rq: car_rq(&v.post),
+        post_thing_tp: post_tp,
+        post_thing_fp: post_fp,
+        post_thing_fn: post_fn,
+        ..record_scores(step, &v.scores, v.seconds)
+    }
+}
+
+/// The log record of scores alone (no post-processed scores or cluster counts: those fields stay 0; the
+/// PanosterS run logs this way until it has a post-processing step).
+pub fn record_scores(step: u64, s: &Scores, seconds: f64) -> ValidRecord {
+    let [tp, fp, fn_] = thing_counts(s);
     ValidRecord {
         step,
         scans: s.scans,
@@ -103,20 +119,20 @@ pub fn record(step: u64, v: &Validation) -> ValidRecord {
         sq: s.sq,
         rq: s.rq,
         miou: s.miou,
-        seconds: v.seconds,
+        seconds,
         car_rq: car_rq(s),
         thing_tp: tp,
         thing_fp: fp,
         thing_fn: fn_,
-        clusters_per_scan: v.clusters_per_scan,
-        objects_per_scan: v.objects_per_scan,
-        post_pq: v.post.pq,
-        post_pq_th: v.post.pq_th,
-        post_rq_th: v.post.rq_th,
-        post_car_rq: car_rq(&v.post),
-        post_thing_tp: post_tp,
-        post_thing_fp: post_fp,
-        post_thing_fn: post_fn,
+        clusters_per_scan: 0.0,
+        objects_per_scan: 0.0,
+        post_pq: 0.0,
+        post_pq_th: 0.0,
+        post_rq_th: 0.0,
+        post_car_rq: 0.0,
+        post_thing_tp: 0,
+        post_thing_fp: 0,
+        post_thing_fn: 0,
     }
 }
 

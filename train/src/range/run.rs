@@ -13,7 +13,7 @@ use crate::data::{read_raw, scan_for_step, step_seed};
 use crate::metrics::{MetricsLog, Record};
 use crate::range_knn::KnnConfig;
 use crate::step::StepError;
-use crate::validate::record;
+use crate::validate::record_scores;
 use eval::kitti::{prediction_labels, write_atomic, ScanRef};
 use eval::panoptic::{PanopticEval, Scores};
 use rand::SeedableRng;
@@ -135,7 +135,7 @@ pub fn train_s(
             state.step, s.pq, s.rq_th, s.sq, s.miou, s.scans
         );
     }
-    log.append(&Record::Valid(record(state.step, &with, secs)))?;
+    log.append(&Record::Valid(record_scores(state.step, &with, secs)))?;
     save(&state, cfg, &run_dir.join(crate::state::LAST), Some(&with))?;
     let json = serde_json::json!({"knn": with.to_json(), "without_knn": without.to_json()});
     let text = serde_json::to_string_pretty(&json).map_err(|e| e.to_string())?;
