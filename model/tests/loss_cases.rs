@@ -80,7 +80,7 @@ fn a_split_object_raises_the_fragmentation() {
     assert!(!cells.contains(&(0, 0)), "the object's main cluster is not");
     let (_, fr_active) = terms(&z, &t.objects, FragmentColumns::Active);
     assert_eq!(fr_active, 1.0 / 60.0);
-    // Over all columns the value cannot tell (decisions.md item 8): still (60 - 4) / 60.
+    // Over all columns the value cannot tell (docs/decisions.md item 8): still (60 - 4) / 60.
     let (_, fr_all) = terms(&z, &t.objects, FragmentColumns::All);
     assert!((fr_all - 56.0 / 60.0).abs() < 1e-15);
 }
