@@ -23,8 +23,7 @@ use crate::config::TrainConfig;
 use crate::data::{DatasetStats, Sample};
 use crate::distributed::GradSync;
 use crate::metrics::StepRecord;
-use crate::optim::clip_grad_values;
-use crate::state::TrainState;
+use crate::state::{apply_gradients, TrainState};
 use crate::step::{targets, StepError};
 use autograd::{Tape, Tensor};
 use model::loss::panoster_loss;
@@ -286,14 +285,8 @@ pub fn apply_update(
     let mut g: Vec<Tensor<f32>> = sum.grad_shapes.iter().map(|s| take(s)).collect::<Result<_, _>>()?;
     let buffers: Vec<(ParamId, Tensor<f32>)> =
         sum.buffers.iter().map(|(id, s)| take(s).map(|t| (*id, t))).collect::<Result<_, _>>()?;
-    let clipped = clip_grad_values(&mut g, cfg.optim.grad_clip as f32);
-    let lr = cfg.lr_at(state.step);
-    let (ids, mut values): (Vec<_>, Vec<_>) = state.trainable_values().into_iter().unzip();
-    state.optimizer.step(lr, &mut values, &g).map_err(other)?;
-    let store = state.model.params_mut();
-    for (id, v) in ids.into_iter().zip(values) {
-        store.set(id, v).map_err(|e| other(e.to_string()))?;
-    }
+    let (clipped, lr) =
+        apply_gradients(state.model.params_mut(), state.optimizer.as_mut(), &mut g, cfg, state.step).map_err(other)?;
     state.model.apply_buffer_updates(buffers).map_err(|e| other(e.to_string()))?;
     state.step = step;
     let r = &sum.reports;

@@ -41,6 +41,16 @@ pub struct StepRecord {
     pub seconds: f64,
 }
 
+impl StepRecord {
+    /// The loss terms and learning rate as the progress lines show them.
+    pub fn loss_summary(&self) -> String {
+        format!(
+            "loss {:.3} (ce {:.3} lov {:.3} imp {:.3} fr {:.3}) lr {:.2e}",
+            self.loss, self.cross_entropy, self.lovasz, self.impurity, self.fragmentation, self.lr
+        )
+    }
+}
+
 /// One validation.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ValidRecord {

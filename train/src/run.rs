@@ -534,22 +534,14 @@ fn train_loop(
         }
         let step = state.step;
         let pts = rec.points as f64 / rec.seconds.max(1e-9);
-        bar.set_message(format!(
-            "loss {:.3} (ce {:.3} lov {:.3} imp {:.3} fr {:.3}) lr {:.2e} {:.1}k pts/s",
-            rec.loss,
-            rec.cross_entropy,
-            rec.lovasz,
-            rec.impurity,
-            rec.fragmentation,
-            rec.lr,
-            pts / 1000.0
-        ));
+        bar.set_message(format!("{} {:.1}k pts/s", rec.loss_summary(), pts / 1000.0));
         bar.set_position(step);
         if !terminal && opts.progress && (step.is_multiple_of(text_every) || step == first + 1) {
             let per = started.elapsed().as_secs_f64() / (step - first) as f64;
             println!(
-                "step {step}/{total}: loss {:.3} (ce {:.3} lov {:.3} imp {:.3} fr {:.3}) lr {:.2e} {:.1}k pts/s ETA {:.0} s",
-                rec.loss, rec.cross_entropy, rec.lovasz, rec.impurity, rec.fragmentation, rec.lr, pts / 1000.0,
+                "step {step}/{total}: {} {:.1}k pts/s ETA {:.0} s",
+                rec.loss_summary(),
+                pts / 1000.0,
                 per * (total - step) as f64
             );
         }

@@ -7,7 +7,7 @@
 use crate::checkpoint::{self, Checkpoint};
 use crate::config::{OptimizerKind, TrainConfig};
 use crate::data::DatasetStats;
-use crate::optim::{Adam, Optimizer, Sgd};
+use crate::optim::{clip_grad_values, Adam, Optimizer, Sgd};
 use autograd::Tensor;
 use model::{PanosterK, ParamId, ParamStore};
 use std::path::Path;
@@ -140,9 +140,33 @@ impl TrainState {
 
     /// Values of the trainable tensors, in the order of `ParamStore::trainable`.
     pub fn trainable_values(&self) -> Vec<(ParamId, Tensor<f32>)> {
-        let p = self.model.params();
-        p.trainable().into_iter().map(|id| (id, p.value(id).clone())).collect()
+        trainable_values(self.model.params())
     }
+}
+
+/// The trainable tensors of `store` with their ids, in the order the optimiser sees them.
+pub fn trainable_values(store: &ParamStore<f32>) -> Vec<(ParamId, Tensor<f32>)> {
+    store.trainable().into_iter().map(|id| (id, store.value(id).clone())).collect()
+}
+
+/// The update every architecture shares: gradient values clipped to `optim.grad_clip`, one optimiser step
+/// at the learning rate of `steps_done` (steps completed before this one), the new values written into
+/// `store`. Returns the number of clipped values and the learning rate used.
+pub fn apply_gradients(
+    store: &mut ParamStore<f32>,
+    optimizer: &mut (dyn Optimizer + Send + Sync),
+    grads: &mut [Tensor<f32>],
+    cfg: &TrainConfig,
+    steps_done: u64,
+) -> Result<(usize, f64), String> {
+    let clipped = clip_grad_values(grads, cfg.optim.grad_clip as f32);
+    let lr = cfg.lr_at(steps_done);
+    let (ids, mut values): (Vec<_>, Vec<_>) = trainable_values(store).into_iter().unzip();
+    optimizer.step(lr, &mut values, grads)?;
+    for (id, v) in ids.into_iter().zip(values) {
+        store.set(id, v).map_err(|e| e.to_string())?;
+    }
+    Ok((clipped, lr))
 }
 
 /// Loads the network tensors of the checkpoint at `path` (a PanosterK or PanosterS training checkpoint of

@@ -112,15 +112,10 @@ pub fn train_s(
         if rec.step % every == 0 || rec.step == 1 {
             let per = started.elapsed().as_secs_f64() / rec.step as f64;
             println!(
-                "step {}/{}: loss {:.3} (ce {:.3} lov {:.3} imp {:.3} fr {:.3}) lr {:.2e} {:.2} s/step ETA {:.0} s",
+                "step {}/{}: {} {:.2} s/step ETA {:.0} s",
                 rec.step,
                 cfg.run.steps,
-                rec.loss,
-                rec.cross_entropy,
-                rec.lovasz,
-                rec.impurity,
-                rec.fragmentation,
-                rec.lr,
+                rec.loss_summary(),
                 per,
                 per * (cfg.run.steps - rec.step) as f64
             );

@@ -6,8 +6,8 @@ use super::sample::RangeSample;
 use crate::config::TrainConfig;
 use crate::data::step_seed;
 use crate::metrics::StepRecord;
-use crate::optim::{clip_grad_values, Optimizer};
-use crate::state::new_optimizer;
+use crate::optim::Optimizer;
+use crate::state::{apply_gradients, new_optimizer};
 use crate::step::StepError;
 use autograd::{Tape, Tensor};
 use model::loss::{panoster_loss, ScanTargets};
@@ -71,15 +71,8 @@ pub fn range_train_step(
         }
         g.push(grad);
     }
-    let clipped = clip_grad_values(&mut g, cfg.optim.grad_clip as f32);
-    let lr = cfg.lr_at(state.step);
-    let p = state.model.params();
-    let (ids, mut values): (Vec<_>, Vec<_>) = p.trainable().into_iter().map(|id| (id, p.value(id).clone())).unzip();
-    state.optimizer.step(lr, &mut values, &g).map_err(other)?;
-    let store = state.model.params_mut();
-    for (id, v) in ids.into_iter().zip(values) {
-        store.set(id, v).map_err(|e| other(e.to_string()))?;
-    }
+    let (clipped, lr) =
+        apply_gradients(state.model.params_mut(), state.optimizer.as_mut(), &mut g, cfg, state.step).map_err(other)?;
     state.model.apply_buffer_updates(out.buffer_updates).map_err(|e| other(e.to_string()))?;
     state.step = step;
     Ok(StepRecord {
