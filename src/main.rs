@@ -34,7 +34,20 @@ enum Command {
     Bench(bench::BenchArgs),
 }
 
+/// Reads the switches of the allocator and the profiler: `PANOSTER_BUFFER_POOL=0` stops the reuse of
+/// large blocks (every one mapped fresh, as the system allocator does) and `PANOSTER_OP_PROFILE=1` turns
+/// the per-op timer of the tape on, for side-by-side measurements (`docs/step-speed.md`).
+fn read_switches() {
+    if std::env::var_os("PANOSTER_BUFFER_POOL").is_some_and(|v| v == "0") {
+        autograd::buffer_pool::set_caching(false);
+    }
+    if std::env::var_os("PANOSTER_OP_PROFILE").is_some_and(|v| v == "1") {
+        autograd::op_profile::set_enabled(true);
+    }
+}
+
 fn main() -> ExitCode {
+    read_switches();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Train(a) => cmd::train::run(a),

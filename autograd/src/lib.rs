@@ -9,6 +9,7 @@
 
 #[cfg(feature = "cuda")]
 pub mod cuda;
+pub mod buffer_pool;
 pub mod device;
 pub mod element;
 pub mod error;
@@ -17,6 +18,7 @@ pub mod gradcheck;
 pub mod inverse_index;
 pub mod linalg;
 pub mod op;
+pub mod op_profile;
 pub mod parallel;
 pub mod tape;
 pub mod tensor;

@@ -8,6 +8,7 @@
 
 use crate::element::Float;
 use crate::error::{Error, Result};
+use crate::op_profile;
 use crate::tensor::Tensor;
 use crate::var::Var;
 use std::cell::RefCell;
@@ -188,6 +189,7 @@ impl<T: Float> Tape<T> {
                 continue;
             };
             let needs: Vec<bool> = node.inputs.iter().map(|i| i.is_some()).collect();
+            let started = op_profile::enabled().then(std::time::Instant::now);
             let input_grads = backward(&g, &needs);
             drop(g);
             let (op, inputs) = (node.op, std::mem::take(&mut node.inputs));
@@ -202,9 +204,17 @@ impl<T: Float> Tape<T> {
                     "backward of `{op}` returned a gradient of the wrong shape (a bug in that op)"
                 );
                 match &mut grads[*i] {
+                    // `acc + ig` and `ig + acc` are the same bits; add into whichever needs no copy.
+                    Some(acc) if !acc.is_unique() && ig.is_unique() => {
+                        let shared = std::mem::replace(acc, ig);
+                        acc.add_assign(&shared);
+                    }
                     Some(acc) => acc.add_assign(&ig),
                     slot @ None => *slot = Some(ig),
                 }
+            }
+            if let Some(t) = started {
+                op_profile::backward_ran(op, t);
             }
         }
         drop(nodes);

@@ -115,6 +115,11 @@ impl<T: Float> Tensor<T> {
         Arc::make_mut(&mut self.data).as_mut_slice()
     }
 
+    /// True when no other clone shares the storage (so [`Tensor::data_mut`] writes in place, no copy).
+    pub fn is_unique(&self) -> bool {
+        Arc::strong_count(&self.data) == 1 && Arc::weak_count(&self.data) == 0
+    }
+
     /// The elements as an owned vector (no copy when this is the only handle).
     pub fn into_vec(self) -> Vec<T> {
         Arc::try_unwrap(self.data).unwrap_or_else(|a| (*a).clone())

@@ -146,6 +146,9 @@ where
     };
     let tape = tape.clone();
     let id = tape.push(node);
+    if crate::op_profile::enabled() {
+        crate::op_profile::forward_recorded(op);
+    }
     let generation = tape.generation();
     Ok(Var::with_node(value, tape, id, generation))
 }

@@ -82,6 +82,11 @@ impl<T: Float> ParamStore<T> {
         &self.params[id.0].value
     }
 
+    /// The value of `id`, to update in place (the optimiser); keep its shape.
+    pub fn value_mut(&mut self, id: ParamId) -> &mut Tensor<T> {
+        &mut self.params[id.0].value
+    }
+
     /// All tensors in creation order, with their ids.
     pub fn iter(&self) -> impl Iterator<Item = (ParamId, &Param<T>)> {
         self.params.iter().enumerate().map(|(i, p)| (ParamId(i), p))

@@ -1,7 +1,9 @@
 //! `panoster bench` entries of the `train` crate (`train-step-tiny`, `train-step-paper`): time and memory of whole training steps (forward, losses,
 //! backward, clipping, SGD update, exactly `train::step::train_step`) of the `tiny` and `paper` presets on an
 //! 80k-point scan, and whether the live heap grows from step to step (it must not: the tape is consumed by
-//! backward, so a step frees everything it made).
+//! backward, so a step frees everything it made). Each step prints its breakdown (forward, losses, backward,
+//! optimiser; system time, minor page faults and buffer-pool misses from getrusage and the pool), and with
+//! `PANOSTER_OP_PROFILE=1` the per-op times of the tape.
 //!
 //! The scan: the first real sample scan (`--data`, default `../shared/data/semantickitti-sample`) or a
 //! synthetic one, cropped at 50 m and subsampled at dl_0 = 0.06 m for both presets (the tiny preset trains at
@@ -75,7 +77,87 @@ pub(super) fn bench_setup(
     Ok((cfg, sample, stats, source))
 }
 
+/// System CPU seconds and minor page faults of this process so far (getrusage; None where it fails).
+fn rusage() -> Option<(f64, u64)> {
+    // SAFETY: getrusage writes one plain struct that we own.
+    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+    if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut ru) } != 0 {
+        return None;
+    }
+    Some((ru.ru_stime.tv_sec as f64 + ru.ru_stime.tv_usec as f64 * 1e-6, ru.ru_minflt as u64))
+}
+
+/// The breakdown of one timed step.
+struct StepBreakdown {
+    seconds: f64,
+    phases: train::step_phases::PhaseTimes,
+    system_s: Option<f64>,
+    minor_faults: Option<u64>,
+    pool_misses: u64,
+}
+
+impl StepBreakdown {
+    fn to_json(&self) -> serde_json::Value {
+        let p = &self.phases;
+        json!({
+            "step_s": self.seconds,
+            "forward_s": p.forward_s,
+            "losses_s": p.losses_s,
+            "backward_s": p.backward_s,
+            "optimiser_s": p.optimiser_s,
+            "system_s": self.system_s,
+            "minor_faults": self.minor_faults,
+            "pool_misses": self.pool_misses,
+        })
+    }
+
+    fn line(&self, name: &str, i: usize) -> String {
+        let p = &self.phases;
+        let opt = |v: Option<String>| v.unwrap_or_else(|| "?".into());
+        format!(
+            "{name} step {i}: {:.2} s = forward {:.2} + losses {:.2} + backward {:.2} + optimiser {:.2} \
+             (backward/forward {:.2}); system {} s, minor faults {}, pool misses {}",
+            self.seconds,
+            p.forward_s,
+            p.losses_s,
+            p.backward_s,
+            p.optimiser_s,
+            p.backward_s / p.forward_s,
+            opt(self.system_s.map(|s| format!("{s:.2}"))),
+            opt(self.minor_faults.map(|f| f.to_string())),
+            self.pool_misses
+        )
+    }
+}
+
+/// The per-op totals of the tape's timer over `steps` steps, slowest backward first, as JSON (and printed).
+fn op_profile_json(name: &str, steps: usize) -> serde_json::Value {
+    let p = autograd::op_profile::take();
+    let mut ops: Vec<&'static str> = p.forward.keys().chain(p.backward.keys()).copied().collect();
+    ops.sort_unstable();
+    ops.dedup();
+    let per = |m: &std::collections::HashMap<&'static str, autograd::op_profile::OpTime>, op| {
+        m.get(op).map_or((0, 0.0), |t| (t.calls, t.seconds / steps as f64))
+    };
+    let mut rows: Vec<(&str, u64, f64, f64)> = ops
+        .iter()
+        .map(|op| {
+            let (calls, f) = per(&p.forward, op);
+            (*op, calls / steps as u64, f, per(&p.backward, op).1)
+        })
+        .collect();
+    rows.sort_by(|a, b| b.3.total_cmp(&a.3));
+    println!("{name} per op, seconds per step (forward: time since the previous op; backward: its closure):");
+    for (op, calls, f, b) in &rows {
+        println!("  {op:<28} calls {calls:>5}  forward {f:>7.3}  backward {b:>7.3}");
+    }
+    serde_json::Value::Array(
+        rows.iter().map(|(op, calls, f, b)| json!({"op": op, "calls": calls, "forward_s": f, "backward_s": b})).collect(),
+    )
+}
+
 fn run(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>, String> {
+    let name = if preset == "paper" { "train-step-paper" } else { "train-step-tiny" };
     let (cfg, sample, stats, source) = bench_setup(ctx, preset)?;
     let mut state = TrainState::new(&cfg)?;
     // One untimed step first, so the optimiser's momentum buffers exist (they are part of the steady state).
@@ -87,17 +169,39 @@ fn run(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>, String> {
     let mut rss_peak = 0usize;
     let quiet = Ctx { repeat: 1, warmup: 0, threads: ctx.threads, data: None };
     let mut timings = Vec::new();
-    for _ in 0..steps {
+    let mut breakdown = Vec::with_capacity(steps);
+    train::step_phases::take();
+    autograd::op_profile::take();
+    for i in 0..steps {
+        let (before, misses) = (rusage(), autograd::buffer_pool::pool_stats().misses);
         let t = time_it(&quiet, || train::step::train_step(&mut state, &sample, &cfg, &stats).map(|_| ()));
+        let after = rusage();
+        let delta = before.zip(after);
+        let b = StepBreakdown {
+            seconds: t.median_s,
+            phases: train::step_phases::take(),
+            system_s: delta.map(|(b, a)| a.0 - b.0),
+            minor_faults: delta.map(|(b, a)| a.1 - b.1),
+            pool_misses: autograd::buffer_pool::pool_stats().misses - misses,
+        };
+        println!("{}", b.line(name, i + 2));
+        breakdown.push(b);
         live.push(alloc_stats::live_bytes());
         rss_peak = rss_peak.max(peak_rss().unwrap_or(0));
         timings.push(t);
     }
+    let profile = autograd::op_profile::enabled().then(|| op_profile_json(name, steps));
+    let median = {
+        let mut order: Vec<usize> = (0..steps).collect();
+        order.sort_by(|&a, &b| breakdown[a].seconds.total_cmp(&breakdown[b].seconds));
+        &breakdown[order[steps / 2]]
+    };
     timings.sort_by(|a, b| a.median_s.total_cmp(&b.median_s));
     let mut t = timings[timings.len() / 2];
     t.peak_extra_bytes = timings.iter().map(|t| t.peak_extra_bytes).max().unwrap_or(0);
     let growth = live.last().copied().unwrap_or(0) as i64 - live.first().copied().unwrap_or(0) as i64;
-    let params = json!({
+    let pool = autograd::buffer_pool::pool_stats();
+    let mut params = json!({
         "preset": preset,
         "points": sample.len(),
         "layers": sample.pyramid.sizes(),
@@ -109,8 +213,14 @@ fn run(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>, String> {
         "rss_before_mib": base_rss.map(|b| b as f64 / (1u64 << 20) as f64),
         "live_heap_growth_bytes": growth,
         "live_heap_after_each_step_mib": live.iter().map(|&b| (b as f64 / (1u64 << 20) as f64 * 100.0).round() / 100.0).collect::<Vec<_>>(),
+        "breakdown": median.to_json(),
+        "breakdown_each_step": breakdown.iter().map(StepBreakdown::to_json).collect::<Vec<_>>(),
+        "pool_mapped_mib": pool.mapped_bytes as f64 / (1u64 << 20) as f64,
+        "pool_peak_live_mib": pool.peak_live_bytes as f64 / (1u64 << 20) as f64,
     });
-    let name = if preset == "paper" { "train-step-paper" } else { "train-step-tiny" };
+    if let Some(p) = profile {
+        params["op_profile"] = p;
+    }
     Ok(vec![Measurement::new(name, params, ctx.threads, t).items(sample.len() as f64, "points")])
 }
 

@@ -25,6 +25,7 @@ use crate::distributed::GradSync;
 use crate::metrics::StepRecord;
 use crate::state::{apply_gradients, TrainState};
 use crate::step::{targets, StepError};
+use crate::step_phases::{lap, Phase};
 use autograd::{Tape, Tensor};
 use model::loss::panoster_loss;
 use model::{Mode, ParamId};
@@ -84,11 +85,13 @@ pub fn scan_gradient(
 ) -> Result<ScanGradient, StepError> {
     let other = |e: String| StepError::Other(format!("step {step}: {e}"));
     let t = targets(sample, cfg, stats).map_err(other)?;
+    let mut clock = Instant::now();
     let tape = Tape::<f32>::new();
     let out = state
         .model
         .forward(Some(&tape), &sample.pyramid, &sample.features, Mode::Train)
         .map_err(|e| other(e.to_string()))?;
+    lap(Phase::Forward, &mut clock);
     let terms = panoster_loss(&out.sem_logits, &out.inst_logits, &t, &cfg.loss).map_err(|e| other(e.to_string()))?;
     let total = terms.total.value().data()[0] as f64;
     for (name, v) in [
@@ -107,6 +110,7 @@ pub fn scan_gradient(
             )));
         }
     }
+    lap(Phase::Losses, &mut clock);
     let grads = tape.backward(&terms.total).map_err(|e| other(e.to_string()))?;
     let named = out.params.gradients(state.model.params(), &grads);
     drop(grads);
@@ -127,6 +131,7 @@ pub fn scan_gradient(
         }
         g.push(grad);
     }
+    lap(Phase::Backward, &mut clock);
     let report = ScanReport {
         scan: (sample.sequence, sample.frame),
         terms: [total, terms.cross_entropy, terms.lovasz, terms.impurity, terms.fragmentation],
@@ -261,6 +266,7 @@ pub fn apply_update(
     cfg: &TrainConfig,
     start: Instant,
 ) -> Result<StepRecord, StepError> {
+    let mut clock = Instant::now();
     let step = state.step + 1;
     let other = |e: String| StepError::Other(format!("step {step}: {e}"));
     let scans = sum.reports.len();
@@ -288,6 +294,7 @@ pub fn apply_update(
     let (clipped, lr) =
         apply_gradients(state.model.params_mut(), state.optimizer.as_mut(), &mut g, cfg, state.step).map_err(other)?;
     state.model.apply_buffer_updates(buffers).map_err(|e| other(e.to_string()))?;
+    lap(Phase::Optimiser, &mut clock);
     state.step = step;
     let r = &sum.reports;
     // Folded from the first value (not from 0.0, which would turn a -0.0 into 0.0).

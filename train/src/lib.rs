@@ -23,5 +23,6 @@ pub mod render;
 pub mod run;
 pub mod state;
 pub mod step;
+pub mod step_phases;
 pub mod synth;
 pub mod validate;

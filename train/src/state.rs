@@ -161,11 +161,16 @@ pub fn apply_gradients(
 ) -> Result<(usize, f64), String> {
     let clipped = clip_grad_values(grads, cfg.optim.grad_clip as f32);
     let lr = cfg.lr_at(steps_done);
-    let (ids, mut values): (Vec<_>, Vec<_>) = trainable_values(store).into_iter().unzip();
-    optimizer.step(lr, &mut values, grads)?;
-    for (id, v) in ids.into_iter().zip(values) {
-        store.set(id, v).map_err(|e| e.to_string())?;
+    // The values are moved out of the store, not cloned: a clone shares the storage, and the optimiser's
+    // writes would then copy every parameter (copy on write) at every step.
+    let ids = store.trainable();
+    let mut values: Vec<Tensor<f32>> =
+        ids.iter().map(|&id| std::mem::replace(store.value_mut(id), Tensor::zeros(&[0]))).collect();
+    let stepped = optimizer.step(lr, &mut values, grads);
+    for (&id, v) in ids.iter().zip(values) {
+        *store.value_mut(id) = v;
     }
+    stepped?;
     Ok((clipped, lr))
 }
 

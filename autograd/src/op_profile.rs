@@ -1,0 +1,101 @@
+//! Per-op time of the tape, for finding where a step goes: off by default and one relaxed load per op when
+//! off. When on ([`set_enabled`]), each recorded op is charged the time since the previous record on this
+//! thread (its forward, plus the glue before it), and each backward closure its own run time plus the
+//! accumulation of its input gradients. [`take`] returns the totals and starts a new count.
+
+use std::cell::RefCell;
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+static ENABLED: AtomicBool = AtomicBool::new(false);
+
+/// Seconds and calls of one op.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct OpTime {
+    /// Calls (forward records, or backward runs).
+    pub calls: u64,
+    /// Seconds.
+    pub seconds: f64,
+}
+
+/// Per-op totals since the last [`take`].
+#[derive(Clone, Debug, Default)]
+pub struct OpProfile {
+    /// Forward time by op name (time since the previous record).
+    pub forward: HashMap<&'static str, OpTime>,
+    /// Backward time by op name (the backward closure and the gradient accumulation).
+    pub backward: HashMap<&'static str, OpTime>,
+}
+
+struct Counter {
+    profile: OpProfile,
+    last_record: Option<Instant>,
+}
+
+thread_local! {
+    static COUNTER: RefCell<Counter> = RefCell::new(Counter { profile: OpProfile::default(), last_record: None });
+}
+
+/// Turns the per-op timer on or off (process-wide; counts are per thread).
+pub fn set_enabled(on: bool) {
+    ENABLED.store(on, Ordering::Relaxed);
+}
+
+/// True when the per-op timer is on.
+pub fn enabled() -> bool {
+    ENABLED.load(Ordering::Relaxed)
+}
+
+/// This thread's totals since the last call; the forward clock restarts now.
+pub fn take() -> OpProfile {
+    COUNTER.with(|c| {
+        let mut c = c.borrow_mut();
+        c.last_record = Some(Instant::now());
+        std::mem::take(&mut c.profile)
+    })
+}
+
+fn add(map: &mut HashMap<&'static str, OpTime>, op: &'static str, seconds: f64) {
+    let e = map.entry(op).or_default();
+    e.calls += 1;
+    e.seconds += seconds;
+}
+
+/// Charges `op` the time since the previous record (called by `record_with` when the timer is on).
+pub(crate) fn forward_recorded(op: &'static str) {
+    let now = Instant::now();
+    COUNTER.with(|c| {
+        let mut c = c.borrow_mut();
+        if let Some(last) = c.last_record.replace(now) {
+            add(&mut c.profile.forward, op, (now - last).as_secs_f64());
+        }
+    });
+}
+
+/// Charges `op`'s backward the time since `start`.
+pub(crate) fn backward_ran(op: &'static str, start: Instant) {
+    let s = start.elapsed().as_secs_f64();
+    COUNTER.with(|c| add(&mut c.borrow_mut().profile.backward, op, s));
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::{Tape, Tensor};
+
+    #[test]
+    fn counts_each_op_forward_and_backward_when_on() {
+        super::set_enabled(true);
+        super::take();
+        let tape = Tape::<f64>::new();
+        let x = tape.leaf(Tensor::ones(&[3]));
+        let y = x.mul(&x).unwrap().sum();
+        tape.backward(&y).unwrap();
+        let p = super::take();
+        super::set_enabled(false);
+        for op in ["mul", "sum"] {
+            assert_eq!(p.forward.get(op).map(|t| t.calls), Some(1), "forward of {op}: {p:?}");
+            assert_eq!(p.backward.get(op).map(|t| t.calls), Some(1), "backward of {op}: {p:?}");
+        }
+    }
+}
