@@ -1,7 +1,8 @@
 //! Per-op time of the tape, for finding where a step goes: off by default and one relaxed load per op when
 //! off. When on ([`set_enabled`]), each recorded op is charged the time since the previous record on this
 //! thread (its forward, plus the glue before it), and each backward closure its own run time plus the
-//! accumulation of its input gradients. [`take`] returns the totals and starts a new count.
+//! accumulation of its input gradients. [`section`] times a named part of an op. [`take`] returns the totals
+//! and starts a new count.
 
 use std::cell::RefCell;
 use std::collections::HashMap;
@@ -26,6 +27,8 @@ pub struct OpProfile {
     pub forward: HashMap<&'static str, OpTime>,
     /// Backward time by op name (the backward closure and the gradient accumulation).
     pub backward: HashMap<&'static str, OpTime>,
+    /// Time of named parts inside ops ([`section`], e.g. `linear dW`), also counted in their op's time.
+    pub sections: HashMap<&'static str, OpTime>,
 }
 
 struct Counter {
@@ -73,10 +76,27 @@ pub(crate) fn forward_recorded(op: &'static str) {
     });
 }
 
-/// Charges `op`'s backward the time since `start`.
+/// Charges `op`'s backward the time since `start`; the forward clock restarts, so the first op of the
+/// next forward is not charged this backward.
 pub(crate) fn backward_ran(op: &'static str, start: Instant) {
+    let now = Instant::now();
+    COUNTER.with(|c| {
+        let mut c = c.borrow_mut();
+        add(&mut c.profile.backward, op, (now - start).as_secs_f64());
+        c.last_record = Some(now);
+    });
+}
+
+/// Runs `f`, charging its time to the section `name` when the timer is on (a part of an op: `linear dW`).
+pub fn section<R>(name: &'static str, f: impl FnOnce() -> R) -> R {
+    if !enabled() {
+        return f();
+    }
+    let start = Instant::now();
+    let r = f();
     let s = start.elapsed().as_secs_f64();
-    COUNTER.with(|c| add(&mut c.borrow_mut().profile.backward, op, s));
+    COUNTER.with(|c| add(&mut c.borrow_mut().profile.sections, name, s));
+    r
 }
 
 #[cfg(test)]

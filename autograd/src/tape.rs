@@ -205,11 +205,11 @@ impl<T: Float> Tape<T> {
                 );
                 match &mut grads[*i] {
                     // `acc + ig` and `ig + acc` are the same bits; add into whichever needs no copy.
-                    Some(acc) if !acc.is_unique() && ig.is_unique() => {
+                    Some(acc) if !acc.is_unique() && ig.is_unique() => op_profile::section("tape accumulate", || {
                         let shared = std::mem::replace(acc, ig);
                         acc.add_assign(&shared);
-                    }
-                    Some(acc) => acc.add_assign(&ig),
+                    }),
+                    Some(acc) => op_profile::section("tape accumulate", || acc.add_assign(&ig)),
                     slot @ None => *slot = Some(ig),
                 }
             }

@@ -151,9 +151,15 @@ fn op_profile_json(name: &str, steps: usize) -> serde_json::Value {
     for (op, calls, f, b) in &rows {
         println!("  {op:<28} calls {calls:>5}  forward {f:>7.3}  backward {b:>7.3}");
     }
-    serde_json::Value::Array(
-        rows.iter().map(|(op, calls, f, b)| json!({"op": op, "calls": calls, "forward_s": f, "backward_s": b})).collect(),
-    )
+    let mut sections: Vec<(&str, f64)> = p.sections.iter().map(|(k, t)| (*k, t.seconds / steps as f64)).collect();
+    sections.sort_by(|a, b| b.1.total_cmp(&a.1));
+    for (part, s) in &sections {
+        println!("  part {part:<23} {s:>7.3}");
+    }
+    json!({
+        "ops": rows.iter().map(|(op, calls, f, b)| json!({"op": op, "calls": calls, "forward_s": f, "backward_s": b})).collect::<Vec<_>>(),
+        "parts": sections.iter().map(|(part, s)| json!({"part": part, "seconds": s})).collect::<Vec<_>>(),
+    })
 }
 
 fn run(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>, String> {

@@ -7,6 +7,7 @@ use super::context::Context;
 use super::init::kaiming_uniform;
 use crate::params::{ParamId, ParamStore, Role};
 use autograd::linalg::gemm;
+use autograd::op_profile::section;
 use autograd::parallel::for_each_row;
 use autograd::parallel::{column_sums_by, STAT_BLOCK_ROWS};
 use autograd::{record_with, Error, Float, Result, Tensor, Var};
@@ -92,14 +93,18 @@ pub fn linear<T: Float>(x: &Var<T>, w: &Var<T>, b: Option<&Var<T>>) -> Result<Va
         move |g, needs| {
             let gd = g.data();
             let dx = needs[0].then(|| {
-                let mut d = vec![T::ZERO; n * i];
-                gemm(n, i, o, gd, false, wv.as_ref().expect("saved").data(), true, &mut d, T::ONE, false);
-                Tensor::new(d, &[n, i]).expect("shape")
+                section("linear dX", || {
+                    let mut d = vec![T::ZERO; n * i];
+                    gemm(n, i, o, gd, false, wv.as_ref().expect("saved").data(), true, &mut d, T::ONE, false);
+                    Tensor::new(d, &[n, i]).expect("shape")
+                })
             });
             let dw = needs[1].then(|| {
-                let mut d = vec![T::ZERO; i * o];
-                gemm(i, o, n, xv.as_ref().expect("saved").data(), true, gd, false, &mut d, T::ONE, false);
-                Tensor::new(d, &[i, o]).expect("shape")
+                section("linear dW", || {
+                    let mut d = vec![T::ZERO; i * o];
+                    gemm(i, o, n, xv.as_ref().expect("saved").data(), true, gd, false, &mut d, T::ONE, false);
+                    Tensor::new(d, &[i, o]).expect("shape")
+                })
             });
             let mut out = vec![dx, dw];
             if needs.len() == 3 {

@@ -9,6 +9,7 @@ use super::backward::{grad_features_unchecked, grad_weights_unchecked};
 use super::forward::forward_unchecked;
 use super::KpConvGeometry;
 use crate::neighbors::NeighborList;
+use autograd::op_profile::section;
 use autograd::{record_with, Error, Float, Result, Tensor, Var};
 use std::sync::Arc;
 
@@ -63,12 +64,12 @@ pub fn kpconv<T: Float>(
             let gd = g.data();
             let gx = needs[0].then(|| {
                 let w = w.as_ref().expect("weights saved when features need a gradient");
-                let dx = grad_features_unchecked(&geometry, w.data(), gd, cin, cout);
+                let dx = section("kpconv dX", || grad_features_unchecked(&geometry, w.data(), gd, cin, cout));
                 Tensor::new(dx, &x_shape).expect("grad_features has the features' shape")
             });
             let gw = needs[1].then(|| {
                 let x = x.as_ref().expect("features saved when weights need a gradient");
-                let dw = grad_weights_unchecked(&geometry, x.data(), gd, cin, cout);
+                let dw = section("kpconv dW", || grad_weights_unchecked(&geometry, x.data(), gd, cin, cout));
                 Tensor::new(dw, &w_shape).expect("grad_weights has the weights' shape")
             });
             vec![gx, gw]
