@@ -7,9 +7,9 @@
 //! - [`no_grad`] turns recording off (inference); [`Var::detach`] stops the gradient of one value.
 //! - [`gradcheck`] holds the finite-difference checks every op's tests use.
 
+pub mod buffer_pool;
 #[cfg(feature = "cuda")]
 pub mod cuda;
-pub mod buffer_pool;
 pub mod device;
 pub mod element;
 pub mod error;

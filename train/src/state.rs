@@ -237,6 +237,26 @@ fn step_of(c: &Checkpoint, path: &Path) -> Result<u64, String> {
 mod tests {
     use super::*;
 
+    /// The optimiser writes into the store's own buffers: a copy on write would move every parameter.
+    #[test]
+    fn the_update_changes_the_parameters_in_place() {
+        let cfg = TrainConfig::tiny();
+        let mut state = TrainState::new(&cfg).unwrap();
+        let store = state.model.params_mut();
+        let ids = store.trainable();
+        let before: Vec<(*const f32, f32)> =
+            ids.iter().map(|&id| (store.value(id).data().as_ptr(), store.value(id).data()[0])).collect();
+        let mut grads: Vec<Tensor<f32>> = ids.iter().map(|&id| Tensor::ones(store.value(id).shape())).collect();
+        for step in 0..2 {
+            apply_gradients(store, state.optimizer.as_mut(), &mut grads, &cfg, step).unwrap();
+        }
+        for (&id, (ptr, v0)) in ids.iter().zip(before) {
+            let t = store.value(id);
+            assert_eq!(t.data().as_ptr(), ptr, "{} was copied, not updated in place", store.get(id).name);
+            assert_ne!(t.data()[0], v0, "{} did not move", store.get(id).name);
+        }
+    }
+
     #[test]
     fn an_unparsable_or_missing_step_is_an_error_naming_the_file() {
         let dir = std::env::temp_dir().join(format!("panoster-state-step-{}", std::process::id()));
