@@ -1,6 +1,6 @@
-//! `panoster bench` entries of the `train` crate (`train-step-tiny`, `train-step-paper`): time and memory of whole training steps (forward, losses,
-//! backward, clipping, SGD update, exactly `train::step::train_step`) of the `tiny` and `paper` presets on an
-//! 80k-point scan, and whether the live heap grows from step to step (it must not: the tape is consumed by
+//! `panoster bench` entries of the `train` crate (`train-step-tiny`, `train-step-tiny-default`,
+//! `train-step-paper`): time and memory of whole training steps (forward, losses, backward, clipping, SGD
+//! update, exactly `train::step::train_step`) of the `tiny` and `paper` presets on an 80k-point scan, and whether the live heap grows from step to step (it must not: the tape is consumed by
 //! backward, so a step frees everything it made). Each step prints its breakdown (forward, losses, backward,
 //! optimiser; system time, minor page faults and buffer-pool misses from getrusage and the pool), and with
 //! `PANOSTER_OP_PROFILE=1` the per-op times of the tape.
@@ -8,6 +8,7 @@
 //! The scan: the first real sample scan (`--data`, default `../shared/data/semantickitti-sample`) or a
 //! synthetic one, cropped at 50 m and subsampled at dl_0 = 0.06 m for both presets (the tiny preset trains at
 //! 0.2 m by default; here it runs on the same 80k points as paper), capped at 80,000 by the random-subset rule.
+//! `train-step-tiny-default` is the tiny preset at its own cell and cap: the step of the default run.
 
 use super::{time_it, Ctx, Entry, Measurement};
 use crate::alloc_stats;
@@ -21,6 +22,7 @@ use train::state::TrainState;
 pub fn entries() -> Vec<Entry> {
     vec![
         Entry { name: "train-step-tiny", group: "train", run: tiny },
+        Entry { name: "train-step-tiny-default", group: "train", run: tiny_default },
         Entry { name: "train-step-paper", group: "train", run: paper },
     ]
 }
@@ -56,8 +58,19 @@ pub(super) fn bench_setup(
     ctx: &Ctx,
     preset: &str,
 ) -> Result<(TrainConfig, Sample, DatasetStats, &'static str), String> {
+    bench_setup_at(ctx, preset, Some(0.06))
+}
+
+/// [`bench_setup`] at the first subsampling cell `first_dl`, or the preset's own when `None`.
+fn bench_setup_at(
+    ctx: &Ctx,
+    preset: &str,
+    first_dl: Option<f64>,
+) -> Result<(TrainConfig, Sample, DatasetStats, &'static str), String> {
     let mut cfg = TrainConfig::preset(model::config::Preset::from_name(preset).map_err(|e| e.to_string())?);
-    cfg.model.first_dl = 0.06;
+    if let Some(dl) = first_dl {
+        cfg.model.first_dl = dl;
+    }
     let (raw, source) = bench_scan(ctx)?;
     let mut p = prepare::subsample_scan(&raw, cfg.data.crop_radius, cfg.model.first_dl, source)?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
@@ -162,9 +175,8 @@ fn op_profile_json(name: &str, steps: usize) -> serde_json::Value {
     })
 }
 
-fn run(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>, String> {
-    let name = if preset == "paper" { "train-step-paper" } else { "train-step-tiny" };
-    let (cfg, sample, stats, source) = bench_setup(ctx, preset)?;
+fn run(ctx: &Ctx, name: &str, preset: &str, first_dl: Option<f64>) -> Result<Vec<Measurement>, String> {
+    let (cfg, sample, stats, source) = bench_setup_at(ctx, preset, first_dl)?;
     let mut state = TrainState::new(&cfg)?;
     // One untimed step first, so the optimiser's momentum buffers exist (they are part of the steady state).
     train::step::train_step(&mut state, &sample, &cfg, &stats).map_err(|e| e.to_string())?;
@@ -209,6 +221,7 @@ fn run(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>, String> {
     let pool = autograd::buffer_pool::pool_stats();
     let mut params = json!({
         "preset": preset,
+        "first_dl": cfg.model.first_dl,
         "points": sample.len(),
         "layers": sample.pyramid.sizes(),
         "scan": source,
@@ -231,9 +244,14 @@ fn run(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>, String> {
 }
 
 fn tiny(ctx: &Ctx) -> Result<Vec<Measurement>, String> {
-    run(ctx, "tiny")
+    run(ctx, "train-step-tiny", "tiny", Some(0.06))
+}
+
+/// The step the default `panoster train` run is made of: the tiny preset at its own subsampling cell.
+fn tiny_default(ctx: &Ctx) -> Result<Vec<Measurement>, String> {
+    run(ctx, "train-step-tiny-default", "tiny", None)
 }
 
 fn paper(ctx: &Ctx) -> Result<Vec<Measurement>, String> {
-    run(ctx, "paper")
+    run(ctx, "train-step-paper", "paper", Some(0.06))
 }
