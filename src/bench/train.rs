@@ -1,7 +1,8 @@
 //! `panoster bench` entries of the `train` crate (`train-step-tiny`, `train-step-tiny-default`,
 //! `train-step-paper`): time and memory of whole training steps (forward, losses, backward, clipping, SGD
-//! update, exactly `train::step::train_step`) of the `tiny` and `paper` presets on an 80k-point scan, and whether the live heap grows from step to step (it must not: the tape is consumed by
-//! backward, so a step frees everything it made). Each step prints its breakdown (forward, losses, backward,
+//! update, exactly `train::step::train_step`) of the `tiny` and `paper` presets on an 80k-point scan, and
+//! whether the live heap grows from step to step (it must not: the tape is consumed by backward, so a step
+//! frees everything it made). Each step prints its breakdown (forward, losses, backward,
 //! optimiser; system time, minor page faults and buffer-pool misses from getrusage and the pool), and with
 //! `PANOSTER_OP_PROFILE=1` the per-op times of the tape.
 //!
