@@ -8,14 +8,12 @@
 //! - [`nn`]: batch norm over all points, linear layers, the forward context that carries the mode and
 //!   the running-statistics updates.
 //! - [`params`]: the parameter store (stable names, trainable tensors and buffers).
-//! - [`npy`]: a minimal `.npy` reader for the cross-check fixtures.
 
 pub mod blocks;
 pub mod config;
 pub mod loss;
 pub mod network;
 pub mod nn;
-pub mod npy;
 pub mod params;
 pub mod salsanext;
 

@@ -8,7 +8,6 @@ use model::loss::{
     panoster_loss, soft_confusion, weighted_cross_entropy, FragmentDivision, LossConfig, ScanTargets,
     SmallInstanceRule,
 };
-use model::npy::read_npy;
 use std::path::{Path, PathBuf};
 
 struct Fixture {
@@ -16,13 +15,20 @@ struct Fixture {
 }
 
 impl Fixture {
+    /// An `.npy` of the fixture, read with `npyz`: its elements and shape.
+    fn read<T: npyz::Deserialize>(&self, name: &str) -> (Vec<T>, Vec<usize>) {
+        let path = self.dir.join(format!("{name}.npy"));
+        let file = std::fs::File::open(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let npy =
+            npyz::NpyFile::new(std::io::BufReader::new(file)).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let shape = npy.shape().iter().map(|&d| d as usize).collect();
+        (npy.into_vec().unwrap_or_else(|e| panic!("{}: {e}", path.display())), shape)
+    }
     fn f64(&self, name: &str) -> (Vec<f64>, Vec<usize>) {
-        let a = read_npy(&self.dir.join(format!("{name}.npy"))).unwrap();
-        let shape = a.shape.clone();
-        (a.into_f64(name).unwrap(), shape)
+        self.read(name)
     }
     fn i64(&self, name: &str) -> Vec<i64> {
-        read_npy(&self.dir.join(format!("{name}.npy"))).unwrap().into_i64(name).unwrap()
+        self.read(name).0
     }
     fn tensor(&self, name: &str) -> Tensor<f64> {
         let (v, s) = self.f64(name);

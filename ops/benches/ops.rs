@@ -5,8 +5,8 @@
 //! or a synthetic one. `PANOSTER_TORCH_INPUTS=cloud_N80000_H25.npz` (from `kpconv_torch_bench.py
 //! --save-inputs DIR`) adds KPConv cases on exactly the PyTorch reference's neighbour lists.
 
+use bench_cases::{scan_or_synthetic, KpConvCase};
 use criterion::{criterion_group, criterion_main, Criterion};
-use ops::bench_inputs::{scan_or_synthetic, KpConvCase};
 use ops::{grid_subsample, kpconv_forward, kpconv_grad_features, kpconv_grad_weights, Pyramid, PyramidConfig};
 use std::hint::black_box;
 use std::path::{Path, PathBuf};

@@ -18,7 +18,6 @@
 //! `tests/pyramid_ops.rs` checks them together on a pyramid, end to end. The slice-level kernels
 //! ([`kpconv_forward`], [`kpconv_grad_features`], ...) are public too, for benchmarks and other callers.
 
-pub mod bench_inputs;
 pub mod calibration;
 pub mod error;
 pub mod grid_subsample;

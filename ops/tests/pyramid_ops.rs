@@ -4,7 +4,7 @@
 
 use autograd::gradcheck::{check_f32_matches_f64, gradcheck, uniform, Options};
 use autograd::{Float, Result, Var};
-use ops::bench_inputs::synthetic_scan;
+use bench_cases::synthetic_scan;
 use ops::{
     conv_kernel_points, grid_subsample_points, kernel_disposition, kpconv, max_pool, nearest_upsample,
     DispositionConfig, NeighborList, Pyramid, PyramidConfig,

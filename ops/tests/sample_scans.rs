@@ -4,14 +4,9 @@
 use ops::{calibrate_neighbor_limits, grid_subsample, Pyramid, PyramidConfig};
 use std::path::{Path, PathBuf};
 
-/// The xyz of a velodyne `.bin` (f32 x 4 per point, little-endian).
+/// The xyz of a velodyne `.bin`, read by eval's scan reader.
 fn read_xyz(path: &Path) -> Vec<[f32; 3]> {
-    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    assert_eq!(bytes.len() % 16, 0, "{}: not a whole number of points", path.display());
-    bytes
-        .chunks_exact(16)
-        .map(|c| std::array::from_fn(|d| f32::from_le_bytes(c[4 * d..4 * d + 4].try_into().unwrap())))
-        .collect()
+    eval::kitti::read_scan(path).unwrap_or_else(|e| panic!("{e}")).xyz
 }
 
 fn scans() -> Option<Vec<PathBuf>> {

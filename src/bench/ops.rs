@@ -6,7 +6,7 @@
 //! --save-inputs DIR`) the KPConv entries also run on exactly the PyTorch reference's neighbour lists.
 
 use super::{time_it, Ctx, Entry, Measurement};
-use ops::bench_inputs::{scan_or_synthetic, KpConvCase};
+use bench_cases::{scan_or_synthetic, KpConvCase};
 use ops::kpconv::kpconv_nonzero_influences;
 use ops::{grid_subsample, kpconv_forward, kpconv_grad_features, kpconv_grad_weights, Pyramid, PyramidConfig};
 use serde_json::json;

@@ -10,10 +10,13 @@
 //! (consecutive equal pairs are counted as one run, so the hash map is touched rarely); every
 //! segment area, intersection and confusion count follows from that histogram.
 
-use super::fast_hash::{IntMap, PairCounter};
 use super::numpy_sum::np_sum;
 use super::scores::Scores;
 use crate::kitti::{raw_lut, NUM_TRAIN_IDS};
+use rustc_hash::FxHashMap;
+
+/// The per-scan (gt label << 32 | pred label) histogram: point counts per pair.
+type PairCounter = FxHashMap<u64, u32>;
 
 /// The benchmark's minimum size of an unmatched segment that counts as FN or FP (`--min_inst_points`).
 pub const DEFAULT_MIN_POINTS: u32 = 50;
@@ -106,11 +109,11 @@ impl PanopticEval {
 
     fn add_pairs(&mut self, pairs: &PairCounter) {
         let lut = raw_lut();
-        let mut gt_seg: IntMap<u32, Segment> = IntMap::with_capacity_and_hasher(256, Default::default());
-        let mut pred_seg: IntMap<u32, Segment> = IntMap::with_capacity_and_hasher(256, Default::default());
+        let mut gt_seg: FxHashMap<u32, Segment> = FxHashMap::with_capacity_and_hasher(256, Default::default());
+        let mut pred_seg: FxHashMap<u32, Segment> = FxHashMap::with_capacity_and_hasher(256, Default::default());
         // (gt label, pred label, shared points) of pairs in the same class: the IoU candidates.
         let mut candidates: Vec<(u32, u32, u32)> = Vec::new();
-        for (key, n) in pairs.iter() {
+        for (&key, &n) in pairs {
             let (g, p) = ((key >> 32) as u32, key as u32);
             let (gs, ps) = (lut.train_of_label(g), lut.train_of_label(p));
             self.conf[ps as usize][gs as usize] += n as u64;
@@ -197,7 +200,7 @@ impl PanopticEval {
 /// Run boundaries are found 64 points at a time as a bit mask (a loop the compiler vectorises, where a
 /// branch per point would be mispredicted at almost every boundary); only each run touches the table.
 fn pair_histogram(gt: &[u32], pred: &[u32]) -> PairCounter {
-    let mut pairs = PairCounter::with_capacity(1024);
+    let mut pairs = PairCounter::with_capacity_and_hasher(1024, Default::default());
     let n = gt.len().min(pred.len());
     if n == 0 {
         return pairs;
@@ -225,13 +228,13 @@ fn pair_histogram(gt: &[u32], pred: &[u32]) -> PairCounter {
         let mut m = mask;
         while m != 0 {
             let s = i0 + m.trailing_zeros() as usize;
-            pairs.add(key_at(run_start), (s - run_start) as u32);
+            *pairs.entry(key_at(run_start)).or_default() += (s - run_start) as u32;
             run_start = s;
             m &= m - 1;
         }
         i0 += len;
     }
-    pairs.add(key_at(run_start), (n - run_start) as u32);
+    *pairs.entry(key_at(run_start)).or_default() += (n - run_start) as u32;
     pairs
 }
 
@@ -297,7 +300,7 @@ mod tests {
             for (&g, &p) in gt.iter().zip(&pred) {
                 *want.entry(((g as u64) << 32) | p as u64).or_default() += 1;
             }
-            let got: HashMap<u64, u32> = pair_histogram(&gt, &pred).iter().collect();
+            let got: HashMap<u64, u32> = pair_histogram(&gt, &pred).into_iter().collect();
             assert_eq!(got, want, "n = {n}");
             if n >= 65 {
                 let a: &[u32; 64] = gt[1..65].try_into().unwrap();

@@ -7,7 +7,6 @@
 
 mod accumulator;
 mod dataset;
-mod fast_hash;
 mod numpy_sum;
 mod scores;
 
