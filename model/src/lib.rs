@@ -17,6 +17,7 @@ pub mod nn;
 pub mod params;
 pub mod salsanext;
 
+pub use blocks::Geometry;
 pub use config::{InstanceCoordinates, PanosterConfig};
 pub use network::{panoptic_fusion, Outputs, Panoptic, PanosterK};
 pub use nn::Mode;

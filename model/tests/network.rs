@@ -9,7 +9,7 @@ use model::loss::{
     fragment_cells, fragmentation_frozen, panoster_loss, soft_confusion, FragmentDivision, LossConfig, ScanTargets,
     SmallInstanceRule, NUM_CLASSES,
 };
-use model::{Bound, Mode, PanosterConfig, PanosterK, Role};
+use model::{Bound, Geometry, Mode, PanosterConfig, PanosterK, Role};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -105,6 +105,7 @@ fn paper_preset_size_and_names() {
 fn whole_network_gradient_check() {
     let cfg = PanosterConfig { detach_semantic_skip: false, ..small_config() };
     let (pyr, feats, targets) = scene(&cfg, 2500, 1);
+    let geo = Geometry::new(pyr.clone()).unwrap();
     println!("layer sizes {:?}, {} objects", pyr.sizes(), targets.objects.len());
     assert!(targets.objects.len() >= 2 && pyr.sizes()[2] >= 4);
     let net = PanosterK::<f64>::new(&cfg, 3).unwrap();
@@ -130,7 +131,7 @@ fn whole_network_gradient_check() {
     let literal =
         LossConfig { fragment_division: FragmentDivision::Literal, fragmentation: 0.0, ..LossConfig::default() };
     // Fragment cells and denominators at the base point.
-    let (_, inst0, _) = net.forward_bound(&store.bind(None), &pyr, &Var::constant(feats.clone()), Mode::Train).unwrap();
+    let (_, inst0, _) = net.forward_bound(&store.bind(None), &geo, &Var::constant(feats.clone()), Mode::Train).unwrap();
     let s0 = soft_confusion(&inst0, &targets.objects).unwrap();
     let cells = fragment_cells(s0.value(), None).unwrap();
     let k = cfg.clusters;
@@ -138,7 +139,7 @@ fn whole_network_gradient_check() {
     assert!(!cells.is_empty());
     let f = |v: &[Var<f64>]| -> autograd::Result<Var<f64>> {
         let bound = bind(&v[0])?;
-        let (sem, inst, _) = net.forward_bound(&bound, &pyr, &v[1], Mode::Train)?;
+        let (sem, inst, _) = net.forward_bound(&bound, &geo, &v[1], Mode::Train)?;
         let l = panoster_loss(&sem, &inst, &targets, &literal)?;
         let s = soft_confusion(&inst, &targets.objects)?;
         l.total.add(&fragmentation_frozen(&s, &cells, &denom, k)?.mul_scalar(0.05))
@@ -149,7 +150,7 @@ fn whole_network_gradient_check() {
     println!("{n_flat} parameters, {} projections, max |a - n| {:.2e}", report.compared, report.max_abs_err);
     // And the network's own gradient (stop-gradient loss, parameters as leaves) is the one checked.
     let tape = Tape::new();
-    let out = net.forward(Some(&tape), &pyr, &feats, Mode::Train).unwrap();
+    let out = net.forward(Some(&tape), &geo, &feats, Mode::Train).unwrap();
     let loss = panoster_loss(&out.sem_logits, &out.inst_logits, &targets, &LossConfig::default()).unwrap();
     let grads = tape.backward(&loss.total).unwrap();
     let g_net: Vec<f64> = out.params.gradients(&store, &grads).iter().flat_map(|(_, g)| g.data().to_vec()).collect();
@@ -166,9 +167,10 @@ fn whole_network_gradient_check() {
 fn instance_only_gradients(detach: bool) -> Vec<(String, f64)> {
     let cfg = PanosterConfig { detach_semantic_skip: detach, ..small_config() };
     let (pyr, feats, _) = scene(&cfg, 2500, 2);
+    let geo = Geometry::new(pyr.clone()).unwrap();
     let net = PanosterK::<f64>::new(&cfg, 4).unwrap();
     let tape = Tape::new();
-    let out = net.forward(Some(&tape), &pyr, &feats, Mode::Train).unwrap();
+    let out = net.forward(Some(&tape), &geo, &feats, Mode::Train).unwrap();
     let r = Var::constant(autograd::gradcheck::uniform(out.inst_logits.shape(), -1.0, 1.0, 3));
     let loss = out.inst_logits.mul(&r).unwrap().sum();
     let grads = tape.backward(&loss).unwrap();
@@ -197,11 +199,12 @@ fn the_detached_skip_keeps_instance_gradients_out_of_the_semantic_decoder() {
 fn f32_matches_f64_and_threads_do_not_change_the_bits() {
     let cfg = small_config();
     let (pyr, feats, targets) = scene(&cfg, 2500, 3);
+    let geo = Geometry::new(pyr.clone()).unwrap();
     let net64 = PanosterK::<f64>::new(&cfg, 5).unwrap();
     let net32: PanosterK<f32> = net64.cast();
     let step64 = || {
         let tape = Tape::new();
-        let out = net64.forward(Some(&tape), &pyr, &feats, Mode::Train).unwrap();
+        let out = net64.forward(Some(&tape), &geo, &feats, Mode::Train).unwrap();
         let loss = panoster_loss(&out.sem_logits, &out.inst_logits, &targets, &LossConfig::default()).unwrap();
         let g = tape.backward(&loss.total).unwrap();
         let grads: Vec<f64> =
@@ -210,7 +213,7 @@ fn f32_matches_f64_and_threads_do_not_change_the_bits() {
     };
     let (logits64, loss64, grads64) = step64();
     let tape = Tape::new();
-    let out = net32.forward(Some(&tape), &pyr, &feats.cast(), Mode::Train).unwrap();
+    let out = net32.forward(Some(&tape), &Geometry::new(pyr.clone()).unwrap(), &feats.cast(), Mode::Train).unwrap();
     let loss = panoster_loss(&out.sem_logits, &out.inst_logits, &targets, &LossConfig::default()).unwrap();
     let g = tape.backward(&loss.total).unwrap();
     let grads32: Vec<f64> = out
@@ -239,18 +242,19 @@ fn f32_matches_f64_and_threads_do_not_change_the_bits() {
 fn running_statistics_eval_mode_and_inference_without_a_tape() {
     let cfg = small_config();
     let (pyr, feats, _) = scene(&cfg, 2500, 4);
+    let geo = Geometry::new(pyr.clone()).unwrap();
     let mut net = PanosterK::<f32>::new(&cfg, 6).unwrap();
     let feats = feats.cast::<f32>();
     let rm = net.params().id("encoder.0.bn.running_mean").unwrap();
     assert_eq!(net.params().value(rm).max_abs(), 0.0);
-    let out = net.forward(None, &pyr, &feats, Mode::Train).unwrap();
+    let out = net.forward(None, &geo, &feats, Mode::Train).unwrap();
     let n_bn = net.params().iter().filter(|(_, p)| p.name.ends_with(".running_mean")).count();
     assert_eq!(out.buffer_updates.len(), 2 * n_bn);
     net.apply_buffer_updates(out.buffer_updates).unwrap();
     assert!(net.params().value(rm).max_abs() > 0.0);
     let _g = autograd::no_grad();
     let tape = Tape::new();
-    let eval = net.forward(Some(&tape), &pyr, &feats, Mode::Eval).unwrap();
+    let eval = net.forward(Some(&tape), &geo, &feats, Mode::Eval).unwrap();
     // Only the parameter leaves are on the tape: no op was recorded.
     assert!(eval.buffer_updates.is_empty());
     assert_eq!(tape.len(), net.params().trainable().len(), "no-grad inference records no op");
@@ -259,8 +263,12 @@ fn running_statistics_eval_mode_and_inference_without_a_tape() {
     assert_eq!(p.semantic.len(), pyr.points[0].len());
     assert!(p.semantic.iter().zip(&p.instance).all(|(&c, &i)| (c <= 8) == (i > 0) && i as usize <= cfg.clusters));
     // Wrong inputs are errors that say what is wrong.
-    let e = net.forward(None, &pyr, &Tensor::zeros(&[3, 2]), Mode::Eval).unwrap_err().to_string();
+    let e = net.forward(None, &geo, &Tensor::zeros(&[3, 2]), Mode::Eval).unwrap_err().to_string();
     assert!(e.contains("features of shape [3, 2]"), "{e}");
     let other = PanosterK::<f32>::new(&PanosterConfig { resnet_blocks: vec![1, 1], ..small_config() }, 0).unwrap();
-    assert!(other.forward(None, &pyr, &feats, Mode::Eval).unwrap_err().to_string().contains("2 layers"));
+    assert!(other
+        .forward(None, &Geometry::new(pyr.clone()).unwrap(), &feats, Mode::Eval)
+        .unwrap_err()
+        .to_string()
+        .contains("2 layers"));
 }

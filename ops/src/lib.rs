@@ -34,7 +34,9 @@ pub use calibration::calibrate_neighbor_limits;
 pub use error::{OpsError, Result};
 pub use grid_subsample::{grid_subsample, grid_subsample_points, Subsampled};
 pub use kernel_points::{conv_kernel_points, kernel_disposition, DispositionConfig};
-pub use kpconv::{kpconv, kpconv_forward, kpconv_grad_features, kpconv_grad_weights, KpConvGeometry};
+pub use kpconv::{
+    kpconv, kpconv_forward, kpconv_grad_features, kpconv_grad_weights, KpConvGeometry, SharedKpConvGeometry,
+};
 pub use max_pool::{max_pool, max_pool_backward, max_pool_forward};
 pub use nearest_upsample::{nearest_upsample, nearest_upsample_backward, nearest_upsample_forward};
 pub use neighbors::{radius_neighbors, NeighborList, SupportTree};

@@ -3,11 +3,11 @@
 //! `upsamples[0]`, gradient-checked end to end in f64 (fast mode) and compared in f32.
 
 use autograd::gradcheck::{check_f32_matches_f64, gradcheck, uniform, Options};
-use autograd::{Float, Result, Var};
+use autograd::{Float, Result, Tensor, Var};
 use bench_cases::synthetic_scan;
 use ops::{
     conv_kernel_points, grid_subsample_points, kernel_disposition, kpconv, max_pool, nearest_upsample,
-    DispositionConfig, NeighborList, Pyramid, PyramidConfig,
+    DispositionConfig, NeighborList, Pyramid, PyramidConfig, SharedKpConvGeometry,
 };
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -41,8 +41,8 @@ fn pts<T: Float>(p: &[[f32; 3]]) -> Arc<[[T; 3]]> {
     p.iter().map(|q| q.map(|c| T::from_f64(c as f64))).collect()
 }
 
-fn kps<T: Float>(p: &[[f64; 3]]) -> Arc<[[T; 3]]> {
-    p.iter().map(|q| q.map(T::from_f64)).collect()
+fn kps<T: Float>(p: &[[f64; 3]]) -> Tensor<T> {
+    Tensor::new(p.iter().flatten().map(|&v| T::from_f64(v)).collect(), &[p.len(), 3]).unwrap()
 }
 
 /// conv0 = kpconv(x, W0) on layer 0; coarse = kpconv_strided(conv0, W1) + max_pool(conv0) on layer 1;
@@ -50,8 +50,21 @@ fn kps<T: Float>(p: &[[f64; 3]]) -> Arc<[[T; 3]]> {
 fn block<T: Float>(s: &Setup, v: &[Var<T>]) -> Result<Var<T>> {
     let (p0, p1) = (pts::<T>(&s.pyr.points[0]), pts::<T>(&s.pyr.points[1]));
     let sigma = T::from_f64(s.sigma);
-    let conv0 = kpconv(&p0, &p0, &s.lists[0], &v[0], &v[1], &kps(&s.kp0), sigma)?;
-    let strided = kpconv(&p1, &p0, &s.lists[1], &conv0, &v[2], &kps(&s.kp1), sigma)?;
+    let same = SharedKpConvGeometry {
+        query_points: p0.clone(),
+        support_points: p0.clone(),
+        neighbors: s.lists[0].clone(),
+        kernel_points: kps(&s.kp0),
+        sigma,
+    };
+    let strided = SharedKpConvGeometry {
+        query_points: p1,
+        neighbors: s.lists[1].clone(),
+        kernel_points: kps(&s.kp1),
+        ..same.clone()
+    };
+    let conv0 = kpconv(&same, &v[0], &v[1])?;
+    let strided = kpconv(&strided, &conv0, &v[2])?;
     let coarse = strided.add(&max_pool(&conv0, &s.lists[1])?)?;
     conv0.add(&nearest_upsample(&coarse, &s.lists[2])?)
 }

@@ -20,7 +20,7 @@ fn run(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>, String> {
     let model = &model::PanosterK::<f32>::new(&cfg.model, cfg.run.seed).map_err(|e| e.to_string())?;
     let forward = || {
         let _g = autograd::no_grad();
-        model.forward(None, &sample.pyramid, &sample.features, model::Mode::Eval).map(|o| o.sem_logits.value().clone())
+        model.forward(None, &sample.geometry, &sample.features, model::Mode::Eval).map(|o| o.sem_logits.value().clone())
     };
     // One untimed pass: faer's per-thread workspaces and the pools are set up on first use.
     forward().map_err(|e| e.to_string())?;
@@ -37,7 +37,7 @@ fn run(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>, String> {
     let params = json!({
         "preset": preset,
         "points": sample.len(),
-        "layers": sample.pyramid.sizes(),
+        "layers": sample.geometry.sizes(),
         "scan": source,
         "parameters": model.num_parameters(),
         "peak_rss_mib": if rss_ok { peak_rss().map(|b| b as f64 / (1u64 << 20) as f64) } else { None },

@@ -100,7 +100,7 @@ fn run(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>, String> {
     let params = json!({
         "preset": preset,
         "points": sample.len(),
-        "layers": sample.pyramid.sizes(),
+        "layers": sample.geometry.sizes(),
         "scan": source,
         "cap_rule": "random subset to 80,000",
         "parameters": state.model.num_parameters(),

@@ -87,7 +87,7 @@ pub fn scan_gradient(
     let tape = Tape::<f32>::new();
     let out = state
         .model
-        .forward(Some(&tape), &sample.pyramid, &sample.features, Mode::Train)
+        .forward(Some(&tape), &sample.geometry, &sample.features, Mode::Train)
         .map_err(|e| other(e.to_string()))?;
     let terms = panoster_loss(&out.sem_logits, &out.inst_logits, &t, &cfg.loss).map_err(|e| other(e.to_string()))?;
     let total = terms.total.value().data()[0] as f64;

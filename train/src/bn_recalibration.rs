@@ -32,7 +32,7 @@ pub fn recalibrate(
     // The running-statistics updates of one training-mode pass (no tape).
     let updates = |m: &PanosterK<f32>, s: &ScanRef, sample: &Sample| -> Result<Vec<(ParamId, Tensor<f32>)>, String> {
         let _g = no_grad();
-        let out = m.forward(None, &sample.pyramid, &sample.features, Mode::Train);
+        let out = m.forward(None, &sample.geometry, &sample.features, Mode::Train);
         Ok(out.map_err(|e| format!("batch-norm recalibration on {}: {e}", s.velodyne.display()))?.buffer_updates)
     };
     // The running statistics are the buffers a training pass updates: zero them, so that an update

@@ -22,7 +22,7 @@ pub struct PointPredictions {
 pub fn predict_layer0(model: &PanosterK<f32>, sample: &Sample) -> Result<PointPredictions, String> {
     let _guard = no_grad();
     let out = model
-        .forward(None, &sample.pyramid, &sample.features, Mode::Eval)
+        .forward(None, &sample.geometry, &sample.features, Mode::Eval)
         .map_err(|e| format!("scan {:02}/{:06}: forward pass: {e}", sample.sequence, sample.frame))?;
     let p = panoptic_fusion(out.sem_logits.value(), out.inst_logits.value()).map_err(|e| e.to_string())?;
     Ok(PointPredictions { semantic: p.semantic.iter().map(|&c| c as u8).collect(), instance: p.instance })

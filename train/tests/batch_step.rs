@@ -69,7 +69,7 @@ fn bits(state: &TrainState, s: &Setup) -> Bits {
 fn reference_step(state: &mut TrainState, sample: &Sample, cfg: &TrainConfig, stats: &DatasetStats) {
     let t = targets(sample, cfg, stats).unwrap();
     let tape = Tape::<f32>::new();
-    let out = state.model.forward(Some(&tape), &sample.pyramid, &sample.features, model::Mode::Train).unwrap();
+    let out = state.model.forward(Some(&tape), &sample.geometry, &sample.features, model::Mode::Train).unwrap();
     let terms = model::loss::panoster_loss(&out.sem_logits, &out.inst_logits, &t, &cfg.loss).unwrap();
     let grads = tape.backward(&terms.total).unwrap();
     let g: Vec<Tensor<f32>> = out.params.gradients(state.model.params(), &grads).into_iter().map(|(_, g)| g).collect();

@@ -30,7 +30,7 @@ fn recalibrated_statistics_reproduce_batch_statistics() {
     let (sample, _) = eval_sample(&scans[0], &cfg, &pyr, false).unwrap();
     let logits = |m: &model::PanosterK<f32>, mode| {
         let _g = autograd::no_grad();
-        m.forward(None, &sample.pyramid, &sample.features, mode).unwrap().sem_logits.value().clone()
+        m.forward(None, &sample.geometry, &sample.features, mode).unwrap().sem_logits.value().clone()
     };
     let batch = logits(&state.model, model::Mode::Train);
     let gap =

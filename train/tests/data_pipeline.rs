@@ -48,12 +48,11 @@ fn loader_yields_the_direct_samples_whatever_the_threads() {
     for step in 2..6 {
         let a = loader.next_sample().unwrap();
         let b = one.install(|| train_sample(&scans, &cfg, &pyr, step)).unwrap();
-        assert_eq!(a.pyramid.points, b.pyramid.points, "step {step}");
-        assert_eq!(a.pyramid.neighbors, b.pyramid.neighbors);
+        assert_eq!(a.geometry, b.geometry, "step {step}");
         assert_eq!(a.features, b.features);
         assert_eq!((a.train_ids.clone(), a.labels.clone()), (b.train_ids.clone(), b.labels.clone()));
         assert!(a.len() <= 5000);
-        assert_ne!(a.pyramid.points[0], a.sensor_points, "augmented");
+        assert_ne!(a.geometry.points(0).unwrap(), a.sensor_points, "augmented");
         // Instance ids are 1..=G over the distinct thing labels of the scan.
         let mut ids: Vec<u32> = a.instance_ids.iter().copied().filter(|&i| i > 0).collect();
         ids.sort_unstable();
@@ -64,9 +63,9 @@ fn loader_yields_the_direct_samples_whatever_the_threads() {
     drop(loader);
     // A different step of the same epoch is another scan or another augmentation.
     let (s0, s1) = (train_sample(&scans, &cfg, &pyr, 0).unwrap(), train_sample(&scans, &cfg, &pyr, 1).unwrap());
-    assert_ne!(s0.pyramid.points[0], s1.pyramid.points[0]);
+    assert_ne!(s0.geometry.points(0).unwrap(), s1.geometry.points(0).unwrap());
     let (e, raw) = eval_sample(&scans[0], &cfg, &pyr, true).unwrap();
-    assert_eq!(e.pyramid.points[0], e.sensor_points, "no augmentation for evaluation");
+    assert_eq!(e.geometry.points(0).unwrap(), e.sensor_points, "no augmentation for evaluation");
     assert_eq!(raw.labels.len(), raw.xyz.len());
 }
 

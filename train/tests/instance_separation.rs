@@ -106,7 +106,7 @@ fn train_four_cars(coordinates: InstanceCoordinates, impurity: ImpurityForm) -> 
     // Batch statistics (one scan seen 150 times: its own statistics are what the running averages tend to).
     let out = {
         let _g = autograd::no_grad();
-        state.model.forward(None, &sample.pyramid, &sample.features, model::Mode::Train).unwrap()
+        state.model.forward(None, &sample.geometry, &sample.features, model::Mode::Train).unwrap()
     };
     let (semantic, instance) = (argmax_rows(out.sem_logits.value()), argmax_rows(out.inst_logits.value()));
     majority_ids(&sample, &semantic, &instance, cars)

@@ -1,11 +1,12 @@
 //! The point geometry of one forward pass, and the three geometric tape ops of `ops` (KPConv, max-pool,
 //! nearest upsample) applied on its layers.
 //!
-//! The tape's backward closures outlive the borrowed pyramid, so the points (converted to the float type
-//! of the network) and the neighbour lists are held here behind `Arc`s, copied once per forward pass.
+//! The tape's backward closures outlive a forward pass, so the points (converted to the float type of the
+//! network) and the neighbour lists are held here behind `Arc`s. The geometry is built once per sample
+//! (the data loader hands it over ready) and each forward pass borrows it; nothing is copied per pass.
 
 use autograd::{Error, Float, Result, Tensor, Var};
-use ops::{NeighborList, Pyramid};
+use ops::{NeighborList, Pyramid, SharedKpConvGeometry};
 use std::sync::Arc;
 
 /// Which neighbour list a KPConv of layer l reads.
@@ -18,7 +19,7 @@ pub enum Support {
 }
 
 /// Points and neighbour lists of every layer, ready for the tape ops.
-#[derive(Debug)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Geometry<T: Float> {
     points: Vec<Arc<[[T; 3]]>>,
     neighbors: Vec<Arc<NeighborList>>,
@@ -27,33 +28,57 @@ pub struct Geometry<T: Float> {
 }
 
 impl<T: Float> Geometry<T> {
-    /// The geometry of `pyramid`, which must have `layers` layers.
-    pub fn new(pyramid: &Pyramid, layers: usize) -> Result<Self> {
+    /// The geometry of `pyramid`, taken over without copying its neighbour lists (the points are
+    /// converted to `T` once). Errors when the lists do not match the point layers.
+    pub fn new(pyramid: Pyramid) -> Result<Self> {
         let l = pyramid.layers();
-        if l != layers
-            || pyramid.neighbors.len() != l
-            || pyramid.pools.len() + 1 != l
-            || pyramid.upsamples.len() + 1 != l
-        {
+        if l == 0 || pyramid.neighbors.len() != l || pyramid.pools.len() + 1 != l || pyramid.upsamples.len() + 1 != l {
             return Err(Error::new(
                 "Geometry",
                 format!(
-                    "the network has {layers} layers; the pyramid has {l} point layers, {} neighbour, {} pool and {} \
-                     upsample lists",
+                    "the pyramid has {l} point layers, {} neighbour, {} pool and {} upsample lists",
                     pyramid.neighbors.len(),
                     pyramid.pools.len(),
                     pyramid.upsamples.len()
                 ),
             ));
         }
-        let conv = |p: &Vec<[f32; 3]>| p.iter().map(|q| q.map(|v| T::from_f64(v as f64))).collect();
-        let arcs = |v: &[NeighborList]| v.iter().cloned().map(Arc::new).collect();
+        let conv = |p: Vec<[f32; 3]>| p.iter().map(|q| q.map(|v| T::from_f64(v as f64))).collect();
+        let arcs = |v: Vec<NeighborList>| v.into_iter().map(Arc::new).collect();
         Ok(Geometry {
-            points: pyramid.points.iter().map(conv).collect(),
-            neighbors: arcs(&pyramid.neighbors),
-            pools: arcs(&pyramid.pools),
-            upsamples: arcs(&pyramid.upsamples),
+            points: pyramid.points.into_iter().map(conv).collect(),
+            neighbors: arcs(pyramid.neighbors),
+            pools: arcs(pyramid.pools),
+            upsamples: arcs(pyramid.upsamples),
         })
+    }
+
+    /// Number of point layers.
+    pub fn layers(&self) -> usize {
+        self.points.len()
+    }
+
+    /// Errors unless the geometry has `layers` layers (what the network `who` expects).
+    pub fn check_layers(&self, who: &str, layers: usize) -> Result<()> {
+        if self.layers() == layers {
+            return Ok(());
+        }
+        Err(Error::new(who, format!("the network has {layers} layers; the geometry has {}", self.layers())))
+    }
+
+    /// Number of points per layer.
+    pub fn sizes(&self) -> Vec<usize> {
+        self.points.iter().map(|p| p.len()).collect()
+    }
+
+    /// The points of layer `l` (in `T`, as the network sees them).
+    pub fn points(&self, l: usize) -> Result<&[[T; 3]]> {
+        Ok(&**Self::get("Geometry", "points", &self.points, l)?)
+    }
+
+    /// `neighbors[l]`: `[N_l, H_l]` over layer l.
+    pub fn neighbors(&self, l: usize) -> Result<&NeighborList> {
+        Ok(&**Self::get("Geometry", "neighbour list", &self.neighbors, l)?)
     }
 
     /// Number of points of layer `l`.
@@ -68,8 +93,9 @@ impl<T: Float> Geometry<T> {
         v.get(l).ok_or_else(|| Error::new(op, format!("no {what} for layer {l} ({} in the pyramid)", v.len())))
     }
 
-    /// KPConv of features `x [N_l, Cin]` with weights `w [K, Cin, Cout]` and kernel points `[K, 3]`,
-    /// onto the layer-l queries (`Same`) or the layer-(l+1) queries (`Pool`).
+    /// KPConv of features `x [N_l, Cin]` with weights `w [K, Cin, Cout]` and kernel points `[K, 3]` (the
+    /// layer's own tensor, shared, not copied), onto the layer-l queries (`Same`) or the layer-(l+1) queries
+    /// (`Pool`).
     pub fn kpconv(
         &self,
         layer: usize,
@@ -87,11 +113,14 @@ impl<T: Float> Geometry<T> {
                 (Self::get(OP, "points", &self.points, layer + 1)?, Self::get(OP, "pool list", &self.pools, layer)?)
             }
         };
-        if kernel_points.rank() != 2 || kernel_points.shape()[1] != 3 {
-            return Err(Error::new(OP, format!("kernel points of shape {:?}, expected [K, 3]", kernel_points.shape())));
-        }
-        let kp: Arc<[[T; 3]]> = kernel_points.data().chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
-        ops::kpconv(q, s, nb, x, w, &kp, sigma)
+        let shared = SharedKpConvGeometry {
+            query_points: q.clone(),
+            support_points: s.clone(),
+            neighbors: nb.clone(),
+            kernel_points: kernel_points.clone(),
+            sigma,
+        };
+        ops::kpconv(&shared, x, w)
     }
 
     /// Max-pool of layer-l features `[N_l, C]` onto layer l+1 over `pools[l]` (shadow slots read as 0).
@@ -140,20 +169,25 @@ mod tests {
         for support in [Support::Same, Support::Pool] {
             let inputs = vec![uniform(&[n0, 3], -1.0, 1.0, 3), uniform(&[15, 3, 4], -0.5, 0.5, 4)];
             check_op!("kpconv", inputs, |v| {
-                let geo = Geometry::new(&pyr, 2)?;
+                let geo = Geometry::new(pyr.clone())?;
                 geo.kpconv(0, support, &kp.cast(), autograd::Float::from_f64(0.12), &v[0], &v[1])
             })
             .unwrap();
         }
-        check_op!("max_pool", vec![uniform(&[n0, 5], -1.0, 1.0, 5)], |v| Geometry::new(&pyr, 2)?.max_pool(0, &v[0]))
-            .unwrap();
-        check_op!("nearest_upsample", vec![uniform(&[n1, 5], -1.0, 1.0, 6)], |v| Geometry::new(&pyr, 2)?
+        check_op!("max_pool", vec![uniform(&[n0, 5], -1.0, 1.0, 5)], |v| Geometry::new(pyr.clone())?
+            .max_pool(0, &v[0]))
+        .unwrap();
+        check_op!("nearest_upsample", vec![uniform(&[n1, 5], -1.0, 1.0, 6)], |v| Geometry::new(pyr.clone())?
             .upsample(0, &v[0]))
         .unwrap();
-        let geo = Geometry::<f32>::new(&pyr, 2).unwrap();
+        let geo = Geometry::<f32>::new(pyr.clone()).unwrap();
         let x = Var::constant(Tensor::zeros(&[n0 + 1, 3]));
         let w = Var::constant(Tensor::zeros(&[15, 3, 4]));
         assert!(geo.kpconv(0, Support::Same, &kp.cast(), 0.12, &x, &w).is_err());
-        assert!(Geometry::<f32>::new(&pyr, 3).unwrap_err().to_string().contains("3 layers"));
+        assert!(geo.check_layers("net", 3).unwrap_err().to_string().contains("the network has 3 layers"));
+        assert_eq!(geo.sizes(), vec![n0, n1]);
+        let mut cut = pyr.clone();
+        cut.pools.clear();
+        assert!(Geometry::<f32>::new(cut).unwrap_err().to_string().contains("0 pool"));
     }
 }

@@ -33,9 +33,9 @@ fn unit_disposition(k: usize) -> Result<Vec<[f64; 3]>> {
 }
 
 /// Points `[N, 3]` divided by `scale` (the instance head's coordinate input).
-fn scaled_coordinates<T: Float>(points: &[[f32; 3]], scale: f64) -> Result<Tensor<T>> {
+fn scaled_coordinates<T: Float>(points: &[[T; 3]], scale: f64) -> Result<Tensor<T>> {
     let inv = 1.0 / scale;
-    let data = points.iter().flat_map(|p| p.map(|v| T::from_f64(v as f64 * inv))).collect();
+    let data = points.iter().flat_map(|p| p.map(|v| T::from_f64(v.to_f64() * inv))).collect();
     Tensor::new(data, &[points.len(), 3])
 }
 
@@ -115,19 +115,19 @@ impl<T: Float> PanosterK<T> {
         }
     }
 
-    /// Forward pass over `pyramid` with input features `[N_0, in_features]`. With a tape the parameters
+    /// Forward pass over a sample's geometry with input features `[N_0, in_features]`. With a tape the parameters
     /// are its leaves (training); without one nothing is recorded (use inside `autograd::no_grad()` for
     /// inference). `mode` selects batch statistics (train) or running statistics (eval) in batch norm.
     pub fn forward(
         &self,
         tape: Option<&Tape<T>>,
-        pyramid: &ops::Pyramid,
+        geo: &Geometry<T>,
         features: &Tensor<T>,
         mode: Mode,
     ) -> Result<Outputs<T>> {
         let params = self.store.bind(tape);
         let x = Var::constant(features.clone());
-        let (sem_logits, inst_logits, buffer_updates) = self.forward_bound(&params, pyramid, &x, mode)?;
+        let (sem_logits, inst_logits, buffer_updates) = self.forward_bound(&params, geo, &x, mode)?;
         Ok(Outputs { sem_logits, inst_logits, params, buffer_updates })
     }
 
@@ -136,11 +136,11 @@ impl<T: Float> PanosterK<T> {
     pub fn forward_bound(
         &self,
         params: &Bound<T>,
-        pyramid: &ops::Pyramid,
+        geo: &Geometry<T>,
         features: &Var<T>,
         mode: Mode,
     ) -> Result<(Var<T>, Var<T>, BufferUpdates<T>)> {
-        let geo = Geometry::new(pyramid, self.cfg.layers())?;
+        geo.check_layers("PanosterK::forward", self.cfg.layers())?;
         let n0 = geo.layer_len(0)?;
         if features.shape() != [n0, self.cfg.in_features] {
             return Err(Error::new(
@@ -153,16 +153,16 @@ impl<T: Float> PanosterK<T> {
             ));
         }
         let ctx = Context::new(params, mode);
-        let enc = self.encoder.forward(&ctx, &geo, features)?;
-        let sem = self.sem_decoder.forward(&ctx, &geo, &enc)?;
-        let inst = self.inst_decoder.forward(&ctx, &geo, &enc)?;
+        let enc = self.encoder.forward(&ctx, geo, features)?;
+        let sem = self.sem_decoder.forward(&ctx, geo, &enc)?;
+        let inst = self.inst_decoder.forward(&ctx, geo, &enc)?;
         let sem_logits = self.sem_head.forward(&ctx, &sem)?;
         // The paper's dashed line: instance losses do not train the semantic decoder through this skip.
         let sem_skip = if self.cfg.detach_semantic_skip { sem.detach() } else { sem };
         let head_in = match self.cfg.instance_coordinates {
             InstanceCoordinates::None => concat(&[&sem_skip, &inst], 1)?,
             InstanceCoordinates::Absolute => {
-                let xyz = scaled_coordinates::<T>(&pyramid.points[0], self.cfg.instance_coordinate_scale)?;
+                let xyz = scaled_coordinates::<T>(geo.points(0)?, self.cfg.instance_coordinate_scale)?;
                 concat(&[&sem_skip, &inst, &Var::constant(xyz)], 1)?
             }
         };

@@ -21,7 +21,7 @@ mod op;
 
 pub use backward::{kpconv_grad_features, kpconv_grad_weights};
 pub use forward::kpconv_forward;
-pub use op::kpconv;
+pub use op::{kpconv, SharedKpConvGeometry};
 
 use crate::error::{check_finite_points, check_len, OpsError, Result};
 use crate::neighbors::NeighborList;

@@ -37,7 +37,8 @@ pub fn scan_for_step(seed: u64, step: u64, n: usize) -> usize {
     order[(step % n as u64) as usize]
 }
 
-/// The training sample of `step`: its scan cropped, subsampled, capped and augmented, with its pyramid.
+/// The training sample of `step`: its scan cropped, subsampled, capped and augmented, with its geometry
+/// (the pyramid, ready for the forward pass) built here in the loader thread.
 pub fn train_sample(
     scans: &[ScanRef],
     cfg: &TrainConfig,

@@ -1,4 +1,5 @@
-//! One network input: the pyramid of the (augmented) layer-0 points, the input features and the targets.
+//! One network input: the geometry (pyramid) of the (augmented) layer-0 points, ready for the forward
+//! pass, the input features and the targets.
 
 use super::augment::{augment_points, draw};
 use super::prepare::Prepared;
@@ -17,8 +18,9 @@ pub struct Sample {
     pub sequence: u32,
     /// Frame of the scan.
     pub frame: u32,
-    /// Pyramid over the layer-0 points as the network sees them (augmented in training).
-    pub pyramid: ops::Pyramid,
+    /// The pyramid over the layer-0 points as the network sees them (augmented in training), built once
+    /// here (in the loader's thread) for every forward pass over this sample.
+    pub geometry: model::Geometry<f32>,
     /// Input features `[N_0, features.dim()]`.
     pub features: Tensor<f32>,
     /// Layer-0 points in the sensor frame, not augmented (for mapping predictions back to raw points).
@@ -98,11 +100,12 @@ pub fn build_sample(
     }
     let features = Tensor::new(f, &[n, dim]).map_err(|e| format!("{what}: {e}"))?;
     let pyramid = ops::Pyramid::build(net_points, pyramid_cfg).map_err(|e| format!("{what}: {e}"))?;
+    let geometry = model::Geometry::new(pyramid).map_err(|e| format!("{what}: {e}"))?;
     let (train_ids, instance_ids, unknown_ids) = targets_of_labels(&p.labels);
     Ok(Sample {
         sequence,
         frame,
-        pyramid,
+        geometry,
         features,
         sensor_points: p.points,
         train_ids,
@@ -140,10 +143,10 @@ mod tests {
         assert_eq!(s.features.shape(), &[400, 3]);
         assert_eq!(&s.features.data()[..3], &[1.0, 0.5, if s.features.data()[2] == 0.0 { 0.0 } else { 0.25 }]);
         assert_eq!(s.sensor_points, pts);
-        assert_ne!(s.pyramid.points[0], pts, "training coordinates are augmented");
+        assert_ne!(s.geometry.points(0).unwrap(), pts, "training coordinates are augmented");
         assert_eq!(s.train_ids, vec![9; 400]);
         let plain = build_sample(p, (8, 3), Features::Z, None, &pc).unwrap();
-        assert_eq!(plain.pyramid.points[0], pts);
+        assert_eq!(plain.geometry.points(0).unwrap(), pts);
         assert_eq!(plain.features.shape(), &[400, 2]);
     }
 }
