@@ -108,7 +108,7 @@ fn predictions_may_live_under_their_own_root() {
     }
     assert_eq!(got, want);
     // Without --predictions it looks beside labels/, where there are none.
-    let err = evaluate_dataset(&data, None, &[8], 50, &|| {}).unwrap_err();
+    let err = evaluate_dataset(&data, None, &[8], 50, &|| {}).unwrap_err().to_string();
     assert!(err.contains("predictions") && err.contains("labels"), "{err}");
 }
 
@@ -118,16 +118,16 @@ fn a_missing_or_extra_file_is_an_error_naming_both() {
     write_dataset(&dir.0, &dir.0, 8, 3);
     let pred = seq_dir(&dir.0, 8).join("predictions").join("000001.label");
     std::fs::remove_file(&pred).unwrap();
-    let err = evaluate_dataset(&dir.0, None, &[8], 50, &|| {}).unwrap_err();
+    let err = evaluate_dataset(&dir.0, None, &[8], 50, &|| {}).unwrap_err().to_string();
     assert!(err.contains("predictions/000001.label"), "{err}");
     assert!(err.contains("labels/000001.label"), "{err}");
     // A prediction whose gt is missing is an error too (the official script would mis-pair them).
     write_labels(&pred, &[l(40, 0)]).unwrap();
     write_labels(seq_dir(&dir.0, 8).join("predictions").join("000009.label"), &[1]).unwrap();
-    let err = evaluate_dataset(&dir.0, None, &[8], 50, &|| {}).unwrap_err();
+    let err = evaluate_dataset(&dir.0, None, &[8], 50, &|| {}).unwrap_err().to_string();
     assert!(err.contains("000009.label") && err.contains("without ground truth"), "{err}");
     // A sequence of the split that is not there.
-    let err = evaluate_dataset(&dir.0, None, &[9], 50, &|| {}).unwrap_err();
+    let err = evaluate_dataset(&dir.0, None, &[9], 50, &|| {}).unwrap_err().to_string();
     assert!(err.contains("sequences/09/labels"), "{err}");
 }
 
@@ -137,18 +137,18 @@ fn a_point_count_mismatch_is_an_error_naming_both() {
     write_dataset(&dir.0, &dir.0, 8, 3);
     let pred = seq_dir(&dir.0, 8).join("predictions").join("000002.label");
     write_labels(&pred, &[l(40, 0); 10]).unwrap();
-    let err = evaluate_dataset(&dir.0, None, &[8], 50, &|| {}).unwrap_err();
+    let err = evaluate_dataset(&dir.0, None, &[8], 50, &|| {}).unwrap_err().to_string();
     assert!(err.contains("predictions/000002.label") && err.contains("labels/000002.label"), "{err}");
     assert!(err.contains("10 labels"), "{err}");
     // gt labels that disagree with the scan's point count.
     let (gt, p) = labels_of(2, 50);
     write_labels(&pred, &p).unwrap();
     write_labels(seq_dir(&dir.0, 8).join("labels").join("000002.label"), &gt).unwrap();
-    let err = evaluate_dataset(&dir.0, None, &[8], 50, &|| {}).unwrap_err();
+    let err = evaluate_dataset(&dir.0, None, &[8], 50, &|| {}).unwrap_err().to_string();
     assert!(err.contains("velodyne/000002.bin") && err.contains("labels/000002.label"), "{err}");
     // A truncated label file.
     std::fs::write(&pred, [0u8; 7]).unwrap();
-    let err = evaluate_dataset(&dir.0, None, &[8], 50, &|| {}).unwrap_err();
+    let err = evaluate_dataset(&dir.0, None, &[8], 50, &|| {}).unwrap_err().to_string();
     assert!(err.contains("predictions/000002.label") && err.contains("multiple of 4"), "{err}");
 }
 

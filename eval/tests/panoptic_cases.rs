@@ -272,7 +272,7 @@ fn merge_equals_sequential_adding() {
 #[test]
 fn bad_input_is_an_error_and_unknown_ids_are_counted() {
     let mut e = PanopticEval::new(50);
-    let err = e.add_scan(&[1, 2, 3], &[1, 2]).unwrap_err();
+    let err = e.add_scan(&[1, 2, 3], &[1, 2]).unwrap_err().to_string();
     assert!(err.contains("3 labels") && err.contains("has 2"), "{err}");
     // Raw 9 (unmapped) and 400 (beyond the official table) in gt are ignored; in pred they are "unlabeled".
     e.add_scan(&[l(9, 0), l(400, 0), l(10, 1)], &[l(10, 1), l(10, 1), l(400, 2)]).unwrap();

@@ -166,12 +166,12 @@ fn bad_input_is_an_error_and_changes_nothing() {
     let pts = vec![[0.0f32, 0.0, 0.0], [1.0, f32::NAN, 0.0]];
     let mut sem = vec![1u8, 1];
     let mut inst = vec![1u32, 1];
-    let err = apply(&PostConfig::default(), &pts, &mut sem, &mut inst).unwrap_err();
+    let err = apply(&PostConfig::default(), &pts, &mut sem, &mut inst).unwrap_err().to_string();
     assert!(err.contains("point 1") && err.contains("non-finite"), "{err}");
-    let err = apply(&PostConfig::default(), &pts[..1], &mut sem, &mut inst).unwrap_err();
+    let err = apply(&PostConfig::default(), &pts[..1], &mut sem, &mut inst).unwrap_err().to_string();
     assert!(err.contains("1 points but 2"), "{err}");
     let mut sem = vec![20u8, 1];
-    let err = apply(&PostConfig::default(), &[[0.0; 3]; 2], &mut sem, &mut inst).unwrap_err();
+    let err = apply(&PostConfig::default(), &[[0.0; 3]; 2], &mut sem, &mut inst).unwrap_err().to_string();
     assert!(err.contains("training id 20"), "{err}");
     assert_eq!(inst, vec![1, 1]);
     // Empty scans are fine.

@@ -314,7 +314,7 @@ fn bench_scoring(ctx: &Ctx) -> Result<Vec<Measurement>, String> {
                 let mut e = PanopticEval::new(DEFAULT_MIN_POINTS);
                 e.add_scan(g, p).map(|_| e)
             })
-            .collect::<Result<_, String>>()?;
+            .collect::<Result<_, eval::EvalError>>()?;
         Ok(per_scan.len())
     };
     // The three measurements alternate, one run each per round, so that a change in the machine's load
@@ -333,7 +333,7 @@ fn bench_scoring(ctx: &Ctx) -> Result<Vec<Measurement>, String> {
         tr.push(t);
         cr.push(c);
         let (t, c) =
-            timed(&once, || evaluate_pairs(&pairs, DEFAULT_MIN_POINTS, &|| {}).map_err(|e| err = Some(e)).ok());
+            timed(&once, || evaluate_pairs(&pairs, DEFAULT_MIN_POINTS, &|| {}).map_err(|e| err = Some(e.into())).ok());
         tb.push(t);
         cb.push(c);
         let (t, c) = timed(&once, || score_in_memory().map_err(|e| err = Some(e)).ok());

@@ -96,9 +96,12 @@ impl PanopticEval {
 
     /// Adds one scan: `gt` and `pred` are whole 32-bit labels (raw id low 16 bits, instance high 16),
     /// one per point, in the same order. Errors when their lengths differ.
-    pub fn add_scan(&mut self, gt: &[u32], pred: &[u32]) -> Result<(), String> {
+    pub fn add_scan(&mut self, gt: &[u32], pred: &[u32]) -> crate::Result<()> {
         if gt.len() != pred.len() {
-            return Err(format!("ground truth has {} labels but the prediction has {}", gt.len(), pred.len()));
+            return Err(crate::EvalError::invalid(
+                "panoptic scan",
+                format!("ground truth has {} labels but the prediction has {}", gt.len(), pred.len()),
+            ));
         }
         let pairs = pair_histogram(gt, pred);
         self.add_pairs(&pairs);
@@ -166,11 +169,14 @@ impl PanopticEval {
     /// Adds another accumulator's counts (its scans come after ours). Integer counts are exact; the IoU
     /// sums are floats, so merge in a fixed order (e.g. sorted scan order) for bit-identical results.
     /// Errors when the two were made with different `min_points`.
-    pub fn merge(&mut self, other: &PanopticEval) -> Result<(), String> {
+    pub fn merge(&mut self, other: &PanopticEval) -> crate::Result<()> {
         if other.min_points != self.min_points {
-            return Err(format!(
-                "cannot merge panoptic accumulators with min_points {} and {}",
-                self.min_points, other.min_points
+            return Err(crate::EvalError::invalid(
+                "panoptic merge",
+                format!(
+                    "cannot merge panoptic accumulators with min_points {} and {}",
+                    self.min_points, other.min_points
+                ),
             ));
         }
         for c in 0..NUM_TRAIN_IDS {

@@ -19,7 +19,7 @@ pub fn relabel_cyclists(
     points: &[[f32; 3]],
     sem: &mut [u8],
     inst: &mut [u32],
-) -> Result<usize, String> {
+) -> crate::Result<usize> {
     let of = |c: u8| -> Vec<[f32; 3]> { (0..sem.len()).filter(|&i| sem[i] == c).map(|i| points[i]).collect() };
     let bicycles = PointTree::new(&of(BICYCLE), "post_cyclists: bicycle points")?;
     let motorcycles = PointTree::new(&of(MOTORCYCLE), "post_cyclists: motorcycle points")?;

@@ -9,9 +9,9 @@ use rayon::prelude::*;
 /// A point is a core point when at least `min_samples` points (itself included, as in scikit-learn)
 /// lie within `eps`. With `min_samples <= 1` every point is core and the clusters are the connected
 /// components of the `eps`-neighbourhood graph. Errors on non-finite coordinates.
-pub fn dbscan(points: &[[f32; 3]], eps: f32, min_samples: usize) -> Result<Vec<Option<u32>>, String> {
+pub fn dbscan(points: &[[f32; 3]], eps: f32, min_samples: usize) -> crate::Result<Vec<Option<u32>>> {
     if !(eps.is_finite() && eps >= 0.0) {
-        return Err(format!("dbscan: eps must be a finite distance >= 0, got {eps}"));
+        return Err(crate::EvalError::invalid("dbscan", format!("eps must be a finite distance >= 0, got {eps}")));
     }
     let tree = PointTree::new(points, "dbscan")?;
     // Neighbour lists in parallel (each is sorted by index, so the result does not depend on threads).
@@ -81,7 +81,7 @@ mod tests {
     #[test]
     fn bad_and_empty_input() {
         assert!(dbscan(&[], 0.5, 2).unwrap().is_empty());
-        let err = dbscan(&[[0.0, f32::NAN, 0.0]], 0.5, 2).unwrap_err();
+        let err = dbscan(&[[0.0, f32::NAN, 0.0]], 0.5, 2).unwrap_err().to_string();
         assert!(err.contains("point 0") && err.contains("non-finite"), "{err}");
         assert!(dbscan(&[[0.0; 3]], f32::NAN, 2).is_err());
     }

@@ -14,7 +14,7 @@ pub fn merge_instances(
     points: &[[f32; 3]],
     sem: &[u8],
     inst: &mut [u32],
-) -> Result<usize, String> {
+) -> crate::Result<usize> {
     let all = thing_instances(sem, inst);
     let mut merged = 0usize;
     for class in 1..=NUM_THINGS as u8 {

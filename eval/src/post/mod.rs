@@ -24,6 +24,7 @@ pub use spatial::PointTree;
 pub use splitter::split_instances;
 
 use crate::kitti::NUM_TRAIN_IDS;
+use crate::{EvalError, Result};
 
 /// What [`apply`] changed.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -44,20 +45,29 @@ pub fn apply(
     points: &[[f32; 3]],
     sem_train_ids: &mut [u8],
     instance_ids: &mut [u32],
-) -> Result<PostStats, String> {
+) -> Result<PostStats> {
     if sem_train_ids.len() != points.len() || instance_ids.len() != points.len() {
-        return Err(format!(
-            "post-processing: {} points but {} semantic ids and {} instance ids",
-            points.len(),
-            sem_train_ids.len(),
-            instance_ids.len()
+        return Err(EvalError::invalid(
+            "post-processing",
+            format!(
+                "{} points but {} semantic ids and {} instance ids",
+                points.len(),
+                sem_train_ids.len(),
+                instance_ids.len()
+            ),
         ));
     }
     if let Some(i) = sem_train_ids.iter().position(|&c| c as usize >= NUM_TRAIN_IDS) {
-        return Err(format!("post-processing: point {i} has training id {} (expected 0..=19)", sem_train_ids[i]));
+        return Err(EvalError::invalid(
+            "post-processing",
+            format!("point {i} has training id {} (expected 0..=19)", sem_train_ids[i]),
+        ));
     }
     if let Some(i) = points.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
-        return Err(format!("post-processing: point {i} has a non-finite coordinate {:?}", points[i]));
+        return Err(EvalError::invalid(
+            "post-processing",
+            format!("point {i} has a non-finite coordinate {:?}", points[i]),
+        ));
     }
     let mut stats = PostStats::default();
     if cfg.cyclists.enabled {

@@ -11,12 +11,16 @@ pub struct PointTree {
 
 impl PointTree {
     /// Builds the tree; errors on non-finite coordinates (which a k-d tree cannot order).
-    pub fn new(points: &[[f32; 3]], what: &str) -> Result<Self, String> {
+    pub fn new(points: &[[f32; 3]], what: &'static str) -> crate::Result<Self> {
         if let Some(i) = points.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
-            return Err(format!("{what}: point {i} has a non-finite coordinate {:?}", points[i]));
+            return Err(crate::EvalError::invalid(
+                what,
+                format!("point {i} has a non-finite coordinate {:?}", points[i]),
+            ));
         }
-        let tree = ImmutableKdTree::new_from_slice(points)
-            .map_err(|e| format!("{what}: cannot build a k-d tree of {} points: {e:?}", points.len()))?;
+        let tree = ImmutableKdTree::new_from_slice(points).map_err(|e| {
+            crate::EvalError::invalid(what, format!("cannot build a k-d tree of {} points: {e:?}", points.len()))
+        })?;
         Ok(PointTree { tree, len: points.len() })
     }
 

@@ -14,7 +14,7 @@ pub fn split_instances(
     points: &[[f32; 3]],
     sem: &[u8],
     inst: &mut [u32],
-) -> Result<usize, String> {
+) -> crate::Result<usize> {
     let mut next_id = inst.iter().copied().max().unwrap_or(0).saturating_add(1);
     let mut made = 0usize;
     for ((class, _id), idx) in thing_instances(sem, inst) {
@@ -53,7 +53,7 @@ pub fn split_instances(
 }
 
 /// Gives each DBSCAN noise point the cluster of its nearest clustered point (all noise: one cluster 0).
-fn attach_noise(pts: &[[f32; 3]], labels: Vec<Option<u32>>) -> Result<Vec<u32>, String> {
+fn attach_noise(pts: &[[f32; 3]], labels: Vec<Option<u32>>) -> crate::Result<Vec<u32>> {
     let clustered: Vec<usize> = (0..pts.len()).filter(|&i| labels[i].is_some()).collect();
     if clustered.is_empty() {
         return Ok(vec![0; pts.len()]);
