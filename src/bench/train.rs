@@ -224,7 +224,7 @@ fn run(ctx: &Ctx, name: &str, preset: &str, first_dl: Option<f64>) -> Result<Vec
         "preset": preset,
         "first_dl": cfg.model.first_dl,
         "points": sample.len(),
-        "layers": sample.pyramid.sizes(),
+        "layers": sample.geometry.sizes(),
         "scan": source,
         "cap_rule": "random subset to 80,000",
         "parameters": state.model.num_parameters(),
