@@ -2,6 +2,7 @@
 //! training ids, ground-truth thing objects, and the cross-entropy weight of every point.
 
 use autograd::{Error, Result};
+use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
@@ -73,6 +74,38 @@ impl Objects {
             object_of: object_of.into(),
             sizes: by_label.values().copied().collect(),
             labels: by_label.keys().copied().collect(),
+        })
+    }
+
+    /// The objects with at least `min_points` points, in the same order (all of them, shared, when none is
+    /// smaller); points of the others belong to no object.
+    pub fn at_least(&self, min_points: usize) -> Cow<'_, Objects> {
+        if self.sizes.iter().all(|&n| n >= min_points) {
+            return Cow::Borrowed(self);
+        }
+        let mut rank = vec![u32::MAX; self.len()];
+        let mut kept = 0;
+        for (r, &n) in rank.iter_mut().zip(&self.sizes) {
+            if n >= min_points {
+                *r = kept;
+                kept += 1;
+            }
+        }
+        let (mut points, mut object_of) = (Vec::new(), Vec::new());
+        for (&p, &o) in self.points.iter().zip(self.object_of.iter()) {
+            if rank[o as usize] != u32::MAX {
+                points.push(p);
+                object_of.push(rank[o as usize]);
+            }
+        }
+        fn keep<X: Copy>(v: &[X], rank: &[u32]) -> Vec<X> {
+            v.iter().zip(rank).filter(|(_, &r)| r != u32::MAX).map(|(x, _)| *x).collect()
+        }
+        Cow::Owned(Objects {
+            points: points.into(),
+            object_of: object_of.into(),
+            sizes: keep(&self.sizes, &rank),
+            labels: keep(&self.labels, &rank),
         })
     }
 
@@ -166,6 +199,21 @@ mod tests {
         assert_eq!(&*t.objects.points, &[0, 1, 4, 5, 6]);
         assert_eq!(t.objects.index_per_point(7), vec![2, 2, -1, -1, 1, 2, 0]);
         assert_eq!(&*t.ce_weights, &[2.0, 2.0, 1.0, 0.0, 3.0, 2.0, 6.0]);
+    }
+
+    #[test]
+    fn objects_below_a_size_leave_the_instance_targets() {
+        // Objects: car A (3 points), person B (1 point), car C (2 points), in label order C, B, A.
+        let ids = [1, 1, 9, 6, 1, 1, 1];
+        let labels = [0x0005_000a, 0x0005_000a, 40, 0x0002_001e, 0x0005_000a, 0x0001_000a, 0x0001_000a];
+        let o = Objects::from_labels(&ids, &labels).unwrap();
+        assert!(matches!(o.at_least(1), Cow::Borrowed(_)));
+        let two = o.at_least(2);
+        assert_eq!(two.labels, vec![0x0001_000a, 0x0005_000a]);
+        assert_eq!(two.sizes, vec![2, 3]);
+        assert_eq!(&*two.points, &[0, 1, 4, 5, 6]);
+        assert_eq!(two.index_per_point(7), vec![1, 1, -1, -1, 1, 0, 0]);
+        assert!(o.at_least(4).is_empty());
     }
 
     #[test]

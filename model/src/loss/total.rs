@@ -34,6 +34,10 @@ pub struct LossConfig {
     pub small_instance_points: usize,
     /// Cross-entropy weight multiplier on points of small objects (3).
     pub small_instance_factor: f64,
+    /// Objects with fewer points than this (after subsampling) are left out of the soft confusion matrix
+    /// of the instance losses (0 = every object, the paper). Beyond the paper: docs/clustering.md.
+    #[serde(default)]
+    pub instance_min_points: usize,
 }
 
 impl LossConfig {
@@ -54,6 +58,7 @@ impl Default for LossConfig {
             fragment_columns: FragmentColumns::All,
             small_instance_points: SmallInstanceRule::default().min_points,
             small_instance_factor: SmallInstanceRule::default().factor,
+            instance_min_points: 0,
         }
     }
 }
@@ -94,12 +99,13 @@ pub fn panoster_loss<T: Float>(
     let (ce_v, lov_v) = (item(&ce), item(&lov));
     let mut total = ce.add(&lov)?.mul_scalar(cfg.semantic);
     let (mut imp_v, mut fr_v) = (0.0, 0.0);
-    if !targets.objects.is_empty() {
-        let s = soft_confusion(inst_logits, &targets.objects)?;
+    let objects = targets.objects.at_least(cfg.instance_min_points);
+    if !objects.is_empty() {
+        let s = soft_confusion(inst_logits, &objects)?;
         let imp = impurity_of(&s, cfg.impurity_form)?;
         let active = match cfg.fragment_columns {
             FragmentColumns::All => None,
-            FragmentColumns::Active => Some(active_columns(inst_logits, &targets.objects)?),
+            FragmentColumns::Active => Some(active_columns(inst_logits, &objects)?),
         };
         let fr = fragmentation(&s, active.as_deref(), cfg.fragment_division)?;
         (imp_v, fr_v) = (item(&imp), item(&fr));
@@ -111,7 +117,7 @@ pub fn panoster_loss<T: Float>(
         lovasz: lov_v,
         impurity: imp_v,
         fragmentation: fr_v,
-        objects: targets.objects.len(),
+        objects: objects.len(),
     })
 }
 
