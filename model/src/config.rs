@@ -106,15 +106,18 @@ impl PanosterConfig {
 
     /// A small network for quick runs on 2 cores, the network of `panoster train --preset tiny`: the same
     /// 5-layer structure with one `resnetb` per layer, 16 channels at layer 0 (256 at layer 4) and
-    /// 32-channel heads, 328,687 parameters. A small budget takes a coarser first grid rather than a random
+    /// 32-channel heads, 328,783 parameters. A small budget takes a coarser first grid rather than a random
     /// subset, which would thin the neighbourhoods (docs/decisions.md item 9):
-    /// dl_0 = 0.2 m gives about 21k points per 50 m synthetic scan.
+    /// dl_0 = 0.2 m gives about 21k points per 50 m synthetic scan. Beyond the paper, the instance head also
+    /// sees each point's coordinates (/ 10 m): in the 1,600-step run it lifted RQ_th and car RQ without
+    /// post-processing by more than the spread of two seeds (docs/clustering.md).
     pub fn tiny() -> Self {
         PanosterConfig {
             first_features: 16,
             resnet_blocks: vec![1, 1, 1, 1, 1],
             head_features: 32,
             first_dl: 0.2,
+            instance_coordinates: InstanceCoordinates::Absolute,
             ..Self::paper()
         }
     }
@@ -124,7 +127,14 @@ impl PanosterConfig {
         match preset {
             Preset::Tiny => Self::tiny(),
             Preset::Paper => Self::paper(),
-            Preset::TinyS => PanosterConfig { arch: Arch::Salsanext, ..Self::tiny() },
+            Preset::TinyS => {
+                // PanosterS's head takes no coordinates (docs/clustering.md measured them for K only).
+                PanosterConfig {
+                    arch: Arch::Salsanext,
+                    instance_coordinates: InstanceCoordinates::None,
+                    ..Self::tiny()
+                }
+            }
             Preset::PaperS => PanosterConfig { arch: Arch::Salsanext, ..Self::paper() },
         }
     }

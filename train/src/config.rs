@@ -6,7 +6,7 @@
 //! why next to each change in [`TrainConfig::tiny`].
 
 use model::config::{Arch, PanosterConfig, Preset};
-use model::loss::{FragmentColumns, LossConfig, NUM_CLASSES};
+use model::loss::{FragmentColumns, ImpurityForm, LossConfig, NUM_CLASSES};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -260,11 +260,15 @@ impl TrainConfig {
         c.optim.lr_decay_steps = 1600;
         c.optim.lr_decay_every = 1;
         c.data.calibration_scans = 20;
-        // Issue 12 (docs/clustering.md), 1600 steps, one seed: `model.instance_coordinates = "absolute"`
-        // (10 m) moved PQ / RQ_th / car RQ from 0.281 / 0.222 / 0.196 to 0.310 / 0.357 / 0.194 (ids merge:
-        // 4.8 per validation scan for 13.9 objects); adding `loss.impurity_form = "log"` to 0.328 / 0.348 /
-        // 0.377 (now over-split: 25 ids per scan; mIoU 0.465 -> 0.366). Neither reaches the issue's goal
-        // and each trades something away, so both stay off until a second seed and a weight sweep decide.
+        // Learned clustering beyond the paper (issue 12, docs/clustering.md; 1600 steps, validation without
+        // post-processing): coordinates for the instance head (in `PanosterConfig::tiny`), the log form of
+        // the impurity, and fragmentation at 0.5 instead of 0.05 (the log form alone over-split: 25 ids per
+        // scan for 13.9 objects). The paper's settings gave PQ / RQ_th / car RQ 0.281 / 0.222 / 0.196
+        // (seed 0); these give 0.347 / 0.460 / 0.480 (seed 0) and 0.381 / 0.357 / 0.386 (seed 1), with post
+        // PQ 0.381 -> 0.420 and 0.458. Fragmentation 2.0 was worse (0.291 / 0.274 / 0.376). mIoU pays a
+        // little: 0.465 -> 0.432 and 0.452. The paper preset keeps the paper's losses.
+        c.loss.impurity_form = ImpurityForm::Log;
+        c.loss.fragmentation = 0.5;
         c
     }
 
@@ -449,7 +453,7 @@ mod tests {
             assert_eq!(TrainConfig::from_toml(&text, Path::new("x.toml")).unwrap(), c);
         }
         assert_eq!(TrainConfig::paper().model.parameter_count(), 22_562_767);
-        assert_eq!(TrainConfig::tiny().model.parameter_count(), 328_687);
+        assert_eq!(TrainConfig::tiny().model.parameter_count(), 328_783);
     }
 
     #[test]
