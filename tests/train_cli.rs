@@ -156,7 +156,8 @@ fn sigkill_never_leaves_a_corrupt_checkpoint() {
         let c = train::checkpoint::load(&ckpt).unwrap_or_else(|e| panic!("round {round}: corrupt checkpoint: {e}"));
         let cfg_text = c.meta("config").unwrap();
         let tc = train::config::TrainConfig::from_toml(cfg_text, &ckpt).unwrap();
-        train::state::TrainState::load(&ckpt, &tc).unwrap_or_else(|e| panic!("round {round}: {e}"));
+        train::state::TrainState::<model::PanosterK<f32>>::load(&ckpt, &tc)
+            .unwrap_or_else(|e| panic!("round {round}: {e}"));
     }
     assert_eq!(kills, 6);
     eprintln!("{mid_write} of {kills} kills landed while a checkpoint was being written");

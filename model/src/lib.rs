@@ -20,7 +20,7 @@ pub mod params;
 pub mod salsanext;
 
 pub use config::{InstanceCoordinates, PanosterConfig};
-pub use network::{panoptic_fusion, Outputs, Panoptic, PanosterK};
+pub use network::{panoptic_fusion, Network, Outputs, Panoptic, PanosterK};
 pub use nn::Mode;
 pub use params::{Bound, ParamId, ParamStore, Role};
 pub use salsanext::{PanosterS, SalsaNextConfig};

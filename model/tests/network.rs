@@ -9,6 +9,7 @@ use model::loss::{
     fragment_cells, fragmentation_frozen, panoster_loss, soft_confusion, FragmentDivision, LossConfig, ScanTargets,
     SmallInstanceRule, NUM_CLASSES,
 };
+use model::Network;
 use model::{Bound, Mode, PanosterConfig, PanosterK, Role};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

@@ -4,6 +4,7 @@
 
 use super::train::{bench_setup, peak_rss, reset_peak_rss};
 use super::{time_it, Ctx, Entry, Measurement};
+use model::Network;
 use serde_json::json;
 
 /// This crate's entries.

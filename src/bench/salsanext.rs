@@ -7,11 +7,12 @@ use super::train::{peak_rss, reset_peak_rss};
 use super::{time_it, Ctx, Entry, Measurement};
 use autograd::gradcheck::uniform;
 use autograd::{Tape, Tensor};
+use model::{Network, PanosterS};
 use ops::image::{conv2d, Conv2dSpec};
 use serde_json::json;
 use train::config::TrainConfig;
 use train::range::sample::{range_sample, RangeSample};
-use train::range::step::{range_train_step, RangeState};
+use train::state::TrainState;
 
 /// This file's entries.
 pub fn entries() -> Vec<Entry> {
@@ -74,7 +75,7 @@ fn setup(ctx: &Ctx, preset: &str) -> Result<(TrainConfig, RangeSample, &'static 
 
 fn forward_entry(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>, String> {
     let (cfg, sample, source) = setup(ctx, preset)?;
-    let model = model::PanosterS::<f32>::new(&cfg.salsanext, cfg.run.seed).map_err(|e| e.to_string())?;
+    let model = PanosterS::<f32>::new(&cfg.salsanext, cfg.run.seed).map_err(|e| e.to_string())?;
     let forward = || {
         let _g = autograd::no_grad();
         model.forward(None, &sample.image.input, model::Mode::Eval, None).map(|o| o.sem_logits.value().clone())
@@ -93,12 +94,21 @@ fn forward_entry(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>, String> {
 
 fn step_entry(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>, String> {
     let (cfg, sample, source) = setup(ctx, preset)?;
-    let mut state = RangeState::new(&cfg)?;
-    let weights = vec![1.0; model::loss::NUM_CLASSES];
+    let mut state = TrainState::<PanosterS<f32>>::new(&cfg)?;
+    let stats = train::data::DatasetStats {
+        key: String::new(),
+        neighbor_limits: Vec::new(),
+        class_counts: vec![1; model::loss::NUM_CLASSES],
+        class_weights: vec![1.0; model::loss::NUM_CLASSES],
+        scans: 1,
+        mean_points: sample.valid.len() as f64,
+        unknown_ids: 0,
+    };
+    let step = |state: &mut TrainState<PanosterS<f32>>| train::step::train_step(state, &sample, &cfg, &stats);
     // One untimed step: the optimiser's momentum buffers are part of the steady state.
-    range_train_step(&mut state, &sample, &cfg, &weights).map_err(|e| e.to_string())?;
+    step(&mut state).map_err(|e| e.to_string())?;
     let rss_ok = reset_peak_rss();
-    let t = time_it(ctx, || range_train_step(&mut state, &sample, &cfg, &weights).unwrap());
+    let t = time_it(ctx, || step(&mut state).map(|_| ()).unwrap());
     let name = if preset == "paper-s" { "train-step-salsanext" } else { "train-step-tiny-s" };
     let params = json!({
         "preset": preset, "image": [cfg.salsanext.height, cfg.salsanext.width], "scan": source,

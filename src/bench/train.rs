@@ -9,6 +9,7 @@
 
 use super::{time_it, Ctx, Entry, Measurement};
 use crate::alloc_stats;
+use model::Network;
 use rand::SeedableRng;
 use serde_json::json;
 use train::config::TrainConfig;
@@ -77,7 +78,7 @@ pub(super) fn bench_setup(
 
 fn run(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>, String> {
     let (cfg, sample, stats, source) = bench_setup(ctx, preset)?;
-    let mut state = TrainState::new(&cfg)?;
+    let mut state: TrainState = TrainState::new(&cfg)?;
     // One untimed step first, so the optimiser's momentum buffers exist (they are part of the steady state).
     train::step::train_step(&mut state, &sample, &cfg, &stats).map_err(|e| e.to_string())?;
     let steps = ctx.repeat.clamp(1, if preset == "paper" { 2 } else { 5 });

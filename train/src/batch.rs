@@ -20,14 +20,14 @@
 //! failed exchange on any rank is reported by every rank before any weight moves.
 
 use crate::config::TrainConfig;
-use crate::data::{DatasetStats, Sample};
+use crate::data::DatasetStats;
 use crate::distributed::GradSync;
 use crate::metrics::StepRecord;
+use crate::network::TrainNetwork;
 use crate::state::{apply_gradients, TrainState};
-use crate::step::{targets, StepError};
+use crate::step::StepError;
 use autograd::{Tape, Tensor};
-use model::loss::panoster_loss;
-use model::{Mode, ParamId};
+use model::ParamId;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
@@ -75,21 +75,17 @@ fn describe(v: f64) -> &'static str {
 }
 
 /// Forward, loss and backward of `sample` at 1-based step `step`, with the finiteness checks.
-pub fn scan_gradient(
-    state: &TrainState,
-    sample: &Sample,
+pub fn scan_gradient<M: TrainNetwork>(
+    state: &TrainState<M>,
+    sample: &M::Sample,
     cfg: &TrainConfig,
     stats: &DatasetStats,
     step: u64,
 ) -> Result<ScanGradient, StepError> {
     let other = |e: String| StepError::Other(format!("step {step}: {e}"));
-    let t = targets(sample, cfg, stats).map_err(other)?;
     let tape = Tape::<f32>::new();
-    let out = state
-        .model
-        .forward(Some(&tape), &sample.pyramid, &sample.features, Mode::Train)
-        .map_err(|e| other(e.to_string()))?;
-    let terms = panoster_loss(&out.sem_logits, &out.inst_logits, &t, &cfg.loss).map_err(|e| other(e.to_string()))?;
+    let out = state.model.forward_loss(&tape, sample, cfg, stats, step).map_err(other)?;
+    let (terms, (sequence, frame)) = (&out.terms, out.scan);
     let total = terms.total.value().data()[0] as f64;
     for (name, v) in [
         ("cross_entropy", terms.cross_entropy),
@@ -100,9 +96,8 @@ pub fn scan_gradient(
     ] {
         if !v.is_finite() {
             return Err(StepError::NonFinite(format!(
-                "step {step} (scan {:02}/{:06}): the loss term '{name}' is {}; stopped before updating the weights",
-                sample.sequence,
-                sample.frame,
+                "step {step} (scan {sequence:02}/{frame:06}): the loss term '{name}' is {}; stopped before \
+                 updating the weights",
                 describe(v)
             )));
         }
@@ -117,10 +112,8 @@ pub fn scan_gradient(
         if !grad.all_finite() {
             let bad = grad.data().iter().find(|v| !v.is_finite()).copied().unwrap_or(f32::NAN);
             return Err(StepError::NonFinite(format!(
-                "step {step} (scan {:02}/{:06}): the gradient of '{}' holds a {} value (loss terms were finite: \
-                 total {total}); stopped before updating the weights",
-                sample.sequence,
-                sample.frame,
+                "step {step} (scan {sequence:02}/{frame:06}): the gradient of '{}' holds a {} value (loss terms \
+                 were finite: total {total}); stopped before updating the weights",
                 state.model.params().get(id).name,
                 describe(bad as f64)
             )));
@@ -128,9 +121,9 @@ pub fn scan_gradient(
         g.push(grad);
     }
     let report = ScanReport {
-        scan: (sample.sequence, sample.frame),
+        scan: (sequence, frame),
         terms: [total, terms.cross_entropy, terms.lovasz, terms.impurity, terms.fragmentation],
-        points: sample.len(),
+        points: out.points,
         objects: terms.objects,
     };
     Ok(ScanGradient { report, grads: g, buffers })
@@ -180,9 +173,9 @@ impl BatchSum {
 }
 
 /// The gradients of this rank's `samples` (its block of the batch) added in slot order.
-pub fn local_pass(
-    state: &TrainState,
-    samples: &[Sample],
+pub fn local_pass<M: TrainNetwork>(
+    state: &TrainState<M>,
+    samples: &[M::Sample],
     cfg: &TrainConfig,
     stats: &DatasetStats,
 ) -> Result<BatchSum, StepError> {
@@ -255,8 +248,8 @@ pub fn exchange(local: Result<BatchSum, StepError>, sync: &dyn GradSync, step: u
 
 /// Divides the summed batch by its number of scans, clips, and applies the optimiser and the running
 /// statistics to `state`. `start` is when the step began (for its duration).
-pub fn apply_update(
-    state: &mut TrainState,
+pub fn apply_update<M: TrainNetwork>(
+    state: &mut TrainState<M>,
     mut sum: BatchSum,
     cfg: &TrainConfig,
     start: Instant,
@@ -311,9 +304,9 @@ pub fn apply_update(
 
 /// Step `state.step + 1` on this rank's `samples`, exchanged through `sync` (use
 /// [`crate::distributed::SingleProcess`] for a one-process batch).
-pub fn batch_step(
-    state: &mut TrainState,
-    samples: &[Sample],
+pub fn batch_step<M: TrainNetwork>(
+    state: &mut TrainState<M>,
+    samples: &[M::Sample],
     cfg: &TrainConfig,
     stats: &DatasetStats,
     sync: &dyn GradSync,

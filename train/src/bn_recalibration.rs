@@ -9,17 +9,16 @@
 //! normalises with batch statistics), so this changes no training loss and a resumed run stays bit for bit.
 
 use crate::config::TrainConfig;
-use crate::data::loader::eval_sample;
-use crate::data::{DatasetStats, Sample};
-use autograd::{no_grad, Tensor};
+use crate::data::DatasetStats;
+use crate::network::TrainNetwork;
+use autograd::Tensor;
 use eval::kitti::ScanRef;
-use model::nn::batch_norm::BN_MOMENTUM;
-use model::{Mode, PanosterK, ParamId};
+use model::ParamId;
 use std::collections::BTreeMap;
 
 /// Replaces the running statistics of `model` by the mean batch statistics over `scans`.
-pub fn recalibrate(
-    model: &mut PanosterK<f32>,
+pub fn recalibrate<M: TrainNetwork>(
+    model: &mut M,
     cfg: &TrainConfig,
     stats: &DatasetStats,
     scans: &[ScanRef],
@@ -27,31 +26,24 @@ pub fn recalibrate(
     let Some(first) = scans.first() else {
         return Ok(());
     };
-    let pyramid = cfg.model.pyramid_config(stats.neighbor_limits.clone());
-    let sample_of = |s: &ScanRef| eval_sample(s, cfg, &pyramid, false).map(|(sample, _)| sample);
     // The running-statistics updates of one training-mode pass (no tape).
-    let updates = |m: &PanosterK<f32>, s: &ScanRef, sample: &Sample| -> Result<Vec<(ParamId, Tensor<f32>)>, String> {
-        let _g = no_grad();
-        let out = m.forward(None, &sample.pyramid, &sample.features, Mode::Train);
-        Ok(out.map_err(|e| format!("batch-norm recalibration on {}: {e}", s.velodyne.display()))?.buffer_updates)
-    };
+    let updates = |m: &M, s: &ScanRef| m.calibration_updates(s, cfg, stats);
     // The running statistics are the buffers a training pass updates: zero them, so that an update
     // `(1 - m) running + m batch` yields `m batch` exactly.
     let mut zeroed = model.clone();
-    let first_sample = sample_of(first)?;
-    for (id, _) in updates(&zeroed, first, &first_sample)? {
+    for (id, _) in updates(&zeroed, first)? {
         let shape = zeroed.params().value(id).shape().to_vec();
         zeroed.params_mut().set(id, Tensor::zeros(&shape)).map_err(|e| e.to_string())?;
     }
     let mut sums: BTreeMap<ParamId, Vec<f64>> = BTreeMap::new();
-    accumulate(&mut sums, updates(&zeroed, first, &first_sample)?);
-    for s in &scans[1..] {
-        accumulate(&mut sums, updates(&zeroed, s, &sample_of(s)?)?);
+    for s in scans {
+        accumulate(&mut sums, updates(&zeroed, s)?);
     }
     let n = scans.len() as f64;
+    let momentum = model.bn_momentum();
     for (id, sum) in sums {
         let shape = model.params().value(id).shape().to_vec();
-        let v: Vec<f32> = sum.iter().map(|s| (s / BN_MOMENTUM / n) as f32).collect();
+        let v: Vec<f32> = sum.iter().map(|s| (s / momentum / n) as f32).collect();
         let t = Tensor::new(v, &shape).map_err(|e| e.to_string())?;
         model.params_mut().set(id, t).map_err(|e| e.to_string())?;
     }

@@ -114,8 +114,10 @@ pub enum OptimizerKind {
     Adam,
 }
 
-/// Optimiser and schedule: `lr(step) = lr * lr_decay ^ (floor(step / lr_decay_every) * lr_decay_every /
-/// lr_decay_steps)`; KPConv multiplies by 0.1^(1/150) after each 500-step epoch, i.e. x0.1 every 75,000 steps.
+/// Optimiser and schedule: `lr(step) = lr * warm(step) * lr_decay ^ (floor(step / lr_decay_every) *
+/// lr_decay_every / lr_decay_steps)`, `warm(step) = min(1, (step + 1) / warmup_steps)` (1 without warm-up);
+/// KPConv multiplies by 0.1^(1/150) after each 500-step epoch, i.e. x0.1 every 75,000 steps, without warm-up;
+/// SalsaNext warms up linearly over its first epoch, then decays x0.99 per epoch.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct OptimConfig {
@@ -139,6 +141,9 @@ pub struct OptimConfig {
     /// applies per step (see `train::batch`). In a data-parallel run the ranks split these scans.
     #[serde(default = "one_scan")]
     pub batch_scans: usize,
+    /// Steps over which the learning rate rises linearly to `lr` (SalsaNext: one epoch; 0 = no warm-up).
+    #[serde(default)]
+    pub warmup_steps: u64,
 }
 
 /// One scan per step: the default of `optim.batch_scans` (and its value in configs saved before it).
@@ -215,6 +220,7 @@ impl TrainConfig {
                 lr_decay_steps: 75_000,
                 lr_decay_every: 500,
                 batch_scans: 1,
+                warmup_steps: 0,
             },
             loss: LossConfig {
                 // docs/decisions.md item 8, measured: with `all`, the default tiny run
@@ -269,7 +275,10 @@ impl TrainConfig {
     }
 
     /// PanosterS as the paper trains it: SalsaNext at width 32 on 64 x 2048 images, wCE + Lovász at weight
-    /// 1.0 without the small-instance factor, SGD momentum 0.9, weight decay 1e-4, lr 1e-3.
+    /// 1.0 without the small-instance factor, batches of 4 projected scans, SGD momentum 0.9, weight decay
+    /// 1e-4, lr 1e-3 with SalsaNext's schedule: linear warm-up over the first epoch, then x0.99 per epoch
+    /// (smoothly, per step, as SalsaNext's `warmupLR`). An epoch of SemanticKITTI's 19,130 training scans is
+    /// 4,783 steps of 4.
     pub fn paper_s() -> Self {
         let mut c = Self::paper();
         c.preset = Preset::PaperS.name().into();
@@ -277,9 +286,15 @@ impl TrainConfig {
         c.salsanext = model::SalsaNextConfig::paper();
         c.loss.semantic = 1.0;
         c.loss.small_instance_factor = 1.0;
+        c.optim.batch_scans = 4;
         c.optim.momentum = 0.9;
         c.optim.weight_decay = 1e-4;
         c.optim.lr = 1e-3;
+        let epoch = 19_130u64.div_ceil(4);
+        c.optim.warmup_steps = epoch;
+        c.optim.lr_decay = 0.99;
+        c.optim.lr_decay_steps = epoch;
+        c.optim.lr_decay_every = 1;
         c
     }
 
@@ -421,7 +436,8 @@ impl TrainConfig {
     pub fn lr_at(&self, step: u64) -> f64 {
         let o = &self.optim;
         let applied = (step / o.lr_decay_every) * o.lr_decay_every;
-        o.lr * o.lr_decay.powf(applied as f64 / o.lr_decay_steps as f64)
+        let warm = if step < o.warmup_steps { (step + 1) as f64 / o.warmup_steps as f64 } else { 1.0 };
+        o.lr * warm * o.lr_decay.powf(applied as f64 / o.lr_decay_steps as f64)
     }
 }
 
@@ -487,5 +503,16 @@ mod tests {
         assert!((c.lr_at(75_000) - 1e-3).abs() < 1e-12);
         c.optim.lr_decay_every = 1;
         assert!(c.lr_at(1) < c.lr_at(0));
+        // SalsaNext's: linear warm-up over the first epoch, then x0.99 per epoch.
+        let s = TrainConfig::paper_s();
+        let epoch = s.optim.warmup_steps;
+        assert_eq!((epoch, s.optim.batch_scans), (4783, 4));
+        assert!((s.lr_at(0) - 1e-3 / epoch as f64).abs() < 1e-15);
+        assert!(
+            (s.lr_at(epoch / 2 - 1) / (0.5e-3 * 0.99f64.powf((epoch / 2 - 1) as f64 / epoch as f64)) - 1.0).abs()
+                < 1e-9
+        );
+        assert!((s.lr_at(epoch) - 1e-3 * 0.99).abs() < 1e-15);
+        assert!((s.lr_at(3 * epoch) - 1e-3 * 0.99f64.powi(3)).abs() < 1e-15);
     }
 }

@@ -2,12 +2,14 @@
 //! (`PRED/sequences/SS/predictions/NNNNNN.label`, raw ids, instance in the high 16 bits, 0 on stuff) so
 //! that `panoster eval` and the official SemanticKITTI scorer read them; optional post-processing.
 
-use crate::data::loader::eval_sample;
-use crate::predict::{predict_layer0, to_raw_points};
-use crate::state::load_for_inference;
+use crate::checkpoint;
+use crate::network::TrainNetwork;
+use crate::state::{config_of, load_for_inference};
 use eval::kitti::{list_scans, parse_split, prediction_labels, write_labels};
 use eval::post::{PostConfig, PostStats};
 use indicatif::{ProgressBar, ProgressStyle};
+use model::config::Arch;
+use model::{PanosterK, PanosterS};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -50,22 +52,30 @@ impl InferOutcome {
     }
 }
 
-/// Runs `panoster infer`.
+/// Runs `panoster infer` with the network the checkpoint holds (PanosterK or PanosterS).
 pub fn run(opts: &InferOptions) -> Result<InferOutcome, String> {
-    let (model, cfg, stats, step) = load_for_inference(&opts.checkpoint)?;
+    let c = checkpoint::load(&opts.checkpoint)?;
+    match config_of(&c, &opts.checkpoint)?.model.arch {
+        Arch::Kpconv => run_with::<PanosterK<f32>>(c, opts),
+        Arch::Salsanext => run_with::<PanosterS<f32>>(c, opts),
+    }
+}
+
+fn run_with<M: TrainNetwork>(c: checkpoint::Checkpoint, opts: &InferOptions) -> Result<InferOutcome, String> {
+    let (model, cfg, stats, step) = load_for_inference::<M>(c, &opts.checkpoint)?;
     let sequences = parse_split(&opts.split)?;
     let scans = list_scans(&opts.data, &sequences).map_err(|e| e.to_string())?;
     if opts.progress {
         println!(
-            "predicting {} scans of '{}' with {} (preset '{}', step {step}){}",
+            "predicting {} scans of '{}' with {} ({}, preset '{}', step {step}){}",
             scans.len(),
             opts.split,
             opts.checkpoint.display(),
+            M::NAME,
             cfg.preset,
             if opts.post { ", with post-processing" } else { "" }
         );
     }
-    let pyramid = cfg.model.pyramid_config(stats.neighbor_limits.clone());
     let post = PostConfig::default();
     let bar = if opts.progress { ProgressBar::new(scans.len() as u64) } else { ProgressBar::hidden() };
     if let Ok(style) = ProgressStyle::with_template("infer [{bar:28}] {pos}/{len} scans  {per_sec}  ETA {eta}") {
@@ -74,11 +84,9 @@ pub fn run(opts: &InferOptions) -> Result<InferOutcome, String> {
     let start = Instant::now();
     let mut out = InferOutcome::default();
     for s in &scans {
-        let (sample, raw) = eval_sample(s, &cfg, &pyramid, false)?;
-        let t = Instant::now();
-        let layer0 = predict_layer0(&model, &sample)?;
-        out.forward_seconds += t.elapsed().as_secs_f64();
-        let mut pred = to_raw_points(&sample.sensor_points, &layer0, &raw.xyz)?;
+        let p = model.predict_scan(s, &cfg, &stats, false)?;
+        out.forward_seconds += p.forward_seconds;
+        let (raw, mut pred) = (p.raw, p.points);
         if opts.post {
             let st = eval::post::apply(&post, &raw.xyz, &mut pred.semantic, &mut pred.instance)
                 .map_err(|e| format!("{}: {e}", s.velodyne.display()))?;

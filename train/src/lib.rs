@@ -3,7 +3,8 @@
 //! - [`run::run`] is `panoster train`: run folder, data, statistics, the loop, validation, checkpoints.
 //! - [`infer::run`] is `panoster infer`: whole-scan predictions in the official layout.
 //! - [`data`]: the input pipeline; [`step`]: one training step; [`batch`]: a step over several scans;
-//!   [`distributed`]: data parallelism across ranks; [`state`]: checkpointed training state.
+//!   [`distributed`]: data parallelism across ranks; [`state`]: checkpointed training state;
+//!   [`network`]: what the loop needs of an architecture (PanosterK here, PanosterS in [`range`]).
 
 pub mod batch;
 pub mod bn_recalibration;
@@ -15,6 +16,7 @@ pub mod distributed;
 pub mod infer;
 pub mod interrupt;
 pub mod metrics;
+pub mod network;
 pub mod optim;
 pub mod predict;
 pub mod range;

@@ -14,6 +14,7 @@ use crate::data::loader::Loader;
 use crate::data::{labeled_scans, stats, DatasetStats};
 use crate::distributed::{sample_index, shard, GradSync, SingleProcess};
 use crate::metrics::{read_log, MetricsLog, Record, METRICS_FILE};
+use crate::network::TrainNetwork;
 use crate::state::{init_weights_from, TrainState, BEST, LAST};
 use crate::step::StepError;
 use crate::validate::{car_rq, record, spread, thing_counts, validate, Validation};
@@ -22,6 +23,7 @@ use eval::kitti::write_atomic;
 use eval::panoptic::Scores;
 use indicatif::{ProgressBar, ProgressStyle};
 use model::config::Arch;
+use model::{Network, PanosterK, PanosterS};
 use serde::{Deserialize, Serialize};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -304,7 +306,6 @@ fn run_rank(opts: TrainOptions, sync: &dyn GradSync) -> Result<Outcome, String> 
         String::from_utf8(sync.share_from_rank0(run_dir.to_string_lossy().as_bytes()).map_err(sync_err)?)
             .map_err(|e| format!("the run folder's name from rank 0: {e}"))?,
     );
-    let last_path = run_dir.join(LAST);
     if lead {
         std::fs::create_dir_all(&run_dir).map_err(|e| format!("{}: cannot create: {e}", run_dir.display()))?;
         remove_stale_temporaries(&run_dir);
@@ -355,42 +356,60 @@ fn run_rank(opts: TrainOptions, sync: &dyn GradSync) -> Result<Outcome, String> 
             cfg.optim.batch_scans / sync.ranks()
         ));
     }
-    if cfg.model.arch == Arch::Salsanext {
-        if opts.resume {
-            return Err("--resume is not supported for model.arch = \"salsanext\" yet".into());
-        }
-        let init = opts.init_from.as_deref();
-        let s = exec(&opts.pool, || crate::range::run::train_s(&cfg, &run_dir, &train_scans, &valid_scans, init))?;
-        let step = cfg.run.steps;
-        return Ok(Outcome {
-            run_dir,
-            step,
-            interrupted: false,
-            scores: Some(s),
-            seconds: start.elapsed().as_secs_f64(),
-        });
+    let data = RunData { run_dir, info, train_scans, valid_scans, start };
+    match cfg.model.arch {
+        Arch::Kpconv => train_arch::<PanosterK<f32>>(&opts, sync, &cfg, data),
+        Arch::Salsanext => train_arch::<PanosterS<f32>>(&opts, sync, &cfg, data),
     }
+}
+
+/// The run folder and the data of a run, once resolved.
+struct RunData {
+    run_dir: PathBuf,
+    info: RunInfo,
+    train_scans: Vec<eval::kitti::ScanRef>,
+    valid_scans: Vec<eval::kitti::ScanRef>,
+    start: Instant,
+}
+
+/// The rest of a run, for the architecture `M`: the state (new, from `--init-from` or resumed), the loop,
+/// the curves.
+fn train_arch<M: TrainNetwork>(
+    opts: &TrainOptions,
+    sync: &dyn GradSync,
+    cfg: &TrainConfig,
+    data: RunData,
+) -> Result<Outcome, String> {
+    let RunData { run_dir, info, train_scans, valid_scans, start } = data;
+    let lead = sync.rank() == 0;
+    let say = |m: String| {
+        if lead {
+            println!("{m}")
+        }
+    };
+    let last_path = run_dir.join(LAST);
     let (mut state, stats) = if opts.resume {
-        let (s, st) = exec(&opts.pool, || TrainState::load(&last_path, &cfg))?;
+        let (s, st) = exec(&opts.pool, || TrainState::<M>::load(&last_path, cfg))?;
         say(format!("resuming from {} at step {}", last_path.display(), s.step));
         (s, st)
     } else {
-        let st = shared_stats(&opts, sync, &run_dir, &info, &train_scans, &cfg)?;
+        let st = shared_stats(opts, sync, &run_dir, &info, &train_scans, cfg)?;
         if lead && st.unknown_ids > 0 {
             println!(
                 "  warning: {} labelled points have raw ids outside the SemanticKITTI table (ignored)",
                 st.unknown_ids
             );
         }
-        let mut state = exec(&opts.pool, || TrainState::new(&cfg))?;
+        let mut state = exec(&opts.pool, || TrainState::<M>::new(cfg))?;
         if let Some(p) = &opts.init_from {
-            init_weights_from(p, state.model.params_mut())?;
+            init_weights_from(p, &mut state.model)?;
             println!("network weights from {}", p.display());
         }
         (state, st)
     };
     say(format!(
-        "PanosterK preset '{}': {} parameters; {} steps of {} scan(s), SGD lr {} per step (optimizer {:?})",
+        "{} preset '{}': {} parameters; {} steps of {} scan(s), lr {} per step (optimizer {:?})",
+        M::NAME,
         cfg.preset,
         state.model.num_parameters(),
         cfg.run.steps,
@@ -401,7 +420,7 @@ fn run_rank(opts: TrainOptions, sync: &dyn GradSync) -> Result<Outcome, String> 
     let mut log = if lead { Some(MetricsLog::open(&run_dir, opts.resume.then_some(state.step))?) } else { None };
     interrupt::install()?;
     interrupt::clear();
-    let outcome = train_loop(&mut state, &cfg, &stats, &run_dir, &train_scans, &valid_scans, log.as_mut(), &opts, sync);
+    let outcome = train_loop(&mut state, cfg, &stats, &run_dir, &train_scans, &valid_scans, log.as_mut(), opts, sync);
     if lead {
         if let Ok(records) = read_log(&run_dir.join(METRICS_FILE)) {
             let _ = write_text(&run_dir.join(CURVES_FILE), &render_svg(&records));
@@ -470,8 +489,8 @@ fn scores_line(step: u64, v: &Validation) -> String {
 }
 
 #[allow(clippy::too_many_arguments)]
-fn train_loop(
-    state: &mut TrainState,
+fn train_loop<M: TrainNetwork>(
+    state: &mut TrainState<M>,
     cfg: &TrainConfig,
     stats: &DatasetStats,
     run_dir: &Path,
@@ -491,14 +510,14 @@ fn train_loop(
     bar.reset_eta();
     let say = |m: String| if terminal { bar.println(m) } else { println!("{m}") };
     let text_every = (total / 20).max(1);
-    let pyramid = cfg.model.pyramid_config(stats.neighbor_limits.clone());
     // This rank's slots of every step's batch, as sample indices in the order they are trained on.
     let batch = cfg.optim.batch_scans;
     let slots = shard(batch, sync.ranks(), sync.rank())?;
     let local_scans = slots.len();
     let indices = (state.step..total).flat_map(move |s| slots.clone().map(move |b| sample_index(s, b, batch)));
-    let mut loader =
-        Loader::spawn(Arc::new(train_scans.to_vec()), Arc::new(cfg.clone()), pyramid, indices, opts.pool.clone());
+    let (scans, shared_cfg, shared_stats) = (train_scans.to_vec(), cfg.clone(), stats.clone());
+    let make = move |i| M::train_sample(&scans, &shared_cfg, &shared_stats, i);
+    let mut loader = Loader::from_fn(make, cfg.data.prefetch.max(batch), indices, opts.pool.clone());
     let mut saved_step = if opts.resume { Some(state.step) } else { None };
     let periodic = spread(valid_scans, cfg.run.validate_scans);
     // `spread` takes 0 as "all"; here 0 switches the recalibration off.
@@ -609,8 +628,8 @@ fn interrupted_anywhere(sync: &dyn GradSync) -> Result<bool, String> {
 }
 
 /// Saves `best.safetensors` when `s` beats the best PQ so far.
-fn keep_best(
-    state: &mut TrainState,
+fn keep_best<M: TrainNetwork>(
+    state: &mut TrainState<M>,
     cfg: &TrainConfig,
     stats: &crate::data::DatasetStats,
     run_dir: &Path,

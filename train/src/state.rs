@@ -7,22 +7,23 @@
 use crate::checkpoint::{self, Checkpoint};
 use crate::config::{OptimizerKind, TrainConfig};
 use crate::data::DatasetStats;
+use crate::network::TrainNetwork;
 use crate::optim::{clip_grad_values, Adam, Optimizer, Sgd};
 use autograd::Tensor;
 use model::{PanosterK, ParamId, ParamStore};
 use std::path::Path;
 
-/// Value of the `format` metadata of a training checkpoint.
-pub const FORMAT: &str = "panoster-train-v1";
+/// Value of the `format` metadata of a PanosterK training checkpoint.
+pub const FORMAT: &str = <PanosterK<f32> as TrainNetwork>::FORMAT;
 /// Name of the checkpoint written regularly, at the end and on Ctrl-C.
 pub const LAST: &str = "last.safetensors";
 /// Name of the checkpoint with the best validation PQ so far.
 pub const BEST: &str = "best.safetensors";
 
-/// Everything that changes during training.
-pub struct TrainState {
+/// Everything that changes during training (of PanosterK unless said otherwise).
+pub struct TrainState<M: TrainNetwork = PanosterK<f32>> {
     /// The network (weights and batch-norm statistics).
-    pub model: PanosterK<f32>,
+    pub model: M,
     /// The optimiser and its per-parameter state.
     pub optimizer: Box<dyn Optimizer + Send + Sync>,
     /// Steps completed.
@@ -43,10 +44,10 @@ pub fn new_optimizer(cfg: &TrainConfig, params: &ParamStore<f32>) -> Box<dyn Opt
     }
 }
 
-impl TrainState {
+impl<M: TrainNetwork> TrainState<M> {
     /// A freshly initialised network (seeded by `cfg.run.seed`) and optimiser at step 0.
     pub fn new(cfg: &TrainConfig) -> Result<Self, String> {
-        let model = PanosterK::<f32>::new(&cfg.model, cfg.run.seed).map_err(|e| e.to_string())?;
+        let model = M::from_config(cfg)?;
         let optimizer = new_optimizer(cfg, model.params());
         Ok(TrainState { model, optimizer, step: 0, best: None })
     }
@@ -70,7 +71,7 @@ impl TrainState {
             }
         }
         let m = &mut c.metadata;
-        m.insert("format".into(), FORMAT.into());
+        m.insert("format".into(), M::FORMAT.into());
         m.insert("step".into(), self.step.to_string());
         m.insert("seed".into(), cfg.run.seed.to_string());
         m.insert("data_rng".into(), "ChaCha8 seeded by (seed, step): see train::data::loader".into());
@@ -107,8 +108,8 @@ impl TrainState {
     pub fn load(path: &Path, cfg: &TrainConfig) -> Result<(Self, DatasetStats), String> {
         let c = checkpoint::load(path)?;
         let file = path.display();
-        check_format(&c, path)?;
-        let mut state = TrainState::new(cfg)?;
+        check_format(&c, path, M::FORMAT)?;
+        let mut state = TrainState::<M>::new(cfg)?;
         let (model_tensors, optim_tensors): (Vec<_>, Vec<_>) =
             c.tensors.iter().map(|(k, t)| (k.clone(), t.clone())).partition(|(k, _)| !k.starts_with("optim."));
         state.model.params_mut().load_named(model_tensors).map_err(|e| format!("{file}: {e}"))?;
@@ -169,22 +170,20 @@ pub fn apply_gradients(
     Ok((clipped, lr))
 }
 
-/// Loads the network tensors of the checkpoint at `path` (a PanosterK or PanosterS training checkpoint of
-/// the same architecture) into `store`; optimiser state and metadata are ignored.
-pub fn init_weights_from(path: &Path, store: &mut ParamStore<f32>) -> Result<(), String> {
+/// Loads the network tensors of the training checkpoint at `path` (of the same architecture as `model`)
+/// into `model`; optimiser state and metadata are ignored.
+pub fn init_weights_from<M: TrainNetwork>(path: &Path, model: &mut M) -> Result<(), String> {
     let c = checkpoint::load(path)?;
-    match c.metadata.get("format").map(String::as_str) {
-        Some(FORMAT) | Some(crate::range::run::FORMAT_S) => {}
-        _ => return Err(format!("{}: not a panoster training checkpoint", path.display())),
-    }
+    check_format(&c, path, M::FORMAT).map_err(|e| format!("--init-from {e}"))?;
     let tensors = c.tensors.into_iter().filter(|(k, _)| !k.starts_with("optim."));
-    store.load_named(tensors).map_err(|e| format!("--init-from {}: {e}", path.display()))
+    model.params_mut().load_named(tensors).map_err(|e| format!("--init-from {}: {e}", path.display()))
 }
 
-fn check_format(c: &Checkpoint, path: &Path) -> Result<(), String> {
+/// The `format` metadata of checkpoint `c` (read from `path`): an error naming the file unless `expected`.
+fn check_format(c: &Checkpoint, path: &Path, expected: &str) -> Result<(), String> {
     match c.metadata.get("format").map(String::as_str) {
-        Some(FORMAT) => Ok(()),
-        Some(f) => Err(format!("{}: checkpoint format '{f}', expected '{FORMAT}'", path.display())),
+        Some(f) if f == expected => Ok(()),
+        Some(f) => Err(format!("{}: checkpoint format '{f}', expected '{expected}'", path.display())),
         None => Err(format!("{}: not a panoster training checkpoint (no 'format' metadata)", path.display())),
     }
 }
@@ -194,7 +193,7 @@ fn stats_of(c: &Checkpoint, path: &Path) -> Result<DatasetStats, String> {
         .map_err(|e| format!("{}: bad dataset_stats metadata: {e}", path.display()))
 }
 
-fn trainable_names(model: &PanosterK<f32>) -> Vec<String> {
+fn trainable_names<M: TrainNetwork>(model: &M) -> Vec<String> {
     let p = model.params();
     p.trainable().into_iter().map(|id| p.get(id).name.clone()).collect()
 }
@@ -208,15 +207,22 @@ fn optim_key(kind: &str, names: &[String], i: usize, len: usize) -> String {
     }
 }
 
-/// A trained network read from a checkpoint for inference: the network, the config it was trained with,
-/// and the dataset statistics (neighbour limits) its pyramid needs.
-pub fn load_for_inference(path: &Path) -> Result<(PanosterK<f32>, TrainConfig, DatasetStats, u64), String> {
-    let c = checkpoint::load(path)?;
-    check_format(&c, path)?;
-    let cfg = TrainConfig::from_toml(c.meta("config")?, path)?;
+/// The training config saved in checkpoint `c` (read from `path`).
+pub fn config_of(c: &Checkpoint, path: &Path) -> Result<TrainConfig, String> {
+    TrainConfig::from_toml(c.meta("config").map_err(|e| format!("{}: {e}", path.display()))?, path)
+}
+
+/// A trained network read from checkpoint `c` (loaded from `path`) for inference: the network, the config
+/// it was trained with, the dataset statistics (PanosterK's pyramid needs its neighbour limits) and the step.
+pub fn load_for_inference<M: TrainNetwork>(
+    c: Checkpoint,
+    path: &Path,
+) -> Result<(M, TrainConfig, DatasetStats, u64), String> {
+    check_format(&c, path, M::FORMAT)?;
+    let cfg = config_of(&c, path)?;
     let stats = stats_of(&c, path)?;
     let step = step_of(&c, path)?;
-    let mut model = PanosterK::<f32>::new(&cfg.model, cfg.run.seed).map_err(|e| e.to_string())?;
+    let mut model = M::from_config(&cfg)?;
     let tensors = c.tensors.into_iter().filter(|(k, _)| !k.starts_with("optim."));
     model.params_mut().load_named(tensors).map_err(|e| format!("{}: {e}", path.display()))?;
     Ok((model, cfg, stats, step))
@@ -247,15 +253,16 @@ mod tests {
             mean_points: 1.0,
             unknown_ids: 0,
         };
-        let mut c = TrainState::new(&cfg).unwrap().to_checkpoint(&cfg, &stats, None).unwrap();
+        let mut c = TrainState::<PanosterK<f32>>::new(&cfg).unwrap().to_checkpoint(&cfg, &stats, None).unwrap();
         c.metadata.insert("step".into(), "12x".into());
         checkpoint::save(&path, &c).unwrap();
-        for e in [load_for_inference(&path).err().unwrap(), TrainState::load(&path, &cfg).err().unwrap()] {
+        let infer = |p: &Path| load_for_inference::<PanosterK<f32>>(checkpoint::load(p).unwrap(), p).err().unwrap();
+        for e in [infer(&path), TrainState::<PanosterK<f32>>::load(&path, &cfg).err().unwrap()] {
             assert!(e.contains("bad.safetensors") && e.contains("12x"), "{e}");
         }
         c.metadata.remove("step");
         checkpoint::save(&path, &c).unwrap();
-        let e = load_for_inference(&path).err().unwrap();
+        let e = infer(&path);
         assert!(e.contains("bad.safetensors") && e.contains("step"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
     }

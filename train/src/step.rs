@@ -8,6 +8,7 @@ use crate::config::TrainConfig;
 use crate::data::{DatasetStats, Sample};
 use crate::distributed::SingleProcess;
 use crate::metrics::StepRecord;
+use crate::network::TrainNetwork;
 use crate::state::TrainState;
 use model::loss::ScanTargets;
 
@@ -38,9 +39,9 @@ pub fn targets(sample: &Sample, cfg: &TrainConfig, stats: &DatasetStats) -> Resu
 /// Runs step `state.step + 1` on the one scan `sample` (a batch of one, whatever `optim.batch_scans`
 /// says) and updates `state` (weights, optimiser, batch-norm statistics, step) only when every loss term
 /// and every gradient is finite. Batches and ranks: [`crate::batch::batch_step`].
-pub fn train_step(
-    state: &mut TrainState,
-    sample: &Sample,
+pub fn train_step<M: TrainNetwork>(
+    state: &mut TrainState<M>,
+    sample: &M::Sample,
     cfg: &TrainConfig,
     stats: &DatasetStats,
 ) -> Result<StepRecord, StepError> {

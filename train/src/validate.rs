@@ -4,16 +4,13 @@
 //! so that the log shows what the instance branch does on its own.
 
 use crate::config::TrainConfig;
-use crate::data::loader::eval_sample;
 use crate::data::DatasetStats;
 use crate::metrics::ValidRecord;
-use crate::predict::{predict_layer0, to_raw_points};
+use crate::network::TrainNetwork;
 use eval::kitti::{prediction_labels, ScanRef};
 use eval::panoptic::{PanopticEval, Scores, THINGS_ORDER};
 use eval::post::PostConfig;
 use indicatif::{ProgressBar, ProgressStyle};
-use model::PanosterK;
-use std::collections::BTreeSet;
 use std::time::Instant;
 
 /// Training id of `car`.
@@ -26,24 +23,24 @@ pub struct Validation {
     pub scores: Scores,
     /// Scores after the post-processing.
     pub post: Scores,
-    /// Mean over scans of the distinct instance ids on the layer-0 points predicted as things.
+    /// Mean over scans of the distinct instance ids on the network's own points (PanosterK's layer-0
+    /// points, PanosterS's pixels) predicted as things.
     pub clusters_per_scan: f64,
-    /// Mean over scans of the ground-truth thing objects among the layer-0 points.
+    /// Mean over scans of the ground-truth thing objects among the network's own points.
     pub objects_per_scan: f64,
     /// Seconds the validation took.
     pub seconds: f64,
 }
 
 /// Scores `model` on `scans` (their labels must exist); shows a bar when `progress`.
-pub fn validate(
-    model: &PanosterK<f32>,
+pub fn validate<M: TrainNetwork>(
+    model: &M,
     cfg: &TrainConfig,
     stats: &DatasetStats,
     scans: &[ScanRef],
     progress: bool,
 ) -> Result<Validation, String> {
     let start = Instant::now();
-    let pyramid = cfg.model.pyramid_config(stats.neighbor_limits.clone());
     let bar = if progress { ProgressBar::new(scans.len() as u64) } else { ProgressBar::hidden() };
     if let Ok(style) = ProgressStyle::with_template("  validating [{bar:24}] {pos}/{len} scans  {per_sec}") {
         bar.set_style(style.progress_chars("=> "));
@@ -53,11 +50,10 @@ pub fn validate(
     let mut acc_post = PanopticEval::new(cfg.run.min_points);
     let (mut clusters, mut objects) = (0usize, 0usize);
     for s in scans {
-        let (sample, raw) = eval_sample(s, cfg, &pyramid, true)?;
-        let layer0 = predict_layer0(model, &sample)?;
-        clusters += layer0.instance.iter().filter(|&&i| i != 0).collect::<BTreeSet<_>>().len();
-        objects += sample.instance_ids.iter().filter(|&&i| i != 0).collect::<BTreeSet<_>>().len();
-        let mut pred = to_raw_points(&sample.sensor_points, &layer0, &raw.xyz)?;
+        let p = model.predict_scan(s, cfg, stats, true)?;
+        clusters += p.clusters;
+        objects += p.objects;
+        let (raw, mut pred) = (p.raw, p.points);
         let labels = prediction_labels(&pred.semantic, &pred.instance)?;
         acc.add_scan(&raw.labels, &labels).map_err(|e| format!("{}: {e}", s.labels.display()))?;
         eval::post::apply(&post_cfg, &raw.xyz, &mut pred.semantic, &mut pred.instance)
@@ -104,9 +100,8 @@ pub fn record(step: u64, v: &Validation) -> ValidRecord {
     }
 }
 
-/// The log record of scores alone (no post-processed scores or cluster counts: those fields stay 0; the
-/// PanosterS run logs this way until it has a post-processing step).
-pub fn record_scores(step: u64, s: &Scores, seconds: f64) -> ValidRecord {
+/// The log record of scores alone (no post-processed scores or cluster counts: those fields stay 0).
+fn record_scores(step: u64, s: &Scores, seconds: f64) -> ValidRecord {
     let [tp, fp, fn_] = thing_counts(s);
     ValidRecord {
         step,

@@ -4,6 +4,7 @@
 //! and a rank that meets a NaN stops every rank before any weight moves.
 
 use autograd::{Tape, Tensor};
+use model::Network;
 use std::path::PathBuf;
 use train::batch::{batch_step, scan_gradient, ScanGradient};
 use train::config::TrainConfig;

@@ -99,7 +99,7 @@ fn train_four_cars(coordinates: InstanceCoordinates, impurity: ImpurityForm) -> 
         mean_points: sample.len() as f64,
         unknown_ids: 0,
     };
-    let mut state = TrainState::new(&cfg).unwrap();
+    let mut state: TrainState = TrainState::new(&cfg).unwrap();
     for _ in 0..steps {
         train_step(&mut state, &sample, &cfg, &stats).unwrap();
     }

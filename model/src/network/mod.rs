@@ -6,6 +6,8 @@ pub mod encoder;
 pub mod fusion;
 pub mod head;
 pub mod panoster;
+pub mod store;
 
 pub use fusion::{panoptic_fusion, Panoptic};
 pub use panoster::{Outputs, PanosterK};
+pub use store::Network;

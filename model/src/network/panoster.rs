@@ -4,9 +4,10 @@
 use super::decoder::Decoder;
 use super::encoder::Encoder;
 use super::head::Head;
+use super::store::Network;
 use crate::blocks::Geometry;
 use crate::config::{InstanceCoordinates, PanosterConfig};
-use crate::nn::context::{apply_updates, BufferUpdates};
+use crate::nn::context::BufferUpdates;
 use crate::nn::{Context, Mode};
 use crate::params::{Bound, ParamStore};
 use autograd::{concat, Error, Float, Result, Tape, Tensor, Var};
@@ -61,7 +62,7 @@ pub struct Outputs<T: Float> {
     /// The parameter values used: leaves of the tape when one was given (read their gradients with
     /// [`Bound::gradients`]).
     pub params: Bound<T>,
-    /// New batch-norm running statistics (training mode): apply with [`PanosterK::apply_buffer_updates`]
+    /// New batch-norm running statistics (training mode): apply with [`super::Network::apply_buffer_updates`]
     /// after the step.
     pub buffer_updates: BufferUpdates<T>,
 }
@@ -85,21 +86,6 @@ impl<T: Float> PanosterK<T> {
     /// The configuration.
     pub fn config(&self) -> &PanosterConfig {
         &self.cfg
-    }
-
-    /// The parameters and buffers.
-    pub fn params(&self) -> &ParamStore<T> {
-        &self.store
-    }
-
-    /// The parameters and buffers, for the optimiser and for loading a checkpoint.
-    pub fn params_mut(&mut self) -> &mut ParamStore<T> {
-        &mut self.store
-    }
-
-    /// Number of trainable scalars.
-    pub fn num_parameters(&self) -> usize {
-        self.store.num_trainable()
     }
 
     /// The same network with its tensors converted to another float type.
@@ -169,9 +155,14 @@ impl<T: Float> PanosterK<T> {
         let inst_logits = self.inst_head.forward(&ctx, &head_in)?;
         Ok((sem_logits, inst_logits, ctx.into_updates()))
     }
+}
 
-    /// Applies the running-statistics updates of a training forward pass.
-    pub fn apply_buffer_updates(&mut self, updates: BufferUpdates<T>) -> Result<()> {
-        apply_updates(&mut self.store, updates)
+impl<T: Float> Network<T> for PanosterK<T> {
+    fn params(&self) -> &ParamStore<T> {
+        &self.store
+    }
+
+    fn params_mut(&mut self) -> &mut ParamStore<T> {
+        &mut self.store
     }
 }

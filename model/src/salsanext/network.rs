@@ -5,8 +5,9 @@
 use super::blocks::{ResBlock, ResContextBlock, UpBlock};
 use super::config::SalsaNextConfig;
 use super::layers::{Conv, Dropout};
+use crate::network::Network;
 use crate::network::Outputs;
-use crate::nn::context::{apply_updates, BufferUpdates};
+use crate::nn::context::BufferUpdates;
 use crate::nn::{Context, Mode};
 use crate::params::{Bound, ParamStore};
 use autograd::{concat, Error, Float, Result, Tape, Tensor, Var};
@@ -134,21 +135,6 @@ impl<T: Float> PanosterS<T> {
         &self.cfg
     }
 
-    /// The parameters and buffers.
-    pub fn params(&self) -> &ParamStore<T> {
-        &self.store
-    }
-
-    /// The parameters and buffers, for the optimiser and for loading a checkpoint.
-    pub fn params_mut(&mut self) -> &mut ParamStore<T> {
-        &mut self.store
-    }
-
-    /// Number of trainable scalars.
-    pub fn num_parameters(&self) -> usize {
-        self.store.num_trainable()
-    }
-
     /// Forward pass over a range image `[H, W, in_channels]`: logits per pixel, row-major
     /// (`[H W, classes]`, `[H W, clusters]`). `dropout_seed` switches Dropout2d on in training mode.
     pub fn forward(
@@ -204,10 +190,15 @@ impl<T: Float> PanosterS<T> {
         };
         Ok((sem_logits, inst_logits, ctx.into_updates()))
     }
+}
 
-    /// Applies the running-statistics updates of a training forward pass.
-    pub fn apply_buffer_updates(&mut self, updates: BufferUpdates<T>) -> Result<()> {
-        apply_updates(&mut self.store, updates)
+impl<T: Float> Network<T> for PanosterS<T> {
+    fn params(&self) -> &ParamStore<T> {
+        &self.store
+    }
+
+    fn params_mut(&mut self) -> &mut ParamStore<T> {
+        &mut self.store
     }
 }
 

@@ -69,16 +69,17 @@ pub fn eval_sample(
 }
 
 /// Prepares the samples of a sequence of sample indices (the steps `first..last` with one scan per step;
-/// see `distributed::sample_index` for batches) in a background thread, `max(prefetch, batch_scans)` ahead.
-pub struct Loader {
-    rx: Option<Receiver<(u64, Result<Sample, String>)>>,
+/// see `distributed::sample_index` for batches) in a background thread, a few ahead.
+pub struct Loader<S: Send + 'static = Sample> {
+    rx: Option<Receiver<(u64, Result<S, String>)>>,
     stop: Arc<AtomicBool>,
     handle: Option<JoinHandle<()>>,
     expected: Box<dyn Iterator<Item = u64> + Send>,
 }
 
-impl Loader {
-    /// Starts the thread. Work runs inside `pool` when given (so `--threads` bounds it too).
+impl Loader<Sample> {
+    /// PanosterK's loader: [`train_sample`] of each index, `max(prefetch, batch_scans)` ahead. Work runs
+    /// inside `pool` when given (so `--threads` bounds it too).
     pub fn spawn<I>(
         scans: Arc<Vec<ScanRef>>,
         cfg: Arc<TrainConfig>,
@@ -89,7 +90,20 @@ impl Loader {
     where
         I: Iterator<Item = u64> + Clone + Send + 'static,
     {
-        let (tx, rx) = sync_channel(cfg.data.prefetch.max(cfg.optim.batch_scans).saturating_sub(1));
+        let ahead = cfg.data.prefetch.max(cfg.optim.batch_scans);
+        Loader::from_fn(move |i| train_sample(&scans, &cfg, &pyramid, i), ahead, steps, pool)
+    }
+}
+
+impl<S: Send + 'static> Loader<S> {
+    /// Starts the thread that makes `make(i)` for each index `i` of `steps`, up to `ahead` samples ahead,
+    /// inside `pool` when given.
+    pub fn from_fn<I, F>(make: F, ahead: usize, steps: I, pool: Option<Arc<rayon::ThreadPool>>) -> Loader<S>
+    where
+        I: Iterator<Item = u64> + Clone + Send + 'static,
+        F: Fn(u64) -> Result<S, String> + Send + Sync + 'static,
+    {
+        let (tx, rx) = sync_channel(ahead.saturating_sub(1));
         let stop = Arc::new(AtomicBool::new(false));
         let stop_t = stop.clone();
         let expected = Box::new(steps.clone());
@@ -100,10 +114,9 @@ impl Loader {
                     if stop_t.load(Ordering::Relaxed) {
                         return;
                     }
-                    let make = || train_sample(&scans, &cfg, &pyramid, step);
                     let sample = match &pool {
-                        Some(p) => p.install(make),
-                        None => make(),
+                        Some(p) => p.install(|| make(step)),
+                        None => make(step),
                     };
                     let failed = sample.is_err();
                     if tx.send((step, sample)).is_err() || failed {
@@ -116,7 +129,7 @@ impl Loader {
     }
 
     /// The next sample (blocks until it is ready).
-    pub fn next_sample(&mut self) -> Result<Sample, String> {
+    pub fn next_sample(&mut self) -> Result<S, String> {
         let rx = self.rx.as_ref().ok_or("loader: stopped")?;
         let Some(want) = self.expected.next() else {
             return Err("loader: no more samples planned".into());
@@ -131,7 +144,7 @@ impl Loader {
     }
 }
 
-impl Drop for Loader {
+impl<S: Send + 'static> Drop for Loader<S> {
     fn drop(&mut self) {
         self.stop.store(true, Ordering::Relaxed);
         // Dropping the receiver unblocks a send in progress; then the thread sees `stop` and ends.

@@ -39,6 +39,17 @@ pub struct DatasetStats {
 pub fn stats_key(root: &Path, scans: &[ScanRef], cfg: &TrainConfig) -> String {
     let d = &cfg.data;
     let m = &cfg.model;
+    if m.arch == model::config::Arch::Salsanext {
+        let s = &cfg.salsanext;
+        return format!(
+            "root={} split={} scans={} arch=salsanext image={}x{}",
+            root.display(),
+            d.train_split,
+            scans.len(),
+            s.height,
+            s.width
+        );
+    }
     format!(
         "root={} split={} scans={} crop={} dl={} max_points={} layers={} conv_radius={} percentile={} calibration_scans={}",
         root.display(),
@@ -54,9 +65,12 @@ pub fn stats_key(root: &Path, scans: &[ScanRef], cfg: &TrainConfig) -> String {
     )
 }
 
-/// Computes the statistics over the training `scans` (in parallel over scans; the result does not depend
+/// Computes the statistics over the training `scans` (PanosterS's: [`crate::range::stats::pixel_stats`]; in parallel over scans; the result does not depend
 /// on the thread count). The point cap uses a fixed per-scan seed, so the counts are reproducible.
 pub fn compute(root: &Path, scans: &[ScanRef], cfg: &TrainConfig, progress: bool) -> Result<DatasetStats, String> {
+    if cfg.model.arch == model::config::Arch::Salsanext {
+        return crate::range::stats::pixel_stats(root, scans, cfg);
+    }
     let n = scans.len();
     let calib = cfg.data.calibration_scans;
     let calibrate_on = |i: usize| calib == 0 || calib >= n || (i * calib) / n != ((i + 1) * calib) / n;

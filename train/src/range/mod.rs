@@ -1,8 +1,8 @@
-//! PanosterS's training pipeline: range-image samples ([`sample`]), its training step ([`step`]),
-//! predictions carried back to every raw point ([`predict`]) and the run ([`run`]) that `panoster train`
-//! hands over to when `model.arch = "salsanext"`.
+//! PanosterS's training pipeline: range-image samples ([`sample`]), its side of the training loop
+//! ([`network`]: loss over the valid pixels, predictions carried back to every raw point by [`predict`]),
+//! and its dataset statistics ([`stats`]).
 
+pub mod network;
 pub mod predict;
-pub mod run;
 pub mod sample;
-pub mod step;
+pub mod stats;

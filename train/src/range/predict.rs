@@ -9,12 +9,17 @@ use autograd::no_grad;
 use model::loss::is_thing;
 use model::{panoptic_fusion, Mode, PanosterS};
 
-/// Per-point predictions of `sample` (whose image holds every raw point); `knn` selects the vote.
-pub fn predict_points(
-    model: &PanosterS<f32>,
-    sample: &RangeSample,
-    knn: Option<&KnnConfig>,
-) -> Result<PointPredictions, String> {
+/// The fused class and instance id of every pixel (0 on empty pixels), row-major.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct PixelPredictions {
+    /// Training id per pixel.
+    pub semantic: Vec<u32>,
+    /// Instance id per pixel (0 on stuff and empty pixels).
+    pub instance: Vec<u32>,
+}
+
+/// Per-pixel predictions of `sample` (no tape, evaluation mode).
+pub fn predict_pixels(model: &PanosterS<f32>, sample: &RangeSample) -> Result<PixelPredictions, String> {
     let _guard = no_grad();
     let what = format!("scan {:02}/{:06}", sample.sequence, sample.frame);
     let out =
@@ -25,14 +30,32 @@ pub fn predict_points(
     let mask = |v: &[u32]| -> Vec<u32> {
         v.iter().zip(&img.point_of_pixel).map(|(&l, p)| if p.is_some() { l } else { 0 }).collect()
     };
-    let (sem_px, inst_px) = (mask(&fused.semantic), mask(&fused.instance));
+    Ok(PixelPredictions { semantic: mask(&fused.semantic), instance: mask(&fused.instance) })
+}
+
+/// Carries pixel predictions to every raw point of `sample`; `knn` selects the vote.
+pub fn pixels_to_points(
+    sample: &RangeSample,
+    px: &PixelPredictions,
+    knn: Option<&KnnConfig>,
+) -> Result<PointPredictions, String> {
+    let img = &sample.image;
     let (semantic, instance) = match knn {
-        Some(k) => (knn_labels(img, &sem_px, k)?, knn_labels(img, &inst_px, k)?),
+        Some(k) => (knn_labels(img, &px.semantic, k)?, knn_labels(img, &px.instance, k)?),
         None => {
             let at = |v: &[u32]| img.pixel_of_point.iter().map(|&p| v[p as usize]).collect::<Vec<u32>>();
-            (at(&sem_px), at(&inst_px))
+            (at(&px.semantic), at(&px.instance))
         }
     };
     let instance = instance.iter().zip(&semantic).map(|(&i, &c)| if is_thing(c) { i } else { 0 }).collect();
     Ok(PointPredictions { semantic: semantic.iter().map(|&c| c as u8).collect(), instance })
+}
+
+/// Per-point predictions of `sample` (whose image holds every raw point); `knn` selects the vote.
+pub fn predict_points(
+    model: &PanosterS<f32>,
+    sample: &RangeSample,
+    knn: Option<&KnnConfig>,
+) -> Result<PointPredictions, String> {
+    pixels_to_points(sample, &predict_pixels(model, sample)?, knn)
 }

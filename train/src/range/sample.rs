@@ -21,6 +21,8 @@ pub struct RangeSample {
     pub train_ids: Vec<u32>,
     /// Full label of each valid pixel; empty without labels.
     pub labels: Vec<u32>,
+    /// Seed of the Dropout2d masks of a training pass over this sample.
+    pub dropout_seed: u64,
 }
 
 /// The projection of `cfg`'s PanosterS.
@@ -52,5 +54,5 @@ pub fn range_sample(
         let labels: Vec<u32> = valid.iter().map(|&p| pixel_labels[p as usize]).collect();
         (targets_of_labels(&labels).0, labels)
     };
-    Ok(RangeSample { sequence, frame, image, valid, train_ids, labels })
+    Ok(RangeSample { sequence, frame, image, valid, train_ids, labels, dropout_seed: 0 })
 }

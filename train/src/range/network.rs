@@ -1,0 +1,150 @@
+//! PanosterS's side of [`TrainNetwork`]: range-image samples, the loss over the valid pixels, predictions
+//! carried to every raw point by the kNN vote, and the batch-norm calibration pass.
+
+use super::predict::{pixels_to_points, predict_pixels};
+use super::sample::{range_sample, RangeSample};
+use crate::config::TrainConfig;
+use crate::data::sample::{targets_of_labels, DataRng};
+use crate::data::{read_raw, scan_for_step, step_seed, DatasetStats};
+use crate::network::{distinct_nonzero, ScanForward, ScanPrediction, TrainNetwork};
+use crate::range_knn::KnnConfig;
+use autograd::{no_grad, Tape};
+use eval::kitti::ScanRef;
+use model::loss::{panoster_loss, ScanTargets};
+use model::nn::context::BufferUpdates;
+use model::{Mode, PanosterS};
+use rand::SeedableRng;
+use std::time::Instant;
+
+/// Salt of the Dropout2d seeds (distinct from the augmentation's, which uses the same sample index).
+const DROPOUT_SALT: u64 = 0xD50F;
+
+impl TrainNetwork for PanosterS<f32> {
+    type Sample = RangeSample;
+    const NAME: &'static str = "PanosterS";
+    const FORMAT: &'static str = "panoster-train-s-v1";
+
+    fn from_config(cfg: &TrainConfig) -> Result<Self, String> {
+        PanosterS::new(&cfg.salsanext, cfg.run.seed).map_err(|e| e.to_string())
+    }
+
+    fn train_sample(
+        scans: &[ScanRef],
+        cfg: &TrainConfig,
+        _stats: &DatasetStats,
+        index: u64,
+    ) -> Result<RangeSample, String> {
+        let s = &scans[scan_for_step(cfg.run.seed, index, scans.len())];
+        let raw = read_raw(s, true)?;
+        let mut rng = DataRng::seed_from_u64(step_seed(cfg.run.seed, index));
+        let mut sample = range_sample(&raw, cfg, Some(&mut rng), (s.sequence, s.frame))?;
+        sample.dropout_seed = step_seed(cfg.run.seed ^ DROPOUT_SALT, index);
+        Ok(sample)
+    }
+
+    fn forward_loss(
+        &self,
+        tape: &Tape<f32>,
+        sample: &RangeSample,
+        cfg: &TrainConfig,
+        stats: &DatasetStats,
+        _step: u64,
+    ) -> Result<ScanForward, String> {
+        let what = format!("scan {:02}/{:06}", sample.sequence, sample.frame);
+        let err = |e: autograd::Error| format!("{what}: {e}");
+        let rule = cfg.loss.small_instance_rule();
+        let targets = ScanTargets::new(&sample.train_ids, &sample.labels, &stats.class_weights, rule).map_err(err)?;
+        let out = self.forward(Some(tape), &sample.image.input, Mode::Train, Some(sample.dropout_seed)).map_err(err)?;
+        let sem = out.sem_logits.gather_rows(&sample.valid).map_err(err)?;
+        let inst = out.inst_logits.gather_rows(&sample.valid).map_err(err)?;
+        let terms = panoster_loss(&sem, &inst, &targets, &cfg.loss).map_err(err)?;
+        Ok(ScanForward {
+            terms,
+            params: out.params,
+            buffer_updates: out.buffer_updates,
+            scan: (sample.sequence, sample.frame),
+            points: sample.valid.len(),
+        })
+    }
+
+    fn predict_scan(
+        &self,
+        scan: &ScanRef,
+        cfg: &TrainConfig,
+        _stats: &DatasetStats,
+        with_labels: bool,
+    ) -> Result<ScanPrediction, String> {
+        let raw = read_raw(scan, with_labels)?;
+        let sample = range_sample(&raw, cfg, None, (scan.sequence, scan.frame))?;
+        let t = Instant::now();
+        let px = predict_pixels(self, &sample)?;
+        let forward_seconds = t.elapsed().as_secs_f64();
+        let points = pixels_to_points(&sample, &px, Some(&KnnConfig::default()))?;
+        let clusters = distinct_nonzero(px.instance.iter().copied());
+        let objects = distinct_nonzero(targets_of_labels(&sample.labels).1);
+        Ok(ScanPrediction { raw, points, clusters, objects, forward_seconds })
+    }
+
+    fn calibration_updates(
+        &self,
+        scan: &ScanRef,
+        cfg: &TrainConfig,
+        _stats: &DatasetStats,
+    ) -> Result<BufferUpdates<f32>, String> {
+        let raw = read_raw(scan, false)?;
+        let sample = range_sample(&raw, cfg, None, (scan.sequence, scan.frame))?;
+        let _g = no_grad();
+        // Dropout off (no seed): the statistics of the network as evaluated.
+        let out = self.forward(None, &sample.image.input, Mode::Train, None);
+        Ok(out.map_err(|e| format!("batch-norm recalibration on {}: {e}", scan.velodyne.display()))?.buffer_updates)
+    }
+
+    fn bn_momentum(&self) -> f64 {
+        self.config().bn_momentum
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::data::RawScan;
+    use crate::range::predict::predict_points;
+    use crate::state::TrainState;
+    use crate::step::train_step;
+
+    /// Statistics with every class weighted 1.
+    fn unit_stats() -> DatasetStats {
+        DatasetStats {
+            key: String::new(),
+            neighbor_limits: Vec::new(),
+            class_counts: vec![1; model::loss::NUM_CLASSES],
+            class_weights: vec![1.0; model::loss::NUM_CLASSES],
+            scans: 1,
+            mean_points: 1.0,
+            unknown_ids: 0,
+        }
+    }
+
+    #[test]
+    fn a_small_panoster_s_learns_a_scan_and_predicts_every_point() {
+        let mut cfg = TrainConfig::tiny_s();
+        cfg.salsanext.base_channels = 4;
+        (cfg.salsanext.height, cfg.salsanext.width) = (16, 128);
+        cfg.optim.lr = 0.05;
+        let (scan, labels) = crate::synth::simulate_scan(1, &Default::default());
+        let raw = RawScan { xyz: scan.xyz, remission: scan.remission, labels };
+        let sample = range_sample(&raw, &cfg, None, (0, 1)).unwrap();
+        assert!(sample.valid.len() > 1000 && sample.train_ids.len() == sample.valid.len());
+        let mut state = TrainState::<PanosterS<f32>>::new(&cfg).unwrap();
+        let stats = unit_stats();
+        let losses: Vec<f64> = (0..8).map(|_| train_step(&mut state, &sample, &cfg, &stats).unwrap().loss).collect();
+        assert_eq!(state.step, 8);
+        assert!(losses[7] < 0.9 * losses[0], "loss {losses:?}");
+        for knn in [None, Some(&KnnConfig::default())] {
+            let p = predict_points(&state.model, &sample, knn).unwrap();
+            assert_eq!((p.semantic.len(), p.instance.len()), (raw.xyz.len(), raw.xyz.len()));
+            assert!(p.semantic.iter().all(|&c| c <= 19));
+            assert!(p.semantic.iter().zip(&p.instance).all(|(&c, &i)| i == 0 || model::loss::is_thing(c as u32)));
+        }
+    }
+}

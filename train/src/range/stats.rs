@@ -1,0 +1,48 @@
+//! PanosterS's dataset statistics: the class frequencies of the pixels its loss sees (the valid pixels of
+//! the unaugmented projections), hence its cross-entropy weights by the same rule as PanosterK's; no
+//! neighbour limits (a range image has no pyramid).
+
+use super::sample::range_sample;
+use crate::config::TrainConfig;
+use crate::data::read_raw;
+use crate::data::sample::targets_of_labels;
+use crate::data::stats::{stats_key, DatasetStats};
+use eval::kitti::ScanRef;
+use rayon::prelude::*;
+use std::path::Path;
+
+/// The statistics of the training `scans` for PanosterS (in parallel over scans, summed in scan order).
+pub fn pixel_stats(root: &Path, scans: &[ScanRef], cfg: &TrainConfig) -> Result<DatasetStats, String> {
+    let per_scan: Vec<Result<(Vec<u64>, u64, usize), String>> = scans
+        .par_iter()
+        .map(|s| {
+            let raw = read_raw(s, true)?;
+            let sample = range_sample(&raw, cfg, None, (s.sequence, s.frame))?;
+            let (train, _, unknown) = targets_of_labels(&sample.labels);
+            let mut counts = vec![0u64; model::loss::NUM_CLASSES];
+            for t in train.into_iter().filter(|&t| t > 0) {
+                counts[t as usize - 1] += 1;
+            }
+            Ok((counts, unknown as u64, sample.valid.len()))
+        })
+        .collect();
+    let mut counts = vec![0u64; model::loss::NUM_CLASSES];
+    let (mut unknown, mut pixels) = (0u64, 0usize);
+    for r in per_scan {
+        let (c, u, n) = r?;
+        counts.iter_mut().zip(c).for_each(|(a, b)| *a += b);
+        unknown += u;
+        pixels += n;
+    }
+    let class_weights = model::loss::class_weights_from_counts(&counts)
+        .map_err(|e| format!("{}: class weights of the training split: {e}", root.display()))?;
+    Ok(DatasetStats {
+        key: stats_key(root, scans, cfg),
+        neighbor_limits: Vec::new(),
+        class_counts: counts,
+        class_weights,
+        scans: scans.len(),
+        mean_points: pixels as f64 / scans.len().max(1) as f64,
+        unknown_ids: unknown,
+    })
+}
