@@ -84,29 +84,7 @@ fn panoster_s_infer_writes_what_eval_scores_as_the_validation() {
     let pred = dir.join("pred");
     let o = infer(&run.join("last.safetensors"), dataset(), &pred, &[]);
     assert!(o.status.success() && text(&o).contains("PanosterS"), "{}", text(&o));
-    let lut = eval::kitti::raw_lut();
-    for s in &eval::kitti::list_scans(dataset(), &[8]).unwrap() {
-        let labels = eval::kitti::read_labels(s.prediction(&pred), None).unwrap();
-        assert_eq!(labels.len(), eval::kitti::read_scan(&s.velodyne).unwrap().len(), "one label per raw point");
-        assert!(labels.iter().all(|&l| eval::kitti::is_thing(lut.train_of_label(l)) || l >> 16 == 0));
-    }
-    let json = dir.join("scores.json");
-    let o = panoster()
-        .args(["eval", "--split", "valid", "--dataset"])
-        .arg(dataset())
-        .arg("--predictions")
-        .arg(&pred)
-        .arg("--json")
-        .arg(&json)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", text(&o));
-    let scored: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
-    let trained: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(run.join("scores.json")).unwrap()).unwrap();
-    for k in ["pq", "miou", "rq_th", "pq_dagger"] {
-        assert_eq!(scored[k], trained[k], "{k}: panoster eval on infer's files vs the run's final validation");
-    }
+    assert_predictions_score_like_the_run(&dir, &pred, &run);
     let o = infer(&run.join("last.safetensors"), dataset(), &dir.join("pred-post"), &["--post"]);
     assert!(o.status.success() && text(&o).contains("post-processing"), "{}", text(&o));
     // A truncated scan: an error naming the file, no panic.

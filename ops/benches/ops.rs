@@ -1,5 +1,7 @@
 //! criterion benches of the point-cloud ops: grid subsampling of a real scan, the pyramid build, and the
-//! KPConv forward and forward+backward at N = 80,000, H = 25, K = 15, C = 64 and 128.
+//! KPConv forward and forward+backward at N = 80,000, H = 25, K = 15, C = 64 and 128; and of PanosterS's
+//! 2-D ops at SalsaNext's layer sizes (`image/`: conv2d, avg_pool2d, pixel_shuffle, dropout2d, each
+//! forward + backward).
 //!
 //! The scan is `$PANOSTER_SAMPLE_DATA` (default `../shared/data/semantickitti-sample` from the repo root),
 //! or a synthetic one. `PANOSTER_TORCH_INPUTS=cloud_N80000_H25.npz` (from `kpconv_torch_bench.py
@@ -80,5 +82,46 @@ fn kpconv(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, geometry, kpconv);
+/// Forward + backward of `op` on a random `[h, w, c]` image (the gradient of the sum of its output).
+fn image_fwd_bwd(x: &autograd::Tensor<f32>, op: impl Fn(&autograd::Var<f32>) -> autograd::Var<f32>) {
+    let tape = autograd::Tape::new();
+    let y = op(&tape.leaf(x.clone()));
+    tape.backward(&y.sum()).unwrap();
+}
+
+fn image(c: &mut Criterion) {
+    use autograd::gradcheck::uniform;
+    use ops::image::bench_cases::{salsanext_conv_cases, salsanext_image_cases};
+    use ops::image::{avg_pool2d, conv2d, dropout2d, pixel_shuffle, PoolSpec};
+    let mut g = c.benchmark_group("image");
+    g.sample_size(10).measurement_time(Duration::from_secs(5));
+    for (i, (name, h, w, cin, cout, spec)) in salsanext_conv_cases().into_iter().enumerate() {
+        let x: autograd::Tensor<f32> = uniform(&[h, w, cin], -1.0, 1.0, i as u64).cast();
+        let wt: autograd::Tensor<f32> = uniform(&[spec.weight_rows(cin), cout], -0.1, 0.1, 100 + i as u64).cast();
+        let bias = autograd::Tensor::<f32>::zeros(&[cout]);
+        g.bench_function(format!("conv2d fwd+bwd {name}"), |b| {
+            b.iter(|| {
+                let tape = autograd::Tape::new();
+                let (xv, wv, bv) = (tape.leaf(x.clone()), tape.leaf(wt.clone()), tape.leaf(bias.clone()));
+                let y = conv2d(&xv, &wv, Some(&bv), spec).unwrap();
+                tape.backward(&y.sum()).unwrap();
+            })
+        });
+    }
+    for (i, (name, h, w, ch)) in salsanext_image_cases().into_iter().enumerate() {
+        let x: autograd::Tensor<f32> = uniform(&[h, w, ch], -1.0, 1.0, 50 + i as u64).cast();
+        g.bench_function(format!("avg_pool2d 3x3/2 fwd+bwd {name}"), |b| {
+            b.iter(|| image_fwd_bwd(&x, |v| avg_pool2d(v, PoolSpec::SALSANEXT).unwrap()))
+        });
+        g.bench_function(format!("pixel_shuffle x2 fwd+bwd {name}"), |b| {
+            b.iter(|| image_fwd_bwd(&x, |v| pixel_shuffle(v, 2).unwrap()))
+        });
+        g.bench_function(format!("dropout2d 0.2 fwd+bwd {name}"), |b| {
+            b.iter(|| image_fwd_bwd(&x, |v| dropout2d(v, 0.2, 7).unwrap()))
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, geometry, kpconv, image);
 criterion_main!(benches);

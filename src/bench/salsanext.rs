@@ -8,7 +8,7 @@ use super::{time_it, Ctx, Entry, Measurement};
 use autograd::gradcheck::uniform;
 use autograd::{Tape, Tensor};
 use model::{Network, PanosterS};
-use ops::image::{conv2d, Conv2dSpec};
+use ops::image::conv2d;
 use serde_json::json;
 use train::config::TrainConfig;
 use train::range::sample::{range_sample, RangeSample};
@@ -25,21 +25,9 @@ pub fn entries() -> Vec<Entry> {
     ]
 }
 
-/// (name, H, W, Cin, Cout, spec) of representative SalsaNext convolutions.
-pub fn conv_cases() -> Vec<(&'static str, usize, usize, usize, usize, Conv2dSpec)> {
-    vec![
-        ("context 3x3 32->32 @64x2048", 64, 2048, 32, 32, Conv2dSpec::square(3, 1, 1)),
-        ("res1 dilated 3x3 64->64 @64x2048", 64, 2048, 64, 64, Conv2dSpec::square(3, 2, 2)),
-        ("res1 dilated 2x2 64->64 @64x2048", 64, 2048, 64, 64, Conv2dSpec::square(2, 1, 2)),
-        ("up4 3x3 80->32 @64x2048", 64, 2048, 80, 32, Conv2dSpec::square(3, 1, 1)),
-        ("res3 3x3 128->256 @16x512", 16, 512, 128, 256, Conv2dSpec::square(3, 1, 1)),
-        ("res5 dilated 3x3 256->256 @4x128", 4, 128, 256, 256, Conv2dSpec::square(3, 2, 2)),
-    ]
-}
-
 fn conv_entry(ctx: &Ctx) -> Result<Vec<Measurement>, String> {
     let mut out = Vec::new();
-    for (i, (name, h, w, cin, cout, spec)) in conv_cases().into_iter().enumerate() {
+    for (i, (name, h, w, cin, cout, spec)) in ops::image::bench_cases::salsanext_conv_cases().into_iter().enumerate() {
         let x: Tensor<f32> = uniform(&[h, w, cin], -1.0, 1.0, i as u64).cast();
         let wt: Tensor<f32> = uniform(&[spec.weight_rows(cin), cout], -0.1, 0.1, 100 + i as u64).cast();
         let b: Tensor<f32> = Tensor::zeros(&[cout]);

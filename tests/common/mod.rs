@@ -121,3 +121,37 @@ pub fn train_losses(run: &Path) -> Vec<(u64, f64, f64, f64, f64, f64)> {
         })
         .collect()
 }
+
+/// Checks infer's predictions in `pred` against the test dataset's validation scans (one label per raw
+/// point, raw ids from the table, instance 0 on stuff), then scores them with `panoster eval` and checks
+/// that the scores equal the final validation the run in `run` wrote to its `scores.json`.
+pub fn assert_predictions_score_like_the_run(dir: &Path, pred: &Path, run: &Path) {
+    let lut = eval::kitti::raw_lut();
+    for s in &eval::kitti::list_scans(dataset(), &[8]).unwrap() {
+        let labels = eval::kitti::read_labels(s.prediction(pred), None).unwrap();
+        let n = eval::kitti::read_scan(&s.velodyne).unwrap().len();
+        assert_eq!(labels.len(), n, "one prediction per raw point");
+        assert!(labels.iter().all(|&l| !lut.is_unknown(l)), "raw ids from the label table");
+        assert!(
+            labels.iter().all(|&l| eval::kitti::is_thing(lut.train_of_label(l)) || l >> 16 == 0),
+            "stuff has instance 0"
+        );
+    }
+    let json = dir.join("scores.json");
+    let o = panoster()
+        .args(["eval", "--split", "valid", "--dataset"])
+        .arg(dataset())
+        .arg("--predictions")
+        .arg(pred)
+        .arg("--json")
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    let scored: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let trained: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("scores.json")).unwrap()).unwrap();
+    for k in ["pq", "miou", "rq_th", "pq_dagger"] {
+        assert_eq!(scored[k], trained[k], "{k}: panoster eval on infer's files vs the run's final validation");
+    }
+}

@@ -299,17 +299,24 @@ impl TrainConfig {
     }
 
     /// A small PanosterS for a few minutes on 2 cores: width 8 on 32 x 512 images; the schedule of `tiny`
-    /// (a larger, smoothly decayed learning rate, since the run is 1000x shorter than the paper's).
+    /// (one scan per step, no warm-up, a larger learning rate decayed smoothly x0.1 over the run, since
+    /// the run is 1000x shorter than the paper's) and no dropout. Measured side by side, 300 steps each
+    /// on the default synthetic data (validation mIoU with kNN): lr 0.02 (the first tiny-s) 0.142, lr
+    /// 0.1 0.143, lr 0.1 without dropout 0.166, Adam 3e-3 without dropout 0.112.
     pub fn tiny_s() -> Self {
         let mut c = Self::paper_s();
         c.preset = Preset::TinyS.name().into();
         c.salsanext = model::SalsaNextConfig::tiny();
+        c.salsanext.dropout = 0.0;
         let t = Self::tiny();
         c.run = t.run;
         c.run.steps = 800;
         c.run.validate_every = 0;
         c.run.bn_recalibration_scans = 0;
-        c.optim.lr = 0.02;
+        c.optim.batch_scans = 1;
+        c.optim.warmup_steps = 0;
+        c.optim.lr = 0.1;
+        c.optim.lr_decay = 0.1;
         c.optim.lr_decay_steps = c.run.steps;
         c.optim.lr_decay_every = 1;
         c
@@ -508,10 +515,9 @@ mod tests {
         let epoch = s.optim.warmup_steps;
         assert_eq!((epoch, s.optim.batch_scans), (4783, 4));
         assert!((s.lr_at(0) - 1e-3 / epoch as f64).abs() < 1e-15);
-        assert!(
-            (s.lr_at(epoch / 2 - 1) / (0.5e-3 * 0.99f64.powf((epoch / 2 - 1) as f64 / epoch as f64)) - 1.0).abs()
-                < 1e-9
-        );
+        let half = epoch / 2;
+        let expected = 1e-3 * half as f64 / epoch as f64 * 0.99f64.powf((half - 1) as f64 / epoch as f64);
+        assert!((s.lr_at(half - 1) / expected - 1.0).abs() < 1e-12);
         assert!((s.lr_at(epoch) - 1e-3 * 0.99).abs() < 1e-15);
         assert!((s.lr_at(3 * epoch) - 1e-3 * 0.99f64.powi(3)).abs() < 1e-15);
     }

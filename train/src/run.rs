@@ -446,7 +446,7 @@ fn shared_stats(
             exec(&opts.pool, || stats::load_or_compute(run_dir, &info.data, train_scans, cfg, opts.progress))?;
         if c {
             println!(
-                "dataset statistics: neighbour limits {:?}, {:.0} points per scan after subsampling",
+                "dataset statistics: neighbour limits {:?}, {:.0} points per scan after subsampling (PanosterS: valid pixels)",
                 st.neighbor_limits, st.mean_points
             );
         }

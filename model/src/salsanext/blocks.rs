@@ -17,12 +17,26 @@ const DILATED3: Conv2dSpec = Conv2dSpec { kh: 3, kw: 3, pad_h: 2, pad_w: 2, dila
 /// 2x2, dilation 2, padding 1 (same size out).
 const DILATED2: Conv2dSpec = Conv2dSpec { kh: 2, kw: 2, pad_h: 1, pad_w: 1, dilation: 2 };
 
+/// One unit of a block's plan: (name under the block's prefix, (in, out) channels, convolution).
+type UnitPlan = (&'static str, (usize, usize), Conv2dSpec);
+
+/// The units of `plan` under prefix `p`, created in order (the order fixes the initialisation).
+fn units<T: Float>(
+    s: &mut ParamStore<T>,
+    r: &mut impl Rng,
+    p: &str,
+    plan: &[UnitPlan],
+    m: f64,
+) -> Result<Vec<ConvActBn>> {
+    plan.iter().map(|&(name, io, spec)| ConvActBn::new(s, r, &format!("{p}.{name}"), io, spec, m)).collect()
+}
+
 /// `ResContextBlock(cin, cout)`: a 1x1 shortcut, then 3x3 and dilated 3x3 units added to it.
 #[derive(Clone, Debug)]
 pub struct ResContextBlock {
     shortcut: Conv,
-    unit2: ConvActBn,
-    unit3: ConvActBn,
+    /// unit2 (3x3), unit3 (dilated 3x3).
+    units: Vec<ConvActBn>,
 }
 
 impl ResContextBlock {
@@ -35,18 +49,16 @@ impl ResContextBlock {
         cout: usize,
         m: f64,
     ) -> Result<Self> {
-        Ok(ResContextBlock {
-            shortcut: Conv::new(s, r, &format!("{p}.conv1"), cin, cout, POINT)?,
-            unit2: ConvActBn::new(s, r, &format!("{p}.unit2"), (cout, cout), DENSE3, m)?,
-            unit3: ConvActBn::new(s, r, &format!("{p}.unit3"), (cout, cout), DILATED3, m)?,
-        })
+        let shortcut = Conv::new(s, r, &format!("{p}.conv1"), cin, cout, POINT)?;
+        let plan = [("unit2", (cout, cout), DENSE3), ("unit3", (cout, cout), DILATED3)];
+        Ok(ResContextBlock { shortcut, units: units(s, r, p, &plan, m)? })
     }
 
     /// `[H, W, cin] -> [H, W, cout]`.
     pub fn forward<T: Float>(&self, ctx: &Context<T>, x: &Var<T>) -> Result<Var<T>> {
         let shortcut = self.shortcut.forward(ctx, x)?.leaky_relu(SALSA_LEAKY_SLOPE);
-        let a1 = self.unit2.forward(ctx, &shortcut)?;
-        let a2 = self.unit3.forward(ctx, &a1)?;
+        let a1 = self.units[0].forward(ctx, &shortcut)?;
+        let a2 = self.units[1].forward(ctx, &a1)?;
         shortcut.add(&a2)
     }
 }
@@ -56,10 +68,8 @@ impl ResContextBlock {
 #[derive(Clone, Debug)]
 pub struct ResBlock {
     shortcut: Conv,
-    unit2: ConvActBn,
-    unit3: ConvActBn,
-    unit4: ConvActBn,
-    unit5: ConvActBn,
+    /// unit2 (3x3), unit3 (dilated 3x3), unit4 (dilated 2x2), unit5 (the 1x1 fusion).
+    units: Vec<ConvActBn>,
     pooling: bool,
     dropout: bool,
 }
@@ -85,24 +95,24 @@ impl ResBlock {
         dropout: bool,
         m: f64,
     ) -> Result<Self> {
-        Ok(ResBlock {
-            shortcut: Conv::new(s, r, &format!("{p}.conv1"), cin, cout, POINT)?,
-            unit2: ConvActBn::new(s, r, &format!("{p}.unit2"), (cin, cout), DENSE3, m)?,
-            unit3: ConvActBn::new(s, r, &format!("{p}.unit3"), (cout, cout), DILATED3, m)?,
-            unit4: ConvActBn::new(s, r, &format!("{p}.unit4"), (cout, cout), DILATED2, m)?,
-            unit5: ConvActBn::new(s, r, &format!("{p}.unit5"), (3 * cout, cout), POINT, m)?,
-            pooling,
-            dropout,
-        })
+        let shortcut = Conv::new(s, r, &format!("{p}.conv1"), cin, cout, POINT)?;
+        let plan = [
+            ("unit2", (cin, cout), DENSE3),
+            ("unit3", (cout, cout), DILATED3),
+            ("unit4", (cout, cout), DILATED2),
+            ("unit5", (3 * cout, cout), POINT),
+        ];
+        Ok(ResBlock { shortcut, units: units(s, r, p, &plan, m)?, pooling, dropout })
     }
 
     /// `[H, W, cin] -> next [H/2, W/2, cout]` (or `[H, W, cout]` without pooling) and skip `[H, W, cout]`.
     pub fn forward<T: Float>(&self, ctx: &Context<T>, drop: &Dropout, x: &Var<T>) -> Result<ResOut<T>> {
         let shortcut = self.shortcut.forward(ctx, x)?.leaky_relu(SALSA_LEAKY_SLOPE);
-        let a1 = self.unit2.forward(ctx, x)?;
-        let a2 = self.unit3.forward(ctx, &a1)?;
-        let a3 = self.unit4.forward(ctx, &a2)?;
-        let fused = self.unit5.forward(ctx, &concat(&[&a1, &a2, &a3], 2)?)?;
+        let u = &self.units;
+        let a1 = u[0].forward(ctx, x)?;
+        let a2 = u[1].forward(ctx, &a1)?;
+        let a3 = u[2].forward(ctx, &a2)?;
+        let fused = u[3].forward(ctx, &concat(&[&a1, &a2, &a3], 2)?)?;
         let skip = shortcut.add(&fused)?;
         let b = if self.dropout { drop.apply(&skip)? } else { skip.clone() };
         let next = if self.pooling { avg_pool2d(&b, PoolSpec::SALSANEXT)? } else { b };
@@ -113,10 +123,8 @@ impl ResBlock {
 /// `UpBlock(cin, cout)`: pixel shuffle x2, concat with the skip, three chained units fused by a 1x1 unit.
 #[derive(Clone, Debug)]
 pub struct UpBlock {
-    unit1: ConvActBn,
-    unit2: ConvActBn,
-    unit3: ConvActBn,
-    unit4: ConvActBn,
+    /// unit1 (3x3), unit2 (dilated 3x3), unit3 (dilated 2x2), unit4 (the 1x1 fusion).
+    units: Vec<ConvActBn>,
     dropout: bool,
 }
 
@@ -130,13 +138,13 @@ impl UpBlock {
         dropout: bool,
         m: f64,
     ) -> Result<Self> {
-        Ok(UpBlock {
-            unit1: ConvActBn::new(s, r, &format!("{p}.unit1"), (cin / 4 + 2 * cout, cout), DENSE3, m)?,
-            unit2: ConvActBn::new(s, r, &format!("{p}.unit2"), (cout, cout), DILATED3, m)?,
-            unit3: ConvActBn::new(s, r, &format!("{p}.unit3"), (cout, cout), DILATED2, m)?,
-            unit4: ConvActBn::new(s, r, &format!("{p}.unit4"), (3 * cout, cout), POINT, m)?,
-            dropout,
-        })
+        let plan = [
+            ("unit1", (cin / 4 + 2 * cout, cout), DENSE3),
+            ("unit2", (cout, cout), DILATED3),
+            ("unit3", (cout, cout), DILATED2),
+            ("unit4", (3 * cout, cout), POINT),
+        ];
+        Ok(UpBlock { units: units(s, r, p, &plan, m)?, dropout })
     }
 
     /// `x [H, W, cin]` and `skip [2H, 2W, 2 cout]` -> `[2H, 2W, cout]`.
@@ -144,9 +152,10 @@ impl UpBlock {
         let maybe = |v: Var<T>| if self.dropout { drop.apply(&v) } else { Ok(v) };
         let up = maybe(pixel_shuffle(x, 2)?)?;
         let joined = maybe(concat(&[&up, skip], 2)?)?;
-        let e1 = self.unit1.forward(ctx, &joined)?;
-        let e2 = self.unit2.forward(ctx, &e1)?;
-        let e3 = self.unit3.forward(ctx, &e2)?;
-        maybe(self.unit4.forward(ctx, &concat(&[&e1, &e2, &e3], 2)?)?)
+        let u = &self.units;
+        let e1 = u[0].forward(ctx, &joined)?;
+        let e2 = u[1].forward(ctx, &e1)?;
+        let e3 = u[2].forward(ctx, &e2)?;
+        maybe(u[3].forward(ctx, &concat(&[&e1, &e2, &e3], 2)?)?)
     }
 }
