@@ -298,21 +298,20 @@ impl TrainConfig {
         c
     }
 
-    /// A small PanosterS for a few minutes on 2 cores: width 8 on 32 x 512 images; the schedule of `tiny`
-    /// (one scan per step, no warm-up, a larger learning rate decayed smoothly x0.1 over the run, since
-    /// the run is 1000x shorter than the paper's) and no dropout. Measured side by side, 300 steps each
-    /// on the default synthetic data (validation mIoU with kNN): lr 0.02 (the first tiny-s) 0.142, lr
-    /// 0.1 0.143, lr 0.1 without dropout 0.166, Adam 3e-3 without dropout 0.112.
+    /// A small PanosterS for about 10 minutes on 2 cores: width 8 on 32 x 512 images; the schedule of `tiny`
+    /// (1600 steps of one scan, no warm-up, a larger learning rate decayed smoothly x0.1 over the run,
+    /// since the run is 1000x shorter than the paper's), no dropout, and the batch-norm statistics
+    /// re-estimated on 8 training scans before each validation (every 400 steps). Measured side by side,
+    /// 300 steps each on the default synthetic data (validation mIoU / PQ, kNN): lr 0.02 with dropout (the
+    /// first tiny-s) 0.142 / 0.005, lr 0.1 0.143 / 0.031, lr 0.1 without dropout 0.166 / 0.040, adding the
+    /// recalibration 0.188 / 0.061, lr 0.3 0.095 / 0.023, Adam 3e-3 0.112 / 0.027 (docs/panoster-s.md).
     pub fn tiny_s() -> Self {
         let mut c = Self::paper_s();
         c.preset = Preset::TinyS.name().into();
         c.salsanext = model::SalsaNextConfig::tiny();
         c.salsanext.dropout = 0.0;
-        let t = Self::tiny();
-        c.run = t.run;
-        c.run.steps = 800;
-        c.run.validate_every = 0;
-        c.run.bn_recalibration_scans = 0;
+        c.run = Self::tiny().run;
+        c.run.bn_recalibration_scans = 8;
         c.optim.batch_scans = 1;
         c.optim.warmup_steps = 0;
         c.optim.lr = 0.1;
