@@ -13,8 +13,6 @@ use autograd::Tensor;
 use model::{PanosterK, ParamId, ParamStore};
 use std::path::Path;
 
-/// Value of the `format` metadata of a PanosterK training checkpoint.
-pub const FORMAT: &str = <PanosterK<f32> as TrainNetwork>::FORMAT;
 /// Name of the checkpoint written regularly, at the end and on Ctrl-C.
 pub const LAST: &str = "last.safetensors";
 /// Name of the checkpoint with the best validation PQ so far.
