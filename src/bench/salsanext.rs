@@ -7,11 +7,12 @@ use super::train::{peak_rss, reset_peak_rss};
 use super::{time_it, Ctx, Entry, Measurement};
 use autograd::gradcheck::uniform;
 use autograd::{Tape, Tensor};
-use ops::image::{conv2d, Conv2dSpec};
+use model::{Network, PanosterS};
+use ops::image::conv2d;
 use serde_json::json;
 use train::config::TrainConfig;
 use train::range::sample::{range_sample, RangeSample};
-use train::range::step::{range_train_step, RangeState};
+use train::state::TrainState;
 
 /// This file's entries.
 pub fn entries() -> Vec<Entry> {
@@ -24,21 +25,9 @@ pub fn entries() -> Vec<Entry> {
     ]
 }
 
-/// (name, H, W, Cin, Cout, spec) of representative SalsaNext convolutions.
-pub fn conv_cases() -> Vec<(&'static str, usize, usize, usize, usize, Conv2dSpec)> {
-    vec![
-        ("context 3x3 32->32 @64x2048", 64, 2048, 32, 32, Conv2dSpec::square(3, 1, 1)),
-        ("res1 dilated 3x3 64->64 @64x2048", 64, 2048, 64, 64, Conv2dSpec::square(3, 2, 2)),
-        ("res1 dilated 2x2 64->64 @64x2048", 64, 2048, 64, 64, Conv2dSpec::square(2, 1, 2)),
-        ("up4 3x3 80->32 @64x2048", 64, 2048, 80, 32, Conv2dSpec::square(3, 1, 1)),
-        ("res3 3x3 128->256 @16x512", 16, 512, 128, 256, Conv2dSpec::square(3, 1, 1)),
-        ("res5 dilated 3x3 256->256 @4x128", 4, 128, 256, 256, Conv2dSpec::square(3, 2, 2)),
-    ]
-}
-
 fn conv_entry(ctx: &Ctx) -> Result<Vec<Measurement>, String> {
     let mut out = Vec::new();
-    for (i, (name, h, w, cin, cout, spec)) in conv_cases().into_iter().enumerate() {
+    for (i, (name, h, w, cin, cout, spec)) in ops::image::bench_cases::salsanext_conv_cases().into_iter().enumerate() {
         let x: Tensor<f32> = uniform(&[h, w, cin], -1.0, 1.0, i as u64).cast();
         let wt: Tensor<f32> = uniform(&[spec.weight_rows(cin), cout], -0.1, 0.1, 100 + i as u64).cast();
         let b: Tensor<f32> = Tensor::zeros(&[cout]);
@@ -74,7 +63,7 @@ fn setup(ctx: &Ctx, preset: &str) -> Result<(TrainConfig, RangeSample, &'static 
 
 fn forward_entry(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>, String> {
     let (cfg, sample, source) = setup(ctx, preset)?;
-    let model = model::PanosterS::<f32>::new(&cfg.salsanext, cfg.run.seed).map_err(|e| e.to_string())?;
+    let model = PanosterS::<f32>::new(&cfg.salsanext, cfg.run.seed).map_err(|e| e.to_string())?;
     let forward = || {
         let _g = autograd::no_grad();
         model.forward(None, &sample.image.input, model::Mode::Eval, None).map(|o| o.sem_logits.value().clone())
@@ -93,12 +82,21 @@ fn forward_entry(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>, String> {
 
 fn step_entry(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>, String> {
     let (cfg, sample, source) = setup(ctx, preset)?;
-    let mut state = RangeState::new(&cfg)?;
-    let weights = vec![1.0; model::loss::NUM_CLASSES];
+    let mut state = TrainState::<PanosterS<f32>>::new(&cfg)?;
+    let stats = train::data::DatasetStats {
+        key: String::new(),
+        neighbor_limits: Vec::new(),
+        class_counts: vec![1; model::loss::NUM_CLASSES],
+        class_weights: vec![1.0; model::loss::NUM_CLASSES],
+        scans: 1,
+        mean_points: sample.valid.len() as f64,
+        unknown_ids: 0,
+    };
+    let step = |state: &mut TrainState<PanosterS<f32>>| train::step::train_step(state, &sample, &cfg, &stats);
     // One untimed step: the optimiser's momentum buffers are part of the steady state.
-    range_train_step(&mut state, &sample, &cfg, &weights).map_err(|e| e.to_string())?;
+    step(&mut state).map_err(|e| e.to_string())?;
     let rss_ok = reset_peak_rss();
-    let t = time_it(ctx, || range_train_step(&mut state, &sample, &cfg, &weights).unwrap());
+    let t = time_it(ctx, || step(&mut state).map(|_| ()).unwrap());
     let name = if preset == "paper-s" { "train-step-salsanext" } else { "train-step-tiny-s" };
     let params = json!({
         "preset": preset, "image": [cfg.salsanext.height, cfg.salsanext.width], "scan": source,

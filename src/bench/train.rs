@@ -13,6 +13,7 @@
 
 use super::{time_it, Ctx, Entry, Measurement};
 use crate::alloc_stats;
+use model::Network;
 use rand::SeedableRng;
 use serde_json::json;
 use train::config::TrainConfig;
@@ -178,7 +179,7 @@ fn op_profile_json(name: &str, steps: usize) -> serde_json::Value {
 
 fn run(ctx: &Ctx, name: &str, preset: &str, first_dl: Option<f64>) -> Result<Vec<Measurement>, String> {
     let (cfg, sample, stats, source) = bench_setup_at(ctx, preset, first_dl)?;
-    let mut state = TrainState::new(&cfg)?;
+    let mut state: TrainState = TrainState::new(&cfg)?;
     // One untimed step first, so the optimiser's momentum buffers exist (they are part of the steady state).
     train::step::train_step(&mut state, &sample, &cfg, &stats).map_err(|e| e.to_string())?;
     let steps = ctx.repeat.clamp(1, if preset == "paper" { 2 } else { 5 });

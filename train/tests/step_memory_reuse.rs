@@ -3,6 +3,7 @@
 //! the same bits with the reuse on or off.
 
 use autograd::buffer_pool::{pool_stats, set_caching, PooledAlloc};
+use model::Network;
 use rand::SeedableRng;
 use train::config::TrainConfig;
 use train::data::{build_sample, prepare, DatasetStats, RawScan, Sample};
