@@ -445,10 +445,11 @@ fn shared_stats(
         let (st, c) =
             exec(&opts.pool, || stats::load_or_compute(run_dir, &info.data, train_scans, cfg, opts.progress))?;
         if c {
-            println!(
-                "dataset statistics: neighbour limits {:?}, {:.0} points per scan after subsampling (PanosterS: valid pixels)",
-                st.neighbor_limits, st.mean_points
-            );
+            let per_scan = match cfg.model.arch {
+                model::config::Arch::Kpconv => "points per scan after subsampling",
+                model::config::Arch::Salsanext => "valid pixels per scan",
+            };
+            println!("dataset statistics: neighbour limits {:?}, {:.0} {per_scan}", st.neighbor_limits, st.mean_points);
         }
         text = serde_json::to_vec(&st).map_err(|e| e.to_string())?;
         if sync.ranks() == 1 {
