@@ -11,9 +11,12 @@ use eval::kitti::ScanRef;
 use rayon::prelude::*;
 use std::path::Path;
 
+/// One scan's class counts, unknown labels and valid pixels.
+type ScanCounts = (Vec<u64>, u64, usize);
+
 /// The statistics of the training `scans` for PanosterS (in parallel over scans, summed in scan order).
 pub fn pixel_stats(root: &Path, scans: &[ScanRef], cfg: &TrainConfig) -> Result<DatasetStats, String> {
-    let per_scan: Vec<Result<(Vec<u64>, u64, usize), String>> = scans
+    let per_scan: Vec<Result<ScanCounts, String>> = scans
         .par_iter()
         .map(|s| {
             let raw = read_raw(s, true)?;
