@@ -83,15 +83,7 @@ fn forward_entry(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>, String> {
 fn step_entry(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>, String> {
     let (cfg, sample, source) = setup(ctx, preset)?;
     let mut state = TrainState::<PanosterS<f32>>::new(&cfg)?;
-    let stats = train::data::DatasetStats {
-        key: String::new(),
-        neighbor_limits: Vec::new(),
-        class_counts: vec![1; model::loss::NUM_CLASSES],
-        class_weights: vec![1.0; model::loss::NUM_CLASSES],
-        scans: 1,
-        mean_points: sample.valid.len() as f64,
-        unknown_ids: 0,
-    };
+    let stats = train::data::DatasetStats::uniform(Vec::new(), sample.valid.len() as f64);
     let step = |state: &mut TrainState<PanosterS<f32>>| train::step::train_step(state, &sample, &cfg, &stats);
     // One untimed step: the optimiser's momentum buffers are part of the steady state.
     step(&mut state).map_err(|e| e.to_string())?;

@@ -268,15 +268,7 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("bad.safetensors");
         let cfg = TrainConfig::tiny();
-        let stats = DatasetStats {
-            key: String::new(),
-            neighbor_limits: vec![8; cfg.model.layers()],
-            class_counts: vec![1; 19],
-            class_weights: vec![1.0; 19],
-            scans: 1,
-            mean_points: 1.0,
-            unknown_ids: 0,
-        };
+        let stats = DatasetStats::uniform(vec![8; cfg.model.layers()], 1.0);
         let mut c = TrainState::<PanosterK<f32>>::new(&cfg).unwrap().to_checkpoint(&cfg, &stats, None).unwrap();
         c.metadata.insert("step".into(), "12x".into());
         checkpoint::save(&path, &c).unwrap();

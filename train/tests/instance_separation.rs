@@ -92,12 +92,7 @@ fn train_four_cars(coordinates: InstanceCoordinates, impurity: ImpurityForm) -> 
     let sample = build_sample(scene(cars), (0, 0), cfg.data.features, None, &pyramid).unwrap();
     let stats = DatasetStats {
         key: "four cars".into(),
-        neighbor_limits: pyramid.neighbor_limits.clone(),
-        class_counts: vec![1; 19],
-        class_weights: vec![1.0; 19],
-        scans: 1,
-        mean_points: sample.len() as f64,
-        unknown_ids: 0,
+        ..DatasetStats::uniform(pyramid.neighbor_limits.clone(), sample.len() as f64)
     };
     let mut state: TrainState = TrainState::new(&cfg).unwrap();
     for _ in 0..steps {

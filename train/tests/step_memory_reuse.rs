@@ -32,15 +32,7 @@ fn setup() -> (TrainConfig, Sample, DatasetStats) {
     let limits = ops::pyramid::DEFAULT_LIMITS.to_vec();
     let pyramid = cfg.model.pyramid_config(limits.clone());
     let sample = build_sample(p, (0, 0), cfg.data.features, None, &pyramid).unwrap();
-    let stats = DatasetStats {
-        key: String::new(),
-        neighbor_limits: limits,
-        class_counts: vec![1; 19],
-        class_weights: vec![1.0; 19],
-        scans: 1,
-        mean_points: sample.len() as f64,
-        unknown_ids: 0,
-    };
+    let stats = DatasetStats::uniform(limits, sample.len() as f64);
     (cfg, sample, stats)
 }
 

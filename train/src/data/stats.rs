@@ -35,6 +35,22 @@ pub struct DatasetStats {
     pub unknown_ids: u64,
 }
 
+impl DatasetStats {
+    /// Statistics of one scan of `mean_points` points with every class counted once and weighted 1, for
+    /// benches and tests that step a single prepared sample.
+    pub fn uniform(neighbor_limits: Vec<usize>, mean_points: f64) -> Self {
+        DatasetStats {
+            key: String::new(),
+            neighbor_limits,
+            class_counts: vec![1; model::loss::NUM_CLASSES],
+            class_weights: vec![1.0; model::loss::NUM_CLASSES],
+            scans: 1,
+            mean_points,
+            unknown_ids: 0,
+        }
+    }
+}
+
 /// The key that identifies the statistics of `scans` under `cfg`.
 pub fn stats_key(root: &Path, scans: &[ScanRef], cfg: &TrainConfig) -> String {
     let d = &cfg.data;

@@ -117,15 +117,7 @@ mod tests {
 
     /// Statistics with every class weighted 1.
     fn unit_stats() -> DatasetStats {
-        DatasetStats {
-            key: String::new(),
-            neighbor_limits: Vec::new(),
-            class_counts: vec![1; model::loss::NUM_CLASSES],
-            class_weights: vec![1.0; model::loss::NUM_CLASSES],
-            scans: 1,
-            mean_points: 1.0,
-            unknown_ids: 0,
-        }
+        DatasetStats::uniform(Vec::new(), 1.0)
     }
 
     #[test]
