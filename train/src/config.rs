@@ -144,6 +144,15 @@ pub struct OptimConfig {
     /// Steps over which the learning rate rises linearly to `lr` (SalsaNext: one epoch; 0 = no warm-up).
     #[serde(default)]
     pub warmup_steps: u64,
+    /// Multiplies the learning rate of the instance branch's decoder and head (1 = one rate for all, the
+    /// paper; beyond the paper: docs/clustering.md). Absent from configs saved before it: 1.
+    #[serde(default = "unit_scale")]
+    pub instance_lr_scale: f64,
+}
+
+/// A scale of 1: the default of `optim.instance_lr_scale`.
+fn unit_scale() -> f64 {
+    1.0
 }
 
 /// One scan per step: the default of `optim.batch_scans` (and its value in configs saved before it).
@@ -221,6 +230,7 @@ impl TrainConfig {
                 lr_decay_every: 500,
                 batch_scans: 1,
                 warmup_steps: 0,
+                instance_lr_scale: 1.0,
             },
             loss: LossConfig {
                 // docs/decisions.md item 8, measured: with `all`, the default tiny run
@@ -395,6 +405,7 @@ impl TrainConfig {
         pos("optim.lr", self.optim.lr)?;
         pos("optim.grad_clip", self.optim.grad_clip)?;
         pos("optim.lr_decay", self.optim.lr_decay)?;
+        pos("optim.instance_lr_scale", self.optim.instance_lr_scale)?;
         if self.data.max_points < 2 {
             return Err(format!("data.max_points = {} must be at least 2", self.data.max_points));
         }

@@ -10,6 +10,7 @@ use crate::data::DatasetStats;
 use crate::network::TrainNetwork;
 use crate::optim::{clip_grad_values, Adam, Optimizer, Sgd};
 use autograd::Tensor;
+use model::network::in_instance_branch;
 use model::{PanosterK, ParamId, ParamStore};
 use std::path::Path;
 
@@ -33,11 +34,16 @@ pub struct TrainState<M: TrainNetwork = PanosterK<f32>> {
 /// A fresh optimiser of the configured kind for the trainable tensors of `params`.
 pub fn new_optimizer(cfg: &TrainConfig, params: &ParamStore<f32>) -> Box<dyn Optimizer + Send + Sync> {
     let ids = params.trainable();
+    let instance_scale = cfg.optim.instance_lr_scale as f32;
+    let scales = ids.iter().map(|&id| if in_instance_branch(&params.get(id).name) { instance_scale } else { 1.0 });
+    let scales: Vec<f32> = scales.collect();
     match cfg.optim.optimizer {
-        OptimizerKind::Sgd => Box::new(Sgd::new(ids.len(), cfg.optim.momentum, cfg.optim.weight_decay)),
+        OptimizerKind::Sgd => {
+            Box::new(Sgd::new(ids.len(), cfg.optim.momentum, cfg.optim.weight_decay).with_lr_scales(scales))
+        }
         OptimizerKind::Adam => {
             let shapes: Vec<Vec<usize>> = ids.iter().map(|&id| params.value(id).shape().to_vec()).collect();
-            Box::new(Adam::new(&shapes, cfg.optim.weight_decay))
+            Box::new(Adam::new(&shapes, cfg.optim.weight_decay).with_lr_scales(scales))
         }
     }
 }
@@ -260,6 +266,37 @@ mod tests {
             assert_eq!(t.data().as_ptr(), ptr, "{} was copied, not updated in place", store.get(id).name);
             assert_ne!(t.data()[0], v0, "{} did not move", store.get(id).name);
         }
+    }
+
+    /// `optim.instance_lr_scale` moves the instance decoder and head only: one step at scale 0.5 against
+    /// one at 1 leaves every other tensor on the same bits and every instance tensor elsewhere.
+    #[test]
+    fn the_instance_lr_scale_applies_to_the_instance_branch_only() {
+        let step_once = |scale: f64| {
+            let mut cfg = TrainConfig::tiny();
+            cfg.optim.instance_lr_scale = scale;
+            let mut state: TrainState = TrainState::new(&cfg).unwrap();
+            let store = state.model.params_mut();
+            let mut grads: Vec<Tensor<f32>> =
+                store.trainable().iter().map(|&id| Tensor::ones(store.value(id).shape())).collect();
+            apply_gradients(store, state.optimizer.as_mut(), &mut grads, &cfg, 0).unwrap();
+            store
+                .trainable()
+                .iter()
+                .map(|&id| (store.get(id).name.clone(), store.value(id).clone()))
+                .collect::<Vec<_>>()
+        };
+        let (one, half) = (step_once(1.0), step_once(0.5));
+        let mut instance = 0;
+        for ((name, a), (_, b)) in one.iter().zip(&half) {
+            if in_instance_branch(name) {
+                instance += 1;
+                assert_ne!(a.data(), b.data(), "{name} took the same step at half the rate");
+            } else {
+                assert_eq!(a.data(), b.data(), "{name} is not in the instance branch but moved differently");
+            }
+        }
+        assert!(instance > 4 && instance < one.len() / 2, "{instance} of {} tensors in the instance branch", one.len());
     }
 
     #[test]

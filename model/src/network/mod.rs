@@ -10,4 +10,4 @@ pub mod store;
 
 pub use fusion::{panoptic_fusion, Panoptic};
 pub use panoster::{Outputs, PanosterK};
-pub use store::Network;
+pub use store::{in_instance_branch, Network, INSTANCE_DECODER, INSTANCE_HEAD};

@@ -4,7 +4,7 @@
 use super::decoder::Decoder;
 use super::encoder::Encoder;
 use super::head::Head;
-use super::store::Network;
+use super::store::{Network, INSTANCE_DECODER, INSTANCE_HEAD};
 use crate::blocks::Geometry;
 use crate::config::{InstanceCoordinates, PanosterConfig};
 use crate::nn::context::BufferUpdates;
@@ -76,10 +76,10 @@ impl<T: Float> PanosterK<T> {
         let mut store = ParamStore::new();
         let encoder = Encoder::new(&mut store, &mut rng, cfg, &unit)?;
         let sem_decoder = Decoder::new(&mut store, &mut rng, "sem_decoder", cfg)?;
-        let inst_decoder = Decoder::new(&mut store, &mut rng, "inst_decoder", cfg)?;
+        let inst_decoder = Decoder::new(&mut store, &mut rng, INSTANCE_DECODER, cfg)?;
         let (d, h) = (cfg.decoder_out_dim(), cfg.head_features);
         let sem_head = Head::new(&mut store, &mut rng, "sem_head", d, h, cfg.classes)?;
-        let inst_head = Head::new(&mut store, &mut rng, "inst_head", cfg.instance_head_in_dim(), h, cfg.clusters)?;
+        let inst_head = Head::new(&mut store, &mut rng, INSTANCE_HEAD, cfg.instance_head_in_dim(), h, cfg.clusters)?;
         Ok(PanosterK { cfg: cfg.clone(), store, encoder, sem_decoder, inst_decoder, sem_head, inst_head })
     }
 

@@ -6,6 +6,18 @@ use crate::nn::context::{apply_updates, BufferUpdates};
 use crate::params::ParamStore;
 use autograd::{Float, Result};
 
+/// Name prefixes of the instance branch's tensors (its decoder and head), in PanosterK and PanosterS.
+pub const INSTANCE_DECODER: &str = "inst_decoder";
+/// See [`INSTANCE_DECODER`].
+pub const INSTANCE_HEAD: &str = "inst_head";
+
+/// True for a tensor of the instance branch (`inst_decoder.*`, `inst_head.*`): what
+/// `optim.instance_lr_scale` applies to.
+pub fn in_instance_branch(name: &str) -> bool {
+    let first = name.split('.').next().unwrap_or(name);
+    first == INSTANCE_DECODER || first == INSTANCE_HEAD
+}
+
 /// A network whose parameters and buffers live in one [`ParamStore`] (PanosterK, PanosterS).
 pub trait Network<T: Float> {
     /// The parameters and buffers.
@@ -22,5 +34,19 @@ pub trait Network<T: Float> {
     /// Applies the running-statistics updates of a training forward pass.
     fn apply_buffer_updates(&mut self, updates: BufferUpdates<T>) -> Result<()> {
         apply_updates(self.params_mut(), updates)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_instance_branch_is_its_decoder_and_head_only() {
+        assert!(in_instance_branch("inst_decoder.0.unary.weight"));
+        assert!(in_instance_branch("inst_head.mlp.bias"));
+        assert!(!in_instance_branch("sem_head.mlp.bias"));
+        assert!(!in_instance_branch("encoder.0.kpconv.weight"));
+        assert!(!in_instance_branch("inst_headless.weight"));
     }
 }

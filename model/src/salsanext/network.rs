@@ -5,8 +5,8 @@
 use super::blocks::{ResBlock, ResContextBlock, UpBlock};
 use super::config::SalsaNextConfig;
 use super::layers::{Conv, Dropout};
-use crate::network::Network;
 use crate::network::Outputs;
+use crate::network::{Network, INSTANCE_DECODER, INSTANCE_HEAD};
 use crate::nn::context::BufferUpdates;
 use crate::nn::{Context, Mode};
 use crate::params::{Bound, ParamStore};
@@ -121,8 +121,8 @@ impl<T: Float> PanosterS<T> {
         let point = Conv2dSpec::square(1, 0, 1);
         let sem_head = Conv::new(&mut store, &mut rng, "sem_head", b, cfg.classes, point)?;
         let instance = if cfg.panoptic {
-            let dec = Decoder::new(&mut store, &mut rng, "inst_decoder", cfg)?;
-            let head = Conv::new(&mut store, &mut rng, "inst_head", 2 * b, cfg.clusters, point)?;
+            let dec = Decoder::new(&mut store, &mut rng, INSTANCE_DECODER, cfg)?;
+            let head = Conv::new(&mut store, &mut rng, INSTANCE_HEAD, 2 * b, cfg.clusters, point)?;
             Some((dec, head))
         } else {
             None

@@ -12,13 +12,22 @@ pub struct Adam {
     step: u64,
     m: Vec<Tensor<f32>>,
     v: Vec<Tensor<f32>>,
+    lr_scales: Vec<f32>,
 }
 
 impl Adam {
     /// An optimiser for parameters of the given shapes.
     pub fn new(shapes: &[Vec<usize>], weight_decay: f64) -> Self {
         let zeros = || shapes.iter().map(|s| Tensor::zeros(s)).collect::<Vec<_>>();
-        Adam { beta1: 0.9, beta2: 0.999, eps: 1e-8, weight_decay: weight_decay as f32, step: 0, m: zeros(), v: zeros() }
+        let (m, v, lr_scales) = (zeros(), zeros(), vec![1.0; shapes.len()]);
+        Adam { beta1: 0.9, beta2: 0.999, eps: 1e-8, weight_decay: weight_decay as f32, step: 0, m, v, lr_scales }
+    }
+
+    /// The same optimiser with parameter `i`'s learning rate multiplied by `scales[i]` (one per parameter).
+    pub fn with_lr_scales(mut self, scales: Vec<f32>) -> Self {
+        assert_eq!(scales.len(), self.m.len(), "one learning-rate scale per parameter");
+        self.lr_scales = scales;
+        self
     }
 }
 
@@ -32,7 +41,9 @@ impl Optimizer for Adam {
         let step_size = (lr / bc1) as f32;
         let bc2_sqrt = bc2.sqrt() as f32;
         let (eps, wd) = (self.eps as f32, self.weight_decay);
-        for (((p, g), m), v) in params.iter_mut().zip(grads).zip(self.m.iter_mut()).zip(self.v.iter_mut()) {
+        let groups = params.iter_mut().zip(grads).zip(self.m.iter_mut()).zip(self.v.iter_mut());
+        for ((((p, g), m), v), &scale) in groups.zip(&self.lr_scales) {
+            let step_size = step_size * scale;
             for (((p, &g), m), v) in p.data_mut().iter_mut().zip(g.data()).zip(m.data_mut()).zip(v.data_mut()) {
                 let g = g + wd * *p;
                 *m = b1 * *m + (1.0 - b1) * g;

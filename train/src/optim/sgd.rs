@@ -9,20 +9,31 @@ pub struct Sgd {
     momentum: f32,
     weight_decay: f32,
     velocity: Vec<Option<Tensor<f32>>>,
+    lr_scales: Vec<f32>,
 }
 
 impl Sgd {
     /// An optimiser for `n_params` parameters.
     pub fn new(n_params: usize, momentum: f64, weight_decay: f64) -> Self {
-        Sgd { momentum: momentum as f32, weight_decay: weight_decay as f32, velocity: vec![None; n_params] }
+        let (momentum, weight_decay) = (momentum as f32, weight_decay as f32);
+        Sgd { momentum, weight_decay, velocity: vec![None; n_params], lr_scales: vec![1.0; n_params] }
+    }
+
+    /// The same optimiser with parameter `i`'s learning rate multiplied by `scales[i]` (one per parameter).
+    pub fn with_lr_scales(mut self, scales: Vec<f32>) -> Self {
+        assert_eq!(scales.len(), self.velocity.len(), "one learning-rate scale per parameter");
+        self.lr_scales = scales;
+        self
     }
 }
 
 impl Optimizer for Sgd {
     fn step(&mut self, lr: f64, params: &mut [Tensor<f32>], grads: &[Tensor<f32>]) -> Result<(), String> {
         check_pairs(params, grads, self.velocity.len())?;
-        let (mu, wd, lr) = (self.momentum, self.weight_decay, lr as f32);
-        for ((p, g), v) in params.iter_mut().zip(grads).zip(self.velocity.iter_mut()) {
+        let (mu, wd) = (self.momentum, self.weight_decay);
+        for (((p, g), v), &scale) in params.iter_mut().zip(grads).zip(self.velocity.iter_mut()).zip(&self.lr_scales) {
+            // A scale of 1 leaves the learning rate's bits as they are.
+            let lr = lr as f32 * scale;
             let pd = p.data_mut();
             match v {
                 // PyTorch starts the buffer at the first (decayed) gradient itself.
@@ -93,6 +104,26 @@ mod tests {
         opt.step(lr, &mut a, &g).unwrap();
         twin.step(lr, &mut b, &g).unwrap();
         assert_eq!(a[0].data(), b[0].data());
+    }
+
+    /// `with_lr_scales`: parameter 1 at scale 0.5 steps exactly as a lone parameter at half the rate, and
+    /// parameter 0 at scale 1 exactly as without scales (the bits of `optim.instance_lr_scale = 1`).
+    #[test]
+    fn a_learning_rate_scale_applies_to_its_parameter_only() {
+        let t = |v: [f32; 2]| Tensor::new(v.to_vec(), &[2]).unwrap();
+        let grads = [[1.0, -2.0], [0.5, 0.25], [-1.0, 3.0]];
+        let mut scaled = Sgd::new(2, 0.9, 0.1).with_lr_scales(vec![1.0, 0.5]);
+        let (mut plain0, mut plain1) = (Sgd::new(1, 0.9, 0.1), Sgd::new(1, 0.9, 0.1));
+        let mut p = vec![t([1.0, 2.0]), t([-1.0, 0.5])];
+        let (mut q0, mut q1) = (vec![t([1.0, 2.0])], vec![t([-1.0, 0.5])]);
+        for g in grads {
+            scaled.step(0.125, &mut p, &[t(g), t(g)]).unwrap();
+            plain0.step(0.125, &mut q0, &[t(g)]).unwrap();
+            plain1.step(0.0625, &mut q1, &[t(g)]).unwrap();
+        }
+        assert_eq!(p[0].data(), q0[0].data());
+        assert_eq!(p[1].data(), q1[0].data());
+        assert_ne!(p[1].data(), q0[0].data());
     }
 
     #[test]
