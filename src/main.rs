@@ -3,6 +3,7 @@
 mod alloc_stats;
 mod bench;
 mod cmd;
+mod error;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -60,7 +61,7 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e}");
+            eprintln!("error: {}", error::one_line(&e));
             ExitCode::FAILURE
         }
     }

@@ -62,12 +62,6 @@ impl Error {
     }
 }
 
-impl From<Error> for String {
-    fn from(e: Error) -> String {
-        e.to_string()
-    }
-}
-
 /// `Result` with the autograd [`Error`].
 pub type Result<T> = std::result::Result<T, Error>;
 

@@ -51,13 +51,5 @@ impl EvalError {
     }
 }
 
-/// The one-line message, for the callers (the `train` crate) whose errors are still text; goes when
-/// they have a typed error of their own that wraps this one.
-impl From<EvalError> for String {
-    fn from(e: EvalError) -> String {
-        e.to_string()
-    }
-}
-
 /// `Result` with [`EvalError`].
 pub type Result<T> = std::result::Result<T, EvalError>;

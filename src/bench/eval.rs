@@ -9,6 +9,7 @@
 //! confusions, dilated borders, scattered wrong points) so that the scorer sees realistic segment counts.
 
 use super::{time_it, Ctx, Entry, Measurement, Timing};
+use crate::error::{CliError, Result};
 use eval::kitti::{read_labels, TRAIN_TO_RAW};
 use eval::panoptic::{evaluate_pairs, PanopticEval, ScanPair, DEFAULT_MIN_POINTS};
 use rayon::prelude::*;
@@ -185,11 +186,11 @@ fn bytes_of(labels: &[u32]) -> Vec<u8> {
 }
 
 /// Writes `n` synthetic scans (gt and predictions, sequence 08) under `root`; plain writes, no fsync.
-fn write_set(root: &Path, n: usize) -> Result<Vec<ScanPair>, String> {
+fn write_set(root: &Path, n: usize) -> Result<Vec<ScanPair>> {
     let seq = root.join("sequences").join("08");
     let (gt_dir, pred_dir) = (seq.join("labels"), seq.join("predictions"));
     for d in [&gt_dir, &pred_dir] {
-        std::fs::create_dir_all(d).map_err(|e| format!("{}: {e}", d.display()))?;
+        std::fs::create_dir_all(d).map_err(|e| CliError::io(d, "cannot create", e))?;
     }
     (0..n)
         .into_par_iter()
@@ -200,20 +201,20 @@ fn write_set(root: &Path, n: usize) -> Result<Vec<ScanPair>, String> {
                 pred: pred_dir.join(format!("{k:06}.label")),
                 velodyne: seq.join("velodyne").join(format!("{k:06}.bin")),
             };
-            std::fs::write(&pair.gt, bytes_of(&gt)).map_err(|e| format!("{}: {e}", pair.gt.display()))?;
-            std::fs::write(&pair.pred, bytes_of(&pred)).map_err(|e| format!("{}: {e}", pair.pred.display()))?;
+            std::fs::write(&pair.gt, bytes_of(&gt)).map_err(|e| CliError::io(&pair.gt, "cannot write", e))?;
+            std::fs::write(&pair.pred, bytes_of(&pred)).map_err(|e| CliError::io(&pair.pred, "cannot write", e))?;
             Ok(pair)
         })
         .collect()
 }
 
 /// Reads both label files of every pair in parallel, exactly as the scorer does, without scoring.
-fn read_all(pairs: &[ScanPair]) -> Result<usize, String> {
+fn read_all(pairs: &[ScanPair]) -> Result<usize> {
     pairs
         .par_iter()
         .map(|p| {
-            let g = read_labels(&p.gt, None).map_err(|e| e.to_string())?;
-            let q = read_labels(&p.pred, None).map_err(|e| e.to_string())?;
+            let g = read_labels(&p.gt, None)?;
+            let q = read_labels(&p.pred, None)?;
             Ok(std::hint::black_box(g.len() + q.len()))
         })
         .try_reduce(|| 0, |a, b| Ok(a + b))
@@ -268,13 +269,13 @@ fn median(mut runs: Vec<Timing>) -> Timing {
     }
 }
 
-fn bench_scoring(ctx: &Ctx) -> Result<Vec<Measurement>, String> {
+fn bench_scoring(ctx: &Ctx) -> Result<Vec<Measurement>> {
     let n: usize = match std::env::var("PANOSTER_BENCH_EVAL_SCANS") {
-        Ok(v) => v.parse().map_err(|_| format!("PANOSTER_BENCH_EVAL_SCANS={v}: not a number"))?,
+        Ok(v) => v.parse().map_err(|_| CliError::Usage(format!("PANOSTER_BENCH_EVAL_SCANS={v}: not a number")))?,
         Err(_) => 4071,
     };
     if n == 0 {
-        return Err("PANOSTER_BENCH_EVAL_SCANS must be at least 1".into());
+        return Err(CliError::Usage("PANOSTER_BENCH_EVAL_SCANS must be at least 1".into()));
     }
     let dir = TempSet(std::env::temp_dir().join(format!("panoster-bench-eval-{}", std::process::id())));
     let _ = std::fs::remove_dir_all(&dir.0);
@@ -305,9 +306,8 @@ fn bench_scoring(ctx: &Ctx) -> Result<Vec<Measurement>, String> {
     let in_memory: Vec<(Vec<u32>, Vec<u32>)> = pairs[..m]
         .par_iter()
         .map(|p| Ok((read_labels(&p.gt, None)?, read_labels(&p.pred, None)?)))
-        .collect::<Result<_, eval::kitti::FileError>>()
-        .map_err(|e| e.to_string())?;
-    let score_in_memory = || -> Result<usize, String> {
+        .collect::<Result<_, eval::kitti::FileError>>()?;
+    let score_in_memory = || -> Result<usize> {
         let per_scan: Vec<PanopticEval> = in_memory
             .par_iter()
             .map(|(g, p)| {

@@ -3,6 +3,7 @@
 //! Each crate's measurements live in their own file here (`autograd.rs`, `ops.rs`, ...) and register
 //! [`Entry`]s; this file holds the shared harness (median of repeats, peak extra heap memory, output).
 
+use crate::error::{CliError, Result};
 mod autograd;
 mod eval;
 mod model;
@@ -64,7 +65,7 @@ pub struct Entry {
     /// Group matched by `panoster bench GROUP` (e.g. `matmul`, `kpconv`).
     pub group: &'static str,
     /// Runs the measurement(s).
-    pub run: fn(&Ctx) -> Result<Vec<Measurement>, String>,
+    pub run: fn(&Ctx) -> Result<Vec<Measurement>>,
 }
 
 /// One measured result row.
@@ -199,7 +200,7 @@ fn fmt_bytes(b: usize) -> String {
 }
 
 /// Runs `panoster bench`.
-pub fn run(args: BenchArgs) -> Result<(), String> {
+pub fn run(args: BenchArgs) -> Result<()> {
     let entries = registry();
     if args.list {
         for e in &entries {
@@ -210,7 +211,7 @@ pub fn run(args: BenchArgs) -> Result<(), String> {
     for want in &args.ops {
         if !entries.iter().any(|e| e.name == want || e.group == want) {
             let names: Vec<&str> = entries.iter().map(|e| e.name).collect();
-            return Err(format!("unknown bench entry '{want}'; known: {}", names.join(", ")));
+            return Err(CliError::Usage(format!("unknown bench entry '{want}'; known: {}", names.join(", "))));
         }
     }
     let device = crate::cmd::select_device(&args.device)?;
@@ -227,7 +228,7 @@ pub fn run(args: BenchArgs) -> Result<(), String> {
     );
     let device_name = if device == ::autograd::Device::Cuda { "cuda" } else { "cpu" };
     for e in entries.iter().filter(|e| args.ops.is_empty() || args.ops.iter().any(|w| w == e.name || w == e.group)) {
-        let rows = pool.install(|| (e.run)(&ctx)).map_err(|m| format!("bench {}: {m}", e.name))?;
+        let rows = pool.install(|| (e.run)(&ctx)).map_err(|m| CliError::within(format!("bench {}", e.name), m))?;
         for r in rows {
             let params = serde_json::to_string(&Value::Object(r.params.clone())).unwrap_or_default();
             let mut line = format!(
@@ -258,8 +259,9 @@ pub fn run(args: BenchArgs) -> Result<(), String> {
                 })
                 .collect(),
         );
-        let text = serde_json::to_string_pretty(&arr).map_err(|e| e.to_string())?;
-        ::eval::kitti::write_atomic(path, text.as_bytes()).map_err(|e| e.to_string())?;
+        let text = serde_json::to_string_pretty(&arr)
+            .map_err(|e| CliError::json(format!("{}: cannot write", path.display()), e))?;
+        ::eval::kitti::write_atomic(path, text.as_bytes())?;
         println!("wrote {}", path.display());
     }
     Ok(())

@@ -4,6 +4,7 @@
 
 use super::train::{bench_setup, peak_rss, reset_peak_rss};
 use super::{time_it, Ctx, Entry, Measurement};
+use crate::error::{CliError, Result};
 use model::Network;
 use serde_json::json;
 
@@ -15,25 +16,25 @@ pub fn entries() -> Vec<Entry> {
     ]
 }
 
-fn run(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>, String> {
+fn run(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>> {
     let (cfg, sample, _, source) = bench_setup(ctx, preset)?;
     // The network a training run starts from (same seed), without the optimiser state a step needs.
-    let model = &model::PanosterK::<f32>::new(&cfg.model, cfg.run.seed).map_err(|e| e.to_string())?;
+    let model = &model::PanosterK::<f32>::new(&cfg.model, cfg.run.seed)?;
     let forward = || {
         let _g = autograd::no_grad();
         model.forward(None, &sample.geometry, &sample.features, model::Mode::Eval).map(|o| o.sem_logits.value().clone())
     };
     // One untimed pass: faer's per-thread workspaces and the pools are set up on first use.
-    forward().map_err(|e| e.to_string())?;
+    forward()?;
     let rss_ok = reset_peak_rss();
     let mut failed = None;
     let t = time_it(ctx, || {
         if let Err(e) = forward() {
-            failed = Some(e.to_string());
+            failed = Some(e);
         }
     });
     if let Some(e) = failed {
-        return Err(format!("forward-{preset}: {e}"));
+        return Err(CliError::within(format!("forward-{preset}"), e));
     }
     let params = json!({
         "preset": preset,
@@ -47,10 +48,10 @@ fn run(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>, String> {
     Ok(vec![Measurement::new(name, params, ctx.threads, t).items(sample.len() as f64, "points")])
 }
 
-fn tiny(ctx: &Ctx) -> Result<Vec<Measurement>, String> {
+fn tiny(ctx: &Ctx) -> Result<Vec<Measurement>> {
     run(ctx, "tiny")
 }
 
-fn paper(ctx: &Ctx) -> Result<Vec<Measurement>, String> {
+fn paper(ctx: &Ctx) -> Result<Vec<Measurement>> {
     run(ctx, "paper")
 }

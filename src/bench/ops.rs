@@ -6,6 +6,7 @@
 //! --save-inputs DIR`) the KPConv entries also run on exactly the PyTorch reference's neighbour lists.
 
 use super::{time_it, Ctx, Entry, Measurement};
+use crate::error::{CliError, Result};
 use bench_cases::{scan_or_synthetic, KpConvCase};
 use ops::kpconv::kpconv_nonzero_influences;
 use ops::{grid_subsample, kpconv_forward, kpconv_grad_features, kpconv_grad_weights, Pyramid, PyramidConfig};
@@ -22,14 +23,14 @@ pub fn entries() -> Vec<Entry> {
     ]
 }
 
-fn scan(ctx: &Ctx) -> Result<(Vec<[f32; 3]>, String), String> {
-    scan_or_synthetic(ctx.data.as_deref()).map_err(|e| e.to_string())
+fn scan(ctx: &Ctx) -> Result<(Vec<[f32; 3]>, String)> {
+    scan_or_synthetic(ctx.data.as_deref()).map_err(CliError::from)
 }
 
-fn grid_subsample_entry(ctx: &Ctx) -> Result<Vec<Measurement>, String> {
+fn grid_subsample_entry(ctx: &Ctx) -> Result<Vec<Measurement>> {
     let (raw, what) = scan(ctx)?;
     let dl = 0.06;
-    let out = grid_subsample(&raw, &[], 0, None, dl).map_err(|e| e.to_string())?;
+    let out = grid_subsample(&raw, &[], 0, None, dl)?;
     let t = time_it(ctx, || grid_subsample(&raw, &[], 0, None, dl).unwrap());
     Ok(vec![Measurement::new(
         "grid-subsample",
@@ -40,14 +41,14 @@ fn grid_subsample_entry(ctx: &Ctx) -> Result<Vec<Measurement>, String> {
     .items(1.0, "scans")])
 }
 
-fn pyramid_entry(ctx: &Ctx) -> Result<Vec<Measurement>, String> {
+fn pyramid_entry(ctx: &Ctx) -> Result<Vec<Measurement>> {
     let (raw, what) = scan(ctx)?;
     let cfg = PyramidConfig::default();
     let build = || {
         let p0 = grid_subsample(&raw, &[], 0, None, cfg.first_dl)?.points;
         Pyramid::build(p0, &cfg)
     };
-    let pyr = build().map_err(|e| e.to_string())?;
+    let pyr = build()?;
     let t = time_it(ctx, || build().unwrap());
     Ok(vec![Measurement::new(
         "pyramid",
@@ -74,21 +75,21 @@ fn dense_flops(n: usize, h: usize, k: usize, cin: usize, cout: usize, bwd: bool)
     }
 }
 
-fn kpconv_entry(ctx: &Ctx, bwd: bool) -> Result<Vec<Measurement>, String> {
+fn kpconv_entry(ctx: &Ctx, bwd: bool) -> Result<Vec<Measurement>> {
     let (raw, what) = scan(ctx)?;
     let torch = std::env::var_os("PANOSTER_TORCH_INPUTS").map(PathBuf::from);
     let (n, h) = (80_000, 25);
     let mut rows = Vec::new();
     for c in [64, 128] {
-        let mut cases = vec![(what.clone(), KpConvCase::from_scan(&raw, 0.06, n, h, c, c).map_err(|e| e.to_string())?)];
+        let mut cases = vec![(what.clone(), KpConvCase::from_scan(&raw, 0.06, n, h, c, c)?)];
         if let Some(p) = &torch {
-            let case = KpConvCase::from_torch_npz(p, c, c).map_err(|e| e.to_string())?;
+            let case = KpConvCase::from_torch_npz(p, c, c)?;
             cases.push((format!("torch inputs {}", p.display()), case));
         }
         for (input, case) in cases {
             let g = case.geometry();
             let (x, w, r) = (&case.features, &case.weights, &case.grad_out);
-            let nnz = kpconv_nonzero_influences(&g).map_err(|e| e.to_string())?;
+            let nnz = kpconv_nonzero_influences(&g)?;
             let t = if bwd {
                 time_it(ctx, || {
                     let y = kpconv_forward(&g, x, w, c, c).unwrap();

@@ -5,6 +5,7 @@
 
 use super::train::{peak_rss, reset_peak_rss};
 use super::{time_it, Ctx, Entry, Measurement};
+use crate::error::Result;
 use autograd::gradcheck::uniform;
 use autograd::{Tape, Tensor};
 use model::{Network, PanosterS};
@@ -25,17 +26,17 @@ pub fn entries() -> Vec<Entry> {
     ]
 }
 
-fn conv_entry(ctx: &Ctx) -> Result<Vec<Measurement>, String> {
+fn conv_entry(ctx: &Ctx) -> Result<Vec<Measurement>> {
     let mut out = Vec::new();
     for (i, (name, h, w, cin, cout, spec)) in ops::image::bench_cases::salsanext_conv_cases().into_iter().enumerate() {
         let x: Tensor<f32> = uniform(&[h, w, cin], -1.0, 1.0, i as u64).cast();
         let wt: Tensor<f32> = uniform(&[spec.weight_rows(cin), cout], -0.1, 0.1, 100 + i as u64).cast();
         let b: Tensor<f32> = Tensor::zeros(&[cout]);
-        let run = || -> Result<(), String> {
+        let run = || -> Result<()> {
             let tape = Tape::new();
             let (xv, wv, bv) = (tape.leaf(x.clone()), tape.leaf(wt.clone()), tape.leaf(b.clone()));
-            let y = conv2d(&xv, &wv, Some(&bv), spec).map_err(|e| e.to_string())?;
-            tape.backward(&y.sum()).map_err(|e| e.to_string())?;
+            let y = conv2d(&xv, &wv, Some(&bv), spec)?;
+            tape.backward(&y.sum())?;
             Ok(())
         };
         run()?;
@@ -54,21 +55,21 @@ fn conv_entry(ctx: &Ctx) -> Result<Vec<Measurement>, String> {
     Ok(out)
 }
 
-fn setup(ctx: &Ctx, preset: &str) -> Result<(TrainConfig, RangeSample, &'static str), String> {
-    let cfg = TrainConfig::preset(model::config::Preset::from_name(preset).map_err(|e| e.to_string())?);
+fn setup(ctx: &Ctx, preset: &str) -> Result<(TrainConfig, RangeSample, &'static str)> {
+    let cfg = TrainConfig::preset(model::config::Preset::from_name(preset)?);
     let (raw, source) = super::train::bench_scan(ctx)?;
     let sample = range_sample(&raw, &cfg, None, (0, 0))?;
     Ok((cfg, sample, source))
 }
 
-fn forward_entry(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>, String> {
+fn forward_entry(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>> {
     let (cfg, sample, source) = setup(ctx, preset)?;
-    let model = PanosterS::<f32>::new(&cfg.salsanext, cfg.run.seed).map_err(|e| e.to_string())?;
+    let model = PanosterS::<f32>::new(&cfg.salsanext, cfg.run.seed)?;
     let forward = || {
         let _g = autograd::no_grad();
         model.forward(None, &sample.image.input, model::Mode::Eval, None).map(|o| o.sem_logits.value().clone())
     };
-    forward().map_err(|e| e.to_string())?;
+    forward()?;
     let rss_ok = reset_peak_rss();
     let t = time_it(ctx, || forward().unwrap());
     let name = if preset == "paper-s" { "forward-salsanext" } else { "forward-tiny-s" };
@@ -80,13 +81,13 @@ fn forward_entry(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>, String> {
     Ok(vec![Measurement::new(name, params, ctx.threads, t).items(1.0, "scans")])
 }
 
-fn step_entry(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>, String> {
+fn step_entry(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>> {
     let (cfg, sample, source) = setup(ctx, preset)?;
     let mut state = TrainState::<PanosterS<f32>>::new(&cfg)?;
     let stats = train::data::DatasetStats::uniform(Vec::new(), sample.valid.len() as f64);
     let step = |state: &mut TrainState<PanosterS<f32>>| train::step::train_step(state, &sample, &cfg, &stats);
     // One untimed step: the optimiser's momentum buffers are part of the steady state.
-    step(&mut state).map_err(|e| e.to_string())?;
+    step(&mut state)?;
     let rss_ok = reset_peak_rss();
     let t = time_it(ctx, || step(&mut state).map(|_| ()).unwrap());
     let name = if preset == "paper-s" { "train-step-salsanext" } else { "train-step-tiny-s" };

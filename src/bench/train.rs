@@ -13,6 +13,7 @@
 
 use super::{time_it, Ctx, Entry, Measurement};
 use crate::alloc_stats;
+use crate::error::Result;
 use model::Network;
 use rand::SeedableRng;
 use serde_json::json;
@@ -43,9 +44,9 @@ pub(super) fn reset_peak_rss() -> bool {
 }
 
 /// The scan the bench entries run on: the first labelled scan of `--data`, else a simulated one.
-pub(super) fn bench_scan(ctx: &Ctx) -> Result<(RawScan, &'static str), String> {
+pub(super) fn bench_scan(ctx: &Ctx) -> Result<(RawScan, &'static str)> {
     if let Some(root) = &ctx.data {
-        let scans = eval::kitti::list_scans(root, &[0]).map_err(|e| e.to_string())?;
+        let scans = eval::kitti::list_scans(root, &[0])?;
         if let Some(s) = scans.iter().find(|s| s.labels.is_file()) {
             return Ok((train::data::read_raw(s, true)?, "real sample 00/000000"));
         }
@@ -56,10 +57,7 @@ pub(super) fn bench_scan(ctx: &Ctx) -> Result<(RawScan, &'static str), String> {
 
 /// The benchmark input of `preset`: its config at dl_0 = 0.06 m, one augmented 80k-point sample, and
 /// dataset statistics with unit class weights and the default neighbour limits.
-pub(super) fn bench_setup(
-    ctx: &Ctx,
-    preset: &str,
-) -> Result<(TrainConfig, Sample, DatasetStats, &'static str), String> {
+pub(super) fn bench_setup(ctx: &Ctx, preset: &str) -> Result<(TrainConfig, Sample, DatasetStats, &'static str)> {
     bench_setup_at(ctx, preset, Some(0.06))
 }
 
@@ -68,8 +66,8 @@ fn bench_setup_at(
     ctx: &Ctx,
     preset: &str,
     first_dl: Option<f64>,
-) -> Result<(TrainConfig, Sample, DatasetStats, &'static str), String> {
-    let mut cfg = TrainConfig::preset(model::config::Preset::from_name(preset).map_err(|e| e.to_string())?);
+) -> Result<(TrainConfig, Sample, DatasetStats, &'static str)> {
+    let mut cfg = TrainConfig::preset(model::config::Preset::from_name(preset)?);
     if let Some(dl) = first_dl {
         cfg.model.first_dl = dl;
     }
@@ -169,11 +167,11 @@ fn op_profile_json(name: &str, steps: usize) -> serde_json::Value {
     })
 }
 
-fn run(ctx: &Ctx, name: &str, preset: &str, first_dl: Option<f64>) -> Result<Vec<Measurement>, String> {
+fn run(ctx: &Ctx, name: &str, preset: &str, first_dl: Option<f64>) -> Result<Vec<Measurement>> {
     let (cfg, sample, stats, source) = bench_setup_at(ctx, preset, first_dl)?;
     let mut state: TrainState = TrainState::new(&cfg)?;
     // One untimed step first, so the optimiser's momentum buffers exist (they are part of the steady state).
-    train::step::train_step(&mut state, &sample, &cfg, &stats).map_err(|e| e.to_string())?;
+    train::step::train_step(&mut state, &sample, &cfg, &stats)?;
     let steps = ctx.repeat.clamp(1, if preset == "paper" { 2 } else { 5 });
     let mut live = Vec::with_capacity(steps);
     let rss_ok = reset_peak_rss();
@@ -237,15 +235,15 @@ fn run(ctx: &Ctx, name: &str, preset: &str, first_dl: Option<f64>) -> Result<Vec
     Ok(vec![Measurement::new(name, params, ctx.threads, t).items(sample.len() as f64, "points")])
 }
 
-fn tiny(ctx: &Ctx) -> Result<Vec<Measurement>, String> {
+fn tiny(ctx: &Ctx) -> Result<Vec<Measurement>> {
     run(ctx, "train-step-tiny", "tiny", Some(0.06))
 }
 
 /// The step the default `panoster train` run is made of: the tiny preset at its own subsampling cell.
-fn tiny_default(ctx: &Ctx) -> Result<Vec<Measurement>, String> {
+fn tiny_default(ctx: &Ctx) -> Result<Vec<Measurement>> {
     run(ctx, "train-step-tiny-default", "tiny", None)
 }
 
-fn paper(ctx: &Ctx) -> Result<Vec<Measurement>, String> {
+fn paper(ctx: &Ctx) -> Result<Vec<Measurement>> {
     run(ctx, "train-step-paper", "paper", Some(0.06))
 }

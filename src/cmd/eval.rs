@@ -1,5 +1,6 @@
 //! `panoster eval`: score predictions exactly as the SemanticKITTI panoptic benchmark (`evaluate_panoptic.py`).
 
+use crate::error::{CliError, Result};
 use clap::Args;
 use eval::kitti::{parse_split, unknown_ids_warning, write_atomic};
 use eval::panoptic::{evaluate_pairs, pair_files, DEFAULT_MIN_POINTS};
@@ -57,12 +58,12 @@ impl Progress {
 }
 
 /// Runs `panoster eval`.
-pub fn run(args: EvalArgs) -> Result<(), String> {
+pub fn run(args: EvalArgs) -> Result<()> {
     let sequences = parse_split(&args.split)?;
     let pool = super::thread_pool(args.threads)?;
     let pairs = pair_files(&args.dataset, args.predictions.as_deref(), &sequences)?;
     if pairs.is_empty() {
-        return Err(format!("{}: no label files in split '{}'", args.dataset.display(), args.split));
+        return Err(CliError::Usage(format!("{}: no label files in split '{}'", args.dataset.display(), args.split)));
     }
     let progress = Progress {
         total: pairs.len(),
@@ -92,8 +93,9 @@ pub fn run(args: EvalArgs) -> Result<(), String> {
         }
     }
     if let Some(path) = &args.json {
-        let text = serde_json::to_string_pretty(&scores.to_json()).map_err(|e| e.to_string())?;
-        write_atomic(path, text.as_bytes()).map_err(|e| e.to_string())?;
+        let text = serde_json::to_string_pretty(&scores.to_json())
+            .map_err(|e| CliError::json(format!("{}: cannot write", path.display()), e))?;
+        write_atomic(path, text.as_bytes())?;
         println!("wrote {}", path.display());
     }
     Ok(())

@@ -1,5 +1,6 @@
 //! `panoster infer`: whole-scan panoptic predictions in the official SemanticKITTI layout.
 
+use crate::error::Result;
 use clap::Args;
 use std::path::PathBuf;
 
@@ -31,7 +32,7 @@ pub struct InferArgs {
 }
 
 /// Runs `panoster infer`.
-pub fn run(args: InferArgs) -> Result<(), String> {
+pub fn run(args: InferArgs) -> Result<()> {
     crate::cmd::select_device(&args.device)?;
     let pool = crate::cmd::thread_pool(args.threads)?;
     let opts = train::infer::InferOptions {

@@ -1,5 +1,6 @@
 //! The subcommands, one file each; the library crates do the work.
 
+use crate::error::{CliError, Result};
 pub mod eval;
 pub mod infer;
 pub mod synth;
@@ -7,25 +8,27 @@ pub mod train;
 pub mod view;
 
 /// A rayon pool with `threads` workers (all cores when `None`), so that every subcommand honours `--threads`.
-pub fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool, String> {
+pub fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
     let mut b = rayon::ThreadPoolBuilder::new();
     if let Some(n) = threads {
         if n == 0 {
-            return Err("--threads must be at least 1".into());
+            return Err(CliError::Usage("--threads must be at least 1".into()));
         }
         b = b.num_threads(n);
     }
-    b.build().map_err(|e| format!("cannot start {threads:?} threads: {e}"))
+    b.build()
+        .map_err(|source| CliError::Threads { threads: threads.map_or("all cores".into(), |n| n.to_string()), source })
 }
 
 /// Applies `--device cpu|cuda|auto`: `cuda` fails cleanly when unavailable; `auto` uses CUDA when this
 /// build has it and a GPU answers, else the CPU (with a one-line notice in CUDA builds).
-pub fn select_device(name: &str) -> Result<autograd::Device, String> {
+pub fn select_device(name: &str) -> Result<autograd::Device> {
     match name {
         "auto" => Ok(autograd::device::set_auto()),
         other => {
-            let d: autograd::Device = other.parse()?;
-            autograd::device::set(d).map_err(|e| format!("--device {other}: {e}"))?;
+            let d: autograd::Device = other.parse().map_err(CliError::Usage)?;
+            // autograd reports an unusable device as text (its whole message).
+            autograd::device::set(d).map_err(|e| CliError::Usage(format!("--device {other}: {e}")))?;
             Ok(d)
         }
     }

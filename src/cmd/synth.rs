@@ -1,5 +1,6 @@
 //! `panoster synth`: make a synthetic SemanticKITTI dataset with the built-in LiDAR simulator.
 
+use crate::error::{CliError, Result};
 use clap::Args;
 use eval::kitti::CLASS_NAMES;
 use std::path::PathBuf;
@@ -33,7 +34,7 @@ pub struct SynthArgs {
 }
 
 /// Parses `00,08:8` into sequence specs, `default` scans where no count is given.
-fn parse_sequences(s: &str, default: usize) -> Result<Vec<SequenceSpec>, String> {
+fn parse_sequences(s: &str, default: usize) -> Result<Vec<SequenceSpec>> {
     s.split(',')
         .map(|item| {
             let item = item.trim();
@@ -43,7 +44,9 @@ fn parse_sequences(s: &str, default: usize) -> Result<Vec<SequenceSpec>, String>
             };
             match (seq.trim().parse::<u32>(), n) {
                 (Ok(sequence), Some(scans)) if sequence <= 99 => Ok(SequenceSpec { sequence, scans }),
-                _ => Err(format!("bad --sequences entry '{item}': expected SS or SS:N, e.g. 00,08:8 (sequences 0-99)")),
+                _ => Err(CliError::Usage(format!(
+                    "bad --sequences entry '{item}': expected SS or SS:N, e.g. 00,08:8 (sequences 0-99)"
+                ))),
             }
         })
         .collect()
@@ -62,7 +65,7 @@ fn stats_table(s: &Summary) -> String {
 }
 
 /// Runs `panoster synth`.
-pub fn run(args: SynthArgs) -> Result<(), String> {
+pub fn run(args: SynthArgs) -> Result<()> {
     let cfg = SynthConfig {
         seed: args.seed,
         sequences: parse_sequences(&args.sequences, args.scans)?,

@@ -1,5 +1,6 @@
 //! `panoster train`: trains PanosterK (see `train::run` for the run folder and what it holds).
 
+use crate::error::{CliError, Result};
 use clap::Args;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -59,7 +60,7 @@ pub struct TrainArgs {
 }
 
 /// Runs `panoster train`.
-pub fn run(args: TrainArgs) -> Result<(), String> {
+pub fn run(args: TrainArgs) -> Result<()> {
     crate::cmd::select_device(&args.device)?;
     let pool = Arc::new(crate::cmd::thread_pool(args.threads)?);
     let opts = train::run::TrainOptions {
@@ -110,11 +111,11 @@ fn mpi_world_size() -> Option<usize> {
 /// Trains in this process, or as one rank of an MPI job when asked (`--mpi`) or started by mpirun. `None`
 /// on ranks other than 0, which print nothing on success.
 #[cfg(feature = "mpi")]
-fn run_distributed_or_not(opts: train::run::TrainOptions, flag: bool) -> Result<Option<train::run::Outcome>, String> {
+fn run_distributed_or_not(opts: train::run::TrainOptions, flag: bool) -> Result<Option<train::run::Outcome>> {
     use train::distributed::mpi::{initialize, launched_by_mpirun};
     use train::distributed::GradSync;
     if !(flag || launched_by_mpirun()) {
-        return train::run::run(opts).map(Some);
+        return Ok(train::run::run(opts).map(Some)?);
     }
     let job = initialize()?;
     let rank = job.sync.rank();
@@ -126,10 +127,10 @@ fn run_distributed_or_not(opts: train::run::TrainOptions, flag: bool) -> Result<
             // status exchange) is printed by rank 0, which aborts at once; the other ranks wait a moment
             // first, so they speak (and abort) only when rank 0 did not.
             if rank == 0 {
-                eprintln!("error: {e}");
+                eprintln!("error: {}", crate::error::one_line(&e));
             } else {
                 std::thread::sleep(std::time::Duration::from_secs(5));
-                eprintln!("error: {}", e.lines().next().unwrap_or("stopped"));
+                eprintln!("error: {}", e.to_string().lines().next().unwrap_or("stopped"));
             }
             job.sync.abort(1)
         }
@@ -138,16 +139,15 @@ fn run_distributed_or_not(opts: train::run::TrainOptions, flag: bool) -> Result<
 
 /// Trains in this process; refuses to run as R independent copies under `mpirun -np R` without MPI.
 #[cfg(not(feature = "mpi"))]
-fn run_distributed_or_not(opts: train::run::TrainOptions, flag: bool) -> Result<Option<train::run::Outcome>, String> {
+fn run_distributed_or_not(opts: train::run::TrainOptions, flag: bool) -> Result<Option<train::run::Outcome>> {
     match mpi_world_size() {
-        _ if flag => {
-            Err("--mpi: this panoster was built without MPI; rebuild with `cargo build --release --features mpi`"
-                .into())
-        }
-        Some(n) if n > 1 => Err(format!(
+        _ if flag => Err(CliError::Usage(
+            "--mpi: this panoster was built without MPI; rebuild with `cargo build --release --features mpi`".into(),
+        )),
+        Some(n) if n > 1 => Err(CliError::Usage(format!(
             "started as one of {n} MPI ranks, but this panoster was built without MPI: the ranks would train \
              {n} independent copies into one folder. Rebuild with `cargo build --release --features mpi`"
-        )),
-        _ => train::run::run(opts).map(Some),
+        ))),
+        _ => Ok(train::run::run(opts).map(Some)?),
     }
 }

@@ -1,5 +1,6 @@
 //! `panoster view`: a bird's-eye PNG and/or a coloured PLY of one scan, coloured by class or instance.
 
+use crate::error::{CliError, Result};
 use clap::Args;
 use eval::kitti::{read_labels, read_scan};
 use std::path::PathBuf;
@@ -37,13 +38,13 @@ pub struct ViewArgs {
 }
 
 /// Runs `panoster view`.
-pub fn run(args: ViewArgs) -> Result<(), String> {
+pub fn run(args: ViewArgs) -> Result<()> {
     if args.out.is_none() && args.ply.is_none() {
-        return Err("nothing to write: give --out x.png and/or --ply x.ply".into());
+        return Err(CliError::Usage("nothing to write: give --out x.png and/or --ply x.ply".into()));
     }
-    let scan = read_scan(&args.scan).map_err(|e| e.to_string())?;
+    let scan = read_scan(&args.scan)?;
     let labels = match &args.labels {
-        Some(p) => Some(read_labels(p, Some(scan.len())).map_err(|e| e.to_string())?),
+        Some(p) => Some(read_labels(p, Some(scan.len()))?),
         None => {
             let sibling = args
                 .scan
@@ -65,7 +66,7 @@ pub fn run(args: ViewArgs) -> Result<(), String> {
             title: args.scan.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
         };
         let img = render_bev(&scan, labels.as_deref(), args.by, &opts)
-            .map_err(|e| format!("{}: {e}", args.scan.display()))?;
+            .map_err(|e| CliError::within(args.scan.display().to_string(), e))?;
         write_png(out, &img)?;
         println!("wrote {} ({}x{} px, {} points)", out.display(), img.width, img.height, scan.len());
     }

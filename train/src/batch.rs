@@ -22,6 +22,7 @@
 use crate::config::TrainConfig;
 use crate::data::DatasetStats;
 use crate::distributed::GradSync;
+use crate::error::{Result, TrainError};
 use crate::metrics::StepRecord;
 use crate::network::TrainNetwork;
 use crate::state::{apply_gradients, TrainState};
@@ -83,7 +84,7 @@ pub fn scan_gradient<M: TrainNetwork>(
     stats: &DatasetStats,
     step: u64,
 ) -> Result<ScanGradient, StepError> {
-    let other = |e: String| StepError::Other(format!("step {step}: {e}"));
+    let other = |e: TrainError| StepError::Other(e.within(format!("step {step}")));
     let tape = Tape::<f32>::new();
     // The forward and the losses time themselves (`TrainNetwork::forward_loss`); the checks below count as losses.
     let out = state.model.forward_loss(&tape, sample, cfg, stats, step).map_err(other)?;
@@ -106,7 +107,7 @@ pub fn scan_gradient<M: TrainNetwork>(
         }
     }
     lap(Phase::Losses, &mut clock);
-    let grads = tape.backward(&terms.total).map_err(|e| other(e.to_string()))?;
+    let grads = tape.backward(&terms.total).map_err(|e| other(e.into()))?;
     let named = out.params.gradients(state.model.params(), &grads);
     drop(grads);
     let buffers = out.buffer_updates;
@@ -157,13 +158,16 @@ impl BatchSum {
         BatchSum { values, grad_shapes, buffers, reports: vec![g.report] }
     }
 
-    fn add(&mut self, g: ScanGradient) -> Result<(), String> {
+    fn add(&mut self, g: ScanGradient) -> Result<()> {
         let same = g.grads.len() == self.grad_shapes.len()
             && g.grads.iter().zip(&self.grad_shapes).all(|(t, s)| t.shape() == s.as_slice())
             && g.buffers.len() == self.buffers.len()
             && g.buffers.iter().zip(&self.buffers).all(|((i, t), (j, s))| i == j && t.shape() == s.as_slice());
         if !same {
-            return Err("a scan's gradients or batch-norm updates differ in layout from the first scan's".into());
+            return Err(TrainError::invalid(
+                "batch",
+                "a scan's gradients or batch-norm updates differ in layout from the first scan's",
+            ));
         }
         let mut at = 0;
         for t in g.grads.iter().chain(g.buffers.iter().map(|(_, t)| t)) {
@@ -190,10 +194,10 @@ pub fn local_pass<M: TrainNetwork>(
         let g = scan_gradient(state, sample, cfg, stats, step)?;
         match sum.as_mut() {
             None => sum = Some(BatchSum::first(g)),
-            Some(s) => s.add(g).map_err(|e| StepError::Other(format!("step {step}: {e}")))?,
+            Some(s) => s.add(g).map_err(|e| StepError::Other(e.within(format!("step {step}"))))?,
         }
     }
-    sum.ok_or_else(|| StepError::Other(format!("step {step}: no scan to train on")))
+    sum.ok_or_else(|| StepError::Other(TrainError::invalid(format!("step {step}"), "no scan to train on")))
 }
 
 /// Tells every rank how every rank fared, then sums the ranks' [`BatchSum`]s in rank order. Every rank
@@ -202,17 +206,17 @@ pub fn exchange(local: Result<BatchSum, StepError>, sync: &dyn GradSync, step: u
     let report = match &local {
         Ok(s) => RankReport::Done { scans: s.reports.clone(), values: s.values.len() },
         Err(StepError::NonFinite(m)) => RankReport::NonFinite(m.clone()),
-        Err(StepError::Other(m)) => RankReport::Failed(m.clone()),
+        Err(StepError::Other(e)) => RankReport::Failed(e.to_string()),
     };
-    let sync_err = |e: crate::distributed::SyncError| StepError::Other(format!("step {step}: {e}"));
-    let bytes = serde_json::to_vec(&report).map_err(|e| StepError::Other(format!("step {step}: {e}")))?;
-    let all = sync.all_gather_bytes(&bytes).map_err(sync_err)?;
+    let at_step = |e: TrainError| StepError::Other(e.within(format!("step {step}")));
+    let bytes = serde_json::to_vec(&report).map_err(|e| at_step(TrainError::json("this rank's step report", e)))?;
+    let all = sync.all_gather_bytes(&bytes).map_err(|e| at_step(e.into()))?;
     let reports: Vec<RankReport> = all
         .iter()
         .enumerate()
         .map(|(r, b)| {
             serde_json::from_slice(b)
-                .map_err(|e| StepError::Other(format!("step {step}: unreadable report from rank {r}: {e}")))
+                .map_err(|e| at_step(TrainError::json(format!("unreadable report from rank {r}"), e)))
         })
         .collect::<Result<_, _>>()?;
     let ranked = |r: usize, m: &str| if sync.ranks() == 1 { m.to_string() } else { format!("rank {r}: {m}") };
@@ -228,25 +232,33 @@ pub fn exchange(local: Result<BatchSum, StepError>, sync: &dyn GradSync, step: u
             RankReport::Done { .. } => {}
         }
     }
+    // With one rank the only failure is this rank's own: keep it whole, with its cause.
+    let local = match local {
+        Err(e) if sync.ranks() == 1 => return Err(e),
+        l => l,
+    };
     if !failures.is_empty() {
         let m = failures.join("; ");
-        return Err(if non_finite { StepError::NonFinite(m) } else { StepError::Other(m) });
+        return Err(if non_finite { StepError::NonFinite(m) } else { StepError::Other(TrainError::Ranks(m)) });
     }
     let mut sum = local?;
     let mut scans = Vec::new();
     for (r, rep) in reports.into_iter().enumerate() {
         if let RankReport::Done { scans: s, values } = rep {
             if values != sum.values.len() {
-                return Err(StepError::Other(format!(
-                    "step {step}: rank {r} has {values} gradient values, rank {} {} (different networks?)",
-                    sync.rank(),
-                    sum.values.len()
+                return Err(at_step(TrainError::invalid(
+                    "exchange",
+                    format!(
+                        "rank {r} has {values} gradient values, rank {} {} (different networks?)",
+                        sync.rank(),
+                        sum.values.len()
+                    ),
                 )));
             }
             scans.extend(s);
         }
     }
-    sync.sum_in_rank_order(&mut sum.values).map_err(sync_err)?;
+    sync.sum_in_rank_order(&mut sum.values).map_err(|e| at_step(e.into()))?;
     sum.reports = scans;
     Ok(sum)
 }
@@ -261,7 +273,7 @@ pub fn apply_update<M: TrainNetwork>(
 ) -> Result<StepRecord, StepError> {
     let mut clock = Instant::now();
     let step = state.step + 1;
-    let other = |e: String| StepError::Other(format!("step {step}: {e}"));
+    let other = |e: TrainError| StepError::Other(e.within(format!("step {step}")));
     let scans = sum.reports.len();
     let n = scans as f32;
     for v in sum.values.iter_mut() {
@@ -279,14 +291,14 @@ pub fn apply_update<M: TrainNetwork>(
         let len: usize = shape.iter().product();
         let t = Tensor::new(sum.values[at..at + len].to_vec(), shape);
         at += len;
-        t.map_err(|e| other(e.to_string()))
+        t.map_err(|e| other(e.into()))
     };
     let mut g: Vec<Tensor<f32>> = sum.grad_shapes.iter().map(|s| take(s)).collect::<Result<_, _>>()?;
     let buffers: Vec<(ParamId, Tensor<f32>)> =
         sum.buffers.iter().map(|(id, s)| take(s).map(|t| (*id, t))).collect::<Result<_, _>>()?;
     let (clipped, lr) =
         apply_gradients(state.model.params_mut(), state.optimizer.as_mut(), &mut g, cfg, state.step).map_err(other)?;
-    state.model.apply_buffer_updates(buffers).map_err(|e| other(e.to_string()))?;
+    state.model.apply_buffer_updates(buffers).map_err(|e| other(e.into()))?;
     lap(Phase::Optimiser, &mut clock);
     state.step = step;
     let r = &sum.reports;

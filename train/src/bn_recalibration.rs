@@ -10,6 +10,7 @@
 
 use crate::config::TrainConfig;
 use crate::data::DatasetStats;
+use crate::error::Result;
 use crate::network::TrainNetwork;
 use autograd::Tensor;
 use eval::kitti::ScanRef;
@@ -22,7 +23,7 @@ pub fn recalibrate<M: TrainNetwork>(
     cfg: &TrainConfig,
     stats: &DatasetStats,
     scans: &[ScanRef],
-) -> Result<(), String> {
+) -> Result<()> {
     let Some(first) = scans.first() else {
         return Ok(());
     };
@@ -33,7 +34,7 @@ pub fn recalibrate<M: TrainNetwork>(
     let mut zeroed = model.clone();
     for (id, _) in updates(&zeroed, first)? {
         let shape = zeroed.params().value(id).shape().to_vec();
-        zeroed.params_mut().set(id, Tensor::zeros(&shape)).map_err(|e| e.to_string())?;
+        zeroed.params_mut().set(id, Tensor::zeros(&shape))?;
     }
     let mut sums: BTreeMap<ParamId, Vec<f64>> = BTreeMap::new();
     for s in scans {
@@ -44,8 +45,8 @@ pub fn recalibrate<M: TrainNetwork>(
     for (id, sum) in sums {
         let shape = model.params().value(id).shape().to_vec();
         let v: Vec<f32> = sum.iter().map(|s| (s / momentum / n) as f32).collect();
-        let t = Tensor::new(v, &shape).map_err(|e| e.to_string())?;
-        model.params_mut().set(id, t).map_err(|e| e.to_string())?;
+        let t = Tensor::new(v, &shape)?;
+        model.params_mut().set(id, t)?;
     }
     Ok(())
 }

@@ -2,6 +2,7 @@
 //! string metadata (step, rng state, resolved config, scores), written atomically (temporary file,
 //! fsync, rename), so a killed process never leaves a half-written checkpoint behind.
 
+use crate::error::{Context, Result, TrainError};
 use autograd::Tensor;
 use safetensors::tensor::{Dtype, TensorView};
 use safetensors::SafeTensors;
@@ -19,18 +20,21 @@ pub struct Checkpoint {
 
 impl Checkpoint {
     /// The tensor called `name`, or an error naming the file's missing entry.
-    pub fn tensor(&self, name: &str) -> Result<&Tensor<f32>, String> {
-        self.tensors.get(name).ok_or_else(|| format!("checkpoint has no tensor '{name}'"))
+    pub fn tensor(&self, name: &str) -> Result<&Tensor<f32>> {
+        self.tensors.get(name).ok_or_else(|| TrainError::invalid("checkpoint", format!("no tensor '{name}'")))
     }
 
     /// The metadata entry `key`, or an error.
-    pub fn meta(&self, key: &str) -> Result<&str, String> {
-        self.metadata.get(key).map(String::as_str).ok_or_else(|| format!("checkpoint has no metadata '{key}'"))
+    pub fn meta(&self, key: &str) -> Result<&str> {
+        self.metadata
+            .get(key)
+            .map(String::as_str)
+            .ok_or_else(|| TrainError::invalid("checkpoint", format!("no metadata '{key}'")))
     }
 }
 
 /// Writes `ckpt` to `path` atomically.
-pub fn save(path: &Path, ckpt: &Checkpoint) -> Result<(), String> {
+pub fn save(path: &Path, ckpt: &Checkpoint) -> Result<()> {
     let bytes: Vec<Vec<u8>> =
         ckpt.tensors.values().map(|t| t.data().iter().flat_map(|v| v.to_le_bytes()).collect()).collect();
     let views = ckpt
@@ -40,31 +44,31 @@ pub fn save(path: &Path, ckpt: &Checkpoint) -> Result<(), String> {
         .map(|((name, t), b)| {
             TensorView::new(Dtype::F32, t.shape().to_vec(), b)
                 .map(|v| (name.clone(), v))
-                .map_err(|e| format!("checkpoint tensor '{name}': {e}"))
+                .map_err(|e| TrainError::safetensors(path, format!("tensor '{name}'"), e))
         })
-        .collect::<Result<Vec<_>, String>>()?;
+        .collect::<Result<Vec<_>>>()?;
     let meta: HashMap<String, String> = ckpt.metadata.clone().into_iter().collect();
     let data =
-        safetensors::serialize(views, Some(meta)).map_err(|e| format!("{}: cannot serialise: {e}", path.display()))?;
-    eval::kitti::write_atomic(path, &data).map_err(|e| e.to_string())
+        safetensors::serialize(views, Some(meta)).map_err(|e| TrainError::safetensors(path, "cannot serialise", e))?;
+    Ok(eval::kitti::write_atomic(path, &data)?)
 }
 
 /// Reads a checkpoint written by [`save`] (or any f32 safetensors file).
-pub fn load(path: &Path) -> Result<Checkpoint, String> {
-    let bytes = std::fs::read(path).map_err(|e| format!("{}: cannot read checkpoint: {e}", path.display()))?;
+pub fn load(path: &Path) -> Result<Checkpoint> {
+    let bytes = std::fs::read(path).map_err(|e| TrainError::io(path, "cannot read checkpoint", e))?;
     let st = SafeTensors::deserialize(&bytes)
-        .map_err(|e| format!("{}: not a valid safetensors checkpoint (truncated or corrupt?): {e}", path.display()))?;
-    let (_, header) = SafeTensors::read_metadata(&bytes).map_err(|e| format!("{}: bad header: {e}", path.display()))?;
+        .map_err(|e| TrainError::safetensors(path, "not a valid safetensors checkpoint (truncated or corrupt?)", e))?;
+    let (_, header) = SafeTensors::read_metadata(&bytes).map_err(|e| TrainError::safetensors(path, "bad header", e))?;
     let mut ckpt = Checkpoint::default();
     if let Some(m) = header.metadata() {
         ckpt.metadata = m.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
     }
     for (name, view) in st.tensors() {
         if view.dtype() != Dtype::F32 {
-            return Err(format!("{}: tensor '{name}' is {:?}, expected F32", path.display(), view.dtype()));
+            return Err(TrainError::file(path, format!("tensor '{name}' is {:?}, expected F32", view.dtype())));
         }
         let data: Vec<f32> = view.data().chunks_exact(4).map(|b| f32::from_le_bytes(b.try_into().unwrap())).collect();
-        let t = Tensor::new(data, view.shape()).map_err(|e| format!("{}: tensor '{name}': {e}", path.display()))?;
+        let t = Tensor::new(data, view.shape()).with_context(|| format!("{}: tensor '{name}'", path.display()))?;
         ckpt.tensors.insert(name, t);
     }
     Ok(ckpt)
@@ -95,7 +99,7 @@ mod tests {
         assert_eq!(back.tensors.len(), 2);
         assert_eq!(back.tensor("encoder.0.kpconv.weights").unwrap(), c.tensor("encoder.0.kpconv.weights").unwrap());
         assert_eq!(back.meta("step").unwrap(), "42");
-        assert!(back.tensor("nope").unwrap_err().contains("nope"));
+        assert!(back.tensor("nope").unwrap_err().to_string().contains("nope"));
     }
 
     #[test]
@@ -106,7 +110,7 @@ mod tests {
         save(&p, &c).unwrap();
         let bytes = std::fs::read(&p).unwrap();
         std::fs::write(&p, &bytes[..bytes.len() - 10]).unwrap();
-        let e = load(&p).unwrap_err();
+        let e = load(&p).unwrap_err().to_string();
         assert!(e.contains("x.safetensors") && e.contains("truncated or corrupt"), "{e}");
     }
 }

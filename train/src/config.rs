@@ -5,6 +5,7 @@
 //! the `tiny` preset changes only what a run of under 10 minutes on 2 cores needs (sizes, grid, schedule), and says
 //! why next to each change in [`TrainConfig::tiny`].
 
+use crate::error::{Context, Result, TrainError};
 use model::config::{Arch, PanosterConfig, Preset};
 use model::loss::{FragmentColumns, ImpurityForm, LossConfig, NUM_CLASSES};
 use serde::{Deserialize, Serialize};
@@ -345,50 +346,61 @@ impl TrainConfig {
 
     /// The preset (from `preset_override`, else the file's `preset` key, else `tiny`) with the TOML text
     /// `overrides` merged over it (tables merge key by key; unknown keys are errors naming them).
-    pub fn resolve(preset_override: Option<&str>, overrides: Option<(&str, &Path)>) -> Result<Self, String> {
+    pub fn resolve(preset_override: Option<&str>, overrides: Option<(&str, &Path)>) -> Result<Self> {
         let (file_value, file_name) = match overrides {
             Some((text, path)) => {
-                let v: toml::Table =
-                    toml::from_str(text).map_err(|e| format!("{}: not a valid config: {e}", path.display()))?;
-                (Some(v), path.display().to_string())
+                let v: toml::Table = toml::from_str(text).map_err(|source| TrainError::Toml {
+                    path: path.into(),
+                    what: "not a valid config",
+                    source,
+                })?;
+                (Some(v), path)
             }
-            None => (None, String::new()),
+            None => (None, Path::new("")),
         };
         let file_preset = file_value.as_ref().and_then(|v| v.get("preset")).and_then(|p| p.as_str());
         let name = preset_override.or(file_preset).unwrap_or("tiny").to_string();
-        let base = Self::preset(Preset::from_name(&name).map_err(|e| e.to_string())?);
+        let base = Self::preset(Preset::from_name(&name)?);
         let Some(mut over) = file_value else {
             return Ok(base);
         };
         over.insert("preset".into(), toml::Value::String(name));
-        let mut merged = toml::Table::try_from(&base).map_err(|e| format!("config: {e}"))?;
+        let mut merged = toml::Table::try_from(&base)?;
         merge(&mut merged, over);
-        let cfg: TrainConfig = toml::Value::Table(merged).try_into().map_err(|e| format!("{file_name}: {e}"))?;
+        let cfg: TrainConfig = toml::Value::Table(merged).try_into().map_err(|source| TrainError::Toml {
+            path: file_name.into(),
+            what: "not a valid config",
+            source,
+        })?;
         let cfg = cfg.with_derived_sizes();
-        cfg.validate().map_err(|e| format!("{file_name}: {e}"))?;
+        cfg.validate().with_context(|| file_name.display().to_string())?;
         Ok(cfg)
     }
 
     /// Reads a resolved config saved by [`TrainConfig::to_toml`].
-    pub fn from_toml(text: &str, path: &Path) -> Result<Self, String> {
-        let cfg: TrainConfig = toml::from_str(text).map_err(|e| format!("{}: {e}", path.display()))?;
+    pub fn from_toml(text: &str, path: &Path) -> Result<Self> {
+        let cfg: TrainConfig = toml::from_str(text).map_err(|source| TrainError::Toml {
+            path: path.into(),
+            what: "not a valid config",
+            source,
+        })?;
         let cfg = cfg.with_derived_sizes();
-        cfg.validate().map_err(|e| format!("{}: {e}", path.display()))?;
+        cfg.validate().with_context(|| path.display().to_string())?;
         Ok(cfg)
     }
 
     /// The config as TOML (every key present).
-    pub fn to_toml(&self) -> Result<String, String> {
-        toml::to_string(self).map_err(|e| format!("config: cannot write TOML: {e}"))
+    pub fn to_toml(&self) -> Result<String> {
+        Ok(toml::to_string(self)?)
     }
 
     /// Checks the values that would otherwise fail deep inside a run.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<()> {
         let pos = |name: &str, v: f64| {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err(format!("{name} = {v} must be positive and finite"))
+                Err(TrainError::config(name, format!("= {v} must be positive and finite")))
             }
         };
         pos("data.crop_radius", self.data.crop_radius)?;
@@ -396,48 +408,59 @@ impl TrainConfig {
         pos("optim.grad_clip", self.optim.grad_clip)?;
         pos("optim.lr_decay", self.optim.lr_decay)?;
         if self.data.max_points < 2 {
-            return Err(format!("data.max_points = {} must be at least 2", self.data.max_points));
+            return Err(TrainError::config(
+                "data.max_points",
+                format!("= {} must be at least 2", self.data.max_points),
+            ));
         }
         if !(self.data.neighbor_percentile > 0.0 && self.data.neighbor_percentile <= 1.0) {
-            return Err(format!("data.neighbor_percentile = {} must be in (0, 1]", self.data.neighbor_percentile));
+            return Err(TrainError::config(
+                "data.neighbor_percentile",
+                format!("= {} must be in (0, 1]", self.data.neighbor_percentile),
+            ));
         }
         let a = &self.augment;
         if !(a.scale_min > 0.0 && a.scale_min <= a.scale_max && a.scale_max.is_finite()) {
-            return Err(format!("augment.scale_min/max = {}/{} must satisfy 0 < min <= max", a.scale_min, a.scale_max));
+            return Err(TrainError::config(
+                "augment.scale_min/max",
+                format!("= {}/{} must satisfy 0 < min <= max", a.scale_min, a.scale_max),
+            ));
         }
         for (name, p) in [("augment.flip_x", a.flip_x), ("augment.remission_drop", a.remission_drop)] {
             if !(0.0..=1.0).contains(&p) {
-                return Err(format!("{name} = {p} is a probability and must be in [0, 1]"));
+                return Err(TrainError::config(name, format!("= {p} is a probability and must be in [0, 1]")));
             }
         }
         if !(a.noise_sigma >= 0.0 && a.noise_sigma.is_finite()) {
-            return Err(format!("augment.noise_sigma = {} must be >= 0", a.noise_sigma));
+            return Err(TrainError::config("augment.noise_sigma", format!("= {} must be >= 0", a.noise_sigma)));
         }
         if !(0.0..1.0).contains(&self.optim.momentum) {
-            return Err(format!("optim.momentum = {} must be in [0, 1)", self.optim.momentum));
+            return Err(TrainError::config("optim.momentum", format!("= {} must be in [0, 1)", self.optim.momentum)));
         }
         if self.optim.lr_decay_steps == 0 || self.optim.lr_decay_every == 0 {
-            return Err("optim.lr_decay_steps and optim.lr_decay_every must be at least 1".into());
+            return Err(TrainError::config("optim.lr_decay_steps and optim.lr_decay_every", "must be at least 1"));
         }
         if self.optim.batch_scans == 0 {
-            return Err("optim.batch_scans must be at least 1 (scans per step)".into());
+            return Err(TrainError::config("optim.batch_scans", "must be at least 1 (scans per step)"));
         }
         if self.run.checkpoint_every == 0 {
-            return Err("run.checkpoint_every must be at least 1".into());
+            return Err(TrainError::config("run.checkpoint_every", "must be at least 1"));
         }
         if (self.model.in_features, self.model.classes) != (self.data.features.dim(), NUM_CLASSES) {
-            return Err(format!(
-                "model.in_features = {} and model.classes = {} do not match data.features ({} columns) and the {} \
-                 classes",
-                self.model.in_features,
-                self.model.classes,
-                self.data.features.dim(),
-                NUM_CLASSES
+            return Err(TrainError::config(
+                "model.in_features",
+                format!(
+                    "= {} and model.classes = {} do not match data.features ({} columns) and the {} classes",
+                    self.model.in_features,
+                    self.model.classes,
+                    self.data.features.dim(),
+                    NUM_CLASSES
+                ),
             ));
         }
-        self.model.validate().map_err(|e| format!("[model]: {e}"))?;
+        self.model.validate().context("[model]")?;
         if self.model.arch == Arch::Salsanext {
-            self.salsanext.validate().map_err(|e| format!("[salsanext]: {e}"))?;
+            self.salsanext.validate().context("[salsanext]")?;
         }
         Ok(())
     }
@@ -488,11 +511,11 @@ mod tests {
         assert_eq!(c.model.first_features, 128);
         let c = TrainConfig::resolve(Some("tiny"), Some(("preset = \"paper\"\n", p))).unwrap();
         assert_eq!(c.model.first_features, 16);
-        let e = TrainConfig::resolve(None, Some(("[optim]\nlearning_rate = 1\n", p))).unwrap_err();
+        let e = TrainConfig::resolve(None, Some(("[optim]\nlearning_rate = 1\n", p))).unwrap_err().to_string();
         assert!(e.contains("my.toml") && e.contains("learning_rate"), "{e}");
-        let e = TrainConfig::resolve(None, Some(("[augment]\nflip_x = 2.0\n", p))).unwrap_err();
+        let e = TrainConfig::resolve(None, Some(("[augment]\nflip_x = 2.0\n", p))).unwrap_err().to_string();
         assert!(e.contains("flip_x"), "{e}");
-        assert!(TrainConfig::resolve(Some("huge"), None).unwrap_err().contains("huge"));
+        assert!(TrainConfig::resolve(Some("huge"), None).unwrap_err().to_string().contains("huge"));
         // The keys a user writes reach the model crate's types; derived sizes are not keys.
         let c =
             TrainConfig::resolve(None, Some(("[model]\nfirst_features = 8\n[loss]\nfragment_columns = \"all\"\n", p)))
@@ -500,7 +523,7 @@ mod tests {
         assert_eq!((c.model.first_features, c.loss.fragment_columns), (8, FragmentColumns::All));
         let c = TrainConfig::resolve(None, Some(("[data]\nfeatures = \"z_remission\"\n", p))).unwrap();
         assert_eq!(c.model.in_features, 3);
-        let e = TrainConfig::resolve(None, Some(("[model]\nin_features = 3\n", p))).unwrap_err();
+        let e = TrainConfig::resolve(None, Some(("[model]\nin_features = 3\n", p))).unwrap_err().to_string();
         assert!(e.contains("in_features"), "{e}");
     }
 

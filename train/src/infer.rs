@@ -3,6 +3,7 @@
 //! that `panoster eval` and the official SemanticKITTI scorer read them; optional post-processing.
 
 use crate::checkpoint;
+use crate::error::{Context, Result};
 use crate::network::TrainNetwork;
 use crate::state::{config_of, load_for_inference};
 use eval::kitti::{list_scans, parse_split, prediction_labels, write_labels};
@@ -53,7 +54,7 @@ impl InferOutcome {
 }
 
 /// Runs `panoster infer` with the network the checkpoint holds (PanosterK or PanosterS).
-pub fn run(opts: &InferOptions) -> Result<InferOutcome, String> {
+pub fn run(opts: &InferOptions) -> Result<InferOutcome> {
     let c = checkpoint::load(&opts.checkpoint)?;
     match config_of(&c, &opts.checkpoint)?.model.arch {
         Arch::Kpconv => run_with::<PanosterK<f32>>(c, opts),
@@ -61,10 +62,10 @@ pub fn run(opts: &InferOptions) -> Result<InferOutcome, String> {
     }
 }
 
-fn run_with<M: TrainNetwork>(c: checkpoint::Checkpoint, opts: &InferOptions) -> Result<InferOutcome, String> {
+fn run_with<M: TrainNetwork>(c: checkpoint::Checkpoint, opts: &InferOptions) -> Result<InferOutcome> {
     let (model, cfg, stats, step) = load_for_inference::<M>(c, &opts.checkpoint)?;
     let sequences = parse_split(&opts.split)?;
-    let scans = list_scans(&opts.data, &sequences).map_err(|e| e.to_string())?;
+    let scans = list_scans(&opts.data, &sequences)?;
     if opts.progress {
         println!(
             "predicting {} scans of '{}' with {} ({}, preset '{}', step {step}){}",
@@ -89,13 +90,13 @@ fn run_with<M: TrainNetwork>(c: checkpoint::Checkpoint, opts: &InferOptions) -> 
         let (raw, mut pred) = (p.raw, p.points);
         if opts.post {
             let st = eval::post::apply(&post, &raw.xyz, &mut pred.semantic, &mut pred.instance)
-                .map_err(|e| format!("{}: {e}", s.velodyne.display()))?;
+                .with_context(|| s.velodyne.display().to_string())?;
             out.post.cyclists_relabelled += st.cyclists_relabelled;
             out.post.instances_split_off += st.instances_split_off;
             out.post.instances_merged += st.instances_merged;
         }
         let labels = prediction_labels(&pred.semantic, &pred.instance)?;
-        write_labels(s.prediction(&opts.out), &labels).map_err(|e| e.to_string())?;
+        write_labels(s.prediction(&opts.out), &labels)?;
         out.scans += 1;
         out.points += labels.len() as u64;
         bar.inc(1);

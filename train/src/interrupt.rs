@@ -2,15 +2,16 @@
 //! after each step (it then writes a checkpoint and exits cleanly); a second one exits at once (a checkpoint
 //! being written is still safe: checkpoints are written to a temporary file and renamed).
 
+use crate::error::{Result, TrainError};
 use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
-use std::sync::OnceLock;
+use std::sync::{Arc, OnceLock};
 
 static INTERRUPTS: AtomicU32 = AtomicU32::new(0);
 static FLAG: AtomicBool = AtomicBool::new(false);
-static INSTALLED: OnceLock<Result<(), String>> = OnceLock::new();
+static INSTALLED: OnceLock<Result<(), Arc<ctrlc::Error>>> = OnceLock::new();
 
 /// Installs the handler (once per process; later calls return the first result).
-pub fn install() -> Result<(), String> {
+pub fn install() -> Result<()> {
     INSTALLED
         .get_or_init(|| {
             ctrlc::set_handler(|| {
@@ -20,9 +21,10 @@ pub fn install() -> Result<(), String> {
                 }
                 FLAG.store(true, Ordering::SeqCst);
             })
-            .map_err(|e| format!("cannot install the Ctrl-C handler: {e}"))
+            .map_err(Arc::new)
         })
         .clone()
+        .map_err(TrainError::Interrupt)
 }
 
 /// True once an interrupt was received.

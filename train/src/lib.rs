@@ -13,6 +13,7 @@ pub mod config;
 pub mod curves;
 pub mod data;
 pub mod distributed;
+pub mod error;
 pub mod infer;
 pub mod interrupt;
 pub mod metrics;
@@ -28,3 +29,5 @@ pub mod step;
 pub mod step_phases;
 pub mod synth;
 pub mod validate;
+
+pub use error::{Context, Result, TrainError};

@@ -2,6 +2,7 @@
 //! `valid` record per validation. Numbers are written with full precision (they round-trip), so two runs
 //! can be compared bit for bit. A resumed run first cuts the log back to the checkpoint's step.
 
+use crate::error::{Result, TrainError};
 use serde::{Deserialize, Serialize};
 use std::fs::{File, OpenOptions};
 use std::io::{BufRead, BufReader, Write};
@@ -146,7 +147,7 @@ pub struct MetricsLog {
 impl MetricsLog {
     /// Opens the log of `run_dir` for appending, keeping only the records of steps `<= keep_up_to`
     /// (`None` starts an empty log). A torn last line (a killed run) is dropped.
-    pub fn open(run_dir: &Path, keep_up_to: Option<u64>) -> Result<Self, String> {
+    pub fn open(run_dir: &Path, keep_up_to: Option<u64>) -> Result<Self> {
         let path = run_dir.join(METRICS_FILE);
         let kept: Vec<Record> = match keep_up_to {
             None => Vec::new(),
@@ -154,37 +155,35 @@ impl MetricsLog {
         };
         let mut text = String::new();
         for r in &kept {
-            text.push_str(&serde_json::to_string(r).map_err(|e| e.to_string())?);
+            text.push_str(&serde_json::to_string(r).map_err(|e| TrainError::json("a metrics record", e))?);
             text.push('\n');
         }
-        eval::kitti::write_atomic(&path, text.as_bytes()).map_err(|e| e.to_string())?;
+        eval::kitti::write_atomic(&path, text.as_bytes())?;
         let file = OpenOptions::new()
             .append(true)
             .open(&path)
-            .map_err(|e| format!("{}: cannot open the metrics log: {e}", path.display()))?;
+            .map_err(|e| TrainError::io(&path, "cannot open the metrics log", e))?;
         Ok(MetricsLog { path, file })
     }
 
     /// Appends one record.
-    pub fn append(&mut self, r: &Record) -> Result<(), String> {
-        let mut line = serde_json::to_string(r).map_err(|e| e.to_string())?;
+    pub fn append(&mut self, r: &Record) -> Result<()> {
+        let mut line = serde_json::to_string(r).map_err(|e| TrainError::json("a metrics record", e))?;
         line.push('\n');
         self.file
             .write_all(line.as_bytes())
             .and_then(|_| self.file.flush())
-            .map_err(|e| format!("{}: cannot append: {e}", self.path.display()))
+            .map_err(|e| TrainError::io(&self.path, "cannot append", e))
     }
 }
 
 /// Reads a log (missing file: empty). Lines that do not parse are an error, except a torn last line.
-pub fn read_log(path: &Path) -> Result<Vec<Record>, String> {
+pub fn read_log(path: &Path) -> Result<Vec<Record>> {
     let Ok(f) = File::open(path) else {
         return Ok(Vec::new());
     };
-    let lines: Vec<String> = BufReader::new(f)
-        .lines()
-        .collect::<Result<_, _>>()
-        .map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+    let lines: Vec<String> =
+        BufReader::new(f).lines().collect::<Result<_, _>>().map_err(|e| TrainError::io(path, "cannot read", e))?;
     let mut out = Vec::with_capacity(lines.len());
     for (i, line) in lines.iter().enumerate() {
         if line.trim().is_empty() {
@@ -193,7 +192,9 @@ pub fn read_log(path: &Path) -> Result<Vec<Record>, String> {
         match serde_json::from_str::<Record>(line) {
             Ok(r) => out.push(r),
             Err(_) if i + 1 == lines.len() => {}
-            Err(e) => return Err(format!("{} line {}: not a metrics record: {e}", path.display(), i + 1)),
+            Err(e) => {
+                return Err(TrainError::json(format!("{} line {}: not a metrics record", path.display(), i + 1), e))
+            }
         }
     }
     Ok(out)

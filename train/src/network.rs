@@ -5,6 +5,7 @@
 use crate::config::TrainConfig;
 use crate::data::loader::{eval_sample, train_sample};
 use crate::data::{DatasetStats, RawScan};
+use crate::error::{Context, Result, TrainError};
 use crate::predict::{predict_layer0, to_raw_points, PointPredictions};
 use crate::step::targets;
 use crate::step_phases::{lap, Phase};
@@ -54,15 +55,10 @@ pub trait TrainNetwork: Network<f32> + Clone + Send + Sync + Sized + 'static {
     const FORMAT: &'static str;
 
     /// A freshly initialised network (seeded by `cfg.run.seed`).
-    fn from_config(cfg: &TrainConfig) -> Result<Self, String>;
+    fn from_config(cfg: &TrainConfig) -> Result<Self>;
 
     /// The training sample of sample index `index` (a pure function of the seed and the index).
-    fn train_sample(
-        scans: &[ScanRef],
-        cfg: &TrainConfig,
-        stats: &DatasetStats,
-        index: u64,
-    ) -> Result<Self::Sample, String>;
+    fn train_sample(scans: &[ScanRef], cfg: &TrainConfig, stats: &DatasetStats, index: u64) -> Result<Self::Sample>;
 
     /// Forward pass of `sample` on `tape` in training mode and its Panoster loss, at 1-based `step`.
     fn forward_loss(
@@ -72,7 +68,7 @@ pub trait TrainNetwork: Network<f32> + Clone + Send + Sync + Sized + 'static {
         cfg: &TrainConfig,
         stats: &DatasetStats,
         step: u64,
-    ) -> Result<ScanForward, String>;
+    ) -> Result<ScanForward>;
 
     /// Predictions for every raw point of `scan` (no tape, evaluation mode); labels read when `with_labels`.
     fn predict_scan(
@@ -81,7 +77,7 @@ pub trait TrainNetwork: Network<f32> + Clone + Send + Sync + Sized + 'static {
         cfg: &TrainConfig,
         stats: &DatasetStats,
         with_labels: bool,
-    ) -> Result<ScanPrediction, String>;
+    ) -> Result<ScanPrediction>;
 
     /// The running-statistics proposals of one training-mode pass over the whole, unaugmented scan (no
     /// tape): what batch-norm recalibration averages.
@@ -90,7 +86,7 @@ pub trait TrainNetwork: Network<f32> + Clone + Send + Sync + Sized + 'static {
         scan: &ScanRef,
         cfg: &TrainConfig,
         stats: &DatasetStats,
-    ) -> Result<BufferUpdates<f32>, String>;
+    ) -> Result<BufferUpdates<f32>>;
 
     /// The batch-norm momentum m of the running-statistics update `(1 - m) running + m batch`.
     fn bn_momentum(&self) -> f64;
@@ -106,16 +102,11 @@ impl TrainNetwork for PanosterK<f32> {
     const NAME: &'static str = "PanosterK";
     const FORMAT: &'static str = "panoster-train-v1";
 
-    fn from_config(cfg: &TrainConfig) -> Result<Self, String> {
-        PanosterK::new(&cfg.model, cfg.run.seed).map_err(|e| e.to_string())
+    fn from_config(cfg: &TrainConfig) -> Result<Self> {
+        PanosterK::new(&cfg.model, cfg.run.seed).map_err(TrainError::from)
     }
 
-    fn train_sample(
-        scans: &[ScanRef],
-        cfg: &TrainConfig,
-        stats: &DatasetStats,
-        index: u64,
-    ) -> Result<Self::Sample, String> {
+    fn train_sample(scans: &[ScanRef], cfg: &TrainConfig, stats: &DatasetStats, index: u64) -> Result<Self::Sample> {
         train_sample(scans, cfg, &cfg.model.pyramid_config(stats.neighbor_limits.clone()), index)
     }
 
@@ -126,13 +117,12 @@ impl TrainNetwork for PanosterK<f32> {
         cfg: &TrainConfig,
         stats: &DatasetStats,
         _step: u64,
-    ) -> Result<ScanForward, String> {
+    ) -> Result<ScanForward> {
         let mut clock = Instant::now();
         let t = targets(sample, cfg, stats)?;
-        let out =
-            self.forward(Some(tape), &sample.geometry, &sample.features, Mode::Train).map_err(|e| e.to_string())?;
+        let out = self.forward(Some(tape), &sample.geometry, &sample.features, Mode::Train)?;
         lap(Phase::Forward, &mut clock);
-        let terms = panoster_loss(&out.sem_logits, &out.inst_logits, &t, &cfg.loss).map_err(|e| e.to_string())?;
+        let terms = panoster_loss(&out.sem_logits, &out.inst_logits, &t, &cfg.loss)?;
         lap(Phase::Losses, &mut clock);
         Ok(ScanForward {
             terms,
@@ -149,7 +139,7 @@ impl TrainNetwork for PanosterK<f32> {
         cfg: &TrainConfig,
         stats: &DatasetStats,
         with_labels: bool,
-    ) -> Result<ScanPrediction, String> {
+    ) -> Result<ScanPrediction> {
         let pyramid = cfg.model.pyramid_config(stats.neighbor_limits.clone());
         let (sample, raw) = eval_sample(scan, cfg, &pyramid, with_labels)?;
         let t = Instant::now();
@@ -166,12 +156,12 @@ impl TrainNetwork for PanosterK<f32> {
         scan: &ScanRef,
         cfg: &TrainConfig,
         stats: &DatasetStats,
-    ) -> Result<BufferUpdates<f32>, String> {
+    ) -> Result<BufferUpdates<f32>> {
         let pyramid = cfg.model.pyramid_config(stats.neighbor_limits.clone());
         let (sample, _) = eval_sample(scan, cfg, &pyramid, false)?;
         let _g = no_grad();
         let out = self.forward(None, &sample.geometry, &sample.features, Mode::Train);
-        Ok(out.map_err(|e| format!("batch-norm recalibration on {}: {e}", scan.velodyne.display()))?.buffer_updates)
+        Ok(out.with_context(|| format!("batch-norm recalibration on {}", scan.velodyne.display()))?.buffer_updates)
     }
 
     fn bn_momentum(&self) -> f64 {

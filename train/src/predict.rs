@@ -3,6 +3,7 @@
 //! prediction of its nearest layer-0 point (KPConv's rule for validation and test).
 
 use crate::data::Sample;
+use crate::error::{Context, Result, TrainError};
 use autograd::no_grad;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use model::{panoptic_fusion, Mode, PanosterK};
@@ -19,22 +20,22 @@ pub struct PointPredictions {
 }
 
 /// The fused predictions of the layer-0 points of `sample`.
-pub fn predict_layer0(model: &PanosterK<f32>, sample: &Sample) -> Result<PointPredictions, String> {
+pub fn predict_layer0(model: &PanosterK<f32>, sample: &Sample) -> Result<PointPredictions> {
     let _guard = no_grad();
     let out = model
         .forward(None, &sample.geometry, &sample.features, Mode::Eval)
-        .map_err(|e| format!("scan {:02}/{:06}: forward pass: {e}", sample.sequence, sample.frame))?;
-    let p = panoptic_fusion(out.sem_logits.value(), out.inst_logits.value()).map_err(|e| e.to_string())?;
+        .with_context(|| format!("scan {:02}/{:06}: forward pass", sample.sequence, sample.frame))?;
+    let p = panoptic_fusion(out.sem_logits.value(), out.inst_logits.value())?;
     Ok(PointPredictions { semantic: p.semantic.iter().map(|&c| c as u8).collect(), instance: p.instance })
 }
 
 /// For each of `queries`, the index of the nearest of `support` (which must not be empty).
-pub fn nearest_indices(support: &[[f32; 3]], queries: &[[f32; 3]]) -> Result<Vec<u32>, String> {
+pub fn nearest_indices(support: &[[f32; 3]], queries: &[[f32; 3]]) -> Result<Vec<u32>> {
     if support.is_empty() {
-        return Err("nearest_indices: no support points".into());
+        return Err(TrainError::invalid("nearest_indices", "no support points"));
     }
     let tree: ImmutableKdTree<f32, 3> = ImmutableKdTree::new_from_slice(support)
-        .map_err(|e| format!("nearest_indices: k-d tree of {} points: {e:?}", support.len()))?;
+        .map_err(|e| TrainError::invalid("nearest_indices", format!("k-d tree of {} points: {e:?}", support.len())))?;
     Ok(queries
         .par_iter()
         .with_min_len(1024)
@@ -46,11 +47,7 @@ pub fn nearest_indices(support: &[[f32; 3]], queries: &[[f32; 3]]) -> Result<Vec
 }
 
 /// Carries layer-0 predictions to `raw` points by nearest layer-0 point.
-pub fn to_raw_points(
-    layer0: &[[f32; 3]],
-    pred: &PointPredictions,
-    raw: &[[f32; 3]],
-) -> Result<PointPredictions, String> {
+pub fn to_raw_points(layer0: &[[f32; 3]], pred: &PointPredictions, raw: &[[f32; 3]]) -> Result<PointPredictions> {
     let nn = nearest_indices(layer0, raw)?;
     Ok(PointPredictions {
         semantic: nn.iter().map(|&i| pred.semantic[i as usize]).collect(),

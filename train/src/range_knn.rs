@@ -7,6 +7,7 @@
 //! and once for the instance id.
 
 use crate::data::range_image::RangeImage;
+use crate::error::{Result, TrainError};
 use rayon::prelude::*;
 
 /// The post-processing's parameters (RangeNet++'s `post.yaml` for SemanticKITTI).
@@ -42,13 +43,19 @@ fn inverse_gaussian(window: usize, sigma: f64) -> Vec<f32> {
 }
 
 /// The label of every point of `image` from the per-pixel `pixel_labels` (0 = no vote).
-pub fn knn_labels(image: &RangeImage, pixel_labels: &[u32], cfg: &KnnConfig) -> Result<Vec<u32>, String> {
+pub fn knn_labels(image: &RangeImage, pixel_labels: &[u32], cfg: &KnnConfig) -> Result<Vec<u32>> {
     let (h, w) = (image.height, image.width);
     if pixel_labels.len() != h * w {
-        return Err(format!("knn_labels: {} pixel labels for a {h} x {w} image", pixel_labels.len()));
+        return Err(TrainError::invalid(
+            "knn_labels",
+            format!("{} pixel labels for a {h} x {w} image", pixel_labels.len()),
+        ));
     }
     if cfg.window.is_multiple_of(2) || cfg.k == 0 {
-        return Err(format!("knn_labels: window {} must be odd and k {} positive", cfg.window, cfg.k));
+        return Err(TrainError::invalid(
+            "knn_labels",
+            format!("window {} must be odd and k {} positive", cfg.window, cfg.k),
+        ));
     }
     let weights = inverse_gaussian(cfg.window, cfg.sigma);
     let ranges = image.pixel_range();

@@ -13,6 +13,7 @@ use crate::curves::{render_svg, CURVES_FILE};
 use crate::data::loader::Loader;
 use crate::data::{labeled_scans, stats, DatasetStats};
 use crate::distributed::{sample_index, shard, GradSync, SingleProcess};
+use crate::error::{Result, TrainError};
 use crate::metrics::{read_log, MetricsLog, Record, METRICS_FILE};
 use crate::network::TrainNetwork;
 use crate::state::{init_weights_from, TrainState, BEST, LAST};
@@ -90,6 +91,7 @@ struct RunInfo {
 const RUN_FILE: &str = "run.json";
 const CONFIG_FILE: &str = "config.toml";
 const SCORES_FILE: &str = "scores.json";
+const NEEDS_OUT: &str = "--resume needs --out RUN_DIR (the run to continue)";
 
 /// `YYYYmmdd-HHMMSS` in UTC, for default run folder names.
 fn utc_stamp() -> String {
@@ -132,25 +134,32 @@ fn exec<R: Send>(pool: &Option<Arc<rayon::ThreadPool>>, f: impl FnOnce() -> R + 
     }
 }
 
-fn write_text(path: &Path, text: &str) -> Result<(), String> {
-    write_atomic(path, text.as_bytes()).map_err(|e| e.to_string())
+fn write_text(path: &Path, text: &str) -> Result<()> {
+    Ok(write_atomic(path, text.as_bytes())?)
+}
+
+/// `value` as pretty JSON for the run folder's file `name`.
+fn to_json(value: &impl serde::Serialize, name: &str) -> Result<String> {
+    serde_json::to_string_pretty(value).map_err(|e| TrainError::json(format!("{name}: cannot write"), e))
 }
 
 /// The config of a new run (preset, file, command-line overrides) or of the run being resumed.
-fn resolve_config(opts: &TrainOptions, run_dir: Option<&Path>) -> Result<TrainConfig, String> {
+fn resolve_config(opts: &TrainOptions, run_dir: Option<&Path>) -> Result<TrainConfig> {
     let mut cfg = if opts.resume {
         if opts.preset.is_some() || opts.config.is_some() || opts.seed.is_some() {
-            return Err("--resume continues a run with the config saved in its folder: drop --preset, --config \
-                        and --seed (only --steps may change)"
-                .into());
+            return Err(TrainError::Usage(
+                "--resume continues a run with the config saved in its folder: drop --preset, --config and --seed \
+                 (only --steps may change)"
+                    .into(),
+            ));
         }
-        let path = run_dir.ok_or("--resume needs --out RUN_DIR (the run to continue)")?.join(CONFIG_FILE);
+        let path = run_dir.ok_or_else(|| TrainError::Usage(NEEDS_OUT.into()))?.join(CONFIG_FILE);
         let text = std::fs::read_to_string(&path)
-            .map_err(|e| format!("{}: cannot read the run's config ({e}): nothing to resume", path.display()))?;
+            .map_err(|e| TrainError::io(&path, "cannot read the run's config (nothing to resume)", e))?;
         TrainConfig::from_toml(&text, &path)?
     } else {
         let text = match &opts.config {
-            Some(p) => Some(std::fs::read_to_string(p).map_err(|e| format!("{}: cannot read: {e}", p.display()))?),
+            Some(p) => Some(std::fs::read_to_string(p).map_err(|e| TrainError::io(p, "cannot read", e))?),
             None => None,
         };
         let over = text.as_deref().zip(opts.config.as_deref());
@@ -164,10 +173,10 @@ fn resolve_config(opts: &TrainOptions, run_dir: Option<&Path>) -> Result<TrainCo
     }
     if let Some(b) = opts.batch_scans {
         if opts.resume && b != cfg.optim.batch_scans {
-            return Err(format!(
+            return Err(TrainError::Usage(format!(
                 "--resume continues with the run's optim.batch_scans = {}: drop --batch-scans {b}",
                 cfg.optim.batch_scans
-            ));
+            )));
         }
         cfg.optim.batch_scans = b;
     }
@@ -175,15 +184,15 @@ fn resolve_config(opts: &TrainOptions, run_dir: Option<&Path>) -> Result<TrainCo
     Ok(cfg)
 }
 
-fn dry_run(cfg: &TrainConfig, opts: &TrainOptions) -> Result<Outcome, String> {
+fn dry_run(cfg: &TrainConfig, opts: &TrainOptions) -> Result<Outcome> {
     println!("# panoster train --dry-run: preset '{}'", cfg.preset);
     if cfg.model.arch == Arch::Salsanext {
-        let s = model::PanosterS::<f32>::new(&cfg.salsanext, cfg.run.seed).map_err(|e| e.to_string())?;
+        let s = model::PanosterS::<f32>::new(&cfg.salsanext, cfg.run.seed)?;
         println!("# network: PanosterS (SalsaNext) on {} x {} range images", cfg.salsanext.height, cfg.salsanext.width);
         println!("# parameters: {} trainable scalars", s.num_parameters());
         println!("# buffers (batch-norm statistics): {} scalars", s.params().num_buffer());
     } else {
-        let model = model::PanosterK::<f32>::new(&cfg.model, cfg.run.seed).map_err(|e| e.to_string())?;
+        let model = model::PanosterK::<f32>::new(&cfg.model, cfg.run.seed)?;
         println!("# parameters: {} trainable scalars", model.num_parameters());
         println!("# buffers (batch-norm statistics, kernel points): {} scalars", model.params().num_buffer());
         let running: usize = model
@@ -208,7 +217,7 @@ fn dry_run(cfg: &TrainConfig, opts: &TrainOptions) -> Result<Outcome, String> {
 }
 
 /// The data root of the run, making the synthetic dataset if needed.
-fn data_root(cfg: &TrainConfig, opts: &TrainOptions, saved: Option<RunInfo>) -> Result<RunInfo, String> {
+fn data_root(cfg: &TrainConfig, opts: &TrainOptions, saved: Option<RunInfo>) -> Result<RunInfo> {
     if let Some(d) = &opts.data {
         return Ok(RunInfo { data: d.clone(), synthetic: false });
     }
@@ -232,14 +241,16 @@ fn data_root(cfg: &TrainConfig, opts: &TrainOptions, saved: Option<RunInfo>) -> 
 
 /// The `run.json` of `run_dir`: `None` when there is none (a new run), an error naming the file when it
 /// cannot be read or parsed (never treated as absent).
-fn saved_run_info(run_dir: &Path) -> Result<Option<RunInfo>, String> {
+fn saved_run_info(run_dir: &Path) -> Result<Option<RunInfo>> {
     let path = run_dir.join(RUN_FILE);
     let text = match std::fs::read_to_string(&path) {
         Ok(t) => t,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
-        Err(e) => return Err(format!("{}: cannot read: {e}", path.display())),
+        Err(e) => return Err(TrainError::io(path, "cannot read", e)),
     };
-    serde_json::from_str(&text).map(Some).map_err(|e| format!("{}: not a valid run file: {e}", path.display()))
+    serde_json::from_str(&text)
+        .map(Some)
+        .map_err(|e| TrainError::json(format!("{}: not a valid run file", path.display()), e))
 }
 
 /// Removes temporary checkpoint files a killed run left behind (`.last.safetensors.tmp<pid>`); the
@@ -255,31 +266,30 @@ fn remove_stale_temporaries(run_dir: &Path) {
 }
 
 /// Runs `panoster train` with `opts` in one process.
-pub fn run(opts: TrainOptions) -> Result<Outcome, String> {
+pub fn run(opts: TrainOptions) -> Result<Outcome> {
     run_with(opts, &SingleProcess)
 }
 
 /// Runs `panoster train` with `opts` as one rank of a data-parallel job: every rank trains on its block of
 /// each step's scans and `sync` sums the gradients; rank 0 alone writes the run folder (config, logs,
 /// checkpoints) and validates. The run folder and the data are read by every rank (a shared file system).
-pub fn run_with(mut opts: TrainOptions, sync: &dyn GradSync) -> Result<Outcome, String> {
+pub fn run_with(mut opts: TrainOptions, sync: &dyn GradSync) -> Result<Outcome> {
     let rank = sync.rank();
     if rank != 0 {
         opts.progress = false;
     }
     let result = run_rank(opts, sync);
     match result {
-        Err(e) if rank != 0 => Err(format!("rank {rank}: stopped ({e})")),
+        Err(e) if rank != 0 => Err(e.within(format!("rank {rank}: stopped"))),
         r => r,
     }
 }
 
-fn run_rank(opts: TrainOptions, sync: &dyn GradSync) -> Result<Outcome, String> {
+fn run_rank(opts: TrainOptions, sync: &dyn GradSync) -> Result<Outcome> {
     let start = Instant::now();
     let (rank, lead) = (sync.rank(), sync.rank() == 0);
-    let sync_err = |e: crate::distributed::SyncError| e.to_string();
     if opts.resume && opts.out.is_none() {
-        return Err("--resume needs --out RUN_DIR (the run to continue)".into());
+        return Err(TrainError::Usage(NEEDS_OUT.into()));
     }
     let cfg = resolve_config(&opts, opts.out.as_deref())?;
     let _ = shard(cfg.optim.batch_scans, sync.ranks(), rank)?;
@@ -293,40 +303,40 @@ fn run_rank(opts: TrainOptions, sync: &dyn GradSync) -> Result<Outcome, String> 
         opts.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{}", cfg.preset, utc_stamp())));
     let last_path = run_dir.join(LAST);
     if !opts.resume && last_path.exists() {
-        return Err(format!(
-            "{} already holds a run: pass --resume to continue it, or choose another --out",
-            run_dir.display()
+        return Err(TrainError::file(
+            &run_dir,
+            "already holds a run: pass --resume to continue it, or choose another --out",
         ));
     }
     if opts.resume && !last_path.exists() {
-        return Err(format!("{}: no checkpoint to resume from", last_path.display()));
+        return Err(TrainError::file(last_path, "no checkpoint to resume from"));
     }
     // A default run folder has the start time in its name: every rank takes rank 0's.
     let run_dir = PathBuf::from(
-        String::from_utf8(sync.share_from_rank0(run_dir.to_string_lossy().as_bytes()).map_err(sync_err)?)
-            .map_err(|e| format!("the run folder's name from rank 0: {e}"))?,
+        String::from_utf8(sync.share_from_rank0(run_dir.to_string_lossy().as_bytes())?)
+            .map_err(|source| TrainError::Utf8 { what: "the run folder's name from rank 0", source })?,
     );
     if lead {
-        std::fs::create_dir_all(&run_dir).map_err(|e| format!("{}: cannot create: {e}", run_dir.display()))?;
+        std::fs::create_dir_all(&run_dir).map_err(|e| TrainError::io(&run_dir, "cannot create", e))?;
         remove_stale_temporaries(&run_dir);
     }
     let saved = saved_run_info(&run_dir)?;
     if opts.resume && opts.data.is_none() && saved.is_none() {
         // Without it the run would silently continue on the synthetic dataset.
-        return Err(format!(
-            "{}: missing, so the data this run trained on is unknown: pass --data to resume it",
-            run_dir.join(RUN_FILE).display()
+        return Err(TrainError::file(
+            run_dir.join(RUN_FILE),
+            "missing, so the data this run trained on is unknown: pass --data to resume it",
         ));
     }
     // Rank 0 makes the synthetic dataset (if needed) before the others look for it.
     if !lead {
-        sync.barrier().map_err(sync_err)?;
+        sync.barrier()?;
     }
     let info = data_root(&cfg, &opts, saved)?;
     if lead {
-        sync.barrier().map_err(sync_err)?;
+        sync.barrier()?;
         write_text(&run_dir.join(CONFIG_FILE), &cfg.to_toml()?)?;
-        write_text(&run_dir.join(RUN_FILE), &serde_json::to_string_pretty(&info).map_err(|e| e.to_string())?)?;
+        write_text(&run_dir.join(RUN_FILE), &to_json(&info, RUN_FILE)?)?;
     }
     let (train_scans, skipped) = labeled_scans(&info.data, &cfg.data.train_split)?;
     let (valid_scans, vskipped) = labeled_scans(&info.data, &cfg.data.valid_split)?;
@@ -379,7 +389,7 @@ fn train_arch<M: TrainNetwork>(
     sync: &dyn GradSync,
     cfg: &TrainConfig,
     data: RunData,
-) -> Result<Outcome, String> {
+) -> Result<Outcome> {
     let RunData { run_dir, info, train_scans, valid_scans, start } = data;
     let lead = sync.rank() == 0;
     let say = |m: String| {
@@ -439,7 +449,7 @@ fn shared_stats(
     info: &RunInfo,
     train_scans: &[eval::kitti::ScanRef],
     cfg: &TrainConfig,
-) -> Result<DatasetStats, String> {
+) -> Result<DatasetStats> {
     let mut text = Vec::new();
     if sync.rank() == 0 {
         let (st, c) =
@@ -451,13 +461,13 @@ fn shared_stats(
             };
             println!("dataset statistics: neighbour limits {:?}, {:.0} {per_scan}", st.neighbor_limits, st.mean_points);
         }
-        text = serde_json::to_vec(&st).map_err(|e| e.to_string())?;
+        text = serde_json::to_vec(&st).map_err(|e| TrainError::json("dataset statistics for the other ranks", e))?;
         if sync.ranks() == 1 {
             return Ok(st);
         }
     }
-    let bytes = sync.share_from_rank0(&text).map_err(|e| e.to_string())?;
-    serde_json::from_slice(&bytes).map_err(|e| format!("dataset statistics from rank 0: {e}"))
+    let bytes = sync.share_from_rank0(&text)?;
+    serde_json::from_slice(&bytes).map_err(|e| TrainError::json("dataset statistics from rank 0", e))
 }
 
 fn bar_style() -> ProgressStyle {
@@ -500,7 +510,7 @@ fn train_loop<M: TrainNetwork>(
     mut log: Option<&mut MetricsLog>,
     opts: &TrainOptions,
     sync: &dyn GradSync,
-) -> Result<(bool, Option<Scores>), String> {
+) -> Result<(bool, Option<Scores>)> {
     let lead = sync.rank() == 0;
     let last_path = run_dir.join(LAST);
     let total = cfg.run.steps;
@@ -530,11 +540,11 @@ fn train_loop<M: TrainNetwork>(
     let first = state.step;
     while state.step < total {
         // A sample that cannot be read is this rank's failure of the step, told to the others below.
-        let samples: Result<Vec<_>, String> = (0..local_scans).map(|_| loader.next_sample()).collect();
+        let samples: Result<Vec<_>> = (0..local_scans).map(|_| loader.next_sample()).collect();
         let start = Instant::now();
         let local = match samples {
             Ok(samples) => exec(&opts.pool, || local_pass(state, &samples, cfg, stats)),
-            Err(m) => Err(StepError::Other(format!("step {}: {m}", state.step + 1))),
+            Err(e) => Err(StepError::Other(e.within(format!("step {}", state.step + 1)))),
         };
         let summed = exchange(local, sync, state.step + 1);
         let rec = match summed.and_then(|sum| exec(&opts.pool, || apply_update(state, sum, cfg, start))) {
@@ -545,9 +555,9 @@ fn train_loop<M: TrainNetwork>(
                     Some(s) => format!("the last checkpoint {} (step {s}) is intact", last_path.display()),
                     None => "no checkpoint had been written yet".into(),
                 };
-                return Err(format!("{m}; {kept}. Try a lower optim.lr or check the data."));
+                return Err(TrainError::NonFinite(format!("{m}; {kept}. Try a lower optim.lr or check the data.")));
             }
-            Err(StepError::Other(m)) => return Err(m),
+            Err(StepError::Other(e)) => return Err(e),
         };
         if let Some(log) = log.as_deref_mut() {
             log.append(&Record::Train(rec.clone()))?;
@@ -614,17 +624,17 @@ fn train_loop<M: TrainNetwork>(
     keep_best(state, cfg, stats, run_dir, &s, state.step, &|m| println!("{m}"))?;
     let json = s.to_json();
     state.save(&last_path, cfg, stats, Some(&json))?;
-    write_text(&run_dir.join(SCORES_FILE), &serde_json::to_string_pretty(&json).map_err(|e| e.to_string())?)?;
+    write_text(&run_dir.join(SCORES_FILE), &to_json(&json, SCORES_FILE)?)?;
     Ok((false, Some(s)))
 }
 
 /// Whether Ctrl-C reached any rank (all ranks stop at the same step; one process asks nobody).
-fn interrupted_anywhere(sync: &dyn GradSync) -> Result<bool, String> {
+fn interrupted_anywhere(sync: &dyn GradSync) -> Result<bool> {
     let here = interrupt::requested();
     if sync.ranks() == 1 {
         return Ok(here);
     }
-    let all = sync.all_gather_bytes(&[here as u8]).map_err(|e| e.to_string())?;
+    let all = sync.all_gather_bytes(&[here as u8])?;
     Ok(all.iter().any(|b| b.first() == Some(&1)))
 }
 
@@ -637,7 +647,7 @@ fn keep_best<M: TrainNetwork>(
     s: &Scores,
     step: u64,
     say: &dyn Fn(String),
-) -> Result<(), String> {
+) -> Result<()> {
     if state.best.is_none_or(|(pq, _)| s.pq > pq) {
         state.best = Some((s.pq, step));
         state.save(&run_dir.join(BEST), cfg, stats, Some(&s.to_json()))?;
@@ -663,7 +673,7 @@ mod tests {
         let dir = run_folder("corrupt");
         std::fs::write(dir.join(RUN_FILE), "{\"data\": ").unwrap();
         let opts = TrainOptions { out: Some(dir.clone()), steps: Some(1), ..Default::default() };
-        let e = run(opts).unwrap_err();
+        let e = run(opts).unwrap_err().to_string();
         assert!(e.contains("run.json") && e.contains("not a valid run file"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
@@ -674,7 +684,7 @@ mod tests {
         std::fs::write(dir.join(CONFIG_FILE), TrainConfig::tiny().to_toml().unwrap()).unwrap();
         std::fs::write(dir.join(LAST), b"").unwrap();
         let opts = TrainOptions { out: Some(dir.clone()), resume: true, ..Default::default() };
-        let e = run(opts).unwrap_err();
+        let e = run(opts).unwrap_err().to_string();
         assert!(e.contains("run.json") && e.contains("--data"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
     }

@@ -7,6 +7,7 @@
 use crate::checkpoint::{self, Checkpoint};
 use crate::config::{OptimizerKind, TrainConfig};
 use crate::data::DatasetStats;
+use crate::error::{Context, Result, TrainError};
 use crate::network::TrainNetwork;
 use crate::optim::{clip_grad_values, Adam, Optimizer, Sgd};
 use autograd::Tensor;
@@ -44,7 +45,7 @@ pub fn new_optimizer(cfg: &TrainConfig, params: &ParamStore<f32>) -> Box<dyn Opt
 
 impl<M: TrainNetwork> TrainState<M> {
     /// A freshly initialised network (seeded by `cfg.run.seed`) and optimiser at step 0.
-    pub fn new(cfg: &TrainConfig) -> Result<Self, String> {
+    pub fn new(cfg: &TrainConfig) -> Result<Self> {
         let model = M::from_config(cfg)?;
         let optimizer = new_optimizer(cfg, model.params());
         Ok(TrainState { model, optimizer, step: 0, best: None })
@@ -56,7 +57,7 @@ impl<M: TrainNetwork> TrainState<M> {
         cfg: &TrainConfig,
         stats: &DatasetStats,
         scores: Option<&serde_json::Value>,
-    ) -> Result<Checkpoint, String> {
+    ) -> Result<Checkpoint> {
         let mut c = Checkpoint::default();
         for (name, t) in self.model.params().named_tensors() {
             c.tensors.insert(name.to_string(), t.clone());
@@ -74,7 +75,10 @@ impl<M: TrainNetwork> TrainState<M> {
         m.insert("seed".into(), cfg.run.seed.to_string());
         m.insert("data_rng".into(), "ChaCha8 seeded by (seed, step): see train::data::loader".into());
         m.insert("config".into(), cfg.to_toml()?);
-        m.insert("dataset_stats".into(), serde_json::to_string(stats).map_err(|e| e.to_string())?);
+        m.insert(
+            "dataset_stats".into(),
+            serde_json::to_string(stats).map_err(|e| TrainError::json("dataset_stats metadata", e))?,
+        );
         if let Some((pq, step)) = self.best {
             m.insert("best_pq".into(), format!("{pq}"));
             m.insert("best_step".into(), step.to_string());
@@ -97,20 +101,20 @@ impl<M: TrainNetwork> TrainState<M> {
         cfg: &TrainConfig,
         stats: &DatasetStats,
         scores: Option<&serde_json::Value>,
-    ) -> Result<(), String> {
+    ) -> Result<()> {
         checkpoint::save(path, &self.to_checkpoint(cfg, stats, scores)?)
     }
 
     /// Restores a state saved by [`TrainState::save`] for the run configured by `cfg` (same architecture and
     /// optimiser). Errors name the file and the tensor.
-    pub fn load(path: &Path, cfg: &TrainConfig) -> Result<(Self, DatasetStats), String> {
+    pub fn load(path: &Path, cfg: &TrainConfig) -> Result<(Self, DatasetStats)> {
         let c = checkpoint::load(path)?;
         let file = path.display();
         check_format(&c, path, M::FORMAT)?;
         let mut state = TrainState::<M>::new(cfg)?;
         let (model_tensors, optim_tensors): (Vec<_>, Vec<_>) =
             c.tensors.iter().map(|(k, t)| (k.clone(), t.clone())).partition(|(k, _)| !k.starts_with("optim."));
-        state.model.params_mut().load_named(model_tensors).map_err(|e| format!("{file}: {e}"))?;
+        state.model.params_mut().load_named(model_tensors).with_context(|| file.to_string())?;
         let names = trainable_names(&state.model);
         let mut restored = Vec::new();
         for (kind, tensors) in state.optimizer.state() {
@@ -118,19 +122,18 @@ impl<M: TrainNetwork> TrainState<M> {
             let mut v = Vec::with_capacity(n);
             for i in 0..n {
                 let key = optim_key(&kind, &names, i, n);
-                let t =
-                    optim_tensors.iter().find(|(k, _)| *k == key).map(|(_, t)| t.clone()).ok_or_else(|| {
-                        format!("{file}: no optimiser tensor '{key}' (saved with another optimiser?)")
-                    })?;
+                let t = optim_tensors.iter().find(|(k, _)| *k == key).map(|(_, t)| t.clone()).ok_or_else(|| {
+                    TrainError::file(path, format!("no optimiser tensor '{key}' (saved with another optimiser?)"))
+                })?;
                 v.push(t);
             }
             restored.push((kind, v));
         }
-        state.optimizer.load_state(restored).map_err(|e| format!("{file}: {e}"))?;
+        state.optimizer.load_state(restored).with_context(|| file.to_string())?;
         state.step = step_of(&c, path)?;
         if let (Ok(pq), Ok(step)) = (c.meta("best_pq"), c.meta("best_step")) {
-            let pq: f64 = pq.parse().map_err(|e| format!("{file}: bad best_pq: {e}"))?;
-            let step: u64 = step.parse().map_err(|e| format!("{file}: bad best_step: {e}"))?;
+            let pq: f64 = pq.parse().map_err(|e| TrainError::parse(format!("{file}: bad best_pq"), e))?;
+            let step: u64 = step.parse().map_err(|e| TrainError::parse(format!("{file}: bad best_step"), e))?;
             state.best = Some((pq, step));
         }
         let stats = stats_of(&c, path)?;
@@ -157,7 +160,7 @@ pub fn apply_gradients(
     grads: &mut [Tensor<f32>],
     cfg: &TrainConfig,
     steps_done: u64,
-) -> Result<(usize, f64), String> {
+) -> Result<(usize, f64)> {
     let clipped = clip_grad_values(grads, cfg.optim.grad_clip as f32);
     let lr = cfg.lr_at(steps_done);
     // The values are moved out of the store, not cloned: a clone shares the storage, and the optimiser's
@@ -175,25 +178,25 @@ pub fn apply_gradients(
 
 /// Loads the network tensors of the training checkpoint at `path` (of the same architecture as `model`)
 /// into `model`; optimiser state and metadata are ignored.
-pub fn init_weights_from<M: TrainNetwork>(path: &Path, model: &mut M) -> Result<(), String> {
+pub fn init_weights_from<M: TrainNetwork>(path: &Path, model: &mut M) -> Result<()> {
     let c = checkpoint::load(path)?;
-    check_format(&c, path, M::FORMAT).map_err(|e| format!("--init-from {e}"))?;
+    check_format(&c, path, M::FORMAT).context("--init-from")?;
     let tensors = c.tensors.into_iter().filter(|(k, _)| !k.starts_with("optim."));
-    model.params_mut().load_named(tensors).map_err(|e| format!("--init-from {}: {e}", path.display()))
+    model.params_mut().load_named(tensors).with_context(|| format!("--init-from {}", path.display()))
 }
 
 /// The `format` metadata of checkpoint `c` (read from `path`): an error naming the file unless `expected`.
-fn check_format(c: &Checkpoint, path: &Path, expected: &str) -> Result<(), String> {
+fn check_format(c: &Checkpoint, path: &Path, expected: &str) -> Result<()> {
     match c.metadata.get("format").map(String::as_str) {
         Some(f) if f == expected => Ok(()),
-        Some(f) => Err(format!("{}: checkpoint format '{f}', expected '{expected}'", path.display())),
-        None => Err(format!("{}: not a panoster training checkpoint (no 'format' metadata)", path.display())),
+        Some(f) => Err(TrainError::file(path, format!("checkpoint format '{f}', expected '{expected}'"))),
+        None => Err(TrainError::file(path, "not a panoster training checkpoint (no 'format' metadata)")),
     }
 }
 
-fn stats_of(c: &Checkpoint, path: &Path) -> Result<DatasetStats, String> {
+fn stats_of(c: &Checkpoint, path: &Path) -> Result<DatasetStats> {
     serde_json::from_str(c.meta("dataset_stats")?)
-        .map_err(|e| format!("{}: bad dataset_stats metadata: {e}", path.display()))
+        .map_err(|e| TrainError::json(format!("{}: bad dataset_stats metadata", path.display()), e))
 }
 
 fn trainable_names<M: TrainNetwork>(model: &M) -> Vec<String> {
@@ -211,30 +214,27 @@ fn optim_key(kind: &str, names: &[String], i: usize, len: usize) -> String {
 }
 
 /// The training config saved in checkpoint `c` (read from `path`).
-pub fn config_of(c: &Checkpoint, path: &Path) -> Result<TrainConfig, String> {
-    TrainConfig::from_toml(c.meta("config").map_err(|e| format!("{}: {e}", path.display()))?, path)
+pub fn config_of(c: &Checkpoint, path: &Path) -> Result<TrainConfig> {
+    TrainConfig::from_toml(c.meta("config").with_context(|| path.display().to_string())?, path)
 }
 
 /// A trained network read from checkpoint `c` (loaded from `path`) for inference: the network, the config
 /// it was trained with, the dataset statistics (PanosterK's pyramid needs its neighbour limits) and the step.
-pub fn load_for_inference<M: TrainNetwork>(
-    c: Checkpoint,
-    path: &Path,
-) -> Result<(M, TrainConfig, DatasetStats, u64), String> {
+pub fn load_for_inference<M: TrainNetwork>(c: Checkpoint, path: &Path) -> Result<(M, TrainConfig, DatasetStats, u64)> {
     check_format(&c, path, M::FORMAT)?;
     let cfg = config_of(&c, path)?;
     let stats = stats_of(&c, path)?;
     let step = step_of(&c, path)?;
     let mut model = M::from_config(&cfg)?;
     let tensors = c.tensors.into_iter().filter(|(k, _)| !k.starts_with("optim."));
-    model.params_mut().load_named(tensors).map_err(|e| format!("{}: {e}", path.display()))?;
+    model.params_mut().load_named(tensors).with_context(|| path.display().to_string())?;
     Ok((model, cfg, stats, step))
 }
 
 /// The `step` metadata of a checkpoint: missing or unparsable is an error naming the file (never step 0).
-fn step_of(c: &Checkpoint, path: &Path) -> Result<u64, String> {
-    let text = c.meta("step").map_err(|e| format!("{}: {e}", path.display()))?;
-    text.parse().map_err(|e| format!("{}: bad step metadata {text:?}: {e}", path.display()))
+fn step_of(c: &Checkpoint, path: &Path) -> Result<u64> {
+    let text = c.meta("step").with_context(|| path.display().to_string())?;
+    text.parse().map_err(|e| TrainError::parse(format!("{}: bad step metadata {text:?}", path.display()), e))
 }
 
 #[cfg(test)]
@@ -272,8 +272,9 @@ mod tests {
         let mut c = TrainState::<PanosterK<f32>>::new(&cfg).unwrap().to_checkpoint(&cfg, &stats, None).unwrap();
         c.metadata.insert("step".into(), "12x".into());
         checkpoint::save(&path, &c).unwrap();
-        let infer = |p: &Path| load_for_inference::<PanosterK<f32>>(checkpoint::load(p).unwrap(), p).err().unwrap();
-        for e in [infer(&path), TrainState::<PanosterK<f32>>::load(&path, &cfg).err().unwrap()] {
+        let infer =
+            |p: &Path| load_for_inference::<PanosterK<f32>>(checkpoint::load(p).unwrap(), p).err().unwrap().to_string();
+        for e in [infer(&path), TrainState::<PanosterK<f32>>::load(&path, &cfg).err().unwrap().to_string()] {
             assert!(e.contains("bad.safetensors") && e.contains("12x"), "{e}");
         }
         c.metadata.remove("step");

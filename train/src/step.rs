@@ -7,33 +7,29 @@ use crate::batch::batch_step;
 use crate::config::TrainConfig;
 use crate::data::{DatasetStats, Sample};
 use crate::distributed::SingleProcess;
+use crate::error::{Context, Result, TrainError};
 use crate::metrics::StepRecord;
 use crate::network::TrainNetwork;
 use crate::state::TrainState;
 use model::loss::ScanTargets;
 
 /// Why a step failed.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Debug, thiserror::Error)]
 pub enum StepError {
-    /// A loss term or a gradient is NaN or infinite: the run must stop.
+    /// A loss term or a gradient is NaN or infinite: the run must stop (the message names the step, the
+    /// scan and the term or parameter).
+    #[error("{0}")]
     NonFinite(String),
-    /// Anything else (shapes, bad targets).
-    Other(String),
-}
-
-impl std::fmt::Display for StepError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            StepError::NonFinite(m) | StepError::Other(m) => f.write_str(m),
-        }
-    }
+    /// Anything else (shapes, bad targets, a failed exchange), with its cause.
+    #[error(transparent)]
+    Other(#[from] TrainError),
 }
 
 /// The loss targets of a sample.
-pub fn targets(sample: &Sample, cfg: &TrainConfig, stats: &DatasetStats) -> Result<ScanTargets, String> {
+pub fn targets(sample: &Sample, cfg: &TrainConfig, stats: &DatasetStats) -> Result<ScanTargets> {
     let rule = cfg.loss.small_instance_rule();
     ScanTargets::new(&sample.train_ids, &sample.labels, &stats.class_weights, rule)
-        .map_err(|e| format!("scan {:02}/{:06}: {e}", sample.sequence, sample.frame))
+        .with_context(|| format!("scan {:02}/{:06}", sample.sequence, sample.frame))
 }
 
 /// Runs step `state.step + 1` on the one scan `sample` (a batch of one, whatever `optim.batch_scans`

@@ -5,6 +5,7 @@
 
 use crate::config::TrainConfig;
 use crate::data::DatasetStats;
+use crate::error::{Context, Result};
 use crate::metrics::ValidRecord;
 use crate::network::TrainNetwork;
 use eval::kitti::{prediction_labels, ScanRef};
@@ -39,7 +40,7 @@ pub fn validate<M: TrainNetwork>(
     stats: &DatasetStats,
     scans: &[ScanRef],
     progress: bool,
-) -> Result<Validation, String> {
+) -> Result<Validation> {
     let start = Instant::now();
     let bar = if progress { ProgressBar::new(scans.len() as u64) } else { ProgressBar::hidden() };
     if let Ok(style) = ProgressStyle::with_template("  validating [{bar:24}] {pos}/{len} scans  {per_sec}") {
@@ -55,11 +56,11 @@ pub fn validate<M: TrainNetwork>(
         objects += p.objects;
         let (raw, mut pred) = (p.raw, p.points);
         let labels = prediction_labels(&pred.semantic, &pred.instance)?;
-        acc.add_scan(&raw.labels, &labels).map_err(|e| format!("{}: {e}", s.labels.display()))?;
+        acc.add_scan(&raw.labels, &labels).with_context(|| s.labels.display().to_string())?;
         eval::post::apply(&post_cfg, &raw.xyz, &mut pred.semantic, &mut pred.instance)
-            .map_err(|e| format!("{}: {e}", s.velodyne.display()))?;
+            .with_context(|| s.velodyne.display().to_string())?;
         let labels = prediction_labels(&pred.semantic, &pred.instance)?;
-        acc_post.add_scan(&raw.labels, &labels).map_err(|e| format!("{}: {e}", s.labels.display()))?;
+        acc_post.add_scan(&raw.labels, &labels).with_context(|| s.labels.display().to_string())?;
         bar.inc(1);
     }
     bar.finish_and_clear();

@@ -211,5 +211,5 @@ fn configs_saved_before_batches_train_one_scan_per_step() {
     assert_eq!(cfg.optim.batch_scans, 1);
     let mut bad = TrainConfig::tiny();
     bad.optim.batch_scans = 0;
-    assert!(bad.validate().unwrap_err().contains("optim.batch_scans"));
+    assert!(bad.validate().unwrap_err().to_string().contains("optim.batch_scans"));
 }

@@ -87,12 +87,12 @@ fn written_scans_read_back_and_complete_datasets_are_reused() {
     assert_eq!(list_scans(&dir, &[3, 8]).unwrap().len(), 1);
     // a folder with scans that no synthetic run made is refused, naming the folder
     std::fs::remove_file(dir.join("synth.json")).unwrap();
-    let err = generate_dataset(&cfg, &dir, false).unwrap_err();
+    let err = generate_dataset(&cfg, &dir, false).unwrap_err().to_string();
     assert!(err.contains("velodyne") && err.contains("did not make"), "{err}");
     // a file where the dataset folder should be is an error naming it, not a panic
     let file = dir.join("not-a-folder");
     std::fs::write(&file, b"x").unwrap();
-    let err = generate_dataset(&cfg, &file, false).unwrap_err();
+    let err = generate_dataset(&cfg, &file, false).unwrap_err().to_string();
     assert!(err.contains("not-a-folder"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }

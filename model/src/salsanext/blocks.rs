@@ -31,6 +31,25 @@ fn units<T: Float>(
     plan.iter().map(|&(name, io, spec)| ConvActBn::new(s, r, &format!("{p}.{name}"), io, spec, m)).collect()
 }
 
+/// The plan of a chain of three units (3x3, dilated 3x3, dilated 2x2, the first taking `cin` channels)
+/// and the 1x1 unit that fuses their concatenation, named `names`: the body of `ResBlock` and `UpBlock`.
+fn chain_plan(names: [&'static str; 4], cin: usize, cout: usize) -> [UnitPlan; 4] {
+    [
+        (names[0], (cin, cout), DENSE3),
+        (names[1], (cout, cout), DILATED3),
+        (names[2], (cout, cout), DILATED2),
+        (names[3], (3 * cout, cout), POINT),
+    ]
+}
+
+/// The chain of [`chain_plan`] on `x`: three units one after another, the fourth over their concatenation.
+fn chain_forward<T: Float>(units: &[ConvActBn], ctx: &Context<T>, x: &Var<T>) -> Result<Var<T>> {
+    let a1 = units[0].forward(ctx, x)?;
+    let a2 = units[1].forward(ctx, &a1)?;
+    let a3 = units[2].forward(ctx, &a2)?;
+    units[3].forward(ctx, &concat(&[&a1, &a2, &a3], 2)?)
+}
+
 /// `ResContextBlock(cin, cout)`: a 1x1 shortcut, then 3x3 and dilated 3x3 units added to it.
 #[derive(Clone, Debug)]
 pub struct ResContextBlock {
@@ -84,35 +103,23 @@ pub struct ResOut<T: Float> {
 
 impl ResBlock {
     /// Adds the block's tensors under `prefix`.
-    #[allow(clippy::too_many_arguments)]
     pub fn new<T: Float>(
         s: &mut ParamStore<T>,
         r: &mut impl Rng,
         p: &str,
-        cin: usize,
-        cout: usize,
-        pooling: bool,
-        dropout: bool,
+        (cin, cout): (usize, usize),
+        (pooling, dropout): (bool, bool),
         m: f64,
     ) -> Result<Self> {
         let shortcut = Conv::new(s, r, &format!("{p}.conv1"), cin, cout, POINT)?;
-        let plan = [
-            ("unit2", (cin, cout), DENSE3),
-            ("unit3", (cout, cout), DILATED3),
-            ("unit4", (cout, cout), DILATED2),
-            ("unit5", (3 * cout, cout), POINT),
-        ];
+        let plan = chain_plan(["unit2", "unit3", "unit4", "unit5"], cin, cout);
         Ok(ResBlock { shortcut, units: units(s, r, p, &plan, m)?, pooling, dropout })
     }
 
     /// `[H, W, cin] -> next [H/2, W/2, cout]` (or `[H, W, cout]` without pooling) and skip `[H, W, cout]`.
     pub fn forward<T: Float>(&self, ctx: &Context<T>, drop: &Dropout, x: &Var<T>) -> Result<ResOut<T>> {
         let shortcut = self.shortcut.forward(ctx, x)?.leaky_relu(SALSA_LEAKY_SLOPE);
-        let u = &self.units;
-        let a1 = u[0].forward(ctx, x)?;
-        let a2 = u[1].forward(ctx, &a1)?;
-        let a3 = u[2].forward(ctx, &a2)?;
-        let fused = u[3].forward(ctx, &concat(&[&a1, &a2, &a3], 2)?)?;
+        let fused = chain_forward(&self.units, ctx, x)?;
         let skip = shortcut.add(&fused)?;
         let b = if self.dropout { drop.apply(&skip)? } else { skip.clone() };
         let next = if self.pooling { avg_pool2d(&b, PoolSpec::SALSANEXT)? } else { b };
@@ -138,12 +145,7 @@ impl UpBlock {
         dropout: bool,
         m: f64,
     ) -> Result<Self> {
-        let plan = [
-            ("unit1", (cin / 4 + 2 * cout, cout), DENSE3),
-            ("unit2", (cout, cout), DILATED3),
-            ("unit3", (cout, cout), DILATED2),
-            ("unit4", (3 * cout, cout), POINT),
-        ];
+        let plan = chain_plan(["unit1", "unit2", "unit3", "unit4"], cin / 4 + 2 * cout, cout);
         Ok(UpBlock { units: units(s, r, p, &plan, m)?, dropout })
     }
 
@@ -152,10 +154,6 @@ impl UpBlock {
         let maybe = |v: Var<T>| if self.dropout { drop.apply(&v) } else { Ok(v) };
         let up = maybe(pixel_shuffle(x, 2)?)?;
         let joined = maybe(concat(&[&up, skip], 2)?)?;
-        let u = &self.units;
-        let e1 = u[0].forward(ctx, &joined)?;
-        let e2 = u[1].forward(ctx, &e1)?;
-        let e3 = u[2].forward(ctx, &e2)?;
-        maybe(u[3].forward(ctx, &concat(&[&e1, &e2, &e3], 2)?)?)
+        maybe(chain_forward(&self.units, ctx, &joined)?)
     }
 }

@@ -59,7 +59,7 @@ impl Encoder {
         ];
         let mut res = Vec::new();
         for (i, (cin, cout, pool, drop)) in plan.into_iter().enumerate() {
-            res.push(ResBlock::new(s, r, &format!("encoder.res{}", i + 1), cin, cout, pool, drop, m)?);
+            res.push(ResBlock::new(s, r, &format!("encoder.res{}", i + 1), (cin, cout), (pool, drop), m)?);
         }
         Ok(Encoder { context, res })
     }

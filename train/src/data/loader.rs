@@ -9,6 +9,7 @@ use super::prepare::{cap_points, subsample_scan};
 use super::sample::{build_sample, DataRng, Sample};
 use super::source::{read_raw, RawScan};
 use crate::config::TrainConfig;
+use crate::error::{Context, Result, TrainError};
 use eval::kitti::ScanRef;
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
@@ -39,19 +40,14 @@ pub fn scan_for_step(seed: u64, step: u64, n: usize) -> usize {
 
 /// The training sample of `step`: its scan cropped, subsampled, capped and augmented, with its geometry
 /// (the pyramid, ready for the forward pass) built here in the loader thread.
-pub fn train_sample(
-    scans: &[ScanRef],
-    cfg: &TrainConfig,
-    pyramid: &ops::PyramidConfig,
-    step: u64,
-) -> Result<Sample, String> {
+pub fn train_sample(scans: &[ScanRef], cfg: &TrainConfig, pyramid: &ops::PyramidConfig, step: u64) -> Result<Sample> {
     let s = &scans[scan_for_step(cfg.run.seed, step, scans.len())];
     let mut rng = DataRng::seed_from_u64(step_seed(cfg.run.seed, step));
     let raw = read_raw(s, true)?;
     let mut p = subsample_scan(&raw, cfg.data.crop_radius, cfg.model.first_dl, &s.velodyne.display().to_string())?;
     cap_points(&mut p, cfg.data.max_points, &mut rng);
     build_sample(p, (s.sequence, s.frame), cfg.data.features, Some((&cfg.augment, &mut rng)), pyramid)
-        .map_err(|e| format!("{}: {e}", s.velodyne.display()))
+        .with_context(|| s.velodyne.display().to_string())
 }
 
 /// The sample of a whole scan for validation or inference (no cap, no augmentation), with the raw scan
@@ -61,18 +57,18 @@ pub fn eval_sample(
     cfg: &TrainConfig,
     pyramid: &ops::PyramidConfig,
     with_labels: bool,
-) -> Result<(Sample, RawScan), String> {
+) -> Result<(Sample, RawScan)> {
     let raw = read_raw(s, with_labels)?;
     let p = subsample_scan(&raw, cfg.data.crop_radius, cfg.model.first_dl, &s.velodyne.display().to_string())?;
     let sample = build_sample(p, (s.sequence, s.frame), cfg.data.features, None, pyramid)
-        .map_err(|e| format!("{}: {e}", s.velodyne.display()))?;
+        .with_context(|| s.velodyne.display().to_string())?;
     Ok((sample, raw))
 }
 
 /// Prepares the samples of a sequence of sample indices (the steps `first..last` with one scan per step;
 /// see `distributed::sample_index` for batches) in a background thread, a few ahead.
 pub struct Loader<S: Send + 'static = Sample> {
-    rx: Option<Receiver<(u64, Result<S, String>)>>,
+    rx: Option<Receiver<(u64, Result<S>)>>,
     stop: Arc<AtomicBool>,
     handle: Option<JoinHandle<()>>,
     expected: Box<dyn Iterator<Item = u64> + Send>,
@@ -102,7 +98,7 @@ impl<S: Send + 'static> Loader<S> {
     pub fn from_fn<I, F>(make: F, ahead: usize, steps: I, pool: Option<Arc<rayon::ThreadPool>>) -> Loader<S>
     where
         I: Iterator<Item = u64> + Clone + Send + 'static,
-        F: Fn(u64) -> Result<S, String> + Send + Sync + 'static,
+        F: Fn(u64) -> Result<S> + Send + Sync + 'static,
     {
         let (tx, rx) = sync_channel(ahead.saturating_sub(1));
         let stop = Arc::new(AtomicBool::new(false));
@@ -130,16 +126,19 @@ impl<S: Send + 'static> Loader<S> {
     }
 
     /// The next sample (blocks until it is ready).
-    pub fn next_sample(&mut self) -> Result<S, String> {
-        let rx = self.rx.as_ref().ok_or("loader: stopped")?;
+    pub fn next_sample(&mut self) -> Result<S> {
+        let rx = self.rx.as_ref().ok_or_else(|| TrainError::invalid("loader", "stopped"))?;
         let Some(want) = self.expected.next() else {
-            return Err("loader: no more samples planned".into());
+            return Err(TrainError::invalid("loader", "no more samples planned"));
         };
         let (step, sample) = rx.recv().map_err(|_| {
-            format!("loader: the background thread stopped before sample {want} (no more steps planned?)")
+            TrainError::invalid(
+                "loader",
+                format!("the background thread stopped before sample {want} (no more steps planned?)"),
+            )
         })?;
         if step != want {
-            return Err(format!("loader: got sample {step}, expected {want}"));
+            return Err(TrainError::invalid("loader", format!("got sample {step}, expected {want}")));
         }
         sample
     }

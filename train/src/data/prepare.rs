@@ -1,6 +1,7 @@
 //! A scan reduced to what the network sees: the crop around the sensor, the grid subsampling and the point cap.
 
 use super::source::RawScan;
+use crate::error::{Context, Result, TrainError};
 use rand::Rng;
 
 /// A scan after cropping and subsampling (and, for training, the cap), before augmentation.
@@ -39,16 +40,19 @@ pub fn crop_indices(xyz: &[[f32; 3]], radius: f64) -> Vec<u32> {
 
 /// Crops `raw` to `radius` and grid-subsamples it at `dl` (labels by majority of the full 32-bit value).
 /// `what` names the scan in errors.
-pub fn subsample_scan(raw: &RawScan, radius: f64, dl: f64, what: &str) -> Result<Prepared, String> {
+pub fn subsample_scan(raw: &RawScan, radius: f64, dl: f64, what: &str) -> Result<Prepared> {
     let keep = crop_indices(&raw.xyz, radius);
     if keep.is_empty() {
-        return Err(format!("{what}: no point within {radius} m of the sensor ({} points in the scan)", raw.xyz.len()));
+        return Err(TrainError::invalid(
+            what,
+            format!("no point within {radius} m of the sensor ({} points in the scan)", raw.xyz.len()),
+        ));
     }
     let pts: Vec<[f32; 3]> = keep.iter().map(|&i| raw.xyz[i as usize]).collect();
     let rem: Vec<f32> = keep.iter().map(|&i| raw.remission[i as usize]).collect();
     let labels: Option<Vec<u32>> =
         (!raw.labels.is_empty()).then(|| keep.iter().map(|&i| raw.labels[i as usize]).collect());
-    let s = ops::grid_subsample(&pts, &rem, 1, labels.as_deref(), dl as f32).map_err(|e| format!("{what}: {e}"))?;
+    let s = ops::grid_subsample(&pts, &rem, 1, labels.as_deref(), dl as f32).context(what)?;
     Ok(Prepared { points: s.points, remission: s.features, labels: s.labels })
 }
 
@@ -85,7 +89,7 @@ mod tests {
         assert_eq!(p.labels, vec![(3 << 16) | 10, 40]);
         assert!((p.remission[0] - 0.4).abs() < 1e-6);
         assert!((p.points[0][2] - 0.15).abs() < 1e-6);
-        let e = subsample_scan(&raw, 0.5, 1.0, "scan x").unwrap_err();
+        let e = subsample_scan(&raw, 0.5, 1.0, "scan x").unwrap_err().to_string();
         assert!(e.contains("scan x") && e.contains("no point within"), "{e}");
         let mut big = Prepared {
             points: (0..100).map(|i| [i as f32, 0.0, 0.0]).collect(),

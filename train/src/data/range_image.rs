@@ -7,6 +7,7 @@
 //! the projection.
 
 use super::sample::DataRng;
+use crate::error::{Context, Result, TrainError};
 use autograd::Tensor;
 use rand::Rng;
 
@@ -86,12 +87,15 @@ impl RangeImage {
 }
 
 /// Projects `points` with their `remission`; errors name `what` and the first non-finite point.
-pub fn project(points: &[[f32; 3]], remission: &[f32], proj: &Projection, what: &str) -> Result<RangeImage, String> {
+pub fn project(points: &[[f32; 3]], remission: &[f32], proj: &Projection, what: &str) -> Result<RangeImage> {
     if points.len() != remission.len() {
-        return Err(format!("{what}: {} points but {} remission values", points.len(), remission.len()));
+        return Err(TrainError::invalid(
+            what,
+            format!("{} points but {} remission values", points.len(), remission.len()),
+        ));
     }
     if let Some(i) = points.iter().position(|p| !p.iter().all(|c| c.is_finite())) {
-        return Err(format!("{what}: point {i} is not finite: {:?}", points[i]));
+        return Err(TrainError::invalid(what, format!("point {i} is not finite: {:?}", points[i])));
     }
     let (h, w) = (proj.height, proj.width);
     let range: Vec<f32> = points.iter().map(|p| (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt()).collect();
@@ -119,7 +123,7 @@ pub fn project(points: &[[f32; 3]], remission: &[f32], proj: &Projection, what: 
             }
         }
     }
-    let input = Tensor::new(input, &[h, w, CHANNELS]).map_err(|e| format!("{what}: {e}"))?;
+    let input = Tensor::new(input, &[h, w, CHANNELS]).context(what)?;
     Ok(RangeImage { height: h, width: w, pixel_of_point, point_range: range, point_of_pixel, input })
 }
 
@@ -198,7 +202,10 @@ mod tests {
         assert_eq!(img.project_values(&[7u32, 8, 9], 0)[px], 8);
         assert_eq!(img.pixel_range()[px], 10.0);
         assert!(img.pixel_range()[0].is_infinite());
-        assert!(project(&[[f32::NAN, 0.0, 0.0]], &[0.0], &proj, "scan 08/000001").unwrap_err().contains("08/000001"));
+        assert!(project(&[[f32::NAN, 0.0, 0.0]], &[0.0], &proj, "scan 08/000001")
+            .unwrap_err()
+            .to_string()
+            .contains("08/000001"));
     }
 
     #[test]

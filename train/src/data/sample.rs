@@ -4,6 +4,7 @@
 use super::augment::{augment_points, draw};
 use super::prepare::Prepared;
 use crate::config::{AugmentConfig, Features};
+use crate::error::{Context, Result, TrainError};
 use autograd::Tensor;
 use eval::kitti::{is_thing, raw_lut};
 use std::collections::BTreeMap;
@@ -74,10 +75,10 @@ pub fn build_sample(
     features: Features,
     augment: Option<(&AugmentConfig, &mut DataRng)>,
     pyramid_cfg: &ops::PyramidConfig,
-) -> Result<Sample, String> {
+) -> Result<Sample> {
     let what = format!("scan {sequence:02}/{frame:06}");
     if p.is_empty() {
-        return Err(format!("{what}: no point left after subsampling"));
+        return Err(TrainError::invalid(what, "no point left after subsampling"));
     }
     let (net_points, drop_remission) = match augment {
         Some((cfg, rng)) if cfg.enabled => {
@@ -98,9 +99,9 @@ pub fn build_sample(
             f.push(if drop_remission { 0.0 } else { r });
         }
     }
-    let features = Tensor::new(f, &[n, dim]).map_err(|e| format!("{what}: {e}"))?;
-    let pyramid = ops::Pyramid::build(net_points, pyramid_cfg).map_err(|e| format!("{what}: {e}"))?;
-    let geometry = model::Geometry::new(pyramid).map_err(|e| format!("{what}: {e}"))?;
+    let features = Tensor::new(f, &[n, dim]).context(what.as_str())?;
+    let pyramid = ops::Pyramid::build(net_points, pyramid_cfg).context(what.as_str())?;
+    let geometry = model::Geometry::new(pyramid).context(what.as_str())?;
     let (train_ids, instance_ids, unknown_ids) = targets_of_labels(&p.labels);
     Ok(Sample {
         sequence,

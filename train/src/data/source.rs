@@ -1,5 +1,6 @@
 //! Which scans a split holds, and reading one scan with its labels (errors name the file).
 
+use crate::error::{Result, TrainError};
 use eval::kitti::{list_scans, parse_split, read_labels, read_scan, ScanRef};
 use std::path::Path;
 
@@ -16,15 +17,15 @@ pub struct RawScan {
 
 /// The scans of `split` (`train`, `valid`, `test` or `00,08`) under `root` that have a label file, and
 /// the number of scans skipped for having none. Errors when the split has no scan or no labelled scan.
-pub fn labeled_scans(root: &Path, split: &str) -> Result<(Vec<ScanRef>, usize), String> {
+pub fn labeled_scans(root: &Path, split: &str) -> Result<(Vec<ScanRef>, usize)> {
     let sequences = parse_split(split)?;
-    let all = list_scans(root, &sequences).map_err(|e| e.to_string())?;
+    let all = list_scans(root, &sequences)?;
     let total = all.len();
     let labeled: Vec<ScanRef> = all.into_iter().filter(|s| s.labels.is_file()).collect();
     if labeled.is_empty() {
-        return Err(format!(
-            "{}: none of the {total} scans of split '{split}' has a label file (sequences/SS/labels/NNNNNN.label)",
-            root.display()
+        return Err(TrainError::file(
+            root,
+            format!("none of the {total} scans of split '{split}' has a label file (sequences/SS/labels/NNNNNN.label)"),
         ));
     }
     let skipped = total - labeled.len();
@@ -32,13 +33,16 @@ pub fn labeled_scans(root: &Path, split: &str) -> Result<(Vec<ScanRef>, usize), 
 }
 
 /// Reads a scan and, when `with_labels`, its label file (which must hold one label per point).
-pub fn read_raw(scan: &ScanRef, with_labels: bool) -> Result<RawScan, String> {
-    let s = read_scan(&scan.velodyne).map_err(|e| e.to_string())?;
+pub fn read_raw(scan: &ScanRef, with_labels: bool) -> Result<RawScan> {
+    let s = read_scan(&scan.velodyne)?;
     let labels = if with_labels {
         if !scan.labels.is_file() {
-            return Err(format!("{}: missing label file for scan {}", scan.labels.display(), scan.velodyne.display()));
+            return Err(TrainError::file(
+                &scan.labels,
+                format!("missing label file for scan {}", scan.velodyne.display()),
+            ));
         }
-        read_labels(&scan.labels, Some(s.len())).map_err(|e| e.to_string())?
+        read_labels(&scan.labels, Some(s.len()))?
     } else {
         Vec::new()
     };
@@ -73,14 +77,14 @@ mod tests {
         assert_eq!((scans.len(), skipped), (2, 1));
         let raw = read_raw(&scans[0], true).unwrap();
         assert_eq!((raw.xyz.len(), raw.labels.len()), (4, 4));
-        let e = read_raw(&scans[1], true).unwrap_err();
+        let e = read_raw(&scans[1], true).unwrap_err().to_string();
         assert!(e.contains("000002.label") && e.contains("2 labels"), "{e}");
         std::fs::write(seq.join("velodyne/000000.bin"), [0u8; 7]).unwrap();
-        let e = read_raw(&scans[0], true).unwrap_err();
+        let e = read_raw(&scans[0], true).unwrap_err().to_string();
         assert!(e.contains("000000.bin") && e.contains("multiple of 16"), "{e}");
-        let e = labeled_scans(&root, "08").unwrap_err();
+        let e = labeled_scans(&root, "08").unwrap_err().to_string();
         assert!(e.contains("08"), "{e}");
-        let e = labeled_scans(&root, "nonsense").unwrap_err();
+        let e = labeled_scans(&root, "nonsense").unwrap_err().to_string();
         assert!(e.contains("nonsense"), "{e}");
     }
 }

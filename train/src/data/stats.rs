@@ -6,6 +6,7 @@ use super::prepare::{cap_points, subsample_scan};
 use super::sample::{targets_of_labels, DataRng};
 use super::source::read_raw;
 use crate::config::TrainConfig;
+use crate::error::{Context, Result, TrainError};
 use eval::kitti::ScanRef;
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::SeedableRng;
@@ -83,7 +84,7 @@ pub fn stats_key(root: &Path, scans: &[ScanRef], cfg: &TrainConfig) -> String {
 
 /// Computes the statistics over the training `scans` (PanosterS's: [`crate::range::stats::pixel_stats`]; in parallel over scans; the result does not depend
 /// on the thread count). The point cap uses a fixed per-scan seed, so the counts are reproducible.
-pub fn compute(root: &Path, scans: &[ScanRef], cfg: &TrainConfig, progress: bool) -> Result<DatasetStats, String> {
+pub fn compute(root: &Path, scans: &[ScanRef], cfg: &TrainConfig, progress: bool) -> Result<DatasetStats> {
     if cfg.model.arch == model::config::Arch::Salsanext {
         return crate::range::stats::pixel_stats(root, scans, cfg);
     }
@@ -95,7 +96,7 @@ pub fn compute(root: &Path, scans: &[ScanRef], cfg: &TrainConfig, progress: bool
         bar.set_style(style.progress_chars("=> "));
     }
     type PerScan = (Vec<u64>, u64, usize, Option<Vec<[f32; 3]>>);
-    let per_scan: Vec<Result<PerScan, String>> = scans
+    let per_scan: Vec<Result<PerScan>> = scans
         .par_iter()
         .enumerate()
         .map(|(i, s)| {
@@ -128,9 +129,9 @@ pub fn compute(root: &Path, scans: &[ScanRef], cfg: &TrainConfig, progress: bool
     }
     let pyr = cfg.model.pyramid_config(Vec::new());
     let neighbor_limits = ops::calibrate_neighbor_limits(&clouds, &pyr, cfg.data.neighbor_percentile)
-        .map_err(|e| format!("neighbour-limit calibration: {e}"))?;
+        .context("neighbour-limit calibration")?;
     let class_weights = model::loss::class_weights_from_counts(&counts)
-        .map_err(|e| format!("{}: class weights of the training split: {e}", root.display()))?;
+        .with_context(|| format!("{}: class weights of the training split", root.display()))?;
     Ok(DatasetStats {
         key: stats_key(root, scans, cfg),
         neighbor_limits,
@@ -150,18 +151,18 @@ pub fn load_or_compute(
     scans: &[ScanRef],
     cfg: &TrainConfig,
     progress: bool,
-) -> Result<(DatasetStats, bool), String> {
+) -> Result<(DatasetStats, bool)> {
     let path = run_dir.join(STATS_FILE);
     let key = stats_key(root, scans, cfg);
     if let Ok(text) = std::fs::read_to_string(&path) {
-        let cached: DatasetStats =
-            serde_json::from_str(&text).map_err(|e| format!("{}: unreadable statistics cache: {e}", path.display()))?;
+        let cached: DatasetStats = serde_json::from_str(&text)
+            .map_err(|e| TrainError::json(format!("{}: unreadable statistics cache", path.display()), e))?;
         if cached.key == key {
             return Ok((cached, false));
         }
     }
     let stats = compute(root, scans, cfg, progress)?;
-    let text = serde_json::to_string_pretty(&stats).map_err(|e| e.to_string())?;
-    eval::kitti::write_atomic(&path, text.as_bytes()).map_err(|e| e.to_string())?;
+    let text = serde_json::to_string_pretty(&stats).map_err(|e| TrainError::json("dataset statistics", e))?;
+    eval::kitti::write_atomic(&path, text.as_bytes())?;
     Ok((stats, true))
 }

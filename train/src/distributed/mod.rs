@@ -16,17 +16,13 @@ pub mod local;
 #[cfg(feature = "mpi")]
 pub mod mpi;
 
+use crate::error::{Result, TrainError};
 use std::ops::Range;
 
 /// A failed exchange between ranks.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("gradient exchange: {0}")]
 pub struct SyncError(pub String);
-
-impl std::fmt::Display for SyncError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "gradient exchange: {}", self.0)
-    }
-}
 
 /// How the ranks of a data-parallel run exchange gradients and small messages. Every rank calls the same
 /// methods in the same order (they are collective).
@@ -89,14 +85,17 @@ pub fn sum_in_rank_order(parts: &[&[f32]], out: &mut [f32]) {
 
 /// The slots `0..batch_scans` of a step's batch that `rank` of `ranks` trains on: a contiguous block of
 /// `batch_scans / ranks`, so the slots in rank order are the slots in batch order.
-pub fn shard(batch_scans: usize, ranks: usize, rank: usize) -> Result<Range<usize>, String> {
+pub fn shard(batch_scans: usize, ranks: usize, rank: usize) -> Result<Range<usize>> {
     if ranks == 0 || rank >= ranks {
-        return Err(format!("rank {rank} of {ranks} ranks"));
+        return Err(TrainError::invalid("shard", format!("rank {rank} of {ranks} ranks")));
     }
     if batch_scans == 0 || !batch_scans.is_multiple_of(ranks) {
-        return Err(format!(
-            "optim.batch_scans = {batch_scans} scans per step cannot be split evenly between {ranks} ranks: \
-             choose a multiple of {ranks} (e.g. --batch-scans {ranks} for one scan per rank)"
+        return Err(TrainError::config(
+            "optim.batch_scans",
+            format!(
+                "= {batch_scans} scans per step cannot be split evenly between {ranks} ranks: choose a multiple of \
+                 {ranks} (e.g. --batch-scans {ranks} for one scan per rank)"
+            ),
         ));
     }
     let k = batch_scans / ranks;
@@ -123,7 +122,7 @@ mod tests {
         assert_eq!(shard(1, 1, 0).unwrap(), 0..1);
         assert_eq!(shard(4, 2, 0).unwrap(), 0..2);
         assert_eq!(shard(4, 2, 1).unwrap(), 2..4);
-        let e = shard(3, 2, 0).unwrap_err();
+        let e = shard(3, 2, 0).unwrap_err().to_string();
         assert!(e.contains("batch_scans = 3") && e.contains("2 ranks"), "{e}");
         assert!(shard(2, 2, 2).is_err());
         assert_eq!(sample_index(0, 0, 1), 0);

@@ -14,6 +14,7 @@
 //! complete, so the last one stays intact.
 
 use super::{bucket, sum_in_rank_order, GradSync, SyncError};
+use crate::error::{Result, TrainError};
 use mpi::datatype::{Partition, PartitionMut};
 use mpi::topology::{Communicator, SimpleCommunicator};
 use mpi::traits::CommunicatorCollectives;
@@ -36,8 +37,9 @@ pub struct MpiJob {
 }
 
 /// Initialises MPI (`MPI_Init`) and the sync over all ranks.
-pub fn initialize() -> Result<MpiJob, String> {
-    let universe = mpi::initialize().ok_or("MPI is already initialised in this process")?;
+pub fn initialize() -> Result<MpiJob> {
+    let universe =
+        mpi::initialize().ok_or_else(|| TrainError::invalid("MPI", "already initialised in this process"))?;
     let sync = MpiSync::new(universe.world())?;
     Ok(MpiJob { sync, _universe: universe })
 }
@@ -63,11 +65,14 @@ pub fn launched_by_mpirun() -> bool {
 
 impl MpiSync {
     /// Wraps the world communicator of an initialised MPI universe and starts the watchdog.
-    pub fn new(world: SimpleCommunicator) -> Result<MpiSync, String> {
+    pub fn new(world: SimpleCommunicator) -> Result<MpiSync> {
         let rank = world.rank() as usize;
         let ranks = world.size() as usize;
         let limit = match std::env::var(TIMEOUT_VAR) {
-            Ok(v) => v.trim().parse::<u64>().map_err(|e| format!("{TIMEOUT_VAR}={v}: not a number of seconds: {e}"))?,
+            Ok(v) => v
+                .trim()
+                .parse::<u64>()
+                .map_err(|e| TrainError::parse(format!("{TIMEOUT_VAR}={v}: not a number of seconds"), e))?,
             Err(_) => 1800,
         };
         let pending: Pending = Arc::new(Mutex::new(None));
@@ -76,7 +81,7 @@ impl MpiSync {
             std::thread::Builder::new()
                 .name("panoster-sync-watchdog".into())
                 .spawn(move || watchdog(watched, rank, Duration::from_secs(limit)))
-                .map_err(|e| format!("cannot start the sync watchdog: {e}"))?;
+                .map_err(|source| TrainError::Spawn { what: "the sync watchdog", source })?;
         }
         Ok(MpiSync { world, rank, ranks, pending })
     }

@@ -1,6 +1,7 @@
 //! Adam as `torch.optim.Adam` (L2 weight decay added to the gradient, bias-corrected moments).
 
 use super::{check_pairs, Optimizer};
+use crate::error::{Result, TrainError};
 use autograd::Tensor;
 
 /// Adam with betas (0.9, 0.999) by default, eps 1e-8.
@@ -23,7 +24,7 @@ impl Adam {
 }
 
 impl Optimizer for Adam {
-    fn step(&mut self, lr: f64, params: &mut [Tensor<f32>], grads: &[Tensor<f32>]) -> Result<(), String> {
+    fn step(&mut self, lr: f64, params: &mut [Tensor<f32>], grads: &[Tensor<f32>]) -> Result<()> {
         check_pairs(params, grads, self.m.len())?;
         self.step += 1;
         let (b1, b2) = (self.beta1 as f32, self.beta2 as f32);
@@ -48,13 +49,18 @@ impl Optimizer for Adam {
         vec![("adam_m".into(), self.m.clone()), ("adam_v".into(), self.v.clone()), ("adam_step".into(), vec![step])]
     }
 
-    fn load_state(&mut self, state: Vec<(String, Vec<Tensor<f32>>)>) -> Result<(), String> {
+    fn load_state(&mut self, state: Vec<(String, Vec<Tensor<f32>>)>) -> Result<()> {
         for (k, t) in state {
             match k.as_str() {
                 "adam_m" if t.len() == self.m.len() => self.m = t,
                 "adam_v" if t.len() == self.v.len() => self.v = t,
                 "adam_step" if t.len() == 1 => self.step = t[0].data()[0] as u64,
-                _ => return Err(format!("Adam state: unexpected entry '{k}' with {} tensors", t.len())),
+                _ => {
+                    return Err(TrainError::invalid(
+                        "Adam state",
+                        format!("unexpected entry '{k}' with {} tensors", t.len()),
+                    ))
+                }
             }
         }
         Ok(())

@@ -1,6 +1,7 @@
 //! Optimisers with PyTorch's conventions: SGD with momentum and L2 weight decay (KPConv's optimiser) and
 //! Adam; gradient values clipped elementwise first (KPConv clips values to ±100, not the norm).
 
+use crate::error::{Result, TrainError};
 mod adam;
 mod sgd;
 
@@ -12,11 +13,11 @@ use autograd::Tensor;
 /// One optimiser over a fixed list of parameters; the per-parameter state follows the list's order.
 pub trait Optimizer {
     /// Applies one update with learning rate `lr` to `params` given their `grads` (same order and shapes).
-    fn step(&mut self, lr: f64, params: &mut [Tensor<f32>], grads: &[Tensor<f32>]) -> Result<(), String>;
+    fn step(&mut self, lr: f64, params: &mut [Tensor<f32>], grads: &[Tensor<f32>]) -> Result<()>;
     /// The state tensors to checkpoint, with a suffix each (e.g. `momentum`), per parameter.
     fn state(&self) -> Vec<(String, Vec<Tensor<f32>>)>;
     /// Restores the state saved by [`Optimizer::state`].
-    fn load_state(&mut self, state: Vec<(String, Vec<Tensor<f32>>)>) -> Result<(), String>;
+    fn load_state(&mut self, state: Vec<(String, Vec<Tensor<f32>>)>) -> Result<()>;
 }
 
 /// Clips every gradient value to `[-limit, limit]` in place; returns how many values were clipped.
@@ -36,18 +37,19 @@ pub fn clip_grad_values(grads: &mut [Tensor<f32>], limit: f32) -> usize {
 }
 
 /// Checks that `params` and `grads` pair up (count and shapes), naming the first mismatch.
-pub(crate) fn check_pairs(params: &[Tensor<f32>], grads: &[Tensor<f32>], state_len: usize) -> Result<(), String> {
+pub(crate) fn check_pairs(params: &[Tensor<f32>], grads: &[Tensor<f32>], state_len: usize) -> Result<()> {
     if params.len() != grads.len() || params.len() != state_len {
-        return Err(format!(
-            "optimiser: {} parameters, {} gradients, state for {} parameters",
-            params.len(),
-            grads.len(),
-            state_len
+        return Err(TrainError::invalid(
+            "optimiser",
+            format!("{} parameters, {} gradients, state for {} parameters", params.len(), grads.len(), state_len),
         ));
     }
     for (i, (p, g)) in params.iter().zip(grads).enumerate() {
         if p.shape() != g.shape() {
-            return Err(format!("optimiser: parameter {i} has shape {:?} but its gradient {:?}", p.shape(), g.shape()));
+            return Err(TrainError::invalid(
+                "optimiser",
+                format!("parameter {i} has shape {:?} but its gradient {:?}", p.shape(), g.shape()),
+            ));
         }
     }
     Ok(())

@@ -2,6 +2,7 @@
 //! `g' = g + wd·p`, `v = μ·v + g'` (v = g' on the first step), `p -= lr·v`.
 
 use super::{check_pairs, Optimizer};
+use crate::error::{Result, TrainError};
 use autograd::Tensor;
 
 /// SGD with momentum (KPConv: momentum 0.98, weight decay 1e-3, applied to every parameter).
@@ -19,7 +20,7 @@ impl Sgd {
 }
 
 impl Optimizer for Sgd {
-    fn step(&mut self, lr: f64, params: &mut [Tensor<f32>], grads: &[Tensor<f32>]) -> Result<(), String> {
+    fn step(&mut self, lr: f64, params: &mut [Tensor<f32>], grads: &[Tensor<f32>]) -> Result<()> {
         check_pairs(params, grads, self.velocity.len())?;
         let (mu, wd, lr) = (self.momentum, self.weight_decay, lr as f32);
         for ((p, g), v) in params.iter_mut().zip(grads).zip(self.velocity.iter_mut()) {
@@ -31,7 +32,7 @@ impl Optimizer for Sgd {
                     for (p, &v) in pd.iter_mut().zip(&vel) {
                         *p -= lr * v;
                     }
-                    *v = Some(Tensor::new(vel, g.shape()).map_err(|e| e.to_string())?);
+                    *v = Some(Tensor::new(vel, g.shape())?);
                 }
                 Some(vel) => {
                     for ((p, &g), v) in pd.iter_mut().zip(g.data()).zip(vel.data_mut()) {
@@ -49,12 +50,15 @@ impl Optimizer for Sgd {
         vec![("momentum".into(), v)]
     }
 
-    fn load_state(&mut self, state: Vec<(String, Vec<Tensor<f32>>)>) -> Result<(), String> {
+    fn load_state(&mut self, state: Vec<(String, Vec<Tensor<f32>>)>) -> Result<()> {
         let Some((_, v)) = state.into_iter().find(|(k, _)| k == "momentum") else {
-            return Err("SGD state: no momentum buffers in the checkpoint".into());
+            return Err(TrainError::invalid("SGD state", "no momentum buffers in the checkpoint"));
         };
         if v.len() != self.velocity.len() {
-            return Err(format!("SGD state: {} momentum buffers for {} parameters", v.len(), self.velocity.len()));
+            return Err(TrainError::invalid(
+                "SGD state",
+                format!("{} momentum buffers for {} parameters", v.len(), self.velocity.len()),
+            ));
         }
         self.velocity = v.into_iter().map(|t| (t.numel() > 0).then_some(t)).collect();
         Ok(())
@@ -98,7 +102,7 @@ mod tests {
     #[test]
     fn mismatched_gradients_are_errors() {
         let mut p = vec![Tensor::<f32>::zeros(&[2])];
-        let e = Sgd::new(1, 0.9, 0.0).step(0.1, &mut p, &[Tensor::zeros(&[3])]).unwrap_err();
+        let e = Sgd::new(1, 0.9, 0.0).step(0.1, &mut p, &[Tensor::zeros(&[3])]).unwrap_err().to_string();
         assert!(e.contains("[2]") && e.contains("[3]"), "{e}");
     }
 }

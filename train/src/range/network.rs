@@ -6,6 +6,7 @@ use super::sample::{range_sample, RangeSample};
 use crate::config::TrainConfig;
 use crate::data::sample::{targets_of_labels, DataRng};
 use crate::data::{read_raw, scan_for_step, step_seed, DatasetStats};
+use crate::error::{Context, Result, TrainError};
 use crate::network::{distinct_nonzero, ScanForward, ScanPrediction, TrainNetwork};
 use crate::range_knn::KnnConfig;
 use autograd::{no_grad, Tape};
@@ -24,16 +25,11 @@ impl TrainNetwork for PanosterS<f32> {
     const NAME: &'static str = "PanosterS";
     const FORMAT: &'static str = "panoster-train-s-v1";
 
-    fn from_config(cfg: &TrainConfig) -> Result<Self, String> {
-        PanosterS::new(&cfg.salsanext, cfg.run.seed).map_err(|e| e.to_string())
+    fn from_config(cfg: &TrainConfig) -> Result<Self> {
+        PanosterS::new(&cfg.salsanext, cfg.run.seed).map_err(TrainError::from)
     }
 
-    fn train_sample(
-        scans: &[ScanRef],
-        cfg: &TrainConfig,
-        _stats: &DatasetStats,
-        index: u64,
-    ) -> Result<RangeSample, String> {
+    fn train_sample(scans: &[ScanRef], cfg: &TrainConfig, _stats: &DatasetStats, index: u64) -> Result<RangeSample> {
         let s = &scans[scan_for_step(cfg.run.seed, index, scans.len())];
         let raw = read_raw(s, true)?;
         let mut rng = DataRng::seed_from_u64(step_seed(cfg.run.seed, index));
@@ -49,10 +45,10 @@ impl TrainNetwork for PanosterS<f32> {
         cfg: &TrainConfig,
         stats: &DatasetStats,
         _step: u64,
-    ) -> Result<ScanForward, String> {
+    ) -> Result<ScanForward> {
         let mut clock = std::time::Instant::now();
         let what = format!("scan {:02}/{:06}", sample.sequence, sample.frame);
-        let err = |e: autograd::Error| format!("{what}: {e}");
+        let err = |e: autograd::Error| TrainError::from(e).within(what.as_str());
         let rule = cfg.loss.small_instance_rule();
         let targets = ScanTargets::new(&sample.train_ids, &sample.labels, &stats.class_weights, rule).map_err(err)?;
         let out = self.forward(Some(tape), &sample.image.input, Mode::Train, Some(sample.dropout_seed)).map_err(err)?;
@@ -76,7 +72,7 @@ impl TrainNetwork for PanosterS<f32> {
         cfg: &TrainConfig,
         _stats: &DatasetStats,
         with_labels: bool,
-    ) -> Result<ScanPrediction, String> {
+    ) -> Result<ScanPrediction> {
         let raw = read_raw(scan, with_labels)?;
         let sample = range_sample(&raw, cfg, None, (scan.sequence, scan.frame))?;
         let t = Instant::now();
@@ -93,13 +89,13 @@ impl TrainNetwork for PanosterS<f32> {
         scan: &ScanRef,
         cfg: &TrainConfig,
         _stats: &DatasetStats,
-    ) -> Result<BufferUpdates<f32>, String> {
+    ) -> Result<BufferUpdates<f32>> {
         let raw = read_raw(scan, false)?;
         let sample = range_sample(&raw, cfg, None, (scan.sequence, scan.frame))?;
         let _g = no_grad();
         // Dropout off (no seed): the statistics of the network as evaluated.
         let out = self.forward(None, &sample.image.input, Mode::Train, None);
-        Ok(out.map_err(|e| format!("batch-norm recalibration on {}: {e}", scan.velodyne.display()))?.buffer_updates)
+        Ok(out.with_context(|| format!("batch-norm recalibration on {}", scan.velodyne.display()))?.buffer_updates)
     }
 
     fn bn_momentum(&self) -> f64 {

@@ -3,6 +3,7 @@
 //! points keep instance 0), or, without it, each point takes its own pixel's label.
 
 use super::sample::RangeSample;
+use crate::error::{Context, Result};
 use crate::predict::PointPredictions;
 use crate::range_knn::{knn_labels, KnnConfig};
 use autograd::no_grad;
@@ -19,12 +20,12 @@ pub struct PixelPredictions {
 }
 
 /// Per-pixel predictions of `sample` (no tape, evaluation mode).
-pub fn predict_pixels(model: &PanosterS<f32>, sample: &RangeSample) -> Result<PixelPredictions, String> {
+pub fn predict_pixels(model: &PanosterS<f32>, sample: &RangeSample) -> Result<PixelPredictions> {
     let _guard = no_grad();
     let what = format!("scan {:02}/{:06}", sample.sequence, sample.frame);
     let out =
-        model.forward(None, &sample.image.input, Mode::Eval, None).map_err(|e| format!("{what}: forward pass: {e}"))?;
-    let fused = panoptic_fusion(out.sem_logits.value(), out.inst_logits.value()).map_err(|e| e.to_string())?;
+        model.forward(None, &sample.image.input, Mode::Eval, None).with_context(|| format!("{what}: forward pass"))?;
+    let fused = panoptic_fusion(out.sem_logits.value(), out.inst_logits.value())?;
     let img = &sample.image;
     // Empty pixels carry no vote.
     let mask = |v: &[u32]| -> Vec<u32> {
@@ -38,7 +39,7 @@ pub fn pixels_to_points(
     sample: &RangeSample,
     px: &PixelPredictions,
     knn: Option<&KnnConfig>,
-) -> Result<PointPredictions, String> {
+) -> Result<PointPredictions> {
     let img = &sample.image;
     let (semantic, instance) = match knn {
         Some(k) => (knn_labels(img, &px.semantic, k)?, knn_labels(img, &px.instance, k)?),
@@ -56,6 +57,6 @@ pub fn predict_points(
     model: &PanosterS<f32>,
     sample: &RangeSample,
     knn: Option<&KnnConfig>,
-) -> Result<PointPredictions, String> {
+) -> Result<PointPredictions> {
     pixels_to_points(sample, &predict_pixels(model, sample)?, knn)
 }

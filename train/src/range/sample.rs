@@ -4,6 +4,7 @@ use crate::config::TrainConfig;
 use crate::data::range_image::{project, salsanext_augment, Projection, RangeImage};
 use crate::data::sample::{targets_of_labels, DataRng};
 use crate::data::RawScan;
+use crate::error::{Result, TrainError};
 use std::sync::Arc;
 
 /// One projected scan ready for PanosterS.
@@ -36,10 +37,10 @@ pub fn range_sample(
     cfg: &TrainConfig,
     augment: Option<&mut DataRng>,
     (sequence, frame): (u32, u32),
-) -> Result<RangeSample, String> {
+) -> Result<RangeSample> {
     let what = format!("scan {sequence:02}/{frame:06}");
     if raw.xyz.is_empty() {
-        return Err(format!("{what}: the scan has no point"));
+        return Err(TrainError::invalid(what, "the scan has no point"));
     }
     let points = match augment {
         Some(rng) if cfg.augment.enabled => salsanext_augment(&raw.xyz, rng),

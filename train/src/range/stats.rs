@@ -7,6 +7,7 @@ use crate::config::TrainConfig;
 use crate::data::read_raw;
 use crate::data::sample::targets_of_labels;
 use crate::data::stats::{stats_key, DatasetStats};
+use crate::error::{Context, Result};
 use eval::kitti::ScanRef;
 use rayon::prelude::*;
 use std::path::Path;
@@ -15,8 +16,8 @@ use std::path::Path;
 type ScanCounts = (Vec<u64>, u64, usize);
 
 /// The statistics of the training `scans` for PanosterS (in parallel over scans, summed in scan order).
-pub fn pixel_stats(root: &Path, scans: &[ScanRef], cfg: &TrainConfig) -> Result<DatasetStats, String> {
-    let per_scan: Vec<Result<ScanCounts, String>> = scans
+pub fn pixel_stats(root: &Path, scans: &[ScanRef], cfg: &TrainConfig) -> Result<DatasetStats> {
+    let per_scan: Vec<Result<ScanCounts>> = scans
         .par_iter()
         .map(|s| {
             let raw = read_raw(s, true)?;
@@ -38,7 +39,7 @@ pub fn pixel_stats(root: &Path, scans: &[ScanRef], cfg: &TrainConfig) -> Result<
         pixels += n;
     }
     let class_weights = model::loss::class_weights_from_counts(&counts)
-        .map_err(|e| format!("{}: class weights of the training split: {e}", root.display()))?;
+        .with_context(|| format!("{}: class weights of the training split", root.display()))?;
     Ok(DatasetStats {
         key: stats_key(root, scans, cfg),
         neighbor_limits: Vec::new(),

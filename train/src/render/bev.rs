@@ -3,6 +3,7 @@
 
 use super::colors::{class_color, point_colors, ColorBy, STUFF, UNLABELED};
 use super::image::Image;
+use crate::error::{Result, TrainError};
 use eval::kitti::{raw_to_train, unpack_label, Scan, CLASS_NAMES, NUM_TRAIN_IDS};
 
 /// Size and content of the picture.
@@ -31,17 +32,23 @@ const RING: [u8; 3] = [238, 238, 238];
 const LEGEND_WIDTH: usize = 270;
 
 /// Renders the scan; `labels` (one per point) may be absent, then every point is grey.
-pub fn render_bev(scan: &Scan, labels: Option<&[u32]>, by: ColorBy, opts: &BevOptions) -> Result<Image, String> {
+pub fn render_bev(scan: &Scan, labels: Option<&[u32]>, by: ColorBy, opts: &BevOptions) -> Result<Image> {
     if let Some(l) = labels {
         if l.len() != scan.len() {
-            return Err(format!("{} labels for a scan of {} points", l.len(), scan.len()));
+            return Err(TrainError::invalid(
+                "render_bev",
+                format!("{} labels for a scan of {} points", l.len(), scan.len()),
+            ));
         }
     }
     let usable = opts.half_extent.is_finite() && opts.half_extent > 0.0 && (64..=8192).contains(&opts.pixels);
     if !usable {
-        return Err(format!(
-            "bird's-eye view needs a positive extent and 64 to 8192 pixels, got {} m and {} px",
-            opts.half_extent, opts.pixels
+        return Err(TrainError::invalid(
+            "render_bev",
+            format!(
+                "bird's-eye view needs a positive extent and 64 to 8192 pixels, got {} m and {} px",
+                opts.half_extent, opts.pixels
+            ),
         ));
     }
     let n = opts.pixels;

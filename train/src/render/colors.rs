@@ -1,5 +1,6 @@
 //! Point colours: SemanticKITTI class colours, or a distinct colour per thing instance.
 
+use crate::error::{Result, TrainError};
 use eval::kitti::{raw_to_train, train_rgb, unpack_label};
 
 /// Colour of points without a label, with an unknown raw id, or ignored (training id 0).
@@ -17,12 +18,12 @@ pub enum ColorBy {
 }
 
 impl std::str::FromStr for ColorBy {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = TrainError;
+    fn from_str(s: &str) -> Result<Self> {
         match s {
             "class" => Ok(ColorBy::Class),
             "instance" => Ok(ColorBy::Instance),
-            _ => Err(format!("unknown colouring '{s}': expected class or instance")),
+            _ => Err(TrainError::invalid("colouring", format!("unknown colouring '{s}': expected class or instance"))),
         }
     }
 }

@@ -1,5 +1,6 @@
 //! An RGB raster and its PNG encoding, written atomically.
 
+use crate::error::{Context, Result, TrainError};
 use eval::kitti::write_atomic;
 use std::path::Path;
 
@@ -47,24 +48,24 @@ impl Image {
     }
 
     /// The image as PNG bytes.
-    pub fn encode_png(&self) -> Result<Vec<u8>, String> {
+    pub fn encode_png(&self) -> Result<Vec<u8>> {
         let mut out = Vec::new();
         {
             let mut enc = png::Encoder::new(&mut out, self.width as u32, self.height as u32);
             enc.set_color(png::ColorType::Rgb);
             enc.set_depth(png::BitDepth::Eight);
-            let mut w = enc.write_header().map_err(|e| format!("png header: {e}"))?;
+            let mut w = enc.write_header().map_err(|source| TrainError::Png { what: "header", source })?;
             let flat: Vec<u8> = self.rgb.iter().flatten().copied().collect();
-            w.write_image_data(&flat).map_err(|e| format!("png data: {e}"))?;
-            w.finish().map_err(|e| format!("png end: {e}"))?;
+            w.write_image_data(&flat).map_err(|source| TrainError::Png { what: "data", source })?;
+            w.finish().map_err(|source| TrainError::Png { what: "end", source })?;
         }
         Ok(out)
     }
 }
 
 /// Writes `img` as a PNG file (temporary file, then rename).
-pub fn write_png(path: impl AsRef<Path>, img: &Image) -> Result<(), String> {
+pub fn write_png(path: impl AsRef<Path>, img: &Image) -> Result<()> {
     let path = path.as_ref();
-    let bytes = img.encode_png().map_err(|e| format!("{}: {e}", path.display()))?;
-    write_atomic(path, &bytes).map_err(|e| e.to_string())
+    let bytes = img.encode_png().with_context(|| path.display().to_string())?;
+    Ok(write_atomic(path, &bytes)?)
 }

@@ -1,5 +1,6 @@
 //! Coloured point clouds as PLY (binary little-endian or ASCII), with remission and the raw label.
 
+use crate::error::{Result, TrainError};
 use eval::kitti::{write_atomic, Scan};
 use std::fmt::Write as _;
 use std::path::Path;
@@ -11,17 +12,19 @@ pub fn write_ply(
     colors: &[[u8; 3]],
     labels: Option<&[u32]>,
     ascii: bool,
-) -> Result<(), String> {
+) -> Result<()> {
     let path = path.as_ref();
     let n = scan.len();
     if colors.len() != n || labels.is_some_and(|l| l.len() != n) || scan.remission.len() != n {
-        return Err(format!(
-            "{}: {} points, {} colours, {} labels, {} remissions: counts differ",
-            path.display(),
-            n,
-            colors.len(),
-            labels.map_or(n, |l| l.len()),
-            scan.remission.len()
+        return Err(TrainError::file(
+            path,
+            format!(
+                "{} points, {} colours, {} labels, {} remissions: counts differ",
+                n,
+                colors.len(),
+                labels.map_or(n, |l| l.len()),
+                scan.remission.len()
+            ),
         ));
     }
     let format = if ascii { "ascii" } else { "binary_little_endian" };
@@ -59,7 +62,7 @@ pub fn write_ply(
             }
         }
     }
-    write_atomic(path, &bytes).map_err(|e| e.to_string())
+    Ok(write_atomic(path, &bytes)?)
 }
 
 #[cfg(test)]

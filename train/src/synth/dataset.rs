@@ -2,6 +2,7 @@
 //! manifest (`synth.json`) that lets the training code reuse a complete dataset instead of making it again.
 
 use super::{simulate_scan, SceneConfig};
+use crate::error::{Result, TrainError};
 use eval::kitti::{raw_to_train, sequence_dir, unpack_label, write_atomic, write_labels, write_scan, NUM_TRAIN_IDS};
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
@@ -52,19 +53,25 @@ impl SynthConfig {
         self.sequences.iter().flat_map(|s| (0..s.scans as u32).map(move |f| (s.sequence, f))).collect()
     }
 
-    fn validate(&self) -> Result<(), String> {
+    fn validate(&self) -> Result<()> {
         self.scene.sensor.validate()?;
         let mut seen = std::collections::BTreeSet::new();
         for s in &self.sequences {
             if s.sequence > 99 || !seen.insert(s.sequence) {
-                return Err(format!("sequence {} is out of range 0-99 or listed twice", s.sequence));
+                return Err(TrainError::invalid(
+                    "synth",
+                    format!("sequence {} is out of range 0-99 or listed twice", s.sequence),
+                ));
             }
             if s.scans > 999_999 {
-                return Err(format!("sequence {:02}: too many scans ({})", s.sequence, s.scans));
+                return Err(TrainError::invalid(
+                    "synth",
+                    format!("sequence {:02}: too many scans ({})", s.sequence, s.scans),
+                ));
             }
         }
         if self.jobs().is_empty() {
-            return Err("no scans to make: every sequence has 0 scans".into());
+            return Err(TrainError::invalid("synth", "no scans to make: every sequence has 0 scans"));
         }
         Ok(())
     }
@@ -161,7 +168,7 @@ fn read_manifest(out: &Path) -> Option<Manifest> {
 
 /// Removes scans in `out` that the new configuration does not make (left from an earlier synthetic run), and
 /// refuses to write into a folder holding scans that no synthetic run made.
-fn prepare(cfg: &SynthConfig, out: &Path) -> Result<(), String> {
+fn prepare(cfg: &SynthConfig, out: &Path) -> Result<()> {
     let old = read_manifest(out);
     let mut seqs: Vec<u32> = cfg.sequences.iter().map(|s| s.sequence).collect();
     if let Some(m) = &old {
@@ -182,15 +189,13 @@ fn prepare(cfg: &SynthConfig, out: &Path) -> Result<(), String> {
                     continue;
                 };
                 if old.is_none() {
-                    return Err(format!(
-                        "{} already holds scans that panoster synth did not make (no {MANIFEST}): \
-                         choose an empty folder",
-                        dir.display()
+                    return Err(TrainError::file(
+                        &dir,
+                        format!("already holds scans that panoster synth did not make (no {MANIFEST}): choose an empty folder"),
                     ));
                 }
                 if frame >= keep {
-                    std::fs::remove_file(e.path())
-                        .map_err(|err| format!("{}: cannot remove: {err}", e.path().display()))?;
+                    std::fs::remove_file(e.path()).map_err(|err| TrainError::io(e.path(), "cannot remove", err))?;
                 }
             }
         }
@@ -198,7 +203,7 @@ fn prepare(cfg: &SynthConfig, out: &Path) -> Result<(), String> {
     write_manifest(out, cfg, &Summary::default(), false)
 }
 
-fn write_manifest(out: &Path, cfg: &SynthConfig, summary: &Summary, complete: bool) -> Result<(), String> {
+fn write_manifest(out: &Path, cfg: &SynthConfig, summary: &Summary, complete: bool) -> Result<()> {
     let manifest = Manifest {
         generator: "panoster synth".into(),
         version: GENERATOR_VERSION,
@@ -206,8 +211,8 @@ fn write_manifest(out: &Path, cfg: &SynthConfig, summary: &Summary, complete: bo
         config: cfg.clone(),
         summary: summary.clone(),
     };
-    let text = serde_json::to_string_pretty(&manifest).map_err(|e| format!("manifest: {e}"))?;
-    write_atomic(out.join(MANIFEST), text.as_bytes()).map_err(|e| e.to_string())
+    let text = serde_json::to_string_pretty(&manifest).map_err(|e| TrainError::json("manifest", e))?;
+    Ok(write_atomic(out.join(MANIFEST), text.as_bytes())?)
 }
 
 /// Points, per-class points and per-class instances of one written scan.
@@ -216,30 +221,30 @@ type ScanStats = (usize, [u64; NUM_TRAIN_IDS], [u64; NUM_TRAIN_IDS]);
 /// Makes the dataset of `cfg` under `out` (`out/sequences/SS/{velodyne,labels}/NNNNNN.*`), in parallel over
 /// scans in the current rayon pool; the bytes do not depend on the number of threads. Shows a progress bar
 /// when `progress` is true. Keeps `out/synth.json` marked incomplete until every scan is written.
-pub fn generate_dataset(cfg: &SynthConfig, out: &Path, progress: bool) -> Result<Summary, String> {
+pub fn generate_dataset(cfg: &SynthConfig, out: &Path, progress: bool) -> Result<Summary> {
     cfg.validate()?;
     prepare(cfg, out)?;
     let jobs = cfg.jobs();
     let bar = if progress {
         let bar = ProgressBar::new(jobs.len() as u64);
-        let style =
-            ProgressStyle::with_template("synth [{bar:32}] {pos}/{len} scans  {per_sec}  elapsed {elapsed}  ETA {eta}")
-                .map_err(|e| format!("progress bar template: {e}"))?
-                .progress_chars("=> ");
+        let style = ProgressStyle::with_template(
+            "synth [{bar:32}] {pos}/{len} scans  {per_sec}  elapsed {elapsed}  ETA {eta}",
+        )?
+        .progress_chars("=> ");
         bar.set_style(style);
         bar
     } else {
         ProgressBar::hidden()
     };
     let start = Instant::now();
-    let results: Vec<Result<ScanStats, String>> = jobs
+    let results: Vec<Result<ScanStats>> = jobs
         .par_iter()
         .map(|&(seq, frame)| {
             let (scan, labels) = simulate_scan(scan_seed(cfg.seed, seq, frame), &cfg.scene);
             let dir = sequence_dir(out, seq);
             let name = format!("{frame:06}");
-            write_scan(dir.join("velodyne").join(format!("{name}.bin")), &scan).map_err(|e| e.to_string())?;
-            write_labels(dir.join("labels").join(format!("{name}.label")), &labels).map_err(|e| e.to_string())?;
+            write_scan(dir.join("velodyne").join(format!("{name}.bin")), &scan)?;
+            write_labels(dir.join("labels").join(format!("{name}.label")), &labels)?;
             bar.inc(1);
             Ok((scan.len(), class_histogram(&labels), instance_counts(&labels)))
         })
@@ -263,7 +268,7 @@ pub fn generate_dataset(cfg: &SynthConfig, out: &Path, progress: bool) -> Result
 
 /// Reuses the dataset under `out` when its manifest says it was made from `cfg` by this generator version
 /// (and its files are all there); otherwise makes it. The training code calls this on first use.
-pub fn ensure_dataset(cfg: &SynthConfig, out: &Path, progress: bool) -> Result<Summary, String> {
+pub fn ensure_dataset(cfg: &SynthConfig, out: &Path, progress: bool) -> Result<Summary> {
     if let Some(m) = read_manifest(out) {
         let complete = cfg.jobs().iter().all(|&(seq, frame)| {
             let dir = sequence_dir(out, seq);

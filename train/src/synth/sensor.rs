@@ -1,6 +1,7 @@
 //! The sensor model: a Velodyne HDL-64E-like spinning LiDAR (beam elevations, azimuth step, range, noise).
 
 use super::shape::V3;
+use crate::error::{Result, TrainError};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
@@ -40,7 +41,7 @@ impl Default for SensorConfig {
 
 impl SensorConfig {
     /// Checks that the configuration can be simulated.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<()> {
         let ok = self.height > 0.0
             && self.beams >= 2
             && self.top_deg > self.bottom_deg
@@ -54,7 +55,7 @@ impl SensorConfig {
         if ok {
             Ok(())
         } else {
-            Err(format!("sensor configuration is not usable: {self:?}"))
+            Err(TrainError::invalid("SensorConfig", format!("sensor configuration is not usable: {self:?}")))
         }
     }
 
