@@ -2,6 +2,7 @@
 //! PyTorch reference's saved clouds), shared by the criterion benches and `panoster bench`, outside the
 //! library crates' public API.
 
+pub mod autograd_cases;
 pub mod error;
 pub mod kpconv_case;
 pub mod scan;

@@ -352,7 +352,7 @@ impl TrainConfig {
                 let v: toml::Table = toml::from_str(text).map_err(|source| TrainError::Toml {
                     path: path.into(),
                     what: "not a valid config",
-                    source,
+                    source: Box::new(source),
                 })?;
                 (Some(v), path)
             }
@@ -370,7 +370,7 @@ impl TrainConfig {
         let cfg: TrainConfig = toml::Value::Table(merged).try_into().map_err(|source| TrainError::Toml {
             path: file_name.into(),
             what: "not a valid config",
-            source,
+            source: Box::new(source),
         })?;
         let cfg = cfg.with_derived_sizes();
         cfg.validate().with_context(|| file_name.display().to_string())?;
@@ -382,7 +382,7 @@ impl TrainConfig {
         let cfg: TrainConfig = toml::from_str(text).map_err(|source| TrainError::Toml {
             path: path.into(),
             what: "not a valid config",
-            source,
+            source: Box::new(source),
         })?;
         let cfg = cfg.with_derived_sizes();
         cfg.validate().with_context(|| path.display().to_string())?;

@@ -38,13 +38,13 @@ pub enum TrainError {
         path: PathBuf,
         /// What the text should have been.
         what: &'static str,
-        /// The parser's error (line and column).
+        /// The parser's error (line and column); boxed, it is large.
         #[source]
-        source: toml::de::Error,
+        source: Box<toml::de::Error>,
     },
     /// A config could not be turned into TOML.
     #[error("config: cannot write TOML: {0}")]
-    TomlWrite(#[from] toml::ser::Error),
+    TomlWrite(#[source] Box<toml::ser::Error>),
     /// A JSON file or message (run file, statistics, a rank's report) could not be parsed or written.
     #[error("{what}: {source}")]
     Json {
@@ -61,9 +61,9 @@ pub enum TrainError {
         path: PathBuf,
         /// What was being done (`bad header`, `tensor 'w'`).
         what: String,
-        /// The cause.
+        /// The cause (boxed, it is large).
         #[source]
-        source: safetensors::SafeTensorError,
+        source: Box<safetensors::SafeTensorError>,
     },
     /// An image could not be encoded as PNG.
     #[error("png {what}: {source}")]
@@ -139,7 +139,7 @@ pub enum TrainError {
     },
     /// A progress bar's template did not parse.
     #[error("progress bar template: {0}")]
-    Template(#[from] indicatif::style::TemplateError),
+    Template(#[source] Box<indicatif::style::TemplateError>),
     /// A thread could not be started.
     #[error("cannot start {what}: {source}")]
     Spawn {
@@ -166,7 +166,7 @@ impl TrainError {
         what: impl Into<String>,
         source: safetensors::SafeTensorError,
     ) -> Self {
-        TrainError::Safetensors { path: path.into(), what: what.into(), source }
+        TrainError::Safetensors { path: path.into(), what: what.into(), source: Box::new(source) }
     }
 
     /// A JSON failure of `what` (the file or message and what was being done).
@@ -197,6 +197,18 @@ impl TrainError {
     /// This error as the cause of a failure of `context`.
     pub fn within(self, context: impl Into<String>) -> Self {
         TrainError::Within { context: context.into(), source: Box::new(self) }
+    }
+}
+
+impl From<toml::ser::Error> for TrainError {
+    fn from(e: toml::ser::Error) -> Self {
+        TrainError::TomlWrite(Box::new(e))
+    }
+}
+
+impl From<indicatif::style::TemplateError> for TrainError {
+    fn from(e: indicatif::style::TemplateError) -> Self {
+        TrainError::Template(Box::new(e))
     }
 }
 
@@ -236,5 +248,7 @@ mod tests {
         let io = TrainError::io("/x/run.json", "cannot read", std::io::Error::other("disk on fire"));
         assert_eq!(io.to_string(), "/x/run.json: cannot read: disk on fire");
         assert!(io.source().is_some_and(|s| s.downcast_ref::<std::io::Error>().is_some()));
+        // Small enough to return by value everywhere (clippy's result_large_err draws the line at 128).
+        assert!(std::mem::size_of::<TrainError>() <= 64, "{} bytes", std::mem::size_of::<TrainError>());
     }
 }
