@@ -80,7 +80,7 @@ fn scores_a_dataset_like_the_accumulator_and_independently_of_threads() {
     let got = evaluate_dataset(&dir.0, None, &[8], 50, &|| {}).unwrap();
     assert_eq!(got, want);
     assert_eq!(got.scans(), 12);
-    let pairs = pair_files(&dir.0, None, &[8]).unwrap();
+    let pairs = pair_files(&dir.0, None, &[8]).unwrap().pairs;
     let mut results = Vec::new();
     for threads in [1, 2, 5] {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
@@ -126,6 +126,18 @@ fn a_missing_or_extra_file_is_an_error_naming_both() {
     write_labels(seq_dir(&dir.0, 8).join("predictions").join("000009.label"), &[1]).unwrap();
     let err = evaluate_dataset(&dir.0, None, &[8], 50, &|| {}).unwrap_err().to_string();
     assert!(err.contains("000009.label") && err.contains("without ground truth"), "{err}");
+    // A prediction of a scan that has no labels (as `panoster infer` writes for the unlabeled scans of a
+    // split) is left out and listed, not an error.
+    std::fs::remove_file(seq_dir(&dir.0, 8).join("predictions").join("000009.label")).unwrap();
+    write_labels(&pred, &[l(40, 0); 237]).unwrap(); // back to scan 1's point count (200 + 37)
+    let scan = Scan { xyz: vec![[1.0, 2.0, 3.0]; 5], remission: vec![0.5; 5] };
+    write_scan(seq_dir(&dir.0, 8).join("velodyne").join("000007.bin"), &scan).unwrap();
+    let unlabeled = seq_dir(&dir.0, 8).join("predictions").join("000007.label");
+    write_labels(&unlabeled, &[l(40, 0); 5]).unwrap();
+    let pairing = pair_files(&dir.0, None, &[8]).unwrap();
+    assert_eq!(pairing.pairs.len(), 3);
+    assert_eq!(pairing.unlabeled, vec![unlabeled]);
+    assert_eq!(evaluate_dataset(&dir.0, None, &[8], 50, &|| {}).unwrap().scans(), 3);
     // A sequence of the split that is not there.
     let err = evaluate_dataset(&dir.0, None, &[9], 50, &|| {}).unwrap_err().to_string();
     assert!(err.contains("sequences/09/labels"), "{err}");

@@ -136,6 +136,10 @@ fn perfect_predictions_score_one_on_present_classes() {
     assert_close!(s.pq_th, 2.0 / 8.0);
     assert_close!(s.pq_st, 2.0 / 11.0);
     assert_close!(s.miou, 4.0 / 19.0);
+    // over the 4 classes the ground truth holds, each perfect
+    assert_close!(s.miou_present, 1.0);
+    assert_eq!(s.class(ROAD).unwrap().gt_points, 1000);
+    assert_eq!(s.class(2).unwrap().gt_points, 0);
     assert_eq!(counts(&s, CAR), (2, 0, 0));
 }
 
@@ -288,18 +292,34 @@ fn json_has_exactly_the_listed_keys() {
     let obj = v.as_object().unwrap();
     let mut keys: Vec<&str> = obj.keys().map(|k| k.as_str()).collect();
     keys.sort_unstable();
-    let mut want =
-        vec!["pq", "sq", "rq", "pq_dagger", "pq_th", "sq_th", "rq_th", "pq_st", "sq_st", "rq_st", "miou", "per_class"];
+    let mut want = vec![
+        "pq",
+        "sq",
+        "rq",
+        "pq_dagger",
+        "pq_th",
+        "sq_th",
+        "rq_th",
+        "pq_st",
+        "sq_st",
+        "rq_st",
+        "miou",
+        "miou_present",
+        "per_class",
+    ];
     want.sort_unstable();
     assert_eq!(keys, want);
     let per_class = obj["per_class"].as_object().unwrap();
     assert_eq!(per_class.len(), 19);
     for (name, c) in per_class {
         let c = c.as_object().unwrap();
-        assert_eq!(c.len(), 4, "{name}");
+        assert_eq!(c.len(), 8, "{name}");
         for k in ["pq", "sq", "rq", "iou"] {
             let x = c[k].as_f64().unwrap();
             assert!((0.0..=1.0).contains(&x), "{name}.{k} = {x}");
+        }
+        for k in ["tp", "fp", "fn", "gt_points"] {
+            assert!(c[k].is_u64(), "{name}.{k} is a count");
         }
     }
     assert_close!(per_class["car"]["sq"].as_f64().unwrap(), 0.7272727272727273);

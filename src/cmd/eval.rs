@@ -56,13 +56,32 @@ impl Progress {
     }
 }
 
+/// `; skipped N predictions of unlabeled scans (first: PATH)`, or nothing when there are none.
+fn unlabeled_note(unlabeled: &[PathBuf]) -> String {
+    match unlabeled.first() {
+        None => String::new(),
+        Some(first) => {
+            format!("; skipped {} prediction(s) of scans without labels (first: {})", unlabeled.len(), first.display())
+        }
+    }
+}
+
 /// Runs `panoster eval`.
 pub fn run(args: EvalArgs) -> Result<(), String> {
     let sequences = parse_split(&args.split)?;
     let pool = super::thread_pool(args.threads)?;
-    let pairs = pair_files(&args.dataset, args.predictions.as_deref(), &sequences)?;
+    let pairing = pair_files(&args.dataset, args.predictions.as_deref(), &sequences)?;
+    let pairs = pairing.pairs;
     if pairs.is_empty() {
-        return Err(format!("{}: no label files in split '{}'", args.dataset.display(), args.split));
+        return Err(format!(
+            "{}: no label files in split '{}'{}",
+            args.dataset.display(),
+            args.split,
+            unlabeled_note(&pairing.unlabeled)
+        ));
+    }
+    if !pairing.unlabeled.is_empty() {
+        eprintln!("scoring {} labeled scans{}", pairs.len(), unlabeled_note(&pairing.unlabeled));
     }
     let progress = Progress {
         total: pairs.len(),

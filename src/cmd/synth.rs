@@ -3,7 +3,8 @@
 use clap::Args;
 use eval::kitti::CLASS_NAMES;
 use std::path::PathBuf;
-use train::synth::{generate_dataset, SequenceSpec, Summary, SynthConfig};
+use train::synth::stats::comparison_table;
+use train::synth::{generate_dataset, ScanStatistics, SequenceSpec, Summary, SynthConfig};
 
 /// Arguments of `panoster synth`.
 #[derive(Args, Debug)]
@@ -27,6 +28,14 @@ pub struct SynthArgs {
     /// Print the fraction of points per training class and the instances per thing class.
     #[arg(long)]
     pub stats: bool,
+    /// With --stats: a real SemanticKITTI dataset root whose scans' statistics (range histogram, points per
+    /// ring, points per car against distance, class shares, points per scan) are printed beside the
+    /// synthetic ones.
+    #[arg(long, requires = "stats")]
+    pub compare: Option<PathBuf>,
+    /// Sequences of --compare to read (`SS,SS` or a split name).
+    #[arg(long, default_value = "00")]
+    pub compare_split: String,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -83,6 +92,20 @@ pub fn run(args: SynthArgs) -> Result<(), String> {
     );
     if args.stats {
         print!("{}", stats_table(&summary));
+        let synthetic = pool.install(|| ScanStatistics::of_simulation(&cfg));
+        let mut sets = vec![("synthetic", &synthetic)];
+        let real = match &args.compare {
+            Some(dir) => {
+                let seqs = eval::kitti::parse_split(&args.compare_split).map_err(|e| e.to_string())?;
+                Some(pool.install(|| ScanStatistics::of_dataset(dir, &seqs))?)
+            }
+            None => None,
+        };
+        if let Some(r) = &real {
+            sets.push(("real", r));
+        }
+        println!();
+        print!("{}", comparison_table(&sets));
     }
     Ok(())
 }

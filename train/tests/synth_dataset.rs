@@ -4,7 +4,7 @@
 use eval::kitti::{list_scans, read_labels, read_scan, CLASS_NAMES};
 use std::path::{Path, PathBuf};
 use train::synth::{
-    ensure_dataset, generate_dataset, scan_seed, simulate_histogram, simulate_scan, SequenceSpec, SynthConfig,
+    ensure_dataset, generate_dataset, scan_seed, simulate_scan, ScanStatistics, SequenceSpec, SynthConfig,
 };
 
 fn temp_dir(name: &str) -> PathBuf {
@@ -99,7 +99,7 @@ fn written_scans_read_back_and_complete_datasets_are_reused() {
 
 #[test]
 fn default_run_has_every_class_in_plausible_shares() {
-    let h = simulate_histogram(&SynthConfig::default());
+    let h = ScanStatistics::of_simulation(&SynthConfig::default()).class_points;
     let total: u64 = h.iter().sum();
     let share = |name: &str| {
         let k = CLASS_NAMES.iter().position(|n| *n == name).unwrap();
@@ -114,4 +114,34 @@ fn default_run_has_every_class_in_plausible_shares() {
     assert!(share("vegetation") > 0.05, "vegetation {}", share("vegetation"));
     assert!(share("person") < 0.02 && share("person") < share("car") / 5.0, "person {}", share("person"));
     assert!(share("traffic-sign") < 0.01 && share("pole") < 0.02);
+}
+
+/// The dataset cache is keyed by `GENERATOR_VERSION` (`synth.json`, and the default run's cache folder name):
+/// this pins what the simulator makes for one small scan, so that a change of its output fails here until the
+/// version is bumped along with the pinned value.
+#[test]
+fn simulator_output_is_pinned_to_the_generator_version() {
+    let mut cfg = SynthConfig::default();
+    cfg.scene.sensor.beams = 16;
+    cfg.scene.sensor.columns = 256;
+    let mut hash = 0xcbf2_9ce4_8422_2325u64; // FNV-1a over the points' bytes and the labels
+    let mut eat = |bytes: &[u8]| {
+        for &b in bytes {
+            hash = (hash ^ b as u64).wrapping_mul(0x100_0000_01b3);
+        }
+    };
+    for seed in [1, 2] {
+        let (scan, labels) = simulate_scan(seed, &cfg.scene);
+        for (p, r) in scan.xyz.iter().zip(&scan.remission) {
+            p.iter().chain([r]).for_each(|v| eat(&v.to_le_bytes()));
+        }
+        labels.iter().for_each(|l| eat(&l.to_le_bytes()));
+    }
+    let pinned: (u32, u64) = (2, 11_524_872_866_879_347_372);
+    assert_eq!(
+        (train::synth::dataset::GENERATOR_VERSION, hash),
+        pinned,
+        "the simulator's output changed: bump GENERATOR_VERSION (train/src/synth/dataset.rs) so that cached \
+         datasets are remade, and pin the new (version, hash) here"
+    );
 }

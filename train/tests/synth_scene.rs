@@ -3,6 +3,7 @@
 
 use eval::kitti::{is_thing, raw_to_train, unpack_label};
 use std::collections::BTreeMap;
+use train::synth::simulate::MAX_FOLIAGE_DEPTH;
 use train::synth::{generate_scene, scan_scene, SceneConfig};
 
 #[test]
@@ -38,7 +39,9 @@ fn no_point_lies_behind_a_closer_surface() {
         let r = ((p[0] as f64).powi(2) + (p[1] as f64).powi(2) + (p[2] as f64).powi(2)).sqrt();
         let d = [p[0] as f64 / r, p[1] as f64 / r, p[2] as f64 / r];
         let hit = scene.cast_brute(d).unwrap_or_else(|| panic!("point {p:?} has no surface along its ray"));
-        assert!(hit.t >= r - tol, "point {p:?} at {r:.3} m lies behind a surface at {:.3} m", hit.t);
+        // foliage returns come from inside the crown, at most MAX_FOLIAGE_DEPTH past its surface
+        let depth = if label & 0xFFFF == 70 { MAX_FOLIAGE_DEPTH } else { 0.0 };
+        assert!(hit.t >= r - tol - depth, "point {p:?} at {r:.3} m lies behind a surface at {:.3} m", hit.t);
         assert!(hit.t <= r + tol, "point {p:?} at {r:.3} m is in front of its first surface at {:.3} m", hit.t);
         same_label += (scene.surface(d, &hit).0 == label) as usize;
     }

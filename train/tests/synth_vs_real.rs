@@ -1,37 +1,52 @@
-//! The simulator's per-class point shares next to those of the real sample scans (switched on by
-//! `PANOSTER_SAMPLE_DATA`, the folder of `shared/data/semantickitti-sample`). Prints both, side by side.
+//! The simulator's scan statistics next to those of the real sample scans (switched on by
+//! `PANOSTER_SAMPLE_DATA`, the folder of `shared/data/semantickitti-sample`): prints both side by side and
+//! asserts that they stay close.
+//!
+//! The real side is 6 scans (3 labeled, 42 cars) of one residential street, so the bounds are loose, set to
+//! catch the gaps this simulator had and fixed (docs/simulator.md): opaque box cars had 1.8x the real
+//! points per car at 20-40 m, now within 1.5x either way.
 
-use eval::kitti::{list_scans, read_labels, read_scan, CLASS_NAMES, NUM_TRAIN_IDS};
-use train::synth::{class_histogram, simulate_histogram, SynthConfig};
+use eval::kitti::CLASS_NAMES;
+use train::synth::stats::{comparison_table, total_variation};
+use train::synth::{ScanStatistics, SynthConfig};
+
+/// Median points per car whose centroid is in [lo, hi) metres from the sensor.
+fn median_car_points(s: &ScanStatistics, lo: f64, hi: f64) -> f64 {
+    let mut n: Vec<u64> = s.cars.iter().filter(|(d, _)| *d >= lo && *d < hi).map(|c| c.1).collect();
+    n.sort_unstable();
+    assert!(!n.is_empty(), "no car between {lo} and {hi} m");
+    n[n.len() / 2] as f64
+}
 
 #[test]
-fn synthetic_class_shares_are_near_the_real_ones() {
+fn synthetic_statistics_stay_near_the_real_ones() {
     let Ok(root) = std::env::var("PANOSTER_SAMPLE_DATA") else {
         eprintln!("not run: set PANOSTER_SAMPLE_DATA to the semantickitti-sample folder");
         return;
     };
-    let mut real = [0u64; NUM_TRAIN_IDS];
-    let scans = list_scans(std::path::Path::new(&root), &[0]).unwrap();
-    let mut labeled = 0;
-    for r in scans.iter().filter(|r| r.labels.is_file()) {
-        let n = read_scan(&r.velodyne).unwrap().len();
-        let h = class_histogram(&read_labels(&r.labels, Some(n)).unwrap());
-        for (t, v) in real.iter_mut().zip(h) {
-            *t += v;
-        }
-        labeled += 1;
-    }
-    assert_eq!(labeled, 3, "the sample has 3 labeled scans");
-    let synth = simulate_histogram(&SynthConfig::default());
-    let (rt, st) = (real.iter().sum::<u64>() as f64, synth.iter().sum::<u64>() as f64);
-    println!("{:<14} {:>8} {:>8}", "class", "real", "synth");
-    for (k, name) in CLASS_NAMES.iter().enumerate() {
-        println!("{name:<14} {:>7.2}% {:>7.2}%", 100.0 * real[k] as f64 / rt, 100.0 * synth[k] as f64 / st);
-    }
+    let real = ScanStatistics::of_dataset(std::path::Path::new(&root), &[0]).unwrap();
+    assert_eq!((real.scans, real.labeled_scans), (6, 3), "the sample has 6 scans, 3 labeled");
+    let synth = ScanStatistics::of_simulation(&SynthConfig::default());
+    println!("{}", comparison_table(&[("synthetic", &synth), ("real", &real)]));
+
+    // the same sensor: points per scan within 15%
+    let ratio = synth.points_per_scan() / real.points_per_scan();
+    assert!((0.85..1.15).contains(&ratio), "points per scan: synthetic / real = {ratio:.3}");
+    // how the points spread over range and over the rings (total variation distance, 0 = same, 1 = disjoint);
+    // the near field (the real scans' lowest rings are partly blocked) is most of what remains
+    let range_tv = total_variation(&synth.range_shares(), &real.range_shares());
+    assert!(range_tv < 0.2, "range histogram: total variation {range_tv:.3}");
+    let ring_tv = total_variation(&synth.ring_block_shares(), &real.ring_block_shares());
+    assert!(ring_tv < 0.15, "points per ring block: total variation {ring_tv:.3}");
+    // cars: as many per scan (within 2x) and as many points on a car at 20-40 m (within 1.5x)
+    let cars = synth.cars_per_scan() / real.cars_per_scan();
+    assert!((0.5..2.0).contains(&cars), "cars per scan: synthetic / real = {cars:.2}");
+    let car_points = median_car_points(&synth, 20.0, 40.0) / median_car_points(&real, 20.0, 40.0);
+    assert!((1.0 / 1.5..1.5).contains(&car_points), "points per car at 20-40 m: synthetic / real = {car_points:.2}");
     // the big classes of the real street are big in the simulator too (within a factor of 3)
+    let (rs, ss) = (real.class_shares(), synth.class_shares());
     for name in ["road", "sidewalk", "building", "vegetation", "car"] {
         let k = CLASS_NAMES.iter().position(|n| *n == name).unwrap();
-        let (r, s) = (real[k] as f64 / rt, synth[k] as f64 / st);
-        assert!(s > r / 3.0 && s < r * 3.0, "{name}: real {r:.3} synthetic {s:.3}");
+        assert!(ss[k] > rs[k] / 3.0 && ss[k] < rs[k] * 3.0, "{name}: real {:.3} synthetic {:.3}", rs[k], ss[k]);
     }
 }

@@ -32,12 +32,25 @@ fn label_names(dir: &Path) -> Result<BTreeSet<String>> {
     Ok(names)
 }
 
+/// The scans of a split that can be scored, and the predictions that were left out because their scan has no
+/// labels.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Pairing {
+    /// Ground truth and prediction side by side, sorted by sequence then name.
+    pub pairs: Vec<ScanPair>,
+    /// Predictions of scans that exist (`velodyne/NNNNNN.bin`) but have no labels, as `panoster infer` writes
+    /// for the unlabeled scans of a split: not scored, reported by the caller.
+    pub unlabeled: Vec<PathBuf>,
+}
+
 /// Pairs `labels/*.label` with `predictions/*.label` by file name for each sequence, sorted by sequence then
 /// name. Predictions are under `predictions` or, when it is `None`, beside `labels/` in the dataset (the
-/// official layout). A file without its partner is an error naming both paths.
-pub fn pair_files(dataset: &Path, predictions: Option<&Path>, sequences: &[u32]) -> Result<Vec<ScanPair>> {
+/// official layout). A prediction of an unlabeled scan (its `velodyne/` file is there, its label is not) is
+/// listed in [`Pairing::unlabeled`]; any other file without its partner is an error naming both paths.
+pub fn pair_files(dataset: &Path, predictions: Option<&Path>, sequences: &[u32]) -> Result<Pairing> {
     let pred_root = predictions.unwrap_or(dataset);
     let mut pairs = Vec::new();
+    let mut unlabeled = Vec::new();
     for &seq in sequences {
         let gt_dir = sequence_dir(dataset, seq).join("labels");
         let pred_dir = sequence_dir(pred_root, seq).join("predictions");
@@ -66,13 +79,19 @@ pub fn pair_files(dataset: &Path, predictions: Option<&Path>, sequences: &[u32])
                 ),
             ));
         }
-        if let Some(name) = pred_names.difference(&gt_names).next() {
-            let n = pred_names.difference(&gt_names).count();
+        let (skipped, stray): (Vec<&String>, Vec<&String>) = pred_names
+            .difference(&gt_names)
+            .partition(|name| vel_dir.join(format!("{}.bin", name.trim_end_matches(".label"))).is_file());
+        unlabeled.extend(skipped.into_iter().map(|name| pred_dir.join(name)));
+        if let Some(name) = stray.first() {
+            let n = stray.len();
             return Err(EvalError::dataset(
                 pred_dir.join(name),
                 format!(
-                    "prediction without ground truth {} ({n} prediction file(s) of sequence {seq:02} have none)",
-                    gt_dir.join(name).display()
+                    "prediction without ground truth {} or scan {} ({n} prediction file(s) of sequence {seq:02} \
+                     have neither)",
+                    gt_dir.join(name).display(),
+                    vel_dir.join(name.trim_end_matches(".label")).with_extension("bin").display()
                 ),
             ));
         }
@@ -85,7 +104,7 @@ pub fn pair_files(dataset: &Path, predictions: Option<&Path>, sequences: &[u32])
             });
         }
     }
-    Ok(pairs)
+    Ok(Pairing { pairs, unlabeled })
 }
 
 /// Reads and scores one pair on its own accumulator; errors name both files.
@@ -153,7 +172,7 @@ pub fn evaluate_dataset(
     min_points: u32,
     progress: &(dyn Fn() + Sync),
 ) -> Result<PanopticEval> {
-    let pairs = pair_files(dataset, predictions, sequences)?;
+    let pairs = pair_files(dataset, predictions, sequences)?.pairs;
     if pairs.is_empty() {
         return Err(EvalError::dataset(dataset, format!("no label files in sequences {sequences:?}")));
     }

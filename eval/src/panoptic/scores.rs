@@ -36,6 +36,8 @@ pub struct ClassScores {
     pub fp: u64,
     /// Unmatched gt segments with at least `min_points` points.
     pub fn_: u64,
+    /// Ground-truth points of the class (0 when it is absent from the scored scans).
+    pub gt_points: u64,
 }
 
 /// The official summary: every field is a fraction in [0, 1].
@@ -63,6 +65,9 @@ pub struct Scores {
     pub rq_st: f64,
     /// Mean point IoU over the 19 classes.
     pub miou: f64,
+    /// Mean point IoU over the classes present in the ground truth (a few scans of one street hold only
+    /// some of the 19; not part of the official summary).
+    pub miou_present: f64,
     /// Per class, in training-id order 1..=19.
     pub per_class: Vec<ClassScores>,
     /// Scans scored.
@@ -107,6 +112,7 @@ impl Scores {
                 tp: e.tp[c],
                 fp: e.fp[c],
                 fn_: e.fn_[c],
+                gt_points: col as u64,
             });
         }
         let get = |ids: &[u8], f: fn(&ClassScores) -> f64| -> Vec<f64> {
@@ -118,6 +124,7 @@ impl Scores {
         dagger.extend(get(&STUFF_ORDER, |s| s.iou));
         // mIoU is `getSemIoU`'s mean, over the include list in training-id order.
         let ious: Vec<f64> = per_class.iter().map(|s| s.iou).collect();
+        let present: Vec<f64> = per_class.iter().filter(|s| s.gt_points > 0).map(|s| s.iou).collect();
         Scores {
             pq: mean(&all, |s| s.pq),
             sq: mean(&all, |s| s.sq),
@@ -130,6 +137,7 @@ impl Scores {
             sq_st: mean(&STUFF_ORDER, |s| s.sq),
             rq_st: mean(&STUFF_ORDER, |s| s.rq),
             miou: np_mean(&ious),
+            miou_present: np_mean(&present),
             per_class,
             scans: e.scans(),
             points: e.points(),
@@ -146,13 +154,13 @@ impl Scores {
     pub fn to_json(&self) -> Value {
         let mut per_class = Map::new();
         for s in &self.per_class {
-            per_class.insert(s.name.to_string(), json!({"pq": s.pq, "sq": s.sq, "rq": s.rq, "iou": s.iou}));
+            per_class.insert(s.name.to_string(), json!({"pq": s.pq, "sq": s.sq, "rq": s.rq, "iou": s.iou, "tp": s.tp, "fp": s.fp, "fn": s.fn_, "gt_points": s.gt_points}));
         }
         json!({
             "pq": self.pq, "sq": self.sq, "rq": self.rq, "pq_dagger": self.pq_dagger,
             "pq_th": self.pq_th, "sq_th": self.sq_th, "rq_th": self.rq_th,
             "pq_st": self.pq_st, "sq_st": self.sq_st, "rq_st": self.rq_st,
-            "miou": self.miou, "per_class": per_class,
+            "miou": self.miou, "miou_present": self.miou_present, "per_class": per_class,
         })
     }
 
@@ -184,7 +192,12 @@ impl Scores {
                 s.fn_
             ));
         }
+        let n_present = self.per_class.iter().filter(|s| s.gt_points > 0).count();
         out.push_str("(values in percent; means are over all 19 classes, absent classes count 0)\n");
+        out.push_str(&format!(
+            "mIoU over the {n_present} classes present in the ground truth: {}\n",
+            p(self.miou_present)
+        ));
         out
     }
 }

@@ -2,9 +2,12 @@
 //! collision-free footprints; then turned into the sensor frame.
 
 use super::ground::GroundMap;
-use super::scene::{Primitive, Scene};
+use super::scene::{Primitive, Scene, Surface};
 use super::shape::Shape;
 use eval::kitti::{pack_label, raw_to_train};
+
+/// Raw id of vegetation (foliage).
+const VEGETATION: u16 = super::stuff::raw::VEGETATION;
 
 /// A rectangle on the ground (street frame) that an object occupies.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -98,9 +101,15 @@ impl SceneBuilder {
         pack_label(raw, id)
     }
 
-    /// Adds a solid with a full label (raw id and instance).
+    /// Adds a solid with a full label (raw id and instance); vegetation is foliage, the rest opaque.
     pub fn add(&mut self, shape: Shape, label: u32, remission: f32) {
-        self.prims.push(Primitive { shape, label, remission });
+        let surface = if label & 0xFFFF == VEGETATION as u32 { Surface::Foliage } else { Surface::Solid };
+        self.prims.push(Primitive { shape, label, remission, surface });
+    }
+
+    /// Adds a window: glass with a full label.
+    pub fn add_glass(&mut self, shape: Shape, label: u32, remission: f32) {
+        self.prims.push(Primitive { shape, label, remission, surface: Surface::Glass });
     }
 
     /// Adds a stuff solid (instance 0).

@@ -10,7 +10,7 @@ use std::path::Path;
 use std::time::Instant;
 
 /// Bumped whenever the simulator's output for a given configuration changes, so old datasets are remade.
-pub const GENERATOR_VERSION: u32 = 1;
+pub const GENERATOR_VERSION: u32 = 2;
 /// Name of the manifest written last into the dataset root.
 pub const MANIFEST: &str = "synth.json";
 
@@ -114,22 +114,6 @@ pub fn class_histogram(labels: &[u32]) -> [u64; NUM_TRAIN_IDS] {
         h[raw_to_train(unpack_label(l).0).unwrap_or(0) as usize] += 1;
     }
     h
-}
-
-/// Points per training id over all scans of `cfg`, simulated in memory (nothing written), in parallel.
-pub fn simulate_histogram(cfg: &SynthConfig) -> [u64; NUM_TRAIN_IDS] {
-    let hists: Vec<[u64; NUM_TRAIN_IDS]> = cfg
-        .jobs()
-        .par_iter()
-        .map(|&(seq, frame)| class_histogram(&simulate_scan(scan_seed(cfg.seed, seq, frame), &cfg.scene).1))
-        .collect();
-    let mut total = [0u64; NUM_TRAIN_IDS];
-    for h in hists {
-        for (t, v) in total.iter_mut().zip(h) {
-            *t += v;
-        }
-    }
-    total
 }
 
 /// Thing instances per training id in one scan's labels.

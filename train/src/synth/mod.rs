@@ -26,18 +26,17 @@ pub mod scene;
 pub mod sensor;
 pub mod shape;
 pub mod simulate;
+pub mod stats;
 pub mod street;
 pub mod stuff;
 pub mod things;
 pub mod traffic;
 
-pub use dataset::{
-    class_histogram, ensure_dataset, generate_dataset, scan_seed, simulate_histogram, SequenceSpec, Summary,
-    SynthConfig,
-};
-pub use scene::{Hit, Primitive, Scene};
+pub use dataset::{class_histogram, ensure_dataset, generate_dataset, scan_seed, SequenceSpec, Summary, SynthConfig};
+pub use scene::{Hit, Primitive, Scene, Surface};
 pub use sensor::SensorConfig;
 pub use simulate::{scan_scene, simulate_scan};
+pub use stats::ScanStatistics;
 
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
@@ -71,5 +70,7 @@ pub fn generate_scene(seed: u64, cfg: &SceneConfig) -> Scene {
     frontage::build(&mut b, &mut rng, &st);
     traffic::build(&mut b, &mut rng, &st);
     let yaw = if rng.random_bool(0.8) { rng.random_range(-0.06..0.06) } else { rng.random_range(-0.35..0.35) };
-    b.finish(ground, yaw, cfg.sensor.height, cfg.sensor.max_range)
+    let t = cfg.sensor.max_tilt_deg.to_radians();
+    let (pitch, roll) = (uniform(&mut rng, -t, t), uniform(&mut rng, -t, t));
+    b.finish(ground, yaw, cfg.sensor.height, cfg.sensor.max_range).tilted(scene::tilt(pitch, roll))
 }

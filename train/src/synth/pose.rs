@@ -49,6 +49,14 @@ impl Pose {
         b.add(Shape::block(u, v, z0 + self.z, size, self.yaw), label, rem);
     }
 
+    /// A glass box (a cabin with windows) standing on `z0` centred at local (a, c): size (length, width,
+    /// height); its top is opaque (see `simulate`).
+    #[allow(clippy::too_many_arguments)]
+    pub fn glass_block(&self, b: &mut SceneBuilder, a: f64, c: f64, z0: f64, size: [f64; 3], label: u32, rem: f32) {
+        let (u, v) = self.at(a, c);
+        b.add_glass(Shape::block(u, v, z0 + self.z, size, self.yaw), label, rem);
+    }
+
     /// An ellipsoid centred at local (a, c, z) with radii along (heading, left, up).
     #[allow(clippy::too_many_arguments)]
     pub fn ellipsoid(&self, b: &mut SceneBuilder, a: f64, c: f64, z: f64, radii: [f64; 3], label: u32, rem: f32) {

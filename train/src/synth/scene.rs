@@ -5,6 +5,17 @@ use super::accel::AzimuthIndex;
 use super::ground::GroundMap;
 use super::shape::{Shape, V3};
 
+/// How a surface returns laser light, beyond its remission (see `simulate::scan_scene`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Surface {
+    /// Opaque: the return is on the surface.
+    Solid,
+    /// Window glass: most rays on its sides give no return (real car windows are mostly holes in the scan).
+    Glass,
+    /// Foliage: rays go some way into the crown before they return, so leaves form a volume of points.
+    Foliage,
+}
+
 /// One labelled solid.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Primitive {
@@ -14,6 +25,31 @@ pub struct Primitive {
     pub label: u32,
     /// Base remission of its material.
     pub remission: f32,
+    /// How it returns light.
+    pub surface: Surface,
+}
+
+/// A small rotation of the sensor against the scene (pitch and roll: a tilted mount or a sloping road), as
+/// the rows of the matrix that takes sensor-frame directions into the scene frame.
+pub type Tilt = [[f64; 3]; 3];
+
+/// No tilt.
+pub const LEVEL: Tilt = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+
+/// The tilt of pitch `pitch` (about the sensor's y axis, radians) then roll `roll` (about its x axis).
+pub fn tilt(pitch: f64, roll: f64) -> Tilt {
+    let (sp, cp) = pitch.sin_cos();
+    let (sr, cr) = roll.sin_cos();
+    // R = Ry(pitch) * Rx(roll)
+    [[cp, sp * sr, sp * cr], [0.0, cr, -sr], [-sp, cp * sr, cp * cr]]
+}
+
+fn apply(m: &Tilt, d: V3) -> V3 {
+    [0, 1, 2].map(|i| m[i][0] * d[0] + m[i][1] * d[1] + m[i][2] * d[2])
+}
+
+fn apply_transposed(m: &Tilt, d: V3) -> V3 {
+    [0, 1, 2].map(|i| m[0][i] * d[0] + m[1][i] * d[1] + m[2][i] * d[2])
 }
 
 /// What a ray hit first.
@@ -39,15 +75,22 @@ pub struct Scene {
     pub sensor_height: f64,
     /// Hits farther than this give no return.
     pub max_range: f64,
+    /// Sensor-frame directions to scene-frame ones.
+    pub tilt: Tilt,
     index: AzimuthIndex,
 }
 
 impl Scene {
-    /// Builds a scene and its index.
+    /// Builds a scene and its index, with a level sensor.
     pub fn new(prims: Vec<Primitive>, ground: GroundMap, sensor_height: f64, max_range: f64) -> Scene {
         let bounds: Vec<_> = prims.iter().map(|p| p.shape.bounds()).collect();
         let index = AzimuthIndex::build(&bounds, sensor_height, AZIMUTH_BINS);
-        Scene { prims, ground, sensor_height, max_range, index }
+        Scene { prims, ground, sensor_height, max_range, tilt: LEVEL, index }
+    }
+
+    /// The same scene seen by a sensor tilted by `tilt`.
+    pub fn tilted(self, tilt: Tilt) -> Scene {
+        Scene { tilt, ..self }
     }
 
     /// The sensor position.
@@ -74,8 +117,10 @@ impl Scene {
         }
     }
 
-    /// First hit of the ray from the sensor along unit direction `d`, within range; uses the index.
+    /// First hit of the ray from the sensor along unit sensor-frame direction `d`, within range; uses the
+    /// index.
     pub fn cast(&self, d: V3) -> Option<Hit> {
+        let d = apply(&self.tilt, d);
         let o = self.origin();
         let mut best = self.ground_hit(d);
         let tan_el = d[2] / (d[0] * d[0] + d[1] * d[1]).sqrt();
@@ -95,6 +140,7 @@ impl Scene {
 
     /// The same as [`Scene::cast`], testing every primitive (the reference for the index).
     pub fn cast_brute(&self, d: V3) -> Option<Hit> {
+        let d = apply(&self.tilt, d);
         let o = self.origin();
         let mut best = self.ground_hit(d);
         for (i, p) in self.prims.iter().enumerate() {
@@ -109,20 +155,23 @@ impl Scene {
         (best.0 <= max_range).then_some(Hit { t: best.0, prim: best.1 })
     }
 
-    /// Label, base remission and unit surface normal of a hit along `d`.
-    pub fn surface(&self, d: V3, hit: &Hit) -> (u32, f32, V3) {
+    /// Label, base remission, unit surface normal (sensor frame) and surface kind of a hit along the
+    /// sensor-frame direction `d`.
+    pub fn surface(&self, d: V3, hit: &Hit) -> (u32, f32, V3, Surface) {
+        let d = apply(&self.tilt, d);
         let o = self.origin();
         let p = [o[0] + hit.t * d[0], o[1] + hit.t * d[1], o[2] + hit.t * d[2]];
-        match hit.prim {
+        let (label, rem, normal, surface) = match hit.prim {
             None => {
                 let (raw, rem) = self.ground.material(p[0], p[1]);
-                (raw as u32, rem, [0.0, 0.0, 1.0])
+                (raw as u32, rem, [0.0, 0.0, 1.0], Surface::Solid)
             }
             Some(i) => {
                 let prim = &self.prims[i as usize];
-                (prim.label, prim.remission, prim.shape.normal(p))
+                (prim.label, prim.remission, prim.shape.normal(p), prim.surface)
             }
-        }
+        };
+        (label, rem, apply_transposed(&self.tilt, normal), surface)
     }
 
     /// Number of index entries (a measure of the index's size).

@@ -21,10 +21,14 @@ pub struct SensorConfig {
     pub max_range: f64,
     /// Standard deviation of the range noise (metres); clipped at 3 sigma.
     pub range_noise: f64,
+    /// Largest pitch and roll (degrees) of the sensor against the scene, drawn uniformly per scan: a tilted
+    /// mount or a sloping road, so that the ground is not always at exactly the mounting height.
+    pub max_tilt_deg: f64,
 }
 
 impl Default for SensorConfig {
-    /// HDL-64E at KITTI's mounting: 64 beams from +2.0 to -24.9 degrees, 2083 firings (0.173 degrees), 80 m.
+    /// HDL-64E at KITTI's mounting: 64 beams from +2.0 to -24.9 degrees, 2083 firings (0.173 degrees), 80 m,
+    /// tilted up to 1 degree.
     fn default() -> Self {
         SensorConfig {
             height: 1.73,
@@ -34,6 +38,7 @@ impl Default for SensorConfig {
             columns: 2083,
             max_range: 80.0,
             range_noise: 0.012,
+            max_tilt_deg: 1.0,
         }
     }
 }
@@ -49,6 +54,7 @@ impl SensorConfig {
             && self.columns >= 4
             && self.max_range > 0.0
             && self.range_noise >= 0.0
+            && (0.0..10.0).contains(&self.max_tilt_deg)
             && self.height.is_finite()
             && self.max_range.is_finite();
         if ok {

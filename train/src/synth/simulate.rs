@@ -1,6 +1,6 @@
 //! Scanning a scene: one first-hit ray per beam and firing, range noise, dropouts and remission per material.
 
-use super::scene::Scene;
+use super::scene::{Scene, Surface};
 use super::sensor::SensorConfig;
 use super::{generate_scene, SceneConfig, SceneRng};
 use eval::kitti::Scan;
@@ -26,19 +26,20 @@ pub fn scan_scene(scene: &Scene, sensor: &SensorConfig, seed: u64) -> (Scan, Vec
         for col in 0..sensor.columns {
             let d = sensor.direction(el, col, phase);
             let Some(hit) = scene.cast(d) else { continue };
-            let (label, base, normal) = scene.surface(d, &hit);
+            let (label, base, normal, surface) = scene.surface(d, &hit);
             let (u_drop, u_rem, g1, g2): (f64, f64, f64, f64) =
                 (rng.random(), rng.random(), rng.random(), rng.random());
-            // dark surfaces far away often give no return
-            let far = hit.t / sensor.max_range;
-            let p_drop = 0.004 + 0.35 * far * far * (1.0 - base as f64).max(0.0);
-            if u_drop < p_drop {
+            let u_depth: f64 = rng.random();
+            let cos_inc = (normal[0] * d[0] + normal[1] * d[1] + normal[2] * d[2]).abs();
+            if u_drop < drop_probability(hit.t / sensor.max_range, base, cos_inc, hit.prim.is_some(), surface, normal) {
                 continue;
             }
             // Box-Muller, clipped at 3 sigma so that the range error stays bounded
             let gauss = (-2.0 * (1.0 - g1).ln()).sqrt() * (2.0 * std::f64::consts::PI * g2).cos();
-            let r = (hit.t + sigma * gauss.clamp(-3.0, 3.0)).max(0.0);
-            let cos_inc = (normal[0] * d[0] + normal[1] * d[1] + normal[2] * d[2]).abs();
+            let mut r = (hit.t + sigma * gauss.clamp(-3.0, 3.0)).max(0.0);
+            if surface == Surface::Foliage {
+                r += foliage_depth(u_depth);
+            }
             let rem = base as f64 * (0.7 + 0.3 * cos_inc) * (0.85 + 0.3 * u_rem);
             scan.xyz.push([(r * d[0]) as f32, (r * d[1]) as f32, (r * d[2]) as f32]);
             scan.remission.push(rem.clamp(0.0, 0.99) as f32);
@@ -46,4 +47,37 @@ pub fn scan_scene(scene: &Scene, sensor: &SensorConfig, seed: u64) -> (Scan, Vec
         }
     }
     (scan, labels)
+}
+
+/// Deepest a return goes into foliage (metres) past the crown's outer surface.
+pub const MAX_FOLIAGE_DEPTH: f64 = 1.0;
+
+/// How far into a crown a ray returns, from a uniform draw `u`: none for 40% of the rays (the outer leaves),
+/// exponential with mean 0.3 m for the rest, at most [`MAX_FOLIAGE_DEPTH`].
+fn foliage_depth(u: f64) -> f64 {
+    if u < 0.4 {
+        0.0
+    } else {
+        (-0.3 * ((u - 0.4) / 0.6).max(1e-12).ln()).min(MAX_FOLIAGE_DEPTH)
+    }
+}
+
+/// Probability that a ray gives no return. `far` is the hit distance over the sensor's range, `base` the
+/// material's remission, `cos_inc` the cosine of the incidence angle, `solid` false for the ground plane.
+///
+/// Why each term: a small floor of random misses; dark surfaces far away return too little light
+/// (quadratic in range); glass sides (car and bus windows) are mostly holes in real scans, their roofs are
+/// not; and on objects, grazing rays and very dark materials (tyres, black paint) often give nothing. On
+/// SemanticKITTI these halve the points per car at every distance against opaque boxes (`docs/simulator.md`).
+fn drop_probability(far: f64, base: f32, cos_inc: f64, solid: bool, surface: Surface, normal: [f64; 3]) -> f64 {
+    let base = base as f64;
+    let mut p = 0.004 + 0.35 * far * far * (1.0 - base).max(0.0);
+    if solid {
+        if surface == Surface::Glass && normal[2].abs() < 0.5 {
+            p += 0.6;
+        }
+        p += 0.25 * (1.0 - cos_inc / 0.3).max(0.0);
+        p += 0.15 * (1.0 - base / 0.3).max(0.0);
+    }
+    p.min(1.0)
 }

@@ -60,7 +60,7 @@ pub fn car(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose, moving: bool) -
     let cab_len = rng.random_range(0.45..0.62) * len;
     let cab_off = -rng.random_range(0.0..0.12) * len;
     let top = z_body + body_h;
-    pose.block(b, cab_off, 0.0, top, [cab_len, wid - 0.14, hgt - top], label, 0.05);
+    pose.glass_block(b, cab_off, 0.0, top, [cab_len, wid - 0.14, hgt - top], label, paint);
     let r = rng.random_range(0.29..0.34);
     for a in [len / 2.0 - 0.8, -len / 2.0 + 0.75] {
         for c in [wid / 2.0 - 0.14, -wid / 2.0 + 0.14] {
@@ -110,7 +110,7 @@ pub fn bus(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose, moving: bool) -
     let label = b.new_instance(pick(raw::BUS, moving));
     let paint = rng.random_range(0.2..0.5);
     pose.block(b, 0.0, 0.0, 0.35, [len, wid, 0.75], label, paint);
-    pose.block(b, 0.0, 0.0, 1.1, [len, wid, 0.95], label, 0.06); // windows band
+    pose.glass_block(b, 0.0, 0.0, 1.1, [len, wid, 0.95], label, 0.06); // windows band
     pose.block(b, 0.0, 0.0, 2.05, [len, wid, hgt - 2.05], label, paint);
     for a in [len / 2.0 - 2.5, -len / 2.0 + 3.0] {
         for c in [wid / 2.0 - 0.3, -wid / 2.0 + 0.3] {

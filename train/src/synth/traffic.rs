@@ -33,13 +33,13 @@ pub fn build(b: &mut SceneBuilder, rng: &mut SceneRng, st: &Street) {
 fn parked_row(b: &mut SceneBuilder, rng: &mut SceneRng, st: &Street, side: &Side) {
     let (d, z) = match side.parking {
         Some((a, e)) => ((a + e) / 2.0, 0.0),
-        None if rng.random_bool(0.35) => (st.edge() - 1.1, 0.0),
+        None if rng.random_bool(0.55) => (st.edge() - 1.1, 0.0),
         None => return,
     };
     let yaw0 = if side.sign < 0.0 { 0.0 } else { PI };
     let mut u = -EXTENT + rng.random_range(0.0..8.0);
     while u < EXTENT - 5.0 {
-        if rng.random_bool(0.5) {
+        if rng.random_bool(0.3) {
             u += rng.random_range(5.0..20.0);
             continue;
         }

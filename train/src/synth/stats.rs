@@ -1,0 +1,317 @@
+//! Scan statistics that compare the simulator with real scans: points per scan, the range histogram, points
+//! per laser ring, points per car against distance and the class shares (`panoster synth --stats --compare`,
+//! and the test that keeps synthetic and real close).
+//!
+//! A point's ring is the beam of [`SensorConfig::elevations`] nearest to its elevation angle seen from the
+//! sensor's optical centre. Real lasers sit a few centimetres off that centre, so nearby real points can land
+//! one ring off; the shares per block of rings are what the comparison uses.
+
+use super::dataset::{class_histogram, scan_seed, SynthConfig};
+use super::sensor::SensorConfig;
+use super::simulate_scan;
+use eval::kitti::{list_scans, raw_to_train, read_labels, read_scan, unpack_label, Scan, CLASS_NAMES, NUM_TRAIN_IDS};
+use rayon::prelude::*;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// Width of a range bin (metres, 3-D distance from the sensor).
+pub const RANGE_BIN: f64 = 5.0;
+/// Number of range bins; the last one holds everything from `RANGE_BINS - 1` bins on.
+pub const RANGE_BINS: usize = 16;
+/// Distance bands (metres) of the points-per-car table: [0, 10), [10, 20), .. and 50 m on.
+pub const CAR_BANDS: [f64; 6] = [0.0, 10.0, 20.0, 30.0, 40.0, 50.0];
+/// Rings per row of the ring table.
+pub const RINGS_PER_ROW: usize = 8;
+/// Training id of the car class.
+const CAR: u8 = 1;
+
+/// Counts over a set of scans (synthetic or real).
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct ScanStatistics {
+    /// Scans added.
+    pub scans: usize,
+    /// Points over all scans.
+    pub points: u64,
+    /// Points per range bin ([`RANGE_BIN`] m wide).
+    pub range_points: Vec<u64>,
+    /// Points per ring (beam index, top beam first).
+    pub ring_points: Vec<u64>,
+    /// Scans that came with labels (the class and car counts are over these).
+    pub labeled_scans: usize,
+    /// Points per training id over the labeled scans (index 0 = unlabeled or ignored).
+    pub class_points: Vec<u64>,
+    /// (distance of the centroid from the sensor, points) of every car instance in the labeled scans.
+    pub cars: Vec<(f64, u64)>,
+}
+
+impl ScanStatistics {
+    /// Empty counts.
+    pub fn new() -> ScanStatistics {
+        ScanStatistics {
+            range_points: vec![0; RANGE_BINS],
+            ring_points: vec![0; SensorConfig::default().beams],
+            class_points: vec![0; NUM_TRAIN_IDS],
+            ..ScanStatistics::default()
+        }
+    }
+
+    /// Adds one scan and, when given, its labels (one per point; the caller checked the length).
+    pub fn add(&mut self, scan: &Scan, labels: Option<&[u32]>) {
+        let elevations = SensorConfig::default().elevations();
+        self.scans += 1;
+        self.points += scan.len() as u64;
+        for p in &scan.xyz {
+            let (x, y, z) = (p[0] as f64, p[1] as f64, p[2] as f64);
+            let rho = x.hypot(y);
+            let range = rho.hypot(z);
+            self.range_points[((range / RANGE_BIN) as usize).min(RANGE_BINS - 1)] += 1;
+            self.ring_points[nearest_ring(&elevations, z.atan2(rho))] += 1;
+        }
+        let Some(labels) = labels else { return };
+        self.labeled_scans += 1;
+        for (t, n) in self.class_points.iter_mut().zip(class_histogram(labels)) {
+            *t += n;
+        }
+        // car instances: the full label (raw id and instance) identifies one object
+        let mut sums: BTreeMap<u32, ([f64; 3], u64)> = BTreeMap::new();
+        for (p, &l) in scan.xyz.iter().zip(labels) {
+            let (raw, inst) = unpack_label(l);
+            if inst == 0 || raw_to_train(raw) != Some(CAR) {
+                continue;
+            }
+            let e = sums.entry(l).or_insert(([0.0; 3], 0));
+            for k in 0..3 {
+                e.0[k] += p[k] as f64;
+            }
+            e.1 += 1;
+        }
+        for (s, n) in sums.values() {
+            let c = s.map(|v| v / *n as f64);
+            self.cars.push(((c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt(), *n));
+        }
+    }
+
+    /// Adds the counts of `other` (scans in the order they are merged).
+    pub fn merge(&mut self, other: &ScanStatistics) {
+        self.scans += other.scans;
+        self.points += other.points;
+        self.labeled_scans += other.labeled_scans;
+        for (a, b) in [
+            (&mut self.range_points, &other.range_points),
+            (&mut self.ring_points, &other.ring_points),
+            (&mut self.class_points, &other.class_points),
+        ] {
+            for (x, y) in a.iter_mut().zip(b) {
+                *x += y;
+            }
+        }
+        self.cars.extend_from_slice(&other.cars);
+    }
+
+    /// The statistics of every scan of `cfg`, simulated in memory (nothing written), in parallel; the result
+    /// does not depend on the number of threads.
+    pub fn of_simulation(cfg: &SynthConfig) -> ScanStatistics {
+        let parts: Vec<ScanStatistics> = cfg
+            .jobs()
+            .par_iter()
+            .map(|&(seq, frame)| {
+                let (scan, labels) = simulate_scan(scan_seed(cfg.seed, seq, frame), &cfg.scene);
+                let mut s = ScanStatistics::new();
+                s.add(&scan, Some(&labels));
+                s
+            })
+            .collect();
+        let mut total = ScanStatistics::new();
+        parts.iter().for_each(|p| total.merge(p));
+        total
+    }
+
+    /// The statistics of the scans of `sequences` in the SemanticKITTI dataset at `root`, with their labels
+    /// where a scan has them. Errors name the file.
+    pub fn of_dataset(root: &Path, sequences: &[u32]) -> Result<ScanStatistics, String> {
+        let scans = list_scans(root, sequences).map_err(|e| e.to_string())?;
+        if scans.is_empty() {
+            return Err(format!("{}: no scans in sequences {sequences:?}", root.display()));
+        }
+        let parts: Vec<Result<ScanStatistics, String>> = scans
+            .par_iter()
+            .map(|r| {
+                let scan = read_scan(&r.velodyne).map_err(|e| e.to_string())?;
+                let labels = if r.labels.is_file() {
+                    Some(read_labels(&r.labels, Some(scan.len())).map_err(|e| e.to_string())?)
+                } else {
+                    None
+                };
+                let mut s = ScanStatistics::new();
+                s.add(&scan, labels.as_deref());
+                Ok(s)
+            })
+            .collect();
+        let mut total = ScanStatistics::new();
+        for p in parts {
+            total.merge(&p?);
+        }
+        Ok(total)
+    }
+
+    /// Mean points per scan.
+    pub fn points_per_scan(&self) -> f64 {
+        self.points as f64 / self.scans.max(1) as f64
+    }
+
+    /// Fraction of the points in each range bin.
+    pub fn range_shares(&self) -> Vec<f64> {
+        shares(&self.range_points)
+    }
+
+    /// Fraction of the points in each block of [`RINGS_PER_ROW`] rings, top block first.
+    pub fn ring_block_shares(&self) -> Vec<f64> {
+        shares(&self.ring_points.chunks(RINGS_PER_ROW).map(|c| c.iter().sum()).collect::<Vec<u64>>())
+    }
+
+    /// Fraction of the labeled points per training id.
+    pub fn class_shares(&self) -> Vec<f64> {
+        shares(&self.class_points)
+    }
+
+    /// Per distance band of [`CAR_BANDS`]: (cars, median points per car; 0 when no car).
+    pub fn cars_by_distance(&self) -> Vec<(usize, f64)> {
+        (0..CAR_BANDS.len())
+            .map(|b| {
+                let hi = CAR_BANDS.get(b + 1).copied().unwrap_or(f64::INFINITY);
+                let mut n: Vec<u64> =
+                    self.cars.iter().filter(|(d, _)| *d >= CAR_BANDS[b] && *d < hi).map(|c| c.1).collect();
+                n.sort_unstable();
+                (n.len(), median(&n))
+            })
+            .collect()
+    }
+
+    /// Car instances per labeled scan.
+    pub fn cars_per_scan(&self) -> f64 {
+        self.cars.len() as f64 / self.labeled_scans.max(1) as f64
+    }
+}
+
+/// Index of the elevation nearest to `el` (elevations sorted top first).
+fn nearest_ring(elevations: &[f64], el: f64) -> usize {
+    let i = elevations.partition_point(|&e| e > el);
+    match i {
+        0 => 0,
+        i if i == elevations.len() => i - 1,
+        i if (elevations[i - 1] - el) < (el - elevations[i]) => i - 1,
+        i => i,
+    }
+}
+
+fn shares(counts: &[u64]) -> Vec<f64> {
+    let total = counts.iter().sum::<u64>().max(1) as f64;
+    counts.iter().map(|&c| c as f64 / total).collect()
+}
+
+fn median(sorted: &[u64]) -> f64 {
+    match sorted.len() {
+        0 => 0.0,
+        n if n % 2 == 1 => sorted[n / 2] as f64,
+        n => (sorted[n / 2 - 1] + sorted[n / 2]) as f64 / 2.0,
+    }
+}
+
+/// Total variation distance between two share vectors (half the L1 distance: 0 same, 1 disjoint).
+pub fn total_variation(a: &[f64], b: &[f64]) -> f64 {
+    0.5 * a.iter().zip(b).map(|(x, y)| (x - y).abs()).sum::<f64>()
+}
+
+/// The statistics as a text table: one column per named set (e.g. synthetic and real).
+pub fn comparison_table(sets: &[(&str, &ScanStatistics)]) -> String {
+    let mut out = String::new();
+    let head = |out: &mut String, title: &str| {
+        out.push_str(&format!("{title:<22}"));
+        for (name, _) in sets {
+            out.push_str(&format!(" {name:>16}"));
+        }
+        out.push('\n');
+    };
+    let row = |out: &mut String, label: &str, cells: &dyn Fn(&ScanStatistics) -> String| {
+        out.push_str(&format!("{label:<22}"));
+        for (_, s) in sets {
+            out.push_str(&format!(" {:>16}", cells(s)));
+        }
+        out.push('\n');
+    };
+    head(&mut out, "scans");
+    row(&mut out, "scans (labeled)", &|s| format!("{} ({})", s.scans, s.labeled_scans));
+    row(&mut out, "points per scan", &|s| format!("{:.0}", s.points_per_scan()));
+    out.push('\n');
+    head(&mut out, "range (m): points");
+    for b in 0..RANGE_BINS {
+        let label = if b + 1 == RANGE_BINS {
+            format!("{:.0}+", b as f64 * RANGE_BIN)
+        } else {
+            format!("{:.0}-{:.0}", b as f64 * RANGE_BIN, (b + 1) as f64 * RANGE_BIN)
+        };
+        row(&mut out, &label, &|s| format!("{:.2}%", 100.0 * s.range_shares()[b]));
+    }
+    out.push('\n');
+    head(&mut out, "rings: points");
+    let rows = sets.first().map_or(0, |s| s.1.ring_block_shares().len());
+    for r in 0..rows {
+        let label = format!("{}-{}", r * RINGS_PER_ROW, (r + 1) * RINGS_PER_ROW - 1);
+        row(&mut out, &label, &|s| format!("{:.2}%", 100.0 * s.ring_block_shares()[r]));
+    }
+    out.push('\n');
+    head(&mut out, "car at (m): n, median");
+    row(&mut out, "cars per scan", &|s| format!("{:.1}", s.cars_per_scan()));
+    for (b, lo) in CAR_BANDS.iter().enumerate() {
+        let label = CAR_BANDS.get(b + 1).map_or(format!("{lo:.0}+"), |hi| format!("{lo:.0}-{hi:.0}"));
+        row(&mut out, &label, &|s| {
+            let (n, m) = s.cars_by_distance()[b];
+            format!("{n}, {m:.0}")
+        });
+    }
+    out.push('\n');
+    head(&mut out, "class: points");
+    for (t, name) in CLASS_NAMES.iter().enumerate() {
+        row(&mut out, name, &|s| format!("{:.2}%", 100.0 * s.class_shares()[t]));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use eval::kitti::pack_label;
+
+    #[test]
+    fn counts_rings_ranges_and_cars() {
+        let e = SensorConfig::default().elevations();
+        assert_eq!(nearest_ring(&e, 1.0), 0);
+        assert_eq!(nearest_ring(&e, -1.0), 63);
+        assert_eq!(nearest_ring(&e, e[10] + 1e-4), 10);
+        assert_eq!(nearest_ring(&e, e[10] - 1e-4), 10);
+        // two points of one car at 10 m, one road point at 3 m on the bottom ring, one unlabeled at 100 m
+        let scan = Scan {
+            xyz: vec![[10.0, 0.0, 0.0], [10.0, 0.2, 0.0], [3.0, 0.0, -1.73], [100.0, 0.0, 0.0]],
+            remission: vec![0.0; 4],
+        };
+        let labels = [pack_label(10, 1), pack_label(10, 1), pack_label(40, 0), 0];
+        let mut s = ScanStatistics::new();
+        s.add(&scan, Some(&labels));
+        s.add(&scan, None);
+        assert_eq!((s.scans, s.labeled_scans, s.points), (2, 1, 8));
+        assert_eq!(s.range_points[2], 4);
+        assert_eq!(s.range_points[0], 2);
+        assert_eq!(s.range_points[RANGE_BINS - 1], 2);
+        assert_eq!(s.cars.len(), 1);
+        assert!((s.cars[0].0 - 10.0005).abs() < 1e-3 && s.cars[0].1 == 2);
+        assert_eq!(s.cars_by_distance()[1], (1, 2.0));
+        assert_eq!(s.class_points[1], 2);
+        assert_eq!(s.class_points[9], 1);
+        let ring_of_road = nearest_ring(&e, (-1.73f64).atan2(3.0));
+        assert_eq!(s.ring_points[ring_of_road], 2);
+        assert!((total_variation(&[0.5, 0.5], &[1.0, 0.0]) - 0.5).abs() < 1e-12);
+        let table = comparison_table(&[("a", &s), ("b", &s)]);
+        assert!(table.contains("points per scan") && table.contains("car"), "{table}");
+    }
+}
