@@ -81,8 +81,8 @@ impl ScanStatistics {
                 continue;
             }
             let e = sums.entry(l).or_insert(([0.0; 3], 0));
-            for k in 0..3 {
-                e.0[k] += p[k] as f64;
+            for (sum, &x) in e.0.iter_mut().zip(p) {
+                *sum += x as f64;
             }
             e.1 += 1;
         }
