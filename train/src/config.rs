@@ -264,16 +264,21 @@ impl TrainConfig {
         // The network (and its coarser first grid) is the model crate's preset.
         c.model = PanosterConfig::tiny();
         // A budget of under 10 minutes: 1600 steps (40 passes over the 40 synthetic training scans, about
-        // 0.33 s each on 2 cores) at a larger learning rate than KPConv's 1e-2, decayed smoothly by x0.1
-        // over the run. In a side-by-side sweep of 100 steps, SGD lr 0.1 reached validation mIoU 0.13 where
+        // 0.33 s each on 2 cores) at a larger learning rate than KPConv's 1e-2, decayed smoothly over the
+        // run (x0.01 since issue 12's reading 8, x0.1 before). In a side-by-side sweep of 100 steps, SGD lr 0.1 reached validation mIoU 0.13 where
         // lr 0.01 reached 0.04 and Adam 3e-3 0.06. Measured on the default data: 800 steps (4.5 min) ended
-        // at validation PQ 0.215, mIoU 0.377; 1600 steps at PQ 0.281, mIoU 0.465 (7.4 min that time, 7.5
-        // to 9 min over later runs of the default `panoster train`: the README's range).
+        // at validation PQ 0.215, mIoU 0.377; 1600 steps at PQ 0.281, mIoU 0.465 (simulator v1 and the
+        // paper's losses; 7.4 min that time, 7.5 to 9 min over later runs: the README's range).
         c.run.steps = 1600;
         c.run.validate_every = 400;
         c.run.validate_scans = 0;
         c.run.checkpoint_every = 50;
         c.optim.lr = 0.1;
+        // Decayed smoothly x0.01 over the run (to 1e-3), not x0.1 (issue 12, docs/clustering.md reading 8;
+        // simulator v1, 1600 steps, no post): PQ / RQ_th / car RQ / mIoU 0.347 / 0.460 / 0.480 / 0.432 (seed 0)
+        // and 0.381 / 0.357 / 0.386 / 0.452 (seed 1) at x0.1; 0.424 / 0.599 / 0.629 / 0.538 and 0.384 / 0.459
+        // / 0.600 / 0.466 at x0.01; 0.386 / 0.485 / 0.495 / 0.505 (seed 0) at x0.001.
+        c.optim.lr_decay = 0.01;
         c.optim.lr_decay_steps = 1600;
         c.optim.lr_decay_every = 1;
         c.data.calibration_scans = 20;
