@@ -88,6 +88,10 @@ fn train_four_cars(coordinates: InstanceCoordinates, impurity: ImpurityForm) -> 
     cfg.loss.impurity_form = impurity;
     let steps = 150;
     cfg.optim.lr_decay_steps = steps;
+    // This scene's own schedule: x0.1 over its 150 steps (the tiny preset's until issue 12's reading 8).
+    // With the preset's x0.01 the rate is under 0.03 for the second half of so short a run, and two of
+    // the four cars still shared an id at the end.
+    cfg.optim.lr_decay = 0.1;
     let pyramid = cfg.model.pyramid_config(vec![24; cfg.model.resnet_blocks.len()]);
     let sample = build_sample(scene(cars), (0, 0), cfg.data.features, None, &pyramid).unwrap();
     let stats = DatasetStats {
