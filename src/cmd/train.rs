@@ -1,6 +1,6 @@
 //! `panoster train`: trains PanosterK (see `train::run` for the run folder and what it holds).
 
-use crate::error::{CliError, Result};
+use crate::error::Result;
 use clap::Args;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -141,10 +141,10 @@ fn run_distributed_or_not(opts: train::run::TrainOptions, flag: bool) -> Result<
 #[cfg(not(feature = "mpi"))]
 fn run_distributed_or_not(opts: train::run::TrainOptions, flag: bool) -> Result<Option<train::run::Outcome>> {
     match mpi_world_size() {
-        _ if flag => Err(CliError::Usage(
+        _ if flag => Err(crate::error::CliError::Usage(
             "--mpi: this panoster was built without MPI; rebuild with `cargo build --release --features mpi`".into(),
         )),
-        Some(n) if n > 1 => Err(CliError::Usage(format!(
+        Some(n) if n > 1 => Err(crate::error::CliError::Usage(format!(
             "started as one of {n} MPI ranks, but this panoster was built without MPI: the ranks would train \
              {n} independent copies into one folder. Rebuild with `cargo build --release --features mpi`"
         ))),
