@@ -265,8 +265,8 @@ impl TrainConfig {
         c.model = PanosterConfig::tiny();
         // A budget of under 10 minutes: 1600 steps (40 passes over the 40 synthetic training scans, about
         // 0.33 s each on 2 cores) at a larger learning rate than KPConv's 1e-2, decayed smoothly over the
-        // run (x0.01 since issue 12's reading 8, x0.1 before). In a side-by-side sweep of 100 steps, SGD lr 0.1 reached validation mIoU 0.13 where
-        // lr 0.01 reached 0.04 and Adam 3e-3 0.06. Measured on the default data: 800 steps (4.5 min) ended
+        // run (x0.01 since issue 12's reading 8, x0.1 before). In a side-by-side sweep of 100 steps, SGD
+        // lr 0.1 reached validation mIoU 0.13 where lr 0.01 reached 0.04 and Adam 3e-3 0.06. Measured on the default data: 800 steps (4.5 min) ended
         // at validation PQ 0.215, mIoU 0.377; 1600 steps at PQ 0.281, mIoU 0.465 (simulator v1 and the
         // paper's losses; 7.4 min that time, 7.5 to 9 min over later runs: the README's range).
         c.run.steps = 1600;
@@ -364,11 +364,7 @@ impl TrainConfig {
     pub fn resolve(preset_override: Option<&str>, overrides: Option<(&str, &Path)>) -> Result<Self> {
         let (file_value, file_name) = match overrides {
             Some((text, path)) => {
-                let v: toml::Table = toml::from_str(text).map_err(|source| TrainError::Toml {
-                    path: path.into(),
-                    what: "not a valid config",
-                    source: Box::new(source),
-                })?;
+                let v: toml::Table = toml::from_str(text).map_err(|e| TrainError::toml(path, e))?;
                 (Some(v), path)
             }
             None => (None, Path::new("")),
@@ -382,24 +378,19 @@ impl TrainConfig {
         over.insert("preset".into(), toml::Value::String(name));
         let mut merged = toml::Table::try_from(&base)?;
         merge(&mut merged, over);
-        let cfg: TrainConfig = toml::Value::Table(merged).try_into().map_err(|source| TrainError::Toml {
-            path: file_name.into(),
-            what: "not a valid config",
-            source: Box::new(source),
-        })?;
-        let cfg = cfg.with_derived_sizes();
-        cfg.validate().with_context(|| file_name.display().to_string())?;
-        Ok(cfg)
+        let cfg: TrainConfig = toml::Value::Table(merged).try_into().map_err(|e| TrainError::toml(file_name, e))?;
+        cfg.checked(file_name)
     }
 
     /// Reads a resolved config saved by [`TrainConfig::to_toml`].
     pub fn from_toml(text: &str, path: &Path) -> Result<Self> {
-        let cfg: TrainConfig = toml::from_str(text).map_err(|source| TrainError::Toml {
-            path: path.into(),
-            what: "not a valid config",
-            source: Box::new(source),
-        })?;
-        let cfg = cfg.with_derived_sizes();
+        let cfg: TrainConfig = toml::from_str(text).map_err(|e| TrainError::toml(path, e))?;
+        cfg.checked(path)
+    }
+
+    /// The config read from `path` with its derived sizes set and its values validated (errors name `path`).
+    fn checked(self, path: &Path) -> Result<Self> {
+        let cfg = self.with_derived_sizes();
         cfg.validate().with_context(|| path.display().to_string())?;
         Ok(cfg)
     }

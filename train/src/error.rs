@@ -32,12 +32,10 @@ pub enum TrainError {
         source: std::io::Error,
     },
     /// A TOML file (a config) could not be parsed.
-    #[error("{}: {what}: {source}", path.display())]
+    #[error("{}: not a valid config: {source}", path.display())]
     Toml {
         /// The file the text came from.
         path: PathBuf,
-        /// What the text should have been.
-        what: &'static str,
         /// The parser's error (line and column); boxed, it is large.
         #[source]
         source: Box<toml::de::Error>,
@@ -158,6 +156,11 @@ impl TrainError {
     /// An I/O failure on `path` while doing `what`.
     pub fn io(path: impl Into<PathBuf>, what: &'static str, source: std::io::Error) -> Self {
         TrainError::Io { path: path.into(), what, source }
+    }
+
+    /// The config text of `path` did not parse (or did not fit the config's types).
+    pub fn toml(path: impl Into<PathBuf>, source: toml::de::Error) -> Self {
+        TrainError::Toml { path: path.into(), source: Box::new(source) }
     }
 
     /// A safetensors failure on `path` while doing `what`.

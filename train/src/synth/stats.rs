@@ -133,8 +133,7 @@ impl ScanStatistics {
     pub fn of_dataset(root: &Path, sequences: &[u32]) -> Result<ScanStatistics> {
         let scans = list_scans(root, sequences)?;
         if scans.is_empty() {
-            let what = format!("no scans in sequences {sequences:?}");
-            return Err(TrainError::File { path: root.to_path_buf(), what });
+            return Err(TrainError::file(root, format!("no scans in sequences {sequences:?}")));
         }
         let parts: Vec<Result<ScanStatistics>> = scans
             .par_iter()
