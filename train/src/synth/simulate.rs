@@ -63,16 +63,16 @@ fn foliage_depth(u: f64) -> f64 {
 }
 
 /// Probability that a ray gives no return. `far` is the hit distance over the sensor's range, `base` the
-/// material's remission, `cos_inc` the cosine of the incidence angle, `solid` false for the ground plane.
+/// material's remission, `cos_inc` the cosine of the incidence angle, `on_object` false for the ground plane.
 ///
 /// Why each term: a small floor of random misses; dark surfaces far away return too little light
 /// (quadratic in range); glass sides (car and bus windows) are mostly holes in real scans, their roofs are
 /// not; and on objects, grazing rays and very dark materials (tyres, black paint) often give nothing. On
 /// SemanticKITTI these halve the points per car at every distance against opaque boxes (`docs/simulator.md`).
-fn drop_probability(far: f64, base: f32, cos_inc: f64, solid: bool, surface: Surface, normal: [f64; 3]) -> f64 {
+fn drop_probability(far: f64, base: f32, cos_inc: f64, on_object: bool, surface: Surface, normal: [f64; 3]) -> f64 {
     let base = base as f64;
     let mut p = 0.004 + 0.35 * far * far * (1.0 - base).max(0.0);
-    if solid {
+    if on_object {
         if surface == Surface::Glass && normal[2].abs() < 0.5 {
             p += 0.6;
         }
