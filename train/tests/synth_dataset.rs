@@ -137,7 +137,7 @@ fn simulator_output_is_pinned_to_the_generator_version() {
         }
         labels.iter().for_each(|l| eat(&l.to_le_bytes()));
     }
-    let pinned: (u32, u64) = (2, 11_524_872_866_879_347_372);
+    let pinned: (u32, u64) = (3, 17_668_714_940_214_146_875);
     assert_eq!(
         (train::synth::dataset::GENERATOR_VERSION, hash),
         pinned,

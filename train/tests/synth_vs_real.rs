@@ -4,7 +4,8 @@
 //!
 //! The real side is 6 scans (3 labeled, 42 cars) of one residential street, so the bounds are loose, set to
 //! catch the gaps this simulator had and fixed (docs/simulator.md): opaque box cars had 1.8x the real
-//! points per car at 20-40 m, now within 1.5x either way.
+//! points per car at 20-40 m, now within 1.5x either way; every ground class read 0.23-0.24 remission where
+//! the real road reads 0.25 and sidewalk 0.31.
 
 use eval::kitti::CLASS_NAMES;
 use train::synth::stats::{comparison_table, total_variation};
@@ -49,4 +50,21 @@ fn synthetic_statistics_stay_near_the_real_ones() {
         let k = CLASS_NAMES.iter().position(|n| *n == name).unwrap();
         assert!(ss[k] > rs[k] / 3.0 && ss[k] < rs[k] * 3.0, "{name}: real {:.3} synthetic {:.3}", rs[k], ss[k]);
     }
+    // remission (generator version 3): the readings spread as the real ones, read 0 as often near and far,
+    // and each big class reads near its real median, asphalt darker than the sidewalk's concrete
+    let rem_tv = total_variation(&synth.remission_shares(), &real.remission_shares());
+    assert!(rem_tv < 0.2, "remission histogram: total variation {rem_tv:.3}");
+    for (lo, hi) in [(0.0, 30.0), (30.0, 50.0)] {
+        let z = synth.zero_remission_share(lo, hi) / real.zero_remission_share(lo, hi);
+        assert!((0.5..2.0).contains(&z), "remission 0 at {lo}-{hi} m: synthetic / real = {z:.2}");
+    }
+    let median = |s: &ScanStatistics, name: &str| {
+        let k = CLASS_NAMES.iter().position(|n| *n == name).unwrap();
+        s.class_remission_median(k).unwrap_or_else(|| panic!("no {name} points"))
+    };
+    for name in ["road", "sidewalk", "building", "vegetation", "car"] {
+        let (r, s) = (median(&real, name), median(&synth, name));
+        assert!((r - s).abs() <= 0.081, "{name}: median remission real {r:.2} synthetic {s:.2}");
+    }
+    assert!(median(&synth, "road") < median(&synth, "sidewalk"), "road reads darker than sidewalk");
 }

@@ -40,13 +40,37 @@ pub fn scan_scene(scene: &Scene, sensor: &SensorConfig, seed: u64) -> (Scan, Vec
             if surface == Surface::Foliage {
                 r += foliage_depth(u_depth);
             }
-            let rem = base as f64 * (0.7 + 0.3 * cos_inc) * (0.85 + 0.3 * u_rem);
             scan.xyz.push([(r * d[0]) as f32, (r * d[1]) as f32, (r * d[2]) as f32]);
-            scan.remission.push(rem.clamp(0.0, 0.99) as f32);
+            scan.remission.push(remission(base, cos_inc, hit.t, surface, u_rem));
             labels.push(label);
         }
     }
     (scan, labels)
+}
+
+/// Range (metres) at which the remission reading has fallen to half of its near value.
+pub const REMISSION_HALF_RANGE: f64 = 40.0;
+
+/// The remission reading of a return from a material of remission `base` at `range` metres, `cos_inc` the
+/// cosine of the incidence angle, from one uniform draw `u`.
+///
+/// Why (generator version 3, measured on the real sample scans, `docs/simulator.md`): real readings are nearly
+/// independent of the incidence angle (real road, sidewalk and terrain read their material's value, where the
+/// old `0.7 + 0.3 cos` made every grazing ground class 0.23-0.24); they spread about +-35% within a class;
+/// they fall off with range (median 0.30 up to 30 m, 0.15 at 30-50 m) and read exactly 0 for 3-9% of the
+/// near returns, a third at 30-50 m and three quarters beyond 50 m; glass (car windows) reads near 0.
+fn remission(base: f32, cos_inc: f64, range: f64, surface: Surface, u: f64) -> f32 {
+    let falloff = 1.0 / (1.0 + (range / REMISSION_HALF_RANGE).powi(4));
+    let mut zero = 0.05 + 0.9 * (1.0 - falloff).powi(2);
+    if surface == Surface::Glass {
+        zero += 0.8 * (1.0 - zero);
+    }
+    if u < zero {
+        return 0.0;
+    }
+    // the same draw, rescaled to [0, 1) again, spreads the reading
+    let spread = 0.6 + 0.8 * (u - zero) / (1.0 - zero);
+    (base as f64 * (0.9 + 0.1 * cos_inc) * falloff * spread).clamp(0.0, 0.99) as f32
 }
 
 /// Deepest a return goes into foliage (metres) past the crown's outer surface.

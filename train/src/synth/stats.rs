@@ -1,6 +1,7 @@
 //! Scan statistics that compare the simulator with real scans: points per scan, the range histogram, points
-//! per laser ring, points per car against distance and the class shares (`panoster synth --stats --compare`,
-//! and the test that keeps synthetic and real close).
+//! per laser ring, points per car against distance, the class shares and the remission readings (overall,
+//! exact zeros against range, per class) (`panoster synth --stats --compare`, and the test that keeps
+//! synthetic and real close).
 //!
 //! A point's ring is the beam of [`SensorConfig::elevations`] nearest to its elevation angle seen from the
 //! sensor's optical centre. Real lasers sit a few centimetres off that centre, so nearby real points can land
@@ -24,6 +25,10 @@ pub const RANGE_BINS: usize = 16;
 pub const CAR_BANDS: [f64; 6] = [0.0, 10.0, 20.0, 30.0, 40.0, 50.0];
 /// Rings per row of the ring table.
 pub const RINGS_PER_ROW: usize = 8;
+/// Width of a remission bin; readings of 1 or more fall in the last bin.
+pub const REMISSION_BIN: f64 = 0.02;
+/// Number of remission bins (covering [0, 1)).
+pub const REMISSION_BINS: usize = 50;
 /// Training id of the car class.
 const CAR: u8 = 1;
 
@@ -44,6 +49,12 @@ pub struct ScanStatistics {
     pub class_points: Vec<u64>,
     /// (distance of the centroid from the sensor, points) of every car instance in the labeled scans.
     pub cars: Vec<(f64, u64)>,
+    /// Points per remission bin ([`REMISSION_BIN`] wide).
+    pub remission_points: Vec<u64>,
+    /// Points per range bin whose remission reads exactly 0 (a return too weak for the sensor's reading).
+    pub zero_remission: Vec<u64>,
+    /// Per training id, points per remission bin over the labeled scans.
+    pub class_remission: Vec<Vec<u64>>,
 }
 
 impl ScanStatistics {
@@ -53,6 +64,9 @@ impl ScanStatistics {
             range_points: vec![0; RANGE_BINS],
             ring_points: vec![0; SensorConfig::default().beams],
             class_points: vec![0; NUM_TRAIN_IDS],
+            remission_points: vec![0; REMISSION_BINS],
+            zero_remission: vec![0; RANGE_BINS],
+            class_remission: vec![vec![0; REMISSION_BINS]; NUM_TRAIN_IDS],
             ..ScanStatistics::default()
         }
     }
@@ -62,15 +76,24 @@ impl ScanStatistics {
         let elevations = SensorConfig::default().elevations();
         self.scans += 1;
         self.points += scan.len() as u64;
-        for p in &scan.xyz {
+        for (p, &rem) in scan.xyz.iter().zip(&scan.remission) {
             let (x, y, z) = (p[0] as f64, p[1] as f64, p[2] as f64);
             let rho = x.hypot(y);
             let range = rho.hypot(z);
-            self.range_points[((range / RANGE_BIN) as usize).min(RANGE_BINS - 1)] += 1;
+            let bin = ((range / RANGE_BIN) as usize).min(RANGE_BINS - 1);
+            self.range_points[bin] += 1;
             self.ring_points[nearest_ring(&elevations, z.atan2(rho))] += 1;
+            self.remission_points[remission_bin(rem)] += 1;
+            if rem == 0.0 {
+                self.zero_remission[bin] += 1;
+            }
         }
         let Some(labels) = labels else { return };
         self.labeled_scans += 1;
+        for (&l, &rem) in labels.iter().zip(&scan.remission) {
+            let t = raw_to_train(unpack_label(l).0).unwrap_or(0) as usize;
+            self.class_remission[t][remission_bin(rem)] += 1;
+        }
         for (t, n) in self.class_points.iter_mut().zip(class_histogram(labels)) {
             *t += n;
         }
@@ -102,7 +125,12 @@ impl ScanStatistics {
             (&mut self.range_points, &other.range_points),
             (&mut self.ring_points, &other.ring_points),
             (&mut self.class_points, &other.class_points),
-        ] {
+            (&mut self.remission_points, &other.remission_points),
+            (&mut self.zero_remission, &other.zero_remission),
+        ]
+        .into_iter()
+        .chain(self.class_remission.iter_mut().zip(&other.class_remission))
+        {
             for (x, y) in a.iter_mut().zip(b) {
                 *x += y;
             }
@@ -185,6 +213,31 @@ impl ScanStatistics {
             .collect()
     }
 
+    /// Fraction of the points in each tenth of the remission range (0-0.1, .., 0.9-1).
+    pub fn remission_shares(&self) -> Vec<f64> {
+        shares(&self.remission_points.chunks(REMISSION_BINS / 10).map(|c| c.iter().sum()).collect::<Vec<u64>>())
+    }
+
+    /// Fraction of the points from `lo` to `hi` metres (multiples of [`RANGE_BIN`]) whose remission reads 0.
+    pub fn zero_remission_share(&self, lo: f64, hi: f64) -> f64 {
+        let bins = (lo / RANGE_BIN) as usize..((hi / RANGE_BIN) as usize).min(RANGE_BINS);
+        let zero: u64 = self.zero_remission[bins.clone()].iter().sum();
+        zero as f64 / self.range_points[bins].iter().sum::<u64>().max(1) as f64
+    }
+
+    /// Median remission of the labeled points of training id `t` (the centre of its bin); `None` without one.
+    pub fn class_remission_median(&self, t: usize) -> Option<f64> {
+        let h = &self.class_remission[t];
+        let total: u64 = h.iter().sum();
+        let mut seen = 0;
+        h.iter()
+            .position(|&n| {
+                seen += n;
+                total > 0 && 2 * seen >= total
+            })
+            .map(|b| (b as f64 + 0.5) * REMISSION_BIN)
+    }
+
     /// Car instances per labeled scan.
     pub fn cars_per_scan(&self) -> f64 {
         self.cars.len() as f64 / self.labeled_scans.max(1) as f64
@@ -200,6 +253,10 @@ fn nearest_ring(elevations: &[f64], el: f64) -> usize {
         i if (elevations[i - 1] - el) < (el - elevations[i]) => i - 1,
         i => i,
     }
+}
+
+fn remission_bin(rem: f32) -> usize {
+    ((rem.max(0.0) as f64 / REMISSION_BIN) as usize).min(REMISSION_BINS - 1)
 }
 
 fn shares(counts: &[u64]) -> Vec<f64> {
@@ -272,6 +329,22 @@ pub fn comparison_table(sets: &[(&str, &ScanStatistics)]) -> String {
     for (t, name) in CLASS_NAMES.iter().enumerate() {
         row(&mut out, name, &|s| format!("{:.2}%", 100.0 * s.class_shares()[t]));
     }
+    out.push('\n');
+    head(&mut out, "remission: points");
+    for r in 0..10 {
+        let label = format!("{:.1}-{:.1}", r as f64 * 0.1, (r + 1) as f64 * 0.1);
+        row(&mut out, &label, &|s| format!("{:.2}%", 100.0 * s.remission_shares()[r]));
+    }
+    out.push('\n');
+    head(&mut out, "remission 0 at (m)");
+    for (lo, hi) in [(0.0, 10.0), (10.0, 30.0), (30.0, 50.0), (50.0, 80.0)] {
+        row(&mut out, &format!("{lo:.0}-{hi:.0}"), &|s| format!("{:.1}%", 100.0 * s.zero_remission_share(lo, hi)));
+    }
+    out.push('\n');
+    head(&mut out, "class: median remission");
+    for (t, name) in CLASS_NAMES.iter().enumerate().skip(1) {
+        row(&mut out, name, &|s| s.class_remission_median(t).map_or("-".into(), |m| format!("{m:.2}")));
+    }
     out
 }
 
@@ -290,7 +363,7 @@ mod tests {
         // two points of one car at 10 m, one road point at 3 m on the bottom ring, one unlabeled at 100 m
         let scan = Scan {
             xyz: vec![[10.0, 0.0, 0.0], [10.0, 0.2, 0.0], [3.0, 0.0, -1.73], [100.0, 0.0, 0.0]],
-            remission: vec![0.0; 4],
+            remission: vec![0.0, 0.31, 0.25, 0.5],
         };
         let labels = [pack_label(10, 1), pack_label(10, 1), pack_label(40, 0), 0];
         let mut s = ScanStatistics::new();
@@ -305,6 +378,13 @@ mod tests {
         assert_eq!(s.cars_by_distance()[1], (1, 2.0));
         assert_eq!(s.class_points[1], 2);
         assert_eq!(s.class_points[9], 1);
+        assert_eq!(s.remission_points[0], 2);
+        assert_eq!(s.remission_points[12], 2);
+        assert_eq!(s.zero_remission[2], 2);
+        assert!((s.zero_remission_share(10.0, 15.0) - 0.5).abs() < 1e-12);
+        assert_eq!(s.class_remission[1][0] + s.class_remission[1][15], 2);
+        assert_eq!(s.class_remission_median(9), Some(0.25)); // road: one point in the 0.24-0.26 bin
+        assert_eq!(s.class_remission_median(2), None);
         let ring_of_road = nearest_ring(&e, (-1.73f64).atan2(3.0));
         assert_eq!(s.ring_points[ring_of_road], 2);
         assert!((total_variation(&[0.5, 0.5], &[1.0, 0.0]) - 0.5).abs() < 1e-12);

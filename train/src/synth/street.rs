@@ -160,7 +160,7 @@ impl Street {
     /// The ground material map and the lane markings.
     pub fn ground(&self, rng: &mut SceneRng) -> GroundMap {
         let e = self.edge();
-        let road_rem = rng.random_range(0.2..0.34);
+        let road_rem = rng.random_range(0.22..0.32);
         let mut rects = Vec::new();
         let all = (-1e4, 1e4);
         if let Some(c) = self.cross {
@@ -174,7 +174,7 @@ impl Street {
         };
         for s in &self.sides {
             if let Some((a, b)) = s.parking {
-                rects.push(rect(all, self.v_range(s, a, b), raw::PARKING, 0.3));
+                rects.push(rect(all, self.v_range(s, a, b), raw::PARKING, 0.34));
             }
         }
         let mut markings = Vec::new();
@@ -220,20 +220,20 @@ impl Street {
             sin: 0.0,
             rects: {
                 for s in &self.sides {
-                    rects.push(rect(all, self.v_range(s, s.curb, 1e4), side_raw, 0.3));
+                    rects.push(rect(all, self.v_range(s, s.curb, 1e4), side_raw, 0.35));
                 }
                 rects
             },
             markings,
             default_raw: raw::TERRAIN,
-            default_remission: 0.3,
-            marking_remission: rng.random_range(0.45..0.8),
+            default_remission: 0.36,
+            marking_remission: rng.random_range(0.35..0.65),
         }
     }
 
     /// Adds the raised slabs: sidewalks (their curbs are the slab sides), cross-street sidewalks, the median.
     pub fn slabs(&self, b: &mut SceneBuilder, rng: &mut SceneRng) {
-        let rem = rng.random_range(0.25..0.35);
+        let rem = rng.random_range(0.3..0.38);
         for s in &self.sides {
             if let Some((end, h)) = s.sidewalk {
                 for u in self.cut((-EXTENT, EXTENT)) {
@@ -250,7 +250,7 @@ impl Street {
         if self.median > 0.0 {
             let v = (self.centre - self.median / 2.0, self.centre + self.median / 2.0);
             let grass = rng.random_bool(0.5);
-            let (raw_id, rem) = if grass { (raw::TERRAIN, 0.3) } else { (raw::OTHER_GROUND, 0.28) };
+            let (raw_id, rem) = if grass { (raw::TERRAIN, 0.36) } else { (raw::OTHER_GROUND, 0.3) };
             for u in self.cut((-EXTENT, EXTENT)) {
                 stuff::slab(b, u, v, 0.15, raw_id, rem);
             }

@@ -57,7 +57,7 @@ pub fn building(b: &mut SceneBuilder, rng: &mut SceneRng, u: (f64, f64), v: (f64
     if !free(b, cu, cv, lu / 2.0, lv / 2.0, 0.0) {
         return false;
     }
-    let rem = rng.random_range(0.3..0.55);
+    let rem = rng.random_range(0.35..0.6);
     b.stuff(Shape::block(cu, cv, 0.0, [lu, lv, height], 0.0), raw::BUILDING, rem);
     if rng.random_bool(0.35) && height > 7.0 {
         let top = rng.random_range(2.5..6.0);
@@ -84,7 +84,7 @@ pub fn mound(b: &mut SceneBuilder, rng: &mut SceneRng, u: f64, v: f64, radius: f
     let h = rng.random_range(0.08..0.35);
     let radii = [radius, radius * rng.random_range(0.5..1.0), h];
     let yaw = rng.random_range(0.0..std::f64::consts::PI);
-    let rem = rng.random_range(0.25..0.4);
+    let rem = rng.random_range(0.3..0.42);
     b.stuff(Shape::ellipsoid([u, v, 0.0], radii, yaw), raw::TERRAIN, rem);
 }
 

@@ -53,7 +53,7 @@ pub fn car(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose, moving: bool) -
         return None;
     }
     let label = b.new_instance(pick(raw::CAR, moving));
-    let paint = rng.random_range(0.06..0.45);
+    let paint = rng.random_range(0.03..0.42);
     let z_body = 0.22;
     let body_h = rng.random_range(0.42..0.52) * hgt;
     pose.block(b, 0.0, 0.0, z_body, [len, wid, body_h], label, paint);
