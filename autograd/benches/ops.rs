@@ -2,23 +2,12 @@
 //! of `bench_cases::autograd_cases`, the same one `panoster bench matmul elementwise softmax gather` runs.
 //! Thread count: rayon's default (all cores, or `RAYON_NUM_THREADS`); it is printed in each group name.
 
-use bench_cases::autograd_cases::{autograd_cases, Size, Work};
-use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use std::time::Duration;
+use bench_cases::autograd_cases::autograd_cases;
+use bench_cases::criterion_bench::{bench_cases, setup_from_env};
+use criterion::{criterion_group, criterion_main, Criterion};
 
 fn all_cases(c: &mut Criterion) {
-    for case in autograd_cases() {
-        let mut g = c.benchmark_group(format!("{}_f32_{}threads", case.group, rayon::current_num_threads()));
-        g.sample_size(10).measurement_time(Duration::from_secs(4));
-        for mut p in (case.prepare)(Size::Full) {
-            g.throughput(match p.work {
-                Work::Flops(f) => Throughput::Elements(f as u64),
-                Work::Bytes(b) => Throughput::Bytes(b as u64),
-            });
-            g.bench_function(p.label.as_str(), |b| b.iter(|| (p.run)().unwrap()));
-        }
-        g.finish();
-    }
+    bench_cases(c, autograd_cases(), &setup_from_env());
 }
 
 criterion_group!(benches, all_cases);

@@ -1,74 +1,24 @@
-//! The autograd per-op benchmark cases: one list, iterated by the criterion bench (`cargo bench -p
-//! autograd`) and by `panoster bench` (groups `matmul`, `elementwise`, `softmax`, `gather`), so that the
-//! two harnesses time the same work at the same sizes.
+//! The autograd per-op benchmark cases (`matmul`, `elementwise`, `softmax`, `gather`), iterated by the
+//! criterion bench `cargo bench -p autograd` and by `panoster bench`.
 
+use crate::case::{Case, Output, Param, Prepared, Setup, Size, Work};
 use crate::Result;
 use autograd::linalg::gemm;
 use autograd::{Tape, Tensor, Var};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use std::any::Any;
 use std::sync::Arc;
 
-/// How large a case's inputs are.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Size {
-    /// The benchmark's sizes (point-cloud layers of 80,000 points).
-    Full,
-    /// Small inputs, for a test that every case runs.
-    Tiny,
-}
-
-/// A value of a case's `params` (the JSON `params` of `panoster bench`).
-#[derive(Clone, Debug, PartialEq)]
-pub enum Param {
-    /// A size.
-    Count(usize),
-    /// A label (`"y = A W"`, `"f32"`).
-    Text(&'static str),
-}
-
-/// What one run of a case amounts to, for a throughput figure.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Work {
-    /// Floating-point operations.
-    Flops(f64),
-    /// Bytes moved.
-    Bytes(f64),
-}
-
-/// What one run returns: kept alive until the harness has stopped its clock, then dropped.
-pub type Output = Box<dyn Any>;
-
-/// A case with its inputs built, ready to be timed.
-pub struct Prepared {
-    /// The `op` of `panoster bench`'s result row (`matmul`, `gather-rows-fwd-bwd`).
-    pub op: &'static str,
-    /// The criterion id within its group (`y = A W 80000x64x960`).
-    pub label: String,
-    /// Sizes and settings.
-    pub params: Vec<(&'static str, Param)>,
-    /// The work of one run.
-    pub work: Work,
-    /// One run of the measured work.
-    pub run: Box<dyn FnMut() -> Result<Output>>,
-}
-
-/// A group of cases: `panoster bench GROUP` and the criterion group run all of its prepared cases.
-pub struct Case {
-    /// The group name (`matmul`).
-    pub group: &'static str,
-    /// Builds the group's inputs at `size`.
-    pub prepare: fn(Size) -> Vec<Prepared>,
-}
+/// Criterion's samples and seconds for every autograd case.
+const CRITERION: (usize, u64) = (10, 4);
 
 /// Every autograd case, in the order both harnesses run them.
 pub fn autograd_cases() -> Vec<Case> {
     vec![
-        Case { group: "matmul", prepare: matmul },
-        Case { group: "elementwise", prepare: elementwise },
-        Case { group: "softmax", prepare: softmax },
-        Case { group: "gather", prepare: gather },
+        Case { name: "matmul", group: "matmul", criterion: CRITERION, prepare: matmul },
+        Case { name: "elementwise", group: "elementwise", criterion: CRITERION, prepare: elementwise },
+        Case { name: "softmax", group: "softmax", criterion: CRITERION, prepare: softmax },
+        Case { name: "gather", group: "gather", criterion: CRITERION, prepare: gather },
     ]
 }
 
@@ -86,7 +36,8 @@ fn points(size: Size) -> usize {
 
 /// The three GEMMs of a KPConv layer at N = 80,000, K·Cin = 960, Cout = 64 (and the C = 128 layer):
 /// forward `y = A W`, weight gradient `dW = A^T dY`, input gradient `dA = dY W^T`.
-fn matmul(size: Size) -> Vec<Prepared> {
+fn matmul(setup: &Setup) -> Result<Vec<Prepared>> {
+    let size = setup.size;
     let n = points(size);
     let mut out = Vec::new();
     for (kc, c) in [(960usize, 64usize), (1920, 128)] {
@@ -109,8 +60,8 @@ fn matmul(size: Size) -> Vec<Prepared> {
                     ("m", Param::Count(m)),
                     ("n", Param::Count(nn)),
                     ("k", Param::Count(k)),
-                    ("what", Param::Text(what)),
-                    ("dtype", Param::Text("f32")),
+                    ("what", Param::from(what)),
+                    ("dtype", Param::from("f32")),
                 ],
                 work: Work::Flops(2.0 * (m * nn * k) as f64),
                 run: Box::new(move || {
@@ -120,19 +71,20 @@ fn matmul(size: Size) -> Vec<Prepared> {
             });
         }
     }
-    out
+    Ok(out)
 }
 
 /// Broadcast add of a bias row and a leaky ReLU over an [80,000, 128] activation, forward + backward.
-fn elementwise(size: Size) -> Vec<Prepared> {
+fn elementwise(setup: &Setup) -> Result<Vec<Prepared>> {
+    let size = setup.size;
     let (n, c) = (points(size), 128usize);
     let x = rand(&[n, c], 4);
     let b = rand(&[c], 5);
     // Bytes: forward reads x, writes y twice (add, relu); backward reads g, x-or-y, writes dx; db reads g.
-    vec![Prepared {
+    Ok(vec![Prepared {
         op: "add-bias-leaky-relu-fwd-bwd",
         label: format!("add-bias+leaky_relu fwd+bwd {n}x{c}"),
-        params: vec![("n", Param::Count(n)), ("c", Param::Count(c)), ("dtype", Param::Text("f32"))],
+        params: vec![("n", Param::Count(n)), ("c", Param::Count(c)), ("dtype", Param::from("f32"))],
         work: Work::Bytes((8 * n * c * 4) as f64),
         run: Box::new(move || {
             let tape = Tape::new();
@@ -140,17 +92,18 @@ fn elementwise(size: Size) -> Vec<Prepared> {
             let y = xv.add(&bv)?.leaky_relu(0.1);
             Ok(Box::new(tape.backward_with(&y, Tensor::ones(&[n, c]))?) as Output)
         }),
-    }]
+    }])
 }
 
 /// Log-softmax over 60 instance logits for 80,000 points, forward + backward.
-fn softmax(size: Size) -> Vec<Prepared> {
+fn softmax(setup: &Setup) -> Result<Vec<Prepared>> {
+    let size = setup.size;
     let (n, c) = (points(size), 60usize);
     let x = rand(&[n, c], 6);
-    vec![Prepared {
+    Ok(vec![Prepared {
         op: "log-softmax-fwd-bwd",
         label: format!("log_softmax fwd+bwd {n}x{c}"),
-        params: vec![("n", Param::Count(n)), ("c", Param::Count(c)), ("dtype", Param::Text("f32"))],
+        params: vec![("n", Param::Count(n)), ("c", Param::Count(c)), ("dtype", Param::from("f32"))],
         work: Work::Bytes((4 * n * c * 4) as f64),
         run: Box::new(move || {
             let tape = Tape::new();
@@ -158,12 +111,13 @@ fn softmax(size: Size) -> Vec<Prepared> {
             let y = xv.log_softmax()?;
             Ok(Box::new(tape.backward_with(&y, Tensor::ones(&[n, c]))?) as Output)
         }),
-    }]
+    }])
 }
 
 /// Gather of 80,000 x 25 rows of 64 channels (a KPConv neighbourhood gather, neighbours within 200 rows
 /// of their centre), with and without its scatter-add backward.
-fn gather(size: Size) -> Vec<Prepared> {
+fn gather(setup: &Setup) -> Result<Vec<Prepared>> {
+    let size = setup.size;
     let (n, h, c) = (points(size), 25usize, 64usize);
     let x = Arc::new(rand(&[n, c], 7));
     let mut rng = ChaCha8Rng::seed_from_u64(8);
@@ -173,13 +127,13 @@ fn gather(size: Size) -> Vec<Prepared> {
         .into();
     let params = || vec![("rows", Param::Count(n * h)), ("source_rows", Param::Count(n)), ("c", Param::Count(c))];
     let with_dtype = |mut p: Vec<(&'static str, Param)>| {
-        p.push(("dtype", Param::Text("f32")));
+        p.push(("dtype", Param::from("f32")));
         p
     };
     let moved = (n * h * c * 4 * 2) as f64;
     let (x1, idx1) = (x.clone(), idx.clone());
     let g = Tensor::<f32>::ones(&[n * h, c]);
-    vec![
+    Ok(vec![
         Prepared {
             op: "gather-rows",
             label: format!("gather_rows {n}x{h} rows of {c}"),
@@ -202,24 +156,5 @@ fn gather(size: Size) -> Vec<Prepared> {
                 Ok(Box::new(tape.backward_with(&y, g.clone())?) as Output)
             }),
         },
-    ]
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn every_case_runs_once_at_a_tiny_size() {
-        let mut ran = 0;
-        for case in autograd_cases() {
-            let prepared = (case.prepare)(Size::Tiny);
-            assert!(!prepared.is_empty(), "group {} has no case", case.group);
-            for mut p in prepared {
-                (p.run)().unwrap_or_else(|e| panic!("{} {}: {e}", case.group, p.label));
-                ran += 1;
-            }
-        }
-        assert_eq!(ran, 6 + 1 + 1 + 2);
-    }
+    ])
 }

@@ -8,7 +8,7 @@
 //! kind of mistake the metric cares about (split, merged, missed and mis-classed objects, stuff
 //! confusions, dilated borders, scattered wrong points) so that the scorer sees realistic segment counts.
 
-use super::{time_it, Ctx, Entry, Measurement, Timing};
+use super::{time_it, Ctx, Entry, Measurement, Run, Timing};
 use crate::error::{CliError, Result};
 use eval::kitti::{read_labels, TRAIN_TO_RAW};
 use eval::panoptic::{evaluate_pairs, PanopticEval, ScanPair, DEFAULT_MIN_POINTS};
@@ -18,7 +18,7 @@ use std::path::{Path, PathBuf};
 
 /// This crate's entries.
 pub fn entries() -> Vec<Entry> {
-    vec![Entry { name: "eval_scoring", group: "eval", run: bench_scoring }]
+    vec![Entry { name: "eval_scoring", group: "eval", run: Run::Measure(bench_scoring) }]
 }
 
 /// SplitMix64: a tiny deterministic generator for the synthetic labels.

@@ -1,13 +1,14 @@
 //! `panoster bench`: the per-op and whole-network measurements, a table on stdout and optional JSON.
 //!
-//! Each crate's measurements live in their own file here (`autograd.rs`, `ops.rs`, ...) and register
-//! [`Entry`]s; this file holds the shared harness (median of repeats, peak extra heap memory, output).
+//! The per-op cases shared with the criterion benches come from `bench_cases` (`cases.rs`); the
+//! whole-network and scoring measurements live in one file per crate here (`model.rs`, `train.rs`,
+//! `eval.rs`, `salsanext.rs`) and register [`Entry`]s; this file holds the shared harness (median of
+//! repeats, peak extra heap memory, output).
 
 use crate::error::{CliError, Result};
-mod autograd;
+mod cases;
 mod eval;
 mod model;
-mod ops;
 mod salsanext;
 mod train;
 
@@ -58,14 +59,31 @@ pub struct Ctx {
     pub data: Option<PathBuf>,
 }
 
-/// One benchmark entry: a name, the group it belongs to, and the function that measures it.
+/// One benchmark entry: a name, the group it belongs to, and what measures it.
 pub struct Entry {
     /// Name matched by `panoster bench NAME` (also the `op` of its results unless it reports several).
     pub name: &'static str,
     /// Group matched by `panoster bench GROUP` (e.g. `matmul`, `kpconv`).
     pub group: &'static str,
     /// Runs the measurement(s).
-    pub run: fn(&Ctx) -> Result<Vec<Measurement>>,
+    pub run: Run,
+}
+
+/// How an entry measures.
+pub enum Run {
+    /// A function of this binary (whole-network and scoring measurements).
+    Measure(fn(&Ctx) -> Result<Vec<Measurement>>),
+    /// A case of the list shared with the criterion benches (`bench_cases::all_cases`).
+    Cases(fn(&bench_cases::Setup) -> bench_cases::Result<Vec<bench_cases::Prepared>>),
+}
+
+impl Run {
+    fn measure(&self, ctx: &Ctx) -> Result<Vec<Measurement>> {
+        match self {
+            Run::Measure(f) => f(ctx),
+            Run::Cases(prepare) => cases::run_case(ctx, *prepare),
+        }
+    }
 }
 
 /// One measured result row.
@@ -182,8 +200,7 @@ pub fn time_it<F: FnMut() -> R, R>(ctx: &Ctx, mut f: F) -> Timing {
 }
 
 fn registry() -> Vec<Entry> {
-    let mut all = autograd::entries();
-    all.extend(ops::entries());
+    let mut all = cases::entries();
     all.extend(model::entries());
     all.extend(train::entries());
     all.extend(eval::entries());
@@ -228,7 +245,8 @@ pub fn run(args: BenchArgs) -> Result<()> {
     );
     let device_name = if device == ::autograd::Device::Cuda { "cuda" } else { "cpu" };
     for e in entries.iter().filter(|e| args.ops.is_empty() || args.ops.iter().any(|w| w == e.name || w == e.group)) {
-        let rows = pool.install(|| (e.run)(&ctx)).map_err(|m| CliError::within(format!("bench {}", e.name), m))?;
+        let rows =
+            pool.install(|| e.run.measure(&ctx)).map_err(|m| CliError::within(format!("bench {}", e.name), m))?;
         for r in rows {
             let params = serde_json::to_string(&Value::Object(r.params.clone())).unwrap_or_default();
             let mut line = format!(

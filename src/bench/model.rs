@@ -3,7 +3,7 @@
 //! 80k-point scan as the `train-step-*` entries, with its time, peak extra heap and peak resident memory.
 
 use super::train::{bench_setup, peak_rss, reset_peak_rss};
-use super::{time_it, Ctx, Entry, Measurement};
+use super::{time_it, Ctx, Entry, Measurement, Run};
 use crate::error::{CliError, Result};
 use model::Network;
 use serde_json::json;
@@ -11,8 +11,8 @@ use serde_json::json;
 /// This crate's entries.
 pub fn entries() -> Vec<Entry> {
     vec![
-        Entry { name: "forward-tiny", group: "model", run: tiny },
-        Entry { name: "forward-paper", group: "model", run: paper },
+        Entry { name: "forward-tiny", group: "model", run: Run::Measure(tiny) },
+        Entry { name: "forward-paper", group: "model", run: Run::Measure(paper) },
     ]
 }
 

@@ -1,15 +1,12 @@
-//! `panoster bench` entries of PanosterS: `conv2d-salsanext` (forward + backward of the image
-//! convolution at SalsaNext's layer sizes), and `forward-salsanext` / `train-step-salsanext` (a freshly
+//! `panoster bench` entries of PanosterS: `forward-salsanext` / `train-step-salsanext` (a freshly
 //! initialised paper-size PanosterS on a 64 x 2048 projection of the bench scan; `-tiny-s` variants on the
-//! tiny preset). `scripts/salsanext_torch_bench.py` measures the same in PyTorch.
+//! tiny preset). The group `salsanext` also holds the image ops of `bench_cases::image_cases`
+//! (`conv2d-salsanext`, ...). `scripts/salsanext_torch_bench.py` measures the same in PyTorch.
 
 use super::train::{peak_rss, reset_peak_rss};
-use super::{time_it, Ctx, Entry, Measurement};
+use super::{time_it, Ctx, Entry, Measurement, Run};
 use crate::error::Result;
-use autograd::gradcheck::uniform;
-use autograd::{Tape, Tensor};
 use model::{Network, PanosterS};
-use ops::image::conv2d;
 use serde_json::json;
 use train::config::TrainConfig;
 use train::range::sample::{range_sample, RangeSample};
@@ -18,41 +15,11 @@ use train::state::TrainState;
 /// This file's entries.
 pub fn entries() -> Vec<Entry> {
     vec![
-        Entry { name: "conv2d-salsanext", group: "salsanext", run: conv_entry },
-        Entry { name: "forward-salsanext", group: "salsanext", run: |c| forward_entry(c, "paper-s") },
-        Entry { name: "train-step-salsanext", group: "salsanext", run: |c| step_entry(c, "paper-s") },
-        Entry { name: "forward-tiny-s", group: "salsanext", run: |c| forward_entry(c, "tiny-s") },
-        Entry { name: "train-step-tiny-s", group: "salsanext", run: |c| step_entry(c, "tiny-s") },
+        Entry { name: "forward-salsanext", group: "salsanext", run: Run::Measure(|c| forward_entry(c, "paper-s")) },
+        Entry { name: "train-step-salsanext", group: "salsanext", run: Run::Measure(|c| step_entry(c, "paper-s")) },
+        Entry { name: "forward-tiny-s", group: "salsanext", run: Run::Measure(|c| forward_entry(c, "tiny-s")) },
+        Entry { name: "train-step-tiny-s", group: "salsanext", run: Run::Measure(|c| step_entry(c, "tiny-s")) },
     ]
-}
-
-fn conv_entry(ctx: &Ctx) -> Result<Vec<Measurement>> {
-    let mut out = Vec::new();
-    for (i, (name, h, w, cin, cout, spec)) in ops::image::bench_cases::salsanext_conv_cases().into_iter().enumerate() {
-        let x: Tensor<f32> = uniform(&[h, w, cin], -1.0, 1.0, i as u64).cast();
-        let wt: Tensor<f32> = uniform(&[spec.weight_rows(cin), cout], -0.1, 0.1, 100 + i as u64).cast();
-        let b: Tensor<f32> = Tensor::zeros(&[cout]);
-        let run = || -> Result<()> {
-            let tape = Tape::new();
-            let (xv, wv, bv) = (tape.leaf(x.clone()), tape.leaf(wt.clone()), tape.leaf(b.clone()));
-            let y = conv2d(&xv, &wv, Some(&bv), spec)?;
-            tape.backward(&y.sum())?;
-            Ok(())
-        };
-        run()?;
-        let t = time_it(ctx, || run().unwrap());
-        let fma = (h * w * spec.weight_rows(cin) * cout) as f64;
-        out.push(
-            Measurement::new(
-                "conv2d-salsanext",
-                json!({"case": name, "h": h, "w": w, "cin": cin, "cout": cout, "kernel": spec.kh, "dilation": spec.dilation, "includes": "forward + input, weight, bias gradients"}),
-                ctx.threads,
-                t,
-            )
-            .flops(3.0 * 2.0 * fma),
-        );
-    }
-    Ok(out)
 }
 
 fn setup(ctx: &Ctx, preset: &str) -> Result<(TrainConfig, RangeSample, &'static str)> {

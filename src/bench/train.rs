@@ -11,7 +11,7 @@
 //! 0.2 m by default; here it runs on the same 80k points as paper), capped at 80,000 by the random-subset rule.
 //! `train-step-tiny-default` is the tiny preset at its own cell and cap: the step of the default run.
 
-use super::{time_it, Ctx, Entry, Measurement};
+use super::{time_it, Ctx, Entry, Measurement, Run};
 use crate::alloc_stats;
 use crate::error::Result;
 use model::Network;
@@ -24,9 +24,9 @@ use train::state::TrainState;
 /// This crate's entries.
 pub fn entries() -> Vec<Entry> {
     vec![
-        Entry { name: "train-step-tiny", group: "train", run: tiny },
-        Entry { name: "train-step-tiny-default", group: "train", run: tiny_default },
-        Entry { name: "train-step-paper", group: "train", run: paper },
+        Entry { name: "train-step-tiny", group: "train", run: Run::Measure(tiny) },
+        Entry { name: "train-step-tiny-default", group: "train", run: Run::Measure(tiny_default) },
+        Entry { name: "train-step-paper", group: "train", run: Run::Measure(paper) },
     ]
 }
 

@@ -3,7 +3,6 @@
 //! model's `BatchNorm` on the `[H W, C]` view, leaky ReLU and channel concat are autograd's own ops.
 
 pub mod avg_pool2d;
-pub mod bench_cases;
 pub mod conv2d;
 pub mod dropout2d;
 pub mod pixel_shuffle;
