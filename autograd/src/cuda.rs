@@ -6,9 +6,10 @@
 //! row-major `C = op(A) op(B)` is `C^T = op(B)^T op(A)^T`. TF32 stays off (cuBLAS's default math mode),
 //! so f32 results match the CPU within f32 rounding.
 
+use crate::device::DeviceError;
 use libloading::Library;
 use std::ffi::{c_int, c_void};
-use std::sync::{Mutex, OnceLock};
+use std::sync::{Arc, Mutex, OnceLock};
 
 type CudaMalloc = unsafe extern "C" fn(*mut *mut c_void, usize) -> c_int;
 type CudaFree = unsafe extern "C" fn(*mut c_void) -> c_int;
@@ -76,41 +77,49 @@ struct State {
 
 unsafe impl Send for State {}
 
-static STATE: OnceLock<Result<Mutex<State>, String>> = OnceLock::new();
+static STATE: OnceLock<Result<Mutex<State>, DeviceError>> = OnceLock::new();
 
-fn open(names: &[&str]) -> Result<Library, String> {
-    let mut last = String::new();
+/// The first of `names` that loads; else the loader's error for the last, naming the first.
+fn open(names: &[&'static str]) -> Result<Library, DeviceError> {
+    let mut last = None;
     for n in names {
         // SAFETY: loading the CUDA runtime runs its initialisers, which is what using it requires.
         match unsafe { Library::new(*n) } {
             Ok(l) => return Ok(l),
-            Err(e) => last = e.to_string(),
+            Err(e) => last = Some(e),
         }
     }
-    Err(format!("cannot load {} ({last})", names[0]))
+    let source: crate::error::Cause = match last {
+        Some(e) => Arc::new(e),
+        None => Arc::new(std::io::Error::other("no file names to try")),
+    };
+    Err(DeviceError::Load { library: names[0], source })
 }
 
-fn load() -> Result<State, String> {
+fn load() -> Result<State, DeviceError> {
     let cudart = open(&["libcudart.so", "libcudart.so.13", "libcudart.so.12", "libcudart.so.11.0"])?;
     let cublas = open(&["libcublas.so", "libcublas.so.13", "libcublas.so.12", "libcublas.so.11"])?;
     // SAFETY: the symbol types are those of the CUDA runtime and cuBLAS v2 C APIs.
     unsafe {
         macro_rules! sym {
             ($lib:expr, $name:literal) => {
-                *$lib.get($name).map_err(|e| format!("missing {}: {e}", String::from_utf8_lossy($name)))?
+                *$lib.get($name).map_err(|e| DeviceError::Symbol {
+                    symbol: String::from_utf8_lossy(&$name[..$name.len() - 1]).into_owned(),
+                    source: Arc::new(e),
+                })?
             };
         }
         let count: CudaGetDeviceCount = sym!(cudart, b"cudaGetDeviceCount\0");
         let mut n: c_int = 0;
         let rc = count(&mut n);
         if rc != 0 || n == 0 {
-            return Err(format!("no CUDA device (cudaGetDeviceCount returned {rc}, {n} devices)"));
+            return Err(DeviceError::NoGpu { status: rc, count: n });
         }
         let create: CublasCreate = sym!(cublas, b"cublasCreate_v2\0");
         let mut handle = std::ptr::null_mut();
         let rc = create(&mut handle);
         if rc != 0 {
-            return Err(format!("cublasCreate failed with status {rc}"));
+            return Err(DeviceError::Call { call: "cublasCreate".into(), status: rc });
         }
         let api = Api {
             malloc: sym!(cudart, b"cudaMalloc\0"),
@@ -127,7 +136,7 @@ fn load() -> Result<State, String> {
 }
 
 /// Loads the libraries and opens GPU 0 once; returns a description or why CUDA cannot be used.
-pub fn init() -> Result<String, String> {
+pub fn init() -> Result<String, DeviceError> {
     match STATE.get_or_init(|| load().map(Mutex::new)) {
         Ok(_) => Ok("CUDA GPU 0 via cuBLAS".into()),
         Err(e) => Err(e.clone()),
@@ -136,7 +145,7 @@ pub fn init() -> Result<String, String> {
 
 impl State {
     /// A device buffer of at least `bytes` for operand slot `i`.
-    fn buffer(&mut self, i: usize, bytes: usize) -> Result<*mut c_void, String> {
+    fn buffer(&mut self, i: usize, bytes: usize) -> Result<*mut c_void, DeviceError> {
         if self.bufs[i].1 < bytes {
             // SAFETY: freeing our own earlier allocation (or null), then allocating a new one.
             unsafe {
@@ -147,7 +156,7 @@ impl State {
                 let rc = (self.api.malloc)(&mut p, bytes);
                 if rc != 0 {
                     self.bufs[i] = (std::ptr::null_mut(), 0);
-                    return Err(format!("cudaMalloc of {bytes} bytes failed ({rc})"));
+                    return Err(DeviceError::Call { call: format!("cudaMalloc of {bytes} bytes"), status: rc });
                 }
                 self.bufs[i] = (p, bytes);
             }
@@ -245,21 +254,27 @@ pub fn gemm<T: CublasFloat>(
     c: &mut [T],
     alpha: T,
     accumulate: bool,
-) -> Result<(), String> {
-    let Some(Ok(state)) = STATE.get() else { return Err("CUDA is not initialised".into()) };
-    let mut st = state.lock().map_err(|_| "CUDA state poisoned".to_string())?;
+) -> Result<(), DeviceError> {
+    let Some(Ok(state)) = STATE.get() else { return Err(DeviceError::NotInitialised) };
+    let mut st = state.lock().map_err(|_| DeviceError::Poisoned)?;
     let (da, db, dc) = (
         st.buffer(0, std::mem::size_of_val(a))?,
         st.buffer(1, std::mem::size_of_val(b))?,
         st.buffer(2, std::mem::size_of_val(c))?,
     );
     let (zero, one) = T::consts();
-    let to_int = |v: usize| c_int::try_from(v).map_err(|_| format!("GEMM dimension {v} exceeds cuBLAS's int range"));
+    let to_int = |v: usize| c_int::try_from(v).map_err(|_| DeviceError::TooLarge(v));
     let (mi, ni, ki) = (to_int(m)?, to_int(n)?, to_int(k)?);
     // SAFETY: the buffers hold at least the copied sizes; the pointers come from cudaMalloc.
     unsafe {
         let api = &st.api;
-        let check = |rc: c_int, what: &str| if rc == 0 { Ok(()) } else { Err(format!("{what} failed ({rc})")) };
+        let check = |rc: c_int, call: &str| {
+            if rc == 0 {
+                Ok(())
+            } else {
+                Err(DeviceError::Call { call: call.to_string(), status: rc })
+            }
+        };
         check((api.memcpy)(da, a.as_ptr() as *const c_void, std::mem::size_of_val(a), H2D), "cudaMemcpy A")?;
         check((api.memcpy)(db, b.as_ptr() as *const c_void, std::mem::size_of_val(b), H2D), "cudaMemcpy B")?;
         if accumulate {

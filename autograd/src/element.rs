@@ -87,7 +87,7 @@ pub trait Float:
         c: &mut [Self],
         alpha: Self,
         accumulate: bool,
-    ) -> Result<(), String>;
+    ) -> crate::Result<()>;
 }
 
 macro_rules! impl_float {
@@ -176,8 +176,8 @@ macro_rules! impl_float {
                 c: &mut [Self],
                 alpha: Self,
                 accumulate: bool,
-            ) -> Result<(), String> {
-                crate::cuda::gemm::<$t>(m, n, k, a, ta, b, tb, c, alpha, accumulate)
+            ) -> crate::Result<()> {
+                Ok(crate::cuda::gemm::<$t>(m, n, k, a, ta, b, tb, c, alpha, accumulate)?)
             }
         }
     };

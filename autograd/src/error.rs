@@ -26,6 +26,17 @@ pub enum Error {
         #[source]
         source: Cause,
     },
+    /// The GEMM device could not be chosen, or a GPU call failed (the library or call is named).
+    #[error(transparent)]
+    Device(#[from] crate::device::DeviceError),
+    /// A check of `gradcheck` failed: the op checked and what differs.
+    #[error("{op}: {what}")]
+    Check {
+        /// The op (the name given to the check).
+        op: String,
+        /// What differs (the element, the analytic and numeric values).
+        what: String,
+    },
     /// An error of another crate's op (e.g. a point-cloud op) passed through the tape unchanged.
     #[error(transparent)]
     Foreign(Cause),

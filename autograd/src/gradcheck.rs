@@ -11,7 +11,7 @@
 //! vs f64 comparison and a 1-thread vs 2-thread bit comparison: the standard test of an op.
 
 use crate::element::Float;
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::grad_mode::no_grad;
 use crate::tape::Tape;
 use crate::tensor::Tensor;
@@ -85,35 +85,42 @@ pub fn away_from_zero(shape: &[usize], max_abs: f64, gap: f64, seed: u64) -> Ten
     Tensor::new(data, shape).expect("shape")
 }
 
-/// Forward + backward with upstream gradient `seed`: the output and the gradient of every input.
+/// A failed check of `name`.
+fn failed(name: &str, what: String) -> Error {
+    Error::Check { op: name.to_string(), what }
+}
+
+/// Forward + backward of `name` with upstream gradient `seed`: the output and the gradient of every input.
 fn vjp<T: Float>(
+    name: &str,
     f: &impl Fn(&[Var<T>]) -> Result<Var<T>>,
     inputs: &[Tensor<T>],
     seed: Option<&Tensor<T>>,
-) -> std::result::Result<(Tensor<T>, Vec<Tensor<T>>), String> {
+) -> Result<(Tensor<T>, Vec<Tensor<T>>)> {
     let tape = Tape::new();
     let leaves: Vec<Var<T>> = inputs.iter().map(|t| tape.leaf(t.clone())).collect();
-    let y = f(&leaves).map_err(|e| e.to_string())?;
+    let y = f(&leaves).map_err(|e| Error::within(format!("{name}: forward"), e))?;
     let seed = match seed {
         Some(s) => s.clone(),
         None => Tensor::zeros(y.shape()),
     };
-    let grads = tape.backward_with(&y, seed).map_err(|e| e.to_string())?;
+    let grads = tape.backward_with(&y, seed).map_err(|e| Error::within(format!("{name}: backward"), e))?;
     if !tape.is_empty() {
-        return Err("the tape is not empty after backward".into());
+        return Err(failed(name, "the tape is not empty after backward".into()));
     }
     Ok((y.value().clone(), leaves.iter().map(|l| grads.get_or_zeros(l)).collect()))
 }
 
 /// `sum(f(inputs) * v)` evaluated without a tape.
 fn projected<F: Fn(&[Var<f64>]) -> Result<Var<f64>>>(
+    name: &str,
     f: &F,
     inputs: &[Tensor<f64>],
     v: &Tensor<f64>,
-) -> std::result::Result<f64, String> {
+) -> Result<f64> {
     let _g = no_grad();
     let vars: Vec<Var<f64>> = inputs.iter().map(|t| Var::constant(t.clone())).collect();
-    let y = f(&vars).map_err(|e| e.to_string())?;
+    let y = f(&vars).map_err(|e| Error::within(format!("{name}: forward at a moved input"), e))?;
     Ok(y.value().data().iter().zip(v.data()).map(|(a, b)| a * b).sum())
 }
 
@@ -122,35 +129,36 @@ fn bits(t: &[Tensor<f64>]) -> Vec<Vec<u64>> {
 }
 
 /// Checks the gradients of `f` at `inputs` against central finite differences (see the module docs).
-pub fn gradcheck<F>(name: &str, f: F, inputs: &[Tensor<f64>], opts: &Options) -> std::result::Result<Report, String>
+pub fn gradcheck<F>(name: &str, f: F, inputs: &[Tensor<f64>], opts: &Options) -> Result<Report>
 where
     F: Fn(&[Var<f64>]) -> Result<Var<f64>>,
 {
     let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
-    let (y0, _) = vjp(&f, inputs, None)?;
+    let (y0, _) = vjp(name, &f, inputs, None)?;
     // Upstream gradient: random normal, never all ones, so a wrong reduction cannot hide.
     let v = Tensor::<f64>::rand_normal(y0.shape(), &mut rng).map(|x| x + 0.1);
-    let (_, analytic) = vjp(&f, inputs, Some(&v))?;
-    let (_, again) = vjp(&f, inputs, Some(&v))?;
+    let (_, analytic) = vjp(name, &f, inputs, Some(&v))?;
+    let (_, again) = vjp(name, &f, inputs, Some(&v))?;
     if bits(&analytic) != bits(&again) {
-        return Err(format!("{name}: backward is not deterministic (two runs differ in their bits)"));
+        return Err(failed(name, "backward is not deterministic (two runs differ in their bits)".into()));
     }
-    let (_, zero) = vjp(&f, inputs, Some(&Tensor::zeros(y0.shape())))?;
+    let (_, zero) = vjp(name, &f, inputs, Some(&Tensor::zeros(y0.shape())))?;
     if let Some((i, _)) = zero.iter().enumerate().find(|(_, g)| g.max_abs() != 0.0) {
-        return Err(format!("{name}: a zero upstream gradient gave a non-zero gradient for input {i}"));
+        return Err(failed(name, format!("a zero upstream gradient gave a non-zero gradient for input {i}")));
     }
     let total: usize = inputs.iter().map(|t| t.numel()).sum();
     let fast = opts.fast.unwrap_or(total > opts.full_max_elems);
     let mut report = Report { compared: 0, max_abs_err: 0.0, fast };
-    let mut compare = |what: String, a: f64, n: f64| -> std::result::Result<(), String> {
+    let mut compare = |what: String, a: f64, n: f64| -> Result<()> {
         let err = (a - n).abs();
         report.compared += 1;
         report.max_abs_err = report.max_abs_err.max(err);
         // Written so that a NaN on either side fails the check.
         let within = err <= opts.atol + opts.rtol * n.abs();
         if !within {
-            return Err(format!(
-                "{name}: gradient mismatch at {what}: analytic {a:.10e}, numeric {n:.10e} (|diff| {err:.3e})"
+            return Err(failed(
+                name,
+                format!("gradient mismatch at {what}: analytic {a:.10e}, numeric {n:.10e} (|diff| {err:.3e})"),
             ));
         }
         Ok(())
@@ -162,7 +170,7 @@ where
                 let step = |s: f64| {
                     let mut moved = inputs.to_vec();
                     moved[i] = x.zip_map(&u, |a, b| a + s * b);
-                    projected(&f, &moved, &v)
+                    projected(name, &f, &moved, &v)
                 };
                 let n = (step(opts.eps)? - step(-opts.eps)?) / (2.0 * opts.eps);
                 let a: f64 = analytic[i].data().iter().zip(u.data()).map(|(g, u)| g * u).sum();
@@ -173,7 +181,7 @@ where
                 let step = |s: f64| {
                     let mut moved = inputs.to_vec();
                     moved[i].data_mut()[j] += s;
-                    projected(&f, &moved, &v)
+                    projected(name, &f, &moved, &v)
                 };
                 let n = (step(opts.eps)? - step(-opts.eps)?) / (2.0 * opts.eps);
                 compare(format!("input {i}, element {j} (shape {:?})", x.shape()), analytic[i].data()[j], n)?;
@@ -197,25 +205,26 @@ pub fn check_f32_matches_f64<F64, F32>(
     f32fn: F32,
     inputs: &[Tensor<f64>],
     rtol: f64,
-) -> std::result::Result<f64, String>
+) -> Result<f64>
 where
     F64: Fn(&[Var<f64>]) -> Result<Var<f64>>,
     F32: Fn(&[Var<f32>]) -> Result<Var<f32>>,
 {
-    let (y, _) = vjp(&f64fn, inputs, None)?;
+    let (y, _) = vjp(name, &f64fn, inputs, None)?;
     let v = Tensor::<f64>::rand_normal(y.shape(), &mut ChaCha8Rng::seed_from_u64(7)).map(|x| x + 0.1);
-    let (y64, g64) = vjp(&f64fn, inputs, Some(&v))?;
+    let (y64, g64) = vjp(name, &f64fn, inputs, Some(&v))?;
     let in32: Vec<Tensor<f32>> = inputs.iter().map(|t| t.cast()).collect();
-    let (y32, g32) = vjp(&f32fn, &in32, Some(&v.cast()))?;
+    let (y32, g32) = vjp(name, &f32fn, &in32, Some(&v.cast()))?;
     let mut worst = rel_diff(&y32, &y64);
     if worst > rtol {
-        return Err(format!("{name}: f32 output differs from f64 by {worst:.3e} relative (> {rtol:.0e})"));
+        return Err(failed(name, format!("f32 output differs from f64 by {worst:.3e} relative (> {rtol:.0e})")));
     }
     for (i, (a, b)) in g32.iter().zip(&g64).enumerate() {
         let d = rel_diff(a, b);
         if d > rtol {
-            return Err(format!(
-                "{name}: f32 gradient of input {i} differs from f64 by {d:.3e} relative (> {rtol:.0e})"
+            return Err(failed(
+                name,
+                format!("f32 gradient of input {i} differs from f64 by {d:.3e} relative (> {rtol:.0e})"),
             ));
         }
         worst = worst.max(d);
@@ -224,35 +233,33 @@ where
 }
 
 /// Runs forward + backward of `f` in a 1-thread and a 2-thread pool and requires identical bits.
-pub fn check_thread_independent<F>(name: &str, f: F, inputs: &[Tensor<f64>]) -> std::result::Result<(), String>
+pub fn check_thread_independent<F>(name: &str, f: F, inputs: &[Tensor<f64>]) -> Result<()>
 where
     F: Fn(&[Var<f64>]) -> Result<Var<f64>> + Sync,
 {
-    let run = |threads: usize| -> std::result::Result<Vec<Vec<u64>>, String> {
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().map_err(|e| e.to_string())?;
+    let run = |threads: usize| -> Result<Vec<Vec<u64>>> {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .map_err(|e| Error::within(format!("{name}: a pool of {threads} threads"), e))?;
         pool.install(|| {
-            let (y, _) = vjp(&f, inputs, None)?;
+            let (y, _) = vjp(name, &f, inputs, None)?;
             let v = Tensor::<f64>::rand_normal(y.shape(), &mut ChaCha8Rng::seed_from_u64(11));
-            let (y, g) = vjp(&f, inputs, Some(&v))?;
+            let (y, g) = vjp(name, &f, inputs, Some(&v))?;
             let mut all = vec![y];
             all.extend(g);
             Ok(bits(&all))
         })
     };
     if run(1)? != run(2)? {
-        return Err(format!("{name}: results with 1 and 2 threads differ in their bits"));
+        return Err(failed(name, "results with 1 and 2 threads differ in their bits".into()));
     }
     Ok(())
 }
 
 /// The standard test of a differentiable op: [`gradcheck`] in f64 (full or fast mode by size), f32 within
 /// 1e-4 of f64, and bit-identical results with 1 and 2 threads. Returns the first failure as an error.
-pub fn check_op<F64, F32>(
-    name: &str,
-    inputs: Vec<Tensor<f64>>,
-    f64fn: F64,
-    f32fn: F32,
-) -> std::result::Result<Report, String>
+pub fn check_op<F64, F32>(name: &str, inputs: Vec<Tensor<f64>>, f64fn: F64, f32fn: F32) -> Result<Report>
 where
     F64: Fn(&[Var<f64>]) -> Result<Var<f64>> + Sync,
     F32: Fn(&[Var<f32>]) -> Result<Var<f32>>,
@@ -290,7 +297,10 @@ mod tests {
             record("bad_square", &[&v[0]], x.map(|a| a * a), move |g, _| vec![Some(g.zip_map(&x, |g, x| g * x))])
         };
         let e = gradcheck("bad_square", f, &[uniform(&[4], 0.5, 1.0, 1)], &Options::default()).unwrap_err();
-        assert!(e.contains("gradient mismatch"), "{e}");
+        assert!(
+            matches!(&e, Error::Check { op, what } if op == "bad_square" && what.contains("gradient mismatch")),
+            "{e}"
+        );
         let fast = Options { fast: Some(true), ..Options::default() };
         assert!(gradcheck("bad_square", f, &[uniform(&[4], 0.5, 1.0, 1)], &fast).is_err());
     }
@@ -302,7 +312,7 @@ mod tests {
             record("affine", &[&v[0]], x.map(|a| 2.0 * a), move |g, _| vec![Some(Tensor::full(g.shape(), 2.0))])
         };
         let e = gradcheck("affine", f, &[uniform(&[3], -1.0, 1.0, 2)], &Options::default()).unwrap_err();
-        assert!(e.contains("zero upstream"), "{e}");
+        assert!(e.to_string().starts_with("affine: a zero upstream gradient"), "{e}");
     }
 
     #[test]
@@ -314,7 +324,7 @@ mod tests {
             record("jittery", &[&v[0]], v[0].value().clone(), move |g, _| vec![Some(g.map(|g| g * jitter))])
         };
         let e = gradcheck("jittery", f, &[uniform(&[3], -1.0, 1.0, 3)], &Options::default()).unwrap_err();
-        assert!(e.contains("not deterministic"), "{e}");
+        assert!(e.to_string().contains("not deterministic"), "{e}");
     }
 
     #[test]

@@ -24,7 +24,7 @@ pub mod tape;
 pub mod tensor;
 pub mod var;
 
-pub use device::Device;
+pub use device::{Device, DeviceError};
 pub use element::Float;
 pub use error::{Error, Result};
 pub use grad_mode::{is_grad_enabled, no_grad, NoGradGuard};

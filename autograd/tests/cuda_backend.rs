@@ -73,7 +73,7 @@ fn without_a_gpu_cuda_is_a_clean_error() {
     let _one_at_a_time = DEVICE_LOCK.lock().unwrap();
     if device::cuda_available().is_err() {
         let e = device::set(Device::Cuda).unwrap_err();
-        assert!(!e.is_empty());
+        assert!(!e.to_string().is_empty(), "{e:?}");
         assert_eq!(device::current(), Device::Cpu);
     }
 }

@@ -26,9 +26,8 @@ pub fn select_device(name: &str) -> Result<autograd::Device> {
     match name {
         "auto" => Ok(autograd::device::set_auto()),
         other => {
-            let d: autograd::Device = other.parse().map_err(CliError::Usage)?;
-            // autograd reports an unusable device as text (its whole message).
-            autograd::device::set(d).map_err(|e| CliError::Usage(format!("--device {other}: {e}")))?;
+            let d: autograd::Device = other.parse().map_err(|e| CliError::within("--device", e))?;
+            autograd::device::set(d).map_err(|e| CliError::within(format!("--device {other}"), e))?;
             Ok(d)
         }
     }

@@ -76,7 +76,7 @@ pub fn cuda_fallback_count() -> u64 {
 /// Reports every failed GPU GEMM with the running count; the product then runs on the CPU (exactly:
 /// `cuda::gemm` leaves an accumulated C untouched when it fails).
 #[cfg(feature = "cuda")]
-fn warn_cuda_fallback(e: &str) {
+fn warn_cuda_fallback(e: &crate::Error) {
     let n = CUDA_FALLBACKS.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
     eprintln!("warning: cuBLAS GEMM failed ({e}); ran it on the CPU instead (GPU fallback #{n} in this run)");
 }
