@@ -5,22 +5,8 @@ use eval::kitti::{pack_label as l, write_labels, write_scan, Scan};
 use eval::panoptic::{evaluate_dataset, evaluate_pairs, pair_files, PanopticEval};
 use std::path::{Path, PathBuf};
 
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(name: &str) -> Self {
-        let p = std::env::temp_dir().join(format!("panoster-eval-{name}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&p);
-        std::fs::create_dir_all(&p).unwrap();
-        TempDir(p)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
+mod common;
+use common::TempDir;
 
 fn seq_dir(root: &Path, seq: u32) -> PathBuf {
     root.join("sequences").join(format!("{seq:02}"))

@@ -318,9 +318,10 @@ impl TrainConfig {
         c
     }
 
-    /// A small PanosterS for about 10 minutes on 2 cores: width 8 on 32 x 512 images; the schedule of `tiny`
-    /// (1600 steps of one scan, no warm-up, a larger learning rate decayed smoothly x0.1 over the run,
-    /// since the run is 1000x shorter than the paper's), no dropout, and the batch-norm statistics
+    /// A small PanosterS for about 10 minutes on 2 cores: width 8 on 32 x 512 images; `tiny`'s schedule as
+    /// it was before issue 12's reading 8 (1600 steps of one scan, no warm-up, a larger learning rate
+    /// decayed smoothly x0.1 over the run, since the run is 1000x shorter than the paper's; `tiny` now
+    /// decays x0.01, not measured on PanosterS), no dropout, and the batch-norm statistics
     /// re-estimated on 8 training scans before each validation (every 400 steps). Measured side by side,
     /// 300 steps each on the default synthetic data (validation mIoU / PQ, kNN): lr 0.02 with dropout (the
     /// first tiny-s) 0.142 / 0.005, lr 0.1 0.143 / 0.031, lr 0.1 without dropout 0.166 / 0.040, adding the
