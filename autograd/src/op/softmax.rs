@@ -42,24 +42,35 @@ pub fn softmax_rows<T: Float>(x: &[T], cols: usize) -> Vec<T> {
     out
 }
 
+/// Records a row-wise op over the last axis (`cols` wide) whose backward needs only its output `y`:
+/// `grad_row(dx, y_row)` turns each row of the upstream gradient, held in `dx`, into the input's.
+fn record_rowwise<T: Float>(
+    op: &'static str,
+    x: &Var<T>,
+    y: Tensor<T>,
+    cols: usize,
+    grad_row: fn(&mut [T], &[T]),
+) -> Result<Var<T>> {
+    record_with(op, &[x], y, |y| {
+        let saved = y.clone();
+        move |g, _| {
+            let mut dx = g.data().to_vec();
+            let yd = saved.data();
+            parallel::for_each_row(&mut dx, cols, |r, row| grad_row(row, &yd[r * cols..(r + 1) * cols]));
+            vec![Some(Tensor::from_vec(dx, saved.shape()))]
+        }
+    })
+}
+
 impl<T: Float> Var<T> {
     /// Softmax over the last axis. Backward: `dx = y * (g - sum(g * y))` per row.
     pub fn softmax(&self) -> Result<Var<T>> {
         let cols = last_axis("softmax", self)?;
         let y = Tensor::from_vec(softmax_rows(self.value().data(), cols), self.shape());
-        record_with("softmax", &[self], y, |y| {
-            let saved = y.clone();
-            move |g, _| {
-                let mut dx = g.data().to_vec();
-                let yd = saved.data();
-                parallel::for_each_row(&mut dx, cols, |r, row| {
-                    let yr = &yd[r * cols..(r + 1) * cols];
-                    let dot = row.iter().zip(yr).fold(T::ZERO, |s, (&g, &y)| s + g * y);
-                    for (d, &y) in row.iter_mut().zip(yr) {
-                        *d = y * (*d - dot);
-                    }
-                });
-                vec![Some(Tensor::from_vec(dx, saved.shape()))]
+        record_rowwise("softmax", self, y, cols, |row, yr| {
+            let dot = row.iter().zip(yr).fold(T::ZERO, |s, (&g, &y)| s + g * y);
+            for (d, &y) in row.iter_mut().zip(yr) {
+                *d = y * (*d - dot);
             }
         })
     }
@@ -68,19 +79,10 @@ impl<T: Float> Var<T> {
     pub fn log_softmax(&self) -> Result<Var<T>> {
         let cols = last_axis("log_softmax", self)?;
         let y = Tensor::from_vec(log_softmax_rows(self.value().data(), cols), self.shape());
-        record_with("log_softmax", &[self], y, |y| {
-            let saved = y.clone();
-            move |g, _| {
-                let mut dx = g.data().to_vec();
-                let yd = saved.data();
-                parallel::for_each_row(&mut dx, cols, |r, row| {
-                    let yr = &yd[r * cols..(r + 1) * cols];
-                    let s = row.iter().fold(T::ZERO, |s, &g| s + g);
-                    for (d, &y) in row.iter_mut().zip(yr) {
-                        *d -= y.exp() * s;
-                    }
-                });
-                vec![Some(Tensor::from_vec(dx, saved.shape()))]
+        record_rowwise("log_softmax", self, y, cols, |row, yr| {
+            let s = row.iter().fold(T::ZERO, |s, &g| s + g);
+            for (d, &y) in row.iter_mut().zip(yr) {
+                *d -= y.exp() * s;
             }
         })
     }
