@@ -1,5 +1,5 @@
 //! The autograd per-op benchmark cases: one list, iterated by the criterion bench (`cargo bench -p
-//! autograd`) and by `panoster bench` (groups `matmul`, `elementwise`, `softmax`, `gather`), so that the
+//! autograd`) and by `panoster bench` (groups `matmul`, `linear-gemm`, `elementwise`, `softmax`, `gather`), so that the
 //! two harnesses time the same work at the same sizes.
 
 use crate::Result;
@@ -66,6 +66,7 @@ pub struct Case {
 pub fn autograd_cases() -> Vec<Case> {
     vec![
         Case { group: "matmul", prepare: matmul },
+        Case { group: "linear-gemm", prepare: linear_gemm },
         Case { group: "elementwise", prepare: elementwise },
         Case { group: "softmax", prepare: softmax },
         Case { group: "gather", prepare: gather },
@@ -84,43 +85,85 @@ fn points(size: Size) -> usize {
     }
 }
 
+/// `(what, [m, n, k], (lhs, stored transposed), (rhs, stored transposed))` of one GEMM case.
+type GemmShape = (&'static str, [usize; 3], (Arc<Tensor<f32>>, bool), (Arc<Tensor<f32>>, bool));
+
+/// The three products of a layer `y = A W` with `A [rows, inner]`, `W [inner, outer]`: forward `y = A W`,
+/// weight gradient `dW = A^T dY` (the long reduction over the rows), input gradient `dA = dY W^T`; the
+/// operands as the layer stores them, so each runs through `gemm` exactly as the layer's op calls it.
+fn layer_products(rows: usize, inner: usize, outer: usize, seed: u64) -> [GemmShape; 3] {
+    let a = Arc::new(rand(&[rows, inner], seed));
+    let w = Arc::new(rand(&[inner, outer], seed + 1));
+    let dy = Arc::new(rand(&[rows, outer], seed + 2));
+    [
+        ("y = A W", [rows, outer, inner], (a.clone(), false), (w.clone(), false)),
+        ("dW = A^T dY", [inner, outer, rows], (a, true), (dy.clone(), false)),
+        ("dA = dY W^T", [rows, inner, outer], (dy, false), (w, true)),
+    ]
+}
+
+/// One timed `gemm` call of `op` (a `GemmShape`), writing a fresh product each run.
+fn gemm_case(op: &'static str, (what, [m, n, k], (x, tx), (y, ty)): GemmShape) -> Prepared {
+    let mut dst = vec![0f32; m * n];
+    Prepared {
+        op,
+        label: format!("{what} {m}x{n}x{k}"),
+        params: vec![
+            ("m", Param::Count(m)),
+            ("n", Param::Count(n)),
+            ("k", Param::Count(k)),
+            ("what", Param::Text(what)),
+            ("dtype", Param::Text("f32")),
+        ],
+        work: Work::Flops(2.0 * (m * n * k) as f64),
+        run: Box::new(move || {
+            gemm(m, n, k, x.data(), tx, y.data(), ty, &mut dst, 1.0, false);
+            Ok(Box::new(()) as Output)
+        }),
+    }
+}
+
 /// The three GEMMs of a KPConv layer at N = 80,000, K·Cin = 960, Cout = 64 (and the C = 128 layer):
 /// forward `y = A W`, weight gradient `dW = A^T dY`, input gradient `dA = dY W^T`.
 fn matmul(size: Size) -> Vec<Prepared> {
     let n = points(size);
-    let mut out = Vec::new();
-    for (kc, c) in [(960usize, 64usize), (1920, 128)] {
-        let a = Arc::new(rand(&[n, kc], 1));
-        let w = Arc::new(rand(&[kc, c], 2));
-        let dy = Arc::new(rand(&[n, c], 3));
-        // (what, [m, n, k], (lhs, transposed), (rhs, transposed))
-        type Shape = (&'static str, [usize; 3], (Arc<Tensor<f32>>, bool), (Arc<Tensor<f32>>, bool));
-        let shapes: [Shape; 3] = [
-            ("y = A W", [n, c, kc], (a.clone(), false), (w.clone(), false)),
-            ("dW = A^T dY", [kc, c, n], (a.clone(), true), (dy.clone(), false)),
-            ("dA = dY W^T", [n, kc, c], (dy.clone(), false), (w.clone(), true)),
-        ];
-        for (what, [m, nn, k], (x, tx), (y, ty)) in shapes {
-            let mut dst = vec![0f32; m * nn];
-            out.push(Prepared {
-                op: "matmul",
-                label: format!("{what} {m}x{nn}x{k}"),
-                params: vec![
-                    ("m", Param::Count(m)),
-                    ("n", Param::Count(nn)),
-                    ("k", Param::Count(k)),
-                    ("what", Param::Text(what)),
-                    ("dtype", Param::Text("f32")),
-                ],
-                work: Work::Flops(2.0 * (m * nn * k) as f64),
-                run: Box::new(move || {
-                    gemm(m, nn, k, x.data(), tx, y.data(), ty, &mut dst, 1.0, false);
-                    Ok(Box::new(()) as Output)
-                }),
-            });
-        }
-    }
-    out
+    [(960usize, 64usize), (1920, 128)]
+        .into_iter()
+        .flat_map(|(kc, c)| layer_products(n, kc, c, 1))
+        .map(|shape| gemm_case("matmul", shape))
+        .collect()
+}
+
+/// `(points, in, out)` of the paper network's 1x1 layers (unary blocks, shortcuts, heads) on the real
+/// sample scan 00/000000 capped at 80,000 points (layers of 80,000, 47,071, 23,466, 9,803, 3,624
+/// points), as the linear op saw them in one `panoster bench forward-paper`: the four decoder unaries
+/// (2 calls each, 250 of the forward's 357 linear GFLOP), the largest encoder ones, and the skinniest
+/// layer-0 products. The full list is in `docs/step-speed.md`.
+pub const PAPER_LINEAR_SHAPES: [(usize, usize, usize); 10] = [
+    (9803, 3072, 1024),
+    (23466, 1536, 512),
+    (47071, 768, 256),
+    (80000, 384, 128),
+    (3624, 1024, 2048),
+    (9803, 1024, 256),
+    (9803, 256, 1024),
+    (47071, 256, 64),
+    (80000, 64, 32),
+    (80000, 128, 19),
+];
+
+/// The three GEMMs of each 1x1 layer of [`PAPER_LINEAR_SHAPES`] (at `Size::Tiny`: 64 points and the
+/// channels divided by 32).
+fn linear_gemm(size: Size) -> Vec<Prepared> {
+    PAPER_LINEAR_SHAPES
+        .iter()
+        .enumerate()
+        .flat_map(|(s, &(rows, inner, outer))| match size {
+            Size::Full => layer_products(rows, inner, outer, 10 * s as u64),
+            Size::Tiny => layer_products(64, inner.div_ceil(32), outer.div_ceil(32), 10 * s as u64),
+        })
+        .map(|shape| gemm_case("linear-gemm", shape))
+        .collect()
 }
 
 /// Broadcast add of a bias row and a leaky ReLU over an [80,000, 128] activation, forward + backward.
@@ -220,6 +263,6 @@ mod tests {
                 ran += 1;
             }
         }
-        assert_eq!(ran, 6 + 1 + 1 + 2);
+        assert_eq!(ran, 6 + 3 * PAPER_LINEAR_SHAPES.len() + 1 + 1 + 2);
     }
 }

@@ -1,5 +1,6 @@
 //! `panoster bench` entries of the `autograd` crate: the shared case list of `bench_cases::autograd_cases`
-//! (matmul: the KPConv weight GEMM and its two backward shapes; elementwise; softmax; gather/scatter-add
+//! (matmul: the KPConv weight GEMM and its two backward shapes; linear-gemm: the three GEMMs of the
+//! paper network's 1x1 layers; elementwise; softmax; gather/scatter-add
 //! at point-cloud sizes), the same list the criterion bench `cargo bench -p autograd` runs.
 
 use super::{time_it, Ctx, Entry, Measurement};
@@ -11,6 +12,7 @@ use serde_json::{json, Map, Value};
 pub fn entries() -> Vec<Entry> {
     vec![
         Entry { name: "matmul", group: "matmul", run: |ctx| run_group(ctx, "matmul") },
+        Entry { name: "linear-gemm", group: "linear-gemm", run: |ctx| run_group(ctx, "linear-gemm") },
         Entry { name: "elementwise", group: "elementwise", run: |ctx| run_group(ctx, "elementwise") },
         Entry { name: "softmax", group: "softmax", run: |ctx| run_group(ctx, "softmax") },
         Entry { name: "gather", group: "gather", run: |ctx| run_group(ctx, "gather") },
