@@ -2,8 +2,15 @@
 //! layout), with one explicit parallelism decision.
 
 mod atb;
+mod tall;
+#[cfg(test)]
+mod test_support;
+mod tiles;
+mod weight_grad;
 
 pub use atb::atb_f32;
+pub use tall::tall_gemm;
+pub use weight_grad::weight_grad_gemm;
 
 use crate::element::Float;
 use faer::linalg::matmul::matmul;
@@ -28,6 +35,15 @@ const SPLIT_K_CHUNK: usize = 8192;
 /// whatever the thread count (the pieces just run one after the other on one thread).
 fn use_split_k(m: usize, n: usize, k: usize) -> bool {
     k >= 4 * SPLIT_K_CHUNK && k >= 8 * m.max(n) && m.saturating_mul(n).saturating_mul(k) >= PARALLEL_GEMM_MIN_FMAS
+}
+
+/// True for the f32 weight gradients `X^T dY` that [`weight_grad_gemm`] does faster than faer: many
+/// output rows (input channels) and a reduction (points) of a few thousand, too short for the split-K
+/// path: the deep layers and decoder unaries of the paper network (3072 x 1024 x 9803, 1024 x 2048 x
+/// 3624, 1024 x 256 x 9803: typically 1.2x faer's speed, see `docs/step-speed.md`). Decided by the
+/// sizes only.
+fn use_weight_grad_kernel<T: Float>(m: usize, k: usize, ta: bool, tb: bool) -> bool {
+    std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>() && ta && !tb && m >= 1024 && (2048..16384).contains(&k)
 }
 
 /// `C = alpha op(A) op(B) (+ C)` for row-major `A`, `B`, `C`; see [`Float::gemm`] for the argument meaning.
@@ -56,6 +72,9 @@ pub fn gemm<T: Float>(
             Ok(()) => return,
             Err(e) => warn_cuda_fallback(&e),
         }
+    }
+    if use_weight_grad_kernel::<T>(m, k, ta, tb) {
+        return weight_grad_gemm(m, n, k, a, b, c, alpha, accumulate, gemm_par(m, n, k));
     }
     if use_split_k(m, n, k) {
         return split_k_gemm(m, n, k, a, ta, b, tb, c, alpha, accumulate);
