@@ -1,5 +1,7 @@
-//! Dense GEMM on row-major slices through faer (plus our own kernel for the `A^T B` weight-gradient
-//! layout), with one explicit parallelism decision.
+//! Dense GEMM on row-major slices through faer, plus our own kernels for the `A^T B` weight-gradient
+//! layout (split-K over [`atb_f32`] for long reductions into small outputs, [`weight_grad_gemm`] for the
+//! deep layers' large outputs), with one explicit parallelism decision and a kernel choice made from the
+//! sizes only.
 
 mod atb;
 mod tall;
@@ -40,10 +42,15 @@ fn use_split_k(m: usize, n: usize, k: usize) -> bool {
 /// True for the f32 weight gradients `X^T dY` that [`weight_grad_gemm`] does faster than faer: many
 /// output rows (input channels) and a reduction (points) of a few thousand, too short for the split-K
 /// path: the deep layers and decoder unaries of the paper network (3072 x 1024 x 9803, 1024 x 2048 x
-/// 3624, 1024 x 256 x 9803: typically 1.2x faer's speed, see `docs/step-speed.md`). Decided by the
-/// sizes only.
+/// 3624, 1024 x 256 x 9803: typically 1.2x faer's speed, see `docs/step-speed.md`), on CPUs with the
+/// AVX-512 tiles. Decided by the sizes (and the CPU) only, never by the thread count.
 fn use_weight_grad_kernel<T: Float>(m: usize, k: usize, ta: bool, tb: bool) -> bool {
-    std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>() && ta && !tb && m >= 1024 && (2048..16384).contains(&k)
+    std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>()
+        && ta
+        && !tb
+        && m >= 1024
+        && (2048..16384).contains(&k)
+        && tiles::has_fast_f32_tiles()
 }
 
 /// `C = alpha op(A) op(B) (+ C)` for row-major `A`, `B`, `C`; see [`Float::gemm`] for the argument meaning.
@@ -222,19 +229,22 @@ mod tests {
     use super::*;
 
     fn naive(m: usize, n: usize, k: usize, a: &[f64], ta: bool, b: &[f64], tb: bool) -> Vec<f64> {
-        let mut c = vec![0.0; m * n];
-        for i in 0..m {
-            for j in 0..n {
-                let mut s = 0.0;
-                for p in 0..k {
-                    let av = if ta { a[p * m + i] } else { a[i * k + p] };
-                    let bv = if tb { b[j * k + p] } else { b[p * n + j] };
-                    s += av * bv;
-                }
-                c[i * n + j] = s;
-            }
-        }
-        c
+        test_support::naive(m, n, k, a, ta, b, tb, None, 1.0)
+    }
+
+    #[test]
+    fn f32_weight_gradients_of_deep_layers_go_to_the_weight_grad_kernel() {
+        let (m, n, k) = (1024, 5, 2048 + 3);
+        assert_eq!(use_weight_grad_kernel::<f32>(m, k, true, false), tiles::has_fast_f32_tiles());
+        assert!(!use_weight_grad_kernel::<f64>(m, k, true, false));
+        let a: Vec<f32> = (0..k * m).map(|i| ((i as f32) * 0.618).sin()).collect();
+        let b: Vec<f32> = (0..k * n).map(|i| ((i as f32) * 0.377).cos()).collect();
+        let mut c = vec![0f32; m * n];
+        gemm(m, n, k, &a, true, &b, false, &mut c, 1.0, false);
+        let mut direct = vec![0f32; m * n];
+        weight_grad_gemm(m, n, k, &a, &b, &mut direct, 1.0, false, gemm_par(m, n, k));
+        assert_eq!(c, direct);
+        test_support::assert_close(&c, &test_support::naive(m, n, k, &a, true, &b, false, None, 1.0), 1e-4, "gemm");
     }
 
     #[test]

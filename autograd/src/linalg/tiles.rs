@@ -249,6 +249,19 @@ mod avx512 {
     }
 }
 
+/// True when the CPU has the fast (AVX-512F) f32 tiles; elsewhere f32 gets the portable tile, slower
+/// than faer, so callers choosing a kernel for speed check this.
+pub(crate) fn has_fast_f32_tiles() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx512f")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
 /// The portable tile, `A` packed or in place.
 pub(crate) fn portable<T: Float>(packed: bool) -> Tile<T> {
     let run: TileFn<T> = if packed { portable_tile::<T, 4, 8, true> } else { portable_tile::<T, 4, 8, false> };
