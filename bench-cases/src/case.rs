@@ -153,6 +153,7 @@ mod tests {
         }
         // autograd: 6 GEMMs, 1 elementwise, 1 softmax, 2 gathers; ops: grid, pyramid, KPConv fwd and
         // fwd+bwd at 2 widths, 6 convolutions, 2 sizes of pool, shuffle and dropout.
-        assert_eq!(ran, (6 + 1 + 1 + 2) + (1 + 1 + 2 + 2 + 6 + 3 * 2));
+        let linear = 3 * crate::autograd_cases::PAPER_LINEAR_SHAPES.len();
+        assert_eq!(ran, (6 + linear + 1 + 1 + 2) + (1 + 1 + 2 + 2 + 6 + 3 * 2));
     }
 }
