@@ -291,6 +291,10 @@ impl TrainConfig {
         // little: 0.465 -> 0.432 and 0.452. The paper preset keeps the paper's losses.
         c.loss.impurity_form = ImpurityForm::Log;
         c.loss.fragmentation = 0.5;
+        // Kept at [1, z] (docs/clustering.md reading 9, docs/simulator.md; simulator v3, 1600 steps, seed 0):
+        // `features = "z_remission"` gave synthetic PQ / RQ_th / car RQ 0.353 / 0.406 / 0.217 against
+        // 0.357 / 0.409 / 0.262, and on the real sample scans mIoU over the classes present 0.415 against
+        // 0.373 but car IoU 0.698 against 0.806 and post-processed car RQ 0.393 against 0.763.
         c
     }
 
