@@ -294,7 +294,8 @@ impl TrainConfig {
         // Kept at [1, z] (docs/clustering.md reading 9, docs/simulator.md; simulator v3, 1600 steps, seed 0):
         // `features = "z_remission"` gave synthetic PQ / RQ_th / car RQ 0.353 / 0.406 / 0.217 against
         // 0.357 / 0.409 / 0.262, and on the real sample scans mIoU over the classes present 0.415 against
-        // 0.373 but car IoU 0.698 against 0.806 and post-processed car RQ 0.393 against 0.763.
+        // 0.373 but car IoU 0.698 against 0.806 and post-processed car RQ 0.393 against 0.763. One seed each,
+        // and the default's seed 1 read car IoU 0.501 and car RQ 0.505: not shown to help, so not adopted.
         c
     }
 
