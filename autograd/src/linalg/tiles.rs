@@ -2,8 +2,7 @@
 //! with a long reduction).
 //!
 //! A tile computes `C[rows, cols] = (C if load_c else 0) + A_tile[rows, kc] panel[kc, width]`, summing
-//! over the reduction in order with one rounding per multiply-add. `A_tile` is read either in place
-//! (row `r` of the tile at `a[r lda ..]`, its steps contiguous) or from a packed panel
+//! over the reduction in order with one rounding per multiply-add. `A_tile` is read from a packed panel
 //! (`a[p MR + r]`, as [`pack_a_panels`] writes it); the panel of `B` is `width` columns wide, zero-padded
 //! past the valid `cols`. Tiles past the valid rows read zeros or real rows but store only `rows` rows.
 
@@ -20,9 +19,8 @@ pub(crate) fn reduction_block<T>(width: usize) -> usize {
     (PANEL_BLOCK_BYTES / (width * std::mem::size_of::<T>())).max(16)
 }
 
-/// A tile: `(kc, a, lda, panel, panel width, c, ldc, rows, cols, load_c)`; `lda` is unused by the
-/// packed-`A` tiles.
-pub(crate) type TileFn<T> = fn(usize, &[T], usize, &[T], usize, &mut [T], usize, usize, usize, bool);
+/// A tile: `(kc, packed a, panel, panel width, c, ldc, rows, cols, load_c)`.
+pub(crate) type TileFn<T> = fn(usize, &[T], &[T], usize, &mut [T], usize, usize, usize, bool);
 
 /// A tile kernel and its shape.
 #[derive(Clone, Copy)]
@@ -35,14 +33,12 @@ pub(crate) struct Tile<T> {
     pub run: TileFn<T>,
 }
 
-/// Packs rows `p0..p0 + kc` and columns `j0..j0 + cols` of `op(B)` (`B` stored `[k, n]`, or `[n, k]`
-/// when `tb`), scaled by `alpha`, into panels `width` wide: `out[(jp kc + p) width + w] = alpha op(B)[p0
-/// + p, j0 + jp width + w]`, zero past `cols`. `out` holds `cols.div_ceil(width) kc width` values.
+/// Packs rows `p0..p0 + kc` and columns `j0..j0 + cols` of a row-major `B [k, n]`, scaled by `alpha`,
+/// into panels `width` wide: `out[(jp kc + p) width + w] = alpha B[p0 + p, j0 + jp width + w]`, zero
+/// past `cols`. `out` holds `cols.div_ceil(width) kc width` values.
 pub(crate) fn pack_b_panels<T: Float>(
     b: &[T],
-    k: usize,
     n: usize,
-    tb: bool,
     alpha: T,
     (p0, kc): (usize, usize),
     (j0, cols): (usize, usize),
@@ -54,26 +50,13 @@ pub(crate) fn pack_b_panels<T: Float>(
     }
     for (jp, panel) in out.chunks_mut(kc * width).take(cols.div_ceil(width)).enumerate() {
         let (c0, valid) = (j0 + jp * width, width.min(cols - jp * width));
-        if tb {
-            // B stored [n, k]: each stored row is a column of op(B), read contiguously.
-            for w in 0..valid {
-                let src = &b[(c0 + w) * k + p0..(c0 + w) * k + p0 + kc];
-                for (p, &v) in src.iter().enumerate() {
-                    panel[p * width + w] = alpha * v;
-                }
+        for p in 0..kc {
+            let src = &b[(p0 + p) * n + c0..(p0 + p) * n + c0 + valid];
+            let dst = &mut panel[p * width..(p + 1) * width];
+            for (d, &v) in dst.iter_mut().zip(src) {
+                *d = alpha * v;
             }
-            for p in 0..kc {
-                panel[p * width + valid..(p + 1) * width].fill(T::ZERO);
-            }
-        } else {
-            for p in 0..kc {
-                let src = &b[(p0 + p) * n + c0..(p0 + p) * n + c0 + valid];
-                let dst = &mut panel[p * width..(p + 1) * width];
-                for (d, &v) in dst.iter_mut().zip(src) {
-                    *d = alpha * v;
-                }
-                dst[valid..].fill(T::ZERO);
-            }
+            dst[valid..].fill(T::ZERO);
         }
     }
 }
@@ -102,10 +85,9 @@ pub(crate) fn pack_a_panels<T: Float>(
 }
 
 /// The portable tile (`MR x NR`, any float type): accumulators in an array LLVM keeps in registers.
-fn portable_tile<T: Float, const MR: usize, const NR: usize, const PACKED: bool>(
+fn portable_tile<T: Float, const MR: usize, const NR: usize>(
     kc: usize,
     a: &[T],
-    lda: usize,
     b: &[T],
     ldb: usize,
     c: &mut [T],
@@ -123,7 +105,7 @@ fn portable_tile<T: Float, const MR: usize, const NR: usize, const PACKED: bool>
     for p in 0..kc {
         let brow: &[T; NR] = b[p * ldb..p * ldb + NR].try_into().expect("panel row");
         for (r, row) in acc.iter_mut().enumerate() {
-            let av = if PACKED { a[p * MR + r] } else { a[r * lda + p] };
+            let av = a[p * MR + r];
             for (x, &bv) in row.iter_mut().zip(brow) {
                 *x = av.mul_add(bv, *x);
             }
@@ -153,10 +135,9 @@ mod avx512 {
 
     /// One tile (see [`super::TileFn`]); `cols` columns valid of the `16 NV`-wide panel.
     #[target_feature(enable = "avx512f")]
-    unsafe fn tile<const MR: usize, const NV: usize, const PACKED: bool>(
+    unsafe fn tile<const MR: usize, const NV: usize>(
         kc: usize,
         a: *const f32,
-        lda: usize,
         b: *const f32,
         ldb: usize,
         c: *mut f32,
@@ -165,8 +146,7 @@ mod avx512 {
         cols: usize,
         load_c: bool,
     ) {
-        // SAFETY (whole body): the caller guarantees the tile's A values (MR rows of kc in place, or
-        // kc x MR packed), kc rows of 16 NV values of the panel from `b`, ldb apart, and `rows` rows of
+        // SAFETY (whole body): the caller guarantees the tile's packed A values (kc x MR), kc rows of 16 NV values of the panel from `b`, ldb apart, and `rows` rows of
         // `cols` values of C from `c`, ldc apart; masked loads and stores touch only those columns.
         unsafe {
             let mask = |v: usize| -> __mmask16 {
@@ -192,7 +172,7 @@ mod avx512 {
                     *x = _mm512_loadu_ps(bp.add(16 * v));
                 }
                 for (r, row) in acc.iter_mut().enumerate() {
-                    let av = _mm512_set1_ps(if PACKED { *a.add(p * MR + r) } else { *a.add(r * lda + p) });
+                    let av = _mm512_set1_ps(*a.add(p * MR + r));
                     for (x, y) in row.iter_mut().zip(bv.iter()) {
                         *x = _mm512_fmadd_ps(av, *y, *x);
                     }
@@ -208,10 +188,9 @@ mod avx512 {
 
     /// The tile as a safe [`super::TileFn`]: bounds are checked on the slices; handed out by
     /// [`tile_for`] only when the CPU has AVX-512F.
-    fn checked<const MR: usize, const NV: usize, const PACKED: bool>(
+    fn checked<const MR: usize, const NV: usize>(
         kc: usize,
         a: &[f32],
-        lda: usize,
         b: &[f32],
         ldb: usize,
         c: &mut [f32],
@@ -220,30 +199,25 @@ mod avx512 {
         cols: usize,
         load_c: bool,
     ) {
-        let a_len = if PACKED { kc * MR } else { (MR - 1) * lda + kc };
-        assert!(kc == 0 || a.len() >= a_len, "tile: A slice too short");
+        assert!(a.len() >= kc * MR, "tile: A slice too short");
         assert!(kc == 0 || b.len() >= (kc - 1) * ldb + 16 * NV, "tile: panel slice too short");
         assert!(rows <= MR && cols <= 16 * NV && (rows == 0 || c.len() >= (rows - 1) * ldc + cols));
         // SAFETY: the slices cover what the tile reads and writes (asserted above), and the CPU has
         // AVX-512F (`tile_for` checked it).
-        unsafe { tile::<MR, NV, PACKED>(kc, a.as_ptr(), lda, b.as_ptr(), ldb, c.as_mut_ptr(), ldc, rows, cols, load_c) }
+        unsafe { tile::<MR, NV>(kc, a.as_ptr(), b.as_ptr(), ldb, c.as_mut_ptr(), ldc, rows, cols, load_c) }
     }
 
-    /// The tile for a product `n` columns wide, `A` packed or in place; `None` without AVX-512F.
-    pub fn tile_for(n: usize, packed: bool) -> Option<super::Tile<f32>> {
+    /// The tile for a product `n` columns wide; `None` without AVX-512F.
+    pub fn tile_for(n: usize) -> Option<super::Tile<f32>> {
         if !std::arch::is_x86_feature_detected!("avx512f") {
             return None;
         }
         let (mr, nv) = shape(n);
-        let run: super::TileFn<f32> = match (nv, packed) {
-            (1, false) => checked::<16, 1, false>,
-            (2, false) => checked::<12, 2, false>,
-            (3, false) => checked::<8, 3, false>,
-            (_, false) => checked::<6, 4, false>,
-            (1, true) => checked::<16, 1, true>,
-            (2, true) => checked::<12, 2, true>,
-            (3, true) => checked::<8, 3, true>,
-            (_, true) => checked::<6, 4, true>,
+        let run: super::TileFn<f32> = match nv {
+            1 => checked::<16, 1>,
+            2 => checked::<12, 2>,
+            3 => checked::<8, 3>,
+            _ => checked::<6, 4>,
         };
         Some(super::Tile { mr, width: 16 * nv, run })
     }
@@ -262,22 +236,21 @@ pub(crate) fn has_fast_f32_tiles() -> bool {
     }
 }
 
-/// The portable tile, `A` packed or in place.
-pub(crate) fn portable<T: Float>(packed: bool) -> Tile<T> {
-    let run: TileFn<T> = if packed { portable_tile::<T, 4, 8, true> } else { portable_tile::<T, 4, 8, false> };
-    Tile { mr: 4, width: 8, run }
+/// The portable tile.
+pub(crate) fn portable<T: Float>() -> Tile<T> {
+    Tile { mr: 4, width: 8, run: portable_tile::<T, 4, 8> }
 }
 
 /// The tile for `T` and a product `n` columns wide: AVX-512 for f32 where the CPU has it, the portable
 /// tile otherwise.
-pub(crate) fn tile_for<T: Float>(n: usize, packed: bool) -> Tile<T> {
+pub(crate) fn tile_for<T: Float>(n: usize) -> Tile<T> {
     #[cfg(target_arch = "x86_64")]
     if std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>() {
-        if let Some(t) = avx512::tile_for(n, packed) {
+        if let Some(t) = avx512::tile_for(n) {
             // SAFETY: T is f32 (same type id), so `Tile<f32>` and `Tile<T>` are one type.
             return unsafe { std::mem::transmute_copy::<Tile<f32>, Tile<T>>(&t) };
         }
     }
     let _ = n;
-    portable(packed)
+    portable()
 }

@@ -25,7 +25,7 @@ const OUT_COLS: usize = 384;
 /// `[k, m]` and `[k, n]` operands.
 fn block<T: Float>(
     tile: Tile<T>,
-    (m, n, k): (usize, usize, usize),
+    (m, n): (usize, usize),
     a: &[T],
     b: &[T],
     alpha: T,
@@ -44,14 +44,14 @@ fn block<T: Float>(
             let kc = kc_max.min(p1 - q0);
             let load_c = accumulate || q0 > p0;
             pack_a_panels(a, m, (q0, kc), (i0, rows), mr, &mut a_pack);
-            pack_b_panels(b, k, n, false, alpha, (q0, kc), (j0, cols), width, &mut b_pack);
+            pack_b_panels(b, n, alpha, (q0, kc), (j0, cols), width, &mut b_pack);
             for jp in 0..cols.div_ceil(width) {
                 let valid = width.min(cols - jp * width);
                 let pb = &b_pack[jp * kc * width..(jp + 1) * kc * width];
                 for t in 0..rows.div_ceil(mr) {
                     let pa = &a_pack[t * kc * mr..(t + 1) * kc * mr];
                     let cb = &mut out[t * mr * n + j0 + jp * width..];
-                    (tile.run)(kc, pa, mr, pb, width, cb, n, mr.min(rows - t * mr), valid, load_c);
+                    (tile.run)(kc, pa, pb, width, cb, n, mr.min(rows - t * mr), valid, load_c);
                 }
             }
         }
@@ -82,12 +82,10 @@ pub fn weight_grad_gemm<T: Float>(
         }
         return;
     }
-    let tile = tile_for::<T>(n, true);
+    let tile = tile_for::<T>(n);
     let run = |(blk, out): (usize, &mut [T])| {
         let rows = out.len() / n;
-        crate::parallel::in_task(|| {
-            block(tile, (m, n, k), a, b, alpha, (blk * OUT_ROWS, rows), (0, k), out, accumulate)
-        })
+        crate::parallel::in_task(|| block(tile, (m, n), a, b, alpha, (blk * OUT_ROWS, rows), (0, k), out, accumulate))
     };
     if parallel && !crate::parallel::is_in_task() {
         use rayon::prelude::*;
