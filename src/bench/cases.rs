@@ -1,4 +1,4 @@
-//! `panoster bench` entries of the shared case list `bench_cases::all_cases` (autograd: matmul,
+//! `panoster bench` entries of the shared case list `bench_cases::all_cases` (autograd: matmul, linear-gemm,
 //! elementwise, softmax, gather; ops: grid subsampling, the pyramid, KPConv, PanosterS's image ops), the
 //! same list the criterion benches `cargo bench -p autograd` and `cargo bench -p ops` run.
 //!
