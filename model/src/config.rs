@@ -65,6 +65,11 @@ pub enum InstanceCoordinates {
     /// Also the layer-0 point's `(x, y, z)` in the network's (augmented) frame divided by
     /// `instance_coordinate_scale` metres.
     Absolute,
+    /// Also the layer-0 point's `(x, y, z)` in the sensor's frame, before the training augmentation, divided
+    /// by `instance_coordinate_scale` metres (the same as `absolute` at inference). Why: the head's ids are a
+    /// partition of space, and in the sensor's frame the road runs along x, so cells along x and across the
+    /// road keep parked cars apart; a random yaw spreads each car over every direction (docs/clustering.md).
+    Sensor,
 }
 
 fn default_instance_coordinate_scale() -> f64 {
@@ -76,7 +81,7 @@ impl InstanceCoordinates {
     pub fn channels(self) -> usize {
         match self {
             InstanceCoordinates::None => 0,
-            InstanceCoordinates::Absolute => 3,
+            InstanceCoordinates::Absolute | InstanceCoordinates::Sensor => 3,
         }
     }
 }

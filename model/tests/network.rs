@@ -273,3 +273,29 @@ fn running_statistics_eval_mode_and_inference_without_a_tape() {
         .to_string()
         .contains("2 layers"));
 }
+
+#[test]
+fn sensor_coordinates_reach_only_the_instance_head() {
+    use model::InstanceCoordinates;
+    let absolute = PanosterConfig { instance_coordinates: InstanceCoordinates::Absolute, ..small_config() };
+    let sensor = PanosterConfig { instance_coordinates: InstanceCoordinates::Sensor, ..small_config() };
+    let (pyr, feats, _) = scene(&absolute, 2500, 4);
+    let feats = feats.cast::<f32>();
+    let (a, s) = (PanosterK::<f32>::new(&absolute, 6).unwrap(), PanosterK::<f32>::new(&sensor, 6).unwrap());
+    let geo = Geometry::<f32>::new(pyr.clone()).unwrap();
+    let run = |net: &PanosterK<f32>, geo: &Geometry<f32>| {
+        let o = net.forward(None, geo, &feats, Mode::Eval).unwrap();
+        (o.sem_logits.value().clone(), o.inst_logits.value().clone())
+    };
+    // Without augmentation the two frames are one: the same seed gives the same logits.
+    assert_eq!(run(&a, &geo), run(&s, &geo));
+    // Sensor-frame points 3 m away: only `sensor`'s instance logits move, its semantics do not.
+    let moved: Vec<[f32; 3]> = pyr.points[0].iter().map(|p| [p[0] + 3.0, p[1], p[2]]).collect();
+    let told = geo.clone().with_sensor_points(&moved).unwrap();
+    assert_eq!(run(&a, &told), run(&a, &geo), "absolute reads the network's frame");
+    let (sem, inst) = run(&s, &told);
+    assert_eq!(sem, run(&s, &geo).0);
+    let before = run(&s, &geo).1;
+    let moved_most = inst.data().iter().zip(before.data()).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max);
+    assert!(moved_most > 1e-3, "sensor reads the sensor frame ({moved_most})");
+}

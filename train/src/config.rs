@@ -84,6 +84,10 @@ pub struct DataConfig {
     pub prefetch: usize,
 }
 
+fn full_turn_deg() -> f64 {
+    180.0
+}
+
 /// Augmentation of the training coordinates (KPConv: vertical rotation, scale 0.8-1.2 per axis, x flip,
 /// noise 1 mm, remission dropped with probability 0.2).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -91,8 +95,12 @@ pub struct DataConfig {
 pub struct AugmentConfig {
     /// Master switch.
     pub enabled: bool,
-    /// Random rotation about z, uniform over the full turn.
+    /// Random rotation about z, uniform over the full turn (or over +-`rotate_max_deg`).
     pub rotate: bool,
+    /// With `rotate`: the largest rotation, degrees (180, KPConv's full turn, by default). Absent from
+    /// configs saved before it: they read as 180.
+    #[serde(default = "full_turn_deg")]
+    pub rotate_max_deg: f64,
     /// Smallest per-axis scale factor.
     pub scale_min: f64,
     /// Largest per-axis scale factor.
@@ -214,6 +222,7 @@ impl TrainConfig {
             augment: AugmentConfig {
                 enabled: true,
                 rotate: true,
+                rotate_max_deg: full_turn_deg(),
                 scale_min: 0.8,
                 scale_max: 1.2,
                 flip_x: 0.5,
@@ -439,6 +448,12 @@ impl TrainConfig {
                 format!("= {}/{} must satisfy 0 < min <= max", a.scale_min, a.scale_max),
             ));
         }
+        if !(a.rotate_max_deg > 0.0 && a.rotate_max_deg <= 180.0) {
+            return Err(TrainError::config(
+                "augment.rotate_max_deg",
+                format!("= {} must be in (0, 180] degrees", a.rotate_max_deg),
+            ));
+        }
         for (name, p) in [("augment.flip_x", a.flip_x), ("augment.remission_drop", a.remission_drop)] {
             if !(0.0..=1.0).contains(&p) {
                 return Err(TrainError::config(name, format!("= {p} is a probability and must be in [0, 1]")));
@@ -528,6 +543,8 @@ mod tests {
         assert!(e.contains("my.toml") && e.contains("learning_rate"), "{e}");
         let e = TrainConfig::resolve(None, Some(("[augment]\nflip_x = 2.0\n", p))).unwrap_err().to_string();
         assert!(e.contains("flip_x"), "{e}");
+        let e = TrainConfig::resolve(None, Some(("[augment]\nrotate_max_deg = 0\n", p))).unwrap_err().to_string();
+        assert!(e.contains("augment.rotate_max_deg") && e.contains("(0, 180]"), "{e}");
         assert!(TrainConfig::resolve(Some("huge"), None).unwrap_err().to_string().contains("huge"));
         // The keys a user writes reach the model crate's types; derived sizes are not keys.
         let c =

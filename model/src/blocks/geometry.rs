@@ -25,6 +25,8 @@ pub struct Geometry<T: Float> {
     neighbors: Vec<Arc<NeighborList>>,
     pools: Vec<Arc<NeighborList>>,
     upsamples: Vec<Arc<NeighborList>>,
+    /// The layer-0 points in the sensor's frame when the pyramid was built on augmented ones.
+    sensor_points: Option<Arc<[[T; 3]]>>,
 }
 
 impl<T: Float> Geometry<T> {
@@ -50,7 +52,31 @@ impl<T: Float> Geometry<T> {
             neighbors: arcs(pyramid.neighbors),
             pools: arcs(pyramid.pools),
             upsamples: arcs(pyramid.upsamples),
+            sensor_points: None,
         })
+    }
+
+    /// The same geometry, told where its layer-0 points were before augmentation (`sensor[i]` is point i of
+    /// layer 0 in the sensor's frame). Errors when the counts differ.
+    pub fn with_sensor_points(mut self, sensor: &[[f32; 3]]) -> Result<Self> {
+        let n0 = self.layer_len(0)?;
+        if sensor.len() != n0 {
+            return Err(Error::new(
+                "Geometry",
+                format!("{} sensor-frame points for {n0} layer-0 points", sensor.len()),
+            ));
+        }
+        self.sensor_points = Some(sensor.iter().map(|q| q.map(|v| T::from_f64(v as f64))).collect());
+        Ok(self)
+    }
+
+    /// The layer-0 points in the sensor's frame: those given to [`Self::with_sensor_points`], else layer 0
+    /// itself (a pyramid built on unaugmented points is in the sensor's frame).
+    pub fn sensor_points(&self) -> Result<&[[T; 3]]> {
+        match &self.sensor_points {
+            Some(p) => Ok(p),
+            None => self.points(0),
+        }
     }
 
     /// Number of point layers.
@@ -189,5 +215,13 @@ mod tests {
         let mut cut = pyr.clone();
         cut.pools.clear();
         assert!(Geometry::<f32>::new(cut).unwrap_err().to_string().contains("0 pool"));
+        // Sensor-frame points: layer 0 itself until given, then the given ones; a wrong count is an error.
+        assert_eq!(geo.sensor_points().unwrap(), geo.points(0).unwrap());
+        let moved: Vec<[f32; 3]> = pyr.points[0].iter().map(|p| [p[0] + 1.0, p[1], p[2]]).collect();
+        let with = geo.clone().with_sensor_points(&moved).unwrap();
+        assert_eq!(with.sensor_points().unwrap(), &moved[..]);
+        assert_eq!(with.points(0).unwrap(), geo.points(0).unwrap());
+        let e = geo.with_sensor_points(&moved[1..]).unwrap_err().to_string();
+        assert!(e.contains(&format!("{} sensor-frame points for {n0}", n0 - 1)), "{e}");
     }
 }

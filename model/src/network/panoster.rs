@@ -151,6 +151,10 @@ impl<T: Float> PanosterK<T> {
                 let xyz = scaled_coordinates::<T>(geo.points(0)?, self.cfg.instance_coordinate_scale)?;
                 concat(&[&sem_skip, &inst, &Var::constant(xyz)], 1)?
             }
+            InstanceCoordinates::Sensor => {
+                let xyz = scaled_coordinates::<T>(geo.sensor_points()?, self.cfg.instance_coordinate_scale)?;
+                concat(&[&sem_skip, &inst, &Var::constant(xyz)], 1)?
+            }
         };
         let inst_logits = self.inst_head.forward(&ctx, &head_in)?;
         Ok((sem_logits, inst_logits, ctx.into_updates()))

@@ -17,7 +17,12 @@ pub struct AugmentDraw {
 
 /// Draws the augmentation parameters of one scan.
 pub fn draw(cfg: &AugmentConfig, rng: &mut impl Rng) -> AugmentDraw {
-    let angle = if cfg.rotate { rng.random_range(0.0..std::f64::consts::TAU) } else { 0.0 };
+    let angle = match (cfg.rotate, cfg.rotate_max_deg) {
+        (false, _) => 0.0,
+        // The full turn draws as it always did, so runs from before the limit keep their bits.
+        (true, m) if m >= 180.0 => rng.random_range(0.0..std::f64::consts::TAU),
+        (true, m) => rng.random_range(-m.to_radians()..m.to_radians()),
+    };
     let mut scale = [1.0; 3];
     for s in &mut scale {
         *s = if cfg.scale_max > cfg.scale_min { rng.random_range(cfg.scale_min..cfg.scale_max) } else { cfg.scale_min };
@@ -73,6 +78,11 @@ mod tests {
             flips += (d.scale[0] < 0.0) as usize;
         }
         assert!((150..250).contains(&flips), "{flips} flips of 400");
+        // A limited rotation stays within +-limit and uses both signs.
+        let limited = AugmentConfig { rotate_max_deg: 30.0, ..cfg.clone() };
+        let angles: Vec<f64> = (0..200).map(|_| draw(&limited, &mut rng).angle.to_degrees()).collect();
+        assert!(angles.iter().all(|a| a.abs() <= 30.0), "{angles:?}");
+        assert!(angles.iter().any(|&a| a < -20.0) && angles.iter().any(|&a| a > 20.0));
         // A quarter turn then scale (2, 3, 4), no noise: (1, 0, 1) -> (0, 1, 1) -> (0, 3, 4).
         let d = AugmentDraw { angle: std::f64::consts::FRAC_PI_2, scale: [2.0, 3.0, 4.0], drop_remission: false };
         let out = augment_points(&[[1.0, 0.0, 1.0]], &d, 0.0, &mut rng);

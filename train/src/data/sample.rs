@@ -80,12 +80,12 @@ pub fn build_sample(
     if p.is_empty() {
         return Err(TrainError::invalid(what, "no point left after subsampling"));
     }
-    let (net_points, drop_remission) = match augment {
+    let (net_points, drop_remission, augmented) = match augment {
         Some((cfg, rng)) if cfg.enabled => {
             let d = draw(cfg, rng);
-            (augment_points(&p.points, &d, cfg.noise_sigma, rng), d.drop_remission)
+            (augment_points(&p.points, &d, cfg.noise_sigma, rng), d.drop_remission, true)
         }
-        _ => (p.points.clone(), false),
+        _ => (p.points.clone(), false, false),
     };
     let n = p.len();
     let dim = features.dim();
@@ -101,7 +101,11 @@ pub fn build_sample(
     }
     let features = Tensor::new(f, &[n, dim]).context(what.as_str())?;
     let pyramid = ops::Pyramid::build(net_points, pyramid_cfg).context(what.as_str())?;
-    let geometry = model::Geometry::new(pyramid).context(what.as_str())?;
+    let mut geometry = model::Geometry::new(pyramid).context(what.as_str())?;
+    if augmented {
+        // The pyramid keeps layer 0 in the order of its input, so point i is `p.points[i]` before augmentation.
+        geometry = geometry.with_sensor_points(&p.points).context(what.as_str())?;
+    }
     let (train_ids, instance_ids, unknown_ids) = targets_of_labels(&p.labels);
     Ok(Sample {
         sequence,
@@ -145,6 +149,7 @@ mod tests {
         assert_eq!(&s.features.data()[..3], &[1.0, 0.5, if s.features.data()[2] == 0.0 { 0.0 } else { 0.25 }]);
         assert_eq!(s.sensor_points, pts);
         assert_ne!(s.geometry.points(0).unwrap(), pts, "training coordinates are augmented");
+        assert_eq!(s.geometry.sensor_points().unwrap(), pts, "the sensor frame is kept beside them");
         assert_eq!(s.train_ids, vec![9; 400]);
         let plain = build_sample(p, (8, 3), Features::Z, None, &pc).unwrap();
         assert_eq!(plain.geometry.points(0).unwrap(), pts);
