@@ -41,6 +41,11 @@ pub struct PanosterConfig {
     /// Metres per unit of the coordinates fed to the instance head with `absolute` (10).
     #[serde(default = "default_instance_coordinate_scale")]
     pub instance_coordinate_scale: f64,
+    /// With coordinates: also `sin` and `cos` of `pi 2^k c` for each scaled coordinate c and k in
+    /// 0..octaves (periods of 2, 1, 0.5, ... scale units), so that a small head can cut space into cells a
+    /// few metres wide (beyond the paper; 0 = the plain coordinates). Absent from older configs: 0.
+    #[serde(default)]
+    pub instance_coordinate_octaves: usize,
     /// Grid size of layer 0, metres; layer l has `first_dl * 2^l` (must match the pyramid).
     pub first_dl: f64,
     /// Conv radius in grid cells (2.5): the kernel points of layer l sit at mean `0.66 * conv_radius * dl_l`.
@@ -102,6 +107,7 @@ impl PanosterConfig {
             detach_semantic_skip: true,
             instance_coordinates: InstanceCoordinates::None,
             instance_coordinate_scale: default_instance_coordinate_scale(),
+            instance_coordinate_octaves: 0,
             first_dl: 0.06,
             conv_radius: 2.5,
             kp_extent: 1.2,
@@ -207,6 +213,9 @@ impl PanosterConfig {
         if self.instance_coordinates == InstanceCoordinates::Absolute && !(scale.is_finite() && scale > 0.0) {
             return err(format!("instance_coordinate_scale = {scale} must be positive and finite"));
         }
+        if self.instance_coordinate_octaves > 16 {
+            return err(format!("instance_coordinate_octaves = {} (at most 16)", self.instance_coordinate_octaves));
+        }
         Ok(())
     }
 
@@ -287,7 +296,8 @@ impl PanosterConfig {
 
     /// Input channels of the instance head: both decoders' outputs and the coordinates, if any.
     pub fn instance_head_in_dim(&self) -> usize {
-        2 * self.decoder_out_dim() + self.instance_coordinates.channels()
+        let c = self.instance_coordinates.channels();
+        2 * self.decoder_out_dim() + c + 2 * c * self.instance_coordinate_octaves
     }
 }
 

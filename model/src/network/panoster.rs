@@ -33,11 +33,23 @@ fn unit_disposition(k: usize) -> Result<Vec<[f64; 3]>> {
     Ok(d)
 }
 
-/// Points `[N, 3]` divided by `scale` (the instance head's coordinate input).
-fn scaled_coordinates<T: Float>(points: &[[T; 3]], scale: f64) -> Result<Tensor<T>> {
+/// The instance head's coordinate input `[N, 3 + 6 octaves]`: each point divided by `scale`, then
+/// `sin(pi 2^k c), cos(pi 2^k c)` of each scaled coordinate c for k in 0..octaves.
+fn scaled_coordinates<T: Float>(points: &[[T; 3]], scale: f64, octaves: usize) -> Result<Tensor<T>> {
     let inv = 1.0 / scale;
-    let data = points.iter().flat_map(|p| p.map(|v| T::from_f64(v.to_f64() * inv))).collect();
-    Tensor::new(data, &[points.len(), 3])
+    let mut data = Vec::with_capacity(points.len() * 3 * (1 + 2 * octaves));
+    for p in points {
+        let c = p.map(|v| v.to_f64() * inv);
+        data.extend(c.iter().map(|&v| T::from_f64(v)));
+        for k in 0..octaves {
+            let f = std::f64::consts::PI * (1u64 << k) as f64;
+            for v in c {
+                let (s, co) = (f * v).sin_cos();
+                data.extend([T::from_f64(s), T::from_f64(co)]);
+            }
+        }
+    }
+    Tensor::new(data, &[points.len(), 3 * (1 + 2 * octaves)])
 }
 
 /// PanosterK: shared encoder, semantic and instance decoders, semantic and instance heads.
@@ -145,14 +157,15 @@ impl<T: Float> PanosterK<T> {
         let sem_logits = self.sem_head.forward(&ctx, &sem)?;
         // The paper's dashed line: instance losses do not train the semantic decoder through this skip.
         let sem_skip = if self.cfg.detach_semantic_skip { sem.detach() } else { sem };
+        let (scale, octaves) = (self.cfg.instance_coordinate_scale, self.cfg.instance_coordinate_octaves);
         let head_in = match self.cfg.instance_coordinates {
             InstanceCoordinates::None => concat(&[&sem_skip, &inst], 1)?,
             InstanceCoordinates::Absolute => {
-                let xyz = scaled_coordinates::<T>(geo.points(0)?, self.cfg.instance_coordinate_scale)?;
+                let xyz = scaled_coordinates::<T>(geo.points(0)?, scale, octaves)?;
                 concat(&[&sem_skip, &inst, &Var::constant(xyz)], 1)?
             }
             InstanceCoordinates::Sensor => {
-                let xyz = scaled_coordinates::<T>(geo.sensor_points()?, self.cfg.instance_coordinate_scale)?;
+                let xyz = scaled_coordinates::<T>(geo.sensor_points()?, scale, octaves)?;
                 concat(&[&sem_skip, &inst, &Var::constant(xyz)], 1)?
             }
         };
@@ -168,5 +181,21 @@ impl<T: Float> Network<T> for PanosterK<T> {
 
     fn params_mut(&mut self) -> &mut ParamStore<T> {
         &mut self.store
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::scaled_coordinates;
+
+    #[test]
+    fn coordinate_octaves_are_sines_and_cosines_of_the_scaled_point() {
+        let t = scaled_coordinates::<f64>(&[[5.0, -2.5, 0.0]], 10.0, 2).unwrap();
+        assert_eq!(t.shape(), &[1, 15]);
+        let want = [0.5, -0.25, 0.0, 1.0, 0.0, -(0.5f64.sqrt()), 0.5f64.sqrt(), 0.0, 1.0, 0.0, -1.0, -1.0, 0.0, 0.0, 1.0];
+        for (i, (g, w)) in t.data().iter().zip(want).enumerate() {
+            assert!((g - w).abs() < 1e-12, "channel {i}: {g} against {w}");
+        }
+        assert_eq!(scaled_coordinates::<f64>(&[[5.0, -2.5, 0.0]], 10.0, 0).unwrap().data(), &[0.5, -0.25, 0.0]);
     }
 }
