@@ -117,7 +117,7 @@ impl PanosterConfig {
 
     /// A small network for quick runs on 2 cores, the network of `panoster train --preset tiny`: the same
     /// 5-layer structure with one `resnetb` per layer, 16 channels at layer 0 (256 at layer 4) and
-    /// 32-channel heads, 328,783 parameters. A small budget takes a coarser first grid rather than a random
+    /// 32-channel heads, 329,359 parameters. A small budget takes a coarser first grid rather than a random
     /// subset, which would thin the neighbourhoods (docs/decisions.md item 9):
     /// dl_0 = 0.2 m gives about 21k points per 50 m synthetic scan. Beyond the paper, the instance head also
     /// sees each point's coordinates (/ 10 m): in the 1,600-step run it lifted RQ_th and car RQ without
@@ -129,6 +129,10 @@ impl PanosterConfig {
             head_features: 32,
             first_dl: 0.2,
             instance_coordinates: InstanceCoordinates::Absolute,
+            // Coordinates at periods of 20, 10 and 5 m besides the plain ones (docs/clustering.md reading 10;
+            // with `augment.rotate = false`, simulator v3, 1600 steps, seeds 0 / 1, no post: PQ 0.424 / 0.474 ->
+            // 0.484 / 0.454, car RQ 0.403 / 0.317 -> 0.436 / 0.609).
+            instance_coordinate_octaves: 3,
             ..Self::paper()
         }
     }

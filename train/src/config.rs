@@ -300,6 +300,17 @@ impl TrainConfig {
         // little: 0.465 -> 0.432 and 0.452. The paper preset keeps the paper's losses.
         c.loss.impurity_form = ImpurityForm::Log;
         c.loss.fragmentation = 0.5;
+        // No random yaw (beyond KPConv's recipe; docs/clustering.md reading 10). The instance head's ids are
+        // a partition of space, the same in every scan; in the sensor's frame the street runs along x, and a
+        // fixed partition of 50-70 cells could keep 88-91% of the synthetic validation objects alone, against
+        // 56-58% under a random yaw. Measured on simulator v3, 1600 steps, no post, seeds 0 / 1: PQ 0.357 /
+        // 0.345 -> 0.424 / 0.474, RQ_th 0.409 / 0.413 -> 0.419 / 0.607, car RQ 0.262 / 0.197 -> 0.403 / 0.317,
+        // mIoU 0.488 / 0.452 -> 0.553 / 0.521, post PQ 0.461 / 0.415 -> 0.545 / 0.544; with the coordinate
+        // octaves of `PanosterConfig::tiny` PQ 0.484 / 0.454, RQ_th 0.571 / 0.517, car RQ 0.436 / 0.609, post
+        // PQ 0.550 / 0.523. On the three real sample scans (a junction with a diagonal street) the
+        // post-processed car RQ fell from 0.763 / 0.505 to 0.535 / 0.500 and mIoU over the classes present
+        // rose from 0.373 / 0.352 to 0.370 / 0.409.
+        c.augment.rotate = false;
         // Kept at [1, z] (docs/clustering.md reading 9, docs/simulator.md; simulator v3, 1600 steps, seed 0):
         // `features = "z_remission"` gave synthetic PQ / RQ_th / car RQ 0.353 / 0.406 / 0.217 against
         // 0.357 / 0.409 / 0.262, and on the real sample scans mIoU over the classes present 0.415 against
@@ -526,7 +537,7 @@ mod tests {
             assert_eq!(TrainConfig::from_toml(&text, Path::new("x.toml")).unwrap(), c);
         }
         assert_eq!(TrainConfig::paper().model.parameter_count(), 22_562_767);
-        assert_eq!(TrainConfig::tiny().model.parameter_count(), 328_783);
+        assert_eq!(TrainConfig::tiny().model.parameter_count(), 329_359);
     }
 
     #[test]
