@@ -14,7 +14,8 @@
 //!   pooled total seen (at least 256 MiB), free blocks of other classes are unmapped first, largest first.
 //! - Results cannot depend on it: it only decides where a buffer lives; `alloc_zeroed` still zeroes.
 //!
-//! Small blocks, over-aligned blocks and non-Unix targets go to the system allocator unchanged.
+//! Small blocks, blocks over [`MAX_POOLED_BYTES`], over-aligned blocks and non-Unix targets go to the system
+//! allocator unchanged.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -22,6 +23,10 @@ use std::sync::Mutex;
 
 /// Smallest request served by the pool; smaller ones go to the system allocator.
 pub const MIN_POOLED_BYTES: usize = 1 << 20;
+/// Largest request served by the pool. Larger ones are rare scratch reservations (faer's GEMM keeps one of
+/// twice the L3 size per thread, 960 MiB on a host that reports 480 MiB of L3, almost all untouched): pooled,
+/// they counted as live and loosened the budget by more than their size; the system allocator maps them.
+pub const MAX_POOLED_BYTES: usize = 256 << 20;
 const SUBCLASSES: usize = 8;
 const CLASSES: usize = 64 * SUBCLASSES;
 const PAGE: usize = 4096;
@@ -45,6 +50,8 @@ pub struct PoolStats {
     pub peak_live_bytes: usize,
     /// Free blocks unmapped to keep the mapped total within budget.
     pub evictions: u64,
+    /// Bytes of pooled blocks in use now (class sizes, so including the rounding).
+    pub live_bytes: usize,
 }
 
 struct Pool {
@@ -58,12 +65,13 @@ static POOL: Mutex<Pool> = Mutex::new(Pool { heads: [0; CLASSES], live: 0, stats
 static CACHING: AtomicBool = AtomicBool::new(true);
 
 const fn empty_stats() -> PoolStats {
-    PoolStats { misses: 0, hits: 0, mapped_bytes: 0, free_bytes: 0, peak_live_bytes: 0, evictions: 0 }
+    PoolStats { misses: 0, hits: 0, mapped_bytes: 0, free_bytes: 0, peak_live_bytes: 0, evictions: 0, live_bytes: 0 }
 }
 
 /// The pool's counters now.
 pub fn pool_stats() -> PoolStats {
-    lock().stats
+    let p = lock();
+    PoolStats { live_bytes: p.live, ..p.stats }
 }
 
 /// Turns the reuse of freed blocks on (the default) or off; off, every large block is mapped fresh and
@@ -93,7 +101,7 @@ fn class_of(size: usize) -> (usize, usize) {
 }
 
 fn pooled(layout: &Layout) -> bool {
-    cfg!(unix) && layout.size() >= MIN_POOLED_BYTES && layout.align() <= PAGE
+    cfg!(unix) && (MIN_POOLED_BYTES..=MAX_POOLED_BYTES).contains(&layout.size()) && layout.align() <= PAGE
 }
 
 fn class_size(class: usize) -> usize {

@@ -1,5 +1,6 @@
 //! `unary(in, out)`: Linear without bias + batch norm (+ leaky ReLU 0.1), KPConv's 1x1 layer.
 
+use crate::nn::linear::RebuildInput;
 use crate::nn::{BatchNorm, Context, Linear, LEAKY_SLOPE};
 use crate::params::ParamStore;
 use autograd::{Float, Result, Var};
@@ -37,5 +38,16 @@ impl Unary {
     pub fn forward<T: Float>(&self, ctx: &Context<T>, x: &Var<T>) -> Result<Var<T>> {
         let slope = self.activation.then_some(LEAKY_SLOPE);
         self.bn.forward_act(ctx, &self.linear.forward(ctx, x)?, slope)
+    }
+
+    /// [`Unary::forward`] whose linear rebuilds `x` for its backward with `rebuild` instead of keeping it.
+    pub fn forward_rebuilding<T: Float>(
+        &self,
+        ctx: &Context<T>,
+        x: &Var<T>,
+        rebuild: RebuildInput<T>,
+    ) -> Result<Var<T>> {
+        let slope = self.activation.then_some(LEAKY_SLOPE);
+        self.bn.forward_act(ctx, &self.linear.forward_rebuilding(ctx, x, rebuild)?, slope)
     }
 }

@@ -37,8 +37,18 @@ impl Decoder {
     pub fn forward<T: Float>(&self, ctx: &Context<T>, geo: &Geometry<T>, enc: &Encoded<T>) -> Result<Var<T>> {
         let mut h = enc.features.clone();
         for (l, unary) in &self.steps {
-            let up = geo.upsample(*l, &h)?;
-            h = unary.forward(ctx, &concat(&[&up, &enc.skips[*l]], 1)?)?;
+            let skip = &enc.skips[*l];
+            let x = concat(&[&geo.upsample(*l, &h)?, skip], 1)?;
+            // The concat is the largest tensor of each step (up to 144 MB) and only the unary's weight
+            // gradient reads it; `h` and the skip are kept by other ops' backwards anyway, so the backward
+            // makes the concat again from them instead of holding it for the whole step.
+            let (coarse, fine, geo, layer) = (h.value().clone(), skip.value().clone(), geo.clone(), *l);
+            let rebuild = Box::new(move || {
+                let up = geo.upsample(layer, &Var::constant(coarse.clone())).expect("upsampled in the forward");
+                let x = concat(&[&up, &Var::constant(fine.clone())], 1).expect("concatenated in the forward");
+                x.value().clone()
+            });
+            h = unary.forward_rebuilding(ctx, &x, rebuild)?;
         }
         Ok(h)
     }

@@ -192,7 +192,8 @@ mod tests {
     fn coordinate_octaves_are_sines_and_cosines_of_the_scaled_point() {
         let t = scaled_coordinates::<f64>(&[[5.0, -2.5, 0.0]], 10.0, 2).unwrap();
         assert_eq!(t.shape(), &[1, 15]);
-        let want = [0.5, -0.25, 0.0, 1.0, 0.0, -(0.5f64.sqrt()), 0.5f64.sqrt(), 0.0, 1.0, 0.0, -1.0, -1.0, 0.0, 0.0, 1.0];
+        let want =
+            [0.5, -0.25, 0.0, 1.0, 0.0, -(0.5f64.sqrt()), 0.5f64.sqrt(), 0.0, 1.0, 0.0, -1.0, -1.0, 0.0, 0.0, 1.0];
         for (i, (g, w)) in t.data().iter().zip(want).enumerate() {
             assert!((g - w).abs() < 1e-12, "channel {i}: {g} against {w}");
         }

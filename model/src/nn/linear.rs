@@ -58,11 +58,52 @@ impl Linear {
         }
         linear(x, ctx.param(self.weight), self.bias.map(|b| ctx.param(b)))
     }
+
+    /// [`Linear::forward`] whose backward rebuilds `x` with `rebuild` (see [`linear_rebuilding_input`]).
+    pub fn forward_rebuilding<T: Float>(
+        &self,
+        ctx: &Context<T>,
+        x: &Var<T>,
+        rebuild: RebuildInput<T>,
+    ) -> Result<Var<T>> {
+        if !matches!(x.shape(), [_, c] if *c == self.in_dim) {
+            return Err(Error::new(
+                format!("linear {}", self.name),
+                format!("input of shape {:?}, expected [N, {}]", x.shape(), self.in_dim),
+            ));
+        }
+        linear_rebuilding_input(x, ctx.param(self.weight), self.bias.map(|b| ctx.param(b)), rebuild)
+    }
 }
 
 /// `x [N, in] @ w [in, out] (+ b [out])` as one tape op: the GEMMs of forward and backward are followed
 /// by a bias broadcast, and the bias gradient is a column sum.
 pub fn linear<T: Float>(x: &Var<T>, w: &Var<T>, b: Option<&Var<T>>) -> Result<Var<T>> {
+    linear_saving(x, w, b, None)
+}
+
+/// How a backward gets the input `X` that `dW = X^T dY` needs: rebuilt by a closure instead of kept.
+pub type RebuildInput<T> = Box<dyn Fn() -> Tensor<T>>;
+
+/// [`linear`] whose backward calls `rebuild` for the input instead of keeping it alive from the forward to
+/// the backward: for an input that is cheap to make again from tensors the tape keeps anyway (the
+/// decoder's `[upsampled, skip]` concat), so it is not held for the whole step (issue 14, the memory
+/// half). `rebuild` must return exactly `x`'s value: the gradients are then the same bits as [`linear`]'s.
+pub fn linear_rebuilding_input<T: Float>(
+    x: &Var<T>,
+    w: &Var<T>,
+    b: Option<&Var<T>>,
+    rebuild: RebuildInput<T>,
+) -> Result<Var<T>> {
+    linear_saving(x, w, b, Some(rebuild))
+}
+
+fn linear_saving<T: Float>(
+    x: &Var<T>,
+    w: &Var<T>,
+    b: Option<&Var<T>>,
+    rebuild: Option<RebuildInput<T>>,
+) -> Result<Var<T>> {
     const OP: &str = "linear";
     let (n, i, o) = match (x.shape(), w.shape()) {
         ([n, i], [i2, o]) if i == i2 => (*n, *i, *o),
@@ -88,7 +129,15 @@ pub fn linear<T: Float>(x: &Var<T>, w: &Var<T>, b: Option<&Var<T>>) -> Result<Va
     };
     record_with(OP, &inputs, y, |_| {
         // Save each operand only if the other one needs a gradient.
-        let xv = w.requires_grad().then(|| x.value().clone());
+        let x_shape = x.shape().to_vec();
+        let xv = match (w.requires_grad(), rebuild) {
+            (false, _) => None,
+            (true, None) => {
+                let kept = x.value().clone();
+                Some(Box::new(move || kept.clone()) as RebuildInput<T>)
+            }
+            (true, Some(r)) => Some(r),
+        };
         let wv = x.requires_grad().then(|| w.value().clone());
         move |g, needs| {
             let gd = g.data();
@@ -101,8 +150,10 @@ pub fn linear<T: Float>(x: &Var<T>, w: &Var<T>, b: Option<&Var<T>>) -> Result<Va
             });
             let dw = needs[1].then(|| {
                 section("linear dW", || {
+                    let xt = xv.as_ref().expect("saved")();
+                    assert_eq!(xt.shape(), x_shape.as_slice(), "linear: the rebuilt input differs in shape");
                     let mut d = vec![T::ZERO; i * o];
-                    gemm(i, o, n, xv.as_ref().expect("saved").data(), true, gd, false, &mut d, T::ONE, false);
+                    gemm(i, o, n, xt.data(), true, gd, false, &mut d, T::ONE, false);
                     Tensor::new(d, &[i, o]).expect("shape")
                 })
             });
@@ -149,6 +200,37 @@ mod tests {
             })
             .unwrap();
         }
+    }
+
+    #[test]
+    fn rebuilding_the_input_gives_the_same_gradients_and_keeps_nothing() {
+        // Gradient check of the rebuilding variant (the rebuild reads the leaf's value as the forward saw it).
+        let inputs = vec![uniform(&[9, 4], -1.0, 1.0, 5), uniform(&[4, 3], -1.0, 1.0, 6), uniform(&[3], -1.0, 1.0, 7)];
+        check_op!("linear_rebuilding_input", inputs, |v| {
+            let kept = v[0].value().clone();
+            linear_rebuilding_input(&v[0], &v[1], Some(&v[2]), Box::new(move || kept.clone()))
+        })
+        .unwrap();
+        // The same bits as `linear` in f32, and the tape holds no reference to the input's storage.
+        let grads = |rebuild: bool| {
+            let tape = autograd::Tape::<f32>::new();
+            let x = tape.leaf(uniform(&[300, 40], -1.0, 1.0, 8).cast::<f32>());
+            let w = tape.leaf(uniform(&[40, 24], -1.0, 1.0, 9).cast::<f32>());
+            let y = if rebuild {
+                let copy = Tensor::new(x.value().data().to_vec(), x.shape()).unwrap();
+                linear_rebuilding_input(&x, &w, None, Box::new(move || copy.clone())).unwrap()
+            } else {
+                linear(&x, &w, None).unwrap()
+            };
+            let kept_by_tape = !x.value().is_unique();
+            let g = tape.backward(&y.mul(&y).unwrap().sum()).unwrap();
+            (g.get(&x).unwrap().clone(), g.get(&w).unwrap().clone(), kept_by_tape)
+        };
+        let (kept, rebuilt) = (grads(false), grads(true));
+        assert!(kept.2, "plain linear keeps its input for dW");
+        assert!(!rebuilt.2, "the rebuilding linear must not keep its input");
+        assert_eq!(kept.0, rebuilt.0);
+        assert_eq!(kept.1, rebuilt.1);
     }
 
     #[test]
