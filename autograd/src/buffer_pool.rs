@@ -262,6 +262,27 @@ mod tests {
     use super::*;
 
     #[test]
+    fn only_requests_up_to_the_largest_pooled_size_count_as_pooled() {
+        // The only test of this binary that calls the pool, so the counters move by its requests alone.
+        let sizes = [(2 << 20, true), (MAX_POOLED_BYTES, true), (MAX_POOLED_BYTES + 1, false), (960 << 20, false)];
+        for (size, counted) in sizes {
+            let layout = Layout::from_size_align(size, 64).unwrap();
+            let before = pool_stats().live_bytes;
+            // SAFETY: a non-zero layout; the block is written at both ends and freed with the same layout.
+            unsafe {
+                let p = PooledAlloc.alloc(layout);
+                assert!(!p.is_null());
+                *p = 1;
+                *p.add(size - 1) = 2;
+                let live = pool_stats().live_bytes - before;
+                assert_eq!(live >= size, counted, "{size} bytes: {live} pooled bytes live");
+                PooledAlloc.dealloc(p, layout);
+            }
+            assert_eq!(pool_stats().live_bytes, before);
+        }
+    }
+
+    #[test]
     fn classes_cover_every_size_with_at_most_an_eighth_wasted() {
         let mut last = (0, 0);
         for size in (MIN_POOLED_BYTES..MIN_POOLED_BYTES * 9).step_by(4093).chain([1 << 30, (1 << 30) + 1]) {
