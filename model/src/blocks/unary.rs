@@ -36,16 +36,15 @@ impl Unary {
 
     /// `x [N, in] -> [N, out]`.
     pub fn forward<T: Float>(&self, ctx: &Context<T>, x: &Var<T>) -> Result<Var<T>> {
-        let slope = self.activation.then_some(LEAKY_SLOPE);
-        self.bn.forward_act(ctx, &self.linear.forward(ctx, x)?, slope)
+        self.forward_rebuilding(ctx, x, None)
     }
 
-    /// [`Unary::forward`] whose linear rebuilds `x` for its backward with `rebuild` instead of keeping it.
+    /// [`Unary::forward`]; with `rebuild`, its linear makes `x` again for the backward instead of keeping it.
     pub fn forward_rebuilding<T: Float>(
         &self,
         ctx: &Context<T>,
         x: &Var<T>,
-        rebuild: RebuildInput<T>,
+        rebuild: Option<RebuildInput<T>>,
     ) -> Result<Var<T>> {
         let slope = self.activation.then_some(LEAKY_SLOPE);
         self.bn.forward_act(ctx, &self.linear.forward_rebuilding(ctx, x, rebuild)?, slope)

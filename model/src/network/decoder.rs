@@ -4,6 +4,7 @@
 use super::encoder::Encoded;
 use crate::blocks::{Geometry, Unary};
 use crate::config::PanosterConfig;
+use crate::nn::linear::RebuildInput;
 use crate::nn::Context;
 use crate::params::ParamStore;
 use autograd::{concat, Float, Result, Var};
@@ -43,12 +44,12 @@ impl Decoder {
             // gradient reads it; `h` and the skip are kept by other ops' backwards anyway, so the backward
             // makes the concat again from them instead of holding it for the whole step.
             let (coarse, fine, geo, layer) = (h.value().clone(), skip.value().clone(), geo.clone(), *l);
-            let rebuild = Box::new(move || {
+            let rebuild: RebuildInput<T> = Box::new(move || {
                 let up = geo.upsample(layer, &Var::constant(coarse.clone())).expect("upsampled in the forward");
                 let x = concat(&[&up, &Var::constant(fine.clone())], 1).expect("concatenated in the forward");
                 x.value().clone()
             });
-            h = unary.forward_rebuilding(ctx, &x, rebuild)?;
+            h = unary.forward_rebuilding(ctx, &x, Some(rebuild))?;
         }
         Ok(h)
     }

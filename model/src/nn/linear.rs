@@ -50,21 +50,16 @@ impl Linear {
 
     /// `x [N, in] -> [N, out]`.
     pub fn forward<T: Float>(&self, ctx: &Context<T>, x: &Var<T>) -> Result<Var<T>> {
-        if !matches!(x.shape(), [_, c] if *c == self.in_dim) {
-            return Err(Error::new(
-                format!("linear {}", self.name),
-                format!("input of shape {:?}, expected [N, {}]", x.shape(), self.in_dim),
-            ));
-        }
-        linear(x, ctx.param(self.weight), self.bias.map(|b| ctx.param(b)))
+        self.forward_rebuilding(ctx, x, None)
     }
 
-    /// [`Linear::forward`] whose backward rebuilds `x` with `rebuild` (see [`linear_rebuilding_input`]).
+    /// [`Linear::forward`]; with `rebuild`, the backward makes `x` again with it instead of keeping it
+    /// (see [`linear_rebuilding_input`]).
     pub fn forward_rebuilding<T: Float>(
         &self,
         ctx: &Context<T>,
         x: &Var<T>,
-        rebuild: RebuildInput<T>,
+        rebuild: Option<RebuildInput<T>>,
     ) -> Result<Var<T>> {
         if !matches!(x.shape(), [_, c] if *c == self.in_dim) {
             return Err(Error::new(
@@ -72,7 +67,7 @@ impl Linear {
                 format!("input of shape {:?}, expected [N, {}]", x.shape(), self.in_dim),
             ));
         }
-        linear_rebuilding_input(x, ctx.param(self.weight), self.bias.map(|b| ctx.param(b)), rebuild)
+        linear_saving(x, ctx.param(self.weight), self.bias.map(|b| ctx.param(b)), rebuild)
     }
 }
 
