@@ -1,5 +1,6 @@
 //! `unary(in, out)`: Linear without bias + batch norm (+ leaky ReLU 0.1), KPConv's 1x1 layer.
 
+use crate::nn::linear::RebuildInput;
 use crate::nn::{BatchNorm, Context, Linear, LEAKY_SLOPE};
 use crate::params::ParamStore;
 use autograd::{Float, Result, Var};
@@ -35,7 +36,17 @@ impl Unary {
 
     /// `x [N, in] -> [N, out]`.
     pub fn forward<T: Float>(&self, ctx: &Context<T>, x: &Var<T>) -> Result<Var<T>> {
+        self.forward_rebuilding(ctx, x, None)
+    }
+
+    /// [`Unary::forward`]; with `rebuild`, its linear makes `x` again for the backward instead of keeping it.
+    pub fn forward_rebuilding<T: Float>(
+        &self,
+        ctx: &Context<T>,
+        x: &Var<T>,
+        rebuild: Option<RebuildInput<T>>,
+    ) -> Result<Var<T>> {
         let slope = self.activation.then_some(LEAKY_SLOPE);
-        self.bn.forward_act(ctx, &self.linear.forward(ctx, x)?, slope)
+        self.bn.forward_act(ctx, &self.linear.forward_rebuilding(ctx, x, rebuild)?, slope)
     }
 }
