@@ -147,7 +147,7 @@ impl TrainNetwork for PanosterK<f32> {
         let forward_seconds = t.elapsed().as_secs_f64();
         let clusters = distinct_nonzero(layer0.instance.iter().copied());
         let objects = distinct_nonzero(sample.instance_ids.iter().copied());
-        let points = to_raw_points(&sample.sensor_points, &layer0, &raw.xyz)?;
+        let points = to_raw_points(sample.sensor_points(), &layer0, &raw.xyz)?;
         Ok(ScanPrediction { raw, points, clusters, objects, forward_seconds })
     }
 

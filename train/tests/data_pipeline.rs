@@ -52,7 +52,7 @@ fn loader_yields_the_direct_samples_whatever_the_threads() {
         assert_eq!(a.features, b.features);
         assert_eq!((a.train_ids.clone(), a.labels.clone()), (b.train_ids.clone(), b.labels.clone()));
         assert!(a.len() <= 5000);
-        assert_ne!(a.geometry.points(0).unwrap(), a.sensor_points, "augmented");
+        assert_ne!(a.geometry.points(0).unwrap(), a.sensor_points(), "augmented");
         // Instance ids are 1..=G over the distinct thing labels of the scan.
         let mut ids: Vec<u32> = a.instance_ids.iter().copied().filter(|&i| i > 0).collect();
         ids.sort_unstable();
@@ -65,7 +65,7 @@ fn loader_yields_the_direct_samples_whatever_the_threads() {
     let (s0, s1) = (train_sample(&scans, &cfg, &pyr, 0).unwrap(), train_sample(&scans, &cfg, &pyr, 1).unwrap());
     assert_ne!(s0.geometry.points(0).unwrap(), s1.geometry.points(0).unwrap());
     let (e, raw) = eval_sample(&scans[0], &cfg, &pyr, true).unwrap();
-    assert_eq!(e.geometry.points(0).unwrap(), e.sensor_points, "no augmentation for evaluation");
+    assert_eq!(e.geometry.points(0).unwrap(), e.sensor_points(), "no augmentation for evaluation");
     assert_eq!(raw.labels.len(), raw.xyz.len());
 }
 
@@ -83,7 +83,7 @@ fn real_sample_scans() {
     for step in 0..3 {
         let s = train_sample(&scans, &cfg, &pyr, step).unwrap();
         assert!((60_000..=80_000).contains(&s.len()), "{} points at dl 0.06 within 50 m, capped at 80k", s.len());
-        assert!(s.sensor_points.iter().all(|p| p.iter().map(|v| v * v).sum::<f32>() < 2500.0));
+        assert!(s.sensor_points().iter().all(|p| p.iter().map(|v| v * v).sum::<f32>() < 2500.0));
         let cars = s.instance_ids.iter().zip(&s.train_ids).filter(|(_, &t)| t == 1).map(|(&i, _)| i);
         let mut car_ids: Vec<u32> = cars.collect();
         assert!(car_ids.iter().all(|&i| i > 0), "every car point belongs to an object");

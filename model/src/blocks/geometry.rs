@@ -71,12 +71,10 @@ impl<T: Float> Geometry<T> {
     }
 
     /// The layer-0 points in the sensor's frame: those given to [`Self::with_sensor_points`], else layer 0
-    /// itself (a pyramid built on unaugmented points is in the sensor's frame).
-    pub fn sensor_points(&self) -> Result<&[[T; 3]]> {
-        match &self.sensor_points {
-            Some(p) => Ok(p),
-            None => self.points(0),
-        }
+    /// itself (a pyramid built on unaugmented points is in the sensor's frame; [`Self::new`] rejects a
+    /// pyramid without layers, so layer 0 is always there).
+    pub fn sensor_points(&self) -> &[[T; 3]] {
+        self.sensor_points.as_deref().unwrap_or(&self.points[0])
     }
 
     /// Number of point layers.
@@ -216,10 +214,10 @@ mod tests {
         cut.pools.clear();
         assert!(Geometry::<f32>::new(cut).unwrap_err().to_string().contains("0 pool"));
         // Sensor-frame points: layer 0 itself until given, then the given ones; a wrong count is an error.
-        assert_eq!(geo.sensor_points().unwrap(), geo.points(0).unwrap());
+        assert_eq!(geo.sensor_points(), geo.points(0).unwrap());
         let moved: Vec<[f32; 3]> = pyr.points[0].iter().map(|p| [p[0] + 1.0, p[1], p[2]]).collect();
         let with = geo.clone().with_sensor_points(&moved).unwrap();
-        assert_eq!(with.sensor_points().unwrap(), &moved[..]);
+        assert_eq!(with.sensor_points(), &moved[..]);
         assert_eq!(with.points(0).unwrap(), geo.points(0).unwrap());
         let e = geo.with_sensor_points(&moved[1..]).unwrap_err().to_string();
         assert!(e.contains(&format!("{} sensor-frame points for {n0}", n0 - 1)), "{e}");

@@ -157,15 +157,16 @@ impl<T: Float> PanosterK<T> {
         let sem_logits = self.sem_head.forward(&ctx, &sem)?;
         // The paper's dashed line: instance losses do not train the semantic decoder through this skip.
         let sem_skip = if self.cfg.detach_semantic_skip { sem.detach() } else { sem };
-        let (scale, octaves) = (self.cfg.instance_coordinate_scale, self.cfg.instance_coordinate_octaves);
-        let head_in = match self.cfg.instance_coordinates {
-            InstanceCoordinates::None => concat(&[&sem_skip, &inst], 1)?,
-            InstanceCoordinates::Absolute => {
-                let xyz = scaled_coordinates::<T>(geo.points(0)?, scale, octaves)?;
-                concat(&[&sem_skip, &inst, &Var::constant(xyz)], 1)?
-            }
-            InstanceCoordinates::Sensor => {
-                let xyz = scaled_coordinates::<T>(geo.sensor_points()?, scale, octaves)?;
+        let points = match self.cfg.instance_coordinates {
+            InstanceCoordinates::None => None,
+            InstanceCoordinates::Absolute => Some(geo.points(0)?),
+            InstanceCoordinates::Sensor => Some(geo.sensor_points()),
+        };
+        let head_in = match points {
+            None => concat(&[&sem_skip, &inst], 1)?,
+            Some(p) => {
+                let (scale, octaves) = (self.cfg.instance_coordinate_scale, self.cfg.instance_coordinate_octaves);
+                let xyz = scaled_coordinates::<T>(p, scale, octaves)?;
                 concat(&[&sem_skip, &inst, &Var::constant(xyz)], 1)?
             }
         };

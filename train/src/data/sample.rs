@@ -24,8 +24,6 @@ pub struct Sample {
     pub geometry: model::Geometry<f32>,
     /// Input features `[N_0, features.dim()]`.
     pub features: Tensor<f32>,
-    /// Layer-0 points in the sensor frame, not augmented (for mapping predictions back to raw points).
-    pub sensor_points: Vec<[f32; 3]>,
     /// Training id 0..=19 of each layer-0 point (0 = ignored); empty without labels.
     pub train_ids: Vec<u32>,
     /// Full 32-bit label of each layer-0 point (the segment id the metric and the losses group by).
@@ -38,14 +36,20 @@ pub struct Sample {
 }
 
 impl Sample {
+    /// Layer-0 points in the sensor frame, not augmented (for mapping predictions back to raw points);
+    /// the geometry holds them.
+    pub fn sensor_points(&self) -> &[[f32; 3]] {
+        self.geometry.sensor_points()
+    }
+
     /// Number of layer-0 points.
     pub fn len(&self) -> usize {
-        self.sensor_points.len()
+        self.sensor_points().len()
     }
 
     /// True when the sample has no point.
     pub fn is_empty(&self) -> bool {
-        self.sensor_points.is_empty()
+        self.sensor_points().is_empty()
     }
 }
 
@@ -107,17 +111,7 @@ pub fn build_sample(
         geometry = geometry.with_sensor_points(&p.points).context(what.as_str())?;
     }
     let (train_ids, instance_ids, unknown_ids) = targets_of_labels(&p.labels);
-    Ok(Sample {
-        sequence,
-        frame,
-        geometry,
-        features,
-        sensor_points: p.points,
-        train_ids,
-        labels: p.labels,
-        instance_ids,
-        unknown_ids,
-    })
+    Ok(Sample { sequence, frame, geometry, features, train_ids, labels: p.labels, instance_ids, unknown_ids })
 }
 
 #[cfg(test)]
@@ -147,9 +141,8 @@ mod tests {
         let s = build_sample(p.clone(), (8, 3), Features::ZRemission, Some((&cfg.augment, &mut rng)), &pc).unwrap();
         assert_eq!(s.features.shape(), &[400, 3]);
         assert_eq!(&s.features.data()[..3], &[1.0, 0.5, if s.features.data()[2] == 0.0 { 0.0 } else { 0.25 }]);
-        assert_eq!(s.sensor_points, pts);
+        assert_eq!(s.sensor_points(), pts, "the sensor frame is kept beside the augmented points");
         assert_ne!(s.geometry.points(0).unwrap(), pts, "training coordinates are augmented");
-        assert_eq!(s.geometry.sensor_points().unwrap(), pts, "the sensor frame is kept beside them");
         assert_eq!(s.train_ids, vec![9; 400]);
         let plain = build_sample(p, (8, 3), Features::Z, None, &pc).unwrap();
         assert_eq!(plain.geometry.points(0).unwrap(), pts);
