@@ -137,7 +137,7 @@ fn simulator_output_is_pinned_to_the_generator_version() {
         }
         labels.iter().for_each(|l| eat(&l.to_le_bytes()));
     }
-    let pinned: (u32, u64) = (3, 17_668_714_940_214_146_875);
+    let pinned: (u32, u64) = (4, 11_874_412_293_339_237_695);
     assert_eq!(
         (train::synth::dataset::GENERATOR_VERSION, hash),
         pinned,

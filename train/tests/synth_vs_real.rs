@@ -5,7 +5,8 @@
 //! The real side is 6 scans (3 labeled, 42 cars) of one residential street, so the bounds are loose, set to
 //! catch the gaps this simulator had and fixed (docs/simulator.md): opaque box cars had 1.8x the real
 //! points per car at 20-40 m, now within 1.5x either way; every ground class read 0.23-0.24 remission where
-//! the real road reads 0.25 and sidewalk 0.31.
+//! the real road reads 0.25 and sidewalk 0.31; without the recording car's shadow the lowest rings had 2.2x
+//! the real share of points.
 
 use eval::kitti::CLASS_NAMES;
 use train::synth::stats::{comparison_table, total_variation};
@@ -39,6 +40,14 @@ fn synthetic_statistics_stay_near_the_real_ones() {
     assert!(range_tv < 0.2, "range histogram: total variation {range_tv:.3}");
     let ring_tv = total_variation(&synth.ring_block_shares(), &real.ring_block_shares());
     assert!(ring_tv < 0.15, "points per ring block: total variation {ring_tv:.3}");
+    // the recording car's shadow (generator version 4): without it the lowest ring block had 2.2x the real
+    // share of points and the first 5 m 3.2x; now within 1.5x and 2.5x
+    let (synth_range, real_range) = (synth.range_shares(), real.range_shares());
+    let near = synth_range[0] / real_range[0];
+    assert!(near < 2.5, "points within 5 m: synthetic / real = {near:.2}");
+    let (synth_rings, real_rings) = (synth.ring_block_shares(), real.ring_block_shares());
+    let lowest = synth_rings[synth_rings.len() - 1] / real_rings[real_rings.len() - 1];
+    assert!((1.0 / 1.5..1.5).contains(&lowest), "points on the lowest 8 rings: synthetic / real = {lowest:.2}");
     // cars: as many per scan (within 2x) and as many points on a car at 20-40 m (within 1.5x)
     let cars = synth.cars_per_scan() / real.cars_per_scan();
     assert!((0.5..2.0).contains(&cars), "cars per scan: synthetic / real = {cars:.2}");
@@ -67,4 +76,15 @@ fn synthetic_statistics_stay_near_the_real_ones() {
         assert!((r - s).abs() <= 0.081, "{name}: median remission real {r:.2} synthetic {s:.2}");
     }
     assert!(median(&synth, "road") < median(&synth, "sidewalk"), "road reads darker than sidewalk");
+    // ground texture (generator version 4): real terrain's heights spread 3.4 cm in 0.5 m cells, road's and
+    // sidewalk's 0.7-0.8 cm; before, every simulated ground class spread 0.2-0.3 cm
+    let spread = |s: &ScanStatistics, name: &str| {
+        let k = CLASS_NAMES.iter().position(|n| *n == name).unwrap();
+        s.height_spread_median(k).unwrap_or_else(|| panic!("no {name} cells"))
+    };
+    for name in ["road", "sidewalk", "terrain"] {
+        let ratio = spread(&synth, name) / spread(&real, name);
+        assert!((0.5..2.0).contains(&ratio), "{name}: height spread synthetic / real = {ratio:.2}");
+    }
+    assert!(spread(&synth, "terrain") > 3.0 * spread(&synth, "road"), "grass is rougher than asphalt");
 }

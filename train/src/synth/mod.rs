@@ -22,6 +22,7 @@ pub mod dataset;
 pub mod frontage;
 pub mod ground;
 pub mod pose;
+pub mod roughness;
 pub mod scene;
 pub mod sensor;
 pub mod shape;
@@ -72,5 +73,7 @@ pub fn generate_scene(seed: u64, cfg: &SceneConfig) -> Scene {
     let yaw = if rng.random_bool(0.8) { rng.random_range(-0.06..0.06) } else { rng.random_range(-0.35..0.35) };
     let t = cfg.sensor.max_tilt_deg.to_radians();
     let (pitch, roll) = (uniform(&mut rng, -t, t), uniform(&mut rng, -t, t));
-    b.finish(ground, yaw, cfg.sensor.height, cfg.sensor.max_range).tilted(scene::tilt(pitch, roll))
+    let j = cfg.sensor.height_jitter;
+    let height = cfg.sensor.height + uniform(&mut rng, -j, j);
+    b.finish(ground, yaw, height, cfg.sensor.max_range).tilted(scene::tilt(pitch, roll))
 }

@@ -2,6 +2,7 @@
 
 use super::scene::{Scene, Surface};
 use super::sensor::SensorConfig;
+use super::stuff::raw;
 use super::{generate_scene, SceneConfig, SceneRng};
 use eval::kitti::Scan;
 use rand::{Rng, SeedableRng};
@@ -25,6 +26,9 @@ pub fn scan_scene(scene: &Scene, sensor: &SensorConfig, seed: u64) -> (Scan, Vec
     for el in sensor.elevations() {
         for col in 0..sensor.columns {
             let d = sensor.direction(el, col, phase);
+            if sensor.in_ego_shadow(d) {
+                continue; // the recording car's own body
+            }
             let Some(hit) = scene.cast(d) else { continue };
             let (label, base, normal, surface) = scene.surface(d, &hit);
             let (u_drop, u_rem, g1, g2): (f64, f64, f64, f64) =
@@ -39,6 +43,8 @@ pub fn scan_scene(scene: &Scene, sensor: &SensorConfig, seed: u64) -> (Scan, Vec
             let mut r = (hit.t + sigma * gauss.clamp(-3.0, 3.0)).max(0.0);
             if surface == Surface::Foliage {
                 r += foliage_depth(u_depth);
+            } else if label & 0xFFFF == raw::TERRAIN as u32 {
+                r = (r - grass_depth(u_depth, cos_inc)).max(0.0);
             }
             scan.xyz.push([(r * d[0]) as f32, (r * d[1]) as f32, (r * d[2]) as f32]);
             scan.remission.push(remission(base, cos_inc, hit.t, surface, u_rem));
@@ -84,6 +90,18 @@ fn foliage_depth(u: f64) -> f64 {
     } else {
         (-0.3 * ((u - 0.4) / 0.6).max(1e-12).ln()).min(MAX_FOLIAGE_DEPTH)
     }
+}
+
+/// Tallest grass (metres) a ray into terrain can return from.
+pub const MAX_GRASS_HEIGHT: f64 = 0.1;
+
+/// How much nearer than the soil a ray into terrain returns, from a uniform draw `u`: from a blade at a
+/// height uniform in [0, [`MAX_GRASS_HEIGHT`]) above it, along a ray at incidence cosine `cos_inc` (at most
+/// 1.5 m for grazing rays). Why (generator version 4): in 0.5 m cells at 5-15 m, the real terrain's heights
+/// spread 3.4 cm, five times the real road's and sidewalk's 0.7-0.8 cm, where every simulated ground class
+/// was as smooth as the others (0.23-0.26 cm): the network had no texture to tell grass by.
+fn grass_depth(u: f64, cos_inc: f64) -> f64 {
+    (MAX_GRASS_HEIGHT * u / cos_inc.max(0.05)).min(1.5)
 }
 
 /// Probability that a ray gives no return. `far` is the hit distance over the sensor's range, `base` the

@@ -1,13 +1,14 @@
 //! Scan statistics that compare the simulator with real scans: points per scan, the range histogram, points
-//! per laser ring, points per car against distance, the class shares and the remission readings (overall,
-//! exact zeros against range, per class) (`panoster synth --stats --compare`, and the test that keeps
-//! synthetic and real close).
+//! per laser ring, points per car against distance, the class shares, the remission readings (overall,
+//! exact zeros against range, per class) and the ground classes' roughness ([`super::roughness`])
+//! (`panoster synth --stats --compare`, and the test that keeps synthetic and real close).
 //!
 //! A point's ring is the beam of [`SensorConfig::elevations`] nearest to its elevation angle seen from the
 //! sensor's optical centre. Real lasers sit a few centimetres off that centre, so nearby real points can land
 //! one ring off; the shares per block of rings are what the comparison uses.
 
 use super::dataset::{class_histogram, scan_seed, SynthConfig};
+use super::roughness::{height_spreads, SPREAD_BIN, SPREAD_BINS};
 use super::sensor::SensorConfig;
 use super::simulate_scan;
 use crate::{Result, TrainError};
@@ -55,6 +56,9 @@ pub struct ScanStatistics {
     pub zero_remission: Vec<u64>,
     /// Per training id, points per remission bin over the labeled scans.
     pub class_remission: Vec<Vec<u64>>,
+    /// Per training id, ground cells per bin of their height spread over the labeled scans
+    /// ([`super::roughness::height_spreads`]).
+    pub height_spread: Vec<Vec<u64>>,
 }
 
 impl ScanStatistics {
@@ -67,6 +71,7 @@ impl ScanStatistics {
             remission_points: vec![0; REMISSION_BINS],
             zero_remission: vec![0; RANGE_BINS],
             class_remission: vec![vec![0; REMISSION_BINS]; NUM_TRAIN_IDS],
+            height_spread: vec![vec![0; SPREAD_BINS]; NUM_TRAIN_IDS],
             ..ScanStatistics::default()
         }
     }
@@ -96,6 +101,9 @@ impl ScanStatistics {
         }
         for (t, n) in self.class_points.iter_mut().zip(class_histogram(labels)) {
             *t += n;
+        }
+        for (t, h) in self.height_spread.iter_mut().zip(height_spreads(scan, labels, NUM_TRAIN_IDS)) {
+            t.iter_mut().zip(h).for_each(|(a, b)| *a += b);
         }
         // car instances: the full label (raw id and instance) identifies one object
         let mut sums: BTreeMap<u32, ([f64; 3], u64)> = BTreeMap::new();
@@ -130,6 +138,7 @@ impl ScanStatistics {
         ]
         .into_iter()
         .chain(self.class_remission.iter_mut().zip(&other.class_remission))
+        .chain(self.height_spread.iter_mut().zip(&other.height_spread))
         {
             for (x, y) in a.iter_mut().zip(b) {
                 *x += y;
@@ -227,15 +236,13 @@ impl ScanStatistics {
 
     /// Median remission of the labeled points of training id `t` (the centre of its bin); `None` without one.
     pub fn class_remission_median(&self, t: usize) -> Option<f64> {
-        let h = &self.class_remission[t];
-        let total: u64 = h.iter().sum();
-        let mut seen = 0;
-        h.iter()
-            .position(|&n| {
-                seen += n;
-                total > 0 && 2 * seen >= total
-            })
-            .map(|b| (b as f64 + 0.5) * REMISSION_BIN)
+        median_bin(&self.class_remission[t]).map(|b| (b as f64 + 0.5) * REMISSION_BIN)
+    }
+
+    /// Median height spread (metres, the centre of its bin) of the ground cells of training id `t`; `None`
+    /// without one.
+    pub fn height_spread_median(&self, t: usize) -> Option<f64> {
+        median_bin(&self.height_spread[t]).map(|b| (b as f64 + 0.5) * SPREAD_BIN)
     }
 
     /// Car instances per labeled scan.
@@ -253,6 +260,16 @@ fn nearest_ring(elevations: &[f64], el: f64) -> usize {
         i if (elevations[i - 1] - el) < (el - elevations[i]) => i - 1,
         i => i,
     }
+}
+
+/// The bin holding the median of histogram `h`; `None` when it is empty.
+fn median_bin(h: &[u64]) -> Option<usize> {
+    let total: u64 = h.iter().sum();
+    let mut seen = 0;
+    h.iter().position(|&n| {
+        seen += n;
+        total > 0 && 2 * seen >= total
+    })
 }
 
 fn remission_bin(rem: f32) -> usize {
@@ -344,6 +361,12 @@ pub fn comparison_table(sets: &[(&str, &ScanStatistics)]) -> String {
     head(&mut out, "class: median remission");
     for (t, name) in CLASS_NAMES.iter().enumerate().skip(1) {
         row(&mut out, name, &|s| s.class_remission_median(t).map_or("-".into(), |m| format!("{m:.2}")));
+    }
+    out.push('\n');
+    head(&mut out, "ground: height spread");
+    for name in ["road", "parking", "sidewalk", "terrain"] {
+        let t = CLASS_NAMES.iter().position(|n| *n == name).unwrap_or(0);
+        row(&mut out, name, &|s| s.height_spread_median(t).map_or("-".into(), |m| format!("{:.1} cm", 100.0 * m)));
     }
     out
 }
