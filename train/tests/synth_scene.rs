@@ -1,9 +1,9 @@
 //! The simulator's geometry and labels: the index finds exactly what brute force finds, no returned point lies
-//! behind a closer surface, thing points carry instance ids and stuff points none, one label per object.
+//! behind a closer surface (nor, but for grass, in front of its own), thing points carry instance ids and stuff points none, one label per object.
 
 use eval::kitti::{is_thing, raw_to_train, unpack_label};
 use std::collections::BTreeMap;
-use train::synth::simulate::MAX_FOLIAGE_DEPTH;
+use train::synth::simulate::{MAX_FOLIAGE_DEPTH, MAX_GRASS_DEPTH};
 use train::synth::{generate_scene, scan_scene, SceneConfig};
 
 #[test]
@@ -41,8 +41,10 @@ fn no_point_lies_behind_a_closer_surface() {
         let hit = scene.cast_brute(d).unwrap_or_else(|| panic!("point {p:?} has no surface along its ray"));
         // foliage returns come from inside the crown, at most MAX_FOLIAGE_DEPTH past its surface
         let depth = if label & 0xFFFF == 70 { MAX_FOLIAGE_DEPTH } else { 0.0 };
+        // grass returns come from blades above the soil, at most MAX_GRASS_DEPTH in front of it
+        let grass = if label & 0xFFFF == 72 { MAX_GRASS_DEPTH } else { 0.0 };
         assert!(hit.t >= r - tol - depth, "point {p:?} at {r:.3} m lies behind a surface at {:.3} m", hit.t);
-        assert!(hit.t <= r + tol, "point {p:?} at {r:.3} m is in front of its first surface at {:.3} m", hit.t);
+        assert!(hit.t <= r + tol + grass, "point {p:?} at {r:.3} m is in front of its first surface at {:.3} m", hit.t);
         same_label += (scene.surface(d, &hit).0 == label) as usize;
     }
     // the f32 direction may slip off an edge in a handful of grazing rays

@@ -94,14 +94,16 @@ fn foliage_depth(u: f64) -> f64 {
 
 /// Tallest grass (metres) a ray into terrain can return from.
 pub const MAX_GRASS_HEIGHT: f64 = 0.1;
+/// Farthest (metres, along the ray) a return from grass lies in front of the soil.
+pub const MAX_GRASS_DEPTH: f64 = 1.5;
 
 /// How much nearer than the soil a ray into terrain returns, from a uniform draw `u`: from a blade at a
 /// height uniform in [0, [`MAX_GRASS_HEIGHT`]) above it, along a ray at incidence cosine `cos_inc` (at most
-/// 1.5 m for grazing rays). Why (generator version 4): in 0.5 m cells at 5-15 m, the real terrain's heights
+/// [`MAX_GRASS_DEPTH`] for grazing rays). Why (generator version 4): in 0.5 m cells at 5-15 m, the real terrain's heights
 /// spread 3.4 cm, five times the real road's and sidewalk's 0.7-0.8 cm, where every simulated ground class
 /// was as smooth as the others (0.23-0.26 cm): the network had no texture to tell grass by.
 fn grass_depth(u: f64, cos_inc: f64) -> f64 {
-    (MAX_GRASS_HEIGHT * u / cos_inc.max(0.05)).min(1.5)
+    (MAX_GRASS_HEIGHT * u / cos_inc.max(0.05)).min(MAX_GRASS_DEPTH)
 }
 
 /// Probability that a ray gives no return. `far` is the hit distance over the sensor's range, `base` the
