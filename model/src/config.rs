@@ -117,7 +117,8 @@ impl PanosterConfig {
 
     /// A small network for quick runs on 2 cores, the network of `panoster train --preset tiny`: the same
     /// 5-layer structure with one `resnetb` per layer, 16 channels at layer 0 (256 at layer 4) and
-    /// 32-channel heads, 329,359 parameters. A small budget takes a coarser first grid rather than a random
+    /// 32-channel heads, 329,359 parameters with the [1, z] input (329,479 with the training preset's
+    /// [1, z, remission]). A small budget takes a coarser first grid rather than a random
     /// subset, which would thin the neighbourhoods (docs/decisions.md item 9):
     /// dl_0 = 0.2 m gives about 21k points per 50 m synthetic scan. Beyond the paper, the instance head also
     /// sees each point's coordinates (/ 10 m): in the 1,600-step run it lifted RQ_th and car RQ without

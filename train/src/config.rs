@@ -311,11 +311,14 @@ impl TrainConfig {
         // post-processed car RQ fell from 0.763 / 0.505 to 0.535 / 0.500 and mIoU over the classes present
         // rose from 0.373 / 0.352 to 0.370 / 0.409.
         c.augment.rotate = false;
-        // Kept at [1, z] (docs/clustering.md reading 9, docs/simulator.md; simulator v3, 1600 steps, seed 0):
-        // `features = "z_remission"` gave synthetic PQ / RQ_th / car RQ 0.353 / 0.406 / 0.217 against
-        // 0.357 / 0.409 / 0.262, and on the real sample scans mIoU over the classes present 0.415 against
-        // 0.373 but car IoU 0.698 against 0.806 and post-processed car RQ 0.393 against 0.763. One seed each,
-        // and the default's seed 1 read car IoU 0.501 and car RQ 0.505: not shown to help, so not adopted.
+        // Remission as an input (docs/simulator.md, issue 17). On the real sample scans, mIoU over the classes
+        // present with [1, z] -> [1, z, remission]: simulator v2 0.330 -> 0.388, v3 0.373 -> 0.415, v3 with
+        // 320 training scans 0.297 -> 0.390, v4 (seeds 0 / 1) 0.395 / 0.377 -> 0.369 / 0.442; car IoU moved
+        // both ways (v3 0.806 -> 0.698, v4 0.660 / 0.630 -> 0.645 / 0.673), post-processed car RQ on v4
+        // 0.596 / 0.448 -> 0.586 / 0.552. Synthetic validation on v4: PQ 0.502 / 0.507 -> 0.523 / 0.527,
+        // RQ_th 0.489 / 0.486 -> 0.534 / 0.541, car RQ 0.410 / 0.393 -> 0.365 / 0.372.
+        c.data.features = Features::ZRemission;
+        c.model.in_features = c.data.features.dim();
         c
     }
 
@@ -537,7 +540,7 @@ mod tests {
             assert_eq!(TrainConfig::from_toml(&text, Path::new("x.toml")).unwrap(), c);
         }
         assert_eq!(TrainConfig::paper().model.parameter_count(), 22_562_767);
-        assert_eq!(TrainConfig::tiny().model.parameter_count(), 329_359);
+        assert_eq!(TrainConfig::tiny().model.parameter_count(), 329_479);
     }
 
     #[test]
