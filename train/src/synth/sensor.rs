@@ -65,7 +65,7 @@ pub fn kitti_ego_shadow() -> Vec<[f64; 2]> {
 
 impl Default for SensorConfig {
     /// HDL-64E at KITTI's mounting: 64 beams from +2.0 to -24.9 degrees, 2083 firings (0.173 degrees), 80 m,
-    /// tilted up to 1 degree, its height changed by up to 0.1 m, with KITTI's car's shadow.
+    /// tilted up to 1 degree, with KITTI's car's shadow.
     fn default() -> Self {
         SensorConfig {
             height: 1.73,
@@ -76,6 +76,8 @@ impl Default for SensorConfig {
             max_range: 80.0,
             range_noise: 0.03,
             max_tilt_deg: 1.0,
+            // 0.1 m, together with a third of the lawns at road level, took the real sidewalk IoU from 0.42 to 0.26
+            // (docs/simulator.md, version 4's first candidate): a kerb is about that high
             height_jitter: 0.0,
             ego_shadow: kitti_ego_shadow(),
         }

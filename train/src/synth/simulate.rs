@@ -99,9 +99,10 @@ pub const MAX_GRASS_DEPTH: f64 = 1.5;
 
 /// How much nearer than the soil a ray into terrain returns, from a uniform draw `u`: from a blade at a
 /// height uniform in [0, [`MAX_GRASS_HEIGHT`]) above it, along a ray at incidence cosine `cos_inc` (at most
-/// [`MAX_GRASS_DEPTH`] for grazing rays). Why (generator version 4): in 0.5 m cells at 5-15 m, the real terrain's heights
-/// spread 3.4 cm, five times the real road's and sidewalk's 0.7-0.8 cm, where every simulated ground class
-/// was as smooth as the others (0.23-0.26 cm): the network had no texture to tell grass by.
+/// [`MAX_GRASS_DEPTH`] for grazing rays). Why (generator version 4): in 0.5 m cells at 5-15 m, the real
+/// terrain's heights spread 3.4 cm, five times the real road's and sidewalk's 0.7-0.8 cm, where every
+/// simulated ground class was as smooth as the others (0.23-0.26 cm): the network had no texture to tell
+/// grass by.
 fn grass_depth(u: f64, cos_inc: f64) -> f64 {
     (MAX_GRASS_HEIGHT * u / cos_inc.max(0.05)).min(MAX_GRASS_DEPTH)
 }
