@@ -318,8 +318,7 @@ impl TrainConfig {
         // 0.596 / 0.448 -> 0.586 / 0.552. Synthetic validation on v4: PQ 0.502 / 0.507 -> 0.523 / 0.527,
         // RQ_th 0.489 / 0.486 -> 0.534 / 0.541, car RQ 0.410 / 0.393 -> 0.365 / 0.372.
         c.data.features = Features::ZRemission;
-        c.model.in_features = c.data.features.dim();
-        c
+        c.with_derived_sizes()
     }
 
     /// PanosterS as the paper trains it: SalsaNext at width 32 on 64 x 2048 images, wCE + Lovász at weight

@@ -67,33 +67,25 @@ impl Linear {
                 format!("input of shape {:?}, expected [N, {}]", x.shape(), self.in_dim),
             ));
         }
-        linear_saving(x, ctx.param(self.weight), self.bias.map(|b| ctx.param(b)), rebuild)
+        linear_rebuilding_input(x, ctx.param(self.weight), self.bias.map(|b| ctx.param(b)), rebuild)
     }
 }
 
 /// `x [N, in] @ w [in, out] (+ b [out])` as one tape op: the GEMMs of forward and backward are followed
 /// by a bias broadcast, and the bias gradient is a column sum.
 pub fn linear<T: Float>(x: &Var<T>, w: &Var<T>, b: Option<&Var<T>>) -> Result<Var<T>> {
-    linear_saving(x, w, b, None)
+    linear_rebuilding_input(x, w, b, None)
 }
 
 /// How a backward gets the input `X` that `dW = X^T dY` needs: rebuilt by a closure instead of kept.
 pub type RebuildInput<T> = Box<dyn Fn() -> Tensor<T>>;
 
-/// [`linear`] whose backward calls `rebuild` for the input instead of keeping it alive from the forward to
-/// the backward: for an input that is cheap to make again from tensors the tape keeps anyway (the
+/// [`linear`] whose backward, given `rebuild`, calls it for the input instead of keeping it alive from the
+/// forward to the backward: for an input that is cheap to make again from tensors the tape keeps anyway (the
 /// decoder's `[upsampled, skip]` concat), so it is not held for the whole step (issue 14, the memory
 /// half). `rebuild` must return exactly `x`'s value: the gradients are then the same bits as [`linear`]'s.
+/// Without it, this is [`linear`].
 pub fn linear_rebuilding_input<T: Float>(
-    x: &Var<T>,
-    w: &Var<T>,
-    b: Option<&Var<T>>,
-    rebuild: RebuildInput<T>,
-) -> Result<Var<T>> {
-    linear_saving(x, w, b, Some(rebuild))
-}
-
-fn linear_saving<T: Float>(
     x: &Var<T>,
     w: &Var<T>,
     b: Option<&Var<T>>,
@@ -203,7 +195,7 @@ mod tests {
         let inputs = vec![uniform(&[9, 4], -1.0, 1.0, 5), uniform(&[4, 3], -1.0, 1.0, 6), uniform(&[3], -1.0, 1.0, 7)];
         check_op!("linear_rebuilding_input", inputs, |v| {
             let kept = v[0].value().clone();
-            linear_rebuilding_input(&v[0], &v[1], Some(&v[2]), Box::new(move || kept.clone()))
+            linear_rebuilding_input(&v[0], &v[1], Some(&v[2]), Some(Box::new(move || kept.clone())))
         })
         .unwrap();
         // The same bits as `linear` in f32, and the tape holds no reference to the input's storage.
@@ -213,7 +205,7 @@ mod tests {
             let w = tape.leaf(uniform(&[40, 24], -1.0, 1.0, 9).cast::<f32>());
             let y = if rebuild {
                 let copy = Tensor::new(x.value().data().to_vec(), x.shape()).unwrap();
-                linear_rebuilding_input(&x, &w, None, Box::new(move || copy.clone())).unwrap()
+                linear_rebuilding_input(&x, &w, None, Some(Box::new(move || copy.clone()))).unwrap()
             } else {
                 linear(&x, &w, None).unwrap()
             };

@@ -6,9 +6,6 @@ use super::scene::{Primitive, Scene, Surface};
 use super::shape::Shape;
 use eval::kitti::{pack_label, raw_to_train};
 
-/// Raw id of vegetation (foliage).
-const VEGETATION: u16 = super::stuff::raw::VEGETATION;
-
 /// A rectangle on the ground (street frame) that an object occupies.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Footprint {
@@ -101,9 +98,10 @@ impl SceneBuilder {
         pack_label(raw, id)
     }
 
-    /// Adds a solid with a full label (raw id and instance); vegetation is foliage, the rest opaque.
+    /// Adds a solid with a full label (raw id and instance); how it returns light follows its class
+    /// ([`Surface::of_raw`]).
     pub fn add(&mut self, shape: Shape, label: u32, remission: f32) {
-        let surface = if label & 0xFFFF == VEGETATION as u32 { Surface::Foliage } else { Surface::Solid };
+        let surface = Surface::of_raw((label & 0xFFFF) as u16);
         self.prims.push(Primitive { shape, label, remission, surface });
     }
 

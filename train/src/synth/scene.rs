@@ -4,6 +4,7 @@
 use super::accel::AzimuthIndex;
 use super::ground::GroundMap;
 use super::shape::{Shape, V3};
+use super::stuff::raw;
 
 /// How a surface returns laser light, beyond its remission (see `simulate::scan_scene`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -14,6 +15,20 @@ pub enum Surface {
     Glass,
     /// Foliage: rays go some way into the crown before they return, so leaves form a volume of points.
     Foliage,
+    /// Grass: rays return from blades a little above the soil, so terrain is rough (`simulate::grass_depth`).
+    Grass,
+}
+
+impl Surface {
+    /// How a material of raw SemanticKITTI id `raw` returns light, glass aside: vegetation is foliage,
+    /// terrain is grass, the rest is opaque.
+    pub fn of_raw(raw: u16) -> Surface {
+        match raw {
+            raw::VEGETATION => Surface::Foliage,
+            raw::TERRAIN => Surface::Grass,
+            _ => Surface::Solid,
+        }
+    }
 }
 
 /// One labelled solid.
@@ -164,7 +179,7 @@ impl Scene {
         let (label, rem, normal, surface) = match hit.prim {
             None => {
                 let (raw, rem) = self.ground.material(p[0], p[1]);
-                (raw as u32, rem, [0.0, 0.0, 1.0], Surface::Solid)
+                (raw as u32, rem, [0.0, 0.0, 1.0], Surface::of_raw(raw))
             }
             Some(i) => {
                 let prim = &self.prims[i as usize];

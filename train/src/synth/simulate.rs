@@ -2,7 +2,6 @@
 
 use super::scene::{Scene, Surface};
 use super::sensor::SensorConfig;
-use super::stuff::raw;
 use super::{generate_scene, SceneConfig, SceneRng};
 use eval::kitti::Scan;
 use rand::{Rng, SeedableRng};
@@ -43,7 +42,7 @@ pub fn scan_scene(scene: &Scene, sensor: &SensorConfig, seed: u64) -> (Scan, Vec
             let mut r = (hit.t + sigma * gauss.clamp(-3.0, 3.0)).max(0.0);
             if surface == Surface::Foliage {
                 r += foliage_depth(u_depth);
-            } else if label & 0xFFFF == raw::TERRAIN as u32 {
+            } else if surface == Surface::Grass {
                 r = (r - grass_depth(u_depth, cos_inc)).max(0.0);
             }
             scan.xyz.push([(r * d[0]) as f32, (r * d[1]) as f32, (r * d[2]) as f32]);
