@@ -1,0 +1,77 @@
+//! The data of a run: the dataset root (the built-in synthetic dataset, made once into the cache, when none
+//! is given), and the dataset statistics, computed once by rank 0 and shared with the other ranks.
+
+use super::folder::{RunFolder, RunInfo};
+use super::report::Reporter;
+use super::{exec, TrainOptions};
+use crate::config::TrainConfig;
+use crate::data::{stats, DatasetStats};
+use crate::distributed::GradSync;
+use crate::error::{Result, TrainError};
+use crate::synth;
+use eval::kitti::ScanRef;
+use model::config::Arch;
+use std::path::{Path, PathBuf};
+
+/// The synthetic dataset of `cfg`: its folder under `cache` and the simulator's config.
+pub fn synthetic_dataset(cfg: &TrainConfig, cache: &Path) -> (PathBuf, synth::SynthConfig) {
+    let s = &cfg.synthetic;
+    let sc = synth::SynthConfig {
+        seed: s.seed,
+        sequences: vec![
+            synth::SequenceSpec { sequence: 0, scans: s.train_scans },
+            synth::SequenceSpec { sequence: 8, scans: s.valid_scans },
+        ],
+        scene: synth::SceneConfig::default(),
+    };
+    let name =
+        format!("synthetic-v{}-seed{}-{}x{}", synth::dataset::GENERATOR_VERSION, s.seed, s.train_scans, s.valid_scans);
+    (cache.join(name), sc)
+}
+
+/// The data root of the run, making the synthetic dataset if needed.
+pub fn data_root(cfg: &TrainConfig, opts: &TrainOptions, saved: Option<RunInfo>, report: &Reporter) -> Result<RunInfo> {
+    if let Some(d) = &opts.data {
+        return Ok(RunInfo { data: d.clone(), synthetic: false });
+    }
+    if let Some(info) = saved.filter(|i| !i.synthetic) {
+        return Ok(info);
+    }
+    let cache = opts.cache_dir.clone().unwrap_or_else(|| PathBuf::from(".panoster-cache"));
+    let (dir, sc) = synthetic_dataset(cfg, &cache);
+    report.synthetic_data(&dir);
+    let summary = exec(&opts.pool, || synth::ensure_dataset(&sc, &dir, opts.progress))?;
+    report.synthetic_made(&summary);
+    Ok(RunInfo { data: dir, synthetic: true })
+}
+
+/// The dataset statistics, computed (or read from the run folder's cache) by rank 0 and sent to the others,
+/// so every rank builds the same pyramids without writing the cache itself.
+pub fn shared_stats(
+    opts: &TrainOptions,
+    sync: &dyn GradSync,
+    folder: &RunFolder,
+    info: &RunInfo,
+    train_scans: &[ScanRef],
+    cfg: &TrainConfig,
+    report: &Reporter,
+) -> Result<DatasetStats> {
+    let mut text = Vec::new();
+    if sync.rank() == 0 {
+        let (st, computed) =
+            exec(&opts.pool, || stats::load_or_compute(folder.dir(), &info.data, train_scans, cfg, opts.progress))?;
+        if computed {
+            let per_scan = match cfg.model.arch {
+                Arch::Kpconv => "points per scan after subsampling",
+                Arch::Salsanext => "valid pixels per scan",
+            };
+            report.dataset_stats(&st, per_scan);
+        }
+        text = serde_json::to_vec(&st).map_err(|e| TrainError::json("dataset statistics for the other ranks", e))?;
+        if sync.ranks() == 1 {
+            return Ok(st);
+        }
+    }
+    let bytes = sync.share_from_rank0(&text)?;
+    serde_json::from_slice(&bytes).map_err(|e| TrainError::json("dataset statistics from rank 0", e))
+}

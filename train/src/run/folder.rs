@@ -1,0 +1,155 @@
+//! The run folder's lifecycle: where it is (`runs/<preset>-<UTC date-time>` by default), the checks that
+//! keep a new run from overwriting an old one and a resumed run from starting over, and every file the run
+//! writes there besides the checkpoints and the metrics log: `config.toml` (the resolved config),
+//! `run.json` (the data root), `scores.json` (the final validation in `panoster eval --json`'s format) and
+//! `curves.svg`. Every file is written to a temporary file and renamed.
+
+use crate::config::TrainConfig;
+use crate::curves::{render_svg, CURVES_FILE};
+use crate::error::{Result, TrainError};
+use crate::metrics::{read_log, METRICS_FILE};
+use crate::state::{BEST, LAST};
+use eval::kitti::write_atomic;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// File of the data root in the run folder.
+pub const RUN_FILE: &str = "run.json";
+/// File of the resolved config in the run folder.
+pub const CONFIG_FILE: &str = "config.toml";
+/// File of the final validation's scores in the run folder.
+pub const SCORES_FILE: &str = "scores.json";
+/// What `--resume` without `--out` is told.
+pub const NEEDS_OUT: &str = "--resume needs --out RUN_DIR (the run to continue)";
+
+/// What the run folder remembers besides the config.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct RunInfo {
+    /// Dataset root trained on.
+    pub data: PathBuf,
+    /// True when it is the built-in synthetic dataset.
+    pub synthetic: bool,
+}
+
+/// A run folder (it exists once [`RunFolder::create`] has run on rank 0).
+#[derive(Clone, Debug)]
+pub struct RunFolder {
+    dir: PathBuf,
+}
+
+/// `YYYYmmdd-HHMMSS` in UTC, for default run folder names.
+fn utc_stamp() -> String {
+    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+    let (days, rem) = ((secs / 86_400) as i64, secs % 86_400);
+    // Civil date from days since 1970-01-01 (H. Hinnant's algorithm).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + (m <= 2) as i64;
+    format!("{y:04}{m:02}{d:02}-{:02}{:02}{:02}", rem / 3600, rem / 60 % 60, rem % 60)
+}
+
+/// `value` as pretty JSON for the run folder's file `name`.
+fn to_json(value: &impl Serialize, name: &str) -> Result<String> {
+    serde_json::to_string_pretty(value).map_err(|e| TrainError::json(format!("{name}: cannot write"), e))
+}
+
+impl RunFolder {
+    /// The folder `out`, or `runs/<preset>-<UTC date-time>`, checked against what is asked: a new run must
+    /// not find a checkpoint there, a resumed one must.
+    pub fn choose(out: Option<&Path>, preset: &str, resume: bool) -> Result<RunFolder> {
+        let dir =
+            out.map_or_else(|| PathBuf::from("runs").join(format!("{preset}-{}", utc_stamp())), Path::to_path_buf);
+        let folder = RunFolder { dir };
+        let last = folder.last();
+        if !resume && last.exists() {
+            return Err(TrainError::file(
+                &folder.dir,
+                "already holds a run: pass --resume to continue it, or choose another --out",
+            ));
+        }
+        if resume && !last.exists() {
+            return Err(TrainError::file(last, "no checkpoint to resume from"));
+        }
+        Ok(folder)
+    }
+
+    /// The folder at `dir` as it is (no checks).
+    pub fn at(dir: PathBuf) -> RunFolder {
+        RunFolder { dir }
+    }
+
+    /// Creates the folder and removes the temporary checkpoint files a killed run left behind
+    /// (`.last.safetensors.tmp<pid>`); the checkpoints themselves are never partial, since they are renamed
+    /// into place only once complete.
+    pub fn create(&self) -> Result<()> {
+        std::fs::create_dir_all(&self.dir).map_err(|e| TrainError::io(&self.dir, "cannot create", e))?;
+        let Ok(entries) = std::fs::read_dir(&self.dir) else { return Ok(()) };
+        for e in entries.filter_map(|e| e.ok()) {
+            let name = e.file_name().to_string_lossy().into_owned();
+            if name.starts_with('.') && name.contains(".safetensors.tmp") {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+        Ok(())
+    }
+
+    /// The folder's path.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// The checkpoint written regularly, at the end and on Ctrl-C.
+    pub fn last(&self) -> PathBuf {
+        self.dir.join(LAST)
+    }
+
+    /// The checkpoint of the best validation PQ.
+    pub fn best(&self) -> PathBuf {
+        self.dir.join(BEST)
+    }
+
+    /// The saved config of the run (what `--resume` continues with).
+    pub fn config_path(&self) -> PathBuf {
+        self.dir.join(CONFIG_FILE)
+    }
+
+    /// The `run.json` of the folder: `None` when there is none (a new run), an error naming the file when
+    /// it cannot be read or parsed (never treated as absent).
+    pub fn saved_run_info(&self) -> Result<Option<RunInfo>> {
+        let path = self.dir.join(RUN_FILE);
+        let text = match std::fs::read_to_string(&path) {
+            Ok(t) => t,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+            Err(e) => return Err(TrainError::io(path, "cannot read", e)),
+        };
+        serde_json::from_str(&text)
+            .map(Some)
+            .map_err(|e| TrainError::json(format!("{}: not a valid run file", path.display()), e))
+    }
+
+    /// Writes `config.toml` and `run.json`.
+    pub fn write_setup(&self, cfg: &TrainConfig, info: &RunInfo) -> Result<()> {
+        write_atomic(self.config_path(), cfg.to_toml()?.as_bytes())?;
+        write_atomic(self.dir.join(RUN_FILE), to_json(info, RUN_FILE)?.as_bytes())?;
+        Ok(())
+    }
+
+    /// Writes `scores.json`.
+    pub fn write_scores(&self, scores: &serde_json::Value) -> Result<()> {
+        Ok(write_atomic(self.dir.join(SCORES_FILE), to_json(scores, SCORES_FILE)?.as_bytes())?)
+    }
+
+    /// Draws `curves.svg` from the metrics log, when the log can be read (the curves are a view of it, so
+    /// a failure to draw them never fails the run).
+    pub fn write_curves(&self) {
+        if let Ok(records) = read_log(&self.dir.join(METRICS_FILE)) {
+            let _ = write_atomic(self.dir.join(CURVES_FILE), render_svg(&records).as_bytes());
+        }
+    }
+}

@@ -1,0 +1,349 @@
+//! A whole training run (`panoster train`), in three parts: the run folder ([`folder`]: where it is,
+//! what it holds, new or resumed), the training loop ([`train_loop`]: steps, validation, checkpoints,
+//! Ctrl-C and non-finite steps) and the console ([`report`]: everything the run prints, from rank 0 only).
+//! This file resolves the config, sets up the data ([`data`]) and the state, and hands them to the loop.
+//!
+//! Run folder: `config.toml` (the resolved config), `run.json` (data root), `dataset_stats.json`,
+//! `metrics.jsonl`, `curves.svg`, `last.safetensors`, `best.safetensors` (best validation PQ) and
+//! `scores.json` (the final validation in the `panoster eval --json` format).
+
+pub mod data;
+pub mod folder;
+pub mod report;
+pub mod train_loop;
+
+use crate::config::TrainConfig;
+use crate::data::labeled_scans;
+use crate::distributed::{shard, GradSync, SingleProcess};
+use crate::error::{Result, TrainError};
+use crate::interrupt;
+use crate::metrics::MetricsLog;
+use crate::network::TrainNetwork;
+use crate::state::{init_weights_from, TrainState};
+use data::{data_root, shared_stats};
+use eval::kitti::ScanRef;
+use eval::panoptic::Scores;
+use folder::{RunFolder, RunInfo, CONFIG_FILE, NEEDS_OUT};
+use model::config::Arch;
+use model::{Network, PanosterK, PanosterS};
+use report::Reporter;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+use train_loop::{train_loop, LoopContext, LoopEnd};
+
+pub use data::synthetic_dataset;
+
+/// What `panoster train` was asked to do.
+#[derive(Clone, Debug, Default)]
+pub struct TrainOptions {
+    /// Dataset root (SemanticKITTI layout); `None` uses the built-in synthetic dataset.
+    pub data: Option<PathBuf>,
+    /// Preset name (`tiny` by default).
+    pub preset: Option<String>,
+    /// TOML file merged over the preset.
+    pub config: Option<PathBuf>,
+    /// Run folder; `None` makes `runs/<preset>-<UTC date-time>`.
+    pub out: Option<PathBuf>,
+    /// Overrides `run.steps`.
+    pub steps: Option<u64>,
+    /// Overrides `run.seed`.
+    pub seed: Option<u64>,
+    /// Continue the run in `out` from its `last.safetensors`.
+    pub resume: bool,
+    /// Print the parameter count and the config, then stop.
+    pub dry_run: bool,
+    /// Network weights to start from (another run's checkpoint; optimiser and step start fresh).
+    pub init_from: Option<PathBuf>,
+    /// Where the synthetic dataset is made (default `.panoster-cache`).
+    pub cache_dir: Option<PathBuf>,
+    /// The pool all compute runs in (the caller's `--threads` pool; rayon's global pool when `None`). The
+    /// loop itself runs on the calling thread, outside the pool, so that waiting for the background loader
+    /// never holds a worker the loader needs (with one thread that would deadlock).
+    pub pool: Option<Arc<rayon::ThreadPool>>,
+    /// Show progress bars (they are drawn only on a terminal anyway).
+    pub progress: bool,
+    /// Overrides `optim.batch_scans` (scans per step, split between the ranks of a distributed run).
+    pub batch_scans: Option<usize>,
+}
+
+/// How a run ended.
+#[derive(Clone, Debug)]
+pub struct Outcome {
+    /// The run folder.
+    pub run_dir: PathBuf,
+    /// Steps completed.
+    pub step: u64,
+    /// True when stopped by Ctrl-C (a checkpoint was written).
+    pub interrupted: bool,
+    /// The final validation (absent after an interrupt or a dry run).
+    pub scores: Option<Scores>,
+    /// Wall-clock seconds of this invocation.
+    pub seconds: f64,
+}
+
+impl Outcome {
+    /// The outcome of a run that trained nothing (a dry run, a rank other than 0's dry run).
+    fn nothing() -> Outcome {
+        Outcome { run_dir: PathBuf::new(), step: 0, interrupted: false, scores: None, seconds: 0.0 }
+    }
+}
+
+/// Runs `f` in `pool` (or on the calling thread's default pool).
+fn exec<R: Send>(pool: &Option<Arc<rayon::ThreadPool>>, f: impl FnOnce() -> R + Send) -> R {
+    match pool {
+        Some(p) => p.install(f),
+        None => f(),
+    }
+}
+
+/// The config of a new run (preset, file, command-line overrides) or of the run being resumed.
+fn resolve_config(opts: &TrainOptions, run_dir: Option<&Path>) -> Result<TrainConfig> {
+    let mut cfg = if opts.resume {
+        if opts.preset.is_some() || opts.config.is_some() || opts.seed.is_some() {
+            return Err(TrainError::Usage(
+                "--resume continues a run with the config saved in its folder: drop --preset, --config and --seed \
+                 (only --steps may change)"
+                    .into(),
+            ));
+        }
+        let path = run_dir.ok_or_else(|| TrainError::Usage(NEEDS_OUT.into()))?.join(CONFIG_FILE);
+        let text = std::fs::read_to_string(&path)
+            .map_err(|e| TrainError::io(&path, "cannot read the run's config (nothing to resume)", e))?;
+        TrainConfig::from_toml(&text, &path)?
+    } else {
+        let text = match &opts.config {
+            Some(p) => Some(std::fs::read_to_string(p).map_err(|e| TrainError::io(p, "cannot read", e))?),
+            None => None,
+        };
+        let over = text.as_deref().zip(opts.config.as_deref());
+        TrainConfig::resolve(opts.preset.as_deref(), over)?
+    };
+    if let Some(s) = opts.steps {
+        cfg.run.steps = s;
+    }
+    if let Some(s) = opts.seed {
+        cfg.run.seed = s;
+    }
+    if let Some(b) = opts.batch_scans {
+        if opts.resume && b != cfg.optim.batch_scans {
+            return Err(TrainError::Usage(format!(
+                "--resume continues with the run's optim.batch_scans = {}: drop --batch-scans {b}",
+                cfg.optim.batch_scans
+            )));
+        }
+        cfg.optim.batch_scans = b;
+    }
+    cfg.validate()?;
+    Ok(cfg)
+}
+
+fn dry_run(cfg: &TrainConfig, opts: &TrainOptions) -> Result<Outcome> {
+    println!("# panoster train --dry-run: preset '{}'", cfg.preset);
+    if cfg.model.arch == Arch::Salsanext {
+        let s = model::PanosterS::<f32>::new(&cfg.salsanext, cfg.run.seed)?;
+        println!("# network: PanosterS (SalsaNext) on {} x {} range images", cfg.salsanext.height, cfg.salsanext.width);
+        println!("# parameters: {} trainable scalars", s.num_parameters());
+        println!("# buffers (batch-norm statistics): {} scalars", s.params().num_buffer());
+    } else {
+        let model = model::PanosterK::<f32>::new(&cfg.model, cfg.run.seed)?;
+        println!("# parameters: {} trainable scalars", model.num_parameters());
+        println!("# buffers (batch-norm statistics, kernel points): {} scalars", model.params().num_buffer());
+        let running: usize = model
+            .params()
+            .named_tensors()
+            .into_iter()
+            .filter(|(name, _)| name.ends_with(".running_mean") || name.ends_with(".running_var"))
+            .map(|(_, t)| t.numel())
+            .sum();
+        let values = model.num_parameters() + running;
+        println!(
+            "# summed across ranks per step (gradients + batch-norm running statistics): {values} f32 = {:.1} MB",
+            values as f64 * 4.0 / 1e6
+        );
+    }
+    match &opts.data {
+        Some(d) => println!("# data: {}", d.display()),
+        None => println!("# data: the built-in synthetic dataset (made on first use)"),
+    }
+    println!("{}", cfg.to_toml()?);
+    Ok(Outcome { run_dir: PathBuf::new(), step: 0, interrupted: false, scores: None, seconds: 0.0 })
+}
+
+/// Runs `panoster train` with `opts` in one process.
+pub fn run(opts: TrainOptions) -> Result<Outcome> {
+    run_with(opts, &SingleProcess)
+}
+
+/// Runs `panoster train` with `opts` as one rank of a data-parallel job: every rank trains on its block of
+/// each step's scans and `sync` sums the gradients; rank 0 alone writes the run folder (config, logs,
+/// checkpoints) and validates. The run folder and the data are read by every rank (a shared file system).
+pub fn run_with(mut opts: TrainOptions, sync: &dyn GradSync) -> Result<Outcome> {
+    let rank = sync.rank();
+    if rank != 0 {
+        opts.progress = false;
+    }
+    let result = run_rank(opts, sync);
+    match result {
+        Err(e) if rank != 0 => Err(e.within(format!("rank {rank}: stopped"))),
+        r => r,
+    }
+}
+
+/// The run folder and the data of a run, once resolved.
+struct RunData {
+    folder: RunFolder,
+    info: RunInfo,
+    train_scans: Vec<ScanRef>,
+    valid_scans: Vec<ScanRef>,
+    start: Instant,
+}
+
+fn run_rank(opts: TrainOptions, sync: &dyn GradSync) -> Result<Outcome> {
+    let start = Instant::now();
+    let (rank, lead) = (sync.rank(), sync.rank() == 0);
+    if opts.resume && opts.out.is_none() {
+        return Err(TrainError::Usage(NEEDS_OUT.into()));
+    }
+    let cfg = resolve_config(&opts, opts.out.as_deref())?;
+    let _ = shard(cfg.optim.batch_scans, sync.ranks(), rank)?;
+    if opts.dry_run {
+        if !lead {
+            return Ok(Outcome::nothing());
+        }
+        return dry_run(&cfg, &opts);
+    }
+    let report = Reporter::new(rank, opts.progress);
+    let chosen = RunFolder::choose(opts.out.as_deref(), &cfg.preset, opts.resume)?;
+    // A default run folder has the start time in its name: every rank takes rank 0's.
+    let shared = sync.share_from_rank0(chosen.dir().to_string_lossy().as_bytes())?;
+    let folder = RunFolder::at(PathBuf::from(
+        String::from_utf8(shared)
+            .map_err(|source| TrainError::Utf8 { what: "the run folder's name from rank 0", source })?,
+    ));
+    if lead {
+        folder.create()?;
+    }
+    let saved = folder.saved_run_info()?;
+    if opts.resume && opts.data.is_none() && saved.is_none() {
+        // Without it the run would silently continue on the synthetic dataset.
+        return Err(TrainError::file(
+            folder.dir().join(folder::RUN_FILE),
+            "missing, so the data this run trained on is unknown: pass --data to resume it",
+        ));
+    }
+    // Rank 0 makes the synthetic dataset (if needed) before the others look for it.
+    if !lead {
+        sync.barrier()?;
+    }
+    let info = data_root(&cfg, &opts, saved, &report)?;
+    if lead {
+        sync.barrier()?;
+        folder.write_setup(&cfg, &info)?;
+    }
+    let (train_scans, skipped) = labeled_scans(&info.data, &cfg.data.train_split)?;
+    let (valid_scans, vskipped) = labeled_scans(&info.data, &cfg.data.valid_split)?;
+    report.setup(folder.dir(), &cfg, (&train_scans, &valid_scans), (skipped, vskipped));
+    report.ranks(sync.ranks(), cfg.optim.batch_scans);
+    let data = RunData { folder, info, train_scans, valid_scans, start };
+    match cfg.model.arch {
+        Arch::Kpconv => train_arch::<PanosterK<f32>>(&opts, sync, &cfg, data, report),
+        Arch::Salsanext => train_arch::<PanosterS<f32>>(&opts, sync, &cfg, data, report),
+    }
+}
+
+/// The rest of a run, for the architecture `M`: the state (new, from `--init-from` or resumed), the loop,
+/// the curves.
+fn train_arch<M: TrainNetwork>(
+    opts: &TrainOptions,
+    sync: &dyn GradSync,
+    cfg: &TrainConfig,
+    data: RunData,
+    mut report: Reporter,
+) -> Result<Outcome> {
+    let RunData { folder, info, train_scans, valid_scans, start } = data;
+    let lead = sync.rank() == 0;
+    let (mut state, stats) = if opts.resume {
+        let last = folder.last();
+        let (s, st) = exec(&opts.pool, || TrainState::<M>::load(&last, cfg))?;
+        report.say(format!("resuming from {} at step {}", last.display(), s.step));
+        (s, st)
+    } else {
+        let st = shared_stats(opts, sync, &folder, &info, &train_scans, cfg, &report)?;
+        report.unknown_ids(&st);
+        let mut state = exec(&opts.pool, || TrainState::<M>::new(cfg))?;
+        if let Some(p) = &opts.init_from {
+            init_weights_from(p, &mut state.model)?;
+            report.say(format!("network weights from {}", p.display()));
+        }
+        (state, st)
+    };
+    report.say(format!(
+        "{} preset '{}': {} parameters; {} steps of {} scan(s), lr {} per step (optimizer {:?})",
+        M::NAME,
+        cfg.preset,
+        state.model.num_parameters(),
+        cfg.run.steps,
+        cfg.optim.batch_scans,
+        cfg.optim.lr,
+        cfg.optim.optimizer
+    ));
+    let mut log = if lead { Some(MetricsLog::open(folder.dir(), opts.resume.then_some(state.step))?) } else { None };
+    interrupt::install()?;
+    interrupt::clear();
+    let ctx = LoopContext {
+        cfg,
+        stats: &stats,
+        folder: &folder,
+        train_scans: &train_scans,
+        valid_scans: &valid_scans,
+        opts,
+        sync,
+    };
+    let ended = train_loop(&mut state, &ctx, log.as_mut(), &mut report);
+    if lead {
+        folder.write_curves();
+    }
+    let (interrupted, scores) = match ended? {
+        LoopEnd::Interrupted => (true, None),
+        LoopEnd::Finished(s) => (false, s),
+    };
+    let run_dir = folder.dir().to_path_buf();
+    Ok(Outcome { run_dir, step: state.step, interrupted, scores, seconds: start.elapsed().as_secs_f64() })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::folder::RUN_FILE;
+    use super::*;
+    use crate::state::LAST;
+
+    /// A run folder under the temporary directory, empty.
+    fn run_folder(name: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("panoster-run-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        dir
+    }
+
+    #[test]
+    fn a_corrupt_run_file_is_an_error_naming_it() {
+        let dir = run_folder("corrupt");
+        std::fs::write(dir.join(RUN_FILE), "{\"data\": ").unwrap();
+        let opts = TrainOptions { out: Some(dir.clone()), steps: Some(1), ..Default::default() };
+        let e = run(opts).unwrap_err().to_string();
+        assert!(e.contains("run.json") && e.contains("not a valid run file"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn resuming_without_data_or_run_file_is_an_error() {
+        let dir = run_folder("resume");
+        std::fs::write(dir.join(CONFIG_FILE), TrainConfig::tiny().to_toml().unwrap()).unwrap();
+        std::fs::write(dir.join(LAST), b"").unwrap();
+        let opts = TrainOptions { out: Some(dir.clone()), resume: true, ..Default::default() };
+        let e = run(opts).unwrap_err().to_string();
+        assert!(e.contains("run.json") && e.contains("--data"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -1,0 +1,203 @@
+//! Everything a training run prints: the set-up lines, the progress bar on a terminal (or a line per
+//! twentieth of the run when not a terminal), the validation scores, the new best checkpoint, how the run
+//! ended. Only rank 0 speaks; the other ranks' reporter is silent.
+
+use crate::config::TrainConfig;
+use crate::data::DatasetStats;
+use crate::metrics::StepRecord;
+use crate::synth::Summary;
+use crate::validate::{car_rq, thing_counts, Validation};
+use eval::kitti::ScanRef;
+use indicatif::{ProgressBar, ProgressStyle};
+use std::io::IsTerminal;
+use std::path::Path;
+use std::time::Instant;
+
+/// The console of a run.
+pub struct Reporter {
+    /// Rank 0: the only one that prints.
+    lead: bool,
+    /// Progress wanted (`--quiet` turns it off).
+    progress: bool,
+    /// The loop's bar (drawn only on a terminal) and its line schedule, once the loop runs.
+    bar: Option<LoopBar>,
+}
+
+/// The loop's progress: a bar on a terminal, else a line every `every` steps and after the first.
+struct LoopBar {
+    bar: ProgressBar,
+    terminal: bool,
+    total: u64,
+    first: u64,
+    every: u64,
+    started: Instant,
+}
+
+fn bar_style() -> ProgressStyle {
+    ProgressStyle::with_template("{bar:28} {pos}/{len} {msg} | ETA {eta}")
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> ")
+}
+
+/// The two lines of a validation: the network's own predictions, then with post-processing.
+fn scores_line(step: u64, v: &Validation) -> String {
+    let (s, p) = (&v.scores, &v.post);
+    let ([tp, fp, fn_], [ptp, pfp, pfn]) = (thing_counts(s), thing_counts(p));
+    format!(
+        "step {step}: validation PQ {:.3}  PQ-dagger {:.3}  RQ_th {:.3}  SQ {:.3}  mIoU {:.3}  car RQ {:.3}  \
+         things TP/FP/FN {tp}/{fp}/{fn_}  clusters/scan {:.1} (objects {:.1})  ({} scans, {:.1} s)\n  \
+         with post: PQ {:.3}  RQ_th {:.3}  car RQ {:.3}  things TP/FP/FN {ptp}/{pfp}/{pfn}",
+        s.pq,
+        s.pq_dagger,
+        s.rq_th,
+        s.sq,
+        s.miou,
+        car_rq(s),
+        v.clusters_per_scan,
+        v.objects_per_scan,
+        s.scans,
+        v.seconds,
+        p.pq,
+        p.rq_th,
+        car_rq(p)
+    )
+}
+
+impl Reporter {
+    /// The reporter of rank `rank`; `progress` as asked (`--quiet` off).
+    pub fn new(rank: usize, progress: bool) -> Reporter {
+        Reporter { lead: rank == 0, progress, bar: None }
+    }
+
+    /// A line (above the bar while it is drawn).
+    pub fn say(&self, m: impl AsRef<str>) {
+        if !self.lead {
+            return;
+        }
+        match &self.bar {
+            Some(b) if b.terminal => b.bar.println(m.as_ref()),
+            _ => println!("{}", m.as_ref()),
+        }
+    }
+
+    /// Where the synthetic dataset is.
+    pub fn synthetic_data(&self, dir: &Path) {
+        self.say(format!("data: the built-in synthetic dataset in {} (made once, then reused)", dir.display()));
+    }
+
+    /// How long making the synthetic dataset took (nothing when it was already there).
+    pub fn synthetic_made(&self, s: &Summary) {
+        if s.seconds > 0.0 {
+            self.say(format!("  made {} scans in {:.1} s ({:.1} scans/s)", s.scans, s.seconds, s.scans_per_second()));
+        }
+    }
+
+    /// The run folder, the splits and the ranks.
+    pub fn setup(&self, dir: &Path, cfg: &TrainConfig, scans: (&[ScanRef], &[ScanRef]), skipped: (usize, usize)) {
+        let (train, valid) = scans;
+        self.say(format!(
+            "run folder: {}\ntraining on {} scans (split '{}'), validating on {} (split '{}')",
+            dir.display(),
+            train.len(),
+            cfg.data.train_split,
+            valid.len(),
+            cfg.data.valid_split
+        ));
+        let (s, v) = skipped;
+        if s + v > 0 {
+            self.say(format!("  note: scans without a label file are skipped ({s} in training, {v} in validation)"));
+        }
+    }
+
+    /// The data-parallel layout.
+    pub fn ranks(&self, ranks: usize, batch_scans: usize) {
+        if ranks > 1 {
+            self.say(format!(
+                "data parallel: {ranks} ranks, {batch_scans} scans per step ({} per rank), gradients summed in rank order",
+                batch_scans / ranks
+            ));
+        }
+    }
+
+    /// Freshly computed dataset statistics; `per_scan` says what `mean_points` counts.
+    pub fn dataset_stats(&self, st: &DatasetStats, per_scan: &str) {
+        self.say(format!(
+            "dataset statistics: neighbour limits {:?}, {:.0} {per_scan}",
+            st.neighbor_limits, st.mean_points
+        ));
+    }
+
+    /// Labelled points whose raw id the SemanticKITTI table does not know.
+    pub fn unknown_ids(&self, st: &DatasetStats) {
+        if st.unknown_ids > 0 {
+            self.say(format!(
+                "  warning: {} labelled points have raw ids outside the SemanticKITTI table (ignored)",
+                st.unknown_ids
+            ));
+        }
+    }
+
+    /// Starts the loop's progress at step `first` of `total`.
+    pub fn start_loop(&mut self, first: u64, total: u64) {
+        let terminal = self.lead && self.progress && std::io::stderr().is_terminal();
+        let bar = if terminal { ProgressBar::new(total) } else { ProgressBar::hidden() };
+        bar.set_style(bar_style());
+        bar.set_position(first);
+        bar.reset_eta();
+        let every = (total / 20).max(1);
+        self.bar = Some(LoopBar { bar, terminal, total, first, every, started: Instant::now() });
+    }
+
+    /// A finished step: the bar's message, or a line now and then when not on a terminal.
+    pub fn step(&self, rec: &StepRecord) {
+        let Some(b) = &self.bar else { return };
+        let step = rec.step;
+        let pts = rec.points as f64 / rec.seconds.max(1e-9);
+        b.bar.set_message(format!("{} {:.1}k pts/s", rec.loss_summary(), pts / 1000.0));
+        b.bar.set_position(step);
+        if self.lead && !b.terminal && self.progress && (step.is_multiple_of(b.every) || step == b.first + 1) {
+            let per = b.started.elapsed().as_secs_f64() / (step - b.first) as f64;
+            println!(
+                "step {step}/{}: {} {:.1}k pts/s ETA {:.0} s",
+                b.total,
+                rec.loss_summary(),
+                pts / 1000.0,
+                per * (b.total - step) as f64
+            );
+        }
+    }
+
+    /// A validation's scores.
+    pub fn validation(&self, step: u64, v: &Validation) {
+        self.say(scores_line(step, v));
+    }
+
+    /// A new best checkpoint.
+    pub fn new_best(&self, pq: f64, path: &Path) {
+        self.say(format!("  new best PQ {pq:.3}: {}", path.display()));
+    }
+
+    /// The bar stops where it is (the run stops early).
+    pub fn abandon(&self) {
+        if let Some(b) = &self.bar {
+            b.bar.abandon();
+        }
+    }
+
+    /// The loop is over: the bar goes.
+    pub fn finish_loop(&mut self) {
+        if let Some(b) = self.bar.take() {
+            b.bar.finish_and_clear();
+        }
+    }
+
+    /// Ctrl-C: where the checkpoint is and how to continue.
+    pub fn interrupted(&self, step: u64, last: &Path, dir: &Path) {
+        self.abandon();
+        self.say(format!(
+            "interrupted: checkpoint written at step {step} to {}; continue with --resume --out {}",
+            last.display(),
+            dir.display()
+        ));
+    }
+}

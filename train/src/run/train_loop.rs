@@ -1,0 +1,175 @@
+//! The training loop: the steps from the state's step to `run.steps` (samples from the background loader,
+//! this rank's pass, the exchange, the update), the metrics log, the periodic batch-norm recalibration and
+//! validation with `best.safetensors`, the regular `last.safetensors`, Ctrl-C and a non-finite step, and the
+//! final validation with `scores.json`.
+
+use super::folder::RunFolder;
+use super::report::Reporter;
+use super::{exec, TrainOptions};
+use crate::batch::{apply_update, exchange, local_pass};
+use crate::bn_recalibration::recalibrate;
+use crate::config::TrainConfig;
+use crate::data::loader::Loader;
+use crate::data::DatasetStats;
+use crate::distributed::{sample_index, shard, GradSync};
+use crate::error::{Result, TrainError};
+use crate::interrupt;
+use crate::metrics::{MetricsLog, Record};
+use crate::network::TrainNetwork;
+use crate::state::TrainState;
+use crate::step::StepError;
+use crate::validate::{record, spread, validate};
+use eval::kitti::ScanRef;
+use eval::panoptic::Scores;
+use std::time::Instant;
+
+/// What the loop works with besides the state, the log and the console.
+pub struct LoopContext<'a> {
+    /// The resolved config.
+    pub cfg: &'a TrainConfig,
+    /// The dataset statistics (neighbour limits, class weights).
+    pub stats: &'a DatasetStats,
+    /// Where the checkpoints and scores go.
+    pub folder: &'a RunFolder,
+    /// The labelled training scans.
+    pub train_scans: &'a [ScanRef],
+    /// The labelled validation scans.
+    pub valid_scans: &'a [ScanRef],
+    /// The options of the run (the pool, progress, resume).
+    pub opts: &'a TrainOptions,
+    /// The other ranks (one process: [`crate::distributed::SingleProcess`]).
+    pub sync: &'a dyn GradSync,
+}
+
+/// How the loop ended.
+#[derive(Clone, Debug)]
+pub enum LoopEnd {
+    /// Ctrl-C: `last.safetensors` holds the step reached.
+    Interrupted,
+    /// Every step ran; the final validation's scores (rank 0 only).
+    Finished(Option<Scores>),
+}
+
+/// Runs the steps of `state` to `run.steps`, logging to `log` (rank 0) and reporting to `report`.
+pub fn train_loop<M: TrainNetwork>(
+    state: &mut TrainState<M>,
+    ctx: &LoopContext,
+    mut log: Option<&mut MetricsLog>,
+    report: &mut Reporter,
+) -> Result<LoopEnd> {
+    let LoopContext { cfg, stats, folder, train_scans, valid_scans, opts, sync } = *ctx;
+    let lead = sync.rank() == 0;
+    let total = cfg.run.steps;
+    report.start_loop(state.step, total);
+    // This rank's slots of every step's batch, as sample indices in the order they are trained on.
+    let batch = cfg.optim.batch_scans;
+    let slots = shard(batch, sync.ranks(), sync.rank())?;
+    let local_scans = slots.len();
+    let indices = (state.step..total).flat_map(move |s| slots.clone().map(move |b| sample_index(s, b, batch)));
+    let (scans, shared_cfg, shared_stats) = (train_scans.to_vec(), cfg.clone(), stats.clone());
+    let make = move |i| M::train_sample(&scans, &shared_cfg, &shared_stats, i);
+    let mut loader = Loader::from_fn(make, cfg.data.prefetch.max(batch), indices, opts.pool.clone());
+    let mut saved_step = if opts.resume { Some(state.step) } else { None };
+    let periodic = spread(valid_scans, cfg.run.validate_scans);
+    // `spread` takes 0 as "all"; here 0 switches the recalibration off.
+    let calibration = match cfg.run.bn_recalibration_scans {
+        0 => Vec::new(),
+        n => spread(train_scans, n),
+    };
+    while state.step < total {
+        // A sample that cannot be read is this rank's failure of the step, told to the others below.
+        let samples: Result<Vec<_>> = (0..local_scans).map(|_| loader.next_sample()).collect();
+        let start = Instant::now();
+        let local = match samples {
+            Ok(samples) => exec(&opts.pool, || local_pass(state, &samples, cfg, stats)),
+            Err(e) => Err(StepError::Other(e.within(format!("step {}", state.step + 1)))),
+        };
+        let summed = exchange(local, sync, state.step + 1);
+        let rec = match summed.and_then(|sum| exec(&opts.pool, || apply_update(state, sum, cfg, start))) {
+            Ok(r) => r,
+            Err(StepError::NonFinite(m)) => {
+                report.abandon();
+                let kept = match saved_step {
+                    Some(s) => format!("the last checkpoint {} (step {s}) is intact", folder.last().display()),
+                    None => "no checkpoint had been written yet".into(),
+                };
+                return Err(TrainError::NonFinite(format!("{m}; {kept}. Try a lower optim.lr or check the data.")));
+            }
+            Err(StepError::Other(e)) => return Err(e),
+        };
+        if let Some(log) = log.as_deref_mut() {
+            log.append(&Record::Train(rec.clone()))?;
+        }
+        report.step(&rec);
+        let step = state.step;
+        let last_step = step == total;
+        if cfg.run.validate_every > 0 && step.is_multiple_of(cfg.run.validate_every) && !last_step {
+            // Every rank recalibrates (the running statistics must stay identical); rank 0 validates.
+            exec(&opts.pool, || recalibrate(&mut state.model, cfg, stats, &calibration))?;
+            if lead {
+                let v = exec(&opts.pool, || validate(&state.model, cfg, stats, &periodic, false))?;
+                report.validation(step, &v);
+                if let Some(log) = log.as_deref_mut() {
+                    log.append(&Record::Valid(record(step, &v)))?;
+                }
+                keep_best(state, ctx, &v.scores, step, report)?;
+            }
+        }
+        if interrupted_anywhere(sync)? {
+            if lead {
+                exec(&opts.pool, || state.save(&folder.last(), cfg, stats, None))?;
+            }
+            report.interrupted(step, &folder.last(), folder.dir());
+            return Ok(LoopEnd::Interrupted);
+        }
+        if step.is_multiple_of(cfg.run.checkpoint_every) && !last_step {
+            if lead {
+                state.save(&folder.last(), cfg, stats, None)?;
+            }
+            saved_step = Some(step);
+        }
+    }
+    drop(loader);
+    report.finish_loop();
+    exec(&opts.pool, || recalibrate(&mut state.model, cfg, stats, &calibration))?;
+    if !lead {
+        return Ok(LoopEnd::Finished(None));
+    }
+    let v = exec(&opts.pool, || validate(&state.model, cfg, stats, valid_scans, opts.progress))?;
+    report.validation(state.step, &v);
+    if let Some(log) = log {
+        log.append(&Record::Valid(record(state.step, &v)))?;
+    }
+    let s = v.scores;
+    keep_best(state, ctx, &s, state.step, report)?;
+    let json = s.to_json();
+    state.save(&folder.last(), cfg, stats, Some(&json))?;
+    folder.write_scores(&json)?;
+    Ok(LoopEnd::Finished(Some(s)))
+}
+
+/// Whether Ctrl-C reached any rank (all ranks stop at the same step; one process asks nobody).
+fn interrupted_anywhere(sync: &dyn GradSync) -> Result<bool> {
+    let here = interrupt::requested();
+    if sync.ranks() == 1 {
+        return Ok(here);
+    }
+    let all = sync.all_gather_bytes(&[here as u8])?;
+    Ok(all.iter().any(|b| b.first() == Some(&1)))
+}
+
+/// Saves `best.safetensors` when `s` beats the best PQ so far.
+fn keep_best<M: TrainNetwork>(
+    state: &mut TrainState<M>,
+    ctx: &LoopContext,
+    s: &Scores,
+    step: u64,
+    report: &Reporter,
+) -> Result<()> {
+    if state.best.is_none_or(|(pq, _)| s.pq > pq) {
+        state.best = Some((s.pq, step));
+        state.save(&ctx.folder.best(), ctx.cfg, ctx.stats, Some(&s.to_json()))?;
+        report.new_best(s.pq, &ctx.folder.best());
+    }
+    Ok(())
+}
