@@ -15,9 +15,18 @@ pub enum CliError {
     /// Scoring, post-processing or SemanticKITTI files failed.
     #[error(transparent)]
     Eval(#[from] eval::EvalError),
+    /// A SemanticKITTI value without meaning (a split name, a training id) or file.
+    #[error(transparent)]
+    Kitti(#[from] kitti::KittiError),
+    /// The simulator failed.
+    #[error(transparent)]
+    Sim(#[from] sim::SimError),
+    /// A picture could not be drawn or written.
+    #[error(transparent)]
+    Render(#[from] crate::render::error::RenderError),
     /// A SemanticKITTI scan, label or prediction file could not be read or written.
     #[error(transparent)]
-    KittiFile(#[from] eval::kitti::FileError),
+    KittiFile(#[from] kitti::FileError),
     /// A tape op or layer refused its inputs.
     #[error(transparent)]
     Autograd(#[from] autograd::Error),

@@ -4,6 +4,7 @@ mod alloc_stats;
 mod bench;
 mod cmd;
 mod error;
+mod render;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;

@@ -218,7 +218,7 @@ fn dry_run_prints_the_parameter_count_and_config() {
 #[test]
 fn bad_input_is_a_clear_error() {
     let dir = temp_dir("bad");
-    let seq = eval::kitti::sequence_dir(&dir, 0);
+    let seq = kitti::sequence_dir(&dir, 0);
     std::fs::create_dir_all(seq.join("velodyne")).unwrap();
     std::fs::create_dir_all(seq.join("labels")).unwrap();
     std::fs::write(seq.join("velodyne/000000.bin"), [0u8; 20]).unwrap();

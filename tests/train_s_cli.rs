@@ -89,7 +89,7 @@ fn panoster_s_infer_writes_what_eval_scores_as_the_validation() {
     assert!(o.status.success() && text(&o).contains("post-processing"), "{}", text(&o));
     // A truncated scan: an error naming the file, no panic.
     let bad = dir.join("bad");
-    let velodyne = eval::kitti::sequence_dir(&bad, 8).join("velodyne");
+    let velodyne = kitti::sequence_dir(&bad, 8).join("velodyne");
     std::fs::create_dir_all(&velodyne).unwrap();
     std::fs::write(velodyne.join("000000.bin"), [0u8; 10]).unwrap();
     let o = infer(&run.join("last.safetensors"), &bad, &dir.join("pred-bad"), &[]);

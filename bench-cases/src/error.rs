@@ -13,7 +13,7 @@ pub enum BenchError {
     Autograd(#[from] autograd::Error),
     /// A scan file could not be read.
     #[error(transparent)]
-    Scan(#[from] eval::kitti::FileError),
+    Scan(#[from] kitti::FileError),
     /// An `.npz` archive could not be read.
     #[error("{path}: {source}", path = path.display())]
     Npz {

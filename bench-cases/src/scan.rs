@@ -40,7 +40,7 @@ pub fn scan_or_synthetic(root: Option<&Path>) -> Result<(Vec<[f32; 3]>, String)>
     match root {
         Some(r) => {
             let p = first_sample_scan(r);
-            Ok((eval::kitti::read_scan(&p)?.xyz, p.display().to_string()))
+            Ok((kitti::read_scan(&p)?.xyz, p.display().to_string()))
         }
         None => Ok((synthetic_scan(0), "synthetic".to_string())),
     }

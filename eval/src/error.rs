@@ -1,6 +1,6 @@
 //! The error type of the eval crate: which file, scan or step failed and why, with the cause kept.
 
-use crate::kitti::FileError;
+use kitti::FileError;
 use std::path::PathBuf;
 
 /// An error from an `eval` function.
@@ -9,6 +9,9 @@ pub enum EvalError {
     /// A scan, label or prediction file could not be read or written, or is malformed.
     #[error(transparent)]
     File(#[from] FileError),
+    /// A SemanticKITTI value without meaning (a split name, a training id above 19).
+    #[error(transparent)]
+    Kitti(#[from] kitti::KittiError),
     /// The dataset layout is not what the benchmark expects (a missing folder, a file without its
     /// counterpart, files of one scan whose point counts differ); names the file or folder.
     #[error("{}: {what}", path.display())]

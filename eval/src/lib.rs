@@ -1,7 +1,7 @@
-//! eval: SemanticKITTI I/O and label tables, the official panoptic metric and the post-processing. Knows no autograd.
+//! eval: the official SemanticKITTI panoptic metric (PQ, SQ, RQ, PQ-dagger, mIoU) and the paper's
+//! post-processing, on labels read with the `kitti` crate. Knows no autograd.
 
 pub mod error;
-pub mod kitti;
 pub mod panoptic;
 pub mod post;
 

@@ -1,7 +1,7 @@
 //! The official panoptic metric on the design note's worked examples and on every edge case of issue 7.
 
-use eval::kitti::pack_label as l;
 use eval::panoptic::{PanopticEval, Scores, DEFAULT_MIN_POINTS};
+use kitti::pack_label as l;
 
 /// Builds a scan from blocks of (gt label, pred label, count).
 fn scan(blocks: &[(u32, u32, usize)]) -> (Vec<u32>, Vec<u32>) {

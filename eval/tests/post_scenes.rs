@@ -182,8 +182,8 @@ fn bad_input_is_an_error_and_changes_nothing() {
 
 #[test]
 fn splitting_two_merged_cars_raises_their_panoptic_quality() {
-    use eval::kitti::{pack_label, TRAIN_TO_RAW};
     use eval::panoptic::PanopticEval;
+    use kitti::{pack_label, TRAIN_TO_RAW};
     let mut s = Scene::default();
     s.road();
     let a = s.add(box_points([10.0, 0.0], CAR_SIZE, 0.0, 0.0), CAR, 5);

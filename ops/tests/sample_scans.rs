@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 /// The xyz of a velodyne `.bin`, read by eval's scan reader.
 fn read_xyz(path: &Path) -> Vec<[f32; 3]> {
-    eval::kitti::read_scan(path).unwrap_or_else(|e| panic!("{e}")).xyz
+    kitti::read_scan(path).unwrap_or_else(|e| panic!("{e}")).xyz
 }
 
 fn scans() -> Option<Vec<PathBuf>> {

@@ -10,8 +10,8 @@
 
 use super::{time_it, Ctx, Entry, Measurement, Run, Timing};
 use crate::error::{CliError, Result};
-use eval::kitti::{read_labels, TRAIN_TO_RAW};
 use eval::panoptic::{evaluate_pairs, PanopticEval, ScanPair, DEFAULT_MIN_POINTS};
+use kitti::{read_labels, TRAIN_TO_RAW};
 use rayon::prelude::*;
 use serde_json::json;
 use std::path::{Path, PathBuf};
@@ -70,7 +70,7 @@ fn synth_scan(seed: u64) -> (Vec<u32>, Vec<u32>) {
     }
     // Predicted stuff per sector: usually right (one raw id per class), sometimes confused.
     let stuff_pred = |raw: u16, rng: &mut Rng| -> u16 {
-        let train = eval::kitti::raw_to_train(raw).unwrap_or(0);
+        let train = kitti::raw_to_train(raw).unwrap_or(0);
         if rng.below(10) == 0 {
             rng.pick(&[40, 48, 44, 72, 70, 50])
         } else {
@@ -112,7 +112,7 @@ fn synth_scan(seed: u64) -> (Vec<u32>, Vec<u32>) {
         let r0 = 16 + rng.below((RINGS - 16 - h) as u64) as usize;
         let a0 = rng.below((width - w) as u64) as usize;
         let gt = label(raw, k as u16 + 1);
-        let right = label(eval::kitti::TRAIN_TO_RAW[eval::kitti::raw_to_train(raw).unwrap_or(0) as usize], pred_id);
+        let right = label(kitti::TRAIN_TO_RAW[kitti::raw_to_train(raw).unwrap_or(0) as usize], pred_id);
         let fate = rng.below(20);
         let (pred_a, pred_b) = match fate {
             0 | 1 => (right, label(right as u16, pred_id + 1)), // split in two
@@ -306,7 +306,7 @@ fn bench_scoring(ctx: &Ctx) -> Result<Vec<Measurement>> {
     let in_memory: Vec<(Vec<u32>, Vec<u32>)> = pairs[..m]
         .par_iter()
         .map(|p| Ok((read_labels(&p.gt, None)?, read_labels(&p.pred, None)?)))
-        .collect::<Result<_, eval::kitti::FileError>>()?;
+        .collect::<Result<_, kitti::FileError>>()?;
     let score_in_memory = || -> Result<usize> {
         let per_scan: Vec<PanopticEval> = in_memory
             .par_iter()

@@ -279,7 +279,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         );
         let text = serde_json::to_string_pretty(&arr)
             .map_err(|e| CliError::json(format!("{}: cannot write", path.display()), e))?;
-        ::eval::kitti::write_atomic(path, text.as_bytes())?;
+        ::kitti::write_atomic(path, text.as_bytes())?;
         println!("wrote {}", path.display());
     }
     Ok(())

@@ -46,12 +46,12 @@ pub(super) fn reset_peak_rss() -> bool {
 /// The scan the bench entries run on: the first labelled scan of `--data`, else a simulated one.
 pub(super) fn bench_scan(ctx: &Ctx) -> Result<(RawScan, &'static str)> {
     if let Some(root) = &ctx.data {
-        let scans = eval::kitti::list_scans(root, &[0])?;
+        let scans = kitti::list_scans(root, &[0])?;
         if let Some(s) = scans.iter().find(|s| s.labels.is_file()) {
             return Ok((train::data::read_raw(s, true)?, "real sample 00/000000"));
         }
     }
-    let (scan, labels) = train::synth::simulate_scan(1, &Default::default());
+    let (scan, labels) = sim::simulate_scan(1, &Default::default());
     Ok((RawScan { xyz: scan.xyz, remission: scan.remission, labels }, "synthetic seed 1"))
 }
 

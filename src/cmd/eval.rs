@@ -2,8 +2,8 @@
 
 use crate::error::{CliError, Result};
 use clap::Args;
-use eval::kitti::{parse_split, unknown_ids_warning, write_atomic};
 use eval::panoptic::{evaluate_pairs, pair_files, DEFAULT_MIN_POINTS};
+use kitti::{parse_split, unknown_ids_warning, write_atomic};
 use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicUsize, Ordering};

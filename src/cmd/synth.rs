@@ -2,10 +2,10 @@
 
 use crate::error::{CliError, Result};
 use clap::Args;
-use eval::kitti::CLASS_NAMES;
+use kitti::CLASS_NAMES;
+use sim::stats::comparison_table;
+use sim::{generate_dataset, ScanStatistics, SequenceSpec, Summary, SynthConfig};
 use std::path::PathBuf;
-use train::synth::stats::comparison_table;
-use train::synth::{generate_dataset, ScanStatistics, SequenceSpec, Summary, SynthConfig};
 
 /// Arguments of `panoster synth`.
 #[derive(Args, Debug)]
@@ -99,7 +99,7 @@ pub fn run(args: SynthArgs) -> Result<()> {
         let mut sets = vec![("synthetic", &synthetic)];
         let real = match &args.compare {
             Some(dir) => {
-                let seqs = eval::kitti::parse_split(&args.compare_split)?;
+                let seqs = kitti::parse_split(&args.compare_split)?;
                 Some(pool.install(|| ScanStatistics::of_dataset(dir, &seqs))?)
             }
             None => None,

@@ -1,10 +1,10 @@
 //! `panoster view`: a bird's-eye PNG and/or a coloured PLY of one scan, coloured by class or instance.
 
 use crate::error::{CliError, Result};
+use crate::render::{point_colors, render_bev, write_ply, write_png, BevOptions, ColorBy};
 use clap::Args;
-use eval::kitti::{read_labels, read_scan};
+use kitti::{read_labels, read_scan};
 use std::path::PathBuf;
-use train::render::{point_colors, render_bev, write_ply, write_png, BevOptions, ColorBy};
 
 /// Arguments of `panoster view`.
 #[derive(Args, Debug)]

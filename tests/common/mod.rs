@@ -50,15 +50,12 @@ pub fn dataset() -> &'static Path {
     DIR.get_or_init(|| {
         // Shared by every test of the binary, so never removed (a few MB per test run).
         let d = fresh_dir("data");
-        let cfg = train::synth::SynthConfig {
+        let cfg = sim::SynthConfig {
             seed: 5,
-            sequences: vec![
-                train::synth::SequenceSpec { sequence: 0, scans: 4 },
-                train::synth::SequenceSpec { sequence: 8, scans: 2 },
-            ],
+            sequences: vec![sim::SequenceSpec { sequence: 0, scans: 4 }, sim::SequenceSpec { sequence: 8, scans: 2 }],
             scene: Default::default(),
         };
-        train::synth::generate_dataset(&cfg, &d, false).unwrap();
+        sim::generate_dataset(&cfg, &d, false).unwrap();
         d
     })
 }
@@ -126,16 +123,13 @@ pub fn train_losses(run: &Path) -> Vec<(u64, f64, f64, f64, f64, f64)> {
 /// point, raw ids from the table, instance 0 on stuff), then scores them with `panoster eval` and checks
 /// that the scores equal the final validation the run in `run` wrote to its `scores.json`.
 pub fn assert_predictions_score_like_the_run(dir: &Path, pred: &Path, run: &Path) {
-    let lut = eval::kitti::raw_lut();
-    for s in &eval::kitti::list_scans(dataset(), &[8]).unwrap() {
-        let labels = eval::kitti::read_labels(s.prediction(pred), None).unwrap();
-        let n = eval::kitti::read_scan(&s.velodyne).unwrap().len();
+    let lut = kitti::raw_lut();
+    for s in &kitti::list_scans(dataset(), &[8]).unwrap() {
+        let labels = kitti::read_labels(s.prediction(pred), None).unwrap();
+        let n = kitti::read_scan(&s.velodyne).unwrap().len();
         assert_eq!(labels.len(), n, "one prediction per raw point");
         assert!(labels.iter().all(|&l| !lut.is_unknown(l)), "raw ids from the label table");
-        assert!(
-            labels.iter().all(|&l| eval::kitti::is_thing(lut.train_of_label(l)) || l >> 16 == 0),
-            "stuff has instance 0"
-        );
+        assert!(labels.iter().all(|&l| kitti::is_thing(lut.train_of_label(l)) || l >> 16 == 0), "stuff has instance 0");
     }
     let json = dir.join("scores.json");
     let o = panoster()

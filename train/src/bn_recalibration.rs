@@ -13,7 +13,7 @@ use crate::data::DatasetStats;
 use crate::error::Result;
 use crate::network::TrainNetwork;
 use autograd::Tensor;
-use eval::kitti::ScanRef;
+use kitti::ScanRef;
 use model::ParamId;
 use std::collections::BTreeMap;
 

@@ -50,7 +50,7 @@ pub fn save(path: &Path, ckpt: &Checkpoint) -> Result<()> {
     let meta: HashMap<String, String> = ckpt.metadata.clone().into_iter().collect();
     let data =
         safetensors::serialize(views, Some(meta)).map_err(|e| TrainError::safetensors(path, "cannot serialise", e))?;
-    Ok(eval::kitti::write_atomic(path, &data)?)
+    Ok(kitti::write_atomic(path, &data)?)
 }
 
 /// Reads a checkpoint written by [`save`] (or any f32 safetensors file).

@@ -14,12 +14,18 @@ pub enum TrainError {
     /// A point-cloud op (subsampling, neighbours, the pyramid) refused its input.
     #[error(transparent)]
     Ops(#[from] ops::OpsError),
-    /// Reading or writing SemanticKITTI files, the panoptic metric or the post-processing failed.
+    /// The panoptic metric or the post-processing failed.
     #[error(transparent)]
     Eval(#[from] eval::EvalError),
+    /// A SemanticKITTI value without meaning (a split name, a training id) or file.
+    #[error(transparent)]
+    Kitti(#[from] kitti::KittiError),
+    /// The simulator could not make the built-in dataset.
+    #[error(transparent)]
+    Sim(#[from] sim::SimError),
     /// A SemanticKITTI scan, label or prediction file could not be read or written.
     #[error(transparent)]
-    KittiFile(#[from] eval::kitti::FileError),
+    KittiFile(#[from] kitti::FileError),
     /// A file or folder could not be read, written or created.
     #[error("{}: {what}: {source}", path.display())]
     Io {
@@ -62,15 +68,6 @@ pub enum TrainError {
         /// The cause (boxed, it is large).
         #[source]
         source: Box<safetensors::SafeTensorError>,
-    },
-    /// An image could not be encoded as PNG.
-    #[error("png {what}: {source}")]
-    Png {
-        /// The part being written (`header`, `data`, `end`).
-        what: &'static str,
-        /// The encoder's error.
-        #[source]
-        source: png::EncodingError,
     },
     /// A file whose content is not what it should be (a checkpoint without a tensor, a bad metadata value).
     #[error("{}: {what}", path.display())]

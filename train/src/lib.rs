@@ -1,4 +1,4 @@
-//! train: the data pipeline, the built-in LiDAR simulator, rendering, training, inference and checkpoints.
+//! train: the data pipeline, training, inference and checkpoints.
 //!
 //! - [`run::run`] is `panoster train`: run folder, data, statistics, the loop, validation, checkpoints.
 //! - [`infer::run`] is `panoster infer`: whole-scan predictions in the official layout.
@@ -22,12 +22,10 @@ pub mod optim;
 pub mod predict;
 pub mod range;
 pub mod range_knn;
-pub mod render;
 pub mod run;
 pub mod state;
 pub mod step;
 pub mod step_phases;
-pub mod synth;
 pub mod validate;
 
 pub use error::{Context, Result, TrainError};

@@ -158,7 +158,7 @@ impl MetricsLog {
             text.push_str(&serde_json::to_string(r).map_err(|e| TrainError::json("a metrics record", e))?);
             text.push('\n');
         }
-        eval::kitti::write_atomic(&path, text.as_bytes())?;
+        kitti::write_atomic(&path, text.as_bytes())?;
         let file = OpenOptions::new()
             .append(true)
             .open(&path)

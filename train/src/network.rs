@@ -10,7 +10,7 @@ use crate::predict::{predict_layer0, to_raw_points, PointPredictions};
 use crate::step::targets;
 use crate::step_phases::{lap, Phase};
 use autograd::{no_grad, Tape};
-use eval::kitti::ScanRef;
+use kitti::ScanRef;
 use model::loss::{panoster_loss, LossTerms};
 use model::nn::context::BufferUpdates;
 use model::{Bound, Mode, Network, PanosterK};

@@ -8,10 +8,10 @@ use crate::data::DatasetStats;
 use crate::error::{Context, Result};
 use crate::metrics::ValidRecord;
 use crate::network::TrainNetwork;
-use eval::kitti::{prediction_labels, ScanRef};
 use eval::panoptic::{PanopticEval, Scores, THINGS_ORDER};
 use eval::post::PostConfig;
 use indicatif::{ProgressBar, ProgressStyle};
+use kitti::{prediction_labels, ScanRef};
 use std::time::Instant;
 
 /// Training id of `car`.

@@ -20,7 +20,7 @@ struct Setup {
     root: PathBuf,
     cfg: TrainConfig,
     stats: DatasetStats,
-    scans: Vec<eval::kitti::ScanRef>,
+    scans: Vec<kitti::ScanRef>,
 }
 
 impl Drop for Setup {
@@ -34,12 +34,12 @@ impl Drop for Setup {
 fn setup(name: &str) -> Setup {
     let root = std::env::temp_dir().join(format!("panoster-batch-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&root);
-    let synth = train::synth::SynthConfig {
+    let synth = sim::SynthConfig {
         seed: 5,
-        sequences: vec![train::synth::SequenceSpec { sequence: 0, scans: 3 }],
+        sequences: vec![sim::SequenceSpec { sequence: 0, scans: 3 }],
         scene: Default::default(),
     };
-    train::synth::generate_dataset(&synth, &root, false).unwrap();
+    sim::generate_dataset(&synth, &root, false).unwrap();
     let mut cfg = TrainConfig::tiny();
     cfg.model.first_dl = 0.4;
     cfg.data.crop_radius = 20.0;

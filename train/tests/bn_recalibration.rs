@@ -9,12 +9,12 @@ use train::data::{labeled_scans, stats};
 fn recalibrated_statistics_reproduce_batch_statistics() {
     let root = std::env::temp_dir().join(format!("panoster-bn-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&root);
-    let synth = train::synth::SynthConfig {
+    let synth = sim::SynthConfig {
         seed: 3,
-        sequences: vec![train::synth::SequenceSpec { sequence: 0, scans: 1 }],
+        sequences: vec![sim::SequenceSpec { sequence: 0, scans: 1 }],
         scene: Default::default(),
     };
-    train::synth::generate_dataset(&synth, &root, false).unwrap();
+    sim::generate_dataset(&synth, &root, false).unwrap();
     let mut cfg = TrainConfig::tiny();
     cfg.model.first_dl = 0.3;
     cfg.data.crop_radius = 25.0;

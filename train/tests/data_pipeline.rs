@@ -26,12 +26,12 @@ fn small_config() -> TrainConfig {
 #[test]
 fn loader_yields_the_direct_samples_whatever_the_threads() {
     let root = temp("loader");
-    let synth = train::synth::SynthConfig {
+    let synth = sim::SynthConfig {
         seed: 9,
-        sequences: vec![train::synth::SequenceSpec { sequence: 0, scans: 3 }],
+        sequences: vec![sim::SequenceSpec { sequence: 0, scans: 3 }],
         scene: Default::default(),
     };
-    train::synth::generate_dataset(&synth, &root, false).unwrap();
+    sim::generate_dataset(&synth, &root, false).unwrap();
     let cfg = small_config();
     let (scans, skipped) = labeled_scans(&root, "00").unwrap();
     assert_eq!((scans.len(), skipped), (3, 0));

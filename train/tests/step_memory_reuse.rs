@@ -24,7 +24,7 @@ fn setup() -> (TrainConfig, Sample, DatasetStats) {
     let mut cfg = TrainConfig::tiny();
     cfg.model.first_dl = 0.08;
     cfg.data.max_points = 16_000;
-    let (scan, labels) = train::synth::simulate_scan(3, &Default::default());
+    let (scan, labels) = sim::simulate_scan(3, &Default::default());
     let raw = RawScan { xyz: scan.xyz, remission: scan.remission, labels };
     let mut p = prepare::subsample_scan(&raw, cfg.data.crop_radius, cfg.model.first_dl, "synthetic seed 3").unwrap();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);

@@ -2,7 +2,7 @@
 //! give a value or an error that names the file, never a panic.
 #![no_main]
 
-use eval::kitti::{parse_labels, parse_scan, raw_lut};
+use kitti::{parse_labels, parse_scan, raw_lut};
 use eval::panoptic::PanopticEval;
 use libfuzzer_sys::fuzz_target;
 use std::path::Path;

@@ -12,7 +12,7 @@
 
 use super::numpy_sum::np_sum;
 use super::scores::Scores;
-use crate::kitti::{raw_lut, NUM_TRAIN_IDS};
+use kitti::{raw_lut, NUM_TRAIN_IDS};
 use rustc_hash::FxHashMap;
 
 /// The per-scan (gt label << 32 | pred label) histogram: point counts per pair.

@@ -2,8 +2,8 @@
 //! parallel, and accumulating in sorted scan order so that the result does not depend on the threads.
 
 use super::accumulator::PanopticEval;
-use crate::kitti::{read_labels, sequence_dir, FileError};
 use crate::{EvalError, Result};
+use kitti::{read_labels, sequence_dir, FileError};
 use rayon::prelude::*;
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};

@@ -2,7 +2,7 @@
 
 use super::accumulator::PanopticEval;
 use super::numpy_sum::np_mean;
-use crate::kitti::{is_thing, CLASS_NAMES, NUM_CLASSES, NUM_TRAIN_IDS};
+use kitti::{is_thing, CLASS_NAMES, NUM_CLASSES, NUM_TRAIN_IDS};
 use serde_json::{json, Map, Value};
 
 /// The official floor of every denominator.

@@ -3,7 +3,7 @@
 //! Per-class arrays are indexed by thing training id - 1: car, bicycle, motorcycle, truck,
 //! other-vehicle, person, bicyclist, motorcyclist.
 
-use crate::kitti::NUM_THINGS;
+use kitti::NUM_THINGS;
 
 /// Largest plausible horizontal size of one instance of a class (metres, along its principal axes).
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -12,7 +12,7 @@ pub const MAX_INSTANCE_ID: u32 = u16::MAX as u32;
 pub fn thing_instances(sem: &[u8], inst: &[u32]) -> BTreeMap<(u8, u32), Vec<usize>> {
     let mut map: BTreeMap<(u8, u32), Vec<usize>> = BTreeMap::new();
     for (i, (&c, &id)) in sem.iter().zip(inst).enumerate() {
-        if id != 0 && crate::kitti::is_thing(c) {
+        if id != 0 && kitti::is_thing(c) {
             map.entry((c, id)).or_default().push(i);
         }
     }

@@ -3,7 +3,7 @@
 use super::config::{MergerConfig, SizeLimit};
 use super::dbscan::dbscan;
 use super::instances::{centre, extent, thing_instances};
-use crate::kitti::NUM_THINGS;
+use kitti::NUM_THINGS;
 
 /// Merges, per thing class, the instances whose centres chain together within the class's distance
 /// into the smallest id of the group; with `check_size`, a group whose union exceeds `limits` is left

@@ -2,7 +2,7 @@
 //! post_cyclists, each switchable in [`PostConfig`].
 //!
 //! Id conventions: `sem_train_ids` are training ids 0..=19 (0 = unlabeled, 1..=8 things, 9..=19
-//! stuff, see [`crate::kitti::CLASS_NAMES`]); `instance_ids` are per scan, 0 = no instance. An
+//! stuff, see [`kitti::CLASS_NAMES`]); `instance_ids` are per scan, 0 = no instance. An
 //! instance is one (thing class, instance id != 0) pair, the segment the metric sees once the labels are
 //! written as `instance << 16 | raw id`; stuff points and thing points with instance 0 are left alone
 //! by the splitter and merger. New ids are taken above the largest id in the scan, never beyond 65535.
@@ -23,8 +23,8 @@ pub use merger::merge_instances;
 pub use spatial::PointTree;
 pub use splitter::split_instances;
 
-use crate::kitti::NUM_TRAIN_IDS;
 use crate::{EvalError, Result};
+use kitti::NUM_TRAIN_IDS;
 
 /// What [`apply`] changed.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]

@@ -10,7 +10,7 @@ use super::sample::{build_sample, DataRng, Sample};
 use super::source::{read_raw, RawScan};
 use crate::config::TrainConfig;
 use crate::error::{Context, Result, TrainError};
-use eval::kitti::ScanRef;
+use kitti::ScanRef;
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -18,15 +18,9 @@ use std::sync::mpsc::{sync_channel, Receiver};
 use std::sync::Arc;
 use std::thread::JoinHandle;
 
-/// SplitMix64 of two words: independent seeds for (seed, step) and (seed, epoch) pairs.
+/// Independent seeds for (seed, step) and (seed, epoch) pairs (SplitMix64 of the two words).
 pub fn step_seed(seed: u64, step: u64) -> u64 {
-    let mix = |mut z: u64| {
-        z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    };
-    mix(seed ^ mix(step))
+    sim::mix_seed(seed, step)
 }
 
 /// Index of the training scan used at `step` (0-based) among `n` scans: every epoch of `n` steps visits

@@ -6,7 +6,7 @@ use super::prepare::Prepared;
 use crate::config::{AugmentConfig, Features};
 use crate::error::{Context, Result, TrainError};
 use autograd::Tensor;
-use eval::kitti::{is_thing, raw_lut};
+use kitti::{is_thing, raw_lut};
 use std::collections::BTreeMap;
 
 /// The generator of the data pipeline's draws (subset and augmentation), seeded per step.

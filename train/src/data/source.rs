@@ -1,7 +1,7 @@
 //! Which scans a split holds, and reading one scan with its labels (errors name the file).
 
 use crate::error::{Result, TrainError};
-use eval::kitti::{list_scans, parse_split, read_labels, read_scan, ScanRef};
+use kitti::{list_scans, parse_split, read_labels, read_scan, ScanRef};
 use std::path::Path;
 
 /// One scan as read from disk: sensor-frame points, remission, and the full 32-bit labels when asked for.
@@ -52,7 +52,7 @@ pub fn read_raw(scan: &ScanRef, with_labels: bool) -> Result<RawScan> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use eval::kitti::{sequence_dir, write_labels, write_scan, Scan};
+    use kitti::{sequence_dir, write_labels, write_scan, Scan};
 
     fn dir(name: &str) -> std::path::PathBuf {
         let d = std::env::temp_dir().join(format!("panoster-source-{}-{name}", std::process::id()));

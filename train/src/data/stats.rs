@@ -7,8 +7,8 @@ use super::sample::{targets_of_labels, DataRng};
 use super::source::read_raw;
 use crate::config::TrainConfig;
 use crate::error::{Context, Result, TrainError};
-use eval::kitti::ScanRef;
 use indicatif::{ProgressBar, ProgressStyle};
+use kitti::ScanRef;
 use rand::SeedableRng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -163,6 +163,6 @@ pub fn load_or_compute(
     }
     let stats = compute(root, scans, cfg, progress)?;
     let text = serde_json::to_string_pretty(&stats).map_err(|e| TrainError::json("dataset statistics", e))?;
-    eval::kitti::write_atomic(&path, text.as_bytes())?;
+    kitti::write_atomic(&path, text.as_bytes())?;
     Ok((stats, true))
 }

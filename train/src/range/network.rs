@@ -10,7 +10,7 @@ use crate::error::{Context, Result, TrainError};
 use crate::network::{distinct_nonzero, ScanForward, ScanPrediction, TrainNetwork};
 use crate::range_knn::KnnConfig;
 use autograd::{no_grad, Tape};
-use eval::kitti::ScanRef;
+use kitti::ScanRef;
 use model::loss::{panoster_loss, ScanTargets};
 use model::nn::context::BufferUpdates;
 use model::{Mode, PanosterS};
@@ -122,7 +122,7 @@ mod tests {
         cfg.salsanext.base_channels = 4;
         (cfg.salsanext.height, cfg.salsanext.width) = (16, 128);
         cfg.optim.lr = 0.05;
-        let (scan, labels) = crate::synth::simulate_scan(1, &Default::default());
+        let (scan, labels) = sim::simulate_scan(1, &Default::default());
         let raw = RawScan { xyz: scan.xyz, remission: scan.remission, labels };
         let sample = range_sample(&raw, &cfg, None, (0, 1)).unwrap();
         assert!(sample.valid.len() > 1000 && sample.train_ids.len() == sample.valid.len());

@@ -8,7 +8,7 @@ use crate::data::read_raw;
 use crate::data::sample::targets_of_labels;
 use crate::data::stats::{stats_key, DatasetStats};
 use crate::error::{Context, Result};
-use eval::kitti::ScanRef;
+use kitti::ScanRef;
 use rayon::prelude::*;
 use std::path::Path;
 

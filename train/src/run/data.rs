@@ -8,24 +8,24 @@ use crate::config::TrainConfig;
 use crate::data::{stats, DatasetStats};
 use crate::distributed::GradSync;
 use crate::error::{Result, TrainError};
-use crate::synth;
-use eval::kitti::ScanRef;
+
+use kitti::ScanRef;
 use model::config::Arch;
 use std::path::{Path, PathBuf};
 
 /// The synthetic dataset of `cfg`: its folder under `cache` and the simulator's config.
-pub fn synthetic_dataset(cfg: &TrainConfig, cache: &Path) -> (PathBuf, synth::SynthConfig) {
+pub fn synthetic_dataset(cfg: &TrainConfig, cache: &Path) -> (PathBuf, sim::SynthConfig) {
     let s = &cfg.synthetic;
-    let sc = synth::SynthConfig {
+    let sc = sim::SynthConfig {
         seed: s.seed,
         sequences: vec![
-            synth::SequenceSpec { sequence: 0, scans: s.train_scans },
-            synth::SequenceSpec { sequence: 8, scans: s.valid_scans },
+            sim::SequenceSpec { sequence: 0, scans: s.train_scans },
+            sim::SequenceSpec { sequence: 8, scans: s.valid_scans },
         ],
-        scene: synth::SceneConfig::default(),
+        scene: sim::SceneConfig::default(),
     };
     let name =
-        format!("synthetic-v{}-seed{}-{}x{}", synth::dataset::GENERATOR_VERSION, s.seed, s.train_scans, s.valid_scans);
+        format!("synthetic-v{}-seed{}-{}x{}", sim::dataset::GENERATOR_VERSION, s.seed, s.train_scans, s.valid_scans);
     (cache.join(name), sc)
 }
 
@@ -40,7 +40,7 @@ pub fn data_root(cfg: &TrainConfig, opts: &TrainOptions, saved: Option<RunInfo>,
     let cache = opts.cache_dir.clone().unwrap_or_else(|| PathBuf::from(".panoster-cache"));
     let (dir, sc) = synthetic_dataset(cfg, &cache);
     report.synthetic_data(&dir);
-    let summary = exec(&opts.pool, || synth::ensure_dataset(&sc, &dir, opts.progress))?;
+    let summary = exec(&opts.pool, || sim::ensure_dataset(&sc, &dir, opts.progress))?;
     report.synthetic_made(&summary);
     Ok(RunInfo { data: dir, synthetic: true })
 }

@@ -9,7 +9,7 @@ use crate::curves::{render_svg, CURVES_FILE};
 use crate::error::{Result, TrainError};
 use crate::metrics::{read_log, METRICS_FILE};
 use crate::state::{BEST, LAST};
-use eval::kitti::write_atomic;
+use kitti::write_atomic;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 

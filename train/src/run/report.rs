@@ -5,10 +5,10 @@
 use crate::config::TrainConfig;
 use crate::data::DatasetStats;
 use crate::metrics::StepRecord;
-use crate::synth::Summary;
 use crate::validate::{car_rq, thing_counts, Validation};
-use eval::kitti::ScanRef;
 use indicatif::{ProgressBar, ProgressStyle};
+use kitti::ScanRef;
+use sim::Summary;
 use std::io::IsTerminal;
 use std::path::Path;
 use std::time::Instant;

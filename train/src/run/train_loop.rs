@@ -19,8 +19,8 @@ use crate::network::TrainNetwork;
 use crate::state::TrainState;
 use crate::step::StepError;
 use crate::validate::{record, spread, validate};
-use eval::kitti::ScanRef;
 use eval::panoptic::Scores;
+use kitti::ScanRef;
 use std::time::Instant;
 
 /// What the loop works with besides the state, the log and the console.

@@ -8,9 +8,9 @@
 //! the real road reads 0.25 and sidewalk 0.31; without the recording car's shadow the lowest rings had 2.2x
 //! the real share of points.
 
-use eval::kitti::CLASS_NAMES;
-use train::synth::stats::{comparison_table, total_variation};
-use train::synth::{ScanStatistics, SynthConfig};
+use kitti::CLASS_NAMES;
+use sim::stats::{comparison_table, total_variation};
+use sim::{ScanStatistics, SynthConfig};
 
 /// Median points per car whose centroid is in [lo, hi) metres from the sensor.
 fn median_car_points(s: &ScanStatistics, lo: f64, hi: f64) -> f64 {

@@ -1,10 +1,10 @@
 //! The simulator's geometry and labels: the index finds exactly what brute force finds, no returned point lies
 //! behind a closer surface (nor, but for grass, in front of its own), thing points carry instance ids and stuff points none, one label per object.
 
-use eval::kitti::{is_thing, raw_to_train, unpack_label};
+use kitti::{is_thing, raw_to_train, unpack_label};
+use sim::simulate::{MAX_FOLIAGE_DEPTH, MAX_GRASS_DEPTH};
+use sim::{generate_scene, scan_scene, SceneConfig};
 use std::collections::BTreeMap;
-use train::synth::simulate::{MAX_FOLIAGE_DEPTH, MAX_GRASS_DEPTH};
-use train::synth::{generate_scene, scan_scene, SceneConfig};
 
 #[test]
 fn index_finds_what_brute_force_finds() {

@@ -104,7 +104,7 @@ pub fn unknown_ids_warning(unknown: usize, what: &str) -> Option<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::kitti::{learning_lut, pack_label, LUT_LEN};
+    use crate::{learning_lut, pack_label, LUT_LEN};
 
     #[test]
     fn agrees_with_the_official_lut_below_359() {

@@ -11,8 +11,8 @@ use super::dataset::{class_histogram, scan_seed, SynthConfig};
 use super::roughness::{height_spreads, SPREAD_BIN, SPREAD_BINS};
 use super::sensor::SensorConfig;
 use super::simulate_scan;
-use crate::{Result, TrainError};
-use eval::kitti::{list_scans, raw_to_train, read_labels, read_scan, unpack_label, Scan, CLASS_NAMES, NUM_TRAIN_IDS};
+use crate::{Result, SimError};
+use kitti::{list_scans, raw_to_train, read_labels, read_scan, unpack_label, Scan, CLASS_NAMES, NUM_TRAIN_IDS};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -170,7 +170,7 @@ impl ScanStatistics {
     pub fn of_dataset(root: &Path, sequences: &[u32]) -> Result<ScanStatistics> {
         let scans = list_scans(root, sequences)?;
         if scans.is_empty() {
-            return Err(TrainError::file(root, format!("no scans in sequences {sequences:?}")));
+            return Err(SimError::file(root, format!("no scans in sequences {sequences:?}")));
         }
         let parts: Vec<Result<ScanStatistics>> = scans
             .par_iter()
@@ -374,7 +374,7 @@ pub fn comparison_table(sets: &[(&str, &ScanStatistics)]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use eval::kitti::pack_label;
+    use kitti::pack_label;
 
     #[test]
     fn counts_rings_ranges_and_cars() {

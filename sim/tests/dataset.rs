@@ -1,16 +1,12 @@
 //! The synthetic dataset: identical bytes for a seed whatever the thread count, read back by the
 //! SemanticKITTI readers, reused when complete, every class present and in plausible shares.
 
-use eval::kitti::{list_scans, read_labels, read_scan, CLASS_NAMES};
+use kitti::{list_scans, read_labels, read_scan, TempDir, CLASS_NAMES};
+use sim::{ensure_dataset, generate_dataset, scan_seed, simulate_scan, ScanStatistics, SequenceSpec, SynthConfig};
 use std::path::{Path, PathBuf};
-use train::synth::{
-    ensure_dataset, generate_dataset, scan_seed, simulate_scan, ScanStatistics, SequenceSpec, SynthConfig,
-};
 
-fn temp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("panoster-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+fn temp_dir(name: &str) -> TempDir {
+    TempDir::new(name).unwrap()
 }
 
 fn small_config(seed: u64) -> SynthConfig {
@@ -53,9 +49,6 @@ fn same_seed_same_bytes_with_one_or_two_threads() {
     assert_eq!(ta.len(), 6, "3 scans and 3 label files");
     assert!(ta == tb, "1 and 2 threads gave different files");
     assert!(ta.iter().zip(&tc).all(|(x, y)| x.1 != y.1), "another seed gives other scans");
-    for d in [a, b, c] {
-        std::fs::remove_dir_all(d).unwrap();
-    }
 }
 
 #[test]
@@ -94,7 +87,6 @@ fn written_scans_read_back_and_complete_datasets_are_reused() {
     std::fs::write(&file, b"x").unwrap();
     let err = generate_dataset(&cfg, &file, false).unwrap_err().to_string();
     assert!(err.contains("not-a-folder"), "{err}");
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
@@ -139,9 +131,9 @@ fn simulator_output_is_pinned_to_the_generator_version() {
     }
     let pinned: (u32, u64) = (4, 11_874_412_293_339_237_695);
     assert_eq!(
-        (train::synth::dataset::GENERATOR_VERSION, hash),
+        (sim::dataset::GENERATOR_VERSION, hash),
         pinned,
-        "the simulator's output changed: bump GENERATOR_VERSION (train/src/synth/dataset.rs) so that cached \
+        "the simulator's output changed: bump GENERATOR_VERSION (sim/src/dataset.rs) so that cached \
          datasets are remade, and pin the new (version, hash) here"
     );
 }

@@ -1,7 +1,7 @@
 //! Point colours: SemanticKITTI class colours, or a distinct colour per thing instance.
 
-use crate::error::{Result, TrainError};
-use eval::kitti::{raw_to_train, train_rgb, unpack_label};
+use super::error::{RenderError, Result};
+use kitti::{raw_to_train, train_rgb, unpack_label};
 
 /// Colour of points without a label, with an unknown raw id, or ignored (training id 0).
 pub const UNLABELED: [u8; 3] = [150, 150, 150];
@@ -18,12 +18,12 @@ pub enum ColorBy {
 }
 
 impl std::str::FromStr for ColorBy {
-    type Err = TrainError;
+    type Err = RenderError;
     fn from_str(s: &str) -> Result<Self> {
         match s {
             "class" => Ok(ColorBy::Class),
             "instance" => Ok(ColorBy::Instance),
-            _ => Err(TrainError::invalid("colouring", format!("unknown colouring '{s}': expected class or instance"))),
+            _ => Err(RenderError::invalid("colouring", format!("unknown colouring '{s}': expected class or instance"))),
         }
     }
 }
@@ -39,9 +39,7 @@ pub fn class_color(train_id: u8) -> [u8; 3] {
 
 /// A saturated colour for a thing instance, spread around the hue circle by the golden ratio.
 pub fn instance_color(label: u32) -> [u8; 3] {
-    let mut h = label as u64 ^ 0x9E37_79B9_7F4A_7C15;
-    h = (h ^ (h >> 29)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    h ^= h >> 32;
+    let h = sim::splitmix64(label as u64);
     let hue = ((h % 1000) as f64 / 1000.0 + (label >> 16) as f64 * 0.618_034).fract();
     let (s, v) = (0.8, 0.55 + 0.4 * ((h >> 12) % 100) as f64 / 100.0);
     hsv(hue, s, v)
@@ -85,7 +83,7 @@ pub fn point_colors(n: usize, labels: Option<&[u32]>, by: ColorBy) -> Vec<[u8; 3
 #[cfg(test)]
 mod tests {
     use super::*;
-    use eval::kitti::pack_label;
+    use kitti::pack_label;
 
     #[test]
     fn colours_follow_the_palette_and_instances_differ() {

@@ -1,14 +1,10 @@
-//! The SemanticKITTI readers and writers on broken files, random bytes and (when switched on by
-//! `PANOSTER_SAMPLE_DATA`) the real sample scans.
+//! The SemanticKITTI readers and writers on broken files and random bytes.
 
-use eval::kitti::{
-    list_scans, pack_label, raw_lut, read_labels, read_scan, unknown_ids_warning, unpack_label, write_atomic,
-    write_labels, write_scan, Scan, CLASS_NAMES,
+use kitti::{
+    list_scans, pack_label, raw_lut, read_labels, read_scan, unknown_ids_warning, write_atomic, write_labels,
+    write_scan, Scan, TempDir,
 };
-use std::path::{Path, PathBuf};
-
-mod common;
-use common::TempDir;
+use std::path::Path;
 
 fn bin_bytes(points: &[[f32; 4]]) -> Vec<u8> {
     points.iter().flatten().flat_map(|v| v.to_le_bytes()).collect()
@@ -16,13 +12,13 @@ fn bin_bytes(points: &[[f32; 4]]) -> Vec<u8> {
 
 #[test]
 fn scan_and_labels_round_trip() {
-    let dir = TempDir::new("roundtrip");
+    let dir = TempDir::new("kitti-roundtrip").unwrap();
     let scan = Scan { xyz: vec![[1.0, -2.5, 0.25], [40.0, 3.0, -1.7]], remission: vec![0.1, 0.9] };
-    let bin = dir.0.join("sequences/08/velodyne/000000.bin");
+    let bin = dir.join("sequences/08/velodyne/000000.bin");
     write_scan(&bin, &scan).unwrap();
     assert_eq!(read_scan(&bin).unwrap(), scan);
     let labels = vec![pack_label(10, 3), pack_label(40, 0)];
-    let lab = dir.0.join("sequences/08/labels/000000.label");
+    let lab = dir.join("sequences/08/labels/000000.label");
     write_labels(&lab, &labels).unwrap();
     assert_eq!(read_labels(&lab, Some(2)).unwrap(), labels);
     // Overwriting is atomic and leaves no temporary file behind.
@@ -30,15 +26,15 @@ fn scan_and_labels_round_trip() {
     assert_eq!(read_labels(&lab, None).unwrap(), labels[..1]);
     let names: Vec<_> = std::fs::read_dir(lab.parent().unwrap()).unwrap().collect();
     assert_eq!(names.len(), 1);
-    let listed = list_scans(&dir.0, &[8]).unwrap();
+    let listed = list_scans(&dir, &[8]).unwrap();
     assert_eq!(listed.len(), 1);
     assert_eq!(listed[0].labels, lab);
 }
 
 #[test]
 fn a_bin_whose_size_is_not_a_multiple_of_16_is_an_error() {
-    let dir = TempDir::new("bin16");
-    let p = dir.0.join("000000.bin");
+    let dir = TempDir::new("kitti-bin16").unwrap();
+    let p = dir.join("000000.bin");
     let mut bytes = bin_bytes(&[[1.0, 2.0, 3.0, 0.5]; 3]);
     bytes.truncate(47);
     std::fs::write(&p, &bytes).unwrap();
@@ -48,8 +44,8 @@ fn a_bin_whose_size_is_not_a_multiple_of_16_is_an_error() {
 
 #[test]
 fn a_label_count_that_differs_from_the_scan_is_an_error() {
-    let dir = TempDir::new("count");
-    let p = dir.0.join("000000.label");
+    let dir = TempDir::new("kitti-count").unwrap();
+    let p = dir.join("000000.label");
     write_labels(&p, &[1, 2, 3]).unwrap();
     let err = read_labels(&p, Some(4)).unwrap_err().to_string();
     assert!(err.contains("000000.label") && err.contains("3 labels") && err.contains("4 points"), "{err}");
@@ -61,8 +57,8 @@ fn a_label_count_that_differs_from_the_scan_is_an_error() {
 #[test]
 fn non_finite_coordinates_are_an_error() {
     // We refuse rather than drop: dropping points would silently misalign the label file.
-    let dir = TempDir::new("nan");
-    let p = dir.0.join("000000.bin");
+    let dir = TempDir::new("kitti-nan").unwrap();
+    let p = dir.join("000000.bin");
     for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
         std::fs::write(&p, bin_bytes(&[[1.0, 2.0, 3.0, 0.5], [1.0, bad, 3.0, 0.5]])).unwrap();
         let err = read_scan(&p).unwrap_err().to_string();
@@ -75,24 +71,24 @@ fn non_finite_coordinates_are_an_error() {
 
 #[test]
 fn an_empty_scan_is_an_error_and_an_empty_label_file_is_empty() {
-    let dir = TempDir::new("empty");
-    let p = dir.0.join("000000.bin");
+    let dir = TempDir::new("kitti-empty").unwrap();
+    let p = dir.join("000000.bin");
     std::fs::write(&p, []).unwrap();
     let err = read_scan(&p).unwrap_err().to_string();
     assert!(err.contains("000000.bin") && err.contains("empty"), "{err}");
-    let l = dir.0.join("000000.label");
+    let l = dir.join("000000.label");
     write_labels(&l, &[]).unwrap();
     assert!(read_labels(&l, Some(0)).unwrap().is_empty());
 }
 
 #[test]
 fn a_missing_file_is_an_error_naming_it() {
-    let dir = TempDir::new("missing");
-    let err = read_labels(dir.0.join("000042.label"), Some(10)).unwrap_err().to_string();
+    let dir = TempDir::new("kitti-missing").unwrap();
+    let err = read_labels(dir.join("000042.label"), Some(10)).unwrap_err().to_string();
     assert!(err.contains("000042.label") && err.contains("cannot read"), "{err}");
-    let err = read_scan(dir.0.join("000042.bin")).unwrap_err().to_string();
+    let err = read_scan(dir.join("000042.bin")).unwrap_err().to_string();
     assert!(err.contains("000042.bin") && err.contains("cannot read"), "{err}");
-    let err = list_scans(&dir.0, &[8]).unwrap_err().to_string();
+    let err = list_scans(&dir, &[8]).unwrap_err().to_string();
     assert!(err.contains("no scans found"), "{err}");
     let err = write_atomic(Path::new("/proc/panoster-cannot/x.label"), b"x").unwrap_err();
     assert!(err.to_string().contains("x.label") || err.to_string().contains("panoster-cannot"));
@@ -100,8 +96,8 @@ fn a_missing_file_is_an_error_naming_it() {
 
 #[test]
 fn raw_ids_outside_the_table_are_ignored_and_counted() {
-    let dir = TempDir::new("unknown");
-    let p = dir.0.join("000000.label");
+    let dir = TempDir::new("kitti-unknown").unwrap();
+    let p = dir.join("000000.label");
     write_labels(&p, &[pack_label(10, 1), pack_label(9, 0), pack_label(359, 2), pack_label(60, 0)]).unwrap();
     let t = raw_lut().train_ids(&read_labels(&p, Some(4)).unwrap());
     assert_eq!(t.ids, vec![1, 0, 0, 9]);
@@ -118,8 +114,8 @@ fn lcg(state: &mut u64) -> u64 {
 
 #[test]
 fn random_bytes_never_panic_the_readers() {
-    let dir = TempDir::new("fuzz");
-    let p = dir.0.join("000000.bin");
+    let dir = TempDir::new("kitti-fuzz").unwrap();
+    let p = dir.join("000000.bin");
     let mut s = 7u64;
     for round in 0..300 {
         let len = (lcg(&mut s) % 200) as usize;
@@ -141,75 +137,4 @@ fn random_bytes_never_panic_the_readers() {
             Err(e) => assert!(e.to_string().contains("000000.bin")),
         }
     }
-}
-
-/// The sample folder from `PANOSTER_SAMPLE_DATA` (relative paths also tried from the workspace root).
-fn sample_dir() -> Option<PathBuf> {
-    let v = std::env::var_os("PANOSTER_SAMPLE_DATA")?;
-    let p = PathBuf::from(v);
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let found = [p.clone(), root.join(&p)].into_iter().find(|c| c.is_dir());
-    Some(found.unwrap_or_else(|| panic!("PANOSTER_SAMPLE_DATA={} is not a folder", p.display())))
-}
-
-#[test]
-fn reads_the_real_sample_scans() {
-    let Some(dir) = sample_dir() else {
-        eprintln!("not run: set PANOSTER_SAMPLE_DATA to ../shared/data/semantickitti-sample to run it");
-        return;
-    };
-    let scans = list_scans(&dir, &[0]).unwrap();
-    let want_points = [124668, 124605, 124478, 124167, 123969, 123924];
-    assert_eq!(scans.len(), want_points.len());
-    let mut labeled = 0;
-    for (s, &n) in scans.iter().zip(&want_points) {
-        let scan = read_scan(&s.velodyne).unwrap();
-        assert_eq!(scan.len(), n, "{}", s.velodyne.display());
-        // Points within the sensor's range, remission in [0, 1].
-        assert!(scan.xyz.iter().all(|p| p.iter().all(|v| v.abs() < 200.0)));
-        assert!(scan.remission.iter().all(|r| (0.0..=1.0).contains(r)));
-        if !s.labels.exists() {
-            continue;
-        }
-        labeled += 1;
-        let labels = read_labels(&s.labels, Some(scan.len())).unwrap();
-        let t = raw_lut().train_ids(&labels);
-        assert_eq!(t.unknown, 0, "{}", s.labels.display());
-        let mut hist = [0usize; 20];
-        for &c in &t.ids {
-            hist[c as usize] += 1;
-        }
-        let present: Vec<&str> = (1..20).filter(|&c| hist[c] > 0).map(|c| CLASS_NAMES[c]).collect();
-        eprintln!("{}: {present:?} {hist:?}", s.labels.display());
-        let want = [
-            "car",
-            "motorcyclist",
-            "road",
-            "parking",
-            "sidewalk",
-            "building",
-            "fence",
-            "vegetation",
-            "trunk",
-            "terrain",
-            "pole",
-            "traffic-sign",
-        ];
-        assert_eq!(present, want, "{}", s.labels.display());
-        // Scored against itself, every present class is perfect and every absent one is 0.
-        let mut e = eval::panoptic::PanopticEval::new(50);
-        e.add_scan(&labels, &labels).unwrap();
-        for c in e.summary().per_class {
-            let v = if want.contains(&c.name) { 1.0 } else { 0.0 };
-            assert_eq!((c.pq, c.iou), (v, v), "{}", c.name);
-        }
-        // Only things carry instance numbers.
-        for &lab in &labels {
-            let (raw, inst) = unpack_label(lab);
-            let train = raw_lut().train_of_label(raw as u32);
-            assert!(inst == 0 || (1..=8).contains(&train), "raw {raw} has instance {inst}");
-        }
-        assert!(hist[9] > hist[1] && hist[1] > 0, "road outnumbers cars");
-    }
-    assert_eq!(labeled, 3);
 }

@@ -11,7 +11,7 @@ pub const VALID_SEQUENCES: [u32; 1] = [8];
 pub const TEST_SEQUENCES: [u32; 11] = [11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21];
 
 /// Parses a split name (`train`, `valid`, `test`) or a comma-separated list of sequence numbers.
-pub fn parse_split(s: &str) -> crate::Result<Vec<u32>> {
+pub fn parse_split(s: &str) -> Result<Vec<u32>, crate::KittiError> {
     match s {
         "train" => Ok(TRAIN_SEQUENCES.to_vec()),
         "valid" | "val" => Ok(VALID_SEQUENCES.to_vec()),
@@ -20,7 +20,7 @@ pub fn parse_split(s: &str) -> crate::Result<Vec<u32>> {
             .split(',')
             .map(|t| {
                 t.trim().parse::<u32>().map_err(|_| {
-                    crate::EvalError::invalid(
+                    crate::KittiError::invalid(
                         "split",
                         format!("bad split '{s}': expected train, valid, test or sequence numbers like 08,09"),
                     )

@@ -1,7 +1,7 @@
 //! The sensor model: a Velodyne HDL-64E-like spinning LiDAR (beam elevations, azimuth step, range, noise).
 
 use super::shape::V3;
-use crate::error::{Result, TrainError};
+use crate::error::{Result, SimError};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
@@ -104,7 +104,7 @@ impl SensorConfig {
         if ok {
             Ok(())
         } else {
-            Err(TrainError::invalid("SensorConfig", format!("sensor configuration is not usable: {self:?}")))
+            Err(SimError::invalid("SensorConfig", format!("sensor configuration is not usable: {self:?}")))
         }
     }
 

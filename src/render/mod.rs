@@ -2,11 +2,12 @@
 
 pub mod bev;
 pub mod colors;
+pub mod error;
 pub mod font;
 pub mod image;
 pub mod ply;
 
 pub use bev::{render_bev, BevOptions};
 pub use colors::{point_colors, ColorBy};
-pub use image::{write_png, Image};
+pub use image::write_png;
 pub use ply::write_ply;

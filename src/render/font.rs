@@ -53,11 +53,6 @@ fn glyph(c: char) -> [u8; 7] {
     }
 }
 
-/// Width in pixels of `text` drawn at `scale`.
-pub fn text_width(text: &str, scale: usize) -> usize {
-    text.chars().count() * 6 * scale
-}
-
 /// Calls `dot(x, y)` for every pixel of `text` drawn with its top-left corner at (x, y).
 pub fn draw_text(text: &str, x: usize, y: usize, scale: usize, mut dot: impl FnMut(usize, usize)) {
     for (i, c) in text.chars().enumerate() {

@@ -3,7 +3,7 @@
 //! sensor's own noise); the statistic compares the simulator's ground texture with the real scans'
 //! ([`super::stats::ScanStatistics`]).
 
-use eval::kitti::{raw_to_train, unpack_label, Scan};
+use kitti::{raw_to_train, unpack_label, Scan};
 use std::collections::BTreeMap;
 
 /// Side of a ground cell (metres).
@@ -49,7 +49,7 @@ pub fn height_spreads(scan: &Scan, labels: &[u32], classes: usize) -> Vec<Vec<u6
 #[cfg(test)]
 mod tests {
     use super::*;
-    use eval::kitti::pack_label;
+    use kitti::pack_label;
 
     #[test]
     fn a_rough_cell_spreads_more_than_a_flat_one() {

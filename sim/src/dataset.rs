@@ -2,9 +2,10 @@
 //! manifest (`synth.json`) that lets the training code reuse a complete dataset instead of making it again.
 
 use super::{simulate_scan, SceneConfig};
-use crate::error::{Result, TrainError};
-use eval::kitti::{raw_to_train, sequence_dir, unpack_label, write_atomic, write_labels, write_scan, NUM_TRAIN_IDS};
+use crate::error::{Result, SimError};
+use crate::seed::mix_seed;
 use indicatif::{ProgressBar, ProgressStyle};
+use kitti::{raw_to_train, sequence_dir, unpack_label, write_atomic, write_labels, write_scan, NUM_TRAIN_IDS};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -58,20 +59,20 @@ impl SynthConfig {
         let mut seen = std::collections::BTreeSet::new();
         for s in &self.sequences {
             if s.sequence > 99 || !seen.insert(s.sequence) {
-                return Err(TrainError::invalid(
+                return Err(SimError::invalid(
                     "synth",
                     format!("sequence {} is out of range 0-99 or listed twice", s.sequence),
                 ));
             }
             if s.scans > 999_999 {
-                return Err(TrainError::invalid(
+                return Err(SimError::invalid(
                     "synth",
                     format!("sequence {:02}: too many scans ({})", s.sequence, s.scans),
                 ));
             }
         }
         if self.jobs().is_empty() {
-            return Err(TrainError::invalid("synth", "no scans to make: every sequence has 0 scans"));
+            return Err(SimError::invalid("synth", "no scans to make: every sequence has 0 scans"));
         }
         Ok(())
     }
@@ -105,13 +106,7 @@ impl Summary {
 
 /// The seed of one scan (SplitMix64 of the master seed, sequence and frame).
 pub fn scan_seed(seed: u64, sequence: u32, frame: u32) -> u64 {
-    let mix = |mut z: u64| {
-        z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    };
-    mix(seed ^ mix(((sequence as u64) << 32) | frame as u64))
+    mix_seed(seed, ((sequence as u64) << 32) | frame as u64)
 }
 
 /// Points per training id of a label file's contents (unknown raw ids count as unlabeled).
@@ -173,13 +168,13 @@ fn prepare(cfg: &SynthConfig, out: &Path) -> Result<()> {
                     continue;
                 };
                 if old.is_none() {
-                    return Err(TrainError::file(
+                    return Err(SimError::file(
                         &dir,
                         format!("already holds scans that panoster synth did not make (no {MANIFEST}): choose an empty folder"),
                     ));
                 }
                 if frame >= keep {
-                    std::fs::remove_file(e.path()).map_err(|err| TrainError::io(e.path(), "cannot remove", err))?;
+                    std::fs::remove_file(e.path()).map_err(|err| SimError::io(e.path(), "cannot remove", err))?;
                 }
             }
         }
@@ -195,7 +190,7 @@ fn write_manifest(out: &Path, cfg: &SynthConfig, summary: &Summary, complete: bo
         config: cfg.clone(),
         summary: summary.clone(),
     };
-    let text = serde_json::to_string_pretty(&manifest).map_err(|e| TrainError::json("manifest", e))?;
+    let text = serde_json::to_string_pretty(&manifest).map_err(|e| SimError::json("manifest", e))?;
     Ok(write_atomic(out.join(MANIFEST), text.as_bytes())?)
 }
 

@@ -1,7 +1,7 @@
 //! An RGB raster and its PNG encoding, written atomically.
 
-use crate::error::{Context, Result, TrainError};
-use eval::kitti::write_atomic;
+use super::error::{RenderError, Result};
+use kitti::write_atomic;
 use std::path::Path;
 
 /// An 8-bit RGB image, rows top to bottom.
@@ -29,6 +29,7 @@ impl Image {
     }
 
     /// The pixel at (x, y).
+    #[cfg(test)]
     pub fn get(&self, x: usize, y: usize) -> [u8; 3] {
         self.rgb[y * self.width + x]
     }
@@ -47,17 +48,18 @@ impl Image {
         super::font::draw_text(text, x, y, scale, |px, py| self.set(px, py, color));
     }
 
-    /// The image as PNG bytes.
-    pub fn encode_png(&self) -> Result<Vec<u8>> {
+    /// The image as PNG bytes; errors name `path`, the file they are for.
+    pub fn encode_png(&self, path: &Path) -> Result<Vec<u8>> {
+        let png = |what| move |source| RenderError::Png { path: path.to_path_buf(), what, source };
         let mut out = Vec::new();
         {
             let mut enc = png::Encoder::new(&mut out, self.width as u32, self.height as u32);
             enc.set_color(png::ColorType::Rgb);
             enc.set_depth(png::BitDepth::Eight);
-            let mut w = enc.write_header().map_err(|source| TrainError::Png { what: "header", source })?;
+            let mut w = enc.write_header().map_err(png("header"))?;
             let flat: Vec<u8> = self.rgb.iter().flatten().copied().collect();
-            w.write_image_data(&flat).map_err(|source| TrainError::Png { what: "data", source })?;
-            w.finish().map_err(|source| TrainError::Png { what: "end", source })?;
+            w.write_image_data(&flat).map_err(png("data"))?;
+            w.finish().map_err(png("end"))?;
         }
         Ok(out)
     }
@@ -66,6 +68,6 @@ impl Image {
 /// Writes `img` as a PNG file (temporary file, then rename).
 pub fn write_png(path: impl AsRef<Path>, img: &Image) -> Result<()> {
     let path = path.as_ref();
-    let bytes = img.encode_png().with_context(|| path.display().to_string())?;
+    let bytes = img.encode_png(path)?;
     Ok(write_atomic(path, &bytes)?)
 }

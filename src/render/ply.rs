@@ -1,7 +1,7 @@
 //! Coloured point clouds as PLY (binary little-endian or ASCII), with remission and the raw label.
 
-use crate::error::{Result, TrainError};
-use eval::kitti::{write_atomic, Scan};
+use super::error::{RenderError, Result};
+use kitti::{write_atomic, Scan};
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -16,10 +16,11 @@ pub fn write_ply(
     let path = path.as_ref();
     let n = scan.len();
     if colors.len() != n || labels.is_some_and(|l| l.len() != n) || scan.remission.len() != n {
-        return Err(TrainError::file(
-            path,
+        return Err(RenderError::invalid(
+            "write_ply",
             format!(
-                "{} points, {} colours, {} labels, {} remissions: counts differ",
+                "{}: {} points, {} colours, {} labels, {} remissions: counts differ",
+                path.display(),
                 n,
                 colors.len(),
                 labels.map_or(n, |l| l.len()),
@@ -71,7 +72,7 @@ mod tests {
 
     #[test]
     fn binary_and_ascii_ply_have_the_right_size_and_rows() {
-        let dir = std::env::temp_dir().join(format!("panoster-ply-{}", std::process::id()));
+        let dir = kitti::TempDir::new("ply").unwrap();
         let scan = Scan { xyz: vec![[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]], remission: vec![0.5, 0.25] };
         let colors = [[255, 0, 0], [0, 255, 0]];
         let bin = dir.join("a.ply");
@@ -85,6 +86,5 @@ mod tests {
         let text = std::fs::read_to_string(&asc).unwrap();
         assert!(text.ends_with("4 5 6 0 255 0 0.25\n"), "{text}");
         assert!(write_ply(&asc, &scan, &colors[..1], None, true).is_err());
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -1,12 +1,13 @@
-//! The built-in LiDAR simulator: procedural street scenes ray-cast with an HDL-64E-like sensor, written as a
-//! SemanticKITTI dataset (`panoster synth`).
+//! sim: the built-in LiDAR simulator. Procedural street scenes ray-cast with an HDL-64E-like sensor, written
+//! as a SemanticKITTI dataset (`panoster synth`, and the built-in dataset `panoster train` uses when no
+//! `--data` is given), and the statistics that compare its scans with real ones ([`stats`]).
 //!
 //! A scene is made of analytic primitives (yawed boxes, vertical cylinders, yawed ellipsoids) over a ground
 //! plane whose material map holds the road, parking strips and lane markings. Rays start at the sensor, so the
 //! acceleration structure bins primitives by the azimuth interval they cover (see [`accel`]). Every scan is an
 //! independent scene drawn from its own seed ([`scan_seed`]): scans of one sequence are not consecutive frames.
 //!
-//! Use from the training code:
+//! Use:
 //! - [`ensure_dataset`]`(&SynthConfig::default(), dir, true)` makes the default dataset (40 scans in sequence 00,
 //!   8 in the validation sequence 08) on first use and reuses it afterwards (`dir/synth.json` records what was
 //!   made); [`generate_dataset`] always remakes it.
@@ -19,11 +20,13 @@
 pub mod accel;
 pub mod builder;
 pub mod dataset;
+pub mod error;
 pub mod frontage;
 pub mod ground;
 pub mod pose;
 pub mod roughness;
 pub mod scene;
+pub mod seed;
 pub mod sensor;
 pub mod shape;
 pub mod simulate;
@@ -34,7 +37,9 @@ pub mod things;
 pub mod traffic;
 
 pub use dataset::{class_histogram, ensure_dataset, generate_dataset, scan_seed, SequenceSpec, Summary, SynthConfig};
+pub use error::{Result, SimError};
 pub use scene::{Hit, Primitive, Scene, Surface};
+pub use seed::{mix_seed, splitmix64, SplitMix64};
 pub use sensor::SensorConfig;
 pub use simulate::{scan_scene, simulate_scan};
 pub use stats::ScanStatistics;

@@ -3,7 +3,7 @@
 use super::scene::{Scene, Surface};
 use super::sensor::SensorConfig;
 use super::{generate_scene, SceneConfig, SceneRng};
-use eval::kitti::Scan;
+use kitti::Scan;
 use rand::{Rng, SeedableRng};
 
 /// Simulates the scan of seed `seed`: its points and their labels (raw id, instance in the high 16 bits).

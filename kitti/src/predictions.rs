@@ -5,9 +5,9 @@ use super::labels::{is_thing, NUM_TRAIN_IDS, TRAIN_TO_RAW};
 /// The labels to write for a prediction: raw id from `learning_map_inv` in the low 16 bits, the
 /// instance in the high 16 bits for things and 0 for stuff (so that each stuff class is one segment, as
 /// the official scorer expects). Errors on a training id above 19 or a thing instance above 65535.
-pub fn prediction_labels(sem_train_ids: &[u8], instance_ids: &[u32]) -> crate::Result<Vec<u32>> {
+pub fn prediction_labels(sem_train_ids: &[u8], instance_ids: &[u32]) -> Result<Vec<u32>, crate::KittiError> {
     if sem_train_ids.len() != instance_ids.len() {
-        return Err(crate::EvalError::invalid(
+        return Err(crate::KittiError::invalid(
             "prediction",
             format!("{} semantic ids but {} instance ids", sem_train_ids.len(), instance_ids.len()),
         ));
@@ -18,14 +18,14 @@ pub fn prediction_labels(sem_train_ids: &[u8], instance_ids: &[u32]) -> crate::R
         .enumerate()
         .map(|(i, (&c, &id))| {
             if c as usize >= NUM_TRAIN_IDS {
-                return Err(crate::EvalError::invalid(
+                return Err(crate::KittiError::invalid(
                     "prediction",
                     format!("point {i} has training id {c} (expected 0..=19)"),
                 ));
             }
             let inst = if is_thing(c) { id } else { 0 };
             if inst > u16::MAX as u32 {
-                return Err(crate::EvalError::invalid(
+                return Err(crate::KittiError::invalid(
                     "prediction",
                     format!("point {i} has instance id {inst}, above the 65535 a label can hold"),
                 ));
@@ -38,7 +38,7 @@ pub fn prediction_labels(sem_train_ids: &[u8], instance_ids: &[u32]) -> crate::R
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::kitti::pack_label;
+    use crate::pack_label;
 
     #[test]
     fn packs_raw_ids_and_thing_instances_only() {

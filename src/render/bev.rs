@@ -2,9 +2,9 @@
 //! points drawn over lower ones, with range rings, a scale bar and a legend of the classes present.
 
 use super::colors::{class_color, point_colors, ColorBy, STUFF, UNLABELED};
+use super::error::{RenderError, Result};
 use super::image::Image;
-use crate::error::{Result, TrainError};
-use eval::kitti::{raw_to_train, unpack_label, Scan, CLASS_NAMES, NUM_TRAIN_IDS};
+use kitti::{raw_to_train, unpack_label, Scan, CLASS_NAMES, NUM_TRAIN_IDS};
 
 /// Size and content of the picture.
 #[derive(Clone, Debug, PartialEq)]
@@ -35,7 +35,7 @@ const LEGEND_WIDTH: usize = 270;
 pub fn render_bev(scan: &Scan, labels: Option<&[u32]>, by: ColorBy, opts: &BevOptions) -> Result<Image> {
     if let Some(l) = labels {
         if l.len() != scan.len() {
-            return Err(TrainError::invalid(
+            return Err(RenderError::invalid(
                 "render_bev",
                 format!("{} labels for a scan of {} points", l.len(), scan.len()),
             ));
@@ -43,7 +43,7 @@ pub fn render_bev(scan: &Scan, labels: Option<&[u32]>, by: ColorBy, opts: &BevOp
     }
     let usable = opts.half_extent.is_finite() && opts.half_extent > 0.0 && (64..=8192).contains(&opts.pixels);
     if !usable {
-        return Err(TrainError::invalid(
+        return Err(RenderError::invalid(
             "render_bev",
             format!(
                 "bird's-eye view needs a positive extent and 64 to 8192 pixels, got {} m and {} px",
@@ -175,7 +175,7 @@ fn legend(img: &mut Image, x0: usize, scan: &Scan, labels: Option<&[u32]>, by: C
 #[cfg(test)]
 mod tests {
     use super::*;
-    use eval::kitti::pack_label;
+    use kitti::pack_label;
 
     #[test]
     fn points_land_where_they_should() {

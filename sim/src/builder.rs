@@ -4,7 +4,7 @@
 use super::ground::GroundMap;
 use super::scene::{Primitive, Scene, Surface};
 use super::shape::Shape;
-use eval::kitti::{pack_label, raw_to_train};
+use kitti::{pack_label, raw_to_train};
 
 /// A rectangle on the ground (street frame) that an object occupies.
 #[derive(Clone, Copy, Debug, PartialEq)]
