@@ -18,7 +18,8 @@ use model::Network;
 use rand::SeedableRng;
 use serde_json::json;
 use train::config::TrainConfig;
-use train::data::{build_sample, prepare, DatasetStats, RawScan, Sample};
+use train::data::{DatasetStats, RawScan};
+use train::kpconv::{build_sample, prepare, Sample};
 use train::state::TrainState;
 
 /// This crate's entries.

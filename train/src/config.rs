@@ -6,6 +6,7 @@
 //! why next to each change in [`TrainConfig::tiny`].
 
 use crate::error::{Context, Result, TrainError};
+use crate::network::{with_network, NetworkJob, TrainNetwork};
 use model::config::{Arch, PanosterConfig, Preset};
 use model::loss::{FragmentColumns, ImpurityForm, LossConfig, NUM_CLASSES};
 use serde::{Deserialize, Serialize};
@@ -500,10 +501,7 @@ impl TrainConfig {
             ));
         }
         self.model.validate().context("[model]")?;
-        if self.model.arch == Arch::Salsanext {
-            self.salsanext.validate().context("[salsanext]")?;
-        }
-        Ok(())
+        with_network(self.model.arch, NetworkChecks(self))
     }
 
     /// The learning rate at `step` (0-based).
@@ -512,6 +510,16 @@ impl TrainConfig {
         let applied = (step / o.lr_decay_every) * o.lr_decay_every;
         let warm = if step < o.warmup_steps { (step + 1) as f64 / o.warmup_steps as f64 } else { 1.0 };
         o.lr * warm * o.lr_decay.powf(applied as f64 / o.lr_decay_steps as f64)
+    }
+}
+
+/// The checks the network of a config adds to [`TrainConfig::validate`].
+struct NetworkChecks<'a>(&'a TrainConfig);
+
+impl NetworkJob for NetworkChecks<'_> {
+    type Output = Result<()>;
+    fn run<M: TrainNetwork>(self) -> Result<()> {
+        M::validate_config(self.0)
     }
 }
 

@@ -4,13 +4,11 @@
 
 use crate::checkpoint;
 use crate::error::{Context, Result};
-use crate::network::TrainNetwork;
+use crate::network::{with_network, NetworkJob, TrainNetwork};
 use crate::state::{config_of, load_for_inference};
 use eval::post::{PostConfig, PostStats};
 use indicatif::{ProgressBar, ProgressStyle};
 use kitti::{list_scans, parse_split, prediction_labels, write_labels};
-use model::config::Arch;
-use model::{PanosterK, PanosterS};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -56,9 +54,20 @@ impl InferOutcome {
 /// Runs `panoster infer` with the network the checkpoint holds (PanosterK or PanosterS).
 pub fn run(opts: &InferOptions) -> Result<InferOutcome> {
     let c = checkpoint::load(&opts.checkpoint)?;
-    match config_of(&c, &opts.checkpoint)?.model.arch {
-        Arch::Kpconv => run_with::<PanosterK<f32>>(c, opts),
-        Arch::Salsanext => run_with::<PanosterS<f32>>(c, opts),
+    let arch = config_of(&c, &opts.checkpoint)?.model.arch;
+    with_network(arch, Infer { checkpoint: c, opts })
+}
+
+/// Inference with the network the checkpoint's config names.
+struct Infer<'a> {
+    checkpoint: checkpoint::Checkpoint,
+    opts: &'a InferOptions,
+}
+
+impl NetworkJob for Infer<'_> {
+    type Output = Result<InferOutcome>;
+    fn run<M: TrainNetwork>(self) -> Result<InferOutcome> {
+        run_with::<M>(self.checkpoint, self.opts)
     }
 }
 

@@ -1,21 +1,19 @@
-//! What the training loop, the validation and `panoster infer` need of an architecture, so that one loop
-//! (batches, resume, checkpoints, validation with and without post-processing) serves PanosterK and
-//! PanosterS alike. PanosterK's side is here; PanosterS's is `range::network`.
+//! The seam between the training side and the architectures: what the training loop, the validation,
+//! `panoster infer` and the dataset statistics need of a network, so that one loop (batches, resume,
+//! checkpoints, validation with and without post-processing) serves PanosterK ([`crate::kpconv`]) and
+//! PanosterS ([`crate::range`]) alike. [`with_network`] is the one place that maps `model.arch` to a type.
 
 use crate::config::TrainConfig;
-use crate::data::loader::{eval_sample, train_sample};
 use crate::data::{DatasetStats, RawScan};
-use crate::error::{Context, Result, TrainError};
-use crate::predict::{predict_layer0, to_raw_points, PointPredictions};
-use crate::step::targets;
-use crate::step_phases::{lap, Phase};
-use autograd::{no_grad, Tape};
+use crate::error::Result;
+use autograd::Tape;
 use kitti::ScanRef;
-use model::loss::{panoster_loss, LossTerms};
+use model::config::Arch;
+use model::loss::LossTerms;
 use model::nn::context::BufferUpdates;
-use model::{Bound, Mode, Network, PanosterK};
+use model::{Bound, Network, PanosterK, PanosterS};
 use std::collections::BTreeSet;
-use std::time::Instant;
+use std::path::Path;
 
 /// A training forward pass of one scan with its loss.
 pub struct ScanForward {
@@ -29,6 +27,15 @@ pub struct ScanForward {
     pub scan: (u32, u32),
     /// Points the loss covered (PanosterK's layer-0 points, PanosterS's valid pixels).
     pub points: usize,
+}
+
+/// Predictions per point: training ids 0..=19 and instance ids (0 on stuff).
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct PointPredictions {
+    /// Training id of each point.
+    pub semantic: Vec<u8>,
+    /// Instance id of each point (cluster + 1 on things, 0 on stuff).
+    pub instance: Vec<u32>,
 }
 
 /// Whole-scan predictions, carried to every raw point, for validation and inference.
@@ -53,9 +60,25 @@ pub trait TrainNetwork: Network<f32> + Clone + Send + Sync + Sized + 'static {
     const NAME: &'static str;
     /// `format` metadata of its checkpoints.
     const FORMAT: &'static str;
+    /// What [`DatasetStats::mean_points`] counts for this network (`points per scan after subsampling`).
+    const POINTS_PER_SCAN: &'static str;
+
+    /// The checks of `cfg` this network adds to [`TrainConfig::validate`] (its own table's sizes).
+    fn validate_config(cfg: &TrainConfig) -> Result<()>;
 
     /// A freshly initialised network (seeded by `cfg.run.seed`).
     fn from_config(cfg: &TrainConfig) -> Result<Self>;
+
+    /// The lines `panoster train --dry-run` prints about the network (sizes, parameter counts).
+    fn describe(&self, cfg: &TrainConfig) -> Vec<String>;
+
+    /// What the dataset statistics of `scans` under `root` depend on for this network: a cached file whose
+    /// key differs is computed again.
+    fn stats_key(root: &Path, scans: &[ScanRef], cfg: &TrainConfig) -> String;
+
+    /// The dataset statistics of the training `scans` under `root` (in parallel over scans; the result
+    /// does not depend on the thread count); a bar when `progress`.
+    fn dataset_stats(root: &Path, scans: &[ScanRef], cfg: &TrainConfig, progress: bool) -> Result<DatasetStats>;
 
     /// The training sample of sample index `index` (a pure function of the seed and the index).
     fn train_sample(scans: &[ScanRef], cfg: &TrainConfig, stats: &DatasetStats, index: u64) -> Result<Self::Sample>;
@@ -92,79 +115,23 @@ pub trait TrainNetwork: Network<f32> + Clone + Send + Sync + Sized + 'static {
     fn bn_momentum(&self) -> f64;
 }
 
+/// Work to do with the network type a config names (see [`with_network`]).
+pub trait NetworkJob {
+    /// What the work returns.
+    type Output;
+    /// Does the work with the network type `M`.
+    fn run<M: TrainNetwork>(self) -> Self::Output;
+}
+
+/// Runs `job` with the network type of `arch`: PanosterK for `kpconv`, PanosterS for `salsanext`.
+pub fn with_network<J: NetworkJob>(arch: Arch, job: J) -> J::Output {
+    match arch {
+        Arch::Kpconv => job.run::<PanosterK<f32>>(),
+        Arch::Salsanext => job.run::<PanosterS<f32>>(),
+    }
+}
+
 /// Distinct non-zero ids of `ids`.
 pub fn distinct_nonzero(ids: impl IntoIterator<Item = u32>) -> usize {
     ids.into_iter().filter(|&i| i != 0).collect::<BTreeSet<_>>().len()
-}
-
-impl TrainNetwork for PanosterK<f32> {
-    type Sample = crate::data::Sample;
-    const NAME: &'static str = "PanosterK";
-    const FORMAT: &'static str = "panoster-train-v1";
-
-    fn from_config(cfg: &TrainConfig) -> Result<Self> {
-        PanosterK::new(&cfg.model, cfg.run.seed).map_err(TrainError::from)
-    }
-
-    fn train_sample(scans: &[ScanRef], cfg: &TrainConfig, stats: &DatasetStats, index: u64) -> Result<Self::Sample> {
-        train_sample(scans, cfg, &cfg.model.pyramid_config(stats.neighbor_limits.clone()), index)
-    }
-
-    fn forward_loss(
-        &self,
-        tape: &Tape<f32>,
-        sample: &Self::Sample,
-        cfg: &TrainConfig,
-        stats: &DatasetStats,
-        _step: u64,
-    ) -> Result<ScanForward> {
-        let mut clock = Instant::now();
-        let t = targets(sample, cfg, stats)?;
-        let out = self.forward(Some(tape), &sample.geometry, &sample.features, Mode::Train)?;
-        lap(Phase::Forward, &mut clock);
-        let terms = panoster_loss(&out.sem_logits, &out.inst_logits, &t, &cfg.loss)?;
-        lap(Phase::Losses, &mut clock);
-        Ok(ScanForward {
-            terms,
-            params: out.params,
-            buffer_updates: out.buffer_updates,
-            scan: (sample.sequence, sample.frame),
-            points: sample.len(),
-        })
-    }
-
-    fn predict_scan(
-        &self,
-        scan: &ScanRef,
-        cfg: &TrainConfig,
-        stats: &DatasetStats,
-        with_labels: bool,
-    ) -> Result<ScanPrediction> {
-        let pyramid = cfg.model.pyramid_config(stats.neighbor_limits.clone());
-        let (sample, raw) = eval_sample(scan, cfg, &pyramid, with_labels)?;
-        let t = Instant::now();
-        let layer0 = predict_layer0(self, &sample)?;
-        let forward_seconds = t.elapsed().as_secs_f64();
-        let clusters = distinct_nonzero(layer0.instance.iter().copied());
-        let objects = distinct_nonzero(sample.instance_ids.iter().copied());
-        let points = to_raw_points(sample.sensor_points(), &layer0, &raw.xyz)?;
-        Ok(ScanPrediction { raw, points, clusters, objects, forward_seconds })
-    }
-
-    fn calibration_updates(
-        &self,
-        scan: &ScanRef,
-        cfg: &TrainConfig,
-        stats: &DatasetStats,
-    ) -> Result<BufferUpdates<f32>> {
-        let pyramid = cfg.model.pyramid_config(stats.neighbor_limits.clone());
-        let (sample, _) = eval_sample(scan, cfg, &pyramid, false)?;
-        let _g = no_grad();
-        let out = self.forward(None, &sample.geometry, &sample.features, Mode::Train);
-        Ok(out.with_context(|| format!("batch-norm recalibration on {}", scan.velodyne.display()))?.buffer_updates)
-    }
-
-    fn bn_momentum(&self) -> f64 {
-        model::nn::batch_norm::BN_MOMENTUM
-    }
 }

@@ -5,13 +5,12 @@
 
 use crate::batch::batch_step;
 use crate::config::TrainConfig;
-use crate::data::{DatasetStats, Sample};
+use crate::data::DatasetStats;
 use crate::distributed::SingleProcess;
-use crate::error::{Context, Result, TrainError};
+use crate::error::TrainError;
 use crate::metrics::StepRecord;
 use crate::network::TrainNetwork;
 use crate::state::TrainState;
-use model::loss::ScanTargets;
 
 /// Why a step failed.
 #[derive(Debug, thiserror::Error)]
@@ -23,13 +22,6 @@ pub enum StepError {
     /// Anything else (shapes, bad targets, a failed exchange), with its cause.
     #[error(transparent)]
     Other(#[from] TrainError),
-}
-
-/// The loss targets of a sample.
-pub fn targets(sample: &Sample, cfg: &TrainConfig, stats: &DatasetStats) -> Result<ScanTargets> {
-    let rule = cfg.loss.small_instance_rule();
-    ScanTargets::new(&sample.train_ids, &sample.labels, &stats.class_weights, rule)
-        .with_context(|| format!("scan {:02}/{:06}", sample.sequence, sample.frame))
 }
 
 /// Runs step `state.step + 1` on the one scan `sample` (a batch of one, whatever `optim.batch_scans`

@@ -8,13 +8,15 @@ use model::Network;
 use std::path::PathBuf;
 use train::batch::{batch_step, scan_gradient, ScanGradient};
 use train::config::TrainConfig;
-use train::data::loader::train_sample;
-use train::data::{labeled_scans, stats, DatasetStats, Sample};
+use train::data::{labeled_scans, DatasetStats};
 use train::distributed::local::LocalRanks;
 use train::distributed::{sample_index, GradSync, SingleProcess};
+use train::kpconv::network::targets;
+use train::kpconv::stats::kpconv_stats;
+use train::kpconv::{train_sample, Sample};
 use train::optim::clip_grad_values;
 use train::state::TrainState;
-use train::step::{targets, StepError};
+use train::step::StepError;
 
 struct Setup {
     root: PathBuf,
@@ -45,7 +47,7 @@ fn setup(name: &str) -> Setup {
     cfg.data.crop_radius = 20.0;
     cfg.data.max_points = 3000;
     let (scans, _) = labeled_scans(&root, "00").unwrap();
-    let stats = stats::compute(&root, &scans, &cfg, false).unwrap();
+    let stats = kpconv_stats(&root, &scans, &cfg, false).unwrap();
     Setup { root, cfg, stats, scans }
 }
 

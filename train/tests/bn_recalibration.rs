@@ -2,8 +2,9 @@
 //! training-mode (batch statistics) outputs, which the running averages of a fresh network do not.
 
 use train::config::TrainConfig;
-use train::data::loader::eval_sample;
-use train::data::{labeled_scans, stats};
+use train::data::labeled_scans;
+use train::kpconv::eval_sample;
+use train::kpconv::stats::kpconv_stats;
 
 #[test]
 fn recalibrated_statistics_reproduce_batch_statistics() {
@@ -19,12 +20,12 @@ fn recalibrated_statistics_reproduce_batch_statistics() {
     cfg.model.first_dl = 0.3;
     cfg.data.crop_radius = 25.0;
     let (scans, _) = labeled_scans(&root, "00").unwrap();
-    let st = stats::compute(&root, &scans, &cfg, false).unwrap();
+    let st = kpconv_stats(&root, &scans, &cfg, false).unwrap();
     let mut state = train::state::TrainState::new(&cfg).unwrap();
     // A few steps, so that the weights are no longer at their initial values.
     let pyr = cfg.model.pyramid_config(st.neighbor_limits.clone());
     for step in 0..3 {
-        let s = train::data::loader::train_sample(&scans, &cfg, &pyr, step).unwrap();
+        let s = train::kpconv::train_sample(&scans, &cfg, &pyr, step).unwrap();
         train::step::train_step(&mut state, &s, &cfg, &st).unwrap();
     }
     let (sample, _) = eval_sample(&scans[0], &cfg, &pyr, false).unwrap();

@@ -2,11 +2,12 @@
 //! makes, independently of the thread count; dataset statistics are cached; real SemanticKITTI scans go
 //! through the same path (switched on by `PANOSTER_SAMPLE_DATA`).
 
+use model::PanosterK;
 use std::path::PathBuf;
 use std::sync::Arc;
 use train::config::TrainConfig;
-use train::data::loader::{eval_sample, train_sample, Loader};
-use train::data::{labeled_scans, stats};
+use train::data::{labeled_scans, stats, Loader};
+use train::kpconv::{eval_sample, train_sample};
 
 fn temp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("panoster-data-{}-{name}", std::process::id()));
@@ -37,14 +38,16 @@ fn loader_yields_the_direct_samples_whatever_the_threads() {
     assert_eq!((scans.len(), skipped), (3, 0));
     let run = root.join("run");
     std::fs::create_dir_all(&run).unwrap();
-    let (st, computed) = stats::load_or_compute(&run, &root, &scans, &cfg, false).unwrap();
+    let (st, computed) = stats::load_or_compute::<PanosterK<f32>>(&run, &root, &scans, &cfg, false).unwrap();
     assert!(computed && st.neighbor_limits.len() == 5 && st.neighbor_limits.iter().all(|&h| h >= 1));
     assert!(st.mean_points <= 5000.0 && st.class_weights.len() == 19);
-    let (again, computed) = stats::load_or_compute(&run, &root, &scans, &cfg, false).unwrap();
+    let (again, computed) = stats::load_or_compute::<PanosterK<f32>>(&run, &root, &scans, &cfg, false).unwrap();
     assert!(!computed && again == st, "statistics are read back from the cache");
     let pyr = cfg.model.pyramid_config(st.neighbor_limits.clone());
     let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
-    let mut loader = Loader::spawn(Arc::new(scans.clone()), Arc::new(cfg.clone()), pyr.clone(), 2..6, None);
+    let (s, c, p) = (Arc::new(scans.clone()), Arc::new(cfg.clone()), pyr.clone());
+    let ahead = cfg.data.prefetch.max(cfg.optim.batch_scans);
+    let mut loader = Loader::from_fn(move |i| train_sample(&s, &c, &p, i), ahead, 2..6, None);
     for step in 2..6 {
         let a = loader.next_sample().unwrap();
         let b = one.install(|| train_sample(&scans, &cfg, &pyr, step)).unwrap();

@@ -6,9 +6,9 @@ use autograd::Tensor;
 use model::loss::ImpurityForm;
 use model::InstanceCoordinates;
 use train::config::TrainConfig;
-use train::data::prepare::Prepared;
-use train::data::sample::build_sample;
-use train::data::{DatasetStats, Sample};
+use train::data::DatasetStats;
+use train::kpconv::prepare::Prepared;
+use train::kpconv::{build_sample, Sample};
 use train::state::TrainState;
 use train::step::train_step;
 

@@ -6,7 +6,8 @@ use autograd::buffer_pool::{pool_stats, set_caching, PooledAlloc};
 use model::Network;
 use rand::SeedableRng;
 use train::config::TrainConfig;
-use train::data::{build_sample, prepare, DatasetStats, RawScan, Sample};
+use train::data::{DatasetStats, RawScan};
+use train::kpconv::{build_sample, prepare, Sample};
 use train::state::TrainState;
 
 #[global_allocator]

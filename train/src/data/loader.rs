@@ -5,18 +5,16 @@
 //! generator seeded by (seed, step). A resumed run therefore sees exactly the data of an uninterrupted one,
 //! and no generator state needs saving beyond the step.
 
-use super::prepare::{cap_points, subsample_scan};
-use super::sample::{build_sample, DataRng, Sample};
-use super::source::{read_raw, RawScan};
-use crate::config::TrainConfig;
-use crate::error::{Context, Result, TrainError};
-use kitti::ScanRef;
+use crate::error::{Result, TrainError};
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{sync_channel, Receiver};
 use std::sync::Arc;
 use std::thread::JoinHandle;
+
+/// The generator of the data pipeline's draws (subset and augmentation), seeded per step.
+pub type DataRng = rand_chacha::ChaCha8Rng;
 
 /// Independent seeds for (seed, step) and (seed, epoch) pairs (SplitMix64 of the two words).
 pub fn step_seed(seed: u64, step: u64) -> u64 {
@@ -32,58 +30,13 @@ pub fn scan_for_step(seed: u64, step: u64, n: usize) -> usize {
     order[(step % n as u64) as usize]
 }
 
-/// The training sample of `step`: its scan cropped, subsampled, capped and augmented, with its geometry
-/// (the pyramid, ready for the forward pass) built here in the loader thread.
-pub fn train_sample(scans: &[ScanRef], cfg: &TrainConfig, pyramid: &ops::PyramidConfig, step: u64) -> Result<Sample> {
-    let s = &scans[scan_for_step(cfg.run.seed, step, scans.len())];
-    let mut rng = DataRng::seed_from_u64(step_seed(cfg.run.seed, step));
-    let raw = read_raw(s, true)?;
-    let mut p = subsample_scan(&raw, cfg.data.crop_radius, cfg.model.first_dl, &s.velodyne.display().to_string())?;
-    cap_points(&mut p, cfg.data.max_points, &mut rng);
-    build_sample(p, (s.sequence, s.frame), cfg.data.features, Some((&cfg.augment, &mut rng)), pyramid)
-        .with_context(|| s.velodyne.display().to_string())
-}
-
-/// The sample of a whole scan for validation or inference (no cap, no augmentation), with the raw scan
-/// it came from (labels read when `with_labels`).
-pub fn eval_sample(
-    s: &ScanRef,
-    cfg: &TrainConfig,
-    pyramid: &ops::PyramidConfig,
-    with_labels: bool,
-) -> Result<(Sample, RawScan)> {
-    let raw = read_raw(s, with_labels)?;
-    let p = subsample_scan(&raw, cfg.data.crop_radius, cfg.model.first_dl, &s.velodyne.display().to_string())?;
-    let sample = build_sample(p, (s.sequence, s.frame), cfg.data.features, None, pyramid)
-        .with_context(|| s.velodyne.display().to_string())?;
-    Ok((sample, raw))
-}
-
 /// Prepares the samples of a sequence of sample indices (the steps `first..last` with one scan per step;
 /// see `distributed::sample_index` for batches) in a background thread, a few ahead.
-pub struct Loader<S: Send + 'static = Sample> {
+pub struct Loader<S: Send + 'static> {
     rx: Option<Receiver<(u64, Result<S>)>>,
     stop: Arc<AtomicBool>,
     handle: Option<JoinHandle<()>>,
     expected: Box<dyn Iterator<Item = u64> + Send>,
-}
-
-impl Loader<Sample> {
-    /// PanosterK's loader: [`train_sample`] of each index, `max(prefetch, batch_scans)` ahead. Work runs
-    /// inside `pool` when given (so `--threads` bounds it too).
-    pub fn spawn<I>(
-        scans: Arc<Vec<ScanRef>>,
-        cfg: Arc<TrainConfig>,
-        pyramid: ops::PyramidConfig,
-        steps: I,
-        pool: Option<Arc<rayon::ThreadPool>>,
-    ) -> Loader
-    where
-        I: Iterator<Item = u64> + Clone + Send + 'static,
-    {
-        let ahead = cfg.data.prefetch.max(cfg.optim.batch_scans);
-        Loader::from_fn(move |i| train_sample(&scans, &cfg, &pyramid, i), ahead, steps, pool)
-    }
 }
 
 impl<S: Send + 'static> Loader<S> {

@@ -1,8 +1,11 @@
-//! PanosterS's training pipeline: range-image samples ([`sample`]), its side of the training loop
-//! ([`network`]: loss over the valid pixels, predictions carried back to every raw point by [`predict`]),
-//! and its dataset statistics ([`stats`]).
+//! PanosterS's training side: the spherical projection onto a range image and SalsaNext's augmentation
+//! ([`projection`]), range-image samples ([`sample`]), its side of the training loop ([`network`]: loss
+//! over the valid pixels), predictions carried back to every raw point ([`predict`]) by RangeNet++'s kNN
+//! vote ([`knn`]), and its dataset statistics ([`stats`]).
 
+pub mod knn;
 pub mod network;
 pub mod predict;
+pub mod projection;
 pub mod sample;
 pub mod stats;

@@ -1,20 +1,22 @@
 //! PanosterS's side of [`TrainNetwork`]: range-image samples, the loss over the valid pixels, predictions
 //! carried to every raw point by the kNN vote, and the batch-norm calibration pass.
 
+use super::knn::KnnConfig;
 use super::predict::{pixels_to_points, predict_pixels};
 use super::sample::{range_sample, RangeSample};
+use super::stats::{pixel_stats, range_stats_key};
 use crate::config::TrainConfig;
-use crate::data::sample::{targets_of_labels, DataRng};
 use crate::data::{read_raw, scan_for_step, step_seed, DatasetStats};
+use crate::data::{targets_of_labels, DataRng};
 use crate::error::{Context, Result, TrainError};
 use crate::network::{distinct_nonzero, ScanForward, ScanPrediction, TrainNetwork};
-use crate::range_knn::KnnConfig;
 use autograd::{no_grad, Tape};
 use kitti::ScanRef;
 use model::loss::{panoster_loss, ScanTargets};
 use model::nn::context::BufferUpdates;
-use model::{Mode, PanosterS};
+use model::{Mode, Network, PanosterS};
 use rand::SeedableRng;
+use std::path::Path;
 use std::time::Instant;
 
 /// Salt of the Dropout2d seeds (distinct from the augmentation's, which uses the same sample index).
@@ -24,9 +26,33 @@ impl TrainNetwork for PanosterS<f32> {
     type Sample = RangeSample;
     const NAME: &'static str = "PanosterS";
     const FORMAT: &'static str = "panoster-train-s-v1";
+    const POINTS_PER_SCAN: &'static str = "valid pixels per scan";
+
+    fn validate_config(cfg: &TrainConfig) -> Result<()> {
+        cfg.salsanext.validate().context("[salsanext]")
+    }
 
     fn from_config(cfg: &TrainConfig) -> Result<Self> {
         PanosterS::new(&cfg.salsanext, cfg.run.seed).map_err(TrainError::from)
+    }
+
+    fn describe(&self, cfg: &TrainConfig) -> Vec<String> {
+        vec![
+            format!(
+                "network: PanosterS (SalsaNext) on {} x {} range images",
+                cfg.salsanext.height, cfg.salsanext.width
+            ),
+            format!("parameters: {} trainable scalars", self.num_parameters()),
+            format!("buffers (batch-norm statistics): {} scalars", self.params().num_buffer()),
+        ]
+    }
+
+    fn stats_key(root: &Path, scans: &[ScanRef], cfg: &TrainConfig) -> String {
+        range_stats_key(root, scans, cfg)
+    }
+
+    fn dataset_stats(root: &Path, scans: &[ScanRef], cfg: &TrainConfig, _progress: bool) -> Result<DatasetStats> {
+        pixel_stats(root, scans, cfg)
     }
 
     fn train_sample(scans: &[ScanRef], cfg: &TrainConfig, _stats: &DatasetStats, index: u64) -> Result<RangeSample> {

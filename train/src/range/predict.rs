@@ -2,10 +2,10 @@
 //! per pixel, then back to the points by RangeNet++'s kNN vote (class and instance id separately; stuff
 //! points keep instance 0), or, without it, each point takes its own pixel's label.
 
+use super::knn::{knn_labels, KnnConfig};
 use super::sample::RangeSample;
 use crate::error::{Context, Result};
-use crate::predict::PointPredictions;
-use crate::range_knn::{knn_labels, KnnConfig};
+use crate::network::PointPredictions;
 use autograd::no_grad;
 use model::loss::is_thing;
 use model::{panoptic_fusion, Mode, PanosterS};

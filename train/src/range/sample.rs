@@ -1,9 +1,9 @@
 //! A range-image sample: the (augmented) scan projected, with the targets of the pixels that show a point.
 
+use super::projection::{project, salsanext_augment, Projection, RangeImage};
 use crate::config::TrainConfig;
-use crate::data::range_image::{project, salsanext_augment, Projection, RangeImage};
-use crate::data::sample::{targets_of_labels, DataRng};
 use crate::data::RawScan;
+use crate::data::{targets_of_labels, DataRng};
 use crate::error::{Result, TrainError};
 use std::sync::Arc;
 

@@ -5,12 +5,25 @@
 use super::sample::range_sample;
 use crate::config::TrainConfig;
 use crate::data::read_raw;
-use crate::data::sample::targets_of_labels;
-use crate::data::stats::{stats_key, DatasetStats};
+use crate::data::targets_of_labels;
+use crate::data::DatasetStats;
 use crate::error::{Context, Result};
 use kitti::ScanRef;
 use rayon::prelude::*;
 use std::path::Path;
+
+/// What PanosterS's statistics depend on: the data, the split and the image size.
+pub fn range_stats_key(root: &Path, scans: &[ScanRef], cfg: &TrainConfig) -> String {
+    let s = &cfg.salsanext;
+    format!(
+        "root={} split={} scans={} arch=salsanext image={}x{}",
+        root.display(),
+        cfg.data.train_split,
+        scans.len(),
+        s.height,
+        s.width
+    )
+}
 
 /// One scan's class counts, unknown labels and valid pixels.
 type ScanCounts = (Vec<u64>, u64, usize);
@@ -41,7 +54,7 @@ pub fn pixel_stats(root: &Path, scans: &[ScanRef], cfg: &TrainConfig) -> Result<
     let class_weights = model::loss::class_weights_from_counts(&counts)
         .with_context(|| format!("{}: class weights of the training split", root.display()))?;
     Ok(DatasetStats {
-        key: stats_key(root, scans, cfg),
+        key: range_stats_key(root, scans, cfg),
         neighbor_limits: Vec::new(),
         class_counts: counts,
         class_weights,

@@ -8,9 +8,9 @@ use crate::config::TrainConfig;
 use crate::data::{stats, DatasetStats};
 use crate::distributed::GradSync;
 use crate::error::{Result, TrainError};
+use crate::network::TrainNetwork;
 
 use kitti::ScanRef;
-use model::config::Arch;
 use std::path::{Path, PathBuf};
 
 /// The synthetic dataset of `cfg`: its folder under `cache` and the simulator's config.
@@ -47,7 +47,7 @@ pub fn data_root(cfg: &TrainConfig, opts: &TrainOptions, saved: Option<RunInfo>,
 
 /// The dataset statistics, computed (or read from the run folder's cache) by rank 0 and sent to the others,
 /// so every rank builds the same pyramids without writing the cache itself.
-pub fn shared_stats(
+pub fn shared_stats<M: TrainNetwork>(
     opts: &TrainOptions,
     sync: &dyn GradSync,
     folder: &RunFolder,
@@ -58,14 +58,11 @@ pub fn shared_stats(
 ) -> Result<DatasetStats> {
     let mut text = Vec::new();
     if sync.rank() == 0 {
-        let (st, computed) =
-            exec(&opts.pool, || stats::load_or_compute(folder.dir(), &info.data, train_scans, cfg, opts.progress))?;
+        let (st, computed) = exec(&opts.pool, || {
+            stats::load_or_compute::<M>(folder.dir(), &info.data, train_scans, cfg, opts.progress)
+        })?;
         if computed {
-            let per_scan = match cfg.model.arch {
-                Arch::Kpconv => "points per scan after subsampling",
-                Arch::Salsanext => "valid pixels per scan",
-            };
-            report.dataset_stats(&st, per_scan);
+            report.dataset_stats(&st, M::POINTS_PER_SCAN);
         }
         text = serde_json::to_vec(&st).map_err(|e| TrainError::json("dataset statistics for the other ranks", e))?;
         if sync.ranks() == 1 {

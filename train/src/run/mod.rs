@@ -18,14 +18,12 @@ use crate::distributed::{shard, GradSync, SingleProcess};
 use crate::error::{Result, TrainError};
 use crate::interrupt;
 use crate::metrics::MetricsLog;
-use crate::network::TrainNetwork;
+use crate::network::{with_network, NetworkJob, TrainNetwork};
 use crate::state::{init_weights_from, TrainState};
 use data::{data_root, shared_stats};
 use eval::panoptic::Scores;
 use folder::{RunFolder, RunInfo, CONFIG_FILE, NEEDS_OUT};
 use kitti::ScanRef;
-use model::config::Arch;
-use model::{Network, PanosterK, PanosterS};
 use report::Reporter;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -138,36 +136,11 @@ fn resolve_config(opts: &TrainOptions, run_dir: Option<&Path>) -> Result<TrainCo
     Ok(cfg)
 }
 
-fn dry_run(cfg: &TrainConfig, opts: &TrainOptions) -> Result<Outcome> {
-    println!("# panoster train --dry-run: preset '{}'", cfg.preset);
-    if cfg.model.arch == Arch::Salsanext {
-        let s = model::PanosterS::<f32>::new(&cfg.salsanext, cfg.run.seed)?;
-        println!("# network: PanosterS (SalsaNext) on {} x {} range images", cfg.salsanext.height, cfg.salsanext.width);
-        println!("# parameters: {} trainable scalars", s.num_parameters());
-        println!("# buffers (batch-norm statistics): {} scalars", s.params().num_buffer());
-    } else {
-        let model = model::PanosterK::<f32>::new(&cfg.model, cfg.run.seed)?;
-        println!("# parameters: {} trainable scalars", model.num_parameters());
-        println!("# buffers (batch-norm statistics, kernel points): {} scalars", model.params().num_buffer());
-        let running: usize = model
-            .params()
-            .named_tensors()
-            .into_iter()
-            .filter(|(name, _)| name.ends_with(".running_mean") || name.ends_with(".running_var"))
-            .map(|(_, t)| t.numel())
-            .sum();
-        let values = model.num_parameters() + running;
-        println!(
-            "# summed across ranks per step (gradients + batch-norm running statistics): {values} f32 = {:.1} MB",
-            values as f64 * 4.0 / 1e6
-        );
-    }
-    match &opts.data {
-        Some(d) => println!("# data: {}", d.display()),
-        None => println!("# data: the built-in synthetic dataset (made on first use)"),
-    }
-    println!("{}", cfg.to_toml()?);
-    Ok(Outcome { run_dir: PathBuf::new(), step: 0, interrupted: false, scores: None, seconds: 0.0 })
+/// `--dry-run`: the network's sizes and the resolved config, nothing trained.
+fn dry_run<M: TrainNetwork>(cfg: &TrainConfig, opts: &TrainOptions) -> Result<Outcome> {
+    let network = M::from_config(cfg)?;
+    report::print_dry_run(cfg, &network.describe(cfg), opts.data.as_deref())?;
+    Ok(Outcome::nothing())
 }
 
 /// Runs `panoster train` with `opts` in one process.
@@ -190,30 +163,43 @@ pub fn run_with(mut opts: TrainOptions, sync: &dyn GradSync) -> Result<Outcome> 
     }
 }
 
+fn run_rank(opts: TrainOptions, sync: &dyn GradSync) -> Result<Outcome> {
+    let start = Instant::now();
+    let rank = sync.rank();
+    if opts.resume && opts.out.is_none() {
+        return Err(TrainError::Usage(NEEDS_OUT.into()));
+    }
+    let cfg = resolve_config(&opts, opts.out.as_deref())?;
+    let _ = shard(cfg.optim.batch_scans, sync.ranks(), rank)?;
+    with_network(cfg.model.arch, Rank { opts: &opts, sync, cfg: &cfg, start })
+}
+
+/// A rank's run once its config is known, for the network the config names.
+struct Rank<'a> {
+    opts: &'a TrainOptions,
+    sync: &'a dyn GradSync,
+    cfg: &'a TrainConfig,
+    start: Instant,
+}
+
+impl NetworkJob for Rank<'_> {
+    type Output = Result<Outcome>;
+    fn run<M: TrainNetwork>(self) -> Result<Outcome> {
+        train_rank::<M>(self.opts, self.sync, self.cfg, self.start)
+    }
+}
+
 /// The run folder and the data of a run, once resolved.
 struct RunData {
     folder: RunFolder,
     info: RunInfo,
     train_scans: Vec<ScanRef>,
     valid_scans: Vec<ScanRef>,
-    start: Instant,
 }
 
-fn run_rank(opts: TrainOptions, sync: &dyn GradSync) -> Result<Outcome> {
-    let start = Instant::now();
-    let (rank, lead) = (sync.rank(), sync.rank() == 0);
-    if opts.resume && opts.out.is_none() {
-        return Err(TrainError::Usage(NEEDS_OUT.into()));
-    }
-    let cfg = resolve_config(&opts, opts.out.as_deref())?;
-    let _ = shard(cfg.optim.batch_scans, sync.ranks(), rank)?;
-    if opts.dry_run {
-        if !lead {
-            return Ok(Outcome::nothing());
-        }
-        return dry_run(&cfg, &opts);
-    }
-    let report = Reporter::new(rank, opts.progress);
+/// The run folder (chosen, created, checked), the data root (made if synthetic) and its scans.
+fn open_run(opts: &TrainOptions, sync: &dyn GradSync, cfg: &TrainConfig, report: &Reporter) -> Result<RunData> {
+    let lead = sync.rank() == 0;
     let chosen = RunFolder::choose(opts.out.as_deref(), &cfg.preset, opts.resume)?;
     // A default run folder has the start time in its name: every rank takes rank 0's.
     let shared = sync.share_from_rank0(chosen.dir().to_string_lossy().as_bytes())?;
@@ -236,40 +222,42 @@ fn run_rank(opts: TrainOptions, sync: &dyn GradSync) -> Result<Outcome> {
     if !lead {
         sync.barrier()?;
     }
-    let info = data_root(&cfg, &opts, saved, &report)?;
+    let info = data_root(cfg, opts, saved, report)?;
     if lead {
         sync.barrier()?;
-        folder.write_setup(&cfg, &info)?;
+        folder.write_setup(cfg, &info)?;
     }
     let (train_scans, skipped) = labeled_scans(&info.data, &cfg.data.train_split)?;
     let (valid_scans, vskipped) = labeled_scans(&info.data, &cfg.data.valid_split)?;
-    report.setup(folder.dir(), &cfg, (&train_scans, &valid_scans), (skipped, vskipped));
+    report.setup(folder.dir(), cfg, (&train_scans, &valid_scans), (skipped, vskipped));
     report.ranks(sync.ranks(), cfg.optim.batch_scans);
-    let data = RunData { folder, info, train_scans, valid_scans, start };
-    match cfg.model.arch {
-        Arch::Kpconv => train_arch::<PanosterK<f32>>(&opts, sync, &cfg, data, report),
-        Arch::Salsanext => train_arch::<PanosterS<f32>>(&opts, sync, &cfg, data, report),
-    }
+    Ok(RunData { folder, info, train_scans, valid_scans })
 }
 
-/// The rest of a run, for the architecture `M`: the state (new, from `--init-from` or resumed), the loop,
-/// the curves.
-fn train_arch<M: TrainNetwork>(
+/// The run of one rank with the network `M`: the dry run, or the run folder, the data, the state (new,
+/// from `--init-from` or resumed), the loop and the curves.
+fn train_rank<M: TrainNetwork>(
     opts: &TrainOptions,
     sync: &dyn GradSync,
     cfg: &TrainConfig,
-    data: RunData,
-    mut report: Reporter,
+    start: Instant,
 ) -> Result<Outcome> {
-    let RunData { folder, info, train_scans, valid_scans, start } = data;
-    let lead = sync.rank() == 0;
+    let (rank, lead) = (sync.rank(), sync.rank() == 0);
+    if opts.dry_run {
+        if !lead {
+            return Ok(Outcome::nothing());
+        }
+        return dry_run::<M>(cfg, opts);
+    }
+    let mut report = Reporter::new(rank, opts.progress);
+    let RunData { folder, info, train_scans, valid_scans } = open_run(opts, sync, cfg, &report)?;
     let (mut state, stats) = if opts.resume {
         let last = folder.last();
         let (s, st) = exec(&opts.pool, || TrainState::<M>::load(&last, cfg))?;
         report.say(format!("resuming from {} at step {}", last.display(), s.step));
         (s, st)
     } else {
-        let st = shared_stats(opts, sync, &folder, &info, &train_scans, cfg, &report)?;
+        let st = shared_stats::<M>(opts, sync, &folder, &info, &train_scans, cfg, &report)?;
         report.unknown_ids(&st);
         let mut state = exec(&opts.pool, || TrainState::<M>::new(cfg))?;
         if let Some(p) = &opts.init_from {
@@ -319,21 +307,17 @@ mod tests {
     use crate::state::LAST;
 
     /// A run folder under the temporary directory, empty.
-    fn run_folder(name: &str) -> PathBuf {
-        let dir = std::env::temp_dir().join(format!("panoster-run-{name}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        dir
+    fn run_folder(name: &str) -> kitti::TempDir {
+        kitti::TempDir::new(&format!("run-{name}")).unwrap()
     }
 
     #[test]
     fn a_corrupt_run_file_is_an_error_naming_it() {
         let dir = run_folder("corrupt");
         std::fs::write(dir.join(RUN_FILE), "{\"data\": ").unwrap();
-        let opts = TrainOptions { out: Some(dir.clone()), steps: Some(1), ..Default::default() };
+        let opts = TrainOptions { out: Some(dir.to_path_buf()), steps: Some(1), ..Default::default() };
         let e = run(opts).unwrap_err().to_string();
         assert!(e.contains("run.json") && e.contains("not a valid run file"), "{e}");
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
@@ -341,9 +325,8 @@ mod tests {
         let dir = run_folder("resume");
         std::fs::write(dir.join(CONFIG_FILE), TrainConfig::tiny().to_toml().unwrap()).unwrap();
         std::fs::write(dir.join(LAST), b"").unwrap();
-        let opts = TrainOptions { out: Some(dir.clone()), resume: true, ..Default::default() };
+        let opts = TrainOptions { out: Some(dir.to_path_buf()), resume: true, ..Default::default() };
         let e = run(opts).unwrap_err().to_string();
         assert!(e.contains("run.json") && e.contains("--data"), "{e}");
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -13,6 +13,20 @@ use std::io::IsTerminal;
 use std::path::Path;
 use std::time::Instant;
 
+/// `--dry-run`'s report: the preset, the network's `lines`, the data, then the resolved config.
+pub fn print_dry_run(cfg: &TrainConfig, lines: &[String], data: Option<&Path>) -> crate::Result<()> {
+    println!("# panoster train --dry-run: preset '{}'", cfg.preset);
+    for l in lines {
+        println!("# {l}");
+    }
+    match data {
+        Some(d) => println!("# data: {}", d.display()),
+        None => println!("# data: the built-in synthetic dataset (made on first use)"),
+    }
+    println!("{}", cfg.to_toml()?);
+    Ok(())
+}
+
 /// The console of a run.
 pub struct Reporter {
     /// Rank 0: the only one that prints.

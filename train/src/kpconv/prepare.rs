@@ -1,6 +1,6 @@
 //! A scan reduced to what the network sees: the crop around the sensor, the grid subsampling and the point cap.
 
-use super::source::RawScan;
+use crate::data::source::RawScan;
 use crate::error::{Context, Result, TrainError};
 use rand::Rng;
 

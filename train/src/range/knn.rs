@@ -6,7 +6,7 @@
 //! label wins (the smallest on ties, as `argmax`), 0 when nothing votes. Run once for the semantic class
 //! and once for the instance id.
 
-use crate::data::range_image::RangeImage;
+use super::projection::RangeImage;
 use crate::error::{Result, TrainError};
 use rayon::prelude::*;
 
@@ -102,8 +102,8 @@ fn majority(votes: &[u32]) -> u32 {
 
 #[cfg(test)]
 mod tests {
+    use crate::range::projection::{project, Projection};
     use super::*;
-    use crate::data::range_image::{project, Projection};
 
     #[test]
     fn gaussian_weights_match_rangenet() {

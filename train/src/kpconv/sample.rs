@@ -1,16 +1,16 @@
-//! One network input: the geometry (pyramid) of the (augmented) layer-0 points, ready for the forward
-//! pass, the input features and the targets.
+//! PanosterK's network input: the geometry (pyramid) of the (augmented) layer-0 points, ready for the
+//! forward pass, the input features and the targets; the sample of a training step and of a whole scan.
 
 use super::augment::{augment_points, draw};
-use super::prepare::Prepared;
-use crate::config::{AugmentConfig, Features};
+use super::prepare::{cap_points, subsample_scan, Prepared};
+use crate::config::{AugmentConfig, Features, TrainConfig};
+use crate::data::loader::{scan_for_step, step_seed, DataRng};
+use crate::data::source::{read_raw, RawScan};
+use crate::data::targets::targets_of_labels;
 use crate::error::{Context, Result, TrainError};
 use autograd::Tensor;
-use kitti::{is_thing, raw_lut};
-use std::collections::BTreeMap;
-
-/// The generator of the data pipeline's draws (subset and augmentation), seeded per step.
-pub type DataRng = rand_chacha::ChaCha8Rng;
+use kitti::ScanRef;
+use rand::SeedableRng;
 
 /// A scan ready for a forward pass.
 #[derive(Clone, Debug)]
@@ -51,24 +51,6 @@ impl Sample {
     pub fn is_empty(&self) -> bool {
         self.sensor_points().is_empty()
     }
-}
-
-/// Training ids and per-scan instance ids of full labels; also the count of unknown raw ids.
-pub fn targets_of_labels(labels: &[u32]) -> (Vec<u32>, Vec<u32>, usize) {
-    let lut = raw_lut();
-    let train: Vec<u32> = labels.iter().map(|&l| lut.train_of_label(l) as u32).collect();
-    let unknown = labels.iter().filter(|&&l| lut.is_unknown(l)).count();
-    let mut rank: BTreeMap<u32, u32> = BTreeMap::new();
-    for (&l, &t) in labels.iter().zip(&train) {
-        if is_thing(t as u8) {
-            rank.insert(l, 0);
-        }
-    }
-    for (i, v) in rank.values_mut().enumerate() {
-        *v = i as u32 + 1;
-    }
-    let inst = labels.iter().zip(&train).map(|(l, &t)| if is_thing(t as u8) { rank[l] } else { 0 }).collect();
-    (train, inst, unknown)
 }
 
 /// Builds the sample of a prepared scan: features, targets, augmentation (when `augment` is given) and
@@ -114,22 +96,36 @@ pub fn build_sample(
     Ok(Sample { sequence, frame, geometry, features, train_ids, labels: p.labels, instance_ids, unknown_ids })
 }
 
+/// The training sample of `step`: its scan cropped, subsampled, capped and augmented, with its geometry
+/// (the pyramid, ready for the forward pass) built here in the loader thread.
+pub fn train_sample(scans: &[ScanRef], cfg: &TrainConfig, pyramid: &ops::PyramidConfig, step: u64) -> Result<Sample> {
+    let s = &scans[scan_for_step(cfg.run.seed, step, scans.len())];
+    let mut rng = DataRng::seed_from_u64(step_seed(cfg.run.seed, step));
+    let raw = read_raw(s, true)?;
+    let mut p = subsample_scan(&raw, cfg.data.crop_radius, cfg.model.first_dl, &s.velodyne.display().to_string())?;
+    cap_points(&mut p, cfg.data.max_points, &mut rng);
+    build_sample(p, (s.sequence, s.frame), cfg.data.features, Some((&cfg.augment, &mut rng)), pyramid)
+        .with_context(|| s.velodyne.display().to_string())
+}
+
+/// The sample of a whole scan for validation or inference (no cap, no augmentation), with the raw scan
+/// it came from (labels read when `with_labels`).
+pub fn eval_sample(
+    s: &ScanRef,
+    cfg: &TrainConfig,
+    pyramid: &ops::PyramidConfig,
+    with_labels: bool,
+) -> Result<(Sample, RawScan)> {
+    let raw = read_raw(s, with_labels)?;
+    let p = subsample_scan(&raw, cfg.data.crop_radius, cfg.model.first_dl, &s.velodyne.display().to_string())?;
+    let sample = build_sample(p, (s.sequence, s.frame), cfg.data.features, None, pyramid)
+        .with_context(|| s.velodyne.display().to_string())?;
+    Ok((sample, raw))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::TrainConfig;
-    use rand::SeedableRng;
-
-    #[test]
-    fn targets_number_objects_per_scan() {
-        // car A, road, person B, car A, unlabeled, car C (moving car 252), unknown raw id 7.
-        let labels = [(5 << 16) | 10, 40, (2 << 16) | 30, (5 << 16) | 10, 0, (1 << 16) | 252, 7];
-        let (t, i, unknown) = targets_of_labels(&labels);
-        assert_eq!(t, vec![1, 9, 6, 1, 0, 1, 0]);
-        // Ordered by full label: 0x0001_00fc (C) < 0x0002_001e (B) < 0x0005_000a (A).
-        assert_eq!(i, vec![3, 0, 2, 3, 0, 1, 0]);
-        assert_eq!(unknown, 1);
-    }
 
     #[test]
     fn features_and_pyramid() {

@@ -6,7 +6,7 @@
 //! augmentation (each with probability 0.5: y flip, translation, rotation about z) moves the points before
 //! the projection.
 
-use super::sample::DataRng;
+use crate::data::DataRng;
 use crate::error::{Context, Result, TrainError};
 use autograd::Tensor;
 use rand::Rng;

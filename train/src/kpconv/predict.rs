@@ -2,22 +2,14 @@
 //! on its running statistics), the panoptic fusion on the layer-0 points, and every raw point given the
 //! prediction of its nearest layer-0 point (KPConv's rule for validation and test).
 
-use crate::data::Sample;
+use super::sample::Sample;
 use crate::error::{Context, Result, TrainError};
+use crate::network::PointPredictions;
 use autograd::no_grad;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use model::{panoptic_fusion, Mode, PanosterK};
 use rayon::prelude::*;
 use std::num::NonZeroUsize;
-
-/// Predictions per point: training ids 0..=19 and instance ids (0 on stuff).
-#[derive(Clone, Debug, Default, PartialEq, Eq)]
-pub struct PointPredictions {
-    /// Training id of each point.
-    pub semantic: Vec<u8>,
-    /// Instance id of each point (cluster + 1 on things, 0 on stuff).
-    pub instance: Vec<u32>,
-}
 
 /// The fused predictions of the layer-0 points of `sample`.
 pub fn predict_layer0(model: &PanosterK<f32>, sample: &Sample) -> Result<PointPredictions> {
