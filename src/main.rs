@@ -22,7 +22,7 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Train PanosterK (on the built-in synthetic data when no --data is given).
+    /// Train PanosterK or PanosterS (on the built-in synthetic data when no --data is given).
     Train(cmd::train::TrainArgs),
     /// Predict panoptic labels for whole scans and write them in the official layout.
     Infer(cmd::infer::InferArgs),

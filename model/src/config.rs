@@ -115,46 +115,6 @@ impl PanosterConfig {
         }
     }
 
-    /// A small network for quick runs on 2 cores, the network of `panoster train --preset tiny`: the same
-    /// 5-layer structure with one `resnetb` per layer, 16 channels at layer 0 (256 at layer 4) and
-    /// 32-channel heads, 329,359 parameters with the [1, z] input (329,479 with the training preset's
-    /// [1, z, remission]). A small budget takes a coarser first grid rather than a random
-    /// subset, which would thin the neighbourhoods (docs/decisions.md item 9):
-    /// dl_0 = 0.2 m gives about 21k points per 50 m synthetic scan. Beyond the paper, the instance head also
-    /// sees each point's coordinates (/ 10 m): in the 1,600-step run it lifted RQ_th and car RQ without
-    /// post-processing by more than the spread of two seeds (docs/clustering.md).
-    pub fn tiny() -> Self {
-        PanosterConfig {
-            first_features: 16,
-            resnet_blocks: vec![1, 1, 1, 1, 1],
-            head_features: 32,
-            first_dl: 0.2,
-            instance_coordinates: InstanceCoordinates::Absolute,
-            // Coordinates at periods of 20, 10 and 5 m besides the plain ones (docs/clustering.md reading 10;
-            // with `augment.rotate = false`, simulator v3, 1600 steps, seeds 0 / 1, no post: PQ 0.424 / 0.474 ->
-            // 0.484 / 0.454, car RQ 0.403 / 0.317 -> 0.436 / 0.609).
-            instance_coordinate_octaves: 3,
-            ..Self::paper()
-        }
-    }
-
-    /// The network of a preset.
-    pub fn preset(preset: Preset) -> Self {
-        match preset {
-            Preset::Tiny => Self::tiny(),
-            Preset::Paper => Self::paper(),
-            Preset::TinyS => {
-                // PanosterS's head takes no coordinates (docs/clustering.md measured them for K only).
-                PanosterConfig {
-                    arch: Arch::Salsanext,
-                    instance_coordinates: InstanceCoordinates::None,
-                    ..Self::tiny()
-                }
-            }
-            Preset::PaperS => PanosterConfig { arch: Arch::Salsanext, ..Self::paper() },
-        }
-    }
-
     /// Number of layers.
     pub fn layers(&self) -> usize {
         self.resnet_blocks.len()
@@ -317,42 +277,6 @@ pub enum Arch {
     Salsanext,
 }
 
-/// The named presets: the one table of names, shared by the network and the training config.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Preset {
-    /// [`PanosterConfig::tiny`]: quick runs on 2 cores (the default of `panoster train`).
-    Tiny,
-    /// [`PanosterConfig::paper`]: the paper's PanosterK.
-    Paper,
-    /// PanosterS for quick runs on 2 cores (`crate::SalsaNextConfig::tiny`).
-    TinyS,
-    /// The paper's PanosterS (`crate::SalsaNextConfig::paper`).
-    PaperS,
-}
-
-impl Preset {
-    /// Every preset.
-    pub const ALL: [Preset; 4] = [Preset::Tiny, Preset::Paper, Preset::TinyS, Preset::PaperS];
-
-    /// Its name, as written after `--preset` or in `preset = ".."`.
-    pub fn name(self) -> &'static str {
-        match self {
-            Preset::Tiny => "tiny",
-            Preset::Paper => "paper",
-            Preset::TinyS => "tiny-s",
-            Preset::PaperS => "paper-s",
-        }
-    }
-
-    /// The preset called `name`.
-    pub fn from_name(name: &str) -> Result<Self> {
-        Self::ALL.into_iter().find(|p| p.name() == name).ok_or_else(|| {
-            let names: Vec<&str> = Self::ALL.iter().map(|p| p.name()).collect();
-            Error::new("Preset::from_name", format!("unknown preset {name:?} ({})", names.join(", ")))
-        })
-    }
-}
-
 /// The kind of an encoder block.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum BlockKind {
@@ -423,17 +347,18 @@ mod tests {
         assert_eq!(c.parameter_count(), 22_562_767);
     }
 
+    /// A small network: 16 channels at layer 0, one block per layer.
+    fn small() -> PanosterConfig {
+        PanosterConfig { first_features: 16, resnet_blocks: vec![1; 5], head_features: 32, ..PanosterConfig::paper() }
+    }
+
     #[test]
-    fn presets_and_validation() {
-        assert_eq!(PanosterConfig::preset(Preset::from_name("tiny").unwrap()), PanosterConfig::tiny());
-        assert_eq!(Preset::from_name("paper").unwrap().name(), "paper");
-        let e = Preset::from_name("huge").unwrap_err().to_string();
-        assert!(e.contains("huge") && e.contains("tiny, paper, tiny-s, paper-s"), "{e}");
-        let mut c = PanosterConfig::tiny();
+    fn validation() {
+        let mut c = small();
         c.validate().unwrap();
         c.first_features = 10;
         assert!(c.validate().unwrap_err().to_string().contains("multiple of 4"));
-        let one = PanosterConfig { resnet_blocks: vec![2], ..PanosterConfig::tiny() };
+        let one = PanosterConfig { resnet_blocks: vec![2], ..small() };
         one.validate().unwrap();
         assert!(one.decoder_plan().is_empty());
         assert_eq!(one.decoder_out_dim(), one.first_features);

@@ -1,7 +1,7 @@
 //! model: PanosterK (the two-branch KPConv network), its building blocks, and the Panoster losses.
 //!
 //! - [`network`]: [`PanosterK`] (`new(&PanosterConfig, seed)`, `forward(tape, &Pyramid, features, mode)`)
-//!   and the panoptic fusion; [`config`]: the architecture and its `paper` / `tiny` presets.
+//!   and the panoptic fusion; [`config`]: the architecture, its sizes and block plan (KPConv's by default).
 //! - [`blocks`]: KPConv's `simple`, `resnetb(_strided)`, `unary` blocks and the geometric tape ops.
 //! - [`loss`]: weighted cross-entropy, Lovász-softmax, the soft confusion matrix, impurity and
 //!   fragmentation, their weighted total, and the class weights.

@@ -5,6 +5,7 @@
 
 use autograd::gradcheck::{gradcheck, Options};
 use autograd::{Tape, Tensor, Var};
+use model::config::InstanceCoordinates;
 use model::loss::{
     fragment_cells, fragmentation_frozen, panoster_loss, soft_confusion, FragmentDivision, LossConfig, ScanTargets,
     SmallInstanceRule, NUM_CLASSES,
@@ -22,7 +23,9 @@ fn small_config() -> PanosterConfig {
         head_features: 8,
         clusters: 6,
         first_dl: 0.1,
-        ..PanosterConfig::tiny()
+        instance_coordinates: InstanceCoordinates::Absolute,
+        instance_coordinate_octaves: 3,
+        ..PanosterConfig::paper()
     }
 }
 
@@ -88,10 +91,18 @@ fn paper_preset_size_and_names() {
     assert_eq!(w.shape(), &[15, 64, 64]);
     assert_eq!(store.value(store.id("inst_head.mlp.weight").unwrap()).shape(), &[256, 128]);
     assert_eq!(store.get(store.id("encoder.3.kpconv.kernel_points").unwrap()).role, Role::Buffer);
-    // The tiny preset, for the record.
-    let tiny = PanosterK::<f32>::new(&PanosterConfig::tiny(), 0).unwrap();
-    assert_eq!(tiny.num_parameters(), PanosterConfig::tiny().parameter_count());
-    println!("parameters: paper {}, tiny {}", net.num_parameters(), tiny.num_parameters());
+    // A small network with coordinates and octaves in its instance head (the training's `tiny` preset).
+    let small = PanosterConfig {
+        first_features: 16,
+        resnet_blocks: vec![1; 5],
+        head_features: 32,
+        instance_coordinates: InstanceCoordinates::Absolute,
+        instance_coordinate_octaves: 3,
+        ..PanosterConfig::paper()
+    };
+    let tiny = PanosterK::<f32>::new(&small, 0).unwrap();
+    assert_eq!(tiny.num_parameters(), small.parameter_count());
+    println!("parameters: paper {}, small {}", net.num_parameters(), tiny.num_parameters());
 }
 
 /// The total loss as a function of (all trainable parameters flattened, input features): the default

@@ -23,7 +23,7 @@ pub fn entries() -> Vec<Entry> {
 }
 
 fn setup(ctx: &Ctx, preset: &str) -> Result<(TrainConfig, RangeSample, &'static str)> {
-    let cfg = TrainConfig::preset(model::config::Preset::from_name(preset)?);
+    let cfg = TrainConfig::preset(preset)?;
     let (raw, source) = super::train::bench_scan(ctx)?;
     let sample = range_sample(&raw, &cfg, None, (0, 0))?;
     Ok((cfg, sample, source))

@@ -68,7 +68,7 @@ fn bench_setup_at(
     preset: &str,
     first_dl: Option<f64>,
 ) -> Result<(TrainConfig, Sample, DatasetStats, &'static str)> {
-    let mut cfg = TrainConfig::preset(model::config::Preset::from_name(preset)?);
+    let mut cfg = TrainConfig::preset(preset)?;
     if let Some(dl) = first_dl {
         cfg.model.first_dl = dl;
     }

@@ -1,4 +1,4 @@
-//! `panoster train`: trains PanosterK (see `train::run` for the run folder and what it holds).
+//! `panoster train`: trains PanosterK or PanosterS (see `train::run` for the run folder and what it holds).
 
 use crate::error::Result;
 use clap::Args;
@@ -12,7 +12,8 @@ pub struct TrainArgs {
     /// (into --cache) and used.
     #[arg(long)]
     pub data: Option<PathBuf>,
-    /// Preset of every hyper-parameter: `tiny` (default, 7.5 to 9 min on 2 cores) or `paper`.
+    /// Preset of every hyper-parameter (`presets/*.toml`): `tiny` (the default), `paper`, `tiny-s` or
+    /// `paper-s`; `--dry-run` prints it.
     #[arg(long)]
     pub preset: Option<String>,
     /// TOML file of hyper-parameters merged over the preset (see `--dry-run` for every key).

@@ -251,7 +251,7 @@ mod tests {
     /// The optimiser writes into the store's own buffers: a copy on write would move every parameter.
     #[test]
     fn the_update_changes_the_parameters_in_place() {
-        let cfg = TrainConfig::tiny();
+        let cfg = TrainConfig::preset("tiny").unwrap();
         let mut state: TrainState = TrainState::new(&cfg).unwrap();
         let store = state.model.params_mut();
         let ids = store.trainable();
@@ -273,7 +273,7 @@ mod tests {
     #[test]
     fn the_instance_lr_scale_applies_to_the_instance_branch_only() {
         let step_once = |scale: f64| {
-            let mut cfg = TrainConfig::tiny();
+            let mut cfg = TrainConfig::preset("tiny").unwrap();
             cfg.optim.instance_lr_scale = scale;
             let mut state: TrainState = TrainState::new(&cfg).unwrap();
             let store = state.model.params_mut();
@@ -304,7 +304,7 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("panoster-state-step-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("bad.safetensors");
-        let cfg = TrainConfig::tiny();
+        let cfg = TrainConfig::preset("tiny").unwrap();
         let stats = DatasetStats::uniform(vec![8; cfg.model.layers()], 1.0);
         let mut c = TrainState::<PanosterK<f32>>::new(&cfg).unwrap().to_checkpoint(&cfg, &stats, None).unwrap();
         c.metadata.insert("step".into(), "12x".into());

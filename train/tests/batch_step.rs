@@ -42,7 +42,7 @@ fn setup(name: &str) -> Setup {
         scene: Default::default(),
     };
     sim::generate_dataset(&synth, &root, false).unwrap();
-    let mut cfg = TrainConfig::tiny();
+    let mut cfg = TrainConfig::preset("tiny").unwrap();
     cfg.model.first_dl = 0.4;
     cfg.data.crop_radius = 20.0;
     cfg.data.max_points = 3000;
@@ -206,12 +206,12 @@ fn a_nan_on_one_rank_stops_every_rank_before_any_update() {
 
 #[test]
 fn configs_saved_before_batches_train_one_scan_per_step() {
-    let text = TrainConfig::tiny().to_toml().unwrap();
+    let text = TrainConfig::preset("tiny").unwrap().to_toml().unwrap();
     assert!(text.contains("batch_scans = 1"), "{text}");
     let old: String = text.lines().filter(|l| !l.starts_with("batch_scans")).collect::<Vec<_>>().join("\n");
     let cfg = TrainConfig::from_toml(&old, std::path::Path::new("old.toml")).unwrap();
     assert_eq!(cfg.optim.batch_scans, 1);
-    let mut bad = TrainConfig::tiny();
+    let mut bad = TrainConfig::preset("tiny").unwrap();
     bad.optim.batch_scans = 0;
     assert!(bad.validate().unwrap_err().to_string().contains("optim.batch_scans"));
 }

@@ -16,7 +16,7 @@ fn recalibrated_statistics_reproduce_batch_statistics() {
         scene: Default::default(),
     };
     sim::generate_dataset(&synth, &root, false).unwrap();
-    let mut cfg = TrainConfig::tiny();
+    let mut cfg = TrainConfig::preset("tiny").unwrap();
     cfg.model.first_dl = 0.3;
     cfg.data.crop_radius = 25.0;
     let (scans, _) = labeled_scans(&root, "00").unwrap();

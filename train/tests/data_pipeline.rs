@@ -16,7 +16,7 @@ fn temp(name: &str) -> PathBuf {
 }
 
 fn small_config() -> TrainConfig {
-    let mut c = TrainConfig::tiny();
+    let mut c = TrainConfig::preset("tiny").unwrap();
     c.model.first_dl = 0.3;
     c.data.crop_radius = 25.0;
     c.data.max_points = 5000;
@@ -79,7 +79,7 @@ fn real_sample_scans() {
         return;
     };
     let root = PathBuf::from(root);
-    let cfg = TrainConfig::paper();
+    let cfg = TrainConfig::preset("paper").unwrap();
     let (scans, skipped) = labeled_scans(&root, "00").unwrap();
     assert_eq!((scans.len(), skipped), (3, 3), "3 labelled scans and 3 without labels in the sample");
     let pyr = cfg.model.pyramid_config(ops::pyramid::DEFAULT_LIMITS.to_vec());

@@ -82,7 +82,7 @@ fn argmax_rows(t: &Tensor<f32>) -> Vec<usize> {
 /// form; per car, the share of its points with its majority (car, id) and that id.
 fn train_four_cars(coordinates: InstanceCoordinates, impurity: ImpurityForm) -> Vec<(f64, usize)> {
     let cars = 4;
-    let mut cfg = TrainConfig::tiny();
+    let mut cfg = TrainConfig::preset("tiny").unwrap();
     cfg.model.first_dl = GRID as f64;
     cfg.model.instance_coordinates = coordinates;
     cfg.loss.impurity_form = impurity;

@@ -22,7 +22,7 @@ fn minor_faults() -> u64 {
 
 /// A tiny-preset step input big enough that its activations are pooled (>= 1 MiB each).
 fn setup() -> (TrainConfig, Sample, DatasetStats) {
-    let mut cfg = TrainConfig::tiny();
+    let mut cfg = TrainConfig::preset("tiny").unwrap();
     cfg.model.first_dl = 0.08;
     cfg.data.max_points = 16_000;
     let (scan, labels) = sim::simulate_scan(3, &Default::default());

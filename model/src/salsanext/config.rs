@@ -1,5 +1,5 @@
 //! The architecture of PanosterS (SalsaNext on a range image): channel width, image size, heads, dropout,
-//! with the `paper` and `tiny` presets. Serde, so a training config can embed it as a table.
+//! with the paper's sizes. Serde, so a training config can embed it as a table.
 
 use autograd::{Error, Result};
 use serde::{Deserialize, Serialize};
@@ -48,12 +48,6 @@ impl SalsaNextConfig {
             height: 64,
             width: 2048,
         }
-    }
-
-    /// A small PanosterS for a 10-minute CPU run: width 8 (1/4) on 32 x 512 images (1/8 of the pixels;
-    /// each pixel then covers 0.7 x 0.9 degrees, so the synthetic scans still fill most of the image).
-    pub fn tiny() -> Self {
-        SalsaNextConfig { base_channels: 8, height: 32, width: 512, ..Self::paper() }
     }
 
     /// Semantic-only SalsaNext as published (20 classes including "unlabeled").

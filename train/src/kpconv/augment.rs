@@ -67,7 +67,7 @@ mod tests {
 
     #[test]
     fn draws_stay_in_range_and_transform_as_documented() {
-        let cfg = TrainConfig::paper().augment;
+        let cfg = TrainConfig::preset("paper").unwrap().augment;
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
         let mut flips = 0;
         for _ in 0..400 {

@@ -129,7 +129,7 @@ mod tests {
 
     #[test]
     fn features_and_pyramid() {
-        let cfg = TrainConfig::tiny();
+        let cfg = TrainConfig::preset("tiny").unwrap();
         let pts: Vec<[f32; 3]> = (0..400).map(|i| [(i % 20) as f32 * 0.3, (i / 20) as f32 * 0.3, 0.5]).collect();
         let p = Prepared { points: pts.clone(), remission: vec![0.25; 400], labels: vec![40; 400] };
         let pc = ops::PyramidConfig { first_dl: 0.3, neighbor_limits: vec![10; 5], ..cfg.model.pyramid_config(vec![]) };

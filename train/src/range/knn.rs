@@ -102,8 +102,8 @@ fn majority(votes: &[u32]) -> u32 {
 
 #[cfg(test)]
 mod tests {
-    use crate::range::projection::{project, Projection};
     use super::*;
+    use crate::range::projection::{project, Projection};
 
     #[test]
     fn gaussian_weights_match_rangenet() {

@@ -144,7 +144,7 @@ mod tests {
 
     #[test]
     fn a_small_panoster_s_learns_a_scan_and_predicts_every_point() {
-        let mut cfg = TrainConfig::tiny_s();
+        let mut cfg = TrainConfig::preset("tiny-s").unwrap();
         cfg.salsanext.base_channels = 4;
         (cfg.salsanext.height, cfg.salsanext.width) = (16, 128);
         cfg.optim.lr = 0.05;

@@ -323,7 +323,7 @@ mod tests {
     #[test]
     fn resuming_without_data_or_run_file_is_an_error() {
         let dir = run_folder("resume");
-        std::fs::write(dir.join(CONFIG_FILE), TrainConfig::tiny().to_toml().unwrap()).unwrap();
+        std::fs::write(dir.join(CONFIG_FILE), TrainConfig::preset("tiny").unwrap().to_toml().unwrap()).unwrap();
         std::fs::write(dir.join(LAST), b"").unwrap();
         let opts = TrainOptions { out: Some(dir.to_path_buf()), resume: true, ..Default::default() };
         let e = run(opts).unwrap_err().to_string();

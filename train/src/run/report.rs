@@ -2,7 +2,7 @@
 //! twentieth of the run when not a terminal), the validation scores, the new best checkpoint, how the run
 //! ended. Only rank 0 speaks; the other ranks' reporter is silent.
 
-use crate::config::TrainConfig;
+use crate::config::{presets, TrainConfig};
 use crate::data::DatasetStats;
 use crate::metrics::StepRecord;
 use crate::validate::{car_rq, thing_counts, Validation};
@@ -13,9 +13,10 @@ use std::io::IsTerminal;
 use std::path::Path;
 use std::time::Instant;
 
-/// `--dry-run`'s report: the preset, the network's `lines`, the data, then the resolved config.
+/// `--dry-run`'s report: the preset, the network's `lines`, the data, then the config in force (the
+/// preset's file with what `--config`, `--steps`, `--seed` or `--batch-scans` changed marked).
 pub fn print_dry_run(cfg: &TrainConfig, lines: &[String], data: Option<&Path>) -> crate::Result<()> {
-    println!("# panoster train --dry-run: preset '{}'", cfg.preset);
+    println!("# panoster train --dry-run: preset '{}' ({})", cfg.preset, presets::path(&cfg.preset).display());
     for l in lines {
         println!("# {l}");
     }
@@ -23,7 +24,8 @@ pub fn print_dry_run(cfg: &TrainConfig, lines: &[String], data: Option<&Path>) -
         Some(d) => println!("# data: {}", d.display()),
         None => println!("# data: the built-in synthetic dataset (made on first use)"),
     }
-    println!("{}", cfg.to_toml()?);
+    println!();
+    print!("{}", presets::annotated(cfg)?);
     Ok(())
 }
 

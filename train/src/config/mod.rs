@@ -1,14 +1,15 @@
 //! The training configuration: every hyper-parameter of the model, data, augmentation, optimiser, loss
-//! and run, read from TOML over a preset (`tiny` or `paper`), saved resolved in the run folder.
+//! and run, read from TOML over a preset, saved resolved in the run folder.
 //!
-//! Defaults are KPConv's SemanticKITTI values and the paper's (docs/kpconv.md sections 4 and 7, docs/decisions.md);
-//! the `tiny` preset changes only what a run of under 10 minutes on 2 cores needs (sizes, grid, schedule), and says
-//! why next to each change in [`TrainConfig::tiny`].
+//! The presets are data: `presets/<name>.toml` in the repository, embedded in the binary ([`presets`]),
+//! every key with a line saying why it has its value.
+
+pub mod presets;
 
 use crate::error::{Context, Result, TrainError};
 use crate::network::{with_network, NetworkJob, TrainNetwork};
-use model::config::{Arch, PanosterConfig, Preset};
-use model::loss::{FragmentColumns, ImpurityForm, LossConfig, NUM_CLASSES};
+use model::config::PanosterConfig;
+use model::loss::{LossConfig, NUM_CLASSES};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -16,12 +17,11 @@ use std::path::Path;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrainConfig {
-    /// The preset these values started from (`tiny` or `paper`); informational once resolved.
+    /// The preset these values started from (`tiny`, `paper`, `tiny-s`, `paper-s`).
     pub preset: String,
     /// Network architecture and the pyramid geometry it is built for (the model crate's own type: its
     /// fields are the `[model]` keys; `in_features` and `classes` follow from `data.features` and the labels).
-    /// A second architecture (PanosterS) goes here as the model crate's type too, chosen by a `model.arch`
-    /// key, so that this crate never copies a network's fields.
+    /// `model.arch` chooses the network; PanosterS is sized by `[salsanext]`.
     pub model: PanosterConfig,
     /// Which scans and how they are turned into network inputs.
     pub data: DataConfig,
@@ -36,7 +36,7 @@ pub struct TrainConfig {
     /// The built-in synthetic dataset used when no `--data` is given.
     pub synthetic: SyntheticConfig,
     /// PanosterS's architecture and image size (read when `model.arch = "salsanext"`).
-    #[serde(default = "model::SalsaNextConfig::tiny")]
+    #[serde(default = "model::SalsaNextConfig::paper")]
     pub salsanext: model::SalsaNextConfig,
 }
 
@@ -204,180 +204,11 @@ pub struct SyntheticConfig {
 }
 
 impl TrainConfig {
-    /// KPConv's and the paper's values: PanosterK at full width, dl_0 = 0.06 m, 80k points, SGD 1e-2 decayed
-    /// x0.1 every 75k steps, 200k steps.
-    pub fn paper() -> Self {
-        TrainConfig {
-            preset: Preset::Paper.name().into(),
-            model: PanosterConfig::paper(),
-            data: DataConfig {
-                train_split: "train".into(),
-                valid_split: "valid".into(),
-                crop_radius: 50.0,
-                max_points: 80_000,
-                features: Features::Z,
-                neighbor_percentile: 0.9,
-                calibration_scans: 50,
-                prefetch: 2,
-            },
-            augment: AugmentConfig {
-                enabled: true,
-                rotate: true,
-                rotate_max_deg: full_turn_deg(),
-                scale_min: 0.8,
-                scale_max: 1.2,
-                flip_x: 0.5,
-                noise_sigma: 0.001,
-                remission_drop: 0.2,
-            },
-            optim: OptimConfig {
-                optimizer: OptimizerKind::Sgd,
-                lr: 1e-2,
-                momentum: 0.98,
-                weight_decay: 1e-3,
-                grad_clip: 100.0,
-                lr_decay: 0.1,
-                lr_decay_steps: 75_000,
-                lr_decay_every: 500,
-                batch_scans: 1,
-                warmup_steps: 0,
-                instance_lr_scale: 1.0,
-            },
-            loss: LossConfig {
-                // docs/decisions.md item 8, measured: with `all`, the default tiny run
-                // on the synthetic data stopped at step 163 on a NaN gradient (validation at its step-150
-                // checkpoint: PQ 0.010, mIoU 0.065), and so did the real-scan overfitting run at step 92: the
-                // ~50 unused columns' maxima are pushed towards 0 until their 1/(N S) gradient overflows. With
-                // `active` the same run finished (see the training README for its PQ / RQ_th). So `active`
-                // is the default here, while the model crate's `LossConfig::default()` keeps the paper's `all`.
-                fragment_columns: FragmentColumns::Active,
-                ..LossConfig::default()
-            },
-            run: RunConfig {
-                steps: 200_000,
-                seed: 0,
-                validate_every: 5_000,
-                validate_scans: 200,
-                checkpoint_every: 500,
-                min_points: 50,
-                bn_recalibration_scans: 16,
-            },
-            synthetic: SyntheticConfig { seed: 0, train_scans: 40, valid_scans: 8 },
-            salsanext: model::SalsaNextConfig::paper(),
-        }
-    }
-
-    /// The default: a small PanosterK that learns the synthetic data in 7.5 to 9 minutes on 2 cores (README).
-    pub fn tiny() -> Self {
-        let mut c = Self::paper();
-        c.preset = Preset::Tiny.name().into();
-        // The network (and its coarser first grid) is the model crate's preset.
-        c.model = PanosterConfig::tiny();
-        // A budget of under 10 minutes: 1600 steps (40 passes over the 40 synthetic training scans, about
-        // 0.33 s each on 2 cores) at a larger learning rate than KPConv's 1e-2, decayed smoothly over the
-        // run (x0.01 since issue 12's reading 8, x0.1 before). In a side-by-side sweep of 100 steps, SGD
-        // lr 0.1 reached validation mIoU 0.13 where lr 0.01 reached 0.04 and Adam 3e-3 0.06. Measured on the default data: 800 steps (4.5 min) ended
-        // at validation PQ 0.215, mIoU 0.377; 1600 steps at PQ 0.281, mIoU 0.465 (simulator v1 and the
-        // paper's losses; 7.4 min that time, 7.5 to 9 min over later runs: the README's range).
-        c.run.steps = 1600;
-        c.run.validate_every = 400;
-        c.run.validate_scans = 0;
-        c.run.checkpoint_every = 50;
-        c.optim.lr = 0.1;
-        // Decayed smoothly x0.01 over the run (to 1e-3), not x0.1 (issue 12, docs/clustering.md reading 8;
-        // simulator v1, 1600 steps, no post): PQ / RQ_th / car RQ / mIoU 0.347 / 0.460 / 0.480 / 0.432 (seed 0)
-        // and 0.381 / 0.357 / 0.386 / 0.452 (seed 1) at x0.1; 0.424 / 0.599 / 0.629 / 0.538 and 0.384 / 0.459
-        // / 0.600 / 0.466 at x0.01; 0.386 / 0.485 / 0.495 / 0.505 (seed 0) at x0.001.
-        c.optim.lr_decay = 0.01;
-        c.optim.lr_decay_steps = 1600;
-        c.optim.lr_decay_every = 1;
-        c.data.calibration_scans = 20;
-        // Learned clustering beyond the paper (issue 12, docs/clustering.md; 1600 steps, validation without
-        // post-processing): coordinates for the instance head (in `PanosterConfig::tiny`), the log form of
-        // the impurity, and fragmentation at 0.5 instead of 0.05 (the log form alone over-split: 25 ids per
-        // scan for 13.9 objects). The paper's settings gave PQ / RQ_th / car RQ 0.281 / 0.222 / 0.196
-        // (seed 0); these give 0.347 / 0.460 / 0.480 (seed 0) and 0.381 / 0.357 / 0.386 (seed 1), with post
-        // PQ 0.381 -> 0.420 and 0.458. Fragmentation 2.0 was worse (0.291 / 0.274 / 0.376). mIoU pays a
-        // little: 0.465 -> 0.432 and 0.452. The paper preset keeps the paper's losses.
-        c.loss.impurity_form = ImpurityForm::Log;
-        c.loss.fragmentation = 0.5;
-        // No random yaw (beyond KPConv's recipe; docs/clustering.md reading 10). The instance head's ids are
-        // a partition of space, the same in every scan; in the sensor's frame the street runs along x, and a
-        // fixed partition of 50-70 cells could keep 88-91% of the synthetic validation objects alone, against
-        // 56-58% under a random yaw. Measured on simulator v3, 1600 steps, no post, seeds 0 / 1: PQ 0.357 /
-        // 0.345 -> 0.424 / 0.474, RQ_th 0.409 / 0.413 -> 0.419 / 0.607, car RQ 0.262 / 0.197 -> 0.403 / 0.317,
-        // mIoU 0.488 / 0.452 -> 0.553 / 0.521, post PQ 0.461 / 0.415 -> 0.545 / 0.544; with the coordinate
-        // octaves of `PanosterConfig::tiny` PQ 0.484 / 0.454, RQ_th 0.571 / 0.517, car RQ 0.436 / 0.609, post
-        // PQ 0.550 / 0.523. On the three real sample scans (a junction with a diagonal street) the
-        // post-processed car RQ fell from 0.763 / 0.505 to 0.535 / 0.500 and mIoU over the classes present
-        // rose from 0.373 / 0.352 to 0.370 / 0.409.
-        c.augment.rotate = false;
-        // Remission as an input (docs/simulator.md, issue 17). On the real sample scans, mIoU over the classes
-        // present with [1, z] -> [1, z, remission]: simulator v2 0.330 -> 0.388, v3 0.373 -> 0.415, v3 with
-        // 320 training scans 0.297 -> 0.390, v4 (seeds 0 / 1) 0.395 / 0.377 -> 0.369 / 0.442; car IoU moved
-        // both ways (v3 0.806 -> 0.698, v4 0.660 / 0.630 -> 0.645 / 0.673), post-processed car RQ on v4
-        // 0.596 / 0.448 -> 0.586 / 0.552. Synthetic validation on v4: PQ 0.502 / 0.507 -> 0.523 / 0.527,
-        // RQ_th 0.489 / 0.486 -> 0.534 / 0.541, car RQ 0.410 / 0.393 -> 0.365 / 0.372.
-        c.data.features = Features::ZRemission;
-        c.with_derived_sizes()
-    }
-
-    /// PanosterS as the paper trains it: SalsaNext at width 32 on 64 x 2048 images, wCE + Lovász at weight
-    /// 1.0 without the small-instance factor, batches of 4 projected scans, SGD momentum 0.9, weight decay
-    /// 1e-4, lr 1e-3 with SalsaNext's schedule: linear warm-up over the first epoch, then x0.99 per epoch
-    /// (smoothly, per step, as SalsaNext's `warmupLR`). An epoch of SemanticKITTI's 19,130 training scans is
-    /// 4,783 steps of 4.
-    pub fn paper_s() -> Self {
-        let mut c = Self::paper();
-        c.preset = Preset::PaperS.name().into();
-        c.model.arch = Arch::Salsanext;
-        c.salsanext = model::SalsaNextConfig::paper();
-        c.loss.semantic = 1.0;
-        c.loss.small_instance_factor = 1.0;
-        c.optim.batch_scans = 4;
-        c.optim.momentum = 0.9;
-        c.optim.weight_decay = 1e-4;
-        c.optim.lr = 1e-3;
-        let epoch = 19_130u64.div_ceil(4);
-        c.optim.warmup_steps = epoch;
-        c.optim.lr_decay = 0.99;
-        c.optim.lr_decay_steps = epoch;
-        c.optim.lr_decay_every = 1;
-        c
-    }
-
-    /// A small PanosterS for about 10 minutes on 2 cores: width 8 on 32 x 512 images; `tiny`'s schedule as
-    /// it was before issue 12's reading 8 (1600 steps of one scan, no warm-up, a larger learning rate
-    /// decayed smoothly x0.1 over the run, since the run is 1000x shorter than the paper's; `tiny` now
-    /// decays x0.01, not measured on PanosterS), no dropout, and the batch-norm statistics
-    /// re-estimated on 8 training scans before each validation (every 400 steps). Measured side by side,
-    /// 300 steps each on the default synthetic data (validation mIoU / PQ, kNN): lr 0.02 with dropout (the
-    /// first tiny-s) 0.142 / 0.005, lr 0.1 0.143 / 0.031, lr 0.1 without dropout 0.166 / 0.040, adding the
-    /// recalibration 0.188 / 0.061, lr 0.3 0.095 / 0.023, Adam 3e-3 0.112 / 0.027 (docs/panoster-s.md).
-    pub fn tiny_s() -> Self {
-        let mut c = Self::paper_s();
-        c.preset = Preset::TinyS.name().into();
-        c.salsanext = model::SalsaNextConfig::tiny();
-        c.salsanext.dropout = 0.0;
-        c.run = Self::tiny().run;
-        c.run.bn_recalibration_scans = 8;
-        c.optim.batch_scans = 1;
-        c.optim.warmup_steps = 0;
-        c.optim.lr = 0.1;
-        c.optim.lr_decay = 0.1;
-        c.optim.lr_decay_steps = c.run.steps;
-        c.optim.lr_decay_every = 1;
-        c
-    }
-
-    /// The training config of a preset.
-    pub fn preset(preset: Preset) -> Self {
-        match preset {
-            Preset::Tiny => Self::tiny(),
-            Preset::Paper => Self::paper(),
-            Preset::TinyS => Self::tiny_s(),
-            Preset::PaperS => Self::paper_s(),
-        }
+    /// The preset called `name` (`tiny`, `paper`, `tiny-s`, `paper-s`), read from its embedded
+    /// `presets/<name>.toml`.
+    pub fn preset(name: &str) -> Result<Self> {
+        let (text, path) = (presets::text(name)?, presets::path(name));
+        Self::from_toml(text, &path)
     }
 
     /// Sets the network sizes that are not TOML keys: `model.in_features` from `data.features`, and
@@ -399,8 +230,8 @@ impl TrainConfig {
             None => (None, Path::new("")),
         };
         let file_preset = file_value.as_ref().and_then(|v| v.get("preset")).and_then(|p| p.as_str());
-        let name = preset_override.or(file_preset).unwrap_or("tiny").to_string();
-        let base = Self::preset(Preset::from_name(&name)?);
+        let name = preset_override.or(file_preset).unwrap_or(presets::DEFAULT).to_string();
+        let base = Self::preset(&name)?;
         let Some(mut over) = file_value else {
             return Ok(base);
         };
@@ -541,13 +372,11 @@ mod tests {
 
     #[test]
     fn presets_round_trip_through_toml() {
-        for c in [TrainConfig::tiny(), TrainConfig::paper(), TrainConfig::tiny_s(), TrainConfig::paper_s()] {
-            c.validate().unwrap();
+        for (name, _) in presets::PRESETS {
+            let c = TrainConfig::preset(name).unwrap();
             let text = c.to_toml().unwrap();
             assert_eq!(TrainConfig::from_toml(&text, Path::new("x.toml")).unwrap(), c);
         }
-        assert_eq!(TrainConfig::paper().model.parameter_count(), 22_562_767);
-        assert_eq!(TrainConfig::tiny().model.parameter_count(), 329_479);
     }
 
     #[test]
@@ -571,7 +400,7 @@ mod tests {
         let c =
             TrainConfig::resolve(None, Some(("[model]\nfirst_features = 8\n[loss]\nfragment_columns = \"all\"\n", p)))
                 .unwrap();
-        assert_eq!((c.model.first_features, c.loss.fragment_columns), (8, FragmentColumns::All));
+        assert_eq!((c.model.first_features, c.loss.fragment_columns), (8, model::loss::FragmentColumns::All));
         let c = TrainConfig::resolve(None, Some(("[data]\nfeatures = \"z_remission\"\n", p))).unwrap();
         assert_eq!(c.model.in_features, 3);
         let e = TrainConfig::resolve(None, Some(("[model]\nin_features = 3\n", p))).unwrap_err().to_string();
@@ -580,7 +409,7 @@ mod tests {
 
     #[test]
     fn learning_rate_schedule() {
-        let mut c = TrainConfig::paper();
+        let mut c = TrainConfig::preset("paper").unwrap();
         assert_eq!(c.lr_at(0), 1e-2);
         assert_eq!(c.lr_at(499), 1e-2);
         assert!((c.lr_at(500) / 1e-2 - 0.1f64.powf(1.0 / 150.0)).abs() < 1e-12);
@@ -588,7 +417,7 @@ mod tests {
         c.optim.lr_decay_every = 1;
         assert!(c.lr_at(1) < c.lr_at(0));
         // SalsaNext's: linear warm-up over the first epoch, then x0.99 per epoch.
-        let s = TrainConfig::paper_s();
+        let s = TrainConfig::preset("paper-s").unwrap();
         let epoch = s.optim.warmup_steps;
         assert_eq!((epoch, s.optim.batch_scans), (4783, 4));
         assert!((s.lr_at(0) - 1e-3 / epoch as f64).abs() < 1e-15);
