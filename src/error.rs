@@ -1,8 +1,6 @@
 //! The error type of the `panoster` binary: the library crates' errors, kept whole, and what the
 //! subcommands themselves refuse; [`one_line`] is how `main` prints one (`a: b: c`).
 
-use std::path::PathBuf;
-
 /// Why a subcommand failed.
 #[derive(Debug, thiserror::Error)]
 pub enum CliError {
@@ -33,9 +31,9 @@ pub enum CliError {
     /// A point-cloud op refused its input.
     #[error(transparent)]
     Ops(#[from] ops::OpsError),
-    /// A benchmark input could not be built.
+    /// A benchmark could not be built or run.
     #[error(transparent)]
-    BenchCase(#[from] bench_cases::BenchError),
+    Bench(#[from] bench::BenchError),
     /// An option value or combination the subcommand refuses; the message names the option.
     #[error("{0}")]
     Usage(String),
@@ -63,11 +61,6 @@ impl CliError {
     /// This error (or another crate's) as the cause of a failure of `context`.
     pub fn within(context: impl Into<String>, source: impl Into<CliError>) -> Self {
         CliError::Within { context: context.into(), source: Box::new(source.into()) }
-    }
-
-    /// An I/O failure on `path` while doing `what` (the one definition is the train crate's).
-    pub fn io(path: impl Into<PathBuf>, what: &'static str, source: std::io::Error) -> Self {
-        CliError::Train(train::TrainError::io(path, what, source))
     }
 
     /// A JSON failure of `what` (the file and what was being done).
@@ -107,7 +100,7 @@ mod tests {
     #[test]
     fn the_chain_is_one_line_without_repeats() {
         let io = std::io::Error::other("disk on fire");
-        let e = CliError::within("bench matmul", CliError::io("/x/a.bin", "cannot read", io));
+        let e = CliError::within("bench matmul", train::TrainError::io("/x/a.bin", "cannot read", io));
         assert_eq!(one_line(&e), "bench matmul: /x/a.bin: cannot read: disk on fire");
         let terse = Terse(std::io::Error::other("short read"));
         assert_eq!(one_line(&terse), "reading the scan: short read");

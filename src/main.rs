@@ -1,7 +1,5 @@
 //! `panoster`: train, infer, score and benchmark Panoster (panoptic LiDAR segmentation) from one binary.
 
-mod alloc_stats;
-mod bench;
 mod cmd;
 mod error;
 mod render;
@@ -10,7 +8,7 @@ use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
 #[global_allocator]
-static ALLOC: alloc_stats::CountingAlloc = alloc_stats::CountingAlloc;
+static ALLOC: bench::alloc_stats::CountingAlloc = bench::alloc_stats::CountingAlloc;
 
 /// Panoster: end-to-end panoptic segmentation of LiDAR point clouds (Gasperini et al., RA-L 2021).
 #[derive(Parser)]
@@ -33,7 +31,7 @@ enum Command {
     /// Render a scan (coloured by class or instance) as a bird's-eye PNG or a coloured PLY.
     View(cmd::view::ViewArgs),
     /// Measure per-op and whole-network speed and memory.
-    Bench(bench::BenchArgs),
+    Bench(cmd::bench::BenchArgs),
 }
 
 /// Reads the switches of the allocator and the profiler: `PANOSTER_BUFFER_POOL=0` stops the reuse of
@@ -57,7 +55,7 @@ fn main() -> ExitCode {
         Command::Eval(a) => cmd::eval::run(a),
         Command::Synth(a) => cmd::synth::run(a),
         Command::View(a) => cmd::view::run(a),
-        Command::Bench(a) => bench::run(a),
+        Command::Bench(a) => cmd::bench::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,10 +1,9 @@
-//! The ops together the way the network uses them, on a pyramid built from a LiDAR-like scan: a KPConv over
+//! The ops together the way the network uses them, on a pyramid built from a simulated LiDAR scan: a KPConv over
 //! `neighbors[0]`, a strided KPConv and a max-pool shortcut over `pools[0]`, and a nearest upsample back over
 //! `upsamples[0]`, gradient-checked end to end in f64 (fast mode) and compared in f32.
 
 use autograd::gradcheck::{check_f32_matches_f64, gradcheck, uniform, Options};
 use autograd::{Float, Result, Tensor, Var};
-use bench_cases::synthetic_scan;
 use ops::{
     conv_kernel_points, grid_subsample_points, kernel_disposition, kpconv, max_pool, nearest_upsample,
     DispositionConfig, NeighborList, Pyramid, PyramidConfig, SharedKpConvGeometry,
@@ -22,8 +21,9 @@ struct Setup {
 }
 
 fn setup() -> Setup {
-    // The scan's points within 6 m of the sensor: a few thousand after subsampling.
-    let near: Vec<[f32; 3]> = synthetic_scan(3).into_iter().filter(|p| p[0] * p[0] + p[1] * p[1] < 36.0).collect();
+    // A simulated scan's points within 6 m of the sensor: a few thousand after subsampling.
+    let scan = sim::simulate_scan(3, &Default::default()).0;
+    let near: Vec<[f32; 3]> = scan.xyz.into_iter().filter(|p| p[0] * p[0] + p[1] * p[1] < 36.0).collect();
     let cfg = PyramidConfig { layers: 3, first_dl: 0.1, neighbor_limits: vec![10, 12, 14], ..Default::default() };
     let p0 = grid_subsample_points(&near, cfg.first_dl).unwrap();
     let pyr = Pyramid::build(p0, &cfg).unwrap();

@@ -1,6 +1,7 @@
 //! The subcommands, one file each; the library crates do the work.
 
 use crate::error::{CliError, Result};
+pub mod bench;
 pub mod eval;
 pub mod infer;
 pub mod synth;

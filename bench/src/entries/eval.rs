@@ -1,175 +1,107 @@
 //! `panoster bench` entries of the `eval` crate: throughput of the official panoptic scorer on a
-//! validation-split-sized set of synthetic label files, reading only vs reading and scoring.
+//! validation-split-sized set of label files, reading only vs reading and scoring.
 //!
 //! The set is written to a temporary folder first: `PANOSTER_BENCH_EVAL_SCANS` scans (default 4,071,
-//! the size of SemanticKITTI's sequence 08) of about 124k points, gt and prediction, so about 1 MB per
-//! scan. The gt imitates a ring-ordered 64-beam scan (stuff in azimuth sectors and beam bands, 10-30
-//! things painted over them, lane markings, moving cars, unlabeled points); the prediction gets every
-//! kind of mistake the metric cares about (split, merged, missed and mis-classed objects, stuff
-//! confusions, dilated borders, scattered wrong points) so that the scorer sees realistic segment counts.
+//! the size of SemanticKITTI's sequence 08) of about 110k points, gt and prediction, so about 1 MB per
+//! scan. The gt is the labels of scans of the built-in simulator (beam by beam, as KITTI's files); the
+//! prediction gets every kind of mistake the metric cares about (split, merged, missed and mis-classed
+//! objects, stuff confusions, scattered wrong points) so that the scorer sees realistic segment counts.
 
-use super::{time_it, Ctx, Entry, Measurement, Run, Timing};
-use crate::error::{CliError, Result};
+use crate::error::{BenchError, Result};
+use crate::harness::{time_it, Ctx, Entry, Measurement, Run, Timing};
 use eval::panoptic::{evaluate_pairs, PanopticEval, ScanPair, DEFAULT_MIN_POINTS};
-use kitti::{read_labels, TRAIN_TO_RAW};
+use kitti::{read_labels, TempDir, TRAIN_TO_RAW};
 use rayon::prelude::*;
 use serde_json::json;
-use std::path::{Path, PathBuf};
+use sim::SplitMix64;
+use std::collections::BTreeMap;
+use std::path::Path;
 
 /// This crate's entries.
 pub fn entries() -> Vec<Entry> {
     vec![Entry { name: "eval_scoring", group: "eval", run: Run::Measure(bench_scoring) }]
 }
 
-/// SplitMix64: a tiny deterministic generator for the synthetic labels.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in 0..n.
-    fn below(&mut self, n: u64) -> u64 {
-        ((self.next() >> 32) * n) >> 32
-    }
-
-    fn pick<T: Copy>(&mut self, xs: &[T]) -> T {
-        xs[self.below(xs.len() as u64) as usize]
-    }
-}
-
 fn label(raw: u16, inst: u16) -> u32 {
     ((inst as u32) << 16) | raw as u32
 }
 
-const RINGS: usize = 64;
+/// Distinct scenes simulated for the ground truth; scan k of the set takes scene k mod this (the scorer's
+/// work depends on the segments of a scan, not on whether another scan has the same).
+const SCENES: u64 = 8;
 
-/// One synthetic scan, ring-major like a KITTI `.bin`: (gt labels, predicted labels).
-fn synth_scan(seed: u64) -> (Vec<u32>, Vec<u32>) {
-    let mut rng = Rng(seed.wrapping_mul(0xD1B5_4A32_D192_ED03) ^ 0x5EED);
-    let width = 1900 + rng.below(80) as usize; // azimuth steps per ring: ~124k points in all
-                                               // Stuff: azimuth sectors, each with a ground, a side and a high class (raw ids).
-    let mut sector_of = vec![0usize; width];
-    let mut sectors: Vec<[u16; 3]> = Vec::new();
-    let mut a = 0;
-    while a < width {
-        let w = 60 + rng.below(300) as usize;
-        let ground = rng.pick(&[40, 40, 40, 48, 48, 44, 72, 49]);
-        let side = rng.pick(&[50, 50, 70, 70, 51, 72, 48]);
-        let high = rng.pick(&[50, 70, 70, 71, 80, 81, 0, 52]);
-        for s in sector_of.iter_mut().skip(a).take(w) {
-            *s = sectors.len();
+/// The ground truth of the set: the labels of `SCENES` simulated scans, beam by beam as in KITTI's files.
+fn simulated_labels() -> Vec<Vec<u32>> {
+    (0..SCENES).into_par_iter().map(|s| sim::simulate_scan(1000 + s, &Default::default()).1).collect()
+}
+
+/// A prediction of `gt` with every kind of mistake the metric cares about, drawn from `seed`: objects
+/// split in two, merged with the previous one, given another thing class or missed (predicted as road),
+/// stuff runs confused with another stuff class, and wrong points in short bursts (1-4 points, about
+/// 2.5 % of the points).
+fn predicted_with_mistakes(gt: &[u32], seed: u64) -> Vec<u32> {
+    let mut rng = SplitMix64::new(seed);
+    let train_raw = |l: u32| TRAIN_TO_RAW[kitti::raw_to_train((l & 0xFFFF) as u16).unwrap_or(0) as usize];
+    // Each object's predicted labels (first half, second half of its points), in order of appearance.
+    let mut objects: BTreeMap<u32, (u32, u32)> = BTreeMap::new();
+    let (mut next_id, mut previous) = (1u16, None);
+    for &l in gt.iter().filter(|&&l| l >> 16 != 0) {
+        if objects.contains_key(&l) {
+            continue;
         }
-        sectors.push([ground, side, high]);
-        a += w;
-    }
-    // Predicted stuff per sector: usually right (one raw id per class), sometimes confused.
-    let stuff_pred = |raw: u16, rng: &mut Rng| -> u16 {
-        let train = kitti::raw_to_train(raw).unwrap_or(0);
-        if rng.below(10) == 0 {
-            rng.pick(&[40, 48, 44, 72, 70, 50])
-        } else {
-            TRAIN_TO_RAW[train as usize]
-        }
-    };
-    let sector_pred: Vec<[u16; 3]> = sectors
-        .iter()
-        .map(|s| [stuff_pred(s[0], &mut rng), stuff_pred(s[1], &mut rng), stuff_pred(s[2], &mut rng)])
-        .collect();
-    let band = |r: usize| {
-        if r >= 40 {
-            0
-        } else if r >= 16 {
-            1
-        } else {
-            2
-        }
-    };
-    // Things: boxes in (ring, azimuth), with a fate for the prediction.
-    struct Obj {
-        r0: usize,
-        r1: usize,
-        a0: usize,
-        a1: usize,
-        gt: u32,
-        pred_a: u32,
-        pred_b: u32,
-    }
-    let n_obj = 10 + rng.below(21) as usize;
-    let mut objs: Vec<Obj> = Vec::with_capacity(n_obj);
-    let mut pred_id = 1u16;
-    for k in 0..n_obj {
-        let raw = rng.pick(&[10, 10, 10, 10, 10, 252, 252, 18, 20, 13, 30, 30, 254, 31, 11, 15, 32]);
-        let (h, w) = match raw {
-            10 | 252 | 18 | 20 | 13 => (6 + rng.below(18) as usize, 25 + rng.below(220) as usize),
-            _ => (4 + rng.below(10) as usize, 6 + rng.below(30) as usize),
-        };
-        let r0 = 16 + rng.below((RINGS - 16 - h) as u64) as usize;
-        let a0 = rng.below((width - w) as u64) as usize;
-        let gt = label(raw, k as u16 + 1);
-        let right = label(kitti::TRAIN_TO_RAW[kitti::raw_to_train(raw).unwrap_or(0) as usize], pred_id);
-        let fate = rng.below(20);
-        let (pred_a, pred_b) = match fate {
-            0 | 1 => (right, label(right as u16, pred_id + 1)), // split in two
-            2 if k > 0 => (objs[k - 1].pred_a, objs[k - 1].pred_a), // merged with the previous one
-            3 => {
-                let other = rng.pick(&[18u16, 20, 30, 31, 10]);
-                (label(other, pred_id), label(other, pred_id))
+        let right = label(train_raw(l), next_id);
+        let fate = match (rng.below(20), previous) {
+            (0 | 1, _) => (right, label(train_raw(l), next_id + 1)),
+            (2, Some(p)) => (p, p),
+            (3, _) => {
+                let other = label(rng.pick(&[18u16, 20, 30, 31, 10]), next_id);
+                (other, other)
             }
-            4 => (0, 0), // missed: the stuff prediction below shows through
+            (4, _) => (label(40, 0), label(40, 0)),
             _ => (right, right),
         };
-        pred_id += 2;
-        objs.push(Obj { r0, r1: r0 + h, a0, a1: a0 + w, gt, pred_a, pred_b });
+        next_id += 2;
+        previous = Some(fate.0);
+        objects.insert(l, fate);
     }
-    let mut gt = Vec::with_capacity(RINGS * width);
-    let mut pred = Vec::with_capacity(RINGS * width);
-    let mut ring_gt = vec![0u32; width];
-    let mut ring_pred = vec![0u32; width];
-    for r in 0..RINGS {
-        let b = band(r);
-        for a in 0..width {
-            let raw = sectors[sector_of[a]][b];
-            // Lane markings: short stripes of raw 60 on road, predicted as road.
-            let lane = raw == 40 && r >= 48 && (a / 7) % 23 == 0;
-            ring_gt[a] = label(if lane { 60 } else { raw }, 0);
-            ring_pred[a] = label(sector_pred[sector_of[a]][b], 0);
-        }
-        for o in objs.iter().filter(|o| r >= o.r0 && r < o.r1) {
-            let mid = (o.a0 + o.a1) / 2;
-            ring_gt[o.a0..o.a1].fill(o.gt);
-            if o.pred_a != 0 {
-                // Borders dilated by up to 2 steps on each side.
-                let (lo, hi) = (o.a0.saturating_sub(2), (o.a1 + 2).min(width));
-                ring_pred[lo..mid].fill(o.pred_a);
-                ring_pred[mid..hi].fill(o.pred_b);
+    let mut seen: BTreeMap<u32, usize> = BTreeMap::new();
+    let counts = gt.iter().fold(BTreeMap::<u32, usize>::new(), |mut m, &l| {
+        *m.entry(l).or_default() += 1;
+        m
+    });
+    let mut pred = Vec::with_capacity(gt.len());
+    // (gt label, predicted raw id) of the current run of one stuff label.
+    let mut stuff_run = (u32::MAX, 0u16);
+    for &l in gt {
+        let p = match objects.get(&l) {
+            Some(&(a, b)) => {
+                let k = seen.entry(l).or_default();
+                *k += 1;
+                if *k * 2 <= counts[&l] {
+                    a
+                } else {
+                    b
+                }
             }
-        }
-        // Wrong predictions in short bursts (1-4 points, about 2.5 % of the points) and unlabeled gt
-        // in bursts of 1-6 (about 3 %): with the borders above, the gt changes label about every 38
-        // points, as in the real sample scans (2.6 % of consecutive gt labels differ).
-        let mut a = rng.below(100) as usize;
-        while a < width {
-            let wrong = label(TRAIN_TO_RAW[1 + rng.below(19) as usize], 0);
-            let end = (a + 1 + rng.below(4) as usize).min(width);
-            ring_pred[a..end].fill(wrong);
-            a = end + rng.below(200) as usize;
-        }
-        let mut a = rng.below(100) as usize;
-        while a < width {
-            let end = (a + 1 + rng.below(6) as usize).min(width);
-            ring_gt[a..end].fill(label(rng.pick(&[0, 0, 1]), 0));
-            a = end + rng.below(230) as usize;
-        }
-        gt.extend_from_slice(&ring_gt);
-        pred.extend_from_slice(&ring_pred);
+            None => {
+                // A run of one stuff label is predicted alike: usually right, sometimes another class.
+                if l != stuff_run.0 {
+                    let confused = rng.below(10) == 0;
+                    stuff_run = (l, if confused { rng.pick(&[40u16, 48, 44, 72, 70, 50]) } else { train_raw(l) });
+                }
+                label(stuff_run.1, 0)
+            }
+        };
+        pred.push(p);
     }
-    (gt, pred)
+    let mut a = rng.below(100) as usize;
+    while a < pred.len() {
+        let wrong = label(TRAIN_TO_RAW[1 + rng.below(19) as usize], 0);
+        let end = (a + 1 + rng.below(4) as usize).min(pred.len());
+        pred[a..end].fill(wrong);
+        a = end + rng.below(200) as usize;
+    }
+    pred
 }
 
 /// Fractions of consecutive points whose gt label changes, and whose (gt, pred) pair changes: the
@@ -185,24 +117,27 @@ fn bytes_of(labels: &[u32]) -> Vec<u8> {
     labels.iter().flat_map(|l| l.to_le_bytes()).collect()
 }
 
-/// Writes `n` synthetic scans (gt and predictions, sequence 08) under `root`; plain writes, no fsync.
+/// Writes `n` scans (simulated gt and predictions with mistakes, sequence 08) under `root`; plain writes,
+/// no fsync.
 fn write_set(root: &Path, n: usize) -> Result<Vec<ScanPair>> {
+    let scenes = simulated_labels();
     let seq = root.join("sequences").join("08");
     let (gt_dir, pred_dir) = (seq.join("labels"), seq.join("predictions"));
     for d in [&gt_dir, &pred_dir] {
-        std::fs::create_dir_all(d).map_err(|e| CliError::io(d, "cannot create", e))?;
+        std::fs::create_dir_all(d).map_err(|e| BenchError::io(d, "cannot create", e))?;
     }
     (0..n)
         .into_par_iter()
         .map(|k| {
-            let (gt, pred) = synth_scan(k as u64);
+            let gt = &scenes[k % scenes.len()];
+            let pred = predicted_with_mistakes(gt, k as u64);
             let pair = ScanPair {
                 gt: gt_dir.join(format!("{k:06}.label")),
                 pred: pred_dir.join(format!("{k:06}.label")),
                 velodyne: seq.join("velodyne").join(format!("{k:06}.bin")),
             };
-            std::fs::write(&pair.gt, bytes_of(&gt)).map_err(|e| CliError::io(&pair.gt, "cannot write", e))?;
-            std::fs::write(&pair.pred, bytes_of(&pred)).map_err(|e| CliError::io(&pair.pred, "cannot write", e))?;
+            std::fs::write(&pair.gt, bytes_of(gt)).map_err(|e| BenchError::io(&pair.gt, "cannot write", e))?;
+            std::fs::write(&pair.pred, bytes_of(&pred)).map_err(|e| BenchError::io(&pair.pred, "cannot write", e))?;
             Ok(pair)
         })
         .collect()
@@ -218,15 +153,6 @@ fn read_all(pairs: &[ScanPair]) -> Result<usize> {
             Ok(std::hint::black_box(g.len() + q.len()))
         })
         .try_reduce(|| 0, |a, b| Ok(a + b))
-}
-
-/// Removes the temporary folder when dropped (also on errors).
-struct TempSet(PathBuf);
-
-impl Drop for TempSet {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
 }
 
 /// CPU time of the whole process so far (all threads, user and kernel), nanoseconds, from Linux's
@@ -271,22 +197,18 @@ fn median(mut runs: Vec<Timing>) -> Timing {
 
 fn bench_scoring(ctx: &Ctx) -> Result<Vec<Measurement>> {
     let n: usize = match std::env::var("PANOSTER_BENCH_EVAL_SCANS") {
-        Ok(v) => v.parse().map_err(|_| CliError::Usage(format!("PANOSTER_BENCH_EVAL_SCANS={v}: not a number")))?,
+        Ok(v) => v.parse().map_err(|_| BenchError::Usage(format!("PANOSTER_BENCH_EVAL_SCANS={v}: not a number")))?,
         Err(_) => 4071,
     };
     if n == 0 {
-        return Err(CliError::Usage("PANOSTER_BENCH_EVAL_SCANS must be at least 1".into()));
+        return Err(BenchError::Usage("PANOSTER_BENCH_EVAL_SCANS must be at least 1".into()));
     }
-    let dir = TempSet(std::env::temp_dir().join(format!("panoster-bench-eval-{}", std::process::id())));
-    let _ = std::fs::remove_dir_all(&dir.0);
+    let dir = TempDir::new("bench-eval")?;
     let t = std::time::Instant::now();
-    let pairs = write_set(&dir.0, n)?;
+    let pairs = write_set(&dir, n)?;
     let gen_s = t.elapsed().as_secs_f64();
     let points: usize = read_all(&pairs[..1])? / 2;
-    let (gt_runs, pair_runs) = {
-        let (g, p) = synth_scan(0);
-        run_fractions(&g, &p)
-    };
+    let (gt_runs, pair_runs) = run_fractions(&read_labels(&pairs[0].gt, None)?, &read_labels(&pairs[0].pred, None)?);
     let total_mb =
         pairs.iter().map(|p| std::fs::metadata(&p.gt).map(|m| 2 * m.len()).unwrap_or(0)).sum::<u64>() as f64 / 1e6;
     let base = json!({"scans": n, "points_first_scan": points, "files_mb": total_mb.round(),
@@ -394,15 +316,15 @@ mod tests {
     use super::*;
 
     #[test]
-    fn synthetic_scans_are_realistic_and_deterministic() {
-        let (gt, pred) = synth_scan(3);
+    fn predictions_have_mistakes_and_are_deterministic() {
+        let gt = sim::simulate_scan(1000, &Default::default()).1;
+        let pred = predicted_with_mistakes(&gt, 3);
         assert_eq!(gt.len(), pred.len());
-        assert!((120_000..=128_000).contains(&gt.len()), "{}", gt.len());
-        assert_eq!(synth_scan(3), (gt.clone(), pred.clone()));
+        assert_eq!(predicted_with_mistakes(&gt, 3), pred);
+        assert_ne!(predicted_with_mistakes(&gt, 4), pred);
         let (gt_runs, pair_runs) = run_fractions(&gt, &pred);
-        // The real sample scans: 2.6 % of consecutive gt labels differ.
-        assert!((0.015..0.04).contains(&gt_runs), "gt run fraction {gt_runs}");
-        assert!(pair_runs > gt_runs && pair_runs < 0.1, "pair run fraction {pair_runs}");
+        assert!(gt_runs > 0.005, "gt run fraction {gt_runs}");
+        assert!(pair_runs > gt_runs && pair_runs < 0.15, "pair run fraction {pair_runs} (gt {gt_runs})");
         let mut e = PanopticEval::new(DEFAULT_MIN_POINTS);
         e.add_scan(&gt, &pred).unwrap();
         let s = e.summary();

@@ -3,8 +3,8 @@
 //! 80k-point scan as the `train-step-*` entries, with its time, peak extra heap and peak resident memory.
 
 use super::train::{bench_setup, peak_rss, reset_peak_rss};
-use super::{time_it, Ctx, Entry, Measurement, Run};
-use crate::error::{CliError, Result};
+use crate::error::{BenchError, Result};
+use crate::harness::{time_it, Ctx, Entry, Measurement, Run};
 use model::Network;
 use serde_json::json;
 
@@ -34,7 +34,7 @@ fn run(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>> {
         }
     });
     if let Some(e) = failed {
-        return Err(CliError::within(format!("forward-{preset}"), e));
+        return Err(BenchError::within(format!("forward-{preset}"), e));
     }
     let params = json!({
         "preset": preset,

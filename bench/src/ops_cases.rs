@@ -1,10 +1,12 @@
 //! The point-cloud op benchmark cases: grid subsampling and the pyramid build of a real scan, and the
 //! KPConv forward and forward+backward at N = 80,000, H = 25, K = 15, C = 64 and 128 (on the scan, and on
 //! the PyTorch reference's saved cloud when [`Setup::torch_inputs`] is given); then PanosterS's 2-D ops
-//! ([`crate::image_cases`]). Iterated by the criterion bench `cargo bench -p ops` and by `panoster bench`.
+//! ([`crate::image_cases`]). Iterated by the criterion bench `cargo bench -p bench --bench ops` and by
+//! `panoster bench`.
 
 use crate::case::{Case, Output, Prepared, Setup, Size, Work};
-use crate::{scan_or_synthetic, synthetic_scan, KpConvCase, Result};
+use crate::scan::bench_scan;
+use crate::{KpConvCase, Result};
 use ops::kpconv::kpconv_nonzero_influences;
 use ops::{grid_subsample, kpconv_forward, kpconv_grad_features, kpconv_grad_weights, Pyramid, PyramidConfig};
 
@@ -23,12 +25,15 @@ pub fn ops_cases() -> Vec<Case> {
 /// The grid size of KPConv's first layer on SemanticKITTI, metres.
 const FIRST_DL: f32 = 0.06;
 
-/// The scan of `setup`: the first scan of its root (or the synthetic one) at full size; every 16th point
-/// of the synthetic scan (9,600 points) at the tiny size.
+/// The points of the bench scan of `setup` ([`bench_scan`]) at full size; every 16th point of the
+/// simulated scan (about 7,000 points) at the tiny size.
 fn scan(setup: &Setup) -> Result<(Vec<[f32; 3]>, String)> {
     match setup.size {
-        Size::Full => scan_or_synthetic(setup.scan_root.as_deref()),
-        Size::Tiny => Ok((synthetic_scan(0).into_iter().step_by(16).collect(), "synthetic / 16".to_string())),
+        Size::Full => bench_scan(setup.scan_root.as_deref()).map(|(raw, what)| (raw.xyz, what)),
+        Size::Tiny => {
+            let (raw, what) = bench_scan(None)?;
+            Ok((raw.xyz.into_iter().step_by(16).collect(), format!("{what} / 16")))
+        }
     }
 }
 

@@ -11,14 +11,15 @@
 //! 0.2 m by default; here it runs on the same 80k points as paper), capped at 80,000 by the random-subset rule.
 //! `train-step-tiny-default` is the tiny preset at its own cell and cap: the step of the default run.
 
-use super::{time_it, Ctx, Entry, Measurement, Run};
 use crate::alloc_stats;
 use crate::error::Result;
+use crate::harness::{time_it, Ctx, Entry, Measurement, Run};
+use crate::scan::bench_scan;
 use model::Network;
 use rand::SeedableRng;
 use serde_json::json;
 use train::config::TrainConfig;
-use train::data::{DatasetStats, RawScan};
+use train::data::DatasetStats;
 use train::kpconv::{build_sample, prepare, Sample};
 use train::state::TrainState;
 
@@ -44,21 +45,9 @@ pub(super) fn reset_peak_rss() -> bool {
     std::fs::write("/proc/self/clear_refs", "5").is_ok()
 }
 
-/// The scan the bench entries run on: the first labelled scan of `--data`, else a simulated one.
-pub(super) fn bench_scan(ctx: &Ctx) -> Result<(RawScan, &'static str)> {
-    if let Some(root) = &ctx.data {
-        let scans = kitti::list_scans(root, &[0])?;
-        if let Some(s) = scans.iter().find(|s| s.labels.is_file()) {
-            return Ok((train::data::read_raw(s, true)?, "real sample 00/000000"));
-        }
-    }
-    let (scan, labels) = sim::simulate_scan(1, &Default::default());
-    Ok((RawScan { xyz: scan.xyz, remission: scan.remission, labels }, "synthetic seed 1"))
-}
-
 /// The benchmark input of `preset`: its config at dl_0 = 0.06 m, one augmented 80k-point sample, and
 /// dataset statistics with unit class weights and the default neighbour limits.
-pub(super) fn bench_setup(ctx: &Ctx, preset: &str) -> Result<(TrainConfig, Sample, DatasetStats, &'static str)> {
+pub(super) fn bench_setup(ctx: &Ctx, preset: &str) -> Result<(TrainConfig, Sample, DatasetStats, String)> {
     bench_setup_at(ctx, preset, Some(0.06))
 }
 
@@ -67,13 +56,13 @@ fn bench_setup_at(
     ctx: &Ctx,
     preset: &str,
     first_dl: Option<f64>,
-) -> Result<(TrainConfig, Sample, DatasetStats, &'static str)> {
+) -> Result<(TrainConfig, Sample, DatasetStats, String)> {
     let mut cfg = TrainConfig::preset(preset)?;
     if let Some(dl) = first_dl {
         cfg.model.first_dl = dl;
     }
-    let (raw, source) = bench_scan(ctx)?;
-    let mut p = prepare::subsample_scan(&raw, cfg.data.crop_radius, cfg.model.first_dl, source)?;
+    let (raw, source) = bench_scan(ctx.data.as_deref())?;
+    let mut p = prepare::subsample_scan(&raw, cfg.data.crop_radius, cfg.model.first_dl, &source)?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
     prepare::cap_points(&mut p, cfg.data.max_points, &mut rng);
     let limits = ops::pyramid::DEFAULT_LIMITS.to_vec();

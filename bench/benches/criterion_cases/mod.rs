@@ -1,20 +1,20 @@
-//! Runs a case list under criterion (feature `criterion`, for the crates' `cargo bench` targets): one
-//! criterion group per case, named `NAME_Tthreads` with rayon's thread count, one id per prepared input.
+//! Runs a case list under criterion (for the `cargo bench -p bench` targets): one criterion group per case,
+//! named `NAME_Tthreads` with rayon's thread count, one id per prepared input.
 
-use crate::case::{Case, Setup, Work};
+use bench::{Case, Setup, Work};
 use criterion::{Criterion, Throughput};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 /// The setup of a criterion run: full size; the scan under `$PANOSTER_SAMPLE_DATA` (default
-/// `../shared/data/semantickitti-sample` beside the repository) when it exists, else a synthetic one;
+/// `../shared/data/semantickitti-sample` beside the repository) when it exists, else a simulated one;
 /// the PyTorch reference's cloud from `$PANOSTER_TORCH_INPUTS`.
 pub fn setup_from_env() -> Setup {
     let root = std::env::var_os("PANOSTER_SAMPLE_DATA")
         .map(PathBuf::from)
         .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/semantickitti-sample"));
     Setup {
-        size: crate::case::Size::Full,
+        size: bench::Size::Full,
         scan_root: root.exists().then_some(root),
         torch_inputs: std::env::var_os("PANOSTER_TORCH_INPUTS").map(PathBuf::from),
     }
@@ -26,7 +26,7 @@ pub fn bench_cases(c: &mut Criterion, cases: Vec<Case>, setup: &Setup) {
     let threads = rayon::current_num_threads();
     eprintln!(
         "scan: {}, {threads} threads",
-        setup.scan_root.as_ref().map_or("synthetic".into(), |p| p.display().to_string())
+        setup.scan_root.as_ref().map_or("simulated".into(), |p| p.display().to_string())
     );
     for case in cases {
         let prepared = (case.prepare)(setup).unwrap_or_else(|e| panic!("bench case {}: {e}", case.name));

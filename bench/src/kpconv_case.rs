@@ -173,16 +173,17 @@ mod tests {
 
     #[test]
     fn a_garbage_npz_is_an_error_naming_the_file() {
-        let path = std::env::temp_dir().join(format!("bench-cases-npz-{}.npz", std::process::id()));
+        let dir = kitti::TempDir::new("bench-npz").unwrap();
+        let path = dir.join("garbage.npz");
         std::fs::write(&path, b"not a zip").unwrap();
         let e = KpConvCase::from_torch_npz(&path, 4, 4).err().unwrap().to_string();
-        std::fs::remove_file(&path).unwrap();
         assert!(e.contains(&path.display().to_string()), "{e}");
     }
 
     #[test]
     fn a_torch_npz_round_trips() {
-        let path = std::env::temp_dir().join(format!("bench-cases-rt-{}.npz", std::process::id()));
+        let dir = kitti::TempDir::new("bench-npz").unwrap();
+        let path = dir.join("round-trip.npz");
         let points: Vec<f64> = (0..12).map(|i| i as f64 * 0.01).collect();
         let neighbors: Vec<i64> = vec![0, 1, 1, 0, 2, 4, 3, 2];
         let kp: Vec<f32> = vec![0.0, 0.0, 0.0, 0.01, 0.0, 0.0];
@@ -217,7 +218,6 @@ mod tests {
             a.finish().unwrap();
         }
         let case = KpConvCase::from_torch_npz(&path, 2, 3).unwrap();
-        std::fs::remove_file(&path).unwrap();
         assert_eq!(case.points.len(), 4);
         assert_eq!(case.points[3], [0.09, 0.1, 0.11]);
         assert_eq!(case.kernel_points, vec![[0.0, 0.0, 0.0], [0.01, 0.0, 0.0]]);

@@ -1,51 +1,14 @@
-//! `panoster bench`: the per-op and whole-network measurements, a table on stdout and optional JSON.
-//!
-//! The per-op cases shared with the criterion benches come from `bench_cases` (`cases.rs`); the
-//! whole-network and scoring measurements live in one file per crate here (`model.rs`, `train.rs`,
-//! `eval.rs`, `salsanext.rs`) and register [`Entry`]s; this file holds the shared harness (median of
-//! repeats, peak extra heap memory, output).
-
-use crate::error::{CliError, Result};
-mod cases;
-mod eval;
-mod model;
-mod salsanext;
-mod train;
+//! The harness of `panoster bench`: the registry of [`Entry`]s (the shared per-op cases and the
+//! whole-network and scoring entries of [`crate::entries`]), the timing (median of repeats after warm-up
+//! runs, peak extra heap memory from [`crate::alloc_stats`]), and the report (a table on stdout, optional
+//! JSON).
 
 use crate::alloc_stats;
-use clap::Args;
+use crate::entries::{cases, eval, model, salsanext, train};
+use crate::error::{BenchError, Result};
 use serde_json::{json, Map, Value};
 use std::path::PathBuf;
 use std::time::Instant;
-
-/// Arguments of `panoster bench`.
-#[derive(Args, Debug)]
-pub struct BenchArgs {
-    /// Entries or groups to run (e.g. `matmul`, `kpconv`, `eval`); all when empty. `--list` shows them.
-    pub ops: Vec<String>,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
-    pub threads: Option<usize>,
-    /// Also write the results as a JSON array to this file.
-    #[arg(long)]
-    pub json: Option<PathBuf>,
-    /// Timed repetitions per measurement (the median is reported).
-    #[arg(long, default_value_t = 5)]
-    pub repeat: usize,
-    /// Untimed warm-up runs before the timed ones.
-    #[arg(long, default_value_t = 1)]
-    pub warmup: usize,
-    /// Dataset root with real scans for the entries that use one (default: ../shared/data/semantickitti-sample
-    /// when it exists, else a synthetic scan).
-    #[arg(long)]
-    pub data: Option<PathBuf>,
-    /// List the entries and exit.
-    #[arg(long)]
-    pub list: bool,
-    /// Where the GEMMs run: cpu, cuda, or auto (cuda when this build has it and a GPU is present).
-    #[arg(long, default_value = "auto")]
-    pub device: String,
-}
 
 /// What a benchmark entry gets: the options and the thread count in force.
 pub struct Ctx {
@@ -73,8 +36,8 @@ pub struct Entry {
 pub enum Run {
     /// A function of this binary (whole-network and scoring measurements).
     Measure(fn(&Ctx) -> Result<Vec<Measurement>>),
-    /// A case of the list shared with the criterion benches (`bench_cases::all_cases`).
-    Cases(fn(&bench_cases::Setup) -> bench_cases::Result<Vec<bench_cases::Prepared>>),
+    /// A case of the list shared with the criterion benches ([`crate::all_cases`]).
+    Cases(fn(&crate::Setup) -> Result<Vec<crate::Prepared>>),
 }
 
 impl Run {
@@ -199,7 +162,8 @@ pub fn time_it<F: FnMut() -> R, R>(ctx: &Ctx, mut f: F) -> Timing {
     Timing { median_s: times[times.len() / 2], peak_extra_bytes: peak }
 }
 
-fn registry() -> Vec<Entry> {
+/// Every entry, in the order `panoster bench` runs them.
+pub fn registry() -> Vec<Entry> {
     let mut all = cases::entries();
     all.extend(model::entries());
     all.extend(train::entries());
@@ -216,37 +180,48 @@ fn fmt_bytes(b: usize) -> String {
     }
 }
 
-/// Runs `panoster bench`.
-pub fn run(args: BenchArgs) -> Result<()> {
+/// What `panoster bench` was asked to run.
+#[derive(Clone, Debug)]
+pub struct BenchOptions {
+    /// Entry or group names; every entry when empty.
+    pub names: Vec<String>,
+    /// Timed repetitions per measurement.
+    pub repeat: usize,
+    /// Untimed warm-up runs.
+    pub warmup: usize,
+    /// Dataset root whose first labelled scan the scan-based entries use (a simulated scan when `None`).
+    pub data: Option<PathBuf>,
+    /// Also write the results as a JSON array here.
+    pub json: Option<PathBuf>,
+    /// Where the GEMMs run (`cpu` or `cuda`), for the JSON rows.
+    pub device: &'static str,
+}
+
+/// The entries `names` select (every entry when empty); an unknown name is an error listing the known ones.
+pub fn select(names: &[String]) -> Result<Vec<Entry>> {
     let entries = registry();
-    if args.list {
-        for e in &entries {
-            println!("{:<24} (group {})", e.name, e.group);
-        }
-        return Ok(());
-    }
-    for want in &args.ops {
+    for want in names {
         if !entries.iter().any(|e| e.name == want || e.group == want) {
-            let names: Vec<&str> = entries.iter().map(|e| e.name).collect();
-            return Err(CliError::Usage(format!("unknown bench entry '{want}'; known: {}", names.join(", "))));
+            let known: Vec<&str> = entries.iter().map(|e| e.name).collect();
+            return Err(BenchError::Usage(format!("unknown bench entry '{want}'; known: {}", known.join(", "))));
         }
     }
-    let device = crate::cmd::select_device(&args.device)?;
-    let pool = crate::cmd::thread_pool(args.threads)?;
-    let data = args.data.clone().or_else(|| {
-        let p = PathBuf::from("../shared/data/semantickitti-sample");
-        p.exists().then_some(p)
-    });
-    let ctx = Ctx { repeat: args.repeat, warmup: args.warmup, threads: pool.current_num_threads(), data };
+    Ok(entries.into_iter().filter(|e| names.is_empty() || names.iter().any(|w| w == e.name || w == e.group)).collect())
+}
+
+/// Runs the entries `opts` selects in `pool`, printing a row per measurement, and writes the JSON.
+pub fn run(opts: &BenchOptions, pool: &rayon::ThreadPool) -> Result<Vec<Measurement>> {
+    let entries = select(&opts.names)?;
+    let ctx =
+        Ctx { repeat: opts.repeat, warmup: opts.warmup, threads: pool.current_num_threads(), data: opts.data.clone() };
     let mut results = Vec::new();
     println!(
         "{:<22} {:<44} {:>3} {:>11} {:>9} {:>8} {:>11}",
         "op", "params", "thr", "median s", "GFLOP/s", "GB/s", "peak extra"
     );
-    let device_name = if device == ::autograd::Device::Cuda { "cuda" } else { "cpu" };
-    for e in entries.iter().filter(|e| args.ops.is_empty() || args.ops.iter().any(|w| w == e.name || w == e.group)) {
+    for e in &entries {
         let rows =
-            pool.install(|| e.run.measure(&ctx)).map_err(|m| CliError::within(format!("bench {}", e.name), m))?;
+            pool.install(|| e.run.measure(&ctx)).map_err(|m| BenchError::within(format!("bench {}", e.name), m))?;
         for r in rows {
             let params = serde_json::to_string(&Value::Object(r.params.clone())).unwrap_or_default();
             let mut line = format!(
@@ -266,21 +241,19 @@ pub fn run(args: BenchArgs) -> Result<()> {
             results.push(r);
         }
     }
-    if let Some(path) = &args.json {
-        let arr = Value::Array(
-            results
-                .iter()
-                .map(|r| {
-                    let mut v = r.to_json();
-                    v["device"] = json!(device_name);
-                    v
-                })
-                .collect(),
-        );
-        let text = serde_json::to_string_pretty(&arr)
-            .map_err(|e| CliError::json(format!("{}: cannot write", path.display()), e))?;
-        ::kitti::write_atomic(path, text.as_bytes())?;
+    if let Some(path) = &opts.json {
+        let rows = results
+            .iter()
+            .map(|r| {
+                let mut v = r.to_json();
+                v["device"] = json!(opts.device);
+                v
+            })
+            .collect();
+        let text = serde_json::to_string_pretty(&Value::Array(rows))
+            .map_err(|source| BenchError::Json { what: format!("{}: cannot write", path.display()), source })?;
+        kitti::write_atomic(path, text.as_bytes())?;
         println!("wrote {}", path.display());
     }
-    Ok(())
+    Ok(results)
 }

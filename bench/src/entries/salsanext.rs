@@ -1,11 +1,11 @@
 //! `panoster bench` entries of PanosterS: `forward-salsanext` / `train-step-salsanext` (a freshly
 //! initialised paper-size PanosterS on a 64 x 2048 projection of the bench scan; `-tiny-s` variants on the
-//! tiny preset). The group `salsanext` also holds the image ops of `bench_cases::image_cases`
+//! tiny preset). The group `salsanext` also holds the image ops of `crate::image_cases`
 //! (`conv2d-salsanext`, ...). `scripts/salsanext_torch_bench.py` measures the same in PyTorch.
 
 use super::train::{peak_rss, reset_peak_rss};
-use super::{time_it, Ctx, Entry, Measurement, Run};
 use crate::error::Result;
+use crate::harness::{time_it, Ctx, Entry, Measurement, Run};
 use model::{Network, PanosterS};
 use serde_json::json;
 use train::config::TrainConfig;
@@ -22,9 +22,9 @@ pub fn entries() -> Vec<Entry> {
     ]
 }
 
-fn setup(ctx: &Ctx, preset: &str) -> Result<(TrainConfig, RangeSample, &'static str)> {
+fn setup(ctx: &Ctx, preset: &str) -> Result<(TrainConfig, RangeSample, String)> {
     let cfg = TrainConfig::preset(preset)?;
-    let (raw, source) = super::train::bench_scan(ctx)?;
+    let (raw, source) = crate::scan::bench_scan(ctx.data.as_deref())?;
     let sample = range_sample(&raw, &cfg, None, (0, 0))?;
     Ok((cfg, sample, source))
 }

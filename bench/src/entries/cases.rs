@@ -1,4 +1,4 @@
-//! `panoster bench` entries of the shared case list `bench_cases::all_cases` (autograd: matmul, linear-gemm,
+//! `panoster bench` entries of the shared case list `crate::all_cases` (autograd: matmul, linear-gemm,
 //! elementwise, softmax, gather; ops: grid subsampling, the pyramid, KPConv, PanosterS's image ops), the
 //! same list the criterion benches `cargo bench -p autograd` and `cargo bench -p ops` run.
 //!
@@ -6,9 +6,9 @@
 //! environment variable `PANOSTER_TORCH_INPUTS=.../cloud_N80000_H25.npz` (from `kpconv_torch_bench.py
 //! --save-inputs DIR`) the KPConv entries also run on exactly the PyTorch reference's neighbour lists.
 
-use super::{time_it, Ctx, Entry, Measurement, Run};
-use crate::error::{CliError, Result};
-use bench_cases::{all_cases, Param, Prepared, Setup, Size, Work};
+use crate::error::Result;
+use crate::harness::{time_it, Ctx, Entry, Measurement, Run};
+use crate::{all_cases, Param, Prepared, Setup, Size, Work};
 use serde_json::{json, Map, Value};
 
 /// One entry per case of the shared list.
@@ -17,7 +17,7 @@ pub fn entries() -> Vec<Entry> {
 }
 
 /// Prepares a case at full size and times each of its inputs.
-pub fn run_case(ctx: &Ctx, prepare: fn(&Setup) -> bench_cases::Result<Vec<Prepared>>) -> Result<Vec<Measurement>> {
+pub fn run_case(ctx: &Ctx, prepare: fn(&Setup) -> crate::Result<Vec<Prepared>>) -> Result<Vec<Measurement>> {
     let setup = Setup {
         size: Size::Full,
         scan_root: ctx.data.clone(),
@@ -28,7 +28,7 @@ pub fn run_case(ctx: &Ctx, prepare: fn(&Setup) -> bench_cases::Result<Vec<Prepar
         let mut failed = None;
         let t = time_it(ctx, || (p.run)().map_err(|e| failed = Some(e)).ok());
         if let Some(e) = failed {
-            return Err(CliError::from(e));
+            return Err(e);
         }
         let params: Map<String, Value> = p.params.iter().map(|(k, v)| (k.to_string(), param_json(v))).collect();
         let m = Measurement::new(p.op, Value::Object(params), ctx.threads, t);

@@ -1,0 +1,21 @@
+//! bench: the benchmarks, at the leaf of the crates (nothing depends on it but the binary). One list of
+//! per-op cases ([`case`]: [`autograd_cases`], [`ops_cases`], [`image_cases`]) that both the criterion
+//! benches (`cargo bench -p bench`) and `panoster bench` time, the whole-network, training-step and scoring
+//! entries of `panoster bench` ([`entries`]), the harness that runs and reports them ([`harness`]), the scan
+//! they run on ([`scan`]: the first real sample scan, or a simulated one) and the counting allocator that
+//! measures their peak memory ([`alloc_stats`]).
+
+pub mod alloc_stats;
+pub mod autograd_cases;
+pub mod case;
+pub mod entries;
+pub mod error;
+pub mod harness;
+pub mod image_cases;
+pub mod kpconv_case;
+pub mod ops_cases;
+pub mod scan;
+
+pub use case::{all_cases, Case, Param, Prepared, Setup, Size, Work};
+pub use error::{BenchError, Result};
+pub use kpconv_case::KpConvCase;
