@@ -4,7 +4,7 @@ the object's centre is (a partition of the ground plane into cells, the same in 
 
 An instance head whose input is translation-equivariant features plus the point's coordinates can only
 give two alike objects different ids through their positions, so this bounds what such a head can reach
-(docs/clustering.md, reading 10). Objects: thing segments with at least 50 points (the scorer's minimum),
+(docs/clustering.md). Objects: thing segments with at least 50 points (the scorer's minimum),
 centre = mean of their points. An object is "alone" when no other object's centre falls in its cell.
 Partitions: square grids and polar cells under a random yaw per scan (what the training's full-turn
 augmentation shows the head), and x-bins by left/right/centre bands in the sensor's frame (no yaw).

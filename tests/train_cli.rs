@@ -13,7 +13,7 @@ fn steps_done(run: &Path) -> usize {
     train_losses(run).len()
 }
 
-/// The learning check: a few dozen steps of the tiny preset on a small synthetic set make the
+/// The learning check: a few dozen steps of the tiny preset on a small synthetic set make the
 /// total loss fall clearly (mean of the last 8 steps at most 85% of the first 8's).
 #[test]
 fn tiny_training_makes_the_loss_fall_clearly() {

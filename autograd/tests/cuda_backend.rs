@@ -68,12 +68,25 @@ fn gradcheck_and_f32_vs_f64_on_the_gpu() {
     device::set(Device::Cpu).unwrap();
 }
 
+/// Asking for CUDA either switches to it (a GPU host) or is an error that says why (which library or
+/// device is missing) and leaves the CPU in force.
 #[test]
-fn without_a_gpu_cuda_is_a_clean_error() {
+fn cuda_is_used_when_it_answers_and_a_clean_error_otherwise() {
     let _one_at_a_time = DEVICE_LOCK.lock().unwrap();
-    if device::cuda_available().is_err() {
-        let e = device::set(Device::Cuda).unwrap_err();
-        assert!(!e.to_string().is_empty(), "{e:?}");
-        assert_eq!(device::current(), Device::Cpu);
+    device::set(Device::Cpu).unwrap();
+    match device::cuda_available() {
+        Ok(gpu) => {
+            assert!(!gpu.is_empty(), "no description of GPU 0");
+            device::set(Device::Cuda).unwrap();
+            assert_eq!(device::current(), Device::Cuda);
+            device::set(Device::Cpu).unwrap();
+        }
+        Err(why) => {
+            let e = device::set(Device::Cuda).unwrap_err().to_string();
+            assert_eq!(e, why.to_string(), "set(Cuda) reports why CUDA is not available");
+            let e = e.to_lowercase();
+            assert!(e.contains("cuda") || e.contains("cublas"), "the error names what is missing: {e}");
+            assert_eq!(device::current(), Device::Cpu);
+        }
     }
 }

@@ -1,4 +1,5 @@
-//! The official panoptic metric on the design note's worked examples and on every edge case of issue 7.
+//! The official panoptic metric on the design note's worked examples and on every edge case of the official
+//! scorer (ignored points, matching, small segments, absent classes).
 
 use eval::panoptic::{PanopticEval, Scores, DEFAULT_MIN_POINTS};
 use kitti::pack_label as l;

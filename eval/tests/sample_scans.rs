@@ -5,20 +5,18 @@ use kitti::{list_scans, raw_lut, read_labels, read_scan, unpack_label, CLASS_NAM
 use std::path::{Path, PathBuf};
 
 /// The sample folder from `PANOSTER_SAMPLE_DATA` (relative paths also tried from the workspace root).
-fn sample_dir() -> Option<PathBuf> {
-    let v = std::env::var_os("PANOSTER_SAMPLE_DATA")?;
+fn sample_dir() -> PathBuf {
+    let v = std::env::var_os("PANOSTER_SAMPLE_DATA").expect("set PANOSTER_SAMPLE_DATA to the real sample scans");
     let p = PathBuf::from(v);
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let found = [p.clone(), root.join(&p)].into_iter().find(|c| c.is_dir());
-    Some(found.unwrap_or_else(|| panic!("PANOSTER_SAMPLE_DATA={} is not a folder", p.display())))
+    found.unwrap_or_else(|| panic!("PANOSTER_SAMPLE_DATA={} is not a folder", p.display()))
 }
 
 #[test]
+#[ignore = "needs PANOSTER_SAMPLE_DATA (the real sample scans; .ci/run sets it)"]
 fn reads_the_real_sample_scans() {
-    let Some(dir) = sample_dir() else {
-        eprintln!("not run: set PANOSTER_SAMPLE_DATA to ../shared/data/semantickitti-sample to run it");
-        return;
-    };
+    let dir = sample_dir();
     let scans = list_scans(&dir, &[0]).unwrap();
     let want_points = [124668, 124605, 124478, 124167, 123969, 123924];
     assert_eq!(scans.len(), want_points.len());

@@ -1,6 +1,5 @@
 //! Cross-check of the four loss terms and their gradients against the independent PyTorch f64 reference
-//! in `../shared/fixtures/losses` (switched on by `PANOSTER_LOSS_FIXTURE`; without it the test says it
-//! was not run and passes).
+//! in `../shared/fixtures/losses` (`PANOSTER_LOSS_FIXTURE`; ignored without it, run by `.ci/run`).
 
 use autograd::{Tape, Tensor, Var};
 use model::loss::{
@@ -55,11 +54,10 @@ fn value_and_grad(logits: &Tensor<f64>, f: impl Fn(&Var<f64>) -> Var<f64>) -> (f
 const TOL: f64 = 1e-11;
 
 #[test]
+#[ignore = "needs PANOSTER_LOSS_FIXTURE (the PyTorch loss fixtures; .ci/run sets it)"]
 fn losses_match_the_pytorch_reference() {
-    let Some(dir) = std::env::var_os("PANOSTER_LOSS_FIXTURE") else {
-        println!("loss fixture cross-check not run (set PANOSTER_LOSS_FIXTURE=../shared/fixtures/losses)");
-        return;
-    };
+    let dir =
+        std::env::var_os("PANOSTER_LOSS_FIXTURE").expect("set PANOSTER_LOSS_FIXTURE to ../shared/fixtures/losses");
     let fx = Fixture { dir: Path::new(&dir).to_path_buf() };
     let manifest = std::fs::read_to_string(fx.dir.join("manifest.json")).unwrap();
     assert!(manifest.contains("panoster-loss-fixture-v1"));

@@ -129,11 +129,9 @@ fn manifests(dir: &Path) -> Vec<PathBuf> {
 }
 
 #[test]
+#[ignore = "needs PANOSTER_KPCONV_FIXTURE (the PyTorch fixtures folder; .ci/run sets it)"]
 fn kpconv_matches_every_pytorch_fixture() {
-    let Some(dir) = std::env::var_os("PANOSTER_KPCONV_FIXTURE") else {
-        println!("kpconv fixture test not run: set PANOSTER_KPCONV_FIXTURE to the fixtures folder");
-        return;
-    };
+    let dir = std::env::var_os("PANOSTER_KPCONV_FIXTURE").expect("set PANOSTER_KPCONV_FIXTURE to the fixtures folder");
     let list = manifests(Path::new(&dir));
     assert!(!list.is_empty(), "no *.json fixture manifest in {dir:?}");
     for m in &list {

@@ -1,19 +1,16 @@
-//! Real SemanticKITTI sample scans (switched on by `PANOSTER_SAMPLE_DATA`): subsampling, the pyramid and
+//! Real SemanticKITTI sample scans (`PANOSTER_SAMPLE_DATA`; ignored without it): subsampling, the pyramid and
 //! the neighbour-limit calibration on what the network will actually see.
 
 use ops::{calibrate_neighbor_limits, grid_subsample, Pyramid, PyramidConfig};
 use std::path::{Path, PathBuf};
 
-/// The xyz of a velodyne `.bin`, read by eval's scan reader.
+/// The xyz of a velodyne `.bin`, read by the kitti crate's scan reader.
 fn read_xyz(path: &Path) -> Vec<[f32; 3]> {
     kitti::read_scan(path).unwrap_or_else(|e| panic!("{e}")).xyz
 }
 
-fn scans() -> Option<Vec<PathBuf>> {
-    let Some(root) = std::env::var_os("PANOSTER_SAMPLE_DATA") else {
-        println!("sample-scan test not run: set PANOSTER_SAMPLE_DATA to the semantickitti-sample folder");
-        return None;
-    };
+fn scans() -> Vec<PathBuf> {
+    let root = std::env::var_os("PANOSTER_SAMPLE_DATA").expect("set PANOSTER_SAMPLE_DATA to the real sample scans");
     let dir = Path::new(&root).join("sequences/00/velodyne");
     let mut v: Vec<PathBuf> = std::fs::read_dir(&dir)
         .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
@@ -22,12 +19,13 @@ fn scans() -> Option<Vec<PathBuf>> {
         .collect();
     v.sort();
     assert!(!v.is_empty(), "no scans in {}", dir.display());
-    Some(v)
+    v
 }
 
 #[test]
+#[ignore = "needs PANOSTER_SAMPLE_DATA (the real sample scans; .ci/run sets it)"]
 fn real_scan_pyramid_and_neighbor_limits() {
-    let Some(paths) = scans() else { return };
+    let paths = scans();
     let cfg = PyramidConfig::default();
     let clouds: Vec<Vec<[f32; 3]>> = paths
         .iter()

@@ -42,38 +42,41 @@ impl Pose {
         Pose::new(u, v, self.yaw).on(self.z)
     }
 
-    /// A box standing on `z0` centred at local (a, c): size (length, width, height).
-    #[allow(clippy::too_many_arguments)]
-    pub fn block(&self, b: &mut SceneBuilder, a: f64, c: f64, z0: f64, size: [f64; 3], label: u32, rem: f32) {
+    /// A box standing on `z0` centred at local `(a, c)`: size (length, width, height).
+    pub fn block(&self, b: &mut SceneBuilder, [a, c]: [f64; 2], z0: f64, size: [f64; 3], label: u32, rem: f32) {
         let (u, v) = self.at(a, c);
         b.add(Shape::block(u, v, z0 + self.z, size, self.yaw), label, rem);
     }
 
-    /// A glass box (a cabin with windows) standing on `z0` centred at local (a, c): size (length, width,
+    /// A glass box (a cabin with windows) standing on `z0` centred at local `(a, c)`: size (length, width,
     /// height); its top is opaque (see `simulate`).
-    #[allow(clippy::too_many_arguments)]
-    pub fn glass_block(&self, b: &mut SceneBuilder, a: f64, c: f64, z0: f64, size: [f64; 3], label: u32, rem: f32) {
+    pub fn glass_block(&self, b: &mut SceneBuilder, [a, c]: [f64; 2], z0: f64, size: [f64; 3], label: u32, rem: f32) {
         let (u, v) = self.at(a, c);
         b.add_glass(Shape::block(u, v, z0 + self.z, size, self.yaw), label, rem);
     }
 
-    /// An ellipsoid centred at local (a, c, z) with radii along (heading, left, up).
-    #[allow(clippy::too_many_arguments)]
-    pub fn ellipsoid(&self, b: &mut SceneBuilder, a: f64, c: f64, z: f64, radii: [f64; 3], label: u32, rem: f32) {
+    /// An ellipsoid centred at local `(a, c)` and height `z` with radii along (heading, left, up).
+    pub fn ellipsoid(&self, b: &mut SceneBuilder, [a, c]: [f64; 2], z: f64, radii: [f64; 3], label: u32, rem: f32) {
         let (u, v) = self.at(a, c);
         b.add(Shape::ellipsoid([u, v, z + self.z], radii, self.yaw), label, rem);
     }
 
-    /// A vertical cylinder at local (a, c) from `z0` to `z1`.
-    #[allow(clippy::too_many_arguments)]
-    pub fn cylinder(&self, b: &mut SceneBuilder, a: f64, c: f64, radius: f64, z0: f64, z1: f64, label: u32, rem: f32) {
+    /// A vertical cylinder at local `(a, c)` from height `z0` to `z1`.
+    pub fn cylinder(
+        &self,
+        b: &mut SceneBuilder,
+        [a, c]: [f64; 2],
+        radius: f64,
+        [z0, z1]: [f64; 2],
+        label: u32,
+        rem: f32,
+    ) {
         let (u, v) = self.at(a, c);
         b.add(Shape::Cylinder { center: [u, v], radius, z0: z0 + self.z, z1: z1 + self.z }, label, rem);
     }
 
-    /// A wheel (flat ellipsoid in the heading plane) of radius `r` and half thickness `w` at local (a, c).
-    #[allow(clippy::too_many_arguments)]
-    pub fn wheel(&self, b: &mut SceneBuilder, a: f64, c: f64, r: f64, w: f64, label: u32, rem: f32) {
-        self.ellipsoid(b, a, c, r, [r, w, r], label, rem);
+    /// A wheel (flat ellipsoid in the heading plane) of radius `r` and half thickness `w` at local `(a, c)`.
+    pub fn wheel(&self, b: &mut SceneBuilder, at: [f64; 2], r: f64, w: f64, label: u32, rem: f32) {
+        self.ellipsoid(b, at, r, [r, w, r], label, rem);
     }
 }

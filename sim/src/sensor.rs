@@ -35,7 +35,7 @@ pub struct SensorConfig {
 }
 
 /// The shadow of KITTI's recording car under its roof-mounted HDL-64E, read off the six real sample scans
-/// (`docs/simulator.md`, version 4): per 22.5-degree sector, the lowest elevation whose returns are at least
+/// (`docs/simulator.md`): per 22.5-degree sector, the lowest elevation whose returns are at least
 /// about half of the firings. Every SemanticKITTI sequence has the same car and mount. Why: without it the
 /// lowest lasers return all round, and the simulated scans had three times the real share of points within
 /// 5 m; the bonnet hides the beams below -21 degrees ahead, the boot and what is mounted behind the sensor
@@ -76,8 +76,8 @@ impl Default for SensorConfig {
             max_range: 80.0,
             range_noise: 0.03,
             max_tilt_deg: 1.0,
-            // 0.1 m, together with a third of the lawns at road level, took the real sidewalk IoU from 0.42 to 0.26
-            // (docs/simulator.md, version 4's first candidate): a kerb is about that high
+            // 0.1 m, together with a third of the lawns at road level, took the real sidewalk IoU from 0.42 to
+            // 0.26 (docs/results.md): a kerb is about that high
             height_jitter: 0.0,
             ego_shadow: kitti_ego_shadow(),
         }

@@ -59,7 +59,7 @@ pub const REMISSION_HALF_RANGE: f64 = 40.0;
 /// The remission reading of a return from a material of remission `base` at `range` metres, `cos_inc` the
 /// cosine of the incidence angle, from one uniform draw `u`.
 ///
-/// Why (generator version 3, measured on the real sample scans, `docs/simulator.md`): real readings are nearly
+/// Why (measured on the real sample scans, `docs/simulator.md`): real readings are nearly
 /// independent of the incidence angle (real road, sidewalk and terrain read their material's value, where the
 /// old `0.7 + 0.3 cos` made every grazing ground class 0.23-0.24); they spread about +-35% within a class;
 /// they fall off with range (median 0.30 up to 30 m, 0.15 at 30-50 m) and read exactly 0 for 3-9% of the
@@ -98,7 +98,7 @@ pub const MAX_GRASS_DEPTH: f64 = 1.5;
 
 /// How much nearer than the soil a ray into terrain returns, from a uniform draw `u`: from a blade at a
 /// height uniform in [0, [`MAX_GRASS_HEIGHT`]) above it, along a ray at incidence cosine `cos_inc` (at most
-/// [`MAX_GRASS_DEPTH`] for grazing rays). Why (generator version 4): in 0.5 m cells at 5-15 m, the real
+/// [`MAX_GRASS_DEPTH`] for grazing rays). Why: in 0.5 m cells at 5-15 m, the real
 /// terrain's heights spread 3.4 cm, five times the real road's and sidewalk's 0.7-0.8 cm, where every
 /// simulated ground class was as smooth as the others (0.23-0.26 cm): the network had no texture to tell
 /// grass by.

@@ -56,19 +56,19 @@ pub fn car(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose, moving: bool) -
     let paint = rng.random_range(0.03..0.42);
     let z_body = 0.22;
     let body_h = rng.random_range(0.42..0.52) * hgt;
-    pose.block(b, 0.0, 0.0, z_body, [len, wid, body_h], label, paint);
+    pose.block(b, [0.0, 0.0], z_body, [len, wid, body_h], label, paint);
     let cab_len = rng.random_range(0.45..0.62) * len;
     let cab_off = -rng.random_range(0.0..0.12) * len;
     let top = z_body + body_h;
-    pose.glass_block(b, cab_off, 0.0, top, [cab_len, wid - 0.14, hgt - top], label, paint);
+    pose.glass_block(b, [cab_off, 0.0], top, [cab_len, wid - 0.14, hgt - top], label, paint);
     let r = rng.random_range(0.29..0.34);
     for a in [len / 2.0 - 0.8, -len / 2.0 + 0.75] {
         for c in [wid / 2.0 - 0.14, -wid / 2.0 + 0.14] {
-            pose.wheel(b, a, c, r, 0.11, label, 0.05);
+            pose.wheel(b, [a, c], r, 0.11, label, 0.05);
         }
     }
     for a in [len / 2.0 + 0.01, -len / 2.0 - 0.01] {
-        pose.block(b, a, 0.0, z_body + 0.15, [0.03, 0.5, 0.12], label, 0.9);
+        pose.block(b, [a, 0.0], z_body + 0.15, [0.03, 0.5, 0.12], label, 0.9);
     }
     Some(len)
 }
@@ -85,15 +85,15 @@ pub fn truck(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose, moving: bool)
     let label = b.new_instance(pick(raw::TRUCK, moving));
     let front = len / 2.0;
     let cab_h = rng.random_range(2.7..3.3);
-    pose.block(b, front - cab / 2.0, 0.0, 0.6, [cab, wid, cab_h - 0.6], label, rng.random_range(0.15..0.5));
+    pose.block(b, [front - cab / 2.0, 0.0], 0.6, [cab, wid, cab_h - 0.6], label, rng.random_range(0.15..0.5));
     let box_h = rng.random_range(3.0..3.9);
     let rem = rng.random_range(0.25..0.6);
-    pose.block(b, -len / 2.0 + cargo / 2.0, 0.0, 1.0, [cargo, wid, box_h - 1.0], label, rem);
-    pose.block(b, 0.0, 0.0, 0.55, [len - 0.4, 1.0, 0.45], label, 0.1); // chassis
+    pose.block(b, [-len / 2.0 + cargo / 2.0, 0.0], 1.0, [cargo, wid, box_h - 1.0], label, rem);
+    pose.block(b, [0.0, 0.0], 0.55, [len - 0.4, 1.0, 0.45], label, 0.1); // chassis
     let r = 0.5;
     for a in [front - 1.2, -len / 2.0 + 1.6, -len / 2.0 + 2.9] {
         for c in [wid / 2.0 - 0.3, -wid / 2.0 + 0.3] {
-            pose.wheel(b, a, c, r, 0.16, label, 0.05);
+            pose.wheel(b, [a, c], r, 0.16, label, 0.05);
         }
     }
     Some(len)
@@ -109,12 +109,12 @@ pub fn bus(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose, moving: bool) -
     }
     let label = b.new_instance(pick(raw::BUS, moving));
     let paint = rng.random_range(0.2..0.5);
-    pose.block(b, 0.0, 0.0, 0.35, [len, wid, 0.75], label, paint);
-    pose.glass_block(b, 0.0, 0.0, 1.1, [len, wid, 0.95], label, 0.06); // windows band
-    pose.block(b, 0.0, 0.0, 2.05, [len, wid, hgt - 2.05], label, paint);
+    pose.block(b, [0.0, 0.0], 0.35, [len, wid, 0.75], label, paint);
+    pose.glass_block(b, [0.0, 0.0], 1.1, [len, wid, 0.95], label, 0.06); // windows band
+    pose.block(b, [0.0, 0.0], 2.05, [len, wid, hgt - 2.05], label, paint);
     for a in [len / 2.0 - 2.5, -len / 2.0 + 3.0] {
         for c in [wid / 2.0 - 0.3, -wid / 2.0 + 0.3] {
-            pose.wheel(b, a, c, 0.5, 0.16, label, 0.05);
+            pose.wheel(b, [a, c], 0.5, 0.16, label, 0.05);
         }
     }
     Some(len)
@@ -131,10 +131,10 @@ pub fn other_vehicle(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose, movin
     }
     let label = b.new_instance(pick(raw::OTHER_VEHICLE, moving));
     let rem = rng.random_range(0.3..0.7);
-    pose.block(b, -0.6, 0.0, 0.45, [body, wid, hgt - 0.45], label, rem);
-    pose.block(b, len / 2.0 - 0.6, 0.0, 0.35, [1.2, 0.12, 0.1], label, 0.1);
+    pose.block(b, [-0.6, 0.0], 0.45, [body, wid, hgt - 0.45], label, rem);
+    pose.block(b, [len / 2.0 - 0.6, 0.0], 0.35, [1.2, 0.12, 0.1], label, 0.1);
     for c in [wid / 2.0 - 0.25, -wid / 2.0 + 0.25] {
-        pose.wheel(b, -0.6, c, 0.33, 0.1, label, 0.05);
+        pose.wheel(b, [-0.6, c], 0.33, 0.1, label, 0.05);
     }
     Some(len)
 }
@@ -143,15 +143,15 @@ pub fn other_vehicle(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose, movin
 fn two_wheeler(b: &mut SceneBuilder, pose: &Pose, len: f64, r: f64, motor: bool, label: u32, rem: f32) {
     let axle = len / 2.0 - r;
     for a in [axle, -axle] {
-        pose.wheel(b, a, 0.0, r, if motor { 0.07 } else { 0.025 }, label, 0.06);
+        pose.wheel(b, [a, 0.0], r, if motor { 0.07 } else { 0.025 }, label, 0.06);
     }
     if motor {
-        pose.block(b, 0.0, 0.0, r * 0.9, [axle * 1.6, 0.34, 0.5], label, rem);
-        pose.block(b, axle * 0.7, 0.0, r + 0.55, [0.08, 0.72, 0.06], label, 0.2);
+        pose.block(b, [0.0, 0.0], r * 0.9, [axle * 1.6, 0.34, 0.5], label, rem);
+        pose.block(b, [axle * 0.7, 0.0], r + 0.55, [0.08, 0.72, 0.06], label, 0.2);
     } else {
-        pose.block(b, 0.0, 0.0, r + 0.1, [axle * 1.7, 0.04, 0.07], label, rem); // top tube / down tube
-        pose.block(b, -0.1, 0.0, r, [0.05, 0.04, 0.5], label, rem); // seat tube
-        pose.block(b, axle * 0.85, 0.0, r + 0.55, [0.05, 0.56, 0.04], label, rem);
+        pose.block(b, [0.0, 0.0], r + 0.1, [axle * 1.7, 0.04, 0.07], label, rem); // top tube / down tube
+        pose.block(b, [-0.1, 0.0], r, [0.05, 0.04, 0.5], label, rem); // seat tube
+        pose.block(b, [axle * 0.85, 0.0], r + 0.55, [0.05, 0.56, 0.04], label, rem);
         // handlebar
     }
 }
@@ -189,22 +189,22 @@ fn body(b: &mut SceneBuilder, rng: &mut SceneRng, pose: &Pose, h: f64, seat: Opt
         None => {
             let stride = rng.random_range(-0.18..0.18);
             for (a, c) in [(stride, 0.1), (-stride, -0.1)] {
-                pose.cylinder(b, a, c, 0.075, 0.0, hip, label, cloth);
+                pose.cylinder(b, [a, c], 0.075, [0.0, hip], label, cloth);
             }
         }
         Some(z) => {
             for c in [0.16, -0.16] {
-                pose.cylinder(b, 0.2, c, 0.07, (z - 0.55).max(0.1), z, label, cloth);
+                pose.cylinder(b, [0.2, c], 0.07, [(z - 0.55).max(0.1), z], label, cloth);
             }
         }
     }
     let torso = 0.3 * h;
-    pose.ellipsoid(b, lean * 0.5, 0.0, hip + torso / 2.0 + 0.03, [0.12, 0.2, torso / 2.0 + 0.05], label, cloth);
+    pose.ellipsoid(b, [lean * 0.5, 0.0], hip + torso / 2.0 + 0.03, [0.12, 0.2, torso / 2.0 + 0.05], label, cloth);
     for c in [0.24, -0.24] {
-        pose.cylinder(b, lean, c, 0.045, hip - 0.05, hip + torso, label, cloth);
+        pose.cylinder(b, [lean, c], 0.045, [hip - 0.05, hip + torso], label, cloth);
     }
     let head_z = hip + torso + 0.15;
-    pose.ellipsoid(b, lean, 0.0, head_z, [0.1, 0.09, 0.12], label, rng.random_range(0.15..0.45));
+    pose.ellipsoid(b, [lean, 0.0], head_z, [0.1, 0.09, 0.12], label, rng.random_range(0.15..0.45));
 }
 
 /// A standing or walking person. Returns its footprint length, or `None` when no room.

@@ -1,6 +1,6 @@
-//! The simulator's scan statistics next to those of the real sample scans (switched on by
-//! `PANOSTER_SAMPLE_DATA`, the folder of `shared/data/semantickitti-sample`): prints both side by side and
-//! asserts that they stay close.
+//! The simulator's scan statistics next to those of the real sample scans (`PANOSTER_SAMPLE_DATA`, the
+//! folder of `shared/data/semantickitti-sample`; ignored without it): prints both side by side and asserts
+//! that they stay close.
 //!
 //! The real side is 6 scans (3 labeled, 42 cars) of one residential street, so the bounds are loose, set to
 //! catch the gaps this simulator had and fixed (docs/simulator.md): opaque box cars had 1.8x the real
@@ -21,11 +21,9 @@ fn median_car_points(s: &ScanStatistics, lo: f64, hi: f64) -> f64 {
 }
 
 #[test]
+#[ignore = "needs PANOSTER_SAMPLE_DATA (the real sample scans; .ci/run sets it)"]
 fn synthetic_statistics_stay_near_the_real_ones() {
-    let Ok(root) = std::env::var("PANOSTER_SAMPLE_DATA") else {
-        eprintln!("not run: set PANOSTER_SAMPLE_DATA to the semantickitti-sample folder");
-        return;
-    };
+    let root = std::env::var("PANOSTER_SAMPLE_DATA").expect("set PANOSTER_SAMPLE_DATA to the real sample scans");
     let real = ScanStatistics::of_dataset(std::path::Path::new(&root), &[0]).unwrap();
     assert_eq!((real.scans, real.labeled_scans), (6, 3), "the sample has 6 scans, 3 labeled");
     let synth = ScanStatistics::of_simulation(&SynthConfig::default());
@@ -40,7 +38,7 @@ fn synthetic_statistics_stay_near_the_real_ones() {
     assert!(range_tv < 0.2, "range histogram: total variation {range_tv:.3}");
     let ring_tv = total_variation(&synth.ring_block_shares(), &real.ring_block_shares());
     assert!(ring_tv < 0.15, "points per ring block: total variation {ring_tv:.3}");
-    // the recording car's shadow (generator version 4): without it the lowest ring block had 2.2x the real
+    // the recording car's shadow: without it the lowest ring block had 2.2x the real
     // share of points and the first 5 m 3.2x; now within 1.5x and 2.5x
     let (synth_range, real_range) = (synth.range_shares(), real.range_shares());
     let near = synth_range[0] / real_range[0];
@@ -59,7 +57,7 @@ fn synthetic_statistics_stay_near_the_real_ones() {
         let k = CLASS_NAMES.iter().position(|n| *n == name).unwrap();
         assert!(ss[k] > rs[k] / 3.0 && ss[k] < rs[k] * 3.0, "{name}: real {:.3} synthetic {:.3}", rs[k], ss[k]);
     }
-    // remission (generator version 3): the readings spread as the real ones, read 0 as often near and far,
+    // remission: the readings spread as the real ones, read 0 as often near and far,
     // and each big class reads near its real median, asphalt darker than the sidewalk's concrete
     let rem_tv = total_variation(&synth.remission_shares(), &real.remission_shares());
     assert!(rem_tv < 0.2, "remission histogram: total variation {rem_tv:.3}");
@@ -76,7 +74,7 @@ fn synthetic_statistics_stay_near_the_real_ones() {
         assert!((r - s).abs() <= 0.081, "{name}: median remission real {r:.2} synthetic {s:.2}");
     }
     assert!(median(&synth, "road") < median(&synth, "sidewalk"), "road reads darker than sidewalk");
-    // ground texture (generator version 4): real terrain's heights spread 3.4 cm in 0.5 m cells, road's and
+    // ground texture: real terrain's heights spread 3.4 cm in 0.5 m cells, road's and
     // sidewalk's 0.7-0.8 cm; before, every simulated ground class spread 0.2-0.3 cm
     let spread = |s: &ScanStatistics, name: &str| {
         let k = CLASS_NAMES.iter().position(|n| *n == name).unwrap();

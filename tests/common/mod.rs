@@ -7,49 +7,19 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::OnceLock;
 
+pub use kitti::TempDir;
+
 /// A fresh temporary folder for one test, removed when the test passes (kept after a failure, to look at).
-pub struct TempDir(PathBuf);
-
-impl std::ops::Deref for TempDir {
-    type Target = Path;
-    fn deref(&self) -> &Path {
-        &self.0
-    }
-}
-
-impl AsRef<std::ffi::OsStr> for TempDir {
-    fn as_ref(&self) -> &std::ffi::OsStr {
-        self.0.as_os_str()
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        if !std::thread::panicking() {
-            let _ = std::fs::remove_dir_all(&self.0);
-        }
-    }
-}
-
-/// A fresh temporary folder for one test (see [`TempDir`]).
 pub fn temp_dir(name: &str) -> TempDir {
-    TempDir(fresh_dir(name))
-}
-
-/// An empty folder `panoster-it-<pid>-<name>` in the system's temporary folder.
-fn fresh_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("panoster-it-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    TempDir::new(&format!("it-{name}")).unwrap()
 }
 
 /// A small synthetic dataset (4 training scans in sequence 00, 2 validation scans in 08), made once.
 pub fn dataset() -> &'static Path {
-    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    // Shared by every test of the binary: a static is never dropped, so the folder stays (a few MB per run).
+    static DIR: OnceLock<TempDir> = OnceLock::new();
     DIR.get_or_init(|| {
-        // Shared by every test of the binary, so never removed (a few MB per test run).
-        let d = fresh_dir("data");
+        let d = temp_dir("data");
         let cfg = sim::SynthConfig {
             seed: 5,
             sequences: vec![sim::SequenceSpec { sequence: 0, scans: 4 }, sim::SequenceSpec { sequence: 8, scans: 2 }],

@@ -78,10 +78,8 @@ pub fn load(path: &Path) -> Result<Checkpoint> {
 mod tests {
     use super::*;
 
-    fn temp(name: &str) -> std::path::PathBuf {
-        let d = std::env::temp_dir().join(format!("panoster-ckpt-{}-{name}", std::process::id()));
-        std::fs::create_dir_all(&d).unwrap();
-        d.join("x.safetensors")
+    fn temp(name: &str) -> kitti::TempDir {
+        kitti::TempDir::new(&format!("ckpt-{name}")).unwrap()
     }
 
     #[test]
@@ -93,7 +91,8 @@ mod tests {
         );
         c.tensors.insert("sem_head.bias".into(), Tensor::new(vec![0.1], &[1]).unwrap());
         c.metadata.insert("step".into(), "42".into());
-        let p = temp("rt");
+        let dir = temp("rt");
+        let p = dir.join("x.safetensors");
         save(&p, &c).unwrap();
         let back = load(&p).unwrap();
         assert_eq!(back.tensors.len(), 2);
@@ -106,7 +105,8 @@ mod tests {
     fn truncated_files_are_clear_errors() {
         let mut c = Checkpoint::default();
         c.tensors.insert("w".into(), Tensor::new(vec![1.0; 100], &[10, 10]).unwrap());
-        let p = temp("trunc");
+        let dir = temp("trunc");
+        let p = dir.join("x.safetensors");
         save(&p, &c).unwrap();
         let bytes = std::fs::read(&p).unwrap();
         std::fs::write(&p, &bytes[..bytes.len() - 10]).unwrap();

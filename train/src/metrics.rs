@@ -224,7 +224,7 @@ mod tests {
 
     #[test]
     fn log_round_trips_exactly_and_truncates_on_resume() {
-        let dir = std::env::temp_dir().join(format!("panoster-metrics-{}", std::process::id()));
+        let dir = kitti::TempDir::new("metrics").unwrap();
         let mut log = MetricsLog::open(&dir, None).unwrap();
         let x = 0.1f64 + 0.2; // not representable in few digits
         for s in 1..=5 {

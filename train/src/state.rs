@@ -301,8 +301,7 @@ mod tests {
 
     #[test]
     fn an_unparsable_or_missing_step_is_an_error_naming_the_file() {
-        let dir = std::env::temp_dir().join(format!("panoster-state-step-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = kitti::TempDir::new("state-step").unwrap();
         let path = dir.join("bad.safetensors");
         let cfg = TrainConfig::preset("tiny").unwrap();
         let stats = DatasetStats::uniform(vec![8; cfg.model.layers()], 1.0);
@@ -318,6 +317,5 @@ mod tests {
         checkpoint::save(&path, &c).unwrap();
         let e = infer(&path);
         assert!(e.contains("bad.safetensors") && e.contains("step"), "{e}");
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -4,8 +4,8 @@
 //! and a rank that meets a NaN stops every rank before any weight moves.
 
 use autograd::{Tape, Tensor};
+use kitti::TempDir;
 use model::Network;
-use std::path::PathBuf;
 use train::batch::{batch_step, scan_gradient, ScanGradient};
 use train::config::TrainConfig;
 use train::data::{labeled_scans, DatasetStats};
@@ -19,23 +19,14 @@ use train::state::TrainState;
 use train::step::StepError;
 
 struct Setup {
-    root: PathBuf,
+    _root: TempDir,
     cfg: TrainConfig,
     stats: DatasetStats,
     scans: Vec<kitti::ScanRef>,
 }
 
-impl Drop for Setup {
-    fn drop(&mut self) {
-        if !std::thread::panicking() {
-            let _ = std::fs::remove_dir_all(&self.root);
-        }
-    }
-}
-
 fn setup(name: &str) -> Setup {
-    let root = std::env::temp_dir().join(format!("panoster-batch-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&root);
+    let root = TempDir::new(&format!("batch-{name}")).unwrap();
     let synth = sim::SynthConfig {
         seed: 5,
         sequences: vec![sim::SequenceSpec { sequence: 0, scans: 3 }],
@@ -48,7 +39,7 @@ fn setup(name: &str) -> Setup {
     cfg.data.max_points = 3000;
     let (scans, _) = labeled_scans(&root, "00").unwrap();
     let stats = kpconv_stats(&root, &scans, &cfg, false).unwrap();
-    Setup { root, cfg, stats, scans }
+    Setup { _root: root, cfg, stats, scans }
 }
 
 impl Setup {

@@ -8,8 +8,7 @@ use train::kpconv::stats::kpconv_stats;
 
 #[test]
 fn recalibrated_statistics_reproduce_batch_statistics() {
-    let root = std::env::temp_dir().join(format!("panoster-bn-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&root);
+    let root = kitti::TempDir::new("bn").unwrap();
     let synth = sim::SynthConfig {
         seed: 3,
         sequences: vec![sim::SequenceSpec { sequence: 0, scans: 1 }],

@@ -9,10 +9,8 @@ use train::config::TrainConfig;
 use train::data::{labeled_scans, stats, Loader};
 use train::kpconv::{eval_sample, train_sample};
 
-fn temp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("panoster-data-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+fn temp(name: &str) -> kitti::TempDir {
+    kitti::TempDir::new(&format!("data-{name}")).unwrap()
 }
 
 fn small_config() -> TrainConfig {
@@ -73,11 +71,9 @@ fn loader_yields_the_direct_samples_whatever_the_threads() {
 }
 
 #[test]
+#[ignore = "needs PANOSTER_SAMPLE_DATA (the real sample scans; .ci/run sets it)"]
 fn real_sample_scans() {
-    let Ok(root) = std::env::var("PANOSTER_SAMPLE_DATA") else {
-        eprintln!("PANOSTER_SAMPLE_DATA is not set: the real-scan loader test was not run");
-        return;
-    };
+    let root = std::env::var("PANOSTER_SAMPLE_DATA").expect("set PANOSTER_SAMPLE_DATA to the real sample scans");
     let root = PathBuf::from(root);
     let cfg = TrainConfig::preset("paper").unwrap();
     let (scans, skipped) = labeled_scans(&root, "00").unwrap();

@@ -3,10 +3,10 @@
 //! because each convolution draws its own rotation and noise).
 
 use super::geometry::{Geometry, Support};
-use crate::config::PanosterConfig;
+use super::init::BlockInit;
 use crate::nn::init::kaiming_uniform;
 use crate::nn::Context;
-use crate::params::{ParamId, ParamStore, Role};
+use crate::params::{ParamId, Role};
 use autograd::{Error, Float, Result, Tensor, Var};
 use rand::Rng;
 
@@ -32,17 +32,14 @@ impl KpConvLayer {
     /// Adds the convolution under `prefix`: weights `U(+-1/sqrt(Cin Cout))` (PyTorch's fan-in of a 3-D
     /// tensor, as in KPConv), kernel points from the unit disposition `unit` with this conv's own noise,
     /// scale and rotation about z.
-    #[allow(clippy::too_many_arguments)]
-    pub fn new<T: Float>(
-        store: &mut ParamStore<T>,
-        rng: &mut impl Rng,
+    pub fn new<T: Float, R: Rng>(
+        init: &mut BlockInit<'_, T, R>,
         prefix: &str,
-        cfg: &PanosterConfig,
-        unit: &[[f64; 3]],
         layer: usize,
         cin: usize,
         cout: usize,
     ) -> Result<Self> {
+        let BlockInit { store, rng, cfg, unit } = init;
         let k = unit.len();
         let w = kaiming_uniform(&[k, cin, cout], cin * cout, rng);
         let weights = store.add(format!("{prefix}.weights"), w, Role::Trainable)?;

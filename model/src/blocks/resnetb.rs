@@ -7,11 +7,11 @@
 //! max-pools the block input over the same lists for the shortcut.
 
 use super::geometry::{Geometry, Support};
+use super::init::BlockInit;
 use super::kpconv_layer::KpConvLayer;
 use super::unary::Unary;
-use crate::config::PanosterConfig;
+use crate::config::{BlockKind, BlockSpec};
 use crate::nn::{add_leaky_relu, BatchNorm, Context, LEAKY_SLOPE};
-use crate::params::ParamStore;
 use autograd::{Float, Result, Var};
 use rand::Rng;
 
@@ -33,29 +33,20 @@ pub struct ResnetB {
 }
 
 impl ResnetB {
-    /// Adds the block under `prefix`, on input layer `layer`.
-    #[allow(clippy::too_many_arguments)]
-    pub fn new<T: Float>(
-        store: &mut ParamStore<T>,
-        rng: &mut impl Rng,
-        prefix: &str,
-        cfg: &PanosterConfig,
-        unit: &[[f64; 3]],
-        layer: usize,
-        in_dim: usize,
-        out_dim: usize,
-        strided: bool,
-    ) -> Result<Self> {
+    /// Adds the block of `spec` (a `resnetb` or `resnetb_strided`) under `prefix`.
+    pub fn new<T: Float, R: Rng>(init: &mut BlockInit<'_, T, R>, prefix: &str, spec: &BlockSpec) -> Result<Self> {
+        let (in_dim, out_dim) = (spec.in_dim, spec.out_dim);
         let mid = out_dim / 4;
         let unary1 = (in_dim != mid)
-            .then(|| Unary::new(store, rng, &format!("{prefix}.unary1"), in_dim, mid, true))
+            .then(|| Unary::new(init.store, init.rng, &format!("{prefix}.unary1"), in_dim, mid, true))
             .transpose()?;
-        let conv = KpConvLayer::new(store, rng, &format!("{prefix}.kpconv"), cfg, unit, layer, mid, mid)?;
-        let conv_bn = BatchNorm::new(store, &format!("{prefix}.kpconv.bn"), mid)?;
-        let unary2 = Unary::new(store, rng, &format!("{prefix}.unary2"), mid, out_dim, false)?;
+        let conv = KpConvLayer::new(init, &format!("{prefix}.kpconv"), spec.layer, mid, mid)?;
+        let conv_bn = BatchNorm::new(init.store, &format!("{prefix}.kpconv.bn"), mid)?;
+        let unary2 = Unary::new(init.store, init.rng, &format!("{prefix}.unary2"), mid, out_dim, false)?;
         let shortcut = (in_dim != out_dim)
-            .then(|| Unary::new(store, rng, &format!("{prefix}.shortcut"), in_dim, out_dim, false))
+            .then(|| Unary::new(init.store, init.rng, &format!("{prefix}.shortcut"), in_dim, out_dim, false))
             .transpose()?;
+        let strided = spec.kind == BlockKind::ResnetBStrided;
         Ok(ResnetB { unary1, conv, conv_bn, unary2, shortcut, strided })
     }
 

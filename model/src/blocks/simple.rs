@@ -2,10 +2,10 @@
 //! halved width, as in KPConv).
 
 use super::geometry::{Geometry, Support};
+use super::init::BlockInit;
 use super::kpconv_layer::KpConvLayer;
-use crate::config::PanosterConfig;
+use crate::config::BlockSpec;
 use crate::nn::{BatchNorm, Context, LEAKY_SLOPE};
-use crate::params::ParamStore;
 use autograd::{Float, Result, Var};
 use rand::Rng;
 
@@ -19,20 +19,11 @@ pub struct Simple {
 }
 
 impl Simple {
-    /// Adds the block under `prefix`.
-    #[allow(clippy::too_many_arguments)]
-    pub fn new<T: Float>(
-        store: &mut ParamStore<T>,
-        rng: &mut impl Rng,
-        prefix: &str,
-        cfg: &PanosterConfig,
-        unit: &[[f64; 3]],
-        layer: usize,
-        in_dim: usize,
-        out_dim: usize,
-    ) -> Result<Self> {
-        let conv = KpConvLayer::new(store, rng, &format!("{prefix}.kpconv"), cfg, unit, layer, in_dim, out_dim / 2)?;
-        Ok(Simple { conv, bn: BatchNorm::new(store, &format!("{prefix}.bn"), out_dim / 2)? })
+    /// Adds the block of `spec` under `prefix`.
+    pub fn new<T: Float, R: Rng>(init: &mut BlockInit<'_, T, R>, prefix: &str, spec: &BlockSpec) -> Result<Self> {
+        let out = spec.out_dim / 2;
+        let conv = KpConvLayer::new(init, &format!("{prefix}.kpconv"), spec.layer, spec.in_dim, out)?;
+        Ok(Simple { conv, bn: BatchNorm::new(init.store, &format!("{prefix}.bn"), out)? })
     }
 
     /// `x [N_l, in] -> [N_l, out/2]`.

@@ -1,7 +1,7 @@
 //! The shared encoder: the block plan of [`PanosterConfig::encoder_plan`], saving the input of every
 //! strided block as the skip of its layer.
 
-use crate::blocks::{Geometry, ResnetB, Simple};
+use crate::blocks::{BlockInit, Geometry, ResnetB, Simple};
 use crate::config::{BlockKind, PanosterConfig};
 use crate::nn::Context;
 use crate::params::ParamStore;
@@ -40,6 +40,7 @@ impl Encoder {
         cfg: &PanosterConfig,
         unit: &[[f64; 3]],
     ) -> Result<Self> {
+        let mut init = BlockInit { store, rng, cfg, unit };
         let blocks = cfg
             .encoder_plan()
             .iter()
@@ -47,20 +48,8 @@ impl Encoder {
             .map(|(i, b)| {
                 let p = format!("encoder.{i}");
                 Ok(match b.kind {
-                    BlockKind::Simple => {
-                        EncoderBlock::Simple(Simple::new(store, rng, &p, cfg, unit, b.layer, b.in_dim, b.out_dim)?)
-                    }
-                    kind => EncoderBlock::ResnetB(Box::new(ResnetB::new(
-                        store,
-                        rng,
-                        &p,
-                        cfg,
-                        unit,
-                        b.layer,
-                        b.in_dim,
-                        b.out_dim,
-                        kind == BlockKind::ResnetBStrided,
-                    )?)),
+                    BlockKind::Simple => EncoderBlock::Simple(Simple::new(&mut init, &p, b)?),
+                    _ => EncoderBlock::ResnetB(Box::new(ResnetB::new(&mut init, &p, b)?)),
                 })
             })
             .collect::<Result<_>>()?;

@@ -82,8 +82,8 @@ pub type RebuildInput<T> = Box<dyn Fn() -> Tensor<T>>;
 
 /// [`linear`] whose backward, given `rebuild`, calls it for the input instead of keeping it alive from the
 /// forward to the backward: for an input that is cheap to make again from tensors the tape keeps anyway (the
-/// decoder's `[upsampled, skip]` concat), so it is not held for the whole step (issue 14, the memory
-/// half). `rebuild` must return exactly `x`'s value: the gradients are then the same bits as [`linear`]'s.
+/// decoder's `[upsampled, skip]` concat), so it is not held for the whole step and the step's peak memory
+/// is lower. `rebuild` must return exactly `x`'s value: the gradients are then the same bits as [`linear`]'s.
 /// Without it, this is [`linear`].
 pub fn linear_rebuilding_input<T: Float>(
     x: &Var<T>,

@@ -54,10 +54,8 @@ mod tests {
     use super::*;
     use kitti::{sequence_dir, write_labels, write_scan, Scan};
 
-    fn dir(name: &str) -> std::path::PathBuf {
-        let d = std::env::temp_dir().join(format!("panoster-source-{}-{name}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&d);
-        d
+    fn dir(name: &str) -> kitti::TempDir {
+        kitti::TempDir::new(&format!("source-{name}")).unwrap()
     }
 
     fn scan(n: usize) -> Scan {
