@@ -4,34 +4,28 @@
 /// Why a subcommand failed.
 #[derive(Debug, thiserror::Error)]
 pub enum CliError {
-    /// Training, inference, the data pipeline or the simulator failed.
+    /// A device could not be chosen (`--device`): the autograd crate's error.
     #[error(transparent)]
-    Train(#[from] train::TrainError),
-    /// A training step failed (a non-finite loss keeps its kind).
-    #[error(transparent)]
-    Step(#[from] train::step::StepError),
-    /// Scoring, post-processing or SemanticKITTI files failed.
-    #[error(transparent)]
-    Eval(#[from] eval::EvalError),
-    /// A SemanticKITTI value without meaning (a split name, a training id) or file.
-    #[error(transparent)]
-    Kitti(#[from] kitti::KittiError),
-    /// The simulator failed.
-    #[error(transparent)]
-    Sim(#[from] sim::SimError),
-    /// A picture could not be drawn or written.
-    #[error(transparent)]
-    Render(#[from] crate::render::error::RenderError),
+    Autograd(#[from] autograd::Error),
     /// A SemanticKITTI scan, label or prediction file could not be read or written.
     #[error(transparent)]
     KittiFile(#[from] kitti::FileError),
-    /// A tape op or layer refused its inputs.
+    /// A SemanticKITTI value without meaning (a split name, a training id).
     #[error(transparent)]
-    Autograd(#[from] autograd::Error),
-    /// A point-cloud op refused its input.
+    Kitti(#[from] kitti::KittiError),
+    /// Scoring or post-processing failed.
     #[error(transparent)]
-    Ops(#[from] ops::OpsError),
-    /// A benchmark could not be built or run.
+    Eval(#[from] eval::EvalError),
+    /// The simulator failed (`panoster synth`).
+    #[error(transparent)]
+    Sim(#[from] sim::SimError),
+    /// Training, inference or the data pipeline failed.
+    #[error(transparent)]
+    Train(#[from] train::TrainError),
+    /// A picture could not be drawn or written (`panoster view`).
+    #[error(transparent)]
+    Render(#[from] crate::render::error::RenderError),
+    /// A benchmark could not be built or run (`panoster bench`).
     #[error(transparent)]
     Bench(#[from] bench::BenchError),
     /// An option value or combination the subcommand refuses; the message names the option.

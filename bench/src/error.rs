@@ -5,12 +5,6 @@ use std::path::PathBuf;
 /// What went wrong while building or running a benchmark.
 #[derive(Debug, thiserror::Error)]
 pub enum BenchError {
-    /// A point-cloud op failed while building a case.
-    #[error(transparent)]
-    Ops(#[from] ops::OpsError),
-    /// An autograd op failed while running a case.
-    #[error(transparent)]
-    Autograd(#[from] autograd::Error),
     /// A scan file could not be read.
     #[error(transparent)]
     Scan(#[from] kitti::FileError),
@@ -20,6 +14,12 @@ pub enum BenchError {
     /// A training step, a sample or a preset failed.
     #[error(transparent)]
     Train(#[from] train::TrainError),
+    /// A point-cloud op failed while building or running a case.
+    #[error(transparent)]
+    Ops(#[from] ops::OpsError),
+    /// An autograd op failed while running a case.
+    #[error(transparent)]
+    Autograd(#[from] autograd::Error),
     /// A training step failed (a non-finite loss keeps its kind).
     #[error(transparent)]
     Step(#[from] train::step::StepError),
@@ -27,16 +27,8 @@ pub enum BenchError {
     #[error(transparent)]
     Eval(#[from] eval::EvalError),
     /// A benchmark's files could not be written.
-    #[error("{}: {what}: {source}", path.display())]
-    Io {
-        /// The file or folder.
-        path: PathBuf,
-        /// What was being done.
-        what: &'static str,
-        /// The cause.
-        #[source]
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Io(#[from] kitti::IoError),
     /// The results could not be written as JSON.
     #[error("{what}: {source}")]
     Json {
@@ -90,7 +82,7 @@ pub enum BenchError {
 impl BenchError {
     /// An I/O failure on `path` while doing `what`.
     pub fn io(path: impl Into<PathBuf>, what: &'static str, source: std::io::Error) -> Self {
-        BenchError::Io { path: path.into(), what, source }
+        BenchError::Io(kitti::IoError::new(path, what, source))
     }
 
     /// This error (or another crate's) as the cause of a failure of `context`.

@@ -40,20 +40,9 @@ fn reads_the_real_sample_scans() {
         }
         let present: Vec<&str> = (1..20).filter(|&c| hist[c] > 0).map(|c| CLASS_NAMES[c]).collect();
         eprintln!("{}: {present:?} {hist:?}", s.labels.display());
-        let want = [
-            "car",
-            "motorcyclist",
-            "road",
-            "parking",
-            "sidewalk",
-            "building",
-            "fence",
-            "vegetation",
-            "trunk",
-            "terrain",
-            "pole",
-            "traffic-sign",
-        ];
+        // car, motorcyclist, road, parking, sidewalk, building, fence, vegetation, trunk, terrain, pole,
+        // traffic-sign.
+        let want: Vec<&str> = [1, 8, 9, 10, 11, 13, 14, 15, 16, 17, 18, 19].map(|c| CLASS_NAMES[c]).to_vec();
         assert_eq!(present, want, "{}", s.labels.display());
         // Scored against itself, every present class is perfect and every absent one is 0.
         let mut e = eval::panoptic::PanopticEval::new(50);

@@ -2,6 +2,28 @@
 //! SemanticKITTI meaning (a split name, a training id).
 
 use crate::files::FileError;
+use std::path::PathBuf;
+
+/// A file or folder that could not be read, written, created or removed: the path, what was being done and
+/// the system's error (the one I/O error of the crates that write files: kitti, sim, train, bench).
+#[derive(Debug, thiserror::Error)]
+#[error("{}: {what}: {source}", path.display())]
+pub struct IoError {
+    /// The file or folder.
+    pub path: PathBuf,
+    /// What was being done (`cannot read`).
+    pub what: &'static str,
+    /// The cause.
+    #[source]
+    pub source: std::io::Error,
+}
+
+impl IoError {
+    /// The failure of `what` on `path`.
+    pub fn new(path: impl Into<PathBuf>, what: &'static str, source: std::io::Error) -> Self {
+        IoError { path: path.into(), what, source }
+    }
+}
 
 /// Why a kitti function failed.
 #[derive(Debug, thiserror::Error)]

@@ -10,7 +10,7 @@ mod lut;
 mod predictions;
 pub mod scratch;
 
-pub use error::KittiError;
+pub use error::{IoError, KittiError};
 pub use files::*;
 pub use labels::*;
 pub use layout::*;

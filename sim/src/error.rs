@@ -10,16 +10,8 @@ pub enum SimError {
     #[error(transparent)]
     File(#[from] kitti::FileError),
     /// A folder or file could not be read, written or removed.
-    #[error("{}: {what}: {source}", path.display())]
-    Io {
-        /// The file or folder.
-        path: PathBuf,
-        /// What was being done (`cannot remove`).
-        what: &'static str,
-        /// The cause.
-        #[source]
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Io(#[from] kitti::IoError),
     /// A folder or file that is not what the simulator expects (scans it did not make, no scans at all).
     #[error("{}: {what}", path.display())]
     Dataset {
@@ -53,7 +45,7 @@ pub enum SimError {
 impl SimError {
     /// An I/O failure on `path` while doing `what`.
     pub fn io(path: impl Into<PathBuf>, what: &'static str, source: std::io::Error) -> Self {
-        SimError::Io { path: path.into(), what, source }
+        SimError::Io(kitti::IoError::new(path, what, source))
     }
 
     /// A folder or file that is not what the simulator expects.

@@ -27,16 +27,8 @@ pub enum TrainError {
     #[error(transparent)]
     KittiFile(#[from] kitti::FileError),
     /// A file or folder could not be read, written or created.
-    #[error("{}: {what}: {source}", path.display())]
-    Io {
-        /// The file or folder.
-        path: PathBuf,
-        /// What was being done (`cannot read`).
-        what: &'static str,
-        /// The cause.
-        #[source]
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Io(#[from] kitti::IoError),
     /// A TOML file (a config) could not be parsed.
     #[error("{}: not a valid config: {source}", path.display())]
     Toml {
@@ -152,7 +144,7 @@ pub enum TrainError {
 impl TrainError {
     /// An I/O failure on `path` while doing `what`.
     pub fn io(path: impl Into<PathBuf>, what: &'static str, source: std::io::Error) -> Self {
-        TrainError::Io { path: path.into(), what, source }
+        TrainError::Io(kitti::IoError::new(path, what, source))
     }
 
     /// The config text of `path` did not parse (or did not fit the config's types).

@@ -4,7 +4,7 @@
 use super::decoder::Decoder;
 use super::encoder::Encoder;
 use super::head::Head;
-use super::store::{Network, INSTANCE_DECODER, INSTANCE_HEAD};
+use super::store::{INSTANCE_DECODER, INSTANCE_HEAD};
 use crate::blocks::Geometry;
 use crate::config::{InstanceCoordinates, PanosterConfig};
 use crate::nn::context::BufferUpdates;
@@ -175,15 +175,7 @@ impl<T: Float> PanosterK<T> {
     }
 }
 
-impl<T: Float> Network<T> for PanosterK<T> {
-    fn params(&self) -> &ParamStore<T> {
-        &self.store
-    }
-
-    fn params_mut(&mut self) -> &mut ParamStore<T> {
-        &mut self.store
-    }
-}
+crate::network::store::network_over_store!(PanosterK);
 
 #[cfg(test)]
 mod tests {

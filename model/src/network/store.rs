@@ -18,6 +18,22 @@ pub fn in_instance_branch(name: &str) -> bool {
     first == INSTANCE_DECODER || first == INSTANCE_HEAD
 }
 
+/// `Network` for a network type `$net<T>` whose [`ParamStore`] is its field `store`.
+macro_rules! network_over_store {
+    ($net:ident) => {
+        impl<T: autograd::Float> $crate::network::Network<T> for $net<T> {
+            fn params(&self) -> &$crate::params::ParamStore<T> {
+                &self.store
+            }
+
+            fn params_mut(&mut self) -> &mut $crate::params::ParamStore<T> {
+                &mut self.store
+            }
+        }
+    };
+}
+pub(crate) use network_over_store;
+
 /// A network whose parameters and buffers live in one [`ParamStore`] (PanosterK, PanosterS).
 pub trait Network<T: Float> {
     /// The parameters and buffers.

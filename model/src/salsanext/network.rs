@@ -6,7 +6,7 @@ use super::blocks::{ResBlock, ResContextBlock, UpBlock};
 use super::config::SalsaNextConfig;
 use super::layers::{Conv, Dropout};
 use crate::network::Outputs;
-use crate::network::{Network, INSTANCE_DECODER, INSTANCE_HEAD};
+use crate::network::{INSTANCE_DECODER, INSTANCE_HEAD};
 use crate::nn::context::BufferUpdates;
 use crate::nn::{Context, Mode};
 use crate::params::{Bound, ParamStore};
@@ -192,19 +192,12 @@ impl<T: Float> PanosterS<T> {
     }
 }
 
-impl<T: Float> Network<T> for PanosterS<T> {
-    fn params(&self) -> &ParamStore<T> {
-        &self.store
-    }
-
-    fn params_mut(&mut self) -> &mut ParamStore<T> {
-        &mut self.store
-    }
-}
+crate::network::store::network_over_store!(PanosterS);
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::network::Network;
     use autograd::gradcheck::uniform;
 
     #[test]
