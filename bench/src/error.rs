@@ -29,11 +29,11 @@ pub enum BenchError {
     /// A benchmark's files could not be written.
     #[error(transparent)]
     Io(#[from] kitti::IoError),
-    /// The results could not be written as JSON.
-    #[error("{what}: {source}")]
-    Json {
-        /// What was being written.
-        what: String,
+    /// The results could not be written as JSON to the file (`--json`).
+    #[error("{}: cannot write the results as JSON: {source}", path.display())]
+    Results {
+        /// The file.
+        path: PathBuf,
         /// The cause.
         #[source]
         source: serde_json::Error,

@@ -251,7 +251,7 @@ pub fn run(opts: &BenchOptions, pool: &rayon::ThreadPool) -> Result<Vec<Measurem
             })
             .collect();
         let text = serde_json::to_string_pretty(&Value::Array(rows))
-            .map_err(|source| BenchError::Json { what: format!("{}: cannot write", path.display()), source })?;
+            .map_err(|source| BenchError::Results { path: path.clone(), source })?;
         kitti::write_atomic(path, text.as_bytes())?;
         println!("wrote {}", path.display());
     }
