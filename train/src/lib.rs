@@ -1,10 +1,12 @@
-//! train: the data pipeline, training, inference and checkpoints.
+//! train: training and inference of PanosterK and PanosterS.
 //!
-//! - [`run::run`] is `panoster train`: run folder, data, statistics, the loop, validation, checkpoints.
+//! - [`run::run`] is `panoster train`: the run folder, the loop, the console ([`run`]'s three parts).
 //! - [`infer::run`] is `panoster infer`: whole-scan predictions in the official layout.
-//! - [`data`]: the input pipeline; [`step`]: one training step; [`batch`]: a step over several scans;
-//!   [`distributed`]: data parallelism across ranks; [`state`]: checkpointed training state;
-//!   [`network`]: what the loop needs of an architecture (PanosterK here, PanosterS in [`range`]).
+//! - [`network`]: what the loop needs of a network, and the one place `model.arch` picks one; each
+//!   network's side in its folder, [`kpconv`] (PanosterK) and [`range`] (PanosterS).
+//! - [`data`]: the pipeline both share; [`config`]: the config and the embedded presets; [`step`]: one
+//!   training step; [`batch`]: a step over several scans; [`distributed`]: data parallelism across ranks;
+//!   [`state`]: checkpointed training state.
 
 pub mod batch;
 pub mod bn_recalibration;
