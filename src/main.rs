@@ -21,7 +21,7 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Train PanosterK (on the built-in synthetic data when no --data is given).
+    /// Train PanosterK or PanosterS (on the built-in synthetic data when no --data is given).
     Train(cmd::train::TrainArgs),
     /// Predict panoptic labels for whole scans and write them in the official layout.
     Infer(cmd::infer::InferArgs),
@@ -50,6 +50,11 @@ fn read_switches() {
 fn main() -> ExitCode {
     read_switches();
     let cli = Cli::parse();
+    // A refused PANOSTER_CPU (a level this CPU lacks, or no level at all) stops here, before any work.
+    if let Err(e) = autograd::linalg::init_kernel_level() {
+        eprintln!("error: {e}");
+        return ExitCode::FAILURE;
+    }
     let result = match cli.command {
         Command::Train(a) => cmd::train::run(a),
         Command::Infer(a) => cmd::infer::run(a),

@@ -241,20 +241,10 @@ impl CublasFloat for f64 {
 }
 
 /// Row-major `C = alpha op(A) op(B) (+ C)` on the GPU (copies in, cuBLAS, copies out). On an error C is
-/// unchanged when `accumulate` (and undefined otherwise), so the caller can rerun the product on the CPU.
-#[allow(clippy::too_many_arguments)]
-pub fn gemm<T: CublasFloat>(
-    m: usize,
-    n: usize,
-    k: usize,
-    a: &[T],
-    ta: bool,
-    b: &[T],
-    tb: bool,
-    c: &mut [T],
-    alpha: T,
-    accumulate: bool,
-) -> Result<(), DeviceError> {
+/// unchanged when accumulating (and undefined otherwise), so the caller can rerun the product on the CPU.
+pub fn gemm<T: CublasFloat>(g: crate::linalg::Gemm<'_, T>, c: &mut [T]) -> Result<(), DeviceError> {
+    let crate::linalg::Gemm { m, n, k, alpha, accumulate, .. } = g;
+    let (a, ta, b, tb) = (g.a.data, g.a.transposed, g.b.data, g.b.transposed);
     let Some(Ok(state)) = STATE.get() else { return Err(DeviceError::NotInitialised) };
     let mut st = state.lock().map_err(|_| DeviceError::Poisoned)?;
     let (da, db, dc) = (

@@ -52,42 +52,12 @@ pub trait Float:
     fn is_finite(self) -> bool;
     /// `self * a + b` with one rounding where the hardware has FMA.
     fn mul_add(self, a: Self, b: Self) -> Self;
-    /// Dense GEMM `C = alpha op(A) op(B) (+ C when accumulate)` on row-major slices, via faer.
-    ///
-    /// `op(A)` is `[m, k]`, `op(B)` is `[k, n]`, `C` is `[m, n]`; `ta`/`tb` mean the stored matrix is the
-    /// transpose (`A` stored as `[k, m]`, `B` as `[n, k]`). `parallel` selects faer's rayon path.
-    #[allow(clippy::too_many_arguments)]
-    fn gemm(
-        m: usize,
-        n: usize,
-        k: usize,
-        a: &[Self],
-        ta: bool,
-        b: &[Self],
-        tb: bool,
-        c: &mut [Self],
-        alpha: Self,
-        accumulate: bool,
-        parallel: bool,
-    );
-    /// `C += alpha A^T B` for row-major `A [k, m]`, `B [k, n]`, `C [m, n]` on the calling thread (the
-    /// split-K pieces of weight gradients): our own kernel for f32, faer for f64.
-    fn seq_gemm_atb(m: usize, n: usize, k: usize, a: &[Self], b: &[Self], alpha: Self, c: &mut [Self]);
-    /// The same product through cuBLAS on the GPU (builds with the `cuda` feature only).
+    /// The GEMM `g` into `c` through faer (f64 products, and the f32 reference of the benchmarks);
+    /// `parallel` selects faer's rayon path.
+    fn faer_gemm(g: crate::linalg::Gemm<'_, Self>, c: &mut [Self], parallel: bool);
+    /// The GEMM `g` into `c` through cuBLAS on the GPU (builds with the `cuda` feature only).
     #[cfg(feature = "cuda")]
-    #[allow(clippy::too_many_arguments)]
-    fn cuda_gemm(
-        m: usize,
-        n: usize,
-        k: usize,
-        a: &[Self],
-        ta: bool,
-        b: &[Self],
-        tb: bool,
-        c: &mut [Self],
-        alpha: Self,
-        accumulate: bool,
-    ) -> crate::Result<()>;
+    fn cuda_gemm(g: crate::linalg::Gemm<'_, Self>, c: &mut [Self]) -> crate::Result<()>;
 }
 
 macro_rules! impl_float {
@@ -146,59 +116,15 @@ macro_rules! impl_float {
                 // depend on which one a build picks.
                 self * a + b
             }
-            fn gemm(
-                m: usize,
-                n: usize,
-                k: usize,
-                a: &[Self],
-                ta: bool,
-                b: &[Self],
-                tb: bool,
-                c: &mut [Self],
-                alpha: Self,
-                accumulate: bool,
-                parallel: bool,
-            ) {
-                crate::linalg::faer_gemm::<$t>(m, n, k, a, ta, b, tb, c, alpha, accumulate, parallel)
-            }
-            fn seq_gemm_atb(m: usize, n: usize, k: usize, a: &[Self], b: &[Self], alpha: Self, c: &mut [Self]) {
-                seq_gemm_atb_impl(m, n, k, a, b, alpha, c)
+            fn faer_gemm(g: crate::linalg::Gemm<'_, Self>, c: &mut [Self], parallel: bool) {
+                crate::linalg::faer_gemm::<$t>(g, c, parallel)
             }
             #[cfg(feature = "cuda")]
-            fn cuda_gemm(
-                m: usize,
-                n: usize,
-                k: usize,
-                a: &[Self],
-                ta: bool,
-                b: &[Self],
-                tb: bool,
-                c: &mut [Self],
-                alpha: Self,
-                accumulate: bool,
-            ) -> crate::Result<()> {
-                Ok(crate::cuda::gemm::<$t>(m, n, k, a, ta, b, tb, c, alpha, accumulate)?)
+            fn cuda_gemm(g: crate::linalg::Gemm<'_, Self>, c: &mut [Self]) -> crate::Result<()> {
+                Ok(crate::cuda::gemm::<$t>(g, c)?)
             }
         }
     };
-}
-
-fn seq_gemm_atb_impl<T: Float>(m: usize, n: usize, k: usize, a: &[T], b: &[T], alpha: T, c: &mut [T]) {
-    // Reinterpret as f32 only when T is f32 (checked by type id): f32 has our own kernel.
-    if std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>() {
-        // SAFETY: T is f32 (same type, same layout).
-        let (a, b, c, alpha) = unsafe {
-            (
-                std::slice::from_raw_parts(a.as_ptr() as *const f32, a.len()),
-                std::slice::from_raw_parts(b.as_ptr() as *const f32, b.len()),
-                std::slice::from_raw_parts_mut(c.as_mut_ptr() as *mut f32, c.len()),
-                alpha.to_f64() as f32,
-            )
-        };
-        crate::linalg::atb_f32(m, n, k, a, b, alpha, c);
-    } else {
-        T::gemm(m, n, k, a, true, b, false, c, alpha, true, false);
-    }
 }
 
 impl_float!(f32, "f32");

@@ -3,6 +3,7 @@
 #![cfg(feature = "cuda")]
 
 use autograd::gradcheck::{check_f32_matches_f64, gradcheck, uniform, Options};
+use autograd::linalg::Operand;
 use autograd::{device, linalg, Device, Tensor, Var};
 use std::sync::Mutex;
 
@@ -38,7 +39,12 @@ fn gpu_gemm_matches_cpu_for_every_transpose() {
         let run = |d: Device| {
             device::set(d).unwrap();
             let mut c = vec![0.25f64; M * N];
-            linalg::gemm(M, N, K, at.data(), ta, bt.data(), tb, &mut c, 1.5, true);
+            linalg::gemm(
+                linalg::Gemm::new([M, N, K], Operand::new(at.data(), ta), Operand::new(bt.data(), tb))
+                    .alpha(1.5)
+                    .accumulate(true),
+                &mut c,
+            );
             c
         };
         let (cpu, gpu) = (run(Device::Cpu), run(Device::Cuda));

@@ -3,7 +3,7 @@
 
 use crate::case::{Case, Output, Param, Prepared, Setup, Size, Work};
 use crate::Result;
-use autograd::linalg::gemm;
+use autograd::linalg::{gemm, Gemm, Operand};
 use autograd::{Tape, Tensor, Var};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -67,7 +67,7 @@ fn gemm_case(op: &'static str, (what, [m, n, k], (x, tx), (y, ty)): GemmShape) -
         ],
         work: Work::Flops(2.0 * (m * n * k) as f64),
         run: Box::new(move || {
-            gemm(m, n, k, x.data(), tx, y.data(), ty, &mut dst, 1.0, false);
+            gemm(Gemm::new([m, n, k], Operand::new(x.data(), tx), Operand::new(y.data(), ty)), &mut dst);
             Ok(Box::new(()) as Output)
         }),
     }

@@ -217,6 +217,17 @@ fn fmt_bytes(b: usize) -> String {
 }
 
 /// Runs `panoster bench`.
+/// The line that names the GEMM kernel level of a run, the levels this CPU runs and how to force one.
+fn kernel_level_line(level: ::autograd::linalg::KernelLevel) -> String {
+    let runs: Vec<&str> = ::autograd::linalg::KernelLevel::supported().iter().map(|l| l.name()).collect();
+    let how = if std::env::var_os(::autograd::linalg::CPU_ENV).is_some() {
+        "forced by"
+    } else {
+        "best of this CPU; force with"
+    };
+    format!("kernel level: {level} ({how} {}; this CPU runs {})", ::autograd::linalg::CPU_ENV, runs.join(", "))
+}
+
 pub fn run(args: BenchArgs) -> Result<()> {
     let entries = registry();
     if args.list {
@@ -239,6 +250,8 @@ pub fn run(args: BenchArgs) -> Result<()> {
     });
     let ctx = Ctx { repeat: args.repeat, warmup: args.warmup, threads: pool.current_num_threads(), data };
     let mut results = Vec::new();
+    let level = ::autograd::linalg::kernel_level();
+    println!("{}", kernel_level_line(level));
     println!(
         "{:<22} {:<44} {:>3} {:>11} {:>9} {:>8} {:>11}",
         "op", "params", "thr", "median s", "GFLOP/s", "GB/s", "peak extra"
@@ -273,6 +286,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
                 .map(|r| {
                     let mut v = r.to_json();
                     v["device"] = json!(device_name);
+                    v["kernel_level"] = json!(level.name());
                     v
                 })
                 .collect(),

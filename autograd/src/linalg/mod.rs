@@ -1,90 +1,161 @@
-//! Dense GEMM on row-major slices through faer, plus our own kernels for the `A^T B` weight-gradient
-//! layout (split-K over [`atb_f32`] for long reductions into small outputs, [`weight_grad_gemm`] for the
-//! deep layers' large outputs), with one explicit parallelism decision and a kernel choice made from the
-//! sizes only.
+//! Dense GEMM on row-major slices. f32 products (training) run through our own blocked kernels
+//! ([`engine`], with AVX-512, AVX2 and portable register tiles picked by [`KernelLevel`]); every level
+//! and thread count gives the same bits, because each element is one fused multiply-add chain over
+//! the reduction in order. f64 products (the gradient checks) run through faer. In builds with the
+//! `cuda` feature, large products can run through cuBLAS instead.
 
-mod atb;
+mod engine;
+mod level;
+mod pack;
 #[cfg(test)]
 mod test_support;
 mod tiles;
-mod weight_grad;
 
-pub use atb::atb_f32;
-pub use weight_grad::weight_grad_gemm;
+pub use engine::SPLIT_K_CHUNK;
+pub use level::{init_kernel_level, kernel_level, KernelLevel, CPU_ENV};
 
 use crate::element::Float;
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
+use std::any::TypeId;
 
 /// Products with fewer multiply-adds than this run sequentially (thread start-up would dominate).
 pub const PARALLEL_GEMM_MIN_FMAS: usize = 1 << 21;
 
-/// Parallelism for a GEMM: faer's rayon path when the product is large *and* the caller is not already
-/// inside a parallel task of ours (parallelism at one level only; see [`crate::parallel::in_task`]),
-/// sequential otherwise.
+/// Parallelism for a GEMM: spread over rayon's threads when the product is large *and* the caller is
+/// not already inside a parallel task of ours (parallelism at one level only; see
+/// [`crate::parallel::in_task`]), sequential otherwise.
 pub fn gemm_par(m: usize, n: usize, k: usize) -> bool {
     m.saturating_mul(n).saturating_mul(k) >= PARALLEL_GEMM_MIN_FMAS && !crate::parallel::is_in_task()
 }
 
-/// Reduction length of one piece of a split-K product.
-const SPLIT_K_CHUNK: usize = 8192;
-
-/// True for products whose reduction dimension dwarfs the output (the weight gradient `A^T dY` of a
-/// layer over 80,000 points): faer can only spread such a product over its few output blocks, so we
-/// split the reduction instead. The decision depends on the sizes only, so the result has the same bits
-/// whatever the thread count (the pieces just run one after the other on one thread).
-fn use_split_k(m: usize, n: usize, k: usize) -> bool {
-    k >= 4 * SPLIT_K_CHUNK && k >= 8 * m.max(n) && m.saturating_mul(n).saturating_mul(k) >= PARALLEL_GEMM_MIN_FMAS
+/// One operand of a product: a row-major matrix, used as stored or transposed.
+#[derive(Clone, Copy, Debug)]
+pub struct Operand<'a, T> {
+    /// The stored matrix, row-major.
+    pub data: &'a [T],
+    /// True when the product uses the transpose of the stored matrix.
+    pub transposed: bool,
 }
 
-/// True for the f32 weight gradients `X^T dY` that [`weight_grad_gemm`] does faster than faer: many
-/// output rows (input channels) and a reduction (points) of a few thousand, too short for the split-K
-/// path: the deep layers and decoder unaries of the paper network (3072 x 1024 x 9803, 1024 x 2048 x
-/// 3624, 1024 x 256 x 9803: typically 1.2x faer's speed, see `docs/step-speed.md`), on CPUs with the
-/// AVX-512 tiles. Decided by the sizes (and the CPU) only, never by the thread count.
-fn use_weight_grad_kernel<T: Float>(m: usize, k: usize, ta: bool, tb: bool) -> bool {
-    std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>()
-        && ta
-        && !tb
-        && m >= 1024
-        && (2048..16384).contains(&k)
-        && tiles::has_fast_f32_tiles()
+impl<'a, T> Operand<'a, T> {
+    /// The matrix as stored.
+    pub fn plain(data: &'a [T]) -> Self {
+        Operand { data, transposed: false }
+    }
+
+    /// The transpose of the stored matrix.
+    pub fn transposed(data: &'a [T]) -> Self {
+        Operand { data, transposed: true }
+    }
+
+    /// The stored matrix, transposed when `transposed`.
+    pub fn new(data: &'a [T], transposed: bool) -> Self {
+        Operand { data, transposed }
+    }
 }
 
-/// `C = alpha op(A) op(B) (+ C)` for row-major `A`, `B`, `C`; see [`Float::gemm`] for the argument meaning.
-///
-/// Panics on slice lengths that do not match the sizes: callers (the ops) check shapes first and report
-/// them as errors.
-#[allow(clippy::too_many_arguments)]
-pub fn gemm<T: Float>(
-    m: usize,
-    n: usize,
-    k: usize,
-    a: &[T],
-    ta: bool,
-    b: &[T],
-    tb: bool,
-    c: &mut [T],
-    alpha: T,
-    accumulate: bool,
-) {
-    #[cfg(feature = "cuda")]
-    if crate::device::current() == crate::device::Device::Cuda
-        && m.saturating_mul(n).saturating_mul(k) >= PARALLEL_GEMM_MIN_FMAS
-        && !crate::parallel::is_in_task()
-    {
-        match T::cuda_gemm(m, n, k, a, ta, b, tb, c, alpha, accumulate) {
-            Ok(()) => return,
-            Err(e) => warn_cuda_fallback(&e),
+/// `C [m, n] = alpha op(A) op(B) (+ C when accumulating)` with `op(A)` `[m, k]` and `op(B)` `[k, n]`: the
+/// sizes and operands of one GEMM. A transposed `A` is stored as `[k, m]`, a transposed `B` as `[n, k]`.
+#[derive(Clone, Copy, Debug)]
+pub struct Gemm<'a, T> {
+    /// Rows of `C`.
+    pub m: usize,
+    /// Columns of `C`.
+    pub n: usize,
+    /// The reduction length.
+    pub k: usize,
+    /// The left operand.
+    pub a: Operand<'a, T>,
+    /// The right operand.
+    pub b: Operand<'a, T>,
+    /// Scale of the product.
+    pub alpha: T,
+    /// Add the product to `C` instead of replacing it.
+    pub accumulate: bool,
+}
+
+impl<'a, T: Float> Gemm<'a, T> {
+    /// `C = op(A) op(B)` for sizes `[m, n, k]`.
+    pub fn new([m, n, k]: [usize; 3], a: Operand<'a, T>, b: Operand<'a, T>) -> Self {
+        Gemm { m, n, k, a, b, alpha: T::ONE, accumulate: false }
+    }
+
+    /// The same product scaled by `alpha`.
+    pub fn alpha(self, alpha: T) -> Self {
+        Gemm { alpha, ..self }
+    }
+
+    /// The same product, added to `C` when `accumulate`.
+    pub fn accumulate(self, accumulate: bool) -> Self {
+        Gemm { accumulate, ..self }
+    }
+
+    /// Runs the product into `c` (`[m, n]`) on the device in force ([`crate::device`]) and, on the
+    /// CPU, at the kernel level in force ([`kernel_level`]).
+    ///
+    /// Panics on slices shorter than the sizes: callers (the ops) check shapes first and report them
+    /// as errors.
+    pub fn run(self, c: &mut [T]) {
+        let parallel = gemm_par(self.m, self.n, self.k);
+        #[cfg(feature = "cuda")]
+        if crate::device::current() == crate::device::Device::Cuda && parallel {
+            match T::cuda_gemm(self, c) {
+                Ok(()) => return,
+                Err(e) => warn_cuda_fallback(&e),
+            }
+        }
+        self.run_cpu(kernel_level(), c, parallel);
+    }
+
+    /// Runs the product on the CPU at `level` (f32; f64 always runs through faer), spread over
+    /// rayon's threads when `parallel`: what [`Gemm::run`] does, with the choices made by the caller
+    /// (the kernel tests and benchmarks).
+    pub fn run_cpu(self, level: KernelLevel, c: &mut [T], parallel: bool) {
+        match (as_f32(self.a.data), as_f32(self.b.data), as_f32_mut(c)) {
+            (Some(a), Some(b), Some(c)) => {
+                let p = engine::Product {
+                    m: self.m,
+                    n: self.n,
+                    k: self.k,
+                    a: Operand { data: a, transposed: self.a.transposed },
+                    b: Operand { data: b, transposed: self.b.transposed },
+                    alpha: self.alpha.to_f64() as f32,
+                    accumulate: self.accumulate,
+                };
+                engine::gemm_f32(level, p, c, parallel);
+                clear_upper_state();
+            }
+            _ => T::faer_gemm(self, c, parallel),
         }
     }
-    if use_weight_grad_kernel::<T>(m, k, ta, tb) {
-        return weight_grad_gemm(m, n, k, a, b, c, alpha, accumulate, gemm_par(m, n, k));
+}
+
+impl<T: Float> Gemm<'_, T> {
+    /// Runs the product through faer whatever the element type: the reference that the benchmarks
+    /// race the f32 kernels against.
+    pub fn run_faer(self, c: &mut [T], parallel: bool) {
+        T::faer_gemm(self, c, parallel)
     }
-    if use_split_k(m, n, k) {
-        return split_k_gemm(m, n, k, a, ta, b, tb, c, alpha, accumulate);
-    }
-    T::gemm(m, n, k, a, ta, b, tb, c, alpha, accumulate, gemm_par(m, n, k))
+}
+
+/// `C = alpha op(A) op(B) (+ C)`: runs `product` into `c` (see [`Gemm::run`]).
+pub fn gemm<T: Float>(product: Gemm<'_, T>, c: &mut [T]) {
+    product.run(c)
+}
+
+/// `s` as f32 when `T` is f32.
+fn as_f32<T: 'static>(s: &[T]) -> Option<&[f32]> {
+    // SAFETY: T is f32 (same type id), so the slice is one of f32.
+    (TypeId::of::<T>() == TypeId::of::<f32>())
+        .then(|| unsafe { std::slice::from_raw_parts(s.as_ptr() as *const f32, s.len()) })
+}
+
+/// `s` as f32 when `T` is f32.
+fn as_f32_mut<T: 'static>(s: &mut [T]) -> Option<&mut [f32]> {
+    // SAFETY: T is f32 (same type id), so the slice is one of f32.
+    (TypeId::of::<T>() == TypeId::of::<f32>())
+        .then(|| unsafe { std::slice::from_raw_parts_mut(s.as_mut_ptr() as *mut f32, s.len()) })
 }
 
 /// GPU GEMMs that failed and were rerun on the CPU in this process.
@@ -105,101 +176,38 @@ fn warn_cuda_fallback(e: &crate::Error) {
     eprintln!("warning: cuBLAS GEMM failed ({e}); ran it on the CPU instead (GPU fallback #{n} in this run)");
 }
 
-/// Split-K GEMM: the reduction is cut into fixed pieces of [`SPLIT_K_CHUNK`] (independent of the thread
-/// count), each piece is a sequential GEMM in a rayon task, and the partial products are added in piece
-/// order, so the result is bit-identical whatever the number of threads.
-#[allow(clippy::too_many_arguments)]
-fn split_k_gemm<T: Float>(
-    m: usize,
-    n: usize,
-    k: usize,
-    a: &[T],
-    ta: bool,
-    b: &[T],
-    tb: bool,
-    c: &mut [T],
-    alpha: T,
-    accumulate: bool,
-) {
-    use rayon::prelude::*;
-    let pieces = k.div_ceil(SPLIT_K_CHUNK);
-    let piece = |p: usize| {
-        let (p0, p1) = (p * SPLIT_K_CHUNK, ((p + 1) * SPLIT_K_CHUNK).min(k));
-        // A piece of op(A) is columns p0..p1 of op(A): contiguous rows of A when A is stored
-        // transposed, a strided block otherwise (packed here; cheap next to the product).
-        let a_piece: std::borrow::Cow<[T]> = if ta {
-            a[p0 * m..p1 * m].into()
-        } else {
-            (0..m).flat_map(|i| a[i * k + p0..i * k + p1].iter().copied()).collect::<Vec<T>>().into()
-        };
-        let b_piece: std::borrow::Cow<[T]> = if tb {
-            (0..n).flat_map(|j| b[j * k + p0..j * k + p1].iter().copied()).collect::<Vec<T>>().into()
-        } else {
-            b[p0 * n..p1 * n].into()
-        };
-        let mut part = vec![T::ZERO; m * n];
-        if ta && !tb {
-            T::seq_gemm_atb(m, n, p1 - p0, &a_piece, &b_piece, alpha, &mut part);
-        } else {
-            T::gemm(m, n, p1 - p0, &a_piece, ta, &b_piece, tb, &mut part, alpha, false, false);
-        }
-        part
-    };
-    let partials: Vec<Vec<T>> = if crate::parallel::is_in_task() {
-        (0..pieces).map(piece).collect()
-    } else {
-        (0..pieces).into_par_iter().map(|p| crate::parallel::in_task(|| piece(p))).collect()
-    };
-    if !accumulate {
-        c.iter_mut().for_each(|v| *v = T::ZERO);
-    }
-    for part in partials {
-        for (o, v) in c.iter_mut().zip(part) {
-            *o += v;
-        }
-    }
-}
-
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn faer_gemm<T>(
-    m: usize,
-    n: usize,
-    k: usize,
-    a: &[T],
-    ta: bool,
-    b: &[T],
-    tb: bool,
-    c: &mut [T],
-    alpha: T,
-    accumulate: bool,
-    parallel: bool,
-) where
+/// The product through faer (f64, and the f32 reference of the benchmarks).
+pub(crate) fn faer_gemm<T>(g: Gemm<'_, T>, c: &mut [T], parallel: bool)
+where
     T: faer::traits::ComplexField + Copy,
 {
-    assert_eq!(a.len(), m * k, "gemm: A has {} elements, expected {m}x{k}", a.len());
-    assert_eq!(b.len(), k * n, "gemm: B has {} elements, expected {k}x{n}", b.len());
+    let (m, n, k) = (g.m, g.n, g.k);
+    assert_eq!(g.a.data.len(), m * k, "gemm: A has {} elements, expected {m}x{k}", g.a.data.len());
+    assert_eq!(g.b.data.len(), k * n, "gemm: B has {} elements, expected {k}x{n}", g.b.data.len());
     assert_eq!(c.len(), m * n, "gemm: C has {} elements, expected {m}x{n}", c.len());
     if m == 0 || n == 0 {
         return;
     }
-    let a_ref =
-        if ta { MatRef::from_row_major_slice(a, k, m).transpose() } else { MatRef::from_row_major_slice(a, m, k) };
-    let b_ref =
-        if tb { MatRef::from_row_major_slice(b, n, k).transpose() } else { MatRef::from_row_major_slice(b, k, n) };
+    let a_ref = if g.a.transposed {
+        MatRef::from_row_major_slice(g.a.data, k, m).transpose()
+    } else {
+        MatRef::from_row_major_slice(g.a.data, m, k)
+    };
+    let b_ref = if g.b.transposed {
+        MatRef::from_row_major_slice(g.b.data, n, k).transpose()
+    } else {
+        MatRef::from_row_major_slice(g.b.data, k, n)
+    };
     let mut c_mut = MatMut::from_row_major_slice_mut(c, m, n);
-    let accum = if accumulate { Accum::Add } else { Accum::Replace };
+    let accum = if g.accumulate { Accum::Add } else { Accum::Replace };
     if k == 0 {
-        if !accumulate {
+        if !g.accumulate {
             c_mut.fill(faer::traits::ComplexField::zero_impl());
         }
         return;
     }
     let par = if parallel { Par::rayon(0) } else { Par::Seq };
-    matmul(c_mut, accum, a_ref, b_ref, alpha, par);
-    // faer's x86 kernels return with the upper halves of the vector registers dirty; until a
-    // `vzeroupper`, every later legacy-SSE instruction on that thread (plain x86-64 Rust code, libm's
-    // `exp`) pays a state-transition penalty, measured at up to 25x on a cross-entropy. Clear it here,
-    // and on the pool's workers when faer ran on them.
+    matmul(c_mut, accum, a_ref, b_ref, g.alpha, par);
     clear_upper_state();
     if parallel {
         rayon::broadcast(|_| clear_upper_state());
@@ -207,6 +215,10 @@ pub(crate) fn faer_gemm<T>(
 }
 
 /// Executes `vzeroupper` on the calling thread when the CPU has AVX (a no-op elsewhere).
+///
+/// Vector kernels return with the upper halves of the vector registers dirty; until a `vzeroupper`,
+/// every later legacy-SSE instruction on that thread (plain x86-64 Rust code, libm's `exp`) pays a
+/// state-transition penalty, measured at up to 25x on a cross-entropy.
 pub fn clear_upper_state() {
     #[cfg(target_arch = "x86_64")]
     {
@@ -226,66 +238,43 @@ pub fn clear_upper_state() {
 mod tests {
     use super::*;
 
-    fn naive(m: usize, n: usize, k: usize, a: &[f64], ta: bool, b: &[f64], tb: bool) -> Vec<f64> {
-        test_support::naive(m, n, k, a, ta, b, tb, None, 1.0)
-    }
-
     #[test]
-    fn f32_weight_gradients_of_deep_layers_go_to_the_weight_grad_kernel() {
-        let (m, n, k) = (1024, 5, 2048 + 3);
-        assert_eq!(use_weight_grad_kernel::<f32>(m, k, true, false), tiles::has_fast_f32_tiles());
-        assert!(!use_weight_grad_kernel::<f64>(m, k, true, false));
-        let a: Vec<f32> = (0..k * m).map(|i| ((i as f32) * 0.618).sin()).collect();
-        let b: Vec<f32> = (0..k * n).map(|i| ((i as f32) * 0.377).cos()).collect();
-        let mut c = vec![0f32; m * n];
-        gemm(m, n, k, &a, true, &b, false, &mut c, 1.0, false);
-        let mut direct = vec![0f32; m * n];
-        weight_grad_gemm(m, n, k, &a, &b, &mut direct, 1.0, false, gemm_par(m, n, k));
-        assert_eq!(c, direct);
-        test_support::assert_close(&c, &test_support::naive(m, n, k, &a, true, &b, false, None, 1.0), 1e-4, "gemm");
-    }
-
-    #[test]
-    fn split_k_matches_naive_and_is_thread_independent() {
-        let (m, n, k) = (8, 8, 4 * SPLIT_K_CHUNK + 77);
-        let a: Vec<f64> = (0..m * k).map(|i| ((i * 37 % 11) as f64) - 5.0).collect();
-        let b: Vec<f64> = (0..k * n).map(|i| ((i * 13 % 7) as f64) - 3.0).collect();
-        for ta in [false, true] {
-            for tb in [false, true] {
-                let want = naive(m, n, k, &a, ta, &b, tb);
-                let run = |threads: usize| {
-                    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-                    pool.install(|| {
-                        assert!(use_split_k(m, n, k));
-                        let mut c = vec![0.5; m * n];
-                        gemm(m, n, k, &a, ta, &b, tb, &mut c, 1.0, true);
-                        c
-                    })
-                };
-                let (one, two) = (run(1), run(2));
-                let plus: Vec<f64> = want.iter().map(|v| v + 0.5).collect();
-                // Integer-valued inputs: every path is exact, so all must agree exactly.
-                assert_eq!(one, plus, "1 thread ta={ta} tb={tb}");
-                assert_eq!(two, plus, "2 threads ta={ta} tb={tb}");
-            }
-        }
-    }
-
-    #[test]
-    fn gemm_matches_naive_for_all_transposes() {
+    fn gemm_matches_naive_for_all_transposes_in_f32_and_f64() {
         let (m, n, k) = (7, 5, 9);
         let a: Vec<f64> = (0..m * k).map(|i| ((i * 37 % 11) as f64) - 5.0).collect();
         let b: Vec<f64> = (0..k * n).map(|i| ((i * 13 % 7) as f64) - 3.0).collect();
+        let (a32, b32): (Vec<f32>, Vec<f32>) =
+            (a.iter().map(|&v| v as f32).collect(), b.iter().map(|&v| v as f32).collect());
         for ta in [false, true] {
             for tb in [false, true] {
-                let want = naive(m, n, k, &a, ta, &b, tb);
+                let want = test_support::naive(m, n, k, &a, ta, &b, tb, None, 1.0);
                 let mut c = vec![1.0; m * n];
-                gemm(m, n, k, &a, ta, &b, tb, &mut c, 1.0, false);
-                assert_eq!(c, want, "ta={ta} tb={tb}");
-                gemm(m, n, k, &a, ta, &b, tb, &mut c, 1.0, true);
+                let g = Gemm::new([m, n, k], Operand::new(&a[..], ta), Operand::new(&b[..], tb));
+                gemm(g, &mut c);
+                assert_eq!(c, want, "f64 ta={ta} tb={tb}");
+                gemm(g.accumulate(true), &mut c);
                 let twice: Vec<f64> = want.iter().map(|v| 2.0 * v).collect();
-                assert_eq!(c, twice, "accumulate ta={ta} tb={tb}");
+                assert_eq!(c, twice, "f64 accumulate ta={ta} tb={tb}");
+                // Integer-valued inputs: the f32 kernels are exact too.
+                let mut c32 = vec![1.0f32; m * n];
+                gemm(Gemm::new([m, n, k], Operand::new(&a32[..], ta), Operand::new(&b32[..], tb)).alpha(2.0), &mut c32);
+                let got: Vec<f64> = c32.iter().map(|&v| v as f64 / 2.0).collect();
+                assert_eq!(got, want, "f32 ta={ta} tb={tb}");
             }
         }
+    }
+
+    #[test]
+    fn the_f32_reference_path_agrees_with_the_kernels() {
+        let (m, n, k) = (130, 70, 300);
+        let a: Vec<f32> = (0..m * k).map(|i| ((i as f32) * 0.618).sin()).collect();
+        let b: Vec<f32> = (0..k * n).map(|i| ((i as f32) * 0.377).cos()).collect();
+        let g = Gemm::new([m, n, k], Operand::plain(&a[..]), Operand::plain(&b[..]));
+        let mut ours = vec![0f32; m * n];
+        g.run_cpu(KernelLevel::best_supported(), &mut ours, false);
+        let mut reference = vec![0f32; m * n];
+        g.run_faer(&mut reference, false);
+        let want: Vec<f64> = reference.iter().map(|&v| v as f64).collect();
+        test_support::assert_close(&ours, &want, 1e-4, "kernels against faer");
     }
 }

@@ -31,11 +31,6 @@ pub fn naive<T: Float>(
     c
 }
 
-/// `len` values in [-1.4, 1.4], multiples of 1/8 (so small integer-like products are exact).
-pub fn values<T: Float>(len: usize, seed: usize) -> Vec<T> {
-    (0..len).map(|i| T::from_f64((((i * 37 + seed * 11) % 23) as f64 - 11.0) / 8.0)).collect()
-}
-
 /// Asserts `got` is within `tol` (relative, absolute below 1) of `want` everywhere.
 pub fn assert_close<T: Float>(got: &[T], want: &[f64], tol: f64, what: &str) {
     assert_eq!(got.len(), want.len(), "{what}: length");

@@ -6,7 +6,7 @@
 
 use crate::element::Float;
 use crate::error::{Error, Result};
-use crate::linalg::gemm;
+use crate::linalg::{gemm, Gemm, Operand};
 use crate::tensor::Tensor;
 use crate::var::{record_with, Var};
 
@@ -30,7 +30,7 @@ pub fn matmul_tensors<T: Float>(a: &Tensor<T>, ta: bool, b: &Tensor<T>, tb: bool
         ));
     }
     let mut c = vec![T::ZERO; m * n];
-    gemm(m, n, k, a.data(), ta, b.data(), tb, &mut c, T::ONE, false);
+    gemm(Gemm::new([m, n, k], Operand::new(a.data(), ta), Operand::new(b.data(), tb)), &mut c);
     Ok(Tensor::from_vec(c, &[m, n]))
 }
 
@@ -56,9 +56,9 @@ impl<T: Float> Var<T> {
                     let b = b.as_ref().unwrap().data();
                     let mut da = vec![T::ZERO; m * k];
                     if ta {
-                        gemm(k, m, n, b, tb, gd, true, &mut da, T::ONE, false);
+                        gemm(Gemm::new([k, m, n], Operand::new(b, tb), Operand::transposed(gd)), &mut da);
                     } else {
-                        gemm(m, k, n, gd, false, b, !tb, &mut da, T::ONE, false);
+                        gemm(Gemm::new([m, k, n], Operand::plain(gd), Operand::new(b, !tb)), &mut da);
                     }
                     Tensor::from_vec(da, &a_shape)
                 });
@@ -66,9 +66,9 @@ impl<T: Float> Var<T> {
                     let a = a.as_ref().unwrap().data();
                     let mut db = vec![T::ZERO; k * n];
                     if tb {
-                        gemm(n, k, m, gd, true, a, ta, &mut db, T::ONE, false);
+                        gemm(Gemm::new([n, k, m], Operand::transposed(gd), Operand::new(a, ta)), &mut db);
                     } else {
-                        gemm(k, n, m, a, !ta, gd, false, &mut db, T::ONE, false);
+                        gemm(Gemm::new([k, n, m], Operand::new(a, !ta), Operand::plain(gd)), &mut db);
                     }
                     Tensor::from_vec(db, &b_shape)
                 });

@@ -6,7 +6,7 @@
 use super::context::Context;
 use super::init::kaiming_uniform;
 use crate::params::{ParamId, ParamStore, Role};
-use autograd::linalg::gemm;
+use autograd::linalg::{gemm, Gemm, Operand};
 use autograd::op_profile::section;
 use autograd::parallel::for_each_row;
 use autograd::parallel::{column_sums_by, STAT_BLOCK_ROWS};
@@ -104,7 +104,7 @@ pub fn linear_rebuilding_input<T: Float>(
         }
     }
     let mut y = vec![T::ZERO; n * o];
-    gemm(n, o, i, x.value().data(), false, w.value().data(), false, &mut y, T::ONE, false);
+    gemm(Gemm::new([n, o, i], Operand::plain(x.value().data()), Operand::plain(w.value().data())), &mut y);
     if let Some(b) = b {
         let bd = b.value().data();
         for_each_row(&mut y, o, |_, row| row.iter_mut().zip(bd).for_each(|(v, &c)| *v += c));
@@ -131,7 +131,14 @@ pub fn linear_rebuilding_input<T: Float>(
             let dx = needs[0].then(|| {
                 section("linear dX", || {
                     let mut d = vec![T::ZERO; n * i];
-                    gemm(n, i, o, gd, false, wv.as_ref().expect("saved").data(), true, &mut d, T::ONE, false);
+                    gemm(
+                        Gemm::new(
+                            [n, i, o],
+                            Operand::plain(gd),
+                            Operand::transposed(wv.as_ref().expect("saved").data()),
+                        ),
+                        &mut d,
+                    );
                     Tensor::new(d, &[n, i]).expect("shape")
                 })
             });
@@ -140,7 +147,7 @@ pub fn linear_rebuilding_input<T: Float>(
                     let xt = xv.as_ref().expect("saved")();
                     assert_eq!(xt.shape(), x_shape.as_slice(), "linear: the rebuilt input differs in shape");
                     let mut d = vec![T::ZERO; i * o];
-                    gemm(i, o, n, xt.data(), true, gd, false, &mut d, T::ONE, false);
+                    gemm(Gemm::new([i, o, n], Operand::transposed(xt.data()), Operand::plain(gd)), &mut d);
                     Tensor::new(d, &[i, o]).expect("shape")
                 })
             });

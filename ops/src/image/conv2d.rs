@@ -9,7 +9,7 @@
 //! the sizes only, so the bits do not depend on the thread count; the tile bounds the im2col buffer.
 
 use crate::error::{OpsError, Result};
-use autograd::linalg::gemm;
+use autograd::linalg::{gemm, Gemm, Operand};
 use autograd::parallel::{column_sums, for_each_row, in_task, worth_parallel};
 use autograd::{is_recording, record, Float, Tensor, Var};
 use rayon::prelude::*;
@@ -147,7 +147,7 @@ fn conv_core<T: Float>(x: &[T], size: Size, win: &Window, weights: &[T], cout: u
             im2col(x, size, win, wo, p0, &mut buf[..np * k]);
             &buf[..np * k]
         };
-        gemm(np, cout, k, a, false, weights, false, out_tile, T::ONE, false);
+        gemm(Gemm::new([np, cout, k], Operand::plain(a), Operand::plain(weights)), out_tile);
     };
     let tiles = pixels.div_ceil(tp);
     if tiles > 1 && worth_parallel(pixels * k.max(cout)) {
@@ -182,7 +182,11 @@ fn weight_grad<T: Float>(x: &[T], size: Size, win: &Window, dy: &[T], cout: usiz
                 im2col(x, size, win, wo, p0, &mut buf[..np * k]);
                 &buf[..np * k]
             };
-            gemm(k, cout, np, a, true, &dy[p0 * cout..p1 * cout], false, &mut acc, T::ONE, true);
+            gemm(
+                Gemm::new([k, cout, np], Operand::transposed(a), Operand::plain(&dy[p0 * cout..p1 * cout]))
+                    .accumulate(true),
+                &mut acc,
+            );
         }
         acc
     };

@@ -5,6 +5,7 @@ use super::forward::AccumulateBlock;
 use super::influence::{axpy, with_simd, Influence, SimdBody};
 use super::{KpConvGeometry, BLOCK, GRAD_W_CHUNK};
 use crate::error::Result;
+use autograd::linalg::{gemm, Gemm, Operand};
 use autograd::parallel::in_task;
 use autograd::parallel::{join, split_min_len as min_len};
 use autograd::Float;
@@ -99,7 +100,7 @@ impl<T: Float> GradW<'_, T> {
             });
             let dy = &self.dy[q0 * cout..(q0 + rows) * cout];
             // out[o, :] += sum_r dy[r, o] a[r, :]
-            autograd::linalg::gemm(cout, kc, rows, dy, true, a, false, out, T::ONE, true);
+            gemm(Gemm::new([cout, kc, rows], Operand::transposed(dy), Operand::plain(a)).accumulate(true), out);
         }
     }
 }
@@ -154,7 +155,7 @@ pub(crate) fn grad_features_unchecked<T: Float>(
                 let rows = dx_blk.len() / cin;
                 let bm = &mut bm[..rows * kco];
                 with_simd(ScatterBlock { g, inf: &inf, grad_out, cout, m0: b * BLOCK, bm: &mut *bm, w });
-                autograd::linalg::gemm(rows, cin, kco, bm, false, &wt, false, dx_blk, T::ONE, false);
+                gemm(Gemm::new([rows, cin, kco], Operand::plain(bm), Operand::plain(&wt)), dx_blk);
             })
         },
     );

@@ -4,6 +4,7 @@
 use super::influence::{axpy, with_simd, Influence, SimdBody};
 use super::{KpConvGeometry, BLOCK};
 use crate::error::Result;
+use autograd::linalg::{gemm, Gemm, Operand};
 use autograd::parallel::in_task;
 use autograd::parallel::split_min_len as min_len;
 use autograd::Float;
@@ -88,7 +89,7 @@ pub(crate) fn forward_unchecked<T: Float>(
                 let rows = out_blk.len() / cout;
                 let a = &mut a[..rows * kc];
                 with_simd(AccumulateBlock { g, inf: &inf, x: features, cin, q0: b * BLOCK, a: &mut *a, w });
-                autograd::linalg::gemm(rows, cout, kc, a, false, weights, false, out_blk, T::ONE, false);
+                gemm(Gemm::new([rows, cout, kc], Operand::plain(a), Operand::plain(weights)), out_blk);
             })
         },
     );

@@ -95,10 +95,15 @@ impl<B: SimdBody> pulp::WithSimd for Dispatch<B> {
     }
 }
 
-/// Runs `body` through pulp's runtime instruction-set dispatch.
+/// Runs `body` through pulp's runtime instruction-set dispatch, or compiled for the baseline when the
+/// portable kernel level is forced (`PANOSTER_CPU=portable`; the bits are the same either way).
 #[inline]
 pub(crate) fn with_simd<B: SimdBody>(body: B) {
-    pulp::Arch::new().dispatch(Dispatch(body))
+    if autograd::linalg::kernel_level() == autograd::linalg::KernelLevel::Portable {
+        body.run()
+    } else {
+        pulp::Arch::new().dispatch(Dispatch(body))
+    }
 }
 
 /// `acc += w * x`, elementwise (the row-accumulation of the fused gathers).
