@@ -231,6 +231,7 @@ fn kernel_level_line(level: ::autograd::linalg::KernelLevel) -> String {
 pub fn run(args: BenchArgs) -> Result<()> {
     let entries = registry();
     if args.list {
+        println!("{}", kernel_level_line(::autograd::linalg::kernel_level()));
         for e in &entries {
             println!("{:<24} (group {})", e.name, e.group);
         }

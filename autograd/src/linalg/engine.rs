@@ -12,10 +12,10 @@
 //! pieces of [`SPLIT_K_CHUNK`], each its own chain from zero, added into `C` in piece order.
 
 use super::pack::{pack_a, pack_b_panel, Dims};
-use super::tiles::{tiles_for, Tiles, KC, MAX_MR, MAX_TILE};
+use super::tiles::{tiles_for, Tiles, KC_IN_PLACE, MAX_MR, MAX_TILE};
 
 /// Values of a packed edge block of `A` read in place: `kc x MR` at the largest.
-const MAX_EDGE_A: usize = KC * MAX_MR;
+const MAX_EDGE_A: usize = KC_IN_PLACE * MAX_MR;
 use super::{KernelLevel, Operand};
 use rayon::prelude::*;
 use std::cell::RefCell;
@@ -100,6 +100,10 @@ fn split_k(tiles: &Tiles, p: Product<'_>, c: &mut [f32], parallel: bool) {
 thread_local! {
     /// Each thread's packed block of `op(A)` (reused: a fresh 150 KB vector per task would be an mmap).
     static A_PACK: RefCell<Vec<f32>> = const { RefCell::new(Vec::new()) };
+    /// Each calling thread's packed block of `op(B)`.
+    static B_PACK: RefCell<Vec<f32>> = const { RefCell::new(Vec::new()) };
+    /// Each thread's edge buffers: an edge tile of `C` and an edge row tile of `A` read in place.
+    static EDGES: RefCell<(Vec<f32>, Vec<f32>)> = const { RefCell::new((Vec::new(), Vec::new())) };
 }
 
 /// A `C` pointer shared by tasks that write disjoint blocks.
@@ -109,6 +113,10 @@ struct SharedC(*mut f32);
 unsafe impl Send for SharedC {}
 unsafe impl Sync for SharedC {}
 
+/// Products with at most this many rows read a row-major `B` in place: each `B` panel then serves a
+/// few row tiles only, and packing it would cost as much as the product (KPConv's 64-query blocks).
+const B_IN_PLACE_MAX_M: usize = 256;
+
 /// `C = alpha op(A)[.., k0..k1] op(B)[k0..k1, ..] (+ C)` over the reduction range `(k0, k1)`.
 fn blocked(tiles: &Tiles, p: Product<'_>, (k0, k1): (usize, usize), c: &mut [f32], parallel: bool) {
     let (m, n, k) = (p.m, p.n, p.k);
@@ -117,15 +125,26 @@ fn blocked(tiles: &Tiles, p: Product<'_>, (k0, k1): (usize, usize), c: &mut [f32
     let a_dims = Dims { rows: m, cols: k };
     let b_dims = Dims { rows: k, cols: n };
     let threads = if parallel { rayon::current_num_threads() } else { 1 };
-    // Row blocks no larger than needed to give every thread a few (the blocking never changes bits).
-    let mc = bl.mc.min(m.div_ceil(4 * threads).next_multiple_of(mr)).max(mr);
+    // In parallel, row blocks small enough to give every thread a few (the blocking never changes bits).
+    let mc = if parallel { bl.mc.min(m.div_ceil(4 * threads).next_multiple_of(mr)).max(mr) } else { bl.mc };
     let row_blocks = m.div_ceil(mc);
-    let kc_max = bl.kc.min(k1 - k0);
-    let mut b_pack = vec![0f32; bl.nc.min(n).div_ceil(nr) * nr * kc_max];
-    let c_ptr = SharedC(c.as_mut_ptr());
     // A row-major A is read in place (each row tile's rows are contiguous runs, and packing them costs
     // more than it saves); a transposed A is packed (in place, every step would be a new cache line).
     let a_in_place = !p.a.transposed;
+    // A row-major B is read in place when few rows share it and no scale has to be applied.
+    let b_in_place = !p.b.transposed && p.alpha == 1.0 && m <= B_IN_PLACE_MAX_M;
+    let kc_block = if a_in_place { bl.kc_in_place } else { bl.kc };
+    let kc_max = kc_block.min(k1 - k0);
+    let b_len = if b_in_place { usize::from(n % nr != 0) } else { bl.nc.min(n).div_ceil(nr) } * nr * kc_max;
+    // This thread's packing buffer, unless a product that this thread is helping with (rayon lets a
+    // waiting thread run other tasks) holds it.
+    let mut own = Vec::new();
+    let mut cached = B_PACK.with(|b| b.try_borrow_mut().ok().map(|mut v| std::mem::take(&mut *v)));
+    let b_pack = cached.as_mut().unwrap_or(&mut own);
+    if b_pack.len() < b_len {
+        b_pack.resize(b_len, 0.0);
+    }
+    let c_ptr = SharedC(c.as_mut_ptr());
     for j0 in (0..n).step_by(bl.nc) {
         let nc = bl.nc.min(n - j0);
         let b_panels = nc.div_ceil(nr);
@@ -133,28 +152,37 @@ fn blocked(tiles: &Tiles, p: Product<'_>, (k0, k1): (usize, usize), c: &mut [f32
         let groups = if row_blocks >= 2 * threads { 1 } else { (2 * threads).div_ceil(row_blocks).min(b_panels) };
         let group_panels = b_panels.div_ceil(groups);
         let groups = b_panels.div_ceil(group_panels);
-        for q0 in (k0..k1).step_by(bl.kc) {
-            let kc = bl.kc.min(k1 - q0);
+        for q0 in (k0..k1).step_by(kc_block) {
+            let kc = kc_block.min(k1 - q0);
             let load_c = p.accumulate || q0 > k0;
-            let pack =
-                |(t, panel): (usize, &mut [f32])| pack_b_panel(p.b, b_dims, p.alpha, (q0, kc), (j0, nc), nr, t, panel);
-            let packed = &mut b_pack[..b_panels * kc * nr];
-            if parallel && b_panels >= 2 {
+            // In place, only a last partial panel is packed (so that no tile reads past B).
+            let first_packed = if b_in_place { nc / nr } else { 0 };
+            let pack = |(t, panel): (usize, &mut [f32])| {
+                pack_b_panel(p.b, b_dims, p.alpha, (q0, kc), (j0, nc), nr, first_packed + t, panel)
+            };
+            let packed = &mut b_pack[..(b_panels - first_packed) * kc * nr];
+            if parallel && b_panels - first_packed >= 2 {
                 packed.par_chunks_mut(kc * nr).enumerate().for_each(pack);
             } else {
                 packed.chunks_mut(kc * nr).enumerate().for_each(pack);
             }
-            let b_pack = &b_pack[..];
+            let b_block = if b_in_place {
+                BBlock::InPlace { b: p.b.data, ldb: n, p0: q0, last: &b_pack[..], first_packed }
+            } else {
+                BBlock::Packed(&b_pack[..])
+            };
             let task = |t: usize| {
                 let (rb, g) = (t / groups, t % groups);
                 let (i0, rows) = (rb * mc, mc.min(m - rb * mc));
                 let (t0, t1) = (g * group_panels, ((g + 1) * group_panels).min(b_panels));
-                // SAFETY (both arms): this task alone writes rows i0..i0 + rows, columns of panels
-                // t0..t1 of this column block, during this reduction block.
+                // SAFETY: this task alone writes rows i0..i0 + rows, columns of panels t0..t1 of this
+                // column block, during this reduction block.
+                let run = |a: ABlock<'_>| unsafe {
+                    Block { a, b: b_block, rows: (i0, rows), cols: (j0, nc), panels: (t0, t1), kc, load_c }
+                        .run(tiles, c_ptr, n)
+                };
                 if a_in_place {
-                    let a_block = ABlock::InPlace { a: p.a.data, lda: k, i0, p0: q0 };
-                    unsafe { macro_tile(tiles, a_block, b_pack, (t0, t1), (j0, nc), (i0, rows), kc, c_ptr, n, load_c) };
-                    return;
+                    return run(ABlock::InPlace { a: p.a.data, lda: k, p0: q0 });
                 }
                 A_PACK.with(|buf| {
                     let mut buf = buf.borrow_mut();
@@ -163,8 +191,7 @@ fn blocked(tiles: &Tiles, p: Product<'_>, (k0, k1): (usize, usize), c: &mut [f32
                         buf.resize(need, 0.0);
                     }
                     pack_a(p.a, a_dims, (i0, rows), (q0, kc), mr, &mut buf);
-                    let a_block = ABlock::Packed(&buf);
-                    unsafe { macro_tile(tiles, a_block, b_pack, (t0, t1), (j0, nc), (i0, rows), kc, c_ptr, n, load_c) };
+                    run(ABlock::Packed(&buf));
                 });
             };
             let tasks = row_blocks * groups;
@@ -175,88 +202,132 @@ fn blocked(tiles: &Tiles, p: Product<'_>, (k0, k1): (usize, usize), c: &mut [f32
             }
         }
     }
+    if let Some(buf) = cached {
+        B_PACK.with(|b| {
+            if let Ok(mut slot) = b.try_borrow_mut() {
+                *slot = buf;
+            }
+        });
+    }
 }
 
 /// The `A` operand of one block of tiles: packed panels, or rows of a row-major `A` read in place.
 #[derive(Clone, Copy)]
 enum ABlock<'a> {
-    /// Panels of `mr` rows (`pack_a`).
+    /// Panels of `mr` rows (`pack_a`) of the block's rows.
     Packed(&'a [f32]),
-    /// The stored `[m, lda]` matrix; the block starts at row `i0`, column `p0`.
-    InPlace { a: &'a [f32], lda: usize, i0: usize, p0: usize },
+    /// The stored `[m, lda]` matrix; the block's reduction steps start at column `p0`.
+    InPlace { a: &'a [f32], lda: usize, p0: usize },
 }
 
-/// Runs the tiles of one `A` block (`rows` rows from `i0`) against `B` panels `t0..t1` of the
-/// column block at `j0` (`nc` columns), writing into `C` (`ldc` = n).
-///
-/// Safety: the caller owns those elements of `C` for the duration; `a_pack` and `b_pack` hold the
-/// packed blocks for `kc` reduction steps.
-#[allow(clippy::too_many_arguments)]
-unsafe fn macro_tile(
-    tiles: &Tiles,
-    a_block: ABlock<'_>,
-    b_pack: &[f32],
-    (t0, t1): (usize, usize),
-    (j0, nc): (usize, usize),
-    (i0, rows): (usize, usize),
+/// The `B` operand of one block of tiles: packed panels, or a row-major `B` read in place.
+#[derive(Clone, Copy)]
+enum BBlock<'a> {
+    /// Panels of `nr` columns (`pack_b_panel`) of the column block.
+    Packed(&'a [f32]),
+    /// The stored `[k, ldb]` matrix from row `p0`; panels from `first_packed` on (a last partial one)
+    /// are packed in `last`.
+    InPlace { b: &'a [f32], ldb: usize, p0: usize, last: &'a [f32], first_packed: usize },
+}
+
+/// One block of tiles: rows `i0..i0 + rows` of `C` against `B` panels `t0..t1` of the column block at
+/// `j0` (`nc` columns), over `kc` reduction steps.
+struct Block<'a> {
+    a: ABlock<'a>,
+    b: BBlock<'a>,
+    rows: (usize, usize),
+    cols: (usize, usize),
+    panels: (usize, usize),
     kc: usize,
-    c: SharedC,
-    ldc: usize,
     load_c: bool,
-) {
-    let (mr, nr) = (tiles.mr, tiles.nr);
-    let mut edge = [0f32; MAX_TILE];
-    let mut edge_a = [0f32; MAX_EDGE_A];
-    let row_tiles = rows.div_ceil(mr);
-    // One tile: row tile `s` of the A block (at `ap` with `strides`, `r` valid rows) against panel `t`.
-    let mut tile = |s: usize, r: usize, ap: *const f32, strides: (usize, usize), t: usize| {
-        let cols = nr.min(nc - t * nr);
-        let bp = b_pack[t * kc * nr..(t + 1) * kc * nr].as_ptr();
-        // SAFETY: the tile reads the kc steps of A from ap with those strides (checked by the
-        // caller of this closure) and kc nr values from bp (by the slicing above); it writes mr x nr
-        // values of C, owned by the caller, or of the edge buffer.
-        unsafe {
-            let dst = c.0.add((i0 + s * mr) * ldc + j0 + t * nr);
-            if r == mr && cols == nr {
-                (tiles.run)(kc, ap, strides, bp, dst, ldc, load_c);
-            } else {
-                if load_c {
+}
+
+impl Block<'_> {
+    /// Runs the tiles into `C` (row length `ldc`).
+    ///
+    /// Safety: the caller owns those elements of `C` for the duration.
+    unsafe fn run(&self, tiles: &Tiles, c: SharedC, ldc: usize) {
+        EDGES.with(|edges| {
+            let (edge, edge_a) = &mut *edges.borrow_mut();
+            edge.resize(MAX_TILE, 0.0);
+            edge_a.resize(MAX_EDGE_A, 0.0);
+            // SAFETY: forwarded from the caller.
+            unsafe { self.run_with(tiles, c, ldc, edge, edge_a) }
+        })
+    }
+
+    /// [`Block::run`] with the edge buffers.
+    ///
+    /// Safety: as [`Block::run`].
+    unsafe fn run_with(&self, tiles: &Tiles, c: SharedC, ldc: usize, edge: &mut [f32], edge_a: &mut [f32]) {
+        let (mr, nr, kc) = (tiles.mr, tiles.nr, self.kc);
+        let ((i0, rows), (j0, nc), (t0, t1)) = (self.rows, self.cols, self.panels);
+        let row_tiles = rows.div_ceil(mr);
+        // Panel `t` of B and its row stride.
+        let panel = |t: usize| -> (*const f32, usize) {
+            match self.b {
+                BBlock::Packed(pack) => (pack[t * kc * nr..(t + 1) * kc * nr].as_ptr(), nr),
+                BBlock::InPlace { last, first_packed, .. } if t >= first_packed => {
+                    let t = t - first_packed;
+                    (last[t * kc * nr..(t + 1) * kc * nr].as_ptr(), nr)
+                }
+                BBlock::InPlace { b, ldb, p0, .. } => {
+                    let col = j0 + t * nr;
+                    assert!((p0 + kc - 1) * ldb + col + nr <= b.len(), "gemm: B block out of bounds");
+                    (b[p0 * ldb + col..].as_ptr(), ldb)
+                }
+            }
+        };
+        // One tile: row tile `s` of the A block (at `ap` with `strides`, `r` valid rows) against panel `t`.
+        let mut tile = |s: usize, r: usize, ap: *const f32, strides: (usize, usize), t: usize| {
+            let cols = nr.min(nc - t * nr);
+            let (bp, ldb) = panel(t);
+            // SAFETY: the tile reads the kc steps of A from ap with those strides and of B from bp
+            // with row stride ldb (bounds checked by the slicing above and below); it writes mr x nr
+            // values of C, owned by the caller, or of the edge buffer.
+            unsafe {
+                let dst = c.0.add((i0 + s * mr) * ldc + j0 + t * nr);
+                if r == mr && cols == nr {
+                    (tiles.run)(kc, ap, strides, bp, ldb, dst, ldc, self.load_c);
+                } else {
+                    if self.load_c {
+                        for i in 0..r {
+                            std::ptr::copy_nonoverlapping(dst.add(i * ldc), edge.as_mut_ptr().add(i * nr), cols);
+                        }
+                    }
+                    (tiles.run)(kc, ap, strides, bp, ldb, edge.as_mut_ptr(), nr, self.load_c);
                     for i in 0..r {
-                        std::ptr::copy_nonoverlapping(dst.add(i * ldc), edge.as_mut_ptr().add(i * nr), cols);
+                        std::ptr::copy_nonoverlapping(edge.as_ptr().add(i * nr), dst.add(i * ldc), cols);
                     }
                 }
-                (tiles.run)(kc, ap, strides, bp, edge.as_mut_ptr(), nr, load_c);
-                for i in 0..r {
-                    std::ptr::copy_nonoverlapping(edge.as_ptr().add(i * nr), dst.add(i * ldc), cols);
-                }
             }
-        }
-    };
-    match a_block {
-        // Packed: each B panel stays in L1 while the A block streams from L2 (BLIS's order).
-        ABlock::Packed(pack) => {
-            for t in t0..t1 {
-                for s in 0..row_tiles {
-                    let r = mr.min(rows - s * mr);
-                    tile(s, r, pack[s * kc * mr..(s + 1) * kc * mr].as_ptr(), (1, mr), t);
-                }
-            }
-        }
-        // In place: each row tile of A stays in L1 while the B panels stream from L2.
-        ABlock::InPlace { a, lda, i0, p0 } => {
-            for s in 0..row_tiles {
-                let (r, row0) = (mr.min(rows - s * mr), i0 + s * mr);
-                let (ap, strides) = if r == mr {
-                    assert!((row0 + mr - 1) * lda + p0 + kc <= a.len(), "gemm: A block out of bounds");
-                    (a[row0 * lda + p0..].as_ptr(), (lda, 1))
-                } else {
-                    // The last rows of A: packed here, so that the tile never reads past A.
-                    let dims = Dims { rows: row0 + r, cols: lda };
-                    pack_a(Operand::plain(a), dims, (row0, r), (p0, kc), mr, &mut edge_a);
-                    (edge_a.as_ptr(), (1, mr))
-                };
+        };
+        match self.a {
+            // Packed: each B panel stays in L1 while the A block streams from L2 (BLIS's order).
+            ABlock::Packed(pack) => {
                 for t in t0..t1 {
-                    tile(s, r, ap, strides, t);
+                    for s in 0..row_tiles {
+                        let r = mr.min(rows - s * mr);
+                        tile(s, r, pack[s * kc * mr..(s + 1) * kc * mr].as_ptr(), (1, mr), t);
+                    }
+                }
+            }
+            // In place: each row tile of A stays in L1 while the B panels stream from L2.
+            ABlock::InPlace { a, lda, p0 } => {
+                for s in 0..row_tiles {
+                    let (r, row0) = (mr.min(rows - s * mr), i0 + s * mr);
+                    let (ap, strides) = if r == mr {
+                        assert!((row0 + mr - 1) * lda + p0 + kc <= a.len(), "gemm: A block out of bounds");
+                        (a[row0 * lda + p0..].as_ptr(), (lda, 1))
+                    } else {
+                        // The last rows of A: packed here, so that the tile never reads past A.
+                        let dims = Dims { rows: row0 + r, cols: lda };
+                        pack_a(Operand::plain(a), dims, (row0, r), (p0, kc), mr, edge_a);
+                        (edge_a.as_ptr(), (1, mr))
+                    };
+                    for t in t0..t1 {
+                        tile(s, r, ap, strides, t);
+                    }
                 }
             }
         }
@@ -292,11 +363,13 @@ mod tests {
         (12, 4 * SPLIT_K_CHUNK + 5, 3),
     ];
 
+    /// The product at `level` of inputs made from the sizes, scaled by `alpha`; returns
+    /// `(C, A, B, C before)`.
     fn run(
         level: KernelLevel,
         (m, n, k): (usize, usize, usize),
-        ta: bool,
-        tb: bool,
+        (ta, tb): (bool, bool),
+        alpha: f32,
         acc: bool,
         par: bool,
     ) -> (Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>) {
@@ -308,7 +381,7 @@ mod tests {
             k,
             a: Operand { data: &a, transposed: ta },
             b: Operand { data: &b, transposed: tb },
-            alpha: 0.75,
+            alpha,
             accumulate: acc,
         };
         gemm_f32(level, p, &mut c, par);
@@ -319,12 +392,15 @@ mod tests {
     fn every_level_matches_a_naive_product_for_all_layouts() {
         for level in KernelLevel::supported() {
             for &(m, n, k) in &SIZES {
-                for (ta, tb) in [(false, false), (true, false), (false, true), (true, true)] {
-                    for acc in [false, true] {
-                        let (c, a, b, c0) = run(level, (m, n, k), ta, tb, acc, false);
-                        let want = naive(m, n, k, &a, ta, &b, tb, acc.then_some(&c0[..]), 0.75);
+                for layout in [(false, false), (true, false), (false, true), (true, true)] {
+                    // alpha 1 reads a row-major B of a short product in place; 0.75 packs it.
+                    for (acc, alpha) in [(false, 1.0), (true, 1.0), (false, 0.75), (true, 0.75)] {
+                        let (ta, tb) = layout;
+                        let (c, a, b, c0) = run(level, (m, n, k), layout, alpha, acc, false);
+                        let want = naive(m, n, k, &a, ta, &b, tb, acc.then_some(&c0[..]), alpha as f64);
                         let tol = 1e-5 * (k as f64).sqrt().max(1.0);
-                        assert_close(&c, &want, tol, &format!("{level} {m}x{n}x{k} ta={ta} tb={tb} acc={acc}"));
+                        let what = format!("{level} {m}x{n}x{k} ta={ta} tb={tb} acc={acc} alpha={alpha}");
+                        assert_close(&c, &want, tol, &what);
                     }
                 }
             }
@@ -333,23 +409,71 @@ mod tests {
 
     #[test]
     fn every_level_and_thread_count_gives_the_same_bits() {
-        let shapes = [(301, 70, 700), (150, 4100, 33), (64, 32, 5 * SPLIT_K_CHUNK + 3), (1000, 19, 128)];
+        let shapes =
+            [(301, 70, 700), (150, 4100, 33), (64, 32, 5 * SPLIT_K_CHUNK + 3), (1000, 19, 128), (64, 1000, 70)];
+        let layouts = [((false, false), 1.0), ((false, false), 0.75), ((true, false), 1.0), ((false, true), 0.75)];
         for shape in shapes {
-            for (ta, tb) in [(false, false), (true, false), (false, true)] {
+            for (layout, alpha) in layouts {
                 let bits = |level, threads: usize| {
                     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-                    let (c, ..) = pool.install(|| run(level, shape, ta, tb, true, threads > 1));
+                    let (c, ..) = pool.install(|| run(level, shape, layout, alpha, true, threads > 1));
                     c.iter().map(|v| v.to_bits()).collect::<Vec<u32>>()
                 };
                 let reference = bits(KernelLevel::Portable, 1);
                 for level in KernelLevel::supported() {
                     for threads in [1, 2, 3] {
-                        assert!(
-                            bits(level, threads) == reference,
-                            "{level} at {threads} threads, {shape:?} ta={ta} tb={tb}"
-                        );
+                        let what = format!("{level} at {threads} threads, {shape:?} {layout:?} alpha={alpha}");
+                        assert!(bits(level, threads) == reference, "{what}");
                     }
                 }
+            }
+        }
+    }
+
+    /// Values in [-1, 1) from a counter hash, by exact arithmetic (no libm), so every host makes the same.
+    fn hashed(len: usize, seed: u64) -> Vec<f32> {
+        (0..len as u64)
+            .map(|i| {
+                let mut x =
+                    (i ^ seed.rotate_left(32)).wrapping_add(0x9e37_79b9_7f4a_7c15).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+                x ^= x >> 31;
+                (x >> 40) as f32 / (1u64 << 23) as f32 - 1.0
+            })
+            .collect()
+    }
+
+    /// FNV-1a over the bits of `c`.
+    fn fingerprint(c: &[f32]) -> u64 {
+        c.iter().fold(0xcbf2_9ce4_8422_2325, |h, v| (h ^ v.to_bits() as u64).wrapping_mul(0x0100_0000_01b3))
+    }
+
+    /// The fingerprints of fixed products, recorded once: a host whose kernels summed in another order
+    /// (or rounded a multiply-add twice) would give other bits. Together with the test above this ties
+    /// every level of every host (AVX-512, AVX2, portable on any target) to one result.
+    #[test]
+    fn fixed_products_have_the_recorded_bits_on_every_host() {
+        let cases: [((usize, usize, usize), bool, bool, u64); 4] = [
+            ((301, 70, 700), false, false, 0x2f46_d8b7_5874_c2de),
+            ((301, 70, 700), true, false, 0xcb49_04b4_3767_df16),
+            ((150, 4100, 33), false, true, 0x9932_0a29_ad63_a876),
+            ((64, 32, 5 * SPLIT_K_CHUNK + 3), true, false, 0xab8f_0cd1_ec21_7846),
+        ];
+        for ((m, n, k), ta, tb, want) in cases {
+            let (a, b) = (hashed(m * k, 1), hashed(k * n, 2));
+            for level in KernelLevel::supported() {
+                let mut c = hashed(m * n, 3);
+                let p = Product {
+                    m,
+                    n,
+                    k,
+                    a: Operand { data: &a, transposed: ta },
+                    b: Operand { data: &b, transposed: tb },
+                    alpha: 0.75,
+                    accumulate: true,
+                };
+                gemm_f32(level, p, &mut c, true);
+                let got = fingerprint(&c);
+                assert_eq!(got, want, "{level} {m}x{n}x{k} ta={ta} tb={tb}: bits {got:#018x}");
             }
         }
     }
@@ -358,7 +482,7 @@ mod tests {
     fn split_k_sums_its_pieces_in_order() {
         let (m, n, k) = (8, 8, 4 * SPLIT_K_CHUNK + 77);
         assert!(use_split_k(m, n, k));
-        let (c, a, b, c0) = run(KernelLevel::best_supported(), (m, n, k), true, false, true, true);
+        let (c, a, b, c0) = run(KernelLevel::best_supported(), (m, n, k), (true, false), 0.75, true, true);
         let want = naive(m, n, k, &a, true, &b, false, Some(&c0), 0.75);
         assert_close(&c, &want, 1e-3, "split-K");
     }

@@ -2,18 +2,19 @@
 //!
 //! A tile computes a full `MR x NR` block of `C`:
 //! `c[r ldc + j] = (c[r ldc + j] if load_c else 0) + sum over p of a[r rsa + p csa] * b[p NR + j]`, the
-//! sum taken in `p` order with one rounding per multiply-add (a fused multiply-add chain). `b` is a
-//! packed panel ([`super::pack`]); `a` is a packed panel (`rsa = 1`, `csa = MR`) or rows of `A` read in
-//! place (`rsa` = the row length, `csa = 1`). Because every level computes every element by that same chain,
+//! sum taken in `p` order with one rounding per multiply-add (a fused multiply-add chain), where
+//! `b[p NR + j]` stands for `b[p ldb + j]`. `a` is a packed panel (`rsa = 1`, `csa = MR`) or rows of `A`
+//! read in place (`rsa` = the row length, `csa = 1`); `b` is a packed panel (`ldb = NR`) or rows of `B`
+//! read in place (`ldb` = the row length). See [`super::pack`]. Because every level computes every element by that same chain,
 //! the levels differ only in how many elements they compute at once, never in the bits of a result.
 
 use super::level::KernelLevel;
 
-/// A full tile on raw pointers: `(kc, a, (rsa, csa), packed B panel, c, ldc, load_c)`.
+/// A full tile on raw pointers: `(kc, a, (rsa, csa), b, ldb, c, ldc, load_c)`.
 ///
-/// Safety: `a` holds the `MR x kc` values at `r rsa + p csa`, `b` holds `kc NR` values, `c` holds `MR`
-/// rows of `NR` values `ldc` apart, and the CPU runs the tile's instruction set.
-pub(crate) type TileFn = unsafe fn(usize, *const f32, (usize, usize), *const f32, *mut f32, usize, bool);
+/// Safety: `a` holds the `MR x kc` values at `r rsa + p csa`, `b` holds `kc` rows of `NR` values `ldb`
+/// apart, `c` holds `MR` rows of `NR` values `ldc` apart, and the CPU runs the tile's instruction set.
+pub(crate) type TileFn = unsafe fn(usize, *const f32, (usize, usize), *const f32, usize, *mut f32, usize, bool);
 
 /// Cache blocking of the GEMM driver: the reduction block and the row and column blocks of `C`.
 /// They change only which elements are computed together, never a result's bits.
@@ -21,8 +22,10 @@ pub(crate) type TileFn = unsafe fn(usize, *const f32, (usize, usize), *const f32
 pub(crate) struct Blocking {
     /// Rows of `C` per block (a multiple of `MR`): the packed `mc x kc` block of `A` stays in L2.
     pub mc: usize,
-    /// Reduction steps per block: a `kc x NR` panel of `B` stays in L1.
+    /// Reduction steps per block when `A` is packed.
     pub kc: usize,
+    /// Reduction steps per block when `A` is read in place.
+    pub kc_in_place: usize,
     /// Columns of `C` per block (a multiple of `NR`): the packed `kc x nc` block of `B`.
     pub nc: usize,
 }
@@ -44,14 +47,17 @@ pub(crate) struct Tiles {
 pub(crate) const MAX_MR: usize = 12;
 /// Largest `MR x NR` of any level (the edge buffer's size).
 pub(crate) const MAX_TILE: usize = MAX_MR * 32;
-/// Reduction steps per block, on every level.
-pub(crate) const KC: usize = 256;
+/// Reduction steps per block, on every level, when `A` is packed (its block of `MC x KC` stays in L2).
+pub(crate) const KC: usize = 384;
+/// Reduction steps per block when a row-major `A` is read in place (a row tile of `A` stays in L1
+/// while the B panels stream: longer blocks mean fewer passes over `C`).
+pub(crate) const KC_IN_PLACE: usize = 512;
 
 /// The tile of `level`. Panics when the CPU cannot run it: [`KernelLevel::parse_forced`] refuses such a
 /// level before any product runs.
 pub(crate) fn tiles_for(level: KernelLevel) -> Tiles {
     assert!(level.is_supported(), "GEMM tiles: this CPU cannot run the {level} level");
-    let blocking = Blocking { mc: 144, kc: KC, nc: 4096 };
+    let blocking = Blocking { mc: 144, kc: KC, kc_in_place: KC_IN_PLACE, nc: 4096 };
     match level {
         KernelLevel::Portable => Tiles { mr: 6, nr: 16, run: portable::tile(), blocking },
         #[cfg(target_arch = "x86_64")]
@@ -73,11 +79,13 @@ mod portable {
 
     /// The tile body; `#[inline(always)]` so that each wrapper below compiles it with its own features.
     #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
     unsafe fn body(
         kc: usize,
         a: *const f32,
         (rsa, csa): (usize, usize),
         b: *const f32,
+        ldb: usize,
         c: *mut f32,
         ldc: usize,
         load_c: bool,
@@ -91,7 +99,7 @@ mod portable {
                 }
             }
             for p in 0..kc {
-                let bp: &[f32; NR] = &*(b.add(p * NR) as *const [f32; NR]);
+                let bp: &[f32; NR] = &*(b.add(p * ldb) as *const [f32; NR]);
                 let ap = a.add(p * csa);
                 for (r, row) in acc.iter_mut().enumerate() {
                     let av = *ap.add(r * rsa);
@@ -107,34 +115,38 @@ mod portable {
     }
 
     /// Compiled for the target's baseline.
+    #[allow(clippy::too_many_arguments)]
     unsafe fn plain(
         kc: usize,
         a: *const f32,
         st: (usize, usize),
         b: *const f32,
+        ldb: usize,
         c: *mut f32,
         ldc: usize,
         load_c: bool,
     ) {
         // SAFETY: forwarded from the caller.
-        unsafe { body(kc, a, st, b, c, ldc, load_c) }
+        unsafe { body(kc, a, st, b, ldb, c, ldc, load_c) }
     }
 
     /// The same source compiled with FMA enabled, for x86-64 hosts that have it: `mul_add` is then an
     /// instruction rather than a libm call, with the same result.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "fma")]
+    #[allow(clippy::too_many_arguments)]
     unsafe fn with_fma(
         kc: usize,
         a: *const f32,
         st: (usize, usize),
         b: *const f32,
+        ldb: usize,
         c: *mut f32,
         ldc: usize,
         load_c: bool,
     ) {
         // SAFETY: forwarded from the caller; the CPU has FMA (checked in `tile`).
-        unsafe { body(kc, a, st, b, c, ldc, load_c) }
+        unsafe { body(kc, a, st, b, ldb, c, ldc, load_c) }
     }
 
     /// The portable tile for this CPU.
@@ -159,11 +171,13 @@ mod x86 {
          $zero:ident, $load:ident, $store:ident, $set1:ident, $fma:ident) => {
             /// A full tile (see [`super::TileFn`]).
             #[target_feature(enable = $feature)]
+            #[allow(clippy::too_many_arguments)]
             pub unsafe fn $name(
                 kc: usize,
                 a: *const f32,
                 (rsa, csa): (usize, usize),
                 b: *const f32,
+                ldb: usize,
                 c: *mut f32,
                 ldc: usize,
                 load_c: bool,
@@ -184,7 +198,7 @@ mod x86 {
                         }
                     }
                     for p in 0..kc {
-                        let bp = b.add(p * $nv * $lanes);
+                        let bp = b.add(p * ldb);
                         let mut bv = [$zero(); $nv];
                         for (v, x) in bv.iter_mut().enumerate() {
                             *x = $load(bp.add(v * $lanes));
