@@ -11,7 +11,7 @@
 //! Long reductions into small outputs (weight gradients over many points) are split into fixed
 //! pieces of [`SPLIT_K_CHUNK`], each its own chain from zero, added into `C` in piece order.
 
-use super::pack::{pack_a, pack_b_panel, Dims};
+use super::pack::{pack_a, pack_b_panel, BPanels, Dims};
 use super::tiles::{tiles_for, Tiles, KC_IN_PLACE, MAX_MR, MAX_TILE};
 
 /// Values of a packed edge block of `A` read in place: `kc x MR` at the largest.
@@ -158,7 +158,14 @@ fn blocked(tiles: &Tiles, p: Product<'_>, (k0, k1): (usize, usize), c: &mut [f32
             // In place, only a last partial panel is packed (so that no tile reads past B).
             let first_packed = if b_in_place { nc / nr } else { 0 };
             let pack = |(t, panel): (usize, &mut [f32])| {
-                pack_b_panel(p.b, b_dims, p.alpha, (q0, kc), (j0, nc), nr, first_packed + t, panel)
+                pack_b_panel(
+                    p.b,
+                    b_dims,
+                    p.alpha,
+                    BPanels { rows: (q0, kc), cols: (j0, nc), nr },
+                    first_packed + t,
+                    panel,
+                )
             };
             let packed = &mut b_pack[..(b_panels - first_packed) * kc * nr];
             if parallel && b_panels - first_packed >= 2 {

@@ -88,18 +88,21 @@ fn pack_a_transposed_any<'a>(src: impl Fn(usize) -> &'a [f32], kc: usize, mc: us
     }
 }
 
-/// Packs rows `p0..p0 + kc` and columns `j0..j0 + nc` of `op(B)` (`dims`), times `alpha`, into
-/// `nr`-column panels; the panels are independent, so `out` may be filled one panel per task.
-pub(crate) fn pack_b_panel(
-    b: Operand<'_, f32>,
-    dims: Dims,
-    alpha: f32,
-    (p0, kc): (usize, usize),
-    (j0, nc): (usize, usize),
-    nr: usize,
-    t: usize,
-    panel: &mut [f32],
-) {
+/// A block of `op(B)`: reduction rows `p0..p0 + kc`, columns `j0..j0 + nc`, in panels `nr` wide.
+#[derive(Clone, Copy)]
+pub(crate) struct BPanels {
+    /// First row and number of rows.
+    pub rows: (usize, usize),
+    /// First column and number of columns.
+    pub cols: (usize, usize),
+    /// Columns per panel.
+    pub nr: usize,
+}
+
+/// Packs panel `t` of the block `blk` of `op(B)` (`dims`), times `alpha`, into `panel`; the panels are
+/// independent, so a block may be packed one panel per task.
+pub(crate) fn pack_b_panel(b: Operand<'_, f32>, dims: Dims, alpha: f32, blk: BPanels, t: usize, panel: &mut [f32]) {
+    let BPanels { rows: (p0, kc), cols: (j0, nc), nr } = blk;
     let panel = &mut panel[..kc * nr];
     let c0 = j0 + t * nr;
     let valid = nr.min(nc - t * nr);
@@ -164,7 +167,7 @@ mod tests {
             let (p0, kc, j0, nc, nr) = (1, 10, 2, 7usize, 4usize);
             for t in 0..nc.div_ceil(nr) {
                 let mut panel = vec![f32::NAN; kc * nr];
-                pack_b_panel(op, d, 0.5, (p0, kc), (j0, nc), nr, t, &mut panel);
+                pack_b_panel(op, d, 0.5, BPanels { rows: (p0, kc), cols: (j0, nc), nr }, t, &mut panel);
                 for p in 0..kc {
                     for j in 0..nr {
                         let col = t * nr + j;
