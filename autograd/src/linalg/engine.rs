@@ -459,7 +459,8 @@ mod tests {
     /// every level of every host (AVX-512, AVX2, portable on any target) to one result.
     #[test]
     fn fixed_products_have_the_recorded_bits_on_every_host() {
-        let cases: [((usize, usize, usize), bool, bool, u64); 4] = [
+        type Case = ((usize, usize, usize), bool, bool, u64);
+        let cases: [Case; 4] = [
             ((301, 70, 700), false, false, 0x2f46_d8b7_5874_c2de),
             ((301, 70, 700), true, false, 0xcb49_04b4_3767_df16),
             ((150, 4100, 33), false, true, 0x9932_0a29_ad63_a876),
