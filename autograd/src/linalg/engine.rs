@@ -115,7 +115,7 @@ unsafe impl Sync for SharedC {}
 
 /// Products with at most this many rows read a row-major `B` in place: each `B` panel then serves a
 /// few row tiles only, and packing it would cost as much as the product (KPConv's 64-query blocks).
-const B_IN_PLACE_MAX_M: usize = 256;
+const B_IN_PLACE_MAX_M: usize = 96;
 
 /// `C = alpha op(A)[.., k0..k1] op(B)[k0..k1, ..] (+ C)` over the reduction range `(k0, k1)`.
 fn blocked(tiles: &Tiles, p: Product<'_>, (k0, k1): (usize, usize), c: &mut [f32], parallel: bool) {

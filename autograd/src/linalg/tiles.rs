@@ -166,6 +166,10 @@ mod portable {
 mod x86 {
     use std::arch::x86_64::*;
 
+    /// How many reduction steps ahead a tile prefetches the rows of a `B` read in place (packed panels
+    /// are contiguous, and the hardware prefetcher follows them).
+    const PREFETCH_STEPS: usize = 16;
+
     macro_rules! simd_tile {
         ($name:ident, $feature:literal, $mr:literal, $nv:literal, $lanes:literal,
          $zero:ident, $load:ident, $store:ident, $set1:ident, $fma:ident) => {
@@ -197,8 +201,12 @@ mod x86 {
                             _mm_prefetch::<_MM_HINT_T0>(c.add(r * ldc) as *const i8);
                         }
                     }
-                    for p in 0..kc {
+                    // One reduction step: NV loads of B, MR broadcasts of A, MR x NV multiply-adds.
+                    let step = |acc: &mut [[_; $nv]; $mr], p: usize| {
                         let bp = b.add(p * ldb);
+                        if ldb != $nv * $lanes {
+                            _mm_prefetch::<_MM_HINT_T0>(bp.wrapping_add(PREFETCH_STEPS * ldb) as *const i8);
+                        }
                         let mut bv = [$zero(); $nv];
                         for (v, x) in bv.iter_mut().enumerate() {
                             *x = $load(bp.add(v * $lanes));
@@ -210,6 +218,15 @@ mod x86 {
                                 *x = $fma(av, *y, *x);
                             }
                         }
+                    };
+                    let mut p = 0;
+                    while p + 2 <= kc {
+                        step(&mut acc, p);
+                        step(&mut acc, p + 1);
+                        p += 2;
+                    }
+                    if p < kc {
+                        step(&mut acc, p);
                     }
                     for (r, row) in acc.iter().enumerate() {
                         for (v, x) in row.iter().enumerate() {
