@@ -49,6 +49,11 @@ fn read_switches() {
 fn main() -> ExitCode {
     read_switches();
     let cli = Cli::parse();
+    // A refused PANOSTER_CPU (a level this CPU lacks, or no level at all) stops here, before any work.
+    if let Err(e) = autograd::linalg::init_kernel_level() {
+        eprintln!("error: {e}");
+        return ExitCode::FAILURE;
+    }
     let result = match cli.command {
         Command::Train(a) => cmd::train::run(a),
         Command::Infer(a) => cmd::infer::run(a),

@@ -180,6 +180,17 @@ fn fmt_bytes(b: usize) -> String {
     }
 }
 
+/// The line that names the GEMM kernel level of a run, the levels this CPU runs and how to force one.
+pub fn kernel_level_line(level: autograd::linalg::KernelLevel) -> String {
+    let runs: Vec<&str> = autograd::linalg::KernelLevel::supported().iter().map(|l| l.name()).collect();
+    let how = if std::env::var_os(autograd::linalg::CPU_ENV).is_some() {
+        "forced by"
+    } else {
+        "best of this CPU; force with"
+    };
+    format!("kernel level: {level} ({how} {}; this CPU runs {})", autograd::linalg::CPU_ENV, runs.join(", "))
+}
+
 /// What `panoster bench` was asked to run.
 #[derive(Clone, Debug)]
 pub struct BenchOptions {
@@ -215,6 +226,8 @@ pub fn run(opts: &BenchOptions, pool: &rayon::ThreadPool) -> Result<Vec<Measurem
     let ctx =
         Ctx { repeat: opts.repeat, warmup: opts.warmup, threads: pool.current_num_threads(), data: opts.data.clone() };
     let mut results = Vec::new();
+    let level = autograd::linalg::kernel_level();
+    println!("{}", kernel_level_line(level));
     println!(
         "{:<22} {:<44} {:>3} {:>11} {:>9} {:>8} {:>11}",
         "op", "params", "thr", "median s", "GFLOP/s", "GB/s", "peak extra"
@@ -247,6 +260,7 @@ pub fn run(opts: &BenchOptions, pool: &rayon::ThreadPool) -> Result<Vec<Measurem
             .map(|r| {
                 let mut v = r.to_json();
                 v["device"] = json!(opts.device);
+                v["kernel_level"] = json!(level.name());
                 v
             })
             .collect();

@@ -36,6 +36,7 @@ pub struct BenchArgs {
 /// Runs `panoster bench`.
 pub fn run(args: BenchArgs) -> Result<()> {
     if args.list {
+        println!("{}", bench::harness::kernel_level_line(autograd::linalg::kernel_level()));
         for e in bench::harness::registry() {
             println!("{:<24} (group {})", e.name, e.group);
         }
