@@ -36,7 +36,7 @@ enum Command {
 
 /// Reads the switches of the allocator and the profiler: `PANOSTER_BUFFER_POOL=0` stops the reuse of
 /// large blocks (every one mapped fresh, as the system allocator does) and `PANOSTER_OP_PROFILE=1` turns
-/// the per-op timer of the tape on, for side-by-side measurements (`docs/step-speed.md`).
+/// the per-op timer of the tape on, for side-by-side measurements (`docs/performance.md`).
 fn read_switches() {
     if std::env::var_os("PANOSTER_BUFFER_POOL").is_some_and(|v| v == "0") {
         autograd::buffer_pool::set_caching(false);

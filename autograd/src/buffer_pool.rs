@@ -4,7 +4,7 @@
 //! Why: a training step allocates and frees the same few thousand large buffers every step. The system
 //! allocator hands blocks above its mmap threshold back to the kernel on free, so the next step faults every
 //! page in again and the kernel zero-fills it: on the paper-size step that was about a quarter of the time
-//! (issue 14, `docs/step-speed.md`). Here a freed block goes on the free list of its size class and the
+//! (`docs/performance.md`). Here a freed block goes on the free list of its size class and the
 //! next request of that class reuses it, already mapped: in steady state a step maps no new memory.
 //!
 //! - Size classes: eight per octave (`2^k * j / 8`, `j` in 8..16), so a block wastes at most 1/8 of its size.
