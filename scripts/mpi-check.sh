@@ -3,12 +3,13 @@
 # process with optim.batch_scans = 2, on the tiny preset and a small synthetic dataset. Every tensor of the
 # two final checkpoints (weights, batch-norm statistics, optimiser state) must be identical, and so must
 # every logged loss. Then a resumed distributed run must equal the uninterrupted one, a rank killed with
-# SIGKILL must end the job (no hang) with the last checkpoint intact, and a bad scan on one rank must stop
-# the job with rank 0's message. Prints the throughput of each.
+# SIGKILL must end the job (no hang) with the last checkpoint intact, a rank stopped with SIGSTOP (hung)
+# must be ended by the watchdog (PANOSTER_SYNC_TIMEOUT_S) with a message naming the waiting rank, and a bad
+# scan on one rank must stop the job with rank 0's message. Prints the throughput of each.
 #
 # Installs OpenMPI and libclang with apt when missing (as root). Environment: STEPS (default 20),
 # WORK (scratch folder, default a temporary one), THREADS_ONE (threads of the one-process run, default 2),
-# SKIP_FAULTS=1 to skip the resume, SIGKILL and bad-scan checks.
+# SKIP_FAULTS=1 to skip the resume, SIGKILL, SIGSTOP and bad-scan checks; CARGO_TARGET_DIR as cargo reads it.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 steps="${STEPS:-20}"
@@ -31,7 +32,7 @@ mkdir -p "$work"
 rm -rf "$work/one" "$work/two" "$work/resumed" "$work/killed" "$work/k.rc"
 # A copy, so that a later build without the feature does not swap the binary under the runs.
 bin="$work/panoster-mpi"
-cp target/release/panoster "$bin"
+cp "${CARGO_TARGET_DIR:-target}/release/panoster" "$bin"
 cat > "$work/config.toml" <<TOML
 preset = "tiny"
 [run]
@@ -113,6 +114,20 @@ if a != b:
 print("mpi-check: OK: a distributed run resumed half way ends with the same checkpoint, bit for bit")
 PY
 
+# The last checkpoint must be whole: its header's tensors end exactly at the end of the file.
+check_intact() {
+  python3 - "$1" "$2" <<'PY'
+import json, struct, sys
+data = open(sys.argv[1], "rb").read()
+n = struct.unpack("<Q", data[:8])[0]
+header = json.loads(data[8:8 + n])
+end = max(v["data_offsets"][1] for k, v in header.items() if k != "__metadata__")
+if 8 + n + end != len(data):
+    sys.exit("mpi-check: FAIL: the last checkpoint is truncated")
+print(f"mpi-check: OK: {sys.argv[2]}, the last checkpoint (step {header['__metadata__']['step']}) is intact")
+PY
+}
+
 # SIGKILL one rank mid-run: the job must end (no hang) and last.safetensors must stay loadable.
 rm -rf "$work/killed"
 ( rc=0; "${mpi[@]}" "$bin" train "${common[@]}" --out "$work/killed" --threads 1 --steps 100000 > "$work/k.log" 2>&1 || rc=$?
@@ -129,18 +144,43 @@ if [ ! -f "$work/k.rc" ]; then echo "mpi-check: FAIL: the job still runs 60 s af
 rc=$(cat "$work/k.rc")
 echo "mpi-check: the job ended $(python3 -c "import sys; print(f'{float(sys.argv[2]) - float(sys.argv[1]):.1f}')" "$killed_at" "$(date +%s.%N)") s after the SIGKILL, exit code $rc"
 [ "$rc" != 0 ] || { echo "mpi-check: FAIL: the job exited 0 after a rank was killed"; exit 1; }
-python3 - "$work/killed/last.safetensors" <<'PY'
-import json, struct, sys
-data = open(sys.argv[1], "rb").read()
-n = struct.unpack("<Q", data[:8])[0]
-header = json.loads(data[8:8 + n])
-end = max(v["data_offsets"][1] for k, v in header.items() if k != "__metadata__")
-if 8 + n + end != len(data):
-    sys.exit("mpi-check: FAIL: the last checkpoint is truncated")
-print(f"mpi-check: OK: a rank killed with SIGKILL ended the job (exit code given), the last checkpoint "
-      f"(step {header['__metadata__']['step']}) is intact")
-PY
+check_intact "$work/killed/last.safetensors" "a rank killed with SIGKILL ended the job (exit code given)"
 grep -m1 "mpirun noticed" "$work/k.log" || true
+
+# SIGSTOP one rank mid-run (a hung rank: alive, silent): the watchdog of the rank waiting for it must end
+# the job within PANOSTER_SYNC_TIMEOUT_S (plus a few seconds), with a message naming the rank and what it
+# waited for, and the last checkpoint must stay intact.
+rm -rf "$work/stopped" "$work/s.rc"
+limit=10
+( rc=0; "${mpi[@]}" -x PANOSTER_SYNC_TIMEOUT_S=$limit "$bin" train "${common[@]}" --out "$work/stopped" --threads 1 \
+    --steps 100000 > "$work/s.log" 2>&1 || rc=$?
+  echo "$rc" > "$work/s.rc" ) &
+for _ in $(seq 1 600); do [ -f "$work/stopped/last.safetensors" ] && break; sleep 0.5; done
+[ -f "$work/stopped/last.safetensors" ] || { echo "mpi-check: FAIL: no checkpoint within 300 s"; cat "$work/s.log"; exit 1; }
+# Rank 1, found by the rank mpirun gave it in its environment.
+victim=""
+for p in $(pgrep -f "^$bin train .*$work/stopped"); do
+  if tr '\0' '\n' < "/proc/$p/environ" 2>/dev/null | grep -qx "OMPI_COMM_WORLD_RANK=1"; then victim=$p; fi
+done
+[ -n "$victim" ] || { echo "mpi-check: FAIL: no rank-1 process found"; exit 1; }
+kill -STOP "$victim"
+stopped_at=$(date +%s.%N)
+for _ in $(seq 1 $((2 * (limit + 30)))); do [ -f "$work/s.rc" ] && break; sleep 0.5; done
+# Whatever happened, the stopped process must not outlive the check.
+kill -CONT "$victim" 2>/dev/null || true
+if [ ! -f "$work/s.rc" ]; then
+  kill -KILL "$victim" 2>/dev/null || true
+  echo "mpi-check: FAIL: the job still runs $((limit + 30)) s after a rank was stopped"; exit 1
+fi
+rc=$(cat "$work/s.rc")
+took=$(python3 -c "import sys; print(f'{float(sys.argv[2]) - float(sys.argv[1]):.1f}')" "$stopped_at" "$(date +%s.%N)")
+echo "mpi-check: the job ended $took s after the SIGSTOP (watchdog limit $limit s), exit code $rc"
+[ "$rc" != 0 ] || { echo "mpi-check: FAIL: the job exited 0 after a rank was stopped"; exit 1; }
+if ! grep -q "^error: rank 0: no answer from the other ranks for $limit s while" "$work/s.log"; then
+  echo "mpi-check: FAIL: no watchdog message naming the waiting rank"; cat "$work/s.log"; exit 1
+fi
+grep -m1 "^error: rank 0: no answer" "$work/s.log" | cut -c1-240
+check_intact "$work/stopped/last.safetensors" "a rank stopped with SIGSTOP ended the job within the watchdog's limit"
 
 # A bad scan on one rank: every rank stops at that step, rank 0 names the rank and the file, no hang.
 rm -rf "$work/bad" "$work/badrun"

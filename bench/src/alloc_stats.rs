@@ -63,6 +63,11 @@ pub fn reset_peak() -> usize {
     now
 }
 
+/// Raises the peak to at least `bytes` (to restore an outer span's peak after an inner [`reset_peak`]).
+pub fn raise_peak(bytes: usize) {
+    PEAK.fetch_max(bytes, Ordering::Relaxed);
+}
+
 /// Highest live size since the last [`reset_peak`].
 pub fn peak_bytes() -> usize {
     PEAK.load(Ordering::Relaxed)

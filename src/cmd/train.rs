@@ -34,7 +34,7 @@ pub struct TrainArgs {
     /// Continue the run in --out from its last checkpoint (same losses, bit for bit, with the same threads).
     #[arg(long)]
     pub resume: bool,
-    /// Print the parameter count and the resolved config, then exit.
+    /// Print the memory estimate of a step, the parameter count and the resolved config, then exit.
     #[arg(long)]
     pub dry_run: bool,
     /// Start from the network weights of another run's checkpoint (same architecture; the optimiser and
@@ -55,6 +55,10 @@ pub struct TrainArgs {
     /// Scans per step (overrides optim.batch_scans); under mpirun they are split between the ranks.
     #[arg(long)]
     pub batch_scans: Option<usize>,
+    /// Train even when the memory estimate of a step (see --dry-run) exceeds the memory this machine has
+    /// available: a warning instead of the refusal.
+    #[arg(long)]
+    pub skip_memory_check: bool,
     /// Run as one rank of an MPI job (automatic when started by mpirun; needs the `mpi` feature).
     #[arg(long)]
     pub mpi: bool,
@@ -78,6 +82,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
         pool: Some(pool),
         progress: !args.quiet,
         batch_scans: args.batch_scans,
+        skip_memory_check: args.skip_memory_check,
     };
     let Some(o) = run_distributed_or_not(opts, args.mpi)? else {
         return Ok(());

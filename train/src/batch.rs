@@ -181,6 +181,29 @@ impl BatchSum {
     }
 }
 
+/// The running sum of a step's scans on this rank, one scan at a time: a scan's sample, tape and
+/// gradients are dropped once added, so a step holds one scan's worth whatever `optim.batch_scans` is.
+#[derive(Default)]
+pub struct LocalSum {
+    sum: Option<BatchSum>,
+}
+
+impl LocalSum {
+    /// Adds the next scan's gradient (slot order) of 1-based step `step`.
+    pub fn add(&mut self, g: ScanGradient, step: u64) -> Result<(), StepError> {
+        match self.sum.as_mut() {
+            None => self.sum = Some(BatchSum::first(g)),
+            Some(s) => s.add(g).map_err(|e| StepError::Other(e.within(format!("step {step}"))))?,
+        }
+        Ok(())
+    }
+
+    /// The sum of the scans added (an error when none was).
+    pub fn finish(self, step: u64) -> Result<BatchSum, StepError> {
+        self.sum.ok_or_else(|| StepError::Other(TrainError::invalid(format!("step {step}"), "no scan to train on")))
+    }
+}
+
 /// The gradients of this rank's `samples` (its block of the batch) added in slot order.
 pub fn local_pass<M: TrainNetwork>(
     state: &TrainState<M>,
@@ -189,15 +212,11 @@ pub fn local_pass<M: TrainNetwork>(
     stats: &DatasetStats,
 ) -> Result<BatchSum, StepError> {
     let step = state.step + 1;
-    let mut sum: Option<BatchSum> = None;
+    let mut sum = LocalSum::default();
     for sample in samples {
-        let g = scan_gradient(state, sample, cfg, stats, step)?;
-        match sum.as_mut() {
-            None => sum = Some(BatchSum::first(g)),
-            Some(s) => s.add(g).map_err(|e| StepError::Other(e.within(format!("step {step}"))))?,
-        }
+        sum.add(scan_gradient(state, sample, cfg, stats, step)?, step)?;
     }
-    sum.ok_or_else(|| StepError::Other(TrainError::invalid(format!("step {step}"), "no scan to train on")))
+    sum.finish(step)
 }
 
 /// Tells every rank how every rank fared, then sums the ranks' [`BatchSum`]s in rank order. Every rank

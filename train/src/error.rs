@@ -100,6 +100,9 @@ pub enum TrainError {
     /// A loss term or gradient went NaN or infinite: the run stopped (the checkpoint on disk is intact).
     #[error("{0}")]
     NonFinite(String),
+    /// A run that would not fit in this machine's memory (the estimate and the memory available).
+    #[error("{0}")]
+    Memory(String),
     /// The exchange between ranks failed.
     #[error(transparent)]
     Sync(#[from] SyncError),

@@ -5,9 +5,9 @@
 use crate::checkpoint;
 use crate::error::{Context, Result};
 use crate::network::{with_network, NetworkJob, TrainNetwork};
+use crate::progress::ScanProgress;
 use crate::state::{config_of, load_for_inference};
 use eval::post::{PostConfig, PostStats};
-use indicatif::{ProgressBar, ProgressStyle};
 use kitti::{list_scans, parse_split, prediction_labels, write_labels};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -87,10 +87,7 @@ fn run_with<M: TrainNetwork>(c: checkpoint::Checkpoint, opts: &InferOptions) -> 
         );
     }
     let post = PostConfig::default();
-    let bar = if opts.progress { ProgressBar::new(scans.len() as u64) } else { ProgressBar::hidden() };
-    if let Ok(style) = ProgressStyle::with_template("infer [{bar:28}] {pos}/{len} scans  {per_sec}  ETA {eta}") {
-        bar.set_style(style.progress_chars("=> "));
-    }
+    let mut bar = ScanProgress::new("infer", scans.len(), opts.progress);
     let start = Instant::now();
     let mut out = InferOutcome::default();
     for s in &scans {
@@ -108,9 +105,9 @@ fn run_with<M: TrainNetwork>(c: checkpoint::Checkpoint, opts: &InferOptions) -> 
         write_labels(s.prediction(&opts.out), &labels)?;
         out.scans += 1;
         out.points += labels.len() as u64;
-        bar.inc(1);
+        bar.inc();
     }
-    bar.finish_and_clear();
+    bar.finish();
     out.seconds = start.elapsed().as_secs_f64();
     Ok(out)
 }

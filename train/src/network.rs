@@ -6,6 +6,7 @@
 use crate::config::TrainConfig;
 use crate::data::{DatasetStats, RawScan};
 use crate::error::Result;
+use crate::memory::ScanBytes;
 use autograd::Tape;
 use kitti::ScanRef;
 use model::config::Arch;
@@ -68,6 +69,13 @@ pub trait TrainNetwork: Network<f32> + Clone + Send + Sync + Sized + 'static {
 
     /// A freshly initialised network (seeded by `cfg.run.seed`).
     fn from_config(cfg: &TrainConfig) -> Result<Self>;
+
+    /// Trainable scalars of the network `cfg` describes, counted from its plan (nothing is allocated).
+    fn planned_parameters(cfg: &TrainConfig) -> usize;
+
+    /// The tape and the sample of one training scan (docs/memory.md): at the dataset's points per scan
+    /// from `stats` where the size depends on the data, else at the most a scan can have.
+    fn scan_bytes(cfg: &TrainConfig, stats: Option<&DatasetStats>) -> ScanBytes;
 
     /// The lines `panoster train --dry-run` prints about the network (sizes, parameter counts).
     fn describe(&self, cfg: &TrainConfig) -> Vec<String>;

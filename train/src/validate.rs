@@ -8,9 +8,9 @@ use crate::data::DatasetStats;
 use crate::error::{Context, Result};
 use crate::metrics::ValidRecord;
 use crate::network::TrainNetwork;
+use crate::progress::ScanProgress;
 use eval::panoptic::{PanopticEval, Scores, THINGS_ORDER};
 use eval::post::PostConfig;
-use indicatif::{ProgressBar, ProgressStyle};
 use kitti::{prediction_labels, ScanRef};
 use std::time::Instant;
 
@@ -33,7 +33,7 @@ pub struct Validation {
     pub seconds: f64,
 }
 
-/// Scores `model` on `scans` (their labels must exist); shows a bar when `progress`.
+/// Scores `model` on `scans` (their labels must exist); shows its progress when `progress`.
 pub fn validate<M: TrainNetwork>(
     model: &M,
     cfg: &TrainConfig,
@@ -42,10 +42,7 @@ pub fn validate<M: TrainNetwork>(
     progress: bool,
 ) -> Result<Validation> {
     let start = Instant::now();
-    let bar = if progress { ProgressBar::new(scans.len() as u64) } else { ProgressBar::hidden() };
-    if let Ok(style) = ProgressStyle::with_template("  validating [{bar:24}] {pos}/{len} scans  {per_sec}") {
-        bar.set_style(style.progress_chars("=> "));
-    }
+    let mut bar = ScanProgress::new("  validating", scans.len(), progress);
     let post_cfg = PostConfig::default();
     let mut acc = PanopticEval::new(cfg.run.min_points);
     let mut acc_post = PanopticEval::new(cfg.run.min_points);
@@ -61,9 +58,9 @@ pub fn validate<M: TrainNetwork>(
             .with_context(|| s.velodyne.display().to_string())?;
         let labels = prediction_labels(&pred.semantic, &pred.instance)?;
         acc_post.add_scan(&raw.labels, &labels).with_context(|| s.labels.display().to_string())?;
-        bar.inc(1);
+        bar.inc();
     }
-    bar.finish_and_clear();
+    bar.finish();
     let per_scan = |n: usize| n as f64 / scans.len().max(1) as f64;
     Ok(Validation {
         scores: acc.summary(),

@@ -44,7 +44,7 @@ fn loader_yields_the_direct_samples_whatever_the_threads() {
     let pyr = cfg.model.pyramid_config(st.neighbor_limits.clone());
     let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
     let (s, c, p) = (Arc::new(scans.clone()), Arc::new(cfg.clone()), pyr.clone());
-    let ahead = cfg.data.prefetch.max(cfg.optim.batch_scans);
+    let ahead = cfg.data.prefetch;
     let mut loader = Loader::from_fn(move |i| train_sample(&s, &c, &p, i), ahead, 2..6, None);
     for step in 2..6 {
         let a = loader.next_sample().unwrap();

@@ -55,6 +55,40 @@ impl SalsaNextConfig {
         SalsaNextConfig { classes: 20, panoptic: false, ..Self::paper() }
     }
 
+    /// Trainable scalars, counted from the block plan of `PanosterS::new` without building the network
+    /// (batch-norm gamma and beta included; running statistics are buffers and not counted). Saturates
+    /// rather than overflowing, so an absurd width reads as an absurd count.
+    pub fn parameter_count(&self) -> usize {
+        let mul = |a: usize, b: usize| a.saturating_mul(b);
+        // A convolution of `k x k` taps with its bias; with the batch norm after it.
+        let conv = |k: usize, cin: usize, cout: usize| mul(mul(k * k, cin), cout).saturating_add(cout);
+        let unit = |k: usize, cin: usize, cout: usize| conv(k, cin, cout).saturating_add(2 * cout);
+        // Three units (3x3, dilated 3x3, dilated 2x2) and a 1x1 over their concatenation.
+        let chain = |cin: usize, cout: usize| {
+            [unit(3, cin, cout), unit(3, cout, cout), unit(2, cout, cout), unit(1, mul(3, cout), cout)]
+                .into_iter()
+                .fold(0usize, usize::saturating_add)
+        };
+        let b = self.base_channels;
+        let (b2, b4, b8) = (mul(2, b), mul(4, b), mul(8, b));
+        let mut n = 0usize;
+        for cin in [self.in_channels, b, b] {
+            n = [n, conv(1, cin, b), unit(3, b, b), unit(3, b, b)].into_iter().fold(0, usize::saturating_add);
+        }
+        for (cin, cout) in [(b, b2), (b2, b4), (b4, b8), (b8, b8), (b8, b8)] {
+            n = [n, conv(1, cin, cout), chain(cin, cout)].into_iter().fold(0, usize::saturating_add);
+        }
+        let decoder = [(b8, b4), (b4, b4), (b4, b2), (b2, b)]
+            .into_iter()
+            .map(|(cin, cout)| chain((cin / 4).saturating_add(mul(2, cout)), cout))
+            .fold(0usize, usize::saturating_add);
+        n = [n, decoder, conv(1, b, self.classes)].into_iter().fold(0, usize::saturating_add);
+        if self.panoptic {
+            n = [n, decoder, conv(1, b2, self.clusters)].into_iter().fold(0, usize::saturating_add);
+        }
+        n
+    }
+
     /// Checks the sizes the network relies on.
     pub fn validate(&self) -> Result<()> {
         let err = |m: String| Err(Error::new("SalsaNextConfig", m));

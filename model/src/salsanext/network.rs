@@ -204,6 +204,18 @@ mod tests {
     fn salsanext_has_its_published_parameter_count() {
         let net = PanosterS::<f32>::new(&SalsaNextConfig::salsanext_semantic(), 0).unwrap();
         assert_eq!(net.num_parameters(), 6_711_572);
+        assert_eq!(SalsaNextConfig::salsanext_semantic().parameter_count(), 6_711_572);
+    }
+
+    #[test]
+    fn the_plan_counts_the_parameters_the_network_makes() {
+        for cfg in [
+            SalsaNextConfig::paper(),
+            SalsaNextConfig { base_channels: 6, in_channels: 3, classes: 7, clusters: 9, ..SalsaNextConfig::paper() },
+        ] {
+            let net = PanosterS::<f32>::new(&cfg, 0).unwrap();
+            assert_eq!(cfg.parameter_count(), net.num_parameters(), "{cfg:?}");
+        }
     }
 
     #[test]

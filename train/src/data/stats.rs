@@ -30,6 +30,10 @@ pub struct DatasetStats {
     pub mean_points: f64,
     /// Labelled points with a raw id outside the SemanticKITTI table (trained as ignored).
     pub unknown_ids: u64,
+    /// PanosterK: the points of each layer per point of layer 0, over the calibration scans (what the
+    /// memory estimate counts the encoder at); empty for PanosterS and in statistics saved before it.
+    #[serde(default)]
+    pub layer_shares: Vec<f64>,
 }
 
 impl DatasetStats {
@@ -44,6 +48,7 @@ impl DatasetStats {
             scans: 1,
             mean_points,
             unknown_ids: 0,
+            layer_shares: Vec::new(),
         }
     }
 }

@@ -7,6 +7,7 @@
 //! [`predict`] carries layer-0 predictions to every raw point.
 
 pub mod augment;
+pub mod memory;
 pub mod network;
 pub mod predict;
 pub mod prepare;

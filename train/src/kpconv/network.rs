@@ -7,6 +7,7 @@ use super::stats::{kpconv_stats, kpconv_stats_key};
 use crate::config::TrainConfig;
 use crate::data::DatasetStats;
 use crate::error::{Context, Result, TrainError};
+use crate::memory::ScanBytes;
 use crate::network::{distinct_nonzero, ScanForward, ScanPrediction, TrainNetwork};
 use crate::step_phases::{lap, Phase};
 use autograd::{no_grad, Tape};
@@ -37,6 +38,16 @@ impl TrainNetwork for PanosterK<f32> {
 
     fn from_config(cfg: &TrainConfig) -> Result<Self> {
         PanosterK::new(&cfg.model, cfg.run.seed).map_err(TrainError::from)
+    }
+
+    fn planned_parameters(cfg: &TrainConfig) -> usize {
+        cfg.model.parameter_count()
+    }
+
+    fn scan_bytes(cfg: &TrainConfig, stats: Option<&DatasetStats>) -> ScanBytes {
+        let cap = cfg.data.max_points as f64;
+        let points = stats.map_or(cap, |s| s.mean_points.min(cap));
+        super::memory::scan_bytes(cfg, points, stats.map_or(&[], |s| &s.layer_shares))
     }
 
     fn describe(&self, _cfg: &TrainConfig) -> Vec<String> {

@@ -81,7 +81,9 @@ pub fn kpconv_stats(root: &Path, scans: &[ScanRef], cfg: &TrainConfig, progress:
         .context("neighbour-limit calibration")?;
     let class_weights = model::loss::class_weights_from_counts(&counts)
         .with_context(|| format!("{}: class weights of the training split", root.display()))?;
+    let layer_shares = layer_shares(&clouds, &pyr)?;
     Ok(DatasetStats {
+        layer_shares,
         key: kpconv_stats_key(root, scans, cfg),
         neighbor_limits,
         class_counts: counts,
@@ -90,4 +92,15 @@ pub fn kpconv_stats(root: &Path, scans: &[ScanRef], cfg: &TrainConfig, progress:
         mean_points: points as f64 / n as f64,
         unknown_ids: unknown,
     })
+}
+
+/// The points of each layer per point of layer 0, summed over `clouds` (the memory estimate's shares).
+fn layer_shares(clouds: &[Vec<[f32; 3]>], pyr: &ops::PyramidConfig) -> Result<Vec<f64>> {
+    let mut sums = vec![0usize; pyr.layers];
+    for c in clouds {
+        let layers = ops::layer_points(c.clone(), pyr).context("layer sizes for the memory estimate")?;
+        sums.iter_mut().zip(&layers).for_each(|(s, l)| *s += l.len());
+    }
+    let first = sums.first().copied().unwrap_or(0).max(1) as f64;
+    Ok(sums.iter().map(|&s| s as f64 / first).collect())
 }

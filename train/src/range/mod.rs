@@ -4,6 +4,7 @@
 //! vote ([`knn`]), and its dataset statistics ([`stats`]).
 
 pub mod knn;
+pub mod memory;
 pub mod network;
 pub mod predict;
 pub mod projection;

@@ -9,6 +9,7 @@ use crate::config::TrainConfig;
 use crate::data::{read_raw, scan_for_step, step_seed, DatasetStats};
 use crate::data::{targets_of_labels, DataRng};
 use crate::error::{Context, Result, TrainError};
+use crate::memory::ScanBytes;
 use crate::network::{distinct_nonzero, ScanForward, ScanPrediction, TrainNetwork};
 use autograd::{no_grad, Tape};
 use kitti::ScanRef;
@@ -34,6 +35,14 @@ impl TrainNetwork for PanosterS<f32> {
 
     fn from_config(cfg: &TrainConfig) -> Result<Self> {
         PanosterS::new(&cfg.salsanext, cfg.run.seed).map_err(TrainError::from)
+    }
+
+    fn planned_parameters(cfg: &TrainConfig) -> usize {
+        cfg.salsanext.parameter_count()
+    }
+
+    fn scan_bytes(cfg: &TrainConfig, _stats: Option<&DatasetStats>) -> ScanBytes {
+        super::memory::scan_bytes(cfg)
     }
 
     fn describe(&self, cfg: &TrainConfig) -> Vec<String> {

@@ -61,5 +61,6 @@ pub fn pixel_stats(root: &Path, scans: &[ScanRef], cfg: &TrainConfig) -> Result<
         scans: scans.len(),
         mean_points: pixels as f64 / scans.len().max(1) as f64,
         unknown_ids: unknown,
+        layer_shares: Vec::new(),
     })
 }

@@ -37,9 +37,8 @@ pub struct RunFolder {
     dir: PathBuf,
 }
 
-/// `YYYYmmdd-HHMMSS` in UTC, for default run folder names.
-fn utc_stamp() -> String {
-    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+/// (year, month, day, hour, minute, second) in UTC of `secs` seconds since 1970.
+fn civil(secs: u64) -> (i64, i64, i64, u64, u64, u64) {
     let (days, rem) = ((secs / 86_400) as i64, secs % 86_400);
     // Civil date from days since 1970-01-01 (H. Hinnant's algorithm).
     let z = days + 719_468;
@@ -51,7 +50,20 @@ fn utc_stamp() -> String {
     let d = doy - (153 * mp + 2) / 5 + 1;
     let m = if mp < 10 { mp + 3 } else { mp - 9 };
     let y = yoe + era * 400 + (m <= 2) as i64;
-    format!("{y:04}{m:02}{d:02}-{:02}{:02}{:02}", rem / 3600, rem / 60 % 60, rem % 60)
+    (y, m, d, rem / 3600, rem / 60 % 60, rem % 60)
+}
+
+/// `YYYYmmdd-HHMMSS` in UTC, for default run folder names.
+fn utc_stamp() -> String {
+    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+    let (y, m, d, hh, mm, ss) = civil(secs);
+    format!("{y:04}{m:02}{d:02}-{hh:02}{mm:02}{ss:02}")
+}
+
+/// `YYYY-mm-dd HH:MM:SS UTC` of `secs` seconds since 1970.
+pub fn utc_time(secs: u64) -> String {
+    let (y, m, d, hh, mm, ss) = civil(secs);
+    format!("{y:04}-{m:02}-{d:02} {hh:02}:{mm:02}:{ss:02} UTC")
 }
 
 /// `value` as pretty JSON for the run folder's file `name`.
@@ -60,23 +72,28 @@ fn to_json(value: &impl Serialize, name: &str) -> Result<String> {
 }
 
 impl RunFolder {
-    /// The folder `out`, or `runs/<preset>-<UTC date-time>`, checked against what is asked: a new run must
-    /// not find a checkpoint there, a resumed one must.
+    /// The folder `out`, or `runs/<preset>-<UTC date-time>`; a resumed run must find a checkpoint there.
     pub fn choose(out: Option<&Path>, preset: &str, resume: bool) -> Result<RunFolder> {
         let dir =
             out.map_or_else(|| PathBuf::from("runs").join(format!("{preset}-{}", utc_stamp())), Path::to_path_buf);
         let folder = RunFolder { dir };
         let last = folder.last();
-        if !resume && last.exists() {
-            return Err(TrainError::file(
-                &folder.dir,
-                "already holds a run: pass --resume to continue it, or choose another --out",
-            ));
-        }
         if resume && !last.exists() {
             return Err(TrainError::file(last, "no checkpoint to resume from"));
         }
         Ok(folder)
+    }
+
+    /// Refuses to start a new run over the checkpoint of another (once the folder's lock is held, so that a
+    /// run still training there is named as the holder instead).
+    pub fn check_new(&self, resume: bool) -> Result<()> {
+        if !resume && self.last().exists() {
+            return Err(TrainError::file(
+                &self.dir,
+                "already holds a run: pass --resume to continue it, or choose another --out",
+            ));
+        }
+        Ok(())
     }
 
     /// The folder at `dir` as it is (no checks).
@@ -84,11 +101,15 @@ impl RunFolder {
         RunFolder { dir }
     }
 
-    /// Creates the folder and removes the temporary checkpoint files a killed run left behind
-    /// (`.last.safetensors.tmp<pid>`); the checkpoints themselves are never partial, since they are renamed
-    /// into place only once complete.
+    /// Creates the folder.
     pub fn create(&self) -> Result<()> {
-        std::fs::create_dir_all(&self.dir).map_err(|e| TrainError::io(&self.dir, "cannot create", e))?;
+        std::fs::create_dir_all(&self.dir).map_err(|e| TrainError::io(&self.dir, "cannot create", e))
+    }
+
+    /// Removes the temporary checkpoint files a killed run left behind (`.last.safetensors.tmp<pid>`),
+    /// once this run holds the folder's lock; the checkpoints themselves are never partial, since they are
+    /// renamed into place only once complete.
+    pub fn remove_temporaries(&self) -> Result<()> {
         let Ok(entries) = std::fs::read_dir(&self.dir) else { return Ok(()) };
         for e in entries.filter_map(|e| e.ok()) {
             let name = e.file_name().to_string_lossy().into_owned();

@@ -10,6 +10,7 @@
 
 pub mod data;
 pub mod folder;
+pub mod lock;
 pub mod report;
 pub mod train_loop;
 
@@ -18,6 +19,7 @@ use crate::data::labeled_scans;
 use crate::distributed::{shard, GradSync, SingleProcess};
 use crate::error::{Result, TrainError};
 use crate::interrupt;
+use crate::memory;
 use crate::metrics::MetricsLog;
 use crate::network::{with_network, NetworkJob, TrainNetwork};
 use crate::state::{init_weights_from, TrainState};
@@ -25,6 +27,7 @@ use data::{data_root, shared_stats};
 use eval::panoptic::Scores;
 use folder::{RunFolder, RunInfo, CONFIG_FILE, NEEDS_OUT};
 use kitti::ScanRef;
+use lock::RunLock;
 use report::Reporter;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -64,6 +67,8 @@ pub struct TrainOptions {
     pub progress: bool,
     /// Overrides `optim.batch_scans` (scans per step, split between the ranks of a distributed run).
     pub batch_scans: Option<usize>,
+    /// Train even when the memory estimate exceeds the memory available (a warning instead of the refusal).
+    pub skip_memory_check: bool,
 }
 
 /// How a run ended.
@@ -137,11 +142,48 @@ fn resolve_config(opts: &TrainOptions, run_dir: Option<&Path>) -> Result<TrainCo
     Ok(cfg)
 }
 
-/// `--dry-run`: the network's sizes and the resolved config, nothing trained.
+/// `--dry-run`: the memory estimate, the network's sizes and the resolved config, nothing trained. The
+/// network is built (for its sizes) only when the estimate fits the memory available.
 fn dry_run<M: TrainNetwork>(cfg: &TrainConfig, opts: &TrainOptions) -> Result<Outcome> {
-    let network = M::from_config(cfg)?;
-    report::print_dry_run(cfg, &network.describe(cfg), opts.data.as_deref())?;
+    let est = memory::estimate::<M>(cfg, None);
+    let mut lines = est.lines();
+    lines.push(format!(
+        "  (PanosterK counts the tape at data.max_points, the most a scan has; the run prints it again at the \
+         dataset's mean); memory available: {}",
+        available_line(&memory::available())
+    ));
+    match check_bounds::<M>(cfg, opts) {
+        Ok(_) => lines.extend(M::from_config(cfg)?.describe(cfg)),
+        Err(e) => lines.push(format!("this run would be refused: {e}")),
+    }
+    report::print_dry_run(cfg, &lines, opts.data.as_deref())?;
     Ok(Outcome::nothing())
+}
+
+/// The memory available, for a line of the report.
+fn available_line(a: &Option<memory::Available>) -> String {
+    a.as_ref().map_or("unknown (not checked)".into(), |a| format!("{} ({})", memory::size(a.bytes), a.source))
+}
+
+/// Refuses `needed` bytes (what `what` needs) over the memory available, unless `--skip-memory-check`
+/// (then the warning to print).
+fn memory_check(needed: f64, what: &str, opts: &TrainOptions) -> Result<Option<String>> {
+    memory::check(needed, what, memory::available().as_ref(), opts.skip_memory_check)
+}
+
+/// The checks before anything large is allocated (the parameters, the dataset statistics): the model's
+/// state, then a step at the most a scan can have (PanosterK: `data.max_points`; PanosterS: the image).
+fn check_bounds<M: TrainNetwork>(cfg: &TrainConfig, opts: &TrainOptions) -> Result<Vec<String>> {
+    let est = memory::estimate::<M>(cfg, None);
+    let model = format!(
+        "this model ({} parameters, {} for the weights alone; with their gradients and optimiser state)",
+        est.parameter_count,
+        memory::size(est.parameters)
+    );
+    let (n, unit) = est.points;
+    let step = format!("a training step at {n:.0} {unit} per scan (the most a scan has)");
+    let warnings = [memory_check(est.state_bytes(), &model, opts)?, memory_check(est.total(), &step, opts)?];
+    Ok(warnings.into_iter().flatten().collect())
 }
 
 /// Runs `panoster train` with `opts` in one process.
@@ -193,6 +235,8 @@ impl NetworkJob for Rank<'_> {
 /// The run folder and the data of a run, once resolved.
 struct RunData {
     folder: RunFolder,
+    /// Rank 0's lock of the folder, held until the run returns.
+    _lock: Option<RunLock>,
     info: RunInfo,
     train_scans: Vec<ScanRef>,
     valid_scans: Vec<ScanRef>,
@@ -208,9 +252,15 @@ fn open_run(opts: &TrainOptions, sync: &dyn GradSync, cfg: &TrainConfig, report:
         String::from_utf8(shared)
             .map_err(|source| TrainError::Utf8 { what: "the run folder's name from rank 0", source })?,
     ));
-    if lead {
+    let lock = if lead {
         folder.create()?;
-    }
+        let lock = RunLock::acquire(folder.dir(), |m| report.say(m))?;
+        folder.check_new(opts.resume)?;
+        folder.remove_temporaries()?;
+        Some(lock)
+    } else {
+        None
+    };
     let saved = folder.saved_run_info()?;
     if opts.resume && opts.data.is_none() && saved.is_none() {
         // Without it the run would silently continue on the synthetic dataset.
@@ -232,7 +282,7 @@ fn open_run(opts: &TrainOptions, sync: &dyn GradSync, cfg: &TrainConfig, report:
     let (valid_scans, vskipped) = labeled_scans(&info.data, &cfg.data.valid_split)?;
     report.setup(folder.dir(), cfg, (&train_scans, &valid_scans), (skipped, vskipped));
     report.ranks(sync.ranks(), cfg.optim.batch_scans);
-    Ok(RunData { folder, info, train_scans, valid_scans })
+    Ok(RunData { folder, _lock: lock, info, train_scans, valid_scans })
 }
 
 /// The run of one rank with the network `M`: the dry run, or the run folder, the data, the state (new,
@@ -251,7 +301,10 @@ fn train_rank<M: TrainNetwork>(
         return dry_run::<M>(cfg, opts);
     }
     let mut report = Reporter::new(rank, opts.progress);
-    let RunData { folder, info, train_scans, valid_scans } = open_run(opts, sync, cfg, &report)?;
+    for w in check_bounds::<M>(cfg, opts)? {
+        report.say(w);
+    }
+    let RunData { folder, _lock, info, train_scans, valid_scans } = open_run(opts, sync, cfg, &report)?;
     let (mut state, stats) = if opts.resume {
         let last = folder.last();
         let (s, st) = exec(&opts.pool, || TrainState::<M>::load(&last, cfg))?;
@@ -260,6 +313,11 @@ fn train_rank<M: TrainNetwork>(
     } else {
         let st = shared_stats::<M>(opts, sync, &folder, &info, &train_scans, cfg, &report)?;
         report.unknown_ids(&st);
+        let est = memory::estimate::<M>(cfg, Some(&st));
+        report.memory(&est, &available_line(&memory::available()));
+        if let Some(w) = memory_check(est.total(), "a training step of this run", opts)? {
+            report.say(w);
+        }
         let mut state = exec(&opts.pool, || TrainState::<M>::new(cfg))?;
         if let Some(p) = &opts.init_from {
             init_weights_from(p, &mut state.model)?;

@@ -4,6 +4,7 @@
 
 use crate::config::{presets, TrainConfig};
 use crate::data::DatasetStats;
+use crate::memory::{size, MemoryEstimate};
 use crate::metrics::StepRecord;
 use crate::validate::{car_rq, thing_counts, Validation};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -119,6 +120,15 @@ impl Reporter {
             valid.len(),
             cfg.data.valid_split
         ));
+        if cfg.optim.batch_scans > train.len() {
+            self.say(format!(
+                "  note: optim.batch_scans = {} is more than the {} training scans: each step sees every scan \
+                 about {} times (the scans of a step are trained one after another, so memory does not grow)",
+                cfg.optim.batch_scans,
+                train.len(),
+                cfg.optim.batch_scans / train.len().max(1)
+            ));
+        }
         let (s, v) = skipped;
         if s + v > 0 {
             self.say(format!("  note: scans without a label file are skipped ({s} in training, {v} in validation)"));
@@ -140,6 +150,20 @@ impl Reporter {
         self.say(format!(
             "dataset statistics: neighbour limits {:?}, {:.0} {per_scan}",
             st.neighbor_limits, st.mean_points
+        ));
+    }
+
+    /// The memory estimate of a step at the dataset's statistics, and the memory `available`.
+    pub fn memory(&self, est: &MemoryEstimate, available: &str) {
+        let (n, unit) = est.points;
+        self.say(format!(
+            "memory: about {} per step (parameters, gradients and optimiser state {}, the tape of one scan at \
+             {n:.0} {unit} {}, {} samples {}); available {available}",
+            size(est.total()),
+            size(est.state_bytes()),
+            size(est.tape),
+            est.prefetch + 1,
+            size(est.samples)
         ));
     }
 

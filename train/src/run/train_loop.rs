@@ -6,7 +6,7 @@
 use super::folder::RunFolder;
 use super::report::Reporter;
 use super::{exec, TrainOptions};
-use crate::batch::{apply_update, exchange, local_pass};
+use crate::batch::{apply_update, exchange, scan_gradient, BatchSum, LocalSum};
 use crate::bn_recalibration::recalibrate;
 use crate::config::TrainConfig;
 use crate::data::loader::Loader;
@@ -68,7 +68,7 @@ pub fn train_loop<M: TrainNetwork>(
     let indices = (state.step..total).flat_map(move |s| slots.clone().map(move |b| sample_index(s, b, batch)));
     let (scans, shared_cfg, shared_stats) = (train_scans.to_vec(), cfg.clone(), stats.clone());
     let make = move |i| M::train_sample(&scans, &shared_cfg, &shared_stats, i);
-    let mut loader = Loader::from_fn(make, cfg.data.prefetch.max(batch), indices, opts.pool.clone());
+    let mut loader = Loader::from_fn(make, cfg.data.prefetch, indices, opts.pool.clone());
     let mut saved_step = if opts.resume { Some(state.step) } else { None };
     let periodic = spread(valid_scans, cfg.run.validate_scans);
     // `spread` takes 0 as "all"; here 0 switches the recalibration off.
@@ -77,13 +77,8 @@ pub fn train_loop<M: TrainNetwork>(
         n => spread(train_scans, n),
     };
     while state.step < total {
-        // A sample that cannot be read is this rank's failure of the step, told to the others below.
-        let samples: Result<Vec<_>> = (0..local_scans).map(|_| loader.next_sample()).collect();
         let start = Instant::now();
-        let local = match samples {
-            Ok(samples) => exec(&opts.pool, || local_pass(state, &samples, cfg, stats)),
-            Err(e) => Err(StepError::Other(e.within(format!("step {}", state.step + 1)))),
-        };
+        let local = local_pass_streamed(state, &mut loader, local_scans, ctx);
         let summed = exchange(local, sync, state.step + 1);
         let rec = match summed.and_then(|sum| exec(&opts.pool, || apply_update(state, sum, cfg, start))) {
             Ok(r) => r,
@@ -107,7 +102,7 @@ pub fn train_loop<M: TrainNetwork>(
             // Every rank recalibrates (the running statistics must stay identical); rank 0 validates.
             exec(&opts.pool, || recalibrate(&mut state.model, cfg, stats, &calibration))?;
             if lead {
-                let v = exec(&opts.pool, || validate(&state.model, cfg, stats, &periodic, false))?;
+                let v = exec(&opts.pool, || validate(&state.model, cfg, stats, &periodic, opts.progress))?;
                 report.validation(step, &v);
                 if let Some(log) = log.as_deref_mut() {
                     log.append(&Record::Valid(record(step, &v)))?;
@@ -146,6 +141,27 @@ pub fn train_loop<M: TrainNetwork>(
     state.save(&folder.last(), cfg, stats, Some(&json))?;
     folder.write_scores(&json)?;
     Ok(LoopEnd::Finished(Some(s)))
+}
+
+/// This rank's `scans` scans of the next step, each taken from `loader` (on this thread, outside the
+/// pool), trained on in the pool and added before the next is taken: a step holds one scan's sample and
+/// tape, whatever the batch. A sample that cannot be read is this rank's failure of the step, told to the
+/// other ranks by the exchange.
+fn local_pass_streamed<M: TrainNetwork>(
+    state: &TrainState<M>,
+    loader: &mut Loader<M::Sample>,
+    scans: usize,
+    ctx: &LoopContext,
+) -> Result<BatchSum, StepError> {
+    let step = state.step + 1;
+    let mut sum = LocalSum::default();
+    for _ in 0..scans {
+        let sample = loader.next_sample().map_err(|e| StepError::Other(e.within(format!("step {step}"))))?;
+        let g = exec(&ctx.opts.pool, || scan_gradient(state, &sample, ctx.cfg, ctx.stats, step))?;
+        drop(sample);
+        sum.add(g, step)?;
+    }
+    sum.finish(step)
 }
 
 /// Whether Ctrl-C reached any rank (all ranks stop at the same step; one process asks nobody).
