@@ -148,6 +148,26 @@ impl PanosterConfig {
         if !(1..=8).contains(&self.layers()) {
             return err(format!("{} layers (resnet_blocks {:?}); 1..=8 supported", self.layers(), self.resnet_blocks));
         }
+        // Bounds far above any network that fits a machine, so that the sizes derived from them cannot
+        // overflow; the memory estimate refuses what lies between.
+        for (name, v, most) in [
+            ("first_features", self.first_features, MAX_WIDTH),
+            ("kernel_points", self.kernel_points, 1024),
+            ("clusters", self.clusters, MAX_WIDTH),
+            ("head_features", self.head_features, MAX_WIDTH),
+            ("in_features", self.in_features, MAX_WIDTH),
+            ("classes", self.classes, MAX_WIDTH),
+        ] {
+            if v > most {
+                return err(format!("{name} = {v} is beyond any network this code trains (at most {most})"));
+            }
+        }
+        if let Some(&n) = self.resnet_blocks.iter().find(|&&n| n > MAX_BLOCKS_PER_LAYER) {
+            return err(format!(
+                "resnet_blocks {:?}: {n} blocks in a layer (at most {MAX_BLOCKS_PER_LAYER})",
+                self.resnet_blocks
+            ));
+        }
         if self.first_features < 4 || !self.first_features.is_multiple_of(4) {
             return err(format!(
                 "first_features = {} must be a positive multiple of 4 (bottleneck = out / 4)",
@@ -240,23 +260,33 @@ impl PanosterConfig {
 
     /// Trainable scalars, counted from the plan (BN gamma and beta included; running statistics and kernel
     /// points are buffers and not counted).
+    /// Counted in 128 bits within [`PanosterConfig::validate`]'s bounds, so that a huge width reads as a
+    /// huge count (saturating at `usize::MAX`), never as a wrapped small one.
     pub fn parameter_count(&self) -> usize {
-        let k = self.kernel_points;
-        let bn = |c: usize| 2 * c;
-        let block = |b: &BlockSpec| match b.kind {
-            BlockKind::Simple => k * b.in_dim * (b.out_dim / 2) + bn(b.out_dim / 2),
-            BlockKind::ResnetB | BlockKind::ResnetBStrided => {
-                let m = b.out_dim / 4;
-                let u1 = if b.in_dim != m { b.in_dim * m + bn(m) } else { 0 };
-                let short = if b.in_dim != b.out_dim { b.in_dim * b.out_dim + bn(b.out_dim) } else { 0 };
-                u1 + k * m * m + bn(m) + m * b.out_dim + bn(b.out_dim) + short
+        let w = |v: usize| v as u128;
+        let k = w(self.kernel_points);
+        let bn = |c: u128| 2 * c;
+        let block = |b: &BlockSpec| {
+            let (i, o) = (w(b.in_dim), w(b.out_dim));
+            match b.kind {
+                BlockKind::Simple => k * i * (o / 2) + bn(o / 2),
+                BlockKind::ResnetB | BlockKind::ResnetBStrided => {
+                    let m = o / 4;
+                    let u1 = if i != m { i * m + bn(m) } else { 0 };
+                    let short = if i != o { i * o + bn(o) } else { 0 };
+                    u1 + k * m * m + bn(m) + m * o + bn(o) + short
+                }
             }
         };
-        let encoder: usize = self.encoder_plan().iter().map(block).sum();
-        let decoder: usize = self.decoder_plan().iter().map(|&(_, i, o)| i * o + bn(o)).sum();
-        let (d, h) = (self.decoder_out_dim(), self.head_features);
-        let head = |i: usize, o: usize| i * h + h + h * o + o;
-        encoder + 2 * decoder + head(d, self.classes) + head(self.instance_head_in_dim(), self.clusters)
+        let encoder: u128 = self.encoder_plan().iter().map(block).sum();
+        let decoder: u128 = self.decoder_plan().iter().map(|&(_, i, o)| w(i) * w(o) + bn(w(o))).sum();
+        let (d, h) = (w(self.decoder_out_dim()), w(self.head_features));
+        let head = |i: u128, o: u128| i * h + h + h * o + o;
+        let n = encoder
+            + 2 * decoder
+            + head(d, w(self.classes))
+            + head(w(self.instance_head_in_dim()), w(self.clusters));
+        usize::try_from(n).unwrap_or(usize::MAX)
     }
 
     /// Input channels of the instance head: both decoders' outputs and the coordinates, if any.
@@ -265,6 +295,11 @@ impl PanosterConfig {
         2 * self.decoder_out_dim() + c + 2 * c * self.instance_coordinate_octaves
     }
 }
+
+/// The most channels (layer-0 features, clusters, head width) a config may ask for.
+pub const MAX_WIDTH: usize = 1 << 20;
+/// The most resnet blocks of one layer.
+pub const MAX_BLOCKS_PER_LAYER: usize = 64;
 
 /// The network family a config builds.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]

@@ -254,6 +254,51 @@ mod tests {
     }
 
     #[test]
+    fn the_plans_count_the_parameters_the_networks_make() {
+        struct Count<'a>(&'a TrainConfig);
+        impl crate::network::NetworkJob for Count<'_> {
+            type Output = (usize, usize);
+            fn run<M: TrainNetwork>(self) -> (usize, usize) {
+                (M::planned_parameters(self.0), M::from_config(self.0).unwrap().num_parameters())
+            }
+        }
+        for preset in ["tiny", "paper", "tiny-s", "paper-s"] {
+            let cfg = TrainConfig::preset(preset).unwrap();
+            let (planned, made) = crate::network::with_network(cfg.model.arch, Count(&cfg));
+            assert_eq!(planned, made, "{preset}");
+            let e = estimate_for(&cfg);
+            assert!(e.total() > e.heap() && e.tape > e.state_bytes(), "{preset}: {e:?}");
+        }
+    }
+
+    /// The estimate of `cfg` without dataset statistics.
+    fn estimate_for(cfg: &TrainConfig) -> MemoryEstimate {
+        struct Estimate<'a>(&'a TrainConfig);
+        impl crate::network::NetworkJob for Estimate<'_> {
+            type Output = MemoryEstimate;
+            fn run<M: TrainNetwork>(self) -> MemoryEstimate {
+                super::estimate::<M>(self.0, None)
+            }
+        }
+        crate::network::with_network(cfg.model.arch, Estimate(cfg))
+    }
+
+    #[test]
+    fn widths_from_a_config_are_bounded_and_counted_without_wrapping() {
+        let mut cfg = TrainConfig::preset("tiny").unwrap();
+        cfg.model.first_features = 1_000_000;
+        cfg.validate().unwrap();
+        let e = estimate_for(&cfg);
+        assert!(e.parameters > 1e15, "{e:?}");
+        cfg.model.first_features = 1 << 40;
+        let m = cfg.validate().unwrap_err().to_string();
+        assert!(m.contains("first_features") && m.contains("at most"), "{m}");
+        let mut cfg = TrainConfig::preset("tiny-s").unwrap();
+        cfg.salsanext.base_channels = 1 << 40;
+        assert!(estimate_for(&cfg).parameters > 1e19, "a huge width saturates, it does not wrap");
+    }
+
+    #[test]
     fn this_machine_reports_its_memory() {
         let a = available().expect("Linux reports MemAvailable");
         assert!(a.bytes > 0.0 && !a.source.is_empty(), "{a:?}");
