@@ -65,6 +65,8 @@ fn a_batch_larger_than_the_dataset_trains_one_scan_at_a_time() {
     let dir = temp_dir("big-batch");
     let cfg = config(&dir, &[]);
     let peak = |batch: &str, run: &str| {
+        // Reaped by the wait4 below, which also gives its peak RSS.
+        #[allow(clippy::zombie_processes)]
         let mut child = panoster()
             .args(["train", "--threads", "1", "--quiet", "--steps", "1", "--batch-scans", batch, "--data"])
             .arg(dataset())

@@ -282,10 +282,8 @@ impl PanosterConfig {
         let decoder: u128 = self.decoder_plan().iter().map(|&(_, i, o)| w(i) * w(o) + bn(w(o))).sum();
         let (d, h) = (w(self.decoder_out_dim()), w(self.head_features));
         let head = |i: u128, o: u128| i * h + h + h * o + o;
-        let n = encoder
-            + 2 * decoder
-            + head(d, w(self.classes))
-            + head(w(self.instance_head_in_dim()), w(self.clusters));
+        let n =
+            encoder + 2 * decoder + head(d, w(self.classes)) + head(w(self.instance_head_in_dim()), w(self.clusters));
         usize::try_from(n).unwrap_or(usize::MAX)
     }
 

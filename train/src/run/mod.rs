@@ -5,8 +5,10 @@
 //! This file resolves the config, sets up the data ([`data`]) and the state, and hands them to the loop.
 //!
 //! Run folder: `config.toml` (the resolved config), `run.json` (data root), `dataset_stats.json`,
-//! `metrics.jsonl`, `curves.svg`, `last.safetensors`, `best.safetensors` (best validation PQ) and
-//! `scores.json` (the final validation in the `panoster eval --json` format).
+//! `metrics.jsonl`, `curves.svg`, `last.safetensors`, `best.safetensors` (best validation PQ),
+//! `scores.json` (the final validation in the `panoster eval --json` format) and, while a run trains there,
+//! `run.lock` ([`lock`]). Before anything large is allocated the memory estimate ([`crate::memory`]) is
+//! checked against the machine's.
 
 pub mod data;
 pub mod folder;
