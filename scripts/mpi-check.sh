@@ -4,8 +4,8 @@
 # two final checkpoints (weights, batch-norm statistics, optimiser state) must be identical, and so must
 # every logged loss. Then a resumed distributed run must equal the uninterrupted one, a rank killed with
 # SIGKILL must end the job (no hang) with the last checkpoint intact, a rank stopped with SIGSTOP (hung)
-# must be ended by the watchdog (PANOSTER_SYNC_TIMEOUT_S) with a message naming the waiting rank, and a bad
-# scan on one rank must stop the job with rank 0's message. Prints the throughput of each.
+# must be ended by the watchdog (PANOSTER_SYNC_TIMEOUT_S) with a message naming the waiting and the stopped
+# rank, and a bad scan on one rank must stop the job with rank 0's message. Prints the throughput of each.
 #
 # Installs OpenMPI and libclang with apt when missing (as root). Environment: STEPS (default 20),
 # WORK (scratch folder, default a temporary one), THREADS_ONE (threads of the one-process run, default 2),
@@ -176,8 +176,8 @@ rc=$(cat "$work/s.rc")
 took=$(python3 -c "import sys; print(f'{float(sys.argv[2]) - float(sys.argv[1]):.1f}')" "$stopped_at" "$(date +%s.%N)")
 echo "mpi-check: the job ended $took s after the SIGSTOP (watchdog limit $limit s), exit code $rc"
 [ "$rc" != 0 ] || { echo "mpi-check: FAIL: the job exited 0 after a rank was stopped"; exit 1; }
-if ! grep -q "^error: rank 0: no answer from the other ranks for $limit s while" "$work/s.log"; then
-  echo "mpi-check: FAIL: no watchdog message naming the waiting rank"; cat "$work/s.log"; exit 1
+if ! grep -q "^error: rank 0: no answer from rank 1 for $limit s while" "$work/s.log"; then
+  echo "mpi-check: FAIL: no watchdog message naming the waiting rank and the stopped one"; cat "$work/s.log"; exit 1
 fi
 grep -m1 "^error: rank 0: no answer" "$work/s.log" | cut -c1-240
 check_intact "$work/stopped/last.safetensors" "a rank stopped with SIGSTOP ended the job within the watchdog's limit"

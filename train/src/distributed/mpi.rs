@@ -80,7 +80,7 @@ impl MpiSync {
             let watched = pending.clone();
             std::thread::Builder::new()
                 .name("panoster-sync-watchdog".into())
-                .spawn(move || watchdog(watched, rank, Duration::from_secs(limit)))
+                .spawn(move || watchdog(watched, (rank, ranks), Duration::from_secs(limit)))
                 .map_err(|source| TrainError::Spawn { what: "the sync watchdog", source })?;
         }
         Ok(MpiSync { world, rank, ranks, pending })
@@ -104,13 +104,24 @@ impl MpiSync {
     }
 }
 
-fn watchdog(pending: Pending, rank: usize, limit: Duration) {
+/// The ranks other than `rank` of a job of `ranks`, as a message names them: a collective cannot tell
+/// which of them is missing, but in a job of two that is the other one.
+fn others(rank: usize, ranks: usize) -> String {
+    let list: Vec<String> = (0..ranks).filter(|&r| r != rank).map(|r| r.to_string()).collect();
+    match list.len() {
+        1 => format!("rank {}", list[0]),
+        _ => format!("ranks {} (one of them)", list.join(", ")),
+    }
+}
+
+fn watchdog(pending: Pending, (rank, ranks): (usize, usize), limit: Duration) {
+    let from = others(rank, ranks);
     loop {
         std::thread::sleep(Duration::from_secs(1));
         let late = pending.lock().ok().and_then(|p| *p).filter(|(since, _)| since.elapsed() > limit);
         if let Some((_, what)) = late {
             eprintln!(
-                "error: rank {rank}: no answer from the other ranks for {} s while {what}: a rank hangs or died; \
+                "error: rank {rank}: no answer from {from} for {} s while {what}: a rank hangs or died; \
                  stopping the job (the last checkpoint is intact; raise {TIMEOUT_VAR} if steps or validations \
                  legitimately take longer)",
                 limit.as_secs()
