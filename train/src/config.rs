@@ -95,7 +95,8 @@ fn full_turn_deg() -> f64 {
 pub struct AugmentConfig {
     /// Master switch.
     pub enabled: bool,
-    /// Random rotation about z, uniform over the full turn (or over +-`rotate_max_deg`).
+    /// Random rotation about z, uniform over the full turn (or over +-`rotate_max_deg`); PanosterS: SalsaNext's
+    /// rotation by N(0, 90) degrees (its flip and shift stay).
     pub rotate: bool,
     /// With `rotate`: the largest rotation, degrees (180, KPConv's full turn, by default). Absent from
     /// configs saved before it: they read as 180.

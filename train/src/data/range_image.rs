@@ -128,8 +128,9 @@ pub fn project(points: &[[f32; 3]], remission: &[f32], proj: &Projection, what: 
 }
 
 /// SalsaNext's training augmentation of the points, each part with probability 0.5: negate y; translate
-/// by U(-5, 5), U(-3, 3), U(-1, 0) m; rotate about z by N(0, 90) degrees.
-pub fn salsanext_augment(points: &[[f32; 3]], rng: &mut DataRng) -> Vec<[f32; 3]> {
+/// by U(-5, 5), U(-3, 3), U(-1, 0) m; rotate about z by N(0, 90) degrees (only with `rotate`; the angle is
+/// drawn either way, so the other parts are the same draws with and without it).
+pub fn salsanext_augment(points: &[[f32; 3]], rng: &mut DataRng, rotate: bool) -> Vec<[f32; 3]> {
     let flip = rng.random::<f64>() < 0.5;
     let shift = (rng.random::<f64>() < 0.5)
         .then(|| [rng.random_range(-5.0..5.0), rng.random_range(-3.0..3.0), rng.random_range(-1.0..0.0)]);
@@ -138,7 +139,7 @@ pub fn salsanext_augment(points: &[[f32; 3]], rng: &mut DataRng) -> Vec<[f32; 3]
         let (u1, u2): (f64, f64) = (1.0 - rng.random::<f64>(), rng.random());
         (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos() * 90f64.to_radians()
     });
-    let (s, c) = angle.map_or((0.0, 1.0), f64::sin_cos);
+    let (s, c) = angle.filter(|_| rotate).map_or((0.0, 1.0), f64::sin_cos);
     points
         .iter()
         .map(|p| {
@@ -211,12 +212,27 @@ mod tests {
     #[test]
     fn augmentation_is_seeded_and_rigid() {
         let pts = vec![[1.0, 2.0, 0.5], [-3.0, 0.5, -1.0]];
-        let a = salsanext_augment(&pts, &mut DataRng::seed_from_u64(3));
-        assert_eq!(a, salsanext_augment(&pts, &mut DataRng::seed_from_u64(3)));
+        let a = salsanext_augment(&pts, &mut DataRng::seed_from_u64(3), true);
+        assert_eq!(a, salsanext_augment(&pts, &mut DataRng::seed_from_u64(3), true));
         let d =
             |p: [f32; 3], q: [f32; 3]| ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt();
         assert!((d(a[0], a[1]) - d(pts[0], pts[1])).abs() < 1e-5, "flip, shift and rotation keep distances");
-        let moved = (0..20).filter(|&s| salsanext_augment(&pts, &mut DataRng::seed_from_u64(s)) != pts).count();
+        let moved = (0..20).filter(|&s| salsanext_augment(&pts, &mut DataRng::seed_from_u64(s), true) != pts).count();
         assert!(moved >= 15, "{moved} of 20 seeds changed the points");
+    }
+
+    #[test]
+    fn without_rotation_the_augmentation_only_flips_and_shifts() {
+        let pts = vec![[1.0, 2.0, 0.5], [-3.0, 0.5, -1.0]];
+        let mut rotated = 0;
+        for seed in 0..20 {
+            let a = salsanext_augment(&pts, &mut DataRng::seed_from_u64(seed), false);
+            // Without rotation the offset between the two points is kept up to the sign of y.
+            let (d, e) = ([a[1][0] - a[0][0], a[1][1] - a[0][1]], [pts[1][0] - pts[0][0], pts[1][1] - pts[0][1]]);
+            assert!((d[0] - e[0]).abs() < 1e-5 && (d[1].abs() - e[1].abs()).abs() < 1e-5, "seed {seed}: {a:?}");
+            let full = salsanext_augment(&pts, &mut DataRng::seed_from_u64(seed), true);
+            rotated += usize::from(full != a);
+        }
+        assert!(rotated >= 5, "only {rotated} of 20 seeds drew a rotation");
     }
 }

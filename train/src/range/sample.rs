@@ -31,7 +31,8 @@ pub fn projection(cfg: &TrainConfig) -> Projection {
     Projection::hdl64(cfg.salsanext.height, cfg.salsanext.width)
 }
 
-/// Projects `raw` (augmented as SalsaNext when `augment` is given and enabled in `cfg`).
+/// Projects `raw` (augmented as SalsaNext when `augment` is given and enabled in `cfg`; its rotation only
+/// with `augment.rotate`).
 pub fn range_sample(
     raw: &RawScan,
     cfg: &TrainConfig,
@@ -43,7 +44,7 @@ pub fn range_sample(
         return Err(TrainError::invalid(what, "the scan has no point"));
     }
     let points = match augment {
-        Some(rng) if cfg.augment.enabled => salsanext_augment(&raw.xyz, rng),
+        Some(rng) if cfg.augment.enabled => salsanext_augment(&raw.xyz, rng, cfg.augment.rotate),
         _ => raw.xyz.clone(),
     };
     let image = project(&points, &raw.remission, &projection(cfg), &what)?;
