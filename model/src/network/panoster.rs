@@ -34,8 +34,9 @@ fn unit_disposition(k: usize) -> Result<Vec<[f64; 3]>> {
 }
 
 /// The instance head's coordinate input `[N, 3 + 6 octaves]`: each point divided by `scale`, then
-/// `sin(pi 2^k c), cos(pi 2^k c)` of each scaled coordinate c for k in 0..octaves.
-fn scaled_coordinates<T: Float>(points: &[[T; 3]], scale: f64, octaves: usize) -> Result<Tensor<T>> {
+/// `sin(pi 2^k c), cos(pi 2^k c)` of each scaled coordinate c for k in 0..octaves (PanosterS's head takes
+/// the same channels of its image's x, y, z).
+pub(crate) fn scaled_coordinates<T: Float>(points: &[[T; 3]], scale: f64, octaves: usize) -> Result<Tensor<T>> {
     let inv = 1.0 / scale;
     let mut data = Vec::with_capacity(points.len() * 3 * (1 + 2 * octaves));
     for p in points {

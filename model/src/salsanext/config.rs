@@ -1,6 +1,7 @@
 //! The architecture of PanosterS (SalsaNext on a range image): channel width, image size, heads, dropout,
 //! with the `paper` and `tiny` presets. Serde, so a training config can embed it as a table.
 
+use crate::config::InstanceCoordinates;
 use autograd::{Error, Result};
 use serde::{Deserialize, Serialize};
 
@@ -28,7 +29,22 @@ pub struct SalsaNextConfig {
     pub height: usize,
     /// Range-image columns (2048).
     pub width: usize,
+    /// Coordinates appended to the instance head's input (beyond the paper): `absolute` appends the
+    /// image's own x, y, z input channels (each pixel's point in the network's frame, normalised by
+    /// SemanticKITTI's statistics; zero on empty pixels); `none` is the paper's head. Why: as PanosterK's
+    /// (docs/clustering.md), the head's ids are a partition of space, and alike cars get alike features.
+    /// Absent from configs saved before it: `none`.
+    #[serde(default)]
+    pub instance_coordinates: InstanceCoordinates,
+    /// With coordinates: also `sin` and `cos` of `pi 2^k c` of each coordinate channel c for k in
+    /// 0..octaves (beyond the paper; 0 = the plain channels). Absent from older configs: 0.
+    #[serde(default)]
+    pub instance_coordinate_octaves: usize,
 }
+
+/// The image channels the instance head's `absolute` coordinates are read from: x, y, z of
+/// `[range, x, y, z, remission]`.
+pub const XYZ_CHANNELS: std::ops::Range<usize> = 1..4;
 
 /// Pooling steps of the encoder: the image must divide by 2^4.
 pub const POOLINGS: u32 = 4;
@@ -47,7 +63,15 @@ impl SalsaNextConfig {
             bn_momentum: 0.1,
             height: 64,
             width: 2048,
+            instance_coordinates: InstanceCoordinates::None,
+            instance_coordinate_octaves: 0,
         }
+    }
+
+    /// Extra input channels of the instance head (the coordinates and their octaves).
+    pub fn instance_coordinate_channels(&self) -> usize {
+        let c = self.instance_coordinates.channels();
+        c + 2 * c * self.instance_coordinate_octaves
     }
 
     /// A small PanosterS for a 10-minute CPU run: width 8 (1/4) on 32 x 512 images (1/8 of the pixels;
@@ -79,6 +103,24 @@ impl SalsaNextConfig {
                 "image {} x {} must be a positive multiple of {m} on both sides",
                 self.height, self.width
             ));
+        }
+        match self.instance_coordinates {
+            InstanceCoordinates::Sensor => {
+                return err("instance_coordinates = \"sensor\" is PanosterK's; PanosterS takes \"absolute\" (its \
+                            image's x, y, z channels) or \"none\""
+                    .into())
+            }
+            InstanceCoordinates::Absolute if self.in_channels < XYZ_CHANNELS.end => {
+                return err(format!(
+                    "instance_coordinates = \"absolute\" reads the x, y, z image channels {XYZ_CHANNELS:?}, but \
+                     in_channels = {}",
+                    self.in_channels
+                ))
+            }
+            _ => {}
+        }
+        if self.instance_coordinate_octaves > 16 {
+            return err(format!("instance_coordinate_octaves = {} (at most 16)", self.instance_coordinate_octaves));
         }
         if !(0.0..1.0).contains(&self.dropout) {
             return err(format!("dropout {} must be in [0, 1)", self.dropout));

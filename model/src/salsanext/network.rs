@@ -3,8 +3,10 @@
 //! instance decoder output) to the N clusters. With `panoptic = false` it is semantic-only SalsaNext.
 
 use super::blocks::{ResBlock, ResContextBlock, UpBlock};
-use super::config::SalsaNextConfig;
+use super::config::{SalsaNextConfig, XYZ_CHANNELS};
 use super::layers::{Conv, Dropout};
+use crate::config::InstanceCoordinates;
+use crate::network::panoster::scaled_coordinates;
 use crate::network::Outputs;
 use crate::network::{Network, INSTANCE_DECODER, INSTANCE_HEAD};
 use crate::nn::context::BufferUpdates;
@@ -122,7 +124,8 @@ impl<T: Float> PanosterS<T> {
         let sem_head = Conv::new(&mut store, &mut rng, "sem_head", b, cfg.classes, point)?;
         let instance = if cfg.panoptic {
             let dec = Decoder::new(&mut store, &mut rng, INSTANCE_DECODER, cfg)?;
-            let head = Conv::new(&mut store, &mut rng, INSTANCE_HEAD, 2 * b, cfg.clusters, point)?;
+            let head_in = 2 * b + cfg.instance_coordinate_channels();
+            let head = Conv::new(&mut store, &mut rng, INSTANCE_HEAD, head_in, cfg.clusters, point)?;
             Some((dec, head))
         } else {
             None
@@ -184,11 +187,30 @@ impl<T: Float> PanosterS<T> {
             Some((dec, head)) => {
                 let inst = dec.forward(&ctx, &drop, &bottom, &skips)?;
                 let skip = if c.detach_semantic_skip { sem.detach() } else { sem };
-                Some(head.forward(&ctx, &concat(&[&skip, &inst], 2)?)?.reshape(&[pixels, c.clusters])?)
+                let head_in = match c.instance_coordinates {
+                    InstanceCoordinates::None => concat(&[&skip, &inst], 2)?,
+                    _ => concat(&[&skip, &inst, &Var::constant(self.head_coordinates(image.value())?)], 2)?,
+                };
+                Some(head.forward(&ctx, &head_in)?.reshape(&[pixels, c.clusters])?)
             }
             None => None,
         };
         Ok((sem_logits, inst_logits, ctx.into_updates()))
+    }
+}
+
+impl<T: Float> PanosterS<T> {
+    /// The instance head's coordinate input `[H, W, 3 + 6 octaves]`: the image's x, y, z channels and their
+    /// octaves, constants (no gradient flows into the image through them).
+    fn head_coordinates(&self, image: &Tensor<T>) -> Result<Tensor<T>> {
+        let (c, octaves) = (self.cfg.in_channels, self.cfg.instance_coordinate_octaves);
+        let xyz = image.data().chunks(c).map(|px| {
+            let p = &px[XYZ_CHANNELS];
+            [p[0], p[1], p[2]]
+        });
+        let xyz: Vec<[T; 3]> = xyz.collect();
+        let t = scaled_coordinates(&xyz, 1.0, octaves)?;
+        t.reshape(&[self.cfg.height, self.cfg.width, self.cfg.instance_coordinate_channels()])
     }
 }
 
@@ -231,6 +253,43 @@ mod tests {
         assert_eq!(e1.sem_logits.value(), e2.sem_logits.value());
         let bad = net.forward(None, &Tensor::zeros(&[16, 16, 5]), Mode::Eval, None).unwrap_err();
         assert!(bad.to_string().contains("[16, 32, 5]"), "{bad}");
+    }
+
+    #[test]
+    fn the_instance_head_can_see_the_images_coordinates_and_their_octaves() {
+        let plain = SalsaNextConfig { base_channels: 4, height: 16, width: 32, ..SalsaNextConfig::paper() };
+        let cfg = SalsaNextConfig {
+            instance_coordinates: InstanceCoordinates::Absolute,
+            instance_coordinate_octaves: 2,
+            ..plain.clone()
+        };
+        let (a, b) = (PanosterS::<f64>::new(&plain, 1).unwrap(), PanosterS::<f64>::new(&cfg, 1).unwrap());
+        // 3 coordinates + 2 octaves x 3 x (sin, cos) more inputs for each of the 60 clusters.
+        assert_eq!(b.num_parameters() - a.num_parameters(), 15 * 60);
+        let image = uniform(&[16, 32, 5], -1.0, 1.0, 2);
+        let xyz = b.head_coordinates(&image).unwrap();
+        assert_eq!(xyz.shape(), &[16, 32, 15]);
+        let px = 37;
+        let want = scaled_coordinates(
+            &[[image.data()[px * 5 + 1], image.data()[px * 5 + 2], image.data()[px * 5 + 3]]],
+            1.0,
+            2,
+        )
+        .unwrap();
+        assert_eq!(&xyz.data()[px * 15..(px + 1) * 15], want.data());
+        assert_eq!(b.forward(None, &image, Mode::Eval, None).unwrap().inst_logits.shape(), &[512, 60]);
+        // The coordinates change the instance head alone: its weights are drawn last, so the semantic logits
+        // of the same seed are those without them.
+        let (sa, sb) =
+            (a.forward(None, &image, Mode::Eval, None).unwrap(), b.forward(None, &image, Mode::Eval, None).unwrap());
+        assert_eq!(sa.sem_logits.value(), sb.sem_logits.value());
+        for bad in [
+            SalsaNextConfig { instance_coordinates: InstanceCoordinates::Sensor, ..cfg.clone() },
+            SalsaNextConfig { in_channels: 3, ..cfg.clone() },
+            SalsaNextConfig { instance_coordinate_octaves: 17, ..cfg.clone() },
+        ] {
+            assert!(PanosterS::<f32>::new(&bad, 0).unwrap_err().to_string().contains("instance_coordinate"));
+        }
     }
 
     #[test]
