@@ -158,6 +158,11 @@ pub struct OptimConfig {
     /// paper; beyond the paper: docs/clustering.md). Absent from configs saved before it: 1.
     #[serde(default = "unit_scale")]
     pub instance_lr_scale: f64,
+    /// The first this many steps train the semantic losses alone (impurity and fragmentation weighted 0),
+    /// then the panoptic loss: a semantic warm-up in one run (beyond the paper, which pre-trains PanosterS
+    /// semantically in a run of its own; 0 = panoptic from the first step). Absent from older configs: 0.
+    #[serde(default)]
+    pub semantic_warmup_steps: u64,
 }
 
 /// A scale of 1: the default of `optim.instance_lr_scale`.
@@ -242,6 +247,7 @@ impl TrainConfig {
                 batch_scans: 1,
                 warmup_steps: 0,
                 instance_lr_scale: 1.0,
+                semantic_warmup_steps: 0,
             },
             loss: LossConfig {
                 // docs/decisions.md item 8, measured: with `all`, the default tiny run
@@ -507,6 +513,15 @@ impl TrainConfig {
         Ok(())
     }
 
+    /// The loss weights of 1-based `step`: `loss`, with the instance terms off during the semantic warm-up.
+    pub fn loss_at(&self, step: u64) -> LossConfig {
+        let mut l = self.loss;
+        if step <= self.optim.semantic_warmup_steps {
+            (l.impurity, l.fragmentation) = (0.0, 0.0);
+        }
+        l
+    }
+
     /// The learning rate at `step` (0-based).
     pub fn lr_at(&self, step: u64) -> f64 {
         let o = &self.optim;
@@ -569,6 +584,19 @@ mod tests {
         assert_eq!(c.model.in_features, 3);
         let e = TrainConfig::resolve(None, Some(("[model]\nin_features = 3\n", p))).unwrap_err().to_string();
         assert!(e.contains("in_features"), "{e}");
+    }
+
+    #[test]
+    fn the_semantic_warm_up_switches_the_instance_terms_on_after_it() {
+        let mut c = TrainConfig::tiny();
+        assert_eq!(c.loss_at(1), c.loss, "no warm-up by default");
+        c.optim.semantic_warmup_steps = 10;
+        let (warm, on) = (c.loss_at(10), c.loss_at(11));
+        assert_eq!((warm.impurity, warm.fragmentation, warm.semantic), (0.0, 0.0, c.loss.semantic));
+        assert_eq!(on, c.loss);
+        let p = Path::new("my.toml");
+        let r = TrainConfig::resolve(None, Some(("[optim]\nsemantic_warmup_steps = 400\n", p))).unwrap();
+        assert_eq!(r.optim.semantic_warmup_steps, 400);
     }
 
     #[test]

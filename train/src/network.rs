@@ -116,13 +116,13 @@ impl TrainNetwork for PanosterK<f32> {
         sample: &Self::Sample,
         cfg: &TrainConfig,
         stats: &DatasetStats,
-        _step: u64,
+        step: u64,
     ) -> Result<ScanForward> {
         let mut clock = Instant::now();
         let t = targets(sample, cfg, stats)?;
         let out = self.forward(Some(tape), &sample.geometry, &sample.features, Mode::Train)?;
         lap(Phase::Forward, &mut clock);
-        let terms = panoster_loss(&out.sem_logits, &out.inst_logits, &t, &cfg.loss)?;
+        let terms = panoster_loss(&out.sem_logits, &out.inst_logits, &t, &cfg.loss_at(step))?;
         lap(Phase::Losses, &mut clock);
         Ok(ScanForward {
             terms,

@@ -44,7 +44,7 @@ impl TrainNetwork for PanosterS<f32> {
         sample: &RangeSample,
         cfg: &TrainConfig,
         stats: &DatasetStats,
-        _step: u64,
+        step: u64,
     ) -> Result<ScanForward> {
         let mut clock = std::time::Instant::now();
         let what = format!("scan {:02}/{:06}", sample.sequence, sample.frame);
@@ -55,7 +55,7 @@ impl TrainNetwork for PanosterS<f32> {
         let sem = out.sem_logits.gather_rows(&sample.valid).map_err(err)?;
         let inst = out.inst_logits.gather_rows(&sample.valid).map_err(err)?;
         crate::step_phases::lap(crate::step_phases::Phase::Forward, &mut clock);
-        let terms = panoster_loss(&sem, &inst, &targets, &cfg.loss).map_err(err)?;
+        let terms = panoster_loss(&sem, &inst, &targets, &cfg.loss_at(step)).map_err(err)?;
         crate::step_phases::lap(crate::step_phases::Phase::Losses, &mut clock);
         Ok(ScanForward {
             terms,
