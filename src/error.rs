@@ -1,32 +1,33 @@
 //! The error type of the `panoster` binary: the library crates' errors, kept whole, and what the
 //! subcommands themselves refuse; [`one_line`] is how `main` prints one (`a: b: c`).
 
-use std::path::PathBuf;
-
 /// Why a subcommand failed.
 #[derive(Debug, thiserror::Error)]
 pub enum CliError {
-    /// Training, inference, the data pipeline or the simulator failed.
-    #[error(transparent)]
-    Train(#[from] train::TrainError),
-    /// A training step failed (a non-finite loss keeps its kind).
-    #[error(transparent)]
-    Step(#[from] train::step::StepError),
-    /// Scoring, post-processing or SemanticKITTI files failed.
-    #[error(transparent)]
-    Eval(#[from] eval::EvalError),
-    /// A SemanticKITTI scan, label or prediction file could not be read or written.
-    #[error(transparent)]
-    KittiFile(#[from] eval::kitti::FileError),
-    /// A tape op or layer refused its inputs.
+    /// A device could not be chosen (`--device`): the autograd crate's error.
     #[error(transparent)]
     Autograd(#[from] autograd::Error),
-    /// A point-cloud op refused its input.
+    /// A SemanticKITTI scan, label or prediction file could not be read or written.
     #[error(transparent)]
-    Ops(#[from] ops::OpsError),
-    /// A benchmark input could not be built.
+    KittiFile(#[from] kitti::FileError),
+    /// A SemanticKITTI value without meaning (a split name, a training id).
     #[error(transparent)]
-    BenchCase(#[from] bench_cases::BenchError),
+    Kitti(#[from] kitti::KittiError),
+    /// Scoring or post-processing failed.
+    #[error(transparent)]
+    Eval(#[from] eval::EvalError),
+    /// The simulator failed (`panoster synth`).
+    #[error(transparent)]
+    Sim(#[from] sim::SimError),
+    /// Training, inference or the data pipeline failed.
+    #[error(transparent)]
+    Train(#[from] train::TrainError),
+    /// A picture could not be drawn or written (`panoster view`).
+    #[error(transparent)]
+    Render(#[from] crate::render::error::RenderError),
+    /// A benchmark could not be built or run (`panoster bench`).
+    #[error(transparent)]
+    Bench(#[from] bench::BenchError),
     /// An option value or combination the subcommand refuses; the message names the option.
     #[error("{0}")]
     Usage(String),
@@ -54,11 +55,6 @@ impl CliError {
     /// This error (or another crate's) as the cause of a failure of `context`.
     pub fn within(context: impl Into<String>, source: impl Into<CliError>) -> Self {
         CliError::Within { context: context.into(), source: Box::new(source.into()) }
-    }
-
-    /// An I/O failure on `path` while doing `what` (the one definition is the train crate's).
-    pub fn io(path: impl Into<PathBuf>, what: &'static str, source: std::io::Error) -> Self {
-        CliError::Train(train::TrainError::io(path, what, source))
     }
 
     /// A JSON failure of `what` (the file and what was being done).
@@ -98,7 +94,7 @@ mod tests {
     #[test]
     fn the_chain_is_one_line_without_repeats() {
         let io = std::io::Error::other("disk on fire");
-        let e = CliError::within("bench matmul", CliError::io("/x/a.bin", "cannot read", io));
+        let e = CliError::within("bench matmul", train::TrainError::io("/x/a.bin", "cannot read", io));
         assert_eq!(one_line(&e), "bench matmul: /x/a.bin: cannot read: disk on fire");
         let terse = Terse(std::io::Error::other("short read"));
         assert_eq!(one_line(&terse), "reading the scan: short read");

@@ -1,15 +1,14 @@
 //! `panoster`: train, infer, score and benchmark Panoster (panoptic LiDAR segmentation) from one binary.
 
-mod alloc_stats;
-mod bench;
 mod cmd;
 mod error;
+mod render;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
 #[global_allocator]
-static ALLOC: alloc_stats::CountingAlloc = alloc_stats::CountingAlloc;
+static ALLOC: bench::alloc_stats::CountingAlloc = bench::alloc_stats::CountingAlloc;
 
 /// Panoster: end-to-end panoptic segmentation of LiDAR point clouds (Gasperini et al., RA-L 2021).
 #[derive(Parser)]
@@ -21,7 +20,7 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Train PanosterK (on the built-in synthetic data when no --data is given).
+    /// Train PanosterK or PanosterS (on the built-in synthetic data when no --data is given).
     Train(cmd::train::TrainArgs),
     /// Predict panoptic labels for whole scans and write them in the official layout.
     Infer(cmd::infer::InferArgs),
@@ -32,7 +31,7 @@ enum Command {
     /// Render a scan (coloured by class or instance) as a bird's-eye PNG or a coloured PLY.
     View(cmd::view::ViewArgs),
     /// Measure per-op and whole-network speed and memory.
-    Bench(bench::BenchArgs),
+    Bench(cmd::bench::BenchArgs),
 }
 
 /// Reads the switches of the allocator and the profiler: `PANOSTER_BUFFER_POOL=0` stops the reuse of
@@ -50,13 +49,18 @@ fn read_switches() {
 fn main() -> ExitCode {
     read_switches();
     let cli = Cli::parse();
+    // A refused PANOSTER_CPU (a level this CPU lacks, or no level at all) stops here, before any work.
+    if let Err(e) = autograd::linalg::init_kernel_level() {
+        eprintln!("error: {e}");
+        return ExitCode::FAILURE;
+    }
     let result = match cli.command {
         Command::Train(a) => cmd::train::run(a),
         Command::Infer(a) => cmd::infer::run(a),
         Command::Eval(a) => cmd::eval::run(a),
         Command::Synth(a) => cmd::synth::run(a),
         Command::View(a) => cmd::view::run(a),
-        Command::Bench(a) => bench::run(a),
+        Command::Bench(a) => cmd::bench::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

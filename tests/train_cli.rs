@@ -13,7 +13,7 @@ fn steps_done(run: &Path) -> usize {
     train_losses(run).len()
 }
 
-/// The learning check: a few dozen steps of the tiny preset on a small synthetic set make the
+/// The learning check: a few dozen steps of the tiny preset on a small synthetic set make the
 /// total loss fall clearly (mean of the last 8 steps at most 85% of the first 8's).
 #[test]
 fn tiny_training_makes_the_loss_fall_clearly() {
@@ -218,7 +218,7 @@ fn dry_run_prints_the_parameter_count_and_config() {
 #[test]
 fn bad_input_is_a_clear_error() {
     let dir = temp_dir("bad");
-    let seq = eval::kitti::sequence_dir(&dir, 0);
+    let seq = kitti::sequence_dir(&dir, 0);
     std::fs::create_dir_all(seq.join("velodyne")).unwrap();
     std::fs::create_dir_all(seq.join("labels")).unwrap();
     std::fs::write(seq.join("velodyne/000000.bin"), [0u8; 20]).unwrap();

@@ -7,58 +7,25 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::OnceLock;
 
+pub use kitti::TempDir;
+
 /// A fresh temporary folder for one test, removed when the test passes (kept after a failure, to look at).
-pub struct TempDir(PathBuf);
-
-impl std::ops::Deref for TempDir {
-    type Target = Path;
-    fn deref(&self) -> &Path {
-        &self.0
-    }
-}
-
-impl AsRef<std::ffi::OsStr> for TempDir {
-    fn as_ref(&self) -> &std::ffi::OsStr {
-        self.0.as_os_str()
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        if !std::thread::panicking() {
-            let _ = std::fs::remove_dir_all(&self.0);
-        }
-    }
-}
-
-/// A fresh temporary folder for one test (see [`TempDir`]).
 pub fn temp_dir(name: &str) -> TempDir {
-    TempDir(fresh_dir(name))
-}
-
-/// An empty folder `panoster-it-<pid>-<name>` in the system's temporary folder.
-fn fresh_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("panoster-it-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    TempDir::new(&format!("it-{name}")).unwrap()
 }
 
 /// A small synthetic dataset (4 training scans in sequence 00, 2 validation scans in 08), made once.
 pub fn dataset() -> &'static Path {
-    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    // Shared by every test of the binary: a static is never dropped, so the folder stays (a few MB per run).
+    static DIR: OnceLock<TempDir> = OnceLock::new();
     DIR.get_or_init(|| {
-        // Shared by every test of the binary, so never removed (a few MB per test run).
-        let d = fresh_dir("data");
-        let cfg = train::synth::SynthConfig {
+        let d = temp_dir("data");
+        let cfg = sim::SynthConfig {
             seed: 5,
-            sequences: vec![
-                train::synth::SequenceSpec { sequence: 0, scans: 4 },
-                train::synth::SequenceSpec { sequence: 8, scans: 2 },
-            ],
+            sequences: vec![sim::SequenceSpec { sequence: 0, scans: 4 }, sim::SequenceSpec { sequence: 8, scans: 2 }],
             scene: Default::default(),
         };
-        train::synth::generate_dataset(&cfg, &d, false).unwrap();
+        sim::generate_dataset(&cfg, &d, false).unwrap();
         d
     })
 }
@@ -126,16 +93,13 @@ pub fn train_losses(run: &Path) -> Vec<(u64, f64, f64, f64, f64, f64)> {
 /// point, raw ids from the table, instance 0 on stuff), then scores them with `panoster eval` and checks
 /// that the scores equal the final validation the run in `run` wrote to its `scores.json`.
 pub fn assert_predictions_score_like_the_run(dir: &Path, pred: &Path, run: &Path) {
-    let lut = eval::kitti::raw_lut();
-    for s in &eval::kitti::list_scans(dataset(), &[8]).unwrap() {
-        let labels = eval::kitti::read_labels(s.prediction(pred), None).unwrap();
-        let n = eval::kitti::read_scan(&s.velodyne).unwrap().len();
+    let lut = kitti::raw_lut();
+    for s in &kitti::list_scans(dataset(), &[8]).unwrap() {
+        let labels = kitti::read_labels(s.prediction(pred), None).unwrap();
+        let n = kitti::read_scan(&s.velodyne).unwrap().len();
         assert_eq!(labels.len(), n, "one prediction per raw point");
         assert!(labels.iter().all(|&l| !lut.is_unknown(l)), "raw ids from the label table");
-        assert!(
-            labels.iter().all(|&l| eval::kitti::is_thing(lut.train_of_label(l)) || l >> 16 == 0),
-            "stuff has instance 0"
-        );
+        assert!(labels.iter().all(|&l| kitti::is_thing(lut.train_of_label(l)) || l >> 16 == 0), "stuff has instance 0");
     }
     let json = dir.join("scores.json");
     let o = panoster()

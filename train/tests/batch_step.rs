@@ -4,49 +4,42 @@
 //! and a rank that meets a NaN stops every rank before any weight moves.
 
 use autograd::{Tape, Tensor};
+use kitti::TempDir;
 use model::Network;
-use std::path::PathBuf;
 use train::batch::{batch_step, scan_gradient, ScanGradient};
 use train::config::TrainConfig;
-use train::data::loader::train_sample;
-use train::data::{labeled_scans, stats, DatasetStats, Sample};
+use train::data::{labeled_scans, DatasetStats};
 use train::distributed::local::LocalRanks;
 use train::distributed::{sample_index, GradSync, SingleProcess};
+use train::kpconv::network::targets;
+use train::kpconv::stats::kpconv_stats;
+use train::kpconv::{train_sample, Sample};
 use train::optim::clip_grad_values;
 use train::state::TrainState;
-use train::step::{targets, StepError};
+use train::step::StepError;
 
 struct Setup {
-    root: PathBuf,
+    _root: TempDir,
     cfg: TrainConfig,
     stats: DatasetStats,
-    scans: Vec<eval::kitti::ScanRef>,
-}
-
-impl Drop for Setup {
-    fn drop(&mut self) {
-        if !std::thread::panicking() {
-            let _ = std::fs::remove_dir_all(&self.root);
-        }
-    }
+    scans: Vec<kitti::ScanRef>,
 }
 
 fn setup(name: &str) -> Setup {
-    let root = std::env::temp_dir().join(format!("panoster-batch-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&root);
-    let synth = train::synth::SynthConfig {
+    let root = TempDir::new(&format!("batch-{name}")).unwrap();
+    let synth = sim::SynthConfig {
         seed: 5,
-        sequences: vec![train::synth::SequenceSpec { sequence: 0, scans: 3 }],
+        sequences: vec![sim::SequenceSpec { sequence: 0, scans: 3 }],
         scene: Default::default(),
     };
-    train::synth::generate_dataset(&synth, &root, false).unwrap();
-    let mut cfg = TrainConfig::tiny();
+    sim::generate_dataset(&synth, &root, false).unwrap();
+    let mut cfg = TrainConfig::preset("tiny").unwrap();
     cfg.model.first_dl = 0.4;
     cfg.data.crop_radius = 20.0;
     cfg.data.max_points = 3000;
     let (scans, _) = labeled_scans(&root, "00").unwrap();
-    let stats = stats::compute(&root, &scans, &cfg, false).unwrap();
-    Setup { root, cfg, stats, scans }
+    let stats = kpconv_stats(&root, &scans, &cfg, false).unwrap();
+    Setup { _root: root, cfg, stats, scans }
 }
 
 impl Setup {
@@ -204,12 +197,12 @@ fn a_nan_on_one_rank_stops_every_rank_before_any_update() {
 
 #[test]
 fn configs_saved_before_batches_train_one_scan_per_step() {
-    let text = TrainConfig::tiny().to_toml().unwrap();
+    let text = TrainConfig::preset("tiny").unwrap().to_toml().unwrap();
     assert!(text.contains("batch_scans = 1"), "{text}");
     let old: String = text.lines().filter(|l| !l.starts_with("batch_scans")).collect::<Vec<_>>().join("\n");
     let cfg = TrainConfig::from_toml(&old, std::path::Path::new("old.toml")).unwrap();
     assert_eq!(cfg.optim.batch_scans, 1);
-    let mut bad = TrainConfig::tiny();
+    let mut bad = TrainConfig::preset("tiny").unwrap();
     bad.optim.batch_scans = 0;
     assert!(bad.validate().unwrap_err().to_string().contains("optim.batch_scans"));
 }

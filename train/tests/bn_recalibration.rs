@@ -2,29 +2,29 @@
 //! training-mode (batch statistics) outputs, which the running averages of a fresh network do not.
 
 use train::config::TrainConfig;
-use train::data::loader::eval_sample;
-use train::data::{labeled_scans, stats};
+use train::data::labeled_scans;
+use train::kpconv::eval_sample;
+use train::kpconv::stats::kpconv_stats;
 
 #[test]
 fn recalibrated_statistics_reproduce_batch_statistics() {
-    let root = std::env::temp_dir().join(format!("panoster-bn-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&root);
-    let synth = train::synth::SynthConfig {
+    let root = kitti::TempDir::new("bn").unwrap();
+    let synth = sim::SynthConfig {
         seed: 3,
-        sequences: vec![train::synth::SequenceSpec { sequence: 0, scans: 1 }],
+        sequences: vec![sim::SequenceSpec { sequence: 0, scans: 1 }],
         scene: Default::default(),
     };
-    train::synth::generate_dataset(&synth, &root, false).unwrap();
-    let mut cfg = TrainConfig::tiny();
+    sim::generate_dataset(&synth, &root, false).unwrap();
+    let mut cfg = TrainConfig::preset("tiny").unwrap();
     cfg.model.first_dl = 0.3;
     cfg.data.crop_radius = 25.0;
     let (scans, _) = labeled_scans(&root, "00").unwrap();
-    let st = stats::compute(&root, &scans, &cfg, false).unwrap();
+    let st = kpconv_stats(&root, &scans, &cfg, false).unwrap();
     let mut state = train::state::TrainState::new(&cfg).unwrap();
     // A few steps, so that the weights are no longer at their initial values.
     let pyr = cfg.model.pyramid_config(st.neighbor_limits.clone());
     for step in 0..3 {
-        let s = train::data::loader::train_sample(&scans, &cfg, &pyr, step).unwrap();
+        let s = train::kpconv::train_sample(&scans, &cfg, &pyr, step).unwrap();
         train::step::train_step(&mut state, &s, &cfg, &st).unwrap();
     }
     let (sample, _) = eval_sample(&scans[0], &cfg, &pyr, false).unwrap();

@@ -2,20 +2,19 @@
 //! makes, independently of the thread count; dataset statistics are cached; real SemanticKITTI scans go
 //! through the same path (switched on by `PANOSTER_SAMPLE_DATA`).
 
+use model::PanosterK;
 use std::path::PathBuf;
 use std::sync::Arc;
 use train::config::TrainConfig;
-use train::data::loader::{eval_sample, train_sample, Loader};
-use train::data::{labeled_scans, stats};
+use train::data::{labeled_scans, stats, Loader};
+use train::kpconv::{eval_sample, train_sample};
 
-fn temp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("panoster-data-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+fn temp(name: &str) -> kitti::TempDir {
+    kitti::TempDir::new(&format!("data-{name}")).unwrap()
 }
 
 fn small_config() -> TrainConfig {
-    let mut c = TrainConfig::tiny();
+    let mut c = TrainConfig::preset("tiny").unwrap();
     c.model.first_dl = 0.3;
     c.data.crop_radius = 25.0;
     c.data.max_points = 5000;
@@ -26,25 +25,27 @@ fn small_config() -> TrainConfig {
 #[test]
 fn loader_yields_the_direct_samples_whatever_the_threads() {
     let root = temp("loader");
-    let synth = train::synth::SynthConfig {
+    let synth = sim::SynthConfig {
         seed: 9,
-        sequences: vec![train::synth::SequenceSpec { sequence: 0, scans: 3 }],
+        sequences: vec![sim::SequenceSpec { sequence: 0, scans: 3 }],
         scene: Default::default(),
     };
-    train::synth::generate_dataset(&synth, &root, false).unwrap();
+    sim::generate_dataset(&synth, &root, false).unwrap();
     let cfg = small_config();
     let (scans, skipped) = labeled_scans(&root, "00").unwrap();
     assert_eq!((scans.len(), skipped), (3, 0));
     let run = root.join("run");
     std::fs::create_dir_all(&run).unwrap();
-    let (st, computed) = stats::load_or_compute(&run, &root, &scans, &cfg, false).unwrap();
+    let (st, computed) = stats::load_or_compute::<PanosterK<f32>>(&run, &root, &scans, &cfg, false).unwrap();
     assert!(computed && st.neighbor_limits.len() == 5 && st.neighbor_limits.iter().all(|&h| h >= 1));
     assert!(st.mean_points <= 5000.0 && st.class_weights.len() == 19);
-    let (again, computed) = stats::load_or_compute(&run, &root, &scans, &cfg, false).unwrap();
+    let (again, computed) = stats::load_or_compute::<PanosterK<f32>>(&run, &root, &scans, &cfg, false).unwrap();
     assert!(!computed && again == st, "statistics are read back from the cache");
     let pyr = cfg.model.pyramid_config(st.neighbor_limits.clone());
     let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
-    let mut loader = Loader::spawn(Arc::new(scans.clone()), Arc::new(cfg.clone()), pyr.clone(), 2..6, None);
+    let (s, c, p) = (Arc::new(scans.clone()), Arc::new(cfg.clone()), pyr.clone());
+    let ahead = cfg.data.prefetch.max(cfg.optim.batch_scans);
+    let mut loader = Loader::from_fn(move |i| train_sample(&s, &c, &p, i), ahead, 2..6, None);
     for step in 2..6 {
         let a = loader.next_sample().unwrap();
         let b = one.install(|| train_sample(&scans, &cfg, &pyr, step)).unwrap();
@@ -70,13 +71,11 @@ fn loader_yields_the_direct_samples_whatever_the_threads() {
 }
 
 #[test]
+#[ignore = "needs PANOSTER_SAMPLE_DATA (the real sample scans; .ci/run sets it)"]
 fn real_sample_scans() {
-    let Ok(root) = std::env::var("PANOSTER_SAMPLE_DATA") else {
-        eprintln!("PANOSTER_SAMPLE_DATA is not set: the real-scan loader test was not run");
-        return;
-    };
+    let root = std::env::var("PANOSTER_SAMPLE_DATA").expect("set PANOSTER_SAMPLE_DATA to the real sample scans");
     let root = PathBuf::from(root);
-    let cfg = TrainConfig::paper();
+    let cfg = TrainConfig::preset("paper").unwrap();
     let (scans, skipped) = labeled_scans(&root, "00").unwrap();
     assert_eq!((scans.len(), skipped), (3, 3), "3 labelled scans and 3 without labels in the sample");
     let pyr = cfg.model.pyramid_config(ops::pyramid::DEFAULT_LIMITS.to_vec());

@@ -8,9 +8,9 @@
 use model::loss::ImpurityForm;
 use model::{InstanceCoordinates, PanosterS};
 use train::config::TrainConfig;
-use train::data::range_image::Projection;
 use train::data::{DatasetStats, RawScan};
 use train::range::predict::predict_pixels;
+use train::range::projection::Projection;
 use train::range::sample::{projection, range_sample, RangeSample};
 use train::state::TrainState;
 use train::step::train_step;
@@ -107,7 +107,7 @@ struct Setting {
 /// share of its pixels with its majority (car, id) and that id.
 fn train_four_cars(setting: Setting, steps: u64) -> Vec<(f64, u32)> {
     let cars = 4;
-    let mut cfg = TrainConfig::tiny_s();
+    let mut cfg = TrainConfig::preset("tiny-s").unwrap();
     (cfg.salsanext.height, cfg.salsanext.width) = (16, 256);
     cfg.salsanext.instance_coordinates = setting.coordinates;
     cfg.salsanext.instance_coordinate_octaves = setting.octaves;
@@ -145,23 +145,4 @@ fn a_short_training_gives_alike_cars_distinct_ids() {
         assert!(share >= 0.8, "car {c}: only {share:.2} of its pixels share one predicted car id ({found:?})");
     }
     assert_eq!(distinct_ids(&found), found.len(), "the cars share predicted ids: {found:?}");
-}
-
-/// The ablation of docs/panoster-s.md (not an assertion: run with `--ignored --nocapture`).
-#[test]
-#[ignore]
-fn ablation_of_head_coordinates_and_losses() {
-    use ImpurityForm::{Log, Share};
-    use InstanceCoordinates::{Absolute, None};
-    for (coordinates, octaves, impurity, fragmentation) in [
-        (None, 0, Share, 0.05),
-        (None, 0, Log, 0.5),
-        (Absolute, 0, Log, 0.5),
-        (Absolute, 3, Log, 0.5),
-        (Absolute, 3, Share, 0.05),
-    ] {
-        let setting = Setting { coordinates, octaves, impurity, fragmentation };
-        let found = train_four_cars(setting, 150);
-        eprintln!("{setting:?}: {} distinct ids for 4 cars {found:?}", distinct_ids(&found));
-    }
 }

@@ -6,7 +6,8 @@ use autograd::buffer_pool::{pool_stats, set_caching, PooledAlloc};
 use model::Network;
 use rand::SeedableRng;
 use train::config::TrainConfig;
-use train::data::{build_sample, prepare, DatasetStats, RawScan, Sample};
+use train::data::{DatasetStats, RawScan};
+use train::kpconv::{build_sample, prepare, Sample};
 use train::state::TrainState;
 
 #[global_allocator]
@@ -21,10 +22,10 @@ fn minor_faults() -> u64 {
 
 /// A tiny-preset step input big enough that its activations are pooled (>= 1 MiB each).
 fn setup() -> (TrainConfig, Sample, DatasetStats) {
-    let mut cfg = TrainConfig::tiny();
+    let mut cfg = TrainConfig::preset("tiny").unwrap();
     cfg.model.first_dl = 0.08;
     cfg.data.max_points = 16_000;
-    let (scan, labels) = train::synth::simulate_scan(3, &Default::default());
+    let (scan, labels) = sim::simulate_scan(3, &Default::default());
     let raw = RawScan { xyz: scan.xyz, remission: scan.remission, labels };
     let mut p = prepare::subsample_scan(&raw, cfg.data.crop_radius, cfg.model.first_dl, "synthetic seed 3").unwrap();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);

@@ -1,0 +1,57 @@
+//! `panoster bench` entries of the `model` crate: `forward-paper` and `forward-tiny`, one inference forward
+//! pass (no tape, evaluation-mode batch norm, both heads) of a freshly initialised PanosterK on the same
+//! 80k-point scan as the `train-step-*` entries, with its time, peak extra heap and peak resident memory.
+
+use super::train::{bench_setup, peak_rss, reset_peak_rss};
+use crate::error::{BenchError, Result};
+use crate::harness::{time_it, Ctx, Entry, Measurement, Run};
+use model::Network;
+use serde_json::json;
+
+/// This crate's entries.
+pub fn entries() -> Vec<Entry> {
+    vec![
+        Entry { name: "forward-tiny", group: "model", run: Run::Measure(tiny) },
+        Entry { name: "forward-paper", group: "model", run: Run::Measure(paper) },
+    ]
+}
+
+fn run(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>> {
+    let (cfg, sample, _, source) = bench_setup(ctx, preset)?;
+    // The network a training run starts from (same seed), without the optimiser state a step needs.
+    let model = &model::PanosterK::<f32>::new(&cfg.model, cfg.run.seed)?;
+    let forward = || {
+        let _g = autograd::no_grad();
+        model.forward(None, &sample.geometry, &sample.features, model::Mode::Eval).map(|o| o.sem_logits.value().clone())
+    };
+    // One untimed pass: faer's per-thread workspaces and the pools are set up on first use.
+    forward()?;
+    let rss_ok = reset_peak_rss();
+    let mut failed = None;
+    let t = time_it(ctx, || {
+        if let Err(e) = forward() {
+            failed = Some(e);
+        }
+    });
+    if let Some(e) = failed {
+        return Err(BenchError::within(format!("forward-{preset}"), e));
+    }
+    let params = json!({
+        "preset": preset,
+        "points": sample.len(),
+        "layers": sample.geometry.sizes(),
+        "scan": source,
+        "parameters": model.num_parameters(),
+        "peak_rss_mib": if rss_ok { peak_rss().map(|b| b as f64 / (1u64 << 20) as f64) } else { None },
+    });
+    let name = if preset == "paper" { "forward-paper" } else { "forward-tiny" };
+    Ok(vec![Measurement::new(name, params, ctx.threads, t).items(sample.len() as f64, "points")])
+}
+
+fn tiny(ctx: &Ctx) -> Result<Vec<Measurement>> {
+    run(ctx, "tiny")
+}
+
+fn paper(ctx: &Ctx) -> Result<Vec<Measurement>> {
+    run(ctx, "paper")
+}
