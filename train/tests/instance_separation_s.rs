@@ -4,6 +4,11 @@
 //! through the pixel centres of the training image and the cars stand a whole number of columns apart on a
 //! round road patch, so the four cars are the same pixels shifted along the image: only the x, y input
 //! channels (and the image's edges) tell them apart.
+//!
+//! What it guards: the instance losses train the head to separate the cars. With impurity and fragmentation
+//! weighted 0 the same run fails (three of the four cars share one id, each car's majority id covers 27-66%
+//! of its pixels); without the head's coordinates it still passes, since the x, y input channels already
+//! differ between the cars. About 13 CPU-seconds in release.
 
 use model::loss::ImpurityForm;
 use model::{InstanceCoordinates, PanosterS};
