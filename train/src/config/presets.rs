@@ -115,7 +115,7 @@ mod tests {
         let p = Path::new("my.toml");
         let cfg = TrainConfig::resolve(Some("tiny-s"), Some(("[run]\nsteps = 60\n[optim]\nlr = 0.5\n", p))).unwrap();
         let text = annotated(&cfg).unwrap();
-        assert!(text.contains("steps = 60  # changed: the preset has 1600"), "{text}");
+        assert!(text.contains("steps = 60  # changed: the preset has 3600"), "{text}");
         assert!(text.contains("lr = 0.5  # changed: the preset has 0.1"), "{text}");
         assert_eq!(text.matches("# changed").count(), 2);
         assert_eq!(TrainConfig::from_toml(&text, p).unwrap(), cfg);
