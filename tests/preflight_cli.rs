@@ -5,7 +5,7 @@
 mod common;
 
 use common::*;
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 #[test]
@@ -172,7 +172,7 @@ fn inference_prints_progress_lines_when_stdout_is_not_a_terminal() {
     let run = dir.join("run");
     let o = train(&["--config", cfg.to_str().unwrap(), "--out", run.to_str().unwrap(), "--steps", "1"]);
     assert!(o.status.success(), "{}", text(&o));
-    let o = Command::new(env!("CARGO_BIN_EXE_panoster"))
+    let o = panoster()
         .args(["infer", "--threads", "1", "--split", "valid", "--checkpoint"])
         .arg(run.join("last.safetensors"))
         .arg("--data")
