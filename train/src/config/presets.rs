@@ -105,7 +105,7 @@ mod tests {
             }
         }
         assert_eq!(TrainConfig::preset("paper").unwrap().model.parameter_count(), 22_562_767);
-        assert_eq!(TrainConfig::preset("tiny").unwrap().model.parameter_count(), 329_479);
+        assert_eq!(TrainConfig::preset("tiny").unwrap().model.parameter_count(), 335_419);
         let e = TrainConfig::preset("huge").unwrap_err().to_string();
         assert!(e.contains("huge") && e.contains("tiny, paper, tiny-s, paper-s"), "{e}");
     }
