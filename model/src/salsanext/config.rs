@@ -108,7 +108,9 @@ impl SalsaNextConfig {
             .fold(0usize, usize::saturating_add);
         n = [n, decoder, conv(1, b, self.classes)].into_iter().fold(0, usize::saturating_add);
         if self.panoptic {
-            n = [n, decoder, conv(1, b2, self.clusters)].into_iter().fold(0, usize::saturating_add);
+            // The instance head sees both decoders' outputs and the coordinate channels.
+            let head_in = b2.saturating_add(self.instance_coordinate_channels());
+            n = [n, decoder, conv(1, head_in, self.clusters)].into_iter().fold(0, usize::saturating_add);
         }
         n
     }

@@ -234,6 +234,12 @@ mod tests {
         for cfg in [
             SalsaNextConfig::paper(),
             SalsaNextConfig { base_channels: 6, in_channels: 3, classes: 7, clusters: 9, ..SalsaNextConfig::paper() },
+            SalsaNextConfig {
+                base_channels: 4,
+                instance_coordinates: InstanceCoordinates::Absolute,
+                instance_coordinate_octaves: 2,
+                ..SalsaNextConfig::paper()
+            },
         ] {
             let net = PanosterS::<f32>::new(&cfg, 0).unwrap();
             assert_eq!(cfg.parameter_count(), net.num_parameters(), "{cfg:?}");
