@@ -81,6 +81,9 @@ fn default_instance_coordinate_scale() -> f64 {
     10.0
 }
 
+/// The most coordinate octaves a config may ask for (beyond them the periods are finer than the data).
+pub const MAX_COORDINATE_OCTAVES: usize = 16;
+
 impl InstanceCoordinates {
     /// Extra input channels of the instance head.
     pub fn channels(self) -> usize {
@@ -88,6 +91,12 @@ impl InstanceCoordinates {
             InstanceCoordinates::None => 0,
             InstanceCoordinates::Absolute | InstanceCoordinates::Sensor => 3,
         }
+    }
+
+    /// Extra input channels of the instance head with `octaves`: the coordinates and a sine and a cosine of
+    /// each per octave.
+    pub fn channels_with_octaves(self, octaves: usize) -> usize {
+        self.channels() * (1 + 2 * octaves)
     }
 }
 
@@ -198,8 +207,9 @@ impl PanosterConfig {
         if self.instance_coordinates == InstanceCoordinates::Absolute && !(scale.is_finite() && scale > 0.0) {
             return err(format!("instance_coordinate_scale = {scale} must be positive and finite"));
         }
-        if self.instance_coordinate_octaves > 16 {
-            return err(format!("instance_coordinate_octaves = {} (at most 16)", self.instance_coordinate_octaves));
+        if self.instance_coordinate_octaves > MAX_COORDINATE_OCTAVES {
+            let o = self.instance_coordinate_octaves;
+            return err(format!("instance_coordinate_octaves = {o} (at most {MAX_COORDINATE_OCTAVES})"));
         }
         Ok(())
     }
@@ -289,8 +299,7 @@ impl PanosterConfig {
 
     /// Input channels of the instance head: both decoders' outputs and the coordinates, if any.
     pub fn instance_head_in_dim(&self) -> usize {
-        let c = self.instance_coordinates.channels();
-        2 * self.decoder_out_dim() + c + 2 * c * self.instance_coordinate_octaves
+        2 * self.decoder_out_dim() + self.instance_coordinates.channels_with_octaves(self.instance_coordinate_octaves)
     }
 }
 

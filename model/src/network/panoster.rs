@@ -38,7 +38,8 @@ fn unit_disposition(k: usize) -> Result<Vec<[f64; 3]>> {
 /// the same channels of its image's x, y, z).
 pub(crate) fn scaled_coordinates<T: Float>(points: &[[T; 3]], scale: f64, octaves: usize) -> Result<Tensor<T>> {
     let inv = 1.0 / scale;
-    let mut data = Vec::with_capacity(points.len() * 3 * (1 + 2 * octaves));
+    let channels = InstanceCoordinates::Absolute.channels_with_octaves(octaves);
+    let mut data = Vec::with_capacity(points.len() * channels);
     for p in points {
         let c = p.map(|v| v.to_f64() * inv);
         data.extend(c.iter().map(|&v| T::from_f64(v)));
@@ -50,7 +51,7 @@ pub(crate) fn scaled_coordinates<T: Float>(points: &[[T; 3]], scale: f64, octave
             }
         }
     }
-    Tensor::new(data, &[points.len(), 3 * (1 + 2 * octaves)])
+    Tensor::new(data, &[points.len(), channels])
 }
 
 /// PanosterK: shared encoder, semantic and instance decoders, semantic and instance heads.

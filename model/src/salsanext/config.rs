@@ -1,7 +1,7 @@
 //! The architecture of PanosterS (SalsaNext on a range image): channel width, image size, heads, dropout,
 //! with the paper's sizes. Serde, so a training config can embed it as a table.
 
-use crate::config::InstanceCoordinates;
+use crate::config::{InstanceCoordinates, MAX_COORDINATE_OCTAVES};
 use autograd::{Error, Result};
 use serde::{Deserialize, Serialize};
 
@@ -70,8 +70,7 @@ impl SalsaNextConfig {
 
     /// Extra input channels of the instance head (the coordinates and their octaves).
     pub fn instance_coordinate_channels(&self) -> usize {
-        let c = self.instance_coordinates.channels();
-        c + 2 * c * self.instance_coordinate_octaves
+        self.instance_coordinates.channels_with_octaves(self.instance_coordinate_octaves)
     }
 
     /// Semantic-only SalsaNext as published (20 classes including "unlabeled").
@@ -149,8 +148,9 @@ impl SalsaNextConfig {
             }
             _ => {}
         }
-        if self.instance_coordinate_octaves > 16 {
-            return err(format!("instance_coordinate_octaves = {} (at most 16)", self.instance_coordinate_octaves));
+        if self.instance_coordinate_octaves > MAX_COORDINATE_OCTAVES {
+            let o = self.instance_coordinate_octaves;
+            return err(format!("instance_coordinate_octaves = {o} (at most {MAX_COORDINATE_OCTAVES})"));
         }
         if !(0.0..1.0).contains(&self.dropout) {
             return err(format!("dropout {} must be in [0, 1)", self.dropout));
