@@ -60,9 +60,9 @@ fn panoster_s_trains_to_the_same_bits_at_every_kernel_level_and_thread_count() {
     let dir = temp_dir("levels-s");
     let cfg = dir.join("s.toml");
     let text = "preset = \"tiny-s\"\n\
-                salsanext.base_channels = 4\n\
-                salsanext.height = 16\n\
-                salsanext.width = 128\n\
+                model.base_channels = 4\n\
+                model.height = 16\n\
+                model.width = 128\n\
                 run.checkpoint_every = 2\n\
                 run.validate_every = 0\n";
     std::fs::write(&cfg, text).unwrap();

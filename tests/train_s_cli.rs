@@ -12,9 +12,9 @@ use std::path::{Path, PathBuf};
 /// 2 steps, no periodic validation.
 fn s_config(dir: &Path) -> PathBuf {
     let text = "preset = \"tiny-s\"\n\
-                salsanext.base_channels = 2\n\
-                salsanext.height = 16\n\
-                salsanext.width = 128\n\
+                model.base_channels = 2\n\
+                model.height = 16\n\
+                model.width = 128\n\
                 optim.batch_scans = 2\n\
                 run.checkpoint_every = 2\n\
                 run.validate_every = 0\n";

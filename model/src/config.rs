@@ -1,18 +1,85 @@
 //! The architecture of PanosterK: sizes, the two presets, and the block plan derived from them
-//! (docs/kpconv.md sections 4 and 7). [`PanosterConfig`] is also the `[model]` table of the training config
-//! (`train::config::TrainConfig` embeds it), so its field names are the TOML keys a user writes.
+//! (docs/kpconv.md sections 4 and 7); and [`ModelConfig`], the `[model]` table of a training config: PanosterK's
+//! [`PanosterConfig`] or PanosterS's [`SalsaNextConfig`], chosen by its `arch` key, so that a config holds the
+//! keys of its own network only and their field names are the TOML keys a user writes.
 
+use crate::SalsaNextConfig;
 use autograd::{Error, Result};
 use serde::{Deserialize, Serialize};
+
+/// The `[model]` table of a training config: `arch = "kpconv"` and PanosterK's keys, or `arch = "salsanext"`
+/// and PanosterS's.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "arch", rename_all = "snake_case")]
+pub enum ModelConfig {
+    /// PanosterK: KPConv on the point pyramid.
+    Kpconv(PanosterConfig),
+    /// PanosterS: SalsaNext on the spherical range image.
+    Salsanext(SalsaNextConfig),
+}
+
+impl ModelConfig {
+    /// The network family.
+    pub fn arch(&self) -> Arch {
+        match self {
+            ModelConfig::Kpconv(_) => Arch::Kpconv,
+            ModelConfig::Salsanext(_) => Arch::Salsanext,
+        }
+    }
+
+    /// PanosterK's sizes, when this is PanosterK.
+    pub fn kpconv(&self) -> Option<&PanosterConfig> {
+        match self {
+            ModelConfig::Kpconv(c) => Some(c),
+            ModelConfig::Salsanext(_) => None,
+        }
+    }
+
+    /// PanosterK's sizes, mutable, when this is PanosterK.
+    pub fn kpconv_mut(&mut self) -> Option<&mut PanosterConfig> {
+        match self {
+            ModelConfig::Kpconv(c) => Some(c),
+            ModelConfig::Salsanext(_) => None,
+        }
+    }
+
+    /// PanosterS's sizes, when this is PanosterS.
+    pub fn salsanext(&self) -> Option<&SalsaNextConfig> {
+        match self {
+            ModelConfig::Salsanext(c) => Some(c),
+            ModelConfig::Kpconv(_) => None,
+        }
+    }
+
+    /// PanosterS's sizes, mutable, when this is PanosterS.
+    pub fn salsanext_mut(&mut self) -> Option<&mut SalsaNextConfig> {
+        match self {
+            ModelConfig::Salsanext(c) => Some(c),
+            ModelConfig::Kpconv(_) => None,
+        }
+    }
+
+    /// Trainable scalars of the network this table builds.
+    pub fn parameter_count(&self) -> usize {
+        match self {
+            ModelConfig::Kpconv(c) => c.parameter_count(),
+            ModelConfig::Salsanext(c) => c.parameter_count(),
+        }
+    }
+
+    /// Checks that the sizes make a network.
+    pub fn validate(&self) -> Result<()> {
+        match self {
+            ModelConfig::Kpconv(c) => c.validate(),
+            ModelConfig::Salsanext(c) => c.validate(),
+        }
+    }
+}
 
 /// Architecture and geometry of a PanosterK network; the `[model]` table of a training config.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PanosterConfig {
-    /// Which network: `kpconv` (PanosterK, the default; the fields below size it) or `salsanext` (PanosterS on
-    /// a range image, sized by the training config's `[salsanext]` table, `crate::SalsaNextConfig`).
-    #[serde(default)]
-    pub arch: Arch,
     /// Input feature channels (2 = `[1, z]` in KPConv's SemanticKITTI setting). Not a TOML key: a training
     /// config derives it from `data.features`, so it reads as 0 until then (and `validate` rejects 0).
     #[serde(skip)]
@@ -105,7 +172,6 @@ impl PanosterConfig {
     /// two decoders, heads 128 -> 128 -> 19 and 256 -> 128 -> 60. About 22.56 M parameters.
     pub fn paper() -> Self {
         PanosterConfig {
-            arch: Arch::Kpconv,
             in_features: 2,
             first_features: 128,
             resnet_blocks: vec![1, 2, 2, 2, 1],
@@ -308,15 +374,24 @@ pub const MAX_WIDTH: usize = 1 << 20;
 /// The most resnet blocks of one layer.
 pub const MAX_BLOCKS_PER_LAYER: usize = 64;
 
-/// The network family a config builds.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+/// The network family a config builds (the `arch` key of its `[model]` table).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Arch {
     /// PanosterK: KPConv on the point pyramid.
-    #[default]
     Kpconv,
     /// PanosterS: SalsaNext on the spherical range image.
     Salsanext,
+}
+
+impl Arch {
+    /// The value of the `arch` key.
+    pub fn key(self) -> &'static str {
+        match self {
+            Arch::Kpconv => "kpconv",
+            Arch::Salsanext => "salsanext",
+        }
+    }
 }
 
 /// The kind of an encoder block.

@@ -18,7 +18,7 @@ pub mod params;
 pub mod salsanext;
 
 pub use blocks::Geometry;
-pub use config::{InstanceCoordinates, PanosterConfig};
+pub use config::{Arch, InstanceCoordinates, ModelConfig, PanosterConfig};
 pub use network::{panoptic_fusion, Network, Outputs, Panoptic, PanosterK};
 pub use nn::Mode;
 pub use params::{Bound, ParamId, ParamStore, Role};

@@ -54,7 +54,7 @@ impl InferOutcome {
 /// Runs `panoster infer` with the network the checkpoint holds (PanosterK or PanosterS).
 pub fn run(opts: &InferOptions) -> Result<InferOutcome> {
     let c = checkpoint::load(&opts.checkpoint)?;
-    let arch = config_of(&c, &opts.checkpoint)?.model.arch;
+    let arch = config_of(&c, &opts.checkpoint)?.model.arch();
     with_network(arch, Infer { checkpoint: c, opts })
 }
 

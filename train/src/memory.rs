@@ -117,8 +117,8 @@ impl MemoryEstimate {
 
 /// The estimate of a step of network `M` under `cfg`, at the dataset's statistics when they are known
 /// (see [`TrainNetwork::scan_bytes`]).
-pub fn estimate<M: TrainNetwork>(cfg: &TrainConfig, stats: Option<&DatasetStats>) -> MemoryEstimate {
-    MemoryEstimate::new(cfg, M::planned_parameters(cfg), M::scan_bytes(cfg, stats))
+pub fn estimate<M: TrainNetwork>(cfg: &TrainConfig, stats: Option<&DatasetStats>) -> Result<MemoryEstimate> {
+    Ok(MemoryEstimate::new(cfg, M::planned_parameters(cfg), M::scan_bytes(cfg, stats)?))
 }
 
 /// `bytes` as TiB, GiB or MiB.
@@ -264,7 +264,7 @@ mod tests {
         }
         for preset in ["tiny", "paper", "tiny-s", "paper-s"] {
             let cfg = TrainConfig::preset(preset).unwrap();
-            let (planned, made) = crate::network::with_network(cfg.model.arch, Count(&cfg));
+            let (planned, made) = crate::network::with_network(cfg.model.arch(), Count(&cfg));
             assert_eq!(planned, made, "{preset}");
             let e = estimate_for(&cfg);
             assert!(e.total() > e.heap() && e.tape > e.state_bytes(), "{preset}: {e:?}");
@@ -277,24 +277,24 @@ mod tests {
         impl crate::network::NetworkJob for Estimate<'_> {
             type Output = MemoryEstimate;
             fn run<M: TrainNetwork>(self) -> MemoryEstimate {
-                super::estimate::<M>(self.0, None)
+                super::estimate::<M>(self.0, None).unwrap()
             }
         }
-        crate::network::with_network(cfg.model.arch, Estimate(cfg))
+        crate::network::with_network(cfg.model.arch(), Estimate(cfg))
     }
 
     #[test]
     fn widths_from_a_config_are_bounded_and_counted_without_wrapping() {
         let mut cfg = TrainConfig::preset("tiny").unwrap();
-        cfg.model.first_features = 1_000_000;
+        cfg.model.kpconv_mut().unwrap().first_features = 1_000_000;
         cfg.validate().unwrap();
         let e = estimate_for(&cfg);
         assert!(e.parameters > 1e15, "{e:?}");
-        cfg.model.first_features = 1 << 40;
+        cfg.model.kpconv_mut().unwrap().first_features = 1 << 40;
         let m = cfg.validate().unwrap_err().to_string();
         assert!(m.contains("first_features") && m.contains("at most"), "{m}");
         let mut cfg = TrainConfig::preset("tiny-s").unwrap();
-        cfg.salsanext.base_channels = 1 << 40;
+        cfg.model.salsanext_mut().unwrap().base_channels = 1 << 40;
         assert!(estimate_for(&cfg).parameters > 1e19, "a huge width saturates, it does not wrap");
     }
 

@@ -1,7 +1,8 @@
 //! The seam between the training side and the architectures: what the training loop, the validation,
 //! `panoster infer` and the dataset statistics need of a network, so that one loop (batches, resume,
 //! checkpoints, validation with and without post-processing) serves PanosterK ([`crate::kpconv`]) and
-//! PanosterS ([`crate::range`]) alike. [`with_network`] is the one place that maps `model.arch` to a type.
+//! PanosterS ([`crate::range`]) alike. [`with_network`] is the one place that maps `model.arch` to a type;
+//! each network reads its own `[model]` table through [`TrainConfig::kpconv`] or [`TrainConfig::salsanext`].
 
 use crate::config::TrainConfig;
 use crate::data::{DatasetStats, RawScan};
@@ -63,6 +64,8 @@ pub trait TrainNetwork: Network<f32> + Clone + Send + Sync + Sized + 'static {
     const FORMAT: &'static str;
     /// What [`DatasetStats::mean_points`] counts for this network (`points per scan after subsampling`).
     const POINTS_PER_SCAN: &'static str;
+    /// What the estimate of `--dry-run`, made before the data is read, counts a scan's tape at.
+    const ESTIMATE_BASIS: &'static str;
 
     /// The checks of `cfg` this network adds to [`TrainConfig::validate`] (its own table's sizes).
     fn validate_config(cfg: &TrainConfig) -> Result<()>;
@@ -75,14 +78,14 @@ pub trait TrainNetwork: Network<f32> + Clone + Send + Sync + Sized + 'static {
 
     /// The tape and the sample of one training scan (docs/memory.md): at the dataset's points per scan
     /// from `stats` where the size depends on the data, else at the most a scan can have.
-    fn scan_bytes(cfg: &TrainConfig, stats: Option<&DatasetStats>) -> ScanBytes;
+    fn scan_bytes(cfg: &TrainConfig, stats: Option<&DatasetStats>) -> Result<ScanBytes>;
 
     /// The lines `panoster train --dry-run` prints about the network (sizes, parameter counts).
     fn describe(&self, cfg: &TrainConfig) -> Vec<String>;
 
     /// What the dataset statistics of `scans` under `root` depend on for this network: a cached file whose
     /// key differs is computed again.
-    fn stats_key(root: &Path, scans: &[ScanRef], cfg: &TrainConfig) -> String;
+    fn stats_key(root: &Path, scans: &[ScanRef], cfg: &TrainConfig) -> Result<String>;
 
     /// The dataset statistics of the training `scans` under `root` (in parallel over scans; the result
     /// does not depend on the thread count); a bar when `progress`.

@@ -304,7 +304,7 @@ mod tests {
         let dir = kitti::TempDir::new("state-step").unwrap();
         let path = dir.join("bad.safetensors");
         let cfg = TrainConfig::preset("tiny").unwrap();
-        let stats = DatasetStats::uniform(vec![8; cfg.model.layers()], 1.0);
+        let stats = DatasetStats::uniform(vec![8; cfg.kpconv().unwrap().layers()], 1.0);
         let mut c = TrainState::<PanosterK<f32>>::new(&cfg).unwrap().to_checkpoint(&cfg, &stats, None).unwrap();
         c.metadata.insert("step".into(), "12x".into());
         checkpoint::save(&path, &c).unwrap();

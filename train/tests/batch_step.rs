@@ -34,7 +34,7 @@ fn setup(name: &str) -> Setup {
     };
     sim::generate_dataset(&synth, &root, false).unwrap();
     let mut cfg = TrainConfig::preset("tiny").unwrap();
-    cfg.model.first_dl = 0.4;
+    cfg.model.kpconv_mut().unwrap().first_dl = 0.4;
     cfg.data.crop_radius = 20.0;
     cfg.data.max_points = 3000;
     let (scans, _) = labeled_scans(&root, "00").unwrap();
@@ -44,7 +44,7 @@ fn setup(name: &str) -> Setup {
 
 impl Setup {
     fn sample(&self, index: u64) -> Sample {
-        let pyr = self.cfg.model.pyramid_config(self.stats.neighbor_limits.clone());
+        let pyr = self.cfg.kpconv().unwrap().pyramid_config(self.stats.neighbor_limits.clone());
         train_sample(&self.scans, &self.cfg, &pyr, index).unwrap()
     }
 }

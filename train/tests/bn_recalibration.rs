@@ -16,13 +16,13 @@ fn recalibrated_statistics_reproduce_batch_statistics() {
     };
     sim::generate_dataset(&synth, &root, false).unwrap();
     let mut cfg = TrainConfig::preset("tiny").unwrap();
-    cfg.model.first_dl = 0.3;
+    cfg.model.kpconv_mut().unwrap().first_dl = 0.3;
     cfg.data.crop_radius = 25.0;
     let (scans, _) = labeled_scans(&root, "00").unwrap();
     let st = kpconv_stats(&root, &scans, &cfg, false).unwrap();
     let mut state = train::state::TrainState::new(&cfg).unwrap();
     // A few steps, so that the weights are no longer at their initial values.
-    let pyr = cfg.model.pyramid_config(st.neighbor_limits.clone());
+    let pyr = cfg.kpconv().unwrap().pyramid_config(st.neighbor_limits.clone());
     for step in 0..3 {
         let s = train::kpconv::train_sample(&scans, &cfg, &pyr, step).unwrap();
         train::step::train_step(&mut state, &s, &cfg, &st).unwrap();

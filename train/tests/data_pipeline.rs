@@ -15,7 +15,7 @@ fn temp(name: &str) -> kitti::TempDir {
 
 fn small_config() -> TrainConfig {
     let mut c = TrainConfig::preset("tiny").unwrap();
-    c.model.first_dl = 0.3;
+    c.model.kpconv_mut().unwrap().first_dl = 0.3;
     c.data.crop_radius = 25.0;
     c.data.max_points = 5000;
     c.data.calibration_scans = 0;
@@ -41,7 +41,7 @@ fn loader_yields_the_direct_samples_whatever_the_threads() {
     assert!(st.mean_points <= 5000.0 && st.class_weights.len() == 19);
     let (again, computed) = stats::load_or_compute::<PanosterK<f32>>(&run, &root, &scans, &cfg, false).unwrap();
     assert!(!computed && again == st, "statistics are read back from the cache");
-    let pyr = cfg.model.pyramid_config(st.neighbor_limits.clone());
+    let pyr = cfg.kpconv().unwrap().pyramid_config(st.neighbor_limits.clone());
     let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
     let (s, c, p) = (Arc::new(scans.clone()), Arc::new(cfg.clone()), pyr.clone());
     let ahead = cfg.data.prefetch;
@@ -78,7 +78,7 @@ fn real_sample_scans() {
     let cfg = TrainConfig::preset("paper").unwrap();
     let (scans, skipped) = labeled_scans(&root, "00").unwrap();
     assert_eq!((scans.len(), skipped), (3, 3), "3 labelled scans and 3 without labels in the sample");
-    let pyr = cfg.model.pyramid_config(ops::pyramid::DEFAULT_LIMITS.to_vec());
+    let pyr = cfg.kpconv().unwrap().pyramid_config(ops::pyramid::DEFAULT_LIMITS.to_vec());
     for step in 0..3 {
         let s = train_sample(&scans, &cfg, &pyr, step).unwrap();
         assert!((60_000..=80_000).contains(&s.len()), "{} points at dl 0.06 within 50 m, capped at 80k", s.len());

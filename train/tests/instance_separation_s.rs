@@ -113,13 +113,14 @@ struct Setting {
 fn train_four_cars(setting: Setting, steps: u64) -> Vec<(f64, u32)> {
     let cars = 4;
     let mut cfg = TrainConfig::preset("tiny-s").unwrap();
-    (cfg.salsanext.height, cfg.salsanext.width) = (16, 256);
-    cfg.salsanext.instance_coordinates = setting.coordinates;
-    cfg.salsanext.instance_coordinate_octaves = setting.octaves;
+    let s = cfg.model.salsanext_mut().unwrap();
+    (s.height, s.width) = (16, 256);
+    cfg.model.salsanext_mut().unwrap().instance_coordinates = setting.coordinates;
+    cfg.model.salsanext_mut().unwrap().instance_coordinate_octaves = setting.octaves;
     cfg.loss.impurity_form = setting.impurity;
     cfg.loss.fragmentation = setting.fragmentation;
     cfg.optim.lr_decay_steps = steps;
-    let raw = scene(cars, &projection(&cfg));
+    let raw = scene(cars, &projection(cfg.salsanext().unwrap()));
     let sample = range_sample(&raw, &cfg, None, (0, 0)).unwrap();
     let car_pixels = sample.labels.iter().filter(|&&l| l & 0xFFFF == CAR).count();
     assert!(car_pixels > 300 && sample.valid.len() > 2000, "{car_pixels} car pixels of {}", sample.valid.len());

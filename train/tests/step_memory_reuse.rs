@@ -23,15 +23,16 @@ fn minor_faults() -> u64 {
 /// A tiny-preset step input big enough that its activations are pooled (>= 1 MiB each).
 fn setup() -> (TrainConfig, Sample, DatasetStats) {
     let mut cfg = TrainConfig::preset("tiny").unwrap();
-    cfg.model.first_dl = 0.08;
+    cfg.model.kpconv_mut().unwrap().first_dl = 0.08;
     cfg.data.max_points = 16_000;
     let (scan, labels) = sim::simulate_scan(3, &Default::default());
     let raw = RawScan { xyz: scan.xyz, remission: scan.remission, labels };
-    let mut p = prepare::subsample_scan(&raw, cfg.data.crop_radius, cfg.model.first_dl, "synthetic seed 3").unwrap();
+    let mut p = prepare::subsample_scan(&raw, cfg.data.crop_radius, cfg.kpconv().unwrap().first_dl, "synthetic seed 3")
+        .unwrap();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
     prepare::cap_points(&mut p, cfg.data.max_points, &mut rng);
     let limits = ops::pyramid::DEFAULT_LIMITS.to_vec();
-    let pyramid = cfg.model.pyramid_config(limits.clone());
+    let pyramid = cfg.kpconv().unwrap().pyramid_config(limits.clone());
     let sample = build_sample(p, (0, 0), cfg.data.features, None, &pyramid).unwrap();
     let stats = DatasetStats::uniform(limits, sample.len() as f64);
     (cfg, sample, stats)

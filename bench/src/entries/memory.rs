@@ -43,11 +43,12 @@ const MIB: f64 = (1u64 << 20) as f64;
 fn kpconv(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>> {
     let cfg = TrainConfig::preset(preset)?;
     let (raw, source) = bench_scan(ctx.data.as_deref())?;
-    let limits = ops::pyramid::DEFAULT_LIMITS[..cfg.model.layers()].to_vec();
-    let pyramid = cfg.model.pyramid_config(limits.clone());
+    let m = cfg.kpconv()?;
+    let limits = ops::pyramid::DEFAULT_LIMITS[..m.layers()].to_vec();
+    let pyramid = m.pyramid_config(limits.clone());
     let make = |seed: u64| -> Result<train::kpconv::Sample> {
         use train::kpconv::{build_sample, prepare};
-        let mut p = prepare::subsample_scan(&raw, cfg.data.crop_radius, cfg.model.first_dl, &source)?;
+        let mut p = prepare::subsample_scan(&raw, cfg.data.crop_radius, m.first_dl, &source)?;
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         prepare::cap_points(&mut p, cfg.data.max_points, &mut rng);
         Ok(build_sample(p, (0, 0), cfg.data.features, Some((&cfg.augment, &mut rng)), &pyramid)?)
@@ -85,7 +86,7 @@ fn measure<M: TrainNetwork>(
     make: impl Fn(u64) -> Result<M::Sample>,
     source: &str,
 ) -> Result<Vec<Measurement>> {
-    let est: MemoryEstimate = estimate::<M>(cfg, Some(stats));
+    let est: MemoryEstimate = estimate::<M>(cfg, Some(stats))?;
     let rss_ok = reset_peak_rss();
     let rss_before = peak_rss().unwrap_or(0);
     let base = alloc_stats::reset_peak();

@@ -19,7 +19,7 @@ pub fn entries() -> Vec<Entry> {
 fn run(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>> {
     let (cfg, sample, _, source) = bench_setup(ctx, preset)?;
     // The network a training run starts from (same seed), without the optimiser state a step needs.
-    let model = &model::PanosterK::<f32>::new(&cfg.model, cfg.run.seed)?;
+    let model = &model::PanosterK::<f32>::new(cfg.kpconv()?, cfg.run.seed)?;
     let forward = || {
         let _g = autograd::no_grad();
         model.forward(None, &sample.geometry, &sample.features, model::Mode::Eval).map(|o| o.sem_logits.value().clone())

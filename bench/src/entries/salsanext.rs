@@ -31,7 +31,7 @@ fn setup(ctx: &Ctx, preset: &str) -> Result<(TrainConfig, RangeSample, String)> 
 
 fn forward_entry(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>> {
     let (cfg, sample, source) = setup(ctx, preset)?;
-    let model = PanosterS::<f32>::new(&cfg.salsanext, cfg.run.seed)?;
+    let model = PanosterS::<f32>::new(cfg.salsanext()?, cfg.run.seed)?;
     let forward = || {
         let _g = autograd::no_grad();
         model.forward(None, &sample.image.input, model::Mode::Eval, None).map(|o| o.sem_logits.value().clone())
@@ -41,7 +41,7 @@ fn forward_entry(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>> {
     let t = time_it(ctx, || forward().unwrap());
     let name = if preset == "paper-s" { "forward-salsanext" } else { "forward-tiny-s" };
     let params = json!({
-        "preset": preset, "image": [cfg.salsanext.height, cfg.salsanext.width], "scan": source,
+        "preset": preset, "image": [cfg.salsanext()?.height, cfg.salsanext()?.width], "scan": source,
         "valid_pixels": sample.valid.len(), "parameters": model.num_parameters(),
         "peak_rss_mib": if rss_ok { peak_rss().map(|b| b as f64 / (1u64 << 20) as f64) } else { None },
     });
@@ -59,7 +59,7 @@ fn step_entry(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>> {
     let t = time_it(ctx, || step(&mut state).map(|_| ()).unwrap());
     let name = if preset == "paper-s" { "train-step-salsanext" } else { "train-step-tiny-s" };
     let params = json!({
-        "preset": preset, "image": [cfg.salsanext.height, cfg.salsanext.width], "scan": source,
+        "preset": preset, "image": [cfg.salsanext()?.height, cfg.salsanext()?.width], "scan": source,
         "valid_pixels": sample.valid.len(), "parameters": state.model.num_parameters(),
         "includes": "forward, Panoster loss over valid pixels, backward, clipping, SGD update",
         "peak_rss_mib": if rss_ok { peak_rss().map(|b| b as f64 / (1u64 << 20) as f64) } else { None },

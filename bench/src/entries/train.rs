@@ -58,15 +58,15 @@ fn bench_setup_at(
     first_dl: Option<f64>,
 ) -> Result<(TrainConfig, Sample, DatasetStats, String)> {
     let mut cfg = TrainConfig::preset(preset)?;
-    if let Some(dl) = first_dl {
-        cfg.model.first_dl = dl;
+    if let (Some(dl), Some(m)) = (first_dl, cfg.model.kpconv_mut()) {
+        m.first_dl = dl;
     }
     let (raw, source) = bench_scan(ctx.data.as_deref())?;
-    let mut p = prepare::subsample_scan(&raw, cfg.data.crop_radius, cfg.model.first_dl, &source)?;
+    let mut p = prepare::subsample_scan(&raw, cfg.data.crop_radius, cfg.kpconv()?.first_dl, &source)?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
     prepare::cap_points(&mut p, cfg.data.max_points, &mut rng);
     let limits = ops::pyramid::DEFAULT_LIMITS.to_vec();
-    let pyramid = cfg.model.pyramid_config(limits.clone());
+    let pyramid = cfg.kpconv()?.pyramid_config(limits.clone());
     let sample = build_sample(p, (0, 0), cfg.data.features, Some((&cfg.augment, &mut rng)), &pyramid)?;
     let stats = DatasetStats::uniform(limits, sample.len() as f64);
     Ok((cfg, sample, stats, source))
@@ -203,7 +203,7 @@ fn run(ctx: &Ctx, name: &str, preset: &str, first_dl: Option<f64>) -> Result<Vec
     let pool = autograd::buffer_pool::pool_stats();
     let mut params = json!({
         "preset": preset,
-        "first_dl": cfg.model.first_dl,
+        "first_dl": cfg.kpconv()?.first_dl,
         "points": sample.len(),
         "layers": sample.geometry.sizes(),
         "scan": source,

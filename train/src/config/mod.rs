@@ -4,11 +4,12 @@
 //! The presets are data: `presets/<name>.toml` in the repository, embedded in the binary ([`presets`]),
 //! every key with a line saying why it has its value.
 
+mod legacy;
 pub mod presets;
 
 use crate::error::{Context, Result, TrainError};
 use crate::network::{with_network, NetworkJob, TrainNetwork};
-use model::config::PanosterConfig;
+use model::config::{ModelConfig, PanosterConfig};
 use model::loss::{LossConfig, NUM_CLASSES};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -19,10 +20,10 @@ use std::path::Path;
 pub struct TrainConfig {
     /// The preset these values started from (`tiny`, `paper`, `tiny-s`, `paper-s`).
     pub preset: String,
-    /// Network architecture and the pyramid geometry it is built for (the model crate's own type: its
-    /// fields are the `[model]` keys; `in_features` and `classes` follow from `data.features` and the labels).
-    /// `model.arch` chooses the network; PanosterS is sized by `[salsanext]`.
-    pub model: PanosterConfig,
+    /// The network: `model.arch` chooses PanosterK or PanosterS, and the table holds that network's keys only
+    /// (the model crate's own types; PanosterK's `in_features` and `classes` follow from `data.features` and
+    /// the labels).
+    pub model: ModelConfig,
     /// Which scans and how they are turned into network inputs.
     pub data: DataConfig,
     /// Training-time augmentation of the coordinates fed to the network.
@@ -35,9 +36,6 @@ pub struct TrainConfig {
     pub run: RunConfig,
     /// The built-in synthetic dataset used when no `--data` is given.
     pub synthetic: SyntheticConfig,
-    /// PanosterS's architecture and image size (read when `model.arch = "salsanext"`).
-    #[serde(default = "model::SalsaNextConfig::paper")]
-    pub salsanext: model::SalsaNextConfig,
 }
 
 /// Input features per point.
@@ -217,12 +215,29 @@ impl TrainConfig {
         Self::from_toml(text, &path)
     }
 
-    /// Sets the network sizes that are not TOML keys: `model.in_features` from `data.features`, and
+    /// Sets PanosterK's sizes that are not TOML keys: `model.in_features` from `data.features`, and
     /// `model.classes` from the label mapping.
     fn with_derived_sizes(mut self) -> Self {
-        self.model.in_features = self.data.features.dim();
-        self.model.classes = NUM_CLASSES;
+        let features = self.data.features.dim();
+        if let Some(m) = self.model.kpconv_mut() {
+            m.in_features = features;
+            m.classes = NUM_CLASSES;
+        }
         self
+    }
+
+    /// PanosterK's `[model]` table; an error naming `model.arch` when the config is PanosterS's.
+    pub fn kpconv(&self) -> Result<&PanosterConfig> {
+        self.model
+            .kpconv()
+            .ok_or_else(|| TrainError::config("model.arch", "is \"salsanext\", not PanosterK's \"kpconv\""))
+    }
+
+    /// PanosterS's `[model]` table; an error naming `model.arch` when the config is PanosterK's.
+    pub fn salsanext(&self) -> Result<&model::SalsaNextConfig> {
+        self.model
+            .salsanext()
+            .ok_or_else(|| TrainError::config("model.arch", "is \"kpconv\", not PanosterS's \"salsanext\""))
     }
 
     /// The preset (from `preset_override`, else the file's `preset` key, else `tiny`) with the TOML text
@@ -231,6 +246,7 @@ impl TrainConfig {
         let (file_value, file_name) = match overrides {
             Some((text, path)) => {
                 let v: toml::Table = toml::from_str(text).map_err(|e| TrainError::toml(path, e))?;
+                legacy::refuse_salsanext_table(&v).with_context(|| path.display().to_string())?;
                 (Some(v), path)
             }
             None => (None, Path::new("")),
@@ -241,16 +257,28 @@ impl TrainConfig {
         let Some(mut over) = file_value else {
             return Ok(base);
         };
-        over.insert("preset".into(), toml::Value::String(name));
+        over.insert("preset".into(), toml::Value::String(name.clone()));
+        let over_arch = over.get("model").and_then(|m| m.get("arch")).and_then(|a| a.as_str());
+        let base_arch = base.model.arch().key();
+        if let Some(arch) = over_arch.filter(|&a| a != base_arch) {
+            let msg = format!(
+                "= {arch:?}, but preset {name:?} is a {base_arch} network: name a preset of that network (--preset \
+                 or the file's `preset` key) instead of switching `arch` over another network's keys"
+            );
+            return Err(TrainError::config("model.arch", msg)).with_context(|| file_name.display().to_string());
+        }
         let mut merged = toml::Table::try_from(&base)?;
         merge(&mut merged, over);
         let cfg: TrainConfig = toml::Value::Table(merged).try_into().map_err(|e| TrainError::toml(file_name, e))?;
         cfg.checked(file_name)
     }
 
-    /// Reads a resolved config saved by [`TrainConfig::to_toml`].
+    /// Reads a resolved config saved by [`TrainConfig::to_toml`], in a checkpoint or a run folder; one saved
+    /// before `[model]` held either network's keys (with a `[salsanext]` table) is read as the same network.
     pub fn from_toml(text: &str, path: &Path) -> Result<Self> {
-        let cfg: TrainConfig = toml::from_str(text).map_err(|e| TrainError::toml(path, e))?;
+        let mut table: toml::Table = toml::from_str(text).map_err(|e| TrainError::toml(path, e))?;
+        legacy::upgrade(&mut table);
+        let cfg: TrainConfig = toml::Value::Table(table).try_into().map_err(|e| TrainError::toml(path, e))?;
         cfg.checked(path)
     }
 
@@ -325,20 +353,22 @@ impl TrainConfig {
         if self.run.checkpoint_every == 0 {
             return Err(TrainError::config("run.checkpoint_every", "must be at least 1"));
         }
-        if (self.model.in_features, self.model.classes) != (self.data.features.dim(), NUM_CLASSES) {
-            return Err(TrainError::config(
-                "model.in_features",
-                format!(
-                    "= {} and model.classes = {} do not match data.features ({} columns) and the {} classes",
-                    self.model.in_features,
-                    self.model.classes,
-                    self.data.features.dim(),
-                    NUM_CLASSES
-                ),
-            ));
+        if let Some(m) = self.model.kpconv() {
+            if (m.in_features, m.classes) != (self.data.features.dim(), NUM_CLASSES) {
+                return Err(TrainError::config(
+                    "model.in_features",
+                    format!(
+                        "= {} and model.classes = {} do not match data.features ({} columns) and the {} classes",
+                        m.in_features,
+                        m.classes,
+                        self.data.features.dim(),
+                        NUM_CLASSES
+                    ),
+                ));
+            }
         }
         self.model.validate().context("[model]")?;
-        with_network(self.model.arch, NetworkChecks(self))
+        with_network(self.model.arch(), NetworkChecks(self))
     }
 
     /// The loss weights of 1-based `step`: `loss`, with the instance terms off during the semantic warm-up.
@@ -401,9 +431,9 @@ mod tests {
         assert_eq!((c.optim.lr, c.run.steps, c.preset.as_str()), (0.5, 7, "tiny"));
         assert_eq!(c.optim.momentum, 0.98);
         let c = TrainConfig::resolve(None, Some(("preset = \"paper\"\n", p))).unwrap();
-        assert_eq!(c.model.first_features, 128);
+        assert_eq!(c.kpconv().unwrap().first_features, 128);
         let c = TrainConfig::resolve(Some("tiny"), Some(("preset = \"paper\"\n", p))).unwrap();
-        assert_eq!(c.model.first_features, 16);
+        assert_eq!(c.kpconv().unwrap().first_features, 16);
         let e = TrainConfig::resolve(None, Some(("[optim]\nlearning_rate = 1\n", p))).unwrap_err().to_string();
         assert!(e.contains("my.toml") && e.contains("learning_rate"), "{e}");
         let e = TrainConfig::resolve(None, Some(("[augment]\nflip_x = 2.0\n", p))).unwrap_err().to_string();
@@ -415,11 +445,41 @@ mod tests {
         let c =
             TrainConfig::resolve(None, Some(("[model]\nfirst_features = 8\n[loss]\nfragment_columns = \"all\"\n", p)))
                 .unwrap();
-        assert_eq!((c.model.first_features, c.loss.fragment_columns), (8, model::loss::FragmentColumns::All));
+        assert_eq!(
+            (c.kpconv().unwrap().first_features, c.loss.fragment_columns),
+            (8, model::loss::FragmentColumns::All)
+        );
         let c = TrainConfig::resolve(None, Some(("[data]\nfeatures = \"z_remission\"\n", p))).unwrap();
-        assert_eq!(c.model.in_features, 3);
+        assert_eq!(c.kpconv().unwrap().in_features, 3);
         let e = TrainConfig::resolve(None, Some(("[model]\nin_features = 3\n", p))).unwrap_err().to_string();
         assert!(e.contains("in_features"), "{e}");
+    }
+
+    #[test]
+    fn the_model_table_holds_one_network_s_keys() {
+        let p = Path::new("my.toml");
+        let s = TrainConfig::resolve(Some("tiny-s"), Some(("[model]\nwidth = 1024\n", p))).unwrap();
+        assert_eq!((s.model.arch(), s.salsanext().unwrap().width), (model::Arch::Salsanext, 1024));
+        assert!(s.kpconv().unwrap_err().to_string().contains("model.arch"));
+        // PanosterK's keys are no PanosterS key, and the other way round: the error names the key.
+        let e = TrainConfig::resolve(Some("tiny-s"), Some(("[model]\nfirst_features = 8\n", p))).unwrap_err();
+        assert!(e.to_string().contains("first_features") && e.to_string().contains("my.toml"), "{e}");
+        let e = TrainConfig::resolve(None, Some(("[model]\nbase_channels = 8\n", p))).unwrap_err().to_string();
+        assert!(e.contains("base_channels"), "{e}");
+        // Switching `arch` over the other network's preset is refused with what to do instead.
+        let e = TrainConfig::resolve(None, Some(("[model]\narch = \"salsanext\"\n", p))).unwrap_err().to_string();
+        assert!(e.contains("model.arch") && e.contains("tiny") && e.contains("name a preset"), "{e}");
+        for (name, _) in presets::PRESETS {
+            let text = presets::text(name).unwrap();
+            assert!(!text.contains("[salsanext]"), "{name}");
+            let t: toml::Table = toml::from_str(text).unwrap();
+            let keys = t["model"].as_table().unwrap().len();
+            let own = match TrainConfig::preset(name).unwrap().model {
+                model::ModelConfig::Kpconv(_) => 14,
+                model::ModelConfig::Salsanext(_) => 13,
+            };
+            assert_eq!(keys, own, "{name}: [model] holds {keys} keys");
+        }
     }
 
     #[test]

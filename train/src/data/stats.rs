@@ -63,7 +63,7 @@ pub fn load_or_compute<M: TrainNetwork>(
     progress: bool,
 ) -> Result<(DatasetStats, bool)> {
     let path = run_dir.join(STATS_FILE);
-    let key = M::stats_key(root, scans, cfg);
+    let key = M::stats_key(root, scans, cfg)?;
     if let Ok(text) = std::fs::read_to_string(&path) {
         let cached: DatasetStats = serde_json::from_str(&text)
             .map_err(|e| TrainError::json(format!("{}: unreadable statistics cache", path.display()), e))?;

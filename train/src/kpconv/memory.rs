@@ -1,9 +1,8 @@
 //! PanosterK's side of the memory estimate (`crate::memory`, docs/memory.md): the activations one point
 //! of layer 0 carries through the network, from the block plan, times a measured number of bytes each.
 
-use crate::config::TrainConfig;
 use crate::memory::ScanBytes;
-use model::config::BlockKind;
+use model::config::{BlockKind, PanosterConfig};
 
 /// Points of layer l+1 per point of layer l where the dataset's own shares are not known (a dry run before
 /// the statistics): each layer's cell is twice the last and a LiDAR scan is nearly a surface; on the
@@ -24,8 +23,7 @@ const SAMPLE_BYTES_PER_POINT: f64 = 470.0;
 
 /// Tape bytes per layer-0 point: every encoder block's outputs at its layer's share of the points (the
 /// dataset's `shares` where known), both decoders', and the heads' and the loss's per-point columns.
-pub fn tape_bytes_per_point(cfg: &TrainConfig, shares: &[f64]) -> f64 {
-    let m = &cfg.model;
+pub fn tape_bytes_per_point(m: &PanosterConfig, shares: &[f64]) -> f64 {
     let share = |l: usize| shares.get(l).copied().unwrap_or_else(|| LAYER_RATIO.powi(l as i32));
     let mut encoder = 0.0;
     for b in m.encoder_plan() {
@@ -39,11 +37,11 @@ pub fn tape_bytes_per_point(cfg: &TrainConfig, shares: &[f64]) -> f64 {
 
 /// One training scan of `points` layer-0 points, the layers sharing them as `shares` (see
 /// [`tape_bytes_per_point`]).
-pub fn scan_bytes(cfg: &TrainConfig, points: f64, shares: &[f64]) -> ScanBytes {
+pub fn scan_bytes(m: &PanosterConfig, points: f64, shares: &[f64]) -> ScanBytes {
     ScanBytes {
         points,
         unit: "points",
-        tape: points * tape_bytes_per_point(cfg, shares),
+        tape: points * tape_bytes_per_point(m, shares),
         sample: points * SAMPLE_BYTES_PER_POINT,
     }
 }

@@ -30,6 +30,8 @@ impl TrainNetwork for PanosterK<f32> {
     const NAME: &'static str = "PanosterK";
     const FORMAT: &'static str = "panoster-train-v1";
     const POINTS_PER_SCAN: &'static str = "points per scan after subsampling";
+    const ESTIMATE_BASIS: &'static str =
+        "PanosterK counts the tape at data.max_points, the most a scan has; the run prints it again at the dataset's mean";
 
     fn validate_config(_cfg: &TrainConfig) -> Result<()> {
         // The `[model]` table, PanosterK's, is checked for every config.
@@ -37,17 +39,17 @@ impl TrainNetwork for PanosterK<f32> {
     }
 
     fn from_config(cfg: &TrainConfig) -> Result<Self> {
-        PanosterK::new(&cfg.model, cfg.run.seed).map_err(TrainError::from)
+        PanosterK::new(cfg.kpconv()?, cfg.run.seed).map_err(TrainError::from)
     }
 
     fn planned_parameters(cfg: &TrainConfig) -> usize {
         cfg.model.parameter_count()
     }
 
-    fn scan_bytes(cfg: &TrainConfig, stats: Option<&DatasetStats>) -> ScanBytes {
+    fn scan_bytes(cfg: &TrainConfig, stats: Option<&DatasetStats>) -> Result<ScanBytes> {
         let cap = cfg.data.max_points as f64;
         let points = stats.map_or(cap, |s| s.mean_points.min(cap));
-        super::memory::scan_bytes(cfg, points, stats.map_or(&[], |s| &s.layer_shares))
+        Ok(super::memory::scan_bytes(cfg.kpconv()?, points, stats.map_or(&[], |s| &s.layer_shares)))
     }
 
     fn describe(&self, _cfg: &TrainConfig) -> Vec<String> {
@@ -69,7 +71,7 @@ impl TrainNetwork for PanosterK<f32> {
         ]
     }
 
-    fn stats_key(root: &Path, scans: &[ScanRef], cfg: &TrainConfig) -> String {
+    fn stats_key(root: &Path, scans: &[ScanRef], cfg: &TrainConfig) -> Result<String> {
         kpconv_stats_key(root, scans, cfg)
     }
 
@@ -78,7 +80,7 @@ impl TrainNetwork for PanosterK<f32> {
     }
 
     fn train_sample(scans: &[ScanRef], cfg: &TrainConfig, stats: &DatasetStats, index: u64) -> Result<Self::Sample> {
-        train_sample(scans, cfg, &cfg.model.pyramid_config(stats.neighbor_limits.clone()), index)
+        train_sample(scans, cfg, &cfg.kpconv()?.pyramid_config(stats.neighbor_limits.clone()), index)
     }
 
     fn forward_loss(
@@ -111,7 +113,7 @@ impl TrainNetwork for PanosterK<f32> {
         stats: &DatasetStats,
         with_labels: bool,
     ) -> Result<ScanPrediction> {
-        let pyramid = cfg.model.pyramid_config(stats.neighbor_limits.clone());
+        let pyramid = cfg.kpconv()?.pyramid_config(stats.neighbor_limits.clone());
         let (sample, raw) = eval_sample(scan, cfg, &pyramid, with_labels)?;
         let t = Instant::now();
         let layer0 = predict_layer0(self, &sample)?;
@@ -128,7 +130,7 @@ impl TrainNetwork for PanosterK<f32> {
         cfg: &TrainConfig,
         stats: &DatasetStats,
     ) -> Result<BufferUpdates<f32>> {
-        let pyramid = cfg.model.pyramid_config(stats.neighbor_limits.clone());
+        let pyramid = cfg.kpconv()?.pyramid_config(stats.neighbor_limits.clone());
         let (sample, _) = eval_sample(scan, cfg, &pyramid, false)?;
         let _g = no_grad();
         let out = self.forward(None, &sample.geometry, &sample.features, Mode::Train);

@@ -102,7 +102,7 @@ pub fn train_sample(scans: &[ScanRef], cfg: &TrainConfig, pyramid: &ops::Pyramid
     let s = &scans[scan_for_step(cfg.run.seed, step, scans.len())];
     let mut rng = DataRng::seed_from_u64(step_seed(cfg.run.seed, step));
     let raw = read_raw(s, true)?;
-    let mut p = subsample_scan(&raw, cfg.data.crop_radius, cfg.model.first_dl, &s.velodyne.display().to_string())?;
+    let mut p = subsample_scan(&raw, cfg.data.crop_radius, cfg.kpconv()?.first_dl, &s.velodyne.display().to_string())?;
     cap_points(&mut p, cfg.data.max_points, &mut rng);
     build_sample(p, (s.sequence, s.frame), cfg.data.features, Some((&cfg.augment, &mut rng)), pyramid)
         .with_context(|| s.velodyne.display().to_string())
@@ -117,7 +117,7 @@ pub fn eval_sample(
     with_labels: bool,
 ) -> Result<(Sample, RawScan)> {
     let raw = read_raw(s, with_labels)?;
-    let p = subsample_scan(&raw, cfg.data.crop_radius, cfg.model.first_dl, &s.velodyne.display().to_string())?;
+    let p = subsample_scan(&raw, cfg.data.crop_radius, cfg.kpconv()?.first_dl, &s.velodyne.display().to_string())?;
     let sample = build_sample(p, (s.sequence, s.frame), cfg.data.features, None, pyramid)
         .with_context(|| s.velodyne.display().to_string())?;
     Ok((sample, raw))
@@ -132,7 +132,11 @@ mod tests {
         let cfg = TrainConfig::preset("tiny").unwrap();
         let pts: Vec<[f32; 3]> = (0..400).map(|i| [(i % 20) as f32 * 0.3, (i / 20) as f32 * 0.3, 0.5]).collect();
         let p = Prepared { points: pts.clone(), remission: vec![0.25; 400], labels: vec![40; 400] };
-        let pc = ops::PyramidConfig { first_dl: 0.3, neighbor_limits: vec![10; 5], ..cfg.model.pyramid_config(vec![]) };
+        let pc = ops::PyramidConfig {
+            first_dl: 0.3,
+            neighbor_limits: vec![10; 5],
+            ..cfg.kpconv().unwrap().pyramid_config(vec![])
+        };
         let mut rng = DataRng::seed_from_u64(1);
         let s = build_sample(p.clone(), (8, 3), Features::ZRemission, Some((&cfg.augment, &mut rng)), &pc).unwrap();
         assert_eq!(s.features.shape(), &[400, 3]);

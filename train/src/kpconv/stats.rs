@@ -16,10 +16,10 @@ use rayon::prelude::*;
 use std::path::Path;
 
 /// The key that identifies the statistics of `scans` under `cfg`.
-pub fn kpconv_stats_key(root: &Path, scans: &[ScanRef], cfg: &TrainConfig) -> String {
+pub fn kpconv_stats_key(root: &Path, scans: &[ScanRef], cfg: &TrainConfig) -> Result<String> {
     let d = &cfg.data;
-    let m = &cfg.model;
-    format!(
+    let m = cfg.kpconv()?;
+    Ok(format!(
         "root={} split={} scans={} crop={} dl={} max_points={} layers={} conv_radius={} percentile={} calibration_scans={}",
         root.display(),
         d.train_split,
@@ -31,7 +31,7 @@ pub fn kpconv_stats_key(root: &Path, scans: &[ScanRef], cfg: &TrainConfig) -> St
         m.conv_radius,
         d.neighbor_percentile,
         d.calibration_scans
-    )
+    ))
 }
 
 /// Computes the statistics over the training `scans` (in parallel over scans; the result does not depend
@@ -51,7 +51,7 @@ pub fn kpconv_stats(root: &Path, scans: &[ScanRef], cfg: &TrainConfig, progress:
         .map(|(i, s)| {
             let raw = read_raw(s, true)?;
             let mut p =
-                subsample_scan(&raw, cfg.data.crop_radius, cfg.model.first_dl, &s.velodyne.display().to_string())?;
+                subsample_scan(&raw, cfg.data.crop_radius, cfg.kpconv()?.first_dl, &s.velodyne.display().to_string())?;
             cap_points(&mut p, cfg.data.max_points, &mut DataRng::seed_from_u64(i as u64));
             let (train, _, unknown) = targets_of_labels(&p.labels);
             let mut counts = vec![0u64; model::loss::NUM_CLASSES];
@@ -76,7 +76,7 @@ pub fn kpconv_stats(root: &Path, scans: &[ScanRef], cfg: &TrainConfig, progress:
         points += len;
         clouds.extend(cloud);
     }
-    let pyr = cfg.model.pyramid_config(Vec::new());
+    let pyr = cfg.kpconv()?.pyramid_config(Vec::new());
     let neighbor_limits = ops::calibrate_neighbor_limits(&clouds, &pyr, cfg.data.neighbor_percentile)
         .context("neighbour-limit calibration")?;
     let class_weights = model::loss::class_weights_from_counts(&counts)
@@ -84,7 +84,7 @@ pub fn kpconv_stats(root: &Path, scans: &[ScanRef], cfg: &TrainConfig, progress:
     let layer_shares = layer_shares(&clouds, &pyr)?;
     Ok(DatasetStats {
         layer_shares,
-        key: kpconv_stats_key(root, scans, cfg),
+        key: kpconv_stats_key(root, scans, cfg)?,
         neighbor_limits,
         class_counts: counts,
         class_weights,

@@ -2,8 +2,8 @@
 //! of the range image carries through SalsaNext, from the block plan, times a measured number of bytes
 //! each. The image size is fixed by the config, so the estimate does not depend on the data.
 
-use crate::config::TrainConfig;
 use crate::memory::ScanBytes;
+use model::SalsaNextConfig;
 
 /// Bytes of tape per activation of the plan, measured on the `tiny-s` and `paper-s` steps.
 const TAPE_BYTES_PER_ACTIVATION: f64 = 7.0;
@@ -13,8 +13,7 @@ const SAMPLE_BYTES_PER_PIXEL: f64 = 100.0;
 
 /// Activations per pixel of the full-size image: each block's units at its level's share of the pixels
 /// (a quarter per pooling), both decoders', the heads' and the loss's per-pixel columns.
-pub fn activations_per_pixel(cfg: &TrainConfig) -> f64 {
-    let s = &cfg.salsanext;
+pub fn activations_per_pixel(s: &SalsaNextConfig) -> f64 {
     let b = s.base_channels as f64;
     // Context blocks: shortcut and two units, three blocks, at full size.
     let mut a = 3.0 * 3.0 * b;
@@ -33,12 +32,12 @@ pub fn activations_per_pixel(cfg: &TrainConfig) -> f64 {
 }
 
 /// One training scan: the whole image, whatever the points.
-pub fn scan_bytes(cfg: &TrainConfig) -> ScanBytes {
-    let pixels = cfg.salsanext.height as f64 * cfg.salsanext.width as f64;
+pub fn scan_bytes(s: &SalsaNextConfig) -> ScanBytes {
+    let pixels = s.height as f64 * s.width as f64;
     ScanBytes {
         points: pixels,
         unit: "pixels",
-        tape: pixels * activations_per_pixel(cfg) * TAPE_BYTES_PER_ACTIVATION,
+        tape: pixels * activations_per_pixel(s) * TAPE_BYTES_PER_ACTIVATION,
         sample: pixels * SAMPLE_BYTES_PER_PIXEL,
     }
 }

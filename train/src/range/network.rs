@@ -28,35 +28,34 @@ impl TrainNetwork for PanosterS<f32> {
     const NAME: &'static str = "PanosterS";
     const FORMAT: &'static str = "panoster-train-s-v1";
     const POINTS_PER_SCAN: &'static str = "valid pixels per scan";
+    const ESTIMATE_BASIS: &'static str = "PanosterS counts the tape of the whole image, whatever the scan";
 
     fn validate_config(cfg: &TrainConfig) -> Result<()> {
-        cfg.salsanext.validate().context("[salsanext]")
+        cfg.salsanext()?.validate().context("[model]")
     }
 
     fn from_config(cfg: &TrainConfig) -> Result<Self> {
-        PanosterS::new(&cfg.salsanext, cfg.run.seed).map_err(TrainError::from)
+        PanosterS::new(cfg.salsanext()?, cfg.run.seed).map_err(TrainError::from)
     }
 
     fn planned_parameters(cfg: &TrainConfig) -> usize {
-        cfg.salsanext.parameter_count()
+        cfg.model.parameter_count()
     }
 
-    fn scan_bytes(cfg: &TrainConfig, _stats: Option<&DatasetStats>) -> ScanBytes {
-        super::memory::scan_bytes(cfg)
+    fn scan_bytes(cfg: &TrainConfig, _stats: Option<&DatasetStats>) -> Result<ScanBytes> {
+        Ok(super::memory::scan_bytes(cfg.salsanext()?))
     }
 
-    fn describe(&self, cfg: &TrainConfig) -> Vec<String> {
+    fn describe(&self, _cfg: &TrainConfig) -> Vec<String> {
+        let s = self.config();
         vec![
-            format!(
-                "network: PanosterS (SalsaNext) on {} x {} range images",
-                cfg.salsanext.height, cfg.salsanext.width
-            ),
+            format!("network: PanosterS (SalsaNext) on {} x {} range images", s.height, s.width),
             format!("parameters: {} trainable scalars", self.num_parameters()),
             format!("buffers (batch-norm statistics): {} scalars", self.params().num_buffer()),
         ]
     }
 
-    fn stats_key(root: &Path, scans: &[ScanRef], cfg: &TrainConfig) -> String {
+    fn stats_key(root: &Path, scans: &[ScanRef], cfg: &TrainConfig) -> Result<String> {
         range_stats_key(root, scans, cfg)
     }
 
@@ -154,8 +153,9 @@ mod tests {
     #[test]
     fn a_small_panoster_s_learns_a_scan_and_predicts_every_point() {
         let mut cfg = TrainConfig::preset("tiny-s").unwrap();
-        cfg.salsanext.base_channels = 4;
-        (cfg.salsanext.height, cfg.salsanext.width) = (16, 128);
+        cfg.model.salsanext_mut().unwrap().base_channels = 4;
+        let s = cfg.model.salsanext_mut().unwrap();
+        (s.height, s.width) = (16, 128);
         cfg.optim.lr = 0.05;
         let (scan, labels) = sim::simulate_scan(1, &Default::default());
         let raw = RawScan { xyz: scan.xyz, remission: scan.remission, labels };

@@ -27,8 +27,8 @@ pub struct RangeSample {
 }
 
 /// The projection of `cfg`'s PanosterS.
-pub fn projection(cfg: &TrainConfig) -> Projection {
-    Projection::hdl64(cfg.salsanext.height, cfg.salsanext.width)
+pub fn projection(s: &model::SalsaNextConfig) -> Projection {
+    Projection::hdl64(s.height, s.width)
 }
 
 /// Projects `raw` (augmented as SalsaNext when `augment` is given and enabled in `cfg`; its rotation only
@@ -47,7 +47,7 @@ pub fn range_sample(
         Some(rng) if cfg.augment.enabled => salsanext_augment(&raw.xyz, rng, cfg.augment.rotate),
         _ => raw.xyz.clone(),
     };
-    let image = project(&points, &raw.remission, &projection(cfg), &what)?;
+    let image = project(&points, &raw.remission, &projection(cfg.salsanext()?), &what)?;
     let valid: Arc<[u32]> = image.valid_pixels().into();
     let (train_ids, labels) = if raw.labels.is_empty() {
         (Vec::new(), Vec::new())

@@ -13,16 +13,16 @@ use rayon::prelude::*;
 use std::path::Path;
 
 /// What PanosterS's statistics depend on: the data, the split and the image size.
-pub fn range_stats_key(root: &Path, scans: &[ScanRef], cfg: &TrainConfig) -> String {
-    let s = &cfg.salsanext;
-    format!(
+pub fn range_stats_key(root: &Path, scans: &[ScanRef], cfg: &TrainConfig) -> Result<String> {
+    let s = cfg.salsanext()?;
+    Ok(format!(
         "root={} split={} scans={} arch=salsanext image={}x{}",
         root.display(),
         cfg.data.train_split,
         scans.len(),
         s.height,
         s.width
-    )
+    ))
 }
 
 /// One scan's class counts, unknown labels and valid pixels.
@@ -54,7 +54,7 @@ pub fn pixel_stats(root: &Path, scans: &[ScanRef], cfg: &TrainConfig) -> Result<
     let class_weights = model::loss::class_weights_from_counts(&counts)
         .with_context(|| format!("{}: class weights of the training split", root.display()))?;
     Ok(DatasetStats {
-        key: range_stats_key(root, scans, cfg),
+        key: range_stats_key(root, scans, cfg)?,
         neighbor_limits: Vec::new(),
         class_counts: counts,
         class_weights,

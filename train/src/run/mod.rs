@@ -147,13 +147,9 @@ fn resolve_config(opts: &TrainOptions, run_dir: Option<&Path>) -> Result<TrainCo
 /// `--dry-run`: the memory estimate, the network's sizes and the resolved config, nothing trained. The
 /// network is built (for its sizes) only when the estimate fits the memory available.
 fn dry_run<M: TrainNetwork>(cfg: &TrainConfig, opts: &TrainOptions) -> Result<Outcome> {
-    let est = memory::estimate::<M>(cfg, None);
+    let est = memory::estimate::<M>(cfg, None)?;
     let mut lines = est.lines();
-    lines.push(format!(
-        "  (PanosterK counts the tape at data.max_points, the most a scan has; the run prints it again at the \
-         dataset's mean); memory available: {}",
-        available_line(&memory::available())
-    ));
+    lines.push(format!("  ({}); memory available: {}", M::ESTIMATE_BASIS, available_line(&memory::available())));
     match check_bounds::<M>(cfg, opts) {
         Ok(_) => lines.extend(M::from_config(cfg)?.describe(cfg)),
         Err(e) => lines.push(format!("this run would be refused: {e}")),
@@ -176,7 +172,7 @@ fn memory_check(needed: f64, what: &str, opts: &TrainOptions) -> Result<Option<S
 /// The checks before anything large is allocated (the parameters, the dataset statistics): the model's
 /// state, then a step at the most a scan can have (PanosterK: `data.max_points`; PanosterS: the image).
 fn check_bounds<M: TrainNetwork>(cfg: &TrainConfig, opts: &TrainOptions) -> Result<Vec<String>> {
-    let est = memory::estimate::<M>(cfg, None);
+    let est = memory::estimate::<M>(cfg, None)?;
     let model = format!(
         "this model ({} parameters, {} for the weights alone; with their gradients and optimiser state)",
         est.parameter_count,
@@ -216,7 +212,7 @@ fn run_rank(opts: TrainOptions, sync: &dyn GradSync) -> Result<Outcome> {
     }
     let cfg = resolve_config(&opts, opts.out.as_deref())?;
     let _ = shard(cfg.optim.batch_scans, sync.ranks(), rank)?;
-    with_network(cfg.model.arch, Rank { opts: &opts, sync, cfg: &cfg, start })
+    with_network(cfg.model.arch(), Rank { opts: &opts, sync, cfg: &cfg, start })
 }
 
 /// A rank's run once its config is known, for the network the config names.
@@ -315,7 +311,7 @@ fn train_rank<M: TrainNetwork>(
     } else {
         let st = shared_stats::<M>(opts, sync, &folder, &info, &train_scans, cfg, &report)?;
         report.unknown_ids(&st);
-        let est = memory::estimate::<M>(cfg, Some(&st));
+        let est = memory::estimate::<M>(cfg, Some(&st))?;
         report.memory(&est, &available_line(&memory::available()));
         if let Some(w) = memory_check(est.total(), "a training step of this run", opts)? {
             report.say(w);

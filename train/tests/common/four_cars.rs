@@ -83,15 +83,15 @@ fn argmax_rows(t: &Tensor<f32>) -> Vec<usize> {
 pub fn train_four_cars(coordinates: InstanceCoordinates, impurity: ImpurityForm) -> Vec<(f64, usize)> {
     let cars = 4;
     let mut cfg = TrainConfig::preset("tiny").unwrap();
-    cfg.model.first_dl = GRID as f64;
-    cfg.model.instance_coordinates = coordinates;
+    cfg.model.kpconv_mut().unwrap().first_dl = GRID as f64;
+    cfg.model.kpconv_mut().unwrap().instance_coordinates = coordinates;
     cfg.loss.impurity_form = impurity;
     let steps = 150;
     cfg.optim.lr_decay_steps = steps;
     // This scene's own schedule: x0.1 over its 150 steps. With the tiny preset's x0.01 the rate is under
     // 0.03 for the second half of so short a run, and two of the four cars still shared an id at the end.
     cfg.optim.lr_decay = 0.1;
-    let pyramid = cfg.model.pyramid_config(vec![24; cfg.model.resnet_blocks.len()]);
+    let pyramid = cfg.kpconv().unwrap().pyramid_config(vec![24; cfg.kpconv().unwrap().resnet_blocks.len()]);
     let sample = build_sample(scene(cars), (0, 0), cfg.data.features, None, &pyramid).unwrap();
     let stats = DatasetStats {
         key: "four cars".into(),
