@@ -22,7 +22,7 @@ pub enum BenchError {
     Autograd(#[from] autograd::Error),
     /// A training step failed (a non-finite loss keeps its kind).
     #[error(transparent)]
-    Step(#[from] train::step::StepError),
+    Step(#[from] train::error::StepError),
     /// Scoring failed.
     #[error(transparent)]
     Eval(#[from] eval::EvalError),

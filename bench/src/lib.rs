@@ -3,7 +3,7 @@
 //! benches (`cargo bench -p bench`) and `panoster bench` time, the whole-network, training-step and scoring
 //! entries of `panoster bench` ([`entries`]), the harness that runs and reports them ([`harness`]), the scan
 //! they run on ([`scan`]: the first real sample scan, or a simulated one) and the counting allocator that
-//! measures their peak memory ([`alloc_stats`]).
+//! measures their peak heap ([`alloc_stats`]) and the kernel's peak resident set ([`rss`]).
 
 pub mod alloc_stats;
 pub mod autograd_cases;
@@ -14,6 +14,7 @@ pub mod harness;
 pub mod image_cases;
 pub mod kpconv_case;
 pub mod ops_cases;
+pub mod rss;
 pub mod scan;
 
 pub use case::{all_cases, Case, Param, Prepared, Setup, Size, Work};

@@ -3,11 +3,11 @@
 
 use super::{simulate_scan, SceneConfig};
 use crate::error::{Result, SimError};
-use crate::seed::mix_seed;
 use indicatif::{ProgressBar, ProgressStyle};
 use kitti::{raw_to_train, sequence_dir, unpack_label, write_atomic, write_labels, write_scan, NUM_TRAIN_IDS};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use splitmix::mix_seed;
 use std::path::Path;
 use std::time::Instant;
 

@@ -26,7 +26,6 @@ pub mod ground;
 pub mod pose;
 pub mod roughness;
 pub mod scene;
-pub mod seed;
 pub mod sensor;
 pub mod shape;
 pub mod simulate;
@@ -39,9 +38,9 @@ pub mod traffic;
 pub use dataset::{class_histogram, ensure_dataset, generate_dataset, scan_seed, SequenceSpec, Summary, SynthConfig};
 pub use error::{Result, SimError};
 pub use scene::{Hit, Primitive, Scene, Surface};
-pub use seed::{mix_seed, splitmix64, SplitMix64};
 pub use sensor::SensorConfig;
 pub use simulate::{scan_scene, simulate_scan};
+pub use splitmix::{mix_seed, splitmix64, SplitMix64};
 pub use stats::ScanStatistics;
 
 use rand::{Rng, SeedableRng};

@@ -22,11 +22,10 @@
 use crate::config::TrainConfig;
 use crate::data::DatasetStats;
 use crate::distributed::GradSync;
-use crate::error::{Result, TrainError};
+use crate::error::{Result, StepError, TrainError};
 use crate::metrics::StepRecord;
 use crate::network::TrainNetwork;
 use crate::state::{apply_gradients, TrainState};
-use crate::step::StepError;
 use crate::step_phases::{lap, Phase};
 use autograd::{Tape, Tensor};
 use model::ParamId;

@@ -144,6 +144,20 @@ pub enum TrainError {
     Interrupt(#[source] Arc<ctrlc::Error>),
 }
 
+/// Why a training step failed: the one failure the loop answers differently (a non-finite loss or
+/// gradient stops the run with advice), or any other error. Shared by the one-scan step, the batch and
+/// the exchange between ranks, so it lives here rather than in one of them.
+#[derive(Debug, thiserror::Error)]
+pub enum StepError {
+    /// A loss term or a gradient is NaN or infinite: the run must stop (the message names the step, the
+    /// scan and the term or parameter).
+    #[error("{0}")]
+    NonFinite(String),
+    /// Anything else (shapes, bad targets, a failed exchange), with its cause.
+    #[error(transparent)]
+    Other(#[from] TrainError),
+}
+
 impl TrainError {
     /// An I/O failure on `path` while doing `what`.
     pub fn io(path: impl Into<PathBuf>, what: &'static str, source: std::io::Error) -> Self {

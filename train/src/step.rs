@@ -7,22 +7,10 @@ use crate::batch::batch_step;
 use crate::config::TrainConfig;
 use crate::data::DatasetStats;
 use crate::distributed::SingleProcess;
-use crate::error::TrainError;
+use crate::error::StepError;
 use crate::metrics::StepRecord;
 use crate::network::TrainNetwork;
 use crate::state::TrainState;
-
-/// Why a step failed.
-#[derive(Debug, thiserror::Error)]
-pub enum StepError {
-    /// A loss term or a gradient is NaN or infinite: the run must stop (the message names the step, the
-    /// scan and the term or parameter).
-    #[error("{0}")]
-    NonFinite(String),
-    /// Anything else (shapes, bad targets, a failed exchange), with its cause.
-    #[error(transparent)]
-    Other(#[from] TrainError),
-}
 
 /// Runs step `state.step + 1` on the one scan `sample` (a batch of one, whatever `optim.batch_scans`
 /// says) and updates `state` (weights, optimiser, batch-norm statistics, step) only when every loss term

@@ -11,12 +11,12 @@ use train::config::TrainConfig;
 use train::data::{labeled_scans, DatasetStats};
 use train::distributed::local::LocalRanks;
 use train::distributed::{sample_index, GradSync, SingleProcess};
+use train::error::StepError;
 use train::kpconv::network::targets;
 use train::kpconv::stats::kpconv_stats;
 use train::kpconv::{train_sample, Sample};
 use train::optim::clip_grad_values;
 use train::state::TrainState;
-use train::step::StepError;
 
 struct Setup {
     _root: TempDir,

@@ -10,10 +10,10 @@
 //! The scan: the first real sample scan (`--data`, default `../shared/data/semantickitti-sample`) or a
 //! synthetic one, prepared at the preset's own settings (PanosterK: its subsampling cell and point cap).
 
-use super::train::{peak_rss, reset_peak_rss};
 use crate::alloc_stats;
 use crate::error::Result;
 use crate::harness::{Ctx, Entry, Measurement, Run, Timing};
+use crate::rss::{peak_rss, reset_peak_rss};
 use crate::scan::bench_scan;
 use model::{PanosterK, PanosterS};
 use rand::SeedableRng;

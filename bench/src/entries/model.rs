@@ -2,9 +2,10 @@
 //! pass (no tape, evaluation-mode batch norm, both heads) of a freshly initialised PanosterK on the same
 //! 80k-point scan as the `train-step-*` entries, with its time, peak extra heap and peak resident memory.
 
-use super::train::{bench_setup, peak_rss, reset_peak_rss};
+use super::train::bench_setup;
 use crate::error::{BenchError, Result};
 use crate::harness::{time_it, Ctx, Entry, Measurement, Run};
+use crate::rss::{peak_rss, reset_peak_rss};
 use model::Network;
 use serde_json::json;
 

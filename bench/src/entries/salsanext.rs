@@ -3,9 +3,9 @@
 //! tiny preset). The group `salsanext` also holds the image ops of `crate::image_cases`
 //! (`conv2d-salsanext`, ...). `scripts/salsanext_torch_bench.py` measures the same in PyTorch.
 
-use super::train::{peak_rss, reset_peak_rss};
 use crate::error::Result;
 use crate::harness::{time_it, Ctx, Entry, Measurement, Run};
+use crate::rss::{peak_rss, reset_peak_rss};
 use model::{Network, PanosterS};
 use serde_json::json;
 use train::config::TrainConfig;

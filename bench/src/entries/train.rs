@@ -14,6 +14,7 @@
 use crate::alloc_stats;
 use crate::error::Result;
 use crate::harness::{time_it, Ctx, Entry, Measurement, Run};
+use crate::rss::{peak_rss, reset_peak_rss};
 use crate::scan::bench_scan;
 use model::Network;
 use rand::SeedableRng;
@@ -30,19 +31,6 @@ pub fn entries() -> Vec<Entry> {
         Entry { name: "train-step-tiny-default", group: "train", run: Run::Measure(tiny_default) },
         Entry { name: "train-step-paper", group: "train", run: Run::Measure(paper) },
     ]
-}
-
-/// Peak resident set size of the process since the last [`reset_peak_rss`], bytes (Linux; None elsewhere).
-pub(super) fn peak_rss() -> Option<usize> {
-    let s = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
-    let kb: usize = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb * 1024)
-}
-
-/// Resets the kernel's peak-RSS counter (writing 5 to `/proc/self/clear_refs`).
-pub(super) fn reset_peak_rss() -> bool {
-    std::fs::write("/proc/self/clear_refs", "5").is_ok()
 }
 
 /// The benchmark input of `preset`: its config at dl_0 = 0.06 m, one augmented 80k-point sample, and

@@ -105,10 +105,8 @@ impl Dropout {
         let site = self.site.get();
         self.site.set(site + 1);
         match self.seed {
-            // SplitMix-style mixing so neighbouring sites and seeds get unrelated masks.
-            Some(s) => {
-                dropout2d(x, self.p, s.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ site.wrapping_mul(0xBF58_476D_1CE4_E5B9))
-            }
+            // Neighbouring sites and seeds get unrelated masks.
+            Some(s) => dropout2d(x, self.p, splitmix::site_seed(s, site)),
             None => Ok(x.clone()),
         }
     }
