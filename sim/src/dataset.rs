@@ -1,10 +1,10 @@
-//! Writing a synthetic dataset in the SemanticKITTI layout, in parallel over scans, with a progress bar and a
+//! Writing a synthetic dataset in the SemanticKITTI layout, in parallel over scans, with its progress and a
 //! manifest (`synth.json`) that lets the training code reuse a complete dataset instead of making it again.
 
 use super::{simulate_scan, SceneConfig};
 use crate::error::{Result, SimError};
-use indicatif::{ProgressBar, ProgressStyle};
 use kitti::{raw_to_train, sequence_dir, unpack_label, write_atomic, write_labels, write_scan, NUM_TRAIN_IDS};
+use progress::Progress;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use splitmix::mix_seed;
@@ -198,23 +198,13 @@ fn write_manifest(out: &Path, cfg: &SynthConfig, summary: &Summary, complete: bo
 type ScanStats = (usize, [u64; NUM_TRAIN_IDS], [u64; NUM_TRAIN_IDS]);
 
 /// Makes the dataset of `cfg` under `out` (`out/sequences/SS/{velodyne,labels}/NNNNNN.*`), in parallel over
-/// scans in the current rayon pool; the bytes do not depend on the number of threads. Shows a progress bar
+/// scans in the current rayon pool; the bytes do not depend on the number of threads. Shows its progress
 /// when `progress` is true. Keeps `out/synth.json` marked incomplete until every scan is written.
 pub fn generate_dataset(cfg: &SynthConfig, out: &Path, progress: bool) -> Result<Summary> {
     cfg.validate()?;
     prepare(cfg, out)?;
     let jobs = cfg.jobs();
-    let bar = if progress {
-        let bar = ProgressBar::new(jobs.len() as u64);
-        let style = ProgressStyle::with_template(
-            "synth [{bar:32}] {pos}/{len} scans  {per_sec}  elapsed {elapsed}  ETA {eta}",
-        )?
-        .progress_chars("=> ");
-        bar.set_style(style);
-        bar
-    } else {
-        ProgressBar::hidden()
-    };
+    let bar = Progress::new("synth", "scans", jobs.len() as u64, progress);
     let start = Instant::now();
     let results: Vec<Result<ScanStats>> = jobs
         .par_iter()
@@ -224,11 +214,11 @@ pub fn generate_dataset(cfg: &SynthConfig, out: &Path, progress: bool) -> Result
             let name = format!("{frame:06}");
             write_scan(dir.join("velodyne").join(format!("{name}.bin")), &scan)?;
             write_labels(dir.join("labels").join(format!("{name}.label")), &labels)?;
-            bar.inc(1);
+            bar.inc();
             Ok((scan.len(), class_histogram(&labels), instance_counts(&labels)))
         })
         .collect();
-    bar.finish_and_clear();
+    bar.finish();
     let mut summary =
         Summary { class_points: vec![0; NUM_TRAIN_IDS], class_instances: vec![0; NUM_TRAIN_IDS], ..Summary::default() };
     for r in results {

@@ -37,9 +37,6 @@ pub enum SimError {
         /// What is wrong, with the values involved.
         what: String,
     },
-    /// A progress bar's template did not parse.
-    #[error("progress bar template: {0}")]
-    Template(#[source] Box<indicatif::style::TemplateError>),
 }
 
 impl SimError {
@@ -61,12 +58,6 @@ impl SimError {
     /// `op` rejected its configuration.
     pub fn invalid(op: impl Into<String>, what: impl Into<String>) -> Self {
         SimError::Invalid { op: op.into(), what: what.into() }
-    }
-}
-
-impl From<indicatif::style::TemplateError> for SimError {
-    fn from(e: indicatif::style::TemplateError) -> Self {
-        SimError::Template(Box::new(e))
     }
 }
 

@@ -4,9 +4,8 @@ use crate::error::{CliError, Result};
 use clap::Args;
 use eval::panoptic::{evaluate_pairs, pair_files, DEFAULT_MIN_POINTS};
 use kitti::{parse_split, unknown_ids_warning, write_atomic};
-use std::io::{IsTerminal, Write};
+use progress::Progress;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 /// Arguments of `panoster eval`.
@@ -30,31 +29,6 @@ pub struct EvalArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
-}
-
-/// A progress line on stderr (only when it is a terminal): bar, count, rate and ETA.
-struct Progress {
-    total: usize,
-    done: AtomicUsize,
-    start: Instant,
-    live: bool,
-}
-
-impl Progress {
-    fn tick(&self) {
-        let done = self.done.fetch_add(1, Ordering::Relaxed) + 1;
-        let step = (self.total / 200).max(1);
-        if !self.live || (!done.is_multiple_of(step) && done != self.total) {
-            return;
-        }
-        let secs = self.start.elapsed().as_secs_f64().max(1e-9);
-        let rate = done as f64 / secs;
-        let eta = (self.total - done.min(self.total)) as f64 / rate.max(1e-9);
-        let filled = done * 30 / self.total.max(1);
-        let bar: String = (0..30).map(|i| if i < filled { '#' } else { '.' }).collect();
-        eprint!("\rscoring [{bar}] {done}/{} scans  {rate:.0} scans/s  ETA {eta:.0} s ", self.total);
-        let _ = std::io::stderr().flush();
-    }
 }
 
 /// `; skipped N predictions of unlabeled scans (first: PATH)`, or nothing when there are none.
@@ -84,18 +58,11 @@ pub fn run(args: EvalArgs) -> Result<()> {
     if !pairing.unlabeled.is_empty() {
         eprintln!("scoring {} labeled scans{}", pairs.len(), unlabeled_note(&pairing.unlabeled));
     }
-    let progress = Progress {
-        total: pairs.len(),
-        done: AtomicUsize::new(0),
-        start: Instant::now(),
-        live: std::io::stderr().is_terminal(),
-    };
-    let result = pool.install(|| evaluate_pairs(&pairs, args.min_points, &|| progress.tick()));
-    if progress.live {
-        eprintln!();
-    }
+    let (progress, start) = (Progress::new("scoring", "scans", pairs.len() as u64, true), Instant::now());
+    let result = pool.install(|| evaluate_pairs(&pairs, args.min_points, &|| progress.inc()));
+    progress.finish();
     let eval = result?;
-    let secs = progress.start.elapsed().as_secs_f64();
+    let secs = start.elapsed().as_secs_f64();
     let scores = eval.summary();
     println!(
         "panoptic evaluation of split '{}' (min points {}), {:.2} s ({:.0} scans/s)",

@@ -37,7 +37,7 @@ pub struct SynthArgs {
     /// Sequences of --compare to read (`SS,SS` or a split name).
     #[arg(long, default_value = "00")]
     pub compare_split: String,
-    /// No progress bar.
+    /// No progress (neither the bar nor the lines).
     #[arg(long)]
     pub quiet: bool,
 }

@@ -127,9 +127,6 @@ pub enum TrainError {
         #[source]
         source: std::string::FromUtf8Error,
     },
-    /// A progress bar's template did not parse.
-    #[error("progress bar template: {0}")]
-    Template(#[source] Box<indicatif::style::TemplateError>),
     /// A thread could not be started.
     #[error("cannot start {what}: {source}")]
     Spawn {
@@ -212,12 +209,6 @@ impl TrainError {
 impl From<toml::ser::Error> for TrainError {
     fn from(e: toml::ser::Error) -> Self {
         TrainError::TomlWrite(Box::new(e))
-    }
-}
-
-impl From<indicatif::style::TemplateError> for TrainError {
-    fn from(e: indicatif::style::TemplateError) -> Self {
-        TrainError::Template(Box::new(e))
     }
 }
 

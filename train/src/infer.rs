@@ -5,10 +5,10 @@
 use crate::checkpoint;
 use crate::error::{Context, Result};
 use crate::network::{with_network, NetworkJob, TrainNetwork};
-use crate::progress::ScanProgress;
 use crate::state::{config_of, load_for_inference};
 use eval::post::{PostConfig, PostStats};
 use kitti::{list_scans, parse_split, prediction_labels, write_labels};
+use progress::Progress;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -25,7 +25,7 @@ pub struct InferOptions {
     pub out: PathBuf,
     /// Run the paper's post-processing (post_cyclists, post_splitter, post_merger with their defaults).
     pub post: bool,
-    /// Show a progress bar.
+    /// Show the progress (a bar on a terminal, else lines).
     pub progress: bool,
 }
 
@@ -87,7 +87,7 @@ fn run_with<M: TrainNetwork>(c: checkpoint::Checkpoint, opts: &InferOptions) -> 
         );
     }
     let post = PostConfig::default();
-    let mut bar = ScanProgress::new("infer", scans.len(), opts.progress);
+    let bar = Progress::new("infer", "scans", scans.len() as u64, opts.progress);
     let start = Instant::now();
     let mut out = InferOutcome::default();
     for s in &scans {

@@ -23,7 +23,6 @@ pub mod memory;
 pub mod metrics;
 pub mod network;
 pub mod optim;
-pub mod progress;
 pub mod range;
 pub mod run;
 pub mod state;

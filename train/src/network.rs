@@ -85,7 +85,7 @@ pub trait TrainNetwork: Network<f32> + Clone + Send + Sync + Sized + 'static {
     fn stats_key(root: &Path, scans: &[ScanRef], cfg: &TrainConfig) -> String;
 
     /// The dataset statistics of the training `scans` under `root` (in parallel over scans; the result
-    /// does not depend on the thread count); a bar when `progress`.
+    /// does not depend on the thread count); shows its progress when `progress`.
     fn dataset_stats(root: &Path, scans: &[ScanRef], cfg: &TrainConfig, progress: bool) -> Result<DatasetStats>;
 
     /// The training sample of sample index `index` (a pure function of the seed and the index).

@@ -8,10 +8,10 @@ use crate::data::DatasetStats;
 use crate::error::{Context, Result};
 use crate::metrics::ValidRecord;
 use crate::network::TrainNetwork;
-use crate::progress::ScanProgress;
 use eval::panoptic::{PanopticEval, Scores, THINGS_ORDER};
 use eval::post::PostConfig;
 use kitti::{prediction_labels, ScanRef};
+use progress::Progress;
 use std::time::Instant;
 
 /// Training id of `car`.
@@ -42,7 +42,7 @@ pub fn validate<M: TrainNetwork>(
     progress: bool,
 ) -> Result<Validation> {
     let start = Instant::now();
-    let mut bar = ScanProgress::new("  validating", scans.len(), progress);
+    let bar = Progress::new("  validating", "scans", scans.len() as u64, progress);
     let post_cfg = PostConfig::default();
     let mut acc = PanopticEval::new(cfg.run.min_points);
     let mut acc_post = PanopticEval::new(cfg.run.min_points);

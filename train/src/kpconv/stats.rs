@@ -9,8 +9,8 @@ use crate::data::source::read_raw;
 use crate::data::targets::targets_of_labels;
 use crate::data::DatasetStats;
 use crate::error::{Context, Result};
-use indicatif::{ProgressBar, ProgressStyle};
 use kitti::ScanRef;
+use progress::Progress;
 use rand::SeedableRng;
 use rayon::prelude::*;
 use std::path::Path;
@@ -40,10 +40,7 @@ pub fn kpconv_stats(root: &Path, scans: &[ScanRef], cfg: &TrainConfig, progress:
     let n = scans.len();
     let calib = cfg.data.calibration_scans;
     let calibrate_on = |i: usize| calib == 0 || calib >= n || (i * calib) / n != ((i + 1) * calib) / n;
-    let bar = if progress { ProgressBar::new(n as u64) } else { ProgressBar::hidden() };
-    if let Ok(style) = ProgressStyle::with_template("dataset statistics [{bar:32}] {pos}/{len} scans  ETA {eta}") {
-        bar.set_style(style.progress_chars("=> "));
-    }
+    let bar = Progress::new("dataset statistics", "scans", n as u64, progress);
     type PerScan = (Vec<u64>, u64, usize, Option<Vec<[f32; 3]>>);
     let per_scan: Vec<Result<PerScan>> = scans
         .par_iter()
@@ -60,12 +57,12 @@ pub fn kpconv_stats(root: &Path, scans: &[ScanRef], cfg: &TrainConfig, progress:
                     counts[t as usize - 1] += 1;
                 }
             }
-            bar.inc(1);
+            bar.inc();
             let len = p.len();
             Ok((counts, unknown as u64, len, calibrate_on(i).then_some(p.points)))
         })
         .collect();
-    bar.finish_and_clear();
+    bar.finish();
     let mut counts = vec![0u64; model::loss::NUM_CLASSES];
     let (mut unknown, mut points) = (0u64, 0usize);
     let mut clouds = Vec::new();

@@ -60,8 +60,8 @@ impl TrainNetwork for PanosterS<f32> {
         range_stats_key(root, scans, cfg)
     }
 
-    fn dataset_stats(root: &Path, scans: &[ScanRef], cfg: &TrainConfig, _progress: bool) -> Result<DatasetStats> {
-        pixel_stats(root, scans, cfg)
+    fn dataset_stats(root: &Path, scans: &[ScanRef], cfg: &TrainConfig, progress: bool) -> Result<DatasetStats> {
+        pixel_stats(root, scans, cfg, progress)
     }
 
     fn train_sample(scans: &[ScanRef], cfg: &TrainConfig, _stats: &DatasetStats, index: u64) -> Result<RangeSample> {

@@ -9,6 +9,7 @@ use crate::data::targets_of_labels;
 use crate::data::DatasetStats;
 use crate::error::{Context, Result};
 use kitti::ScanRef;
+use progress::Progress;
 use rayon::prelude::*;
 use std::path::Path;
 
@@ -28,8 +29,10 @@ pub fn range_stats_key(root: &Path, scans: &[ScanRef], cfg: &TrainConfig) -> Str
 /// One scan's class counts, unknown labels and valid pixels.
 type ScanCounts = (Vec<u64>, u64, usize);
 
-/// The statistics of the training `scans` for PanosterS (in parallel over scans, summed in scan order).
-pub fn pixel_stats(root: &Path, scans: &[ScanRef], cfg: &TrainConfig) -> Result<DatasetStats> {
+/// The statistics of the training `scans` for PanosterS (in parallel over scans, summed in scan order);
+/// shows its progress when `progress`.
+pub fn pixel_stats(root: &Path, scans: &[ScanRef], cfg: &TrainConfig, progress: bool) -> Result<DatasetStats> {
+    let bar = Progress::new("dataset statistics", "scans", scans.len() as u64, progress);
     let per_scan: Vec<Result<ScanCounts>> = scans
         .par_iter()
         .map(|s| {
@@ -40,9 +43,11 @@ pub fn pixel_stats(root: &Path, scans: &[ScanRef], cfg: &TrainConfig) -> Result<
             for t in train.into_iter().filter(|&t| t > 0) {
                 counts[t as usize - 1] += 1;
             }
+            bar.inc();
             Ok((counts, unknown as u64, sample.valid.len()))
         })
         .collect();
+    bar.finish();
     let mut counts = vec![0u64; model::loss::NUM_CLASSES];
     let (mut unknown, mut pixels) = (0u64, 0usize);
     for r in per_scan {

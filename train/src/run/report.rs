@@ -1,18 +1,16 @@
-//! Everything a training run prints: the set-up lines, the progress bar on a terminal (or a line per
-//! twentieth of the run when not a terminal), the validation scores, the new best checkpoint, how the run
-//! ended. Only rank 0 speaks; the other ranks' reporter is silent.
+//! Everything a training run prints: the set-up lines, the loop's progress (a bar on a terminal, else lines
+//! on the schedule of every long job, `progress::Schedule`), the validation scores, the new best
+//! checkpoint, how the run ended. Only rank 0 speaks; the other ranks' reporter is silent.
 
 use crate::config::{presets, TrainConfig};
 use crate::data::DatasetStats;
 use crate::memory::{size, MemoryEstimate};
 use crate::metrics::StepRecord;
 use crate::validate::{car_rq, thing_counts, Validation};
-use indicatif::{ProgressBar, ProgressStyle};
 use kitti::ScanRef;
+use progress::Progress;
 use sim::Summary;
-use std::io::IsTerminal;
 use std::path::Path;
-use std::time::Instant;
 
 /// `--dry-run`'s report: the preset, the network's `lines`, the data, then the config in force (the
 /// preset's file with what `--config`, `--steps`, `--seed` or `--batch-scans` changed marked).
@@ -36,24 +34,8 @@ pub struct Reporter {
     lead: bool,
     /// Progress wanted (`--quiet` turns it off).
     progress: bool,
-    /// The loop's bar (drawn only on a terminal) and its line schedule, once the loop runs.
-    bar: Option<LoopBar>,
-}
-
-/// The loop's progress: a bar on a terminal, else a line every `every` steps and after the first.
-struct LoopBar {
-    bar: ProgressBar,
-    terminal: bool,
-    total: u64,
-    first: u64,
-    every: u64,
-    started: Instant,
-}
-
-fn bar_style() -> ProgressStyle {
-    ProgressStyle::with_template("{bar:28} {pos}/{len} {msg} | ETA {eta}")
-        .unwrap_or_else(|_| ProgressStyle::default_bar())
-        .progress_chars("=> ")
+    /// The loop's progress over the steps, once the loop runs.
+    bar: Option<Progress>,
 }
 
 /// The two lines of a validation: the network's own predictions, then with post-processing.
@@ -92,8 +74,8 @@ impl Reporter {
             return;
         }
         match &self.bar {
-            Some(b) if b.terminal => b.bar.println(m.as_ref()),
-            _ => println!("{}", m.as_ref()),
+            Some(b) => b.println(m),
+            None => println!("{}", m.as_ref()),
         }
     }
 
@@ -179,32 +161,16 @@ impl Reporter {
 
     /// Starts the loop's progress at step `first` of `total`.
     pub fn start_loop(&mut self, first: u64, total: u64) {
-        let terminal = self.lead && self.progress && std::io::stderr().is_terminal();
-        let bar = if terminal { ProgressBar::new(total) } else { ProgressBar::hidden() };
-        bar.set_style(bar_style());
-        bar.set_position(first);
-        bar.reset_eta();
-        let every = (total / 20).max(1);
-        self.bar = Some(LoopBar { bar, terminal, total, first, every, started: Instant::now() });
+        let bar = Progress::new("training", "steps", total, self.lead && self.progress).starting_at(first);
+        self.bar = Some(bar);
     }
 
-    /// A finished step: the bar's message, or a line now and then when not on a terminal.
+    /// A finished step: its losses and speed after the count.
     pub fn step(&self, rec: &StepRecord) {
         let Some(b) = &self.bar else { return };
-        let step = rec.step;
         let pts = rec.points as f64 / rec.seconds.max(1e-9);
-        b.bar.set_message(format!("{} {:.1}k pts/s", rec.loss_summary(), pts / 1000.0));
-        b.bar.set_position(step);
-        if self.lead && !b.terminal && self.progress && (step.is_multiple_of(b.every) || step == b.first + 1) {
-            let per = b.started.elapsed().as_secs_f64() / (step - b.first) as f64;
-            println!(
-                "step {step}/{}: {} {:.1}k pts/s ETA {:.0} s",
-                b.total,
-                rec.loss_summary(),
-                pts / 1000.0,
-                per * (b.total - step) as f64
-            );
-        }
+        b.set_message(format!("{} {:.1}k pts/s", rec.loss_summary(), pts / 1000.0));
+        b.set_position(rec.step);
     }
 
     /// A validation's scores.
@@ -220,14 +186,14 @@ impl Reporter {
     /// The bar stops where it is (the run stops early).
     pub fn abandon(&self) {
         if let Some(b) = &self.bar {
-            b.bar.abandon();
+            b.abandon();
         }
     }
 
     /// The loop is over: the bar goes.
     pub fn finish_loop(&mut self) {
         if let Some(b) = self.bar.take() {
-            b.bar.finish_and_clear();
+            b.finish();
         }
     }
 
