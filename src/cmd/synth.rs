@@ -80,9 +80,13 @@ pub fn run(args: SynthArgs) -> Result<()> {
         sequences: parse_sequences(&args.sequences, args.scans)?,
         ..SynthConfig::default()
     };
-    let pool = crate::cmd::thread_pool(args.threads)?;
-    let threads = pool.current_num_threads();
-    let summary = pool.install(|| generate_dataset(&cfg, &args.out, !args.quiet))?;
+    crate::cmd::thread_pool(args.threads)?.install(|| synth(&args, &cfg))
+}
+
+/// `panoster synth` inside its pool: the dataset, then the statistics when asked.
+fn synth(args: &SynthArgs, cfg: &SynthConfig) -> Result<()> {
+    let threads = rayon::current_num_threads();
+    let summary = generate_dataset(cfg, &args.out, !args.quiet)?;
     println!(
         "wrote {} scans ({} points, {:.0} per scan) to {} in {:.2} s: {:.1} scans/s on {} threads",
         summary.scans,
@@ -95,12 +99,12 @@ pub fn run(args: SynthArgs) -> Result<()> {
     );
     if args.stats {
         print!("{}", stats_table(&summary));
-        let synthetic = pool.install(|| ScanStatistics::of_simulation(&cfg));
+        let synthetic = ScanStatistics::of_simulation(cfg);
         let mut sets = vec![("synthetic", &synthetic)];
         let real = match &args.compare {
             Some(dir) => {
                 let seqs = kitti::parse_split(&args.compare_split)?;
-                Some(pool.install(|| ScanStatistics::of_dataset(dir, &seqs))?)
+                Some(ScanStatistics::of_dataset(dir, &seqs)?)
             }
             None => None,
         };

@@ -3,7 +3,6 @@
 use crate::error::Result;
 use clap::Args;
 use std::path::PathBuf;
-use std::sync::Arc;
 
 /// Arguments of `panoster train`.
 #[derive(Args, Debug)]
@@ -67,7 +66,7 @@ pub struct TrainArgs {
 /// Runs `panoster train`.
 pub fn run(args: TrainArgs) -> Result<()> {
     crate::cmd::select_device(&args.device)?;
-    let pool = Arc::new(crate::cmd::thread_pool(args.threads)?);
+    let pool = crate::cmd::thread_pool(args.threads)?;
     let opts = train::run::TrainOptions {
         data: args.data,
         preset: args.preset,
@@ -79,12 +78,13 @@ pub fn run(args: TrainArgs) -> Result<()> {
         dry_run: args.dry_run,
         init_from: args.init_from,
         cache_dir: Some(args.cache),
-        pool: Some(pool),
         progress: !args.quiet,
         batch_scans: args.batch_scans,
         skip_memory_check: args.skip_memory_check,
     };
-    let Some(o) = run_distributed_or_not(opts, args.mpi)? else {
+    // The whole run, MPI's set-up and calls included, on one worker of the pool: the thread that
+    // initialises MPI is the one that calls it.
+    let Some(o) = pool.install(|| run_distributed_or_not(opts, args.mpi))? else {
         return Ok(());
     };
     if o.run_dir.as_os_str().is_empty() {

@@ -45,7 +45,7 @@ fn loader_yields_the_direct_samples_whatever_the_threads() {
     let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
     let (s, c, p) = (Arc::new(scans.clone()), Arc::new(cfg.clone()), pyr.clone());
     let ahead = cfg.data.prefetch;
-    let mut loader = Loader::from_fn(move |i| train_sample(&s, &c, &p, i), ahead, 2..6, None);
+    let mut loader = Loader::from_fn(move |i| train_sample(&s, &c, &p, i), ahead, 2..6);
     for step in 2..6 {
         let a = loader.next_sample().unwrap();
         let b = one.install(|| train_sample(&scans, &cfg, &pyr, step)).unwrap();

@@ -3,7 +3,7 @@
 
 use super::folder::{RunFolder, RunInfo};
 use super::report::Reporter;
-use super::{exec, TrainOptions};
+use super::TrainOptions;
 use crate::config::TrainConfig;
 use crate::data::{stats, DatasetStats};
 use crate::distributed::GradSync;
@@ -40,7 +40,7 @@ pub fn data_root(cfg: &TrainConfig, opts: &TrainOptions, saved: Option<RunInfo>,
     let cache = opts.cache_dir.clone().unwrap_or_else(|| PathBuf::from(".panoster-cache"));
     let (dir, sc) = synthetic_dataset(cfg, &cache);
     report.synthetic_data(&dir);
-    let summary = exec(&opts.pool, || sim::ensure_dataset(&sc, &dir, opts.progress))?;
+    let summary = sim::ensure_dataset(&sc, &dir, opts.progress)?;
     report.synthetic_made(&summary);
     Ok(RunInfo { data: dir, synthetic: true })
 }
@@ -58,9 +58,7 @@ pub fn shared_stats<M: TrainNetwork>(
 ) -> Result<DatasetStats> {
     let mut text = Vec::new();
     if sync.rank() == 0 {
-        let (st, computed) = exec(&opts.pool, || {
-            stats::load_or_compute::<M>(folder.dir(), &info.data, train_scans, cfg, opts.progress)
-        })?;
+        let (st, computed) = stats::load_or_compute::<M>(folder.dir(), &info.data, train_scans, cfg, opts.progress)?;
         if computed {
             report.dataset_stats(&st, M::POINTS_PER_SCAN);
         }

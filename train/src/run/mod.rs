@@ -32,7 +32,6 @@ use kitti::ScanRef;
 use lock::RunLock;
 use report::Reporter;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 use std::time::Instant;
 use train_loop::{train_loop, LoopContext, LoopEnd};
 
@@ -61,11 +60,7 @@ pub struct TrainOptions {
     pub init_from: Option<PathBuf>,
     /// Where the synthetic dataset is made (default `.panoster-cache`).
     pub cache_dir: Option<PathBuf>,
-    /// The pool all compute runs in (the caller's `--threads` pool; rayon's global pool when `None`). The
-    /// loop itself runs on the calling thread, outside the pool, so that waiting for the background loader
-    /// never holds a worker the loader needs (with one thread that would deadlock).
-    pub pool: Option<Arc<rayon::ThreadPool>>,
-    /// Show progress bars (they are drawn only on a terminal anyway).
+    /// Show the progress of the long jobs (a bar on a terminal, else lines).
     pub progress: bool,
     /// Overrides `optim.batch_scans` (scans per step, split between the ranks of a distributed run).
     pub batch_scans: Option<usize>,
@@ -92,14 +87,6 @@ impl Outcome {
     /// The outcome of a run that trained nothing (a dry run, a rank other than 0's dry run).
     fn nothing() -> Outcome {
         Outcome { run_dir: PathBuf::new(), step: 0, interrupted: false, scores: None, seconds: 0.0 }
-    }
-}
-
-/// Runs `f` in `pool` (or on the calling thread's default pool).
-fn exec<R: Send>(pool: &Option<Arc<rayon::ThreadPool>>, f: impl FnOnce() -> R + Send) -> R {
-    match pool {
-        Some(p) => p.install(f),
-        None => f(),
     }
 }
 
@@ -309,7 +296,7 @@ fn train_rank<M: TrainNetwork>(
     let RunData { folder, _lock, info, train_scans, valid_scans } = open_run(opts, sync, cfg, &report)?;
     let (mut state, stats) = if opts.resume {
         let last = folder.last();
-        let (s, st) = exec(&opts.pool, || TrainState::<M>::load(&last, cfg))?;
+        let (s, st) = TrainState::<M>::load(&last, cfg)?;
         report.say(format!("resuming from {} at step {}", last.display(), s.step));
         (s, st)
     } else {
@@ -320,7 +307,7 @@ fn train_rank<M: TrainNetwork>(
         if let Some(w) = memory_check(est.total(), "a training step of this run", opts)? {
             report.say(w);
         }
-        let mut state = exec(&opts.pool, || TrainState::<M>::new(cfg))?;
+        let mut state = TrainState::<M>::new(cfg)?;
         if let Some(p) = &opts.init_from {
             init_weights_from(p, &mut state.model)?;
             report.say(format!("network weights from {}", p.display()));

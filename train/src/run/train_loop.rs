@@ -5,7 +5,7 @@
 
 use super::folder::RunFolder;
 use super::report::Reporter;
-use super::{exec, TrainOptions};
+use super::TrainOptions;
 use crate::batch::{apply_update, exchange, scan_gradient, BatchSum, LocalSum};
 use crate::bn_recalibration::recalibrate;
 use crate::config::TrainConfig;
@@ -34,7 +34,7 @@ pub struct LoopContext<'a> {
     pub train_scans: &'a [ScanRef],
     /// The labelled validation scans.
     pub valid_scans: &'a [ScanRef],
-    /// The options of the run (the pool, progress, resume).
+    /// The options of the run (progress, resume).
     pub opts: &'a TrainOptions,
     /// The other ranks (one process: [`crate::distributed::SingleProcess`]).
     pub sync: &'a dyn GradSync,
@@ -67,7 +67,7 @@ pub fn train_loop<M: TrainNetwork>(
     let indices = (state.step..total).flat_map(move |s| slots.clone().map(move |b| sample_index(s, b, batch)));
     let (scans, shared_cfg, shared_stats) = (train_scans.to_vec(), cfg.clone(), stats.clone());
     let make = move |i| M::train_sample(&scans, &shared_cfg, &shared_stats, i);
-    let mut loader = Loader::from_fn(make, cfg.data.prefetch, indices, opts.pool.clone());
+    let mut loader = Loader::from_fn(make, cfg.data.prefetch, indices);
     let mut saved_step = if opts.resume { Some(state.step) } else { None };
     let periodic = spread(valid_scans, cfg.run.validate_scans);
     // `spread` takes 0 as "all"; here 0 switches the recalibration off.
@@ -79,7 +79,7 @@ pub fn train_loop<M: TrainNetwork>(
         let start = Instant::now();
         let local = local_pass_streamed(state, &mut loader, local_scans, ctx);
         let summed = exchange(local, sync, state.step + 1);
-        let rec = match summed.and_then(|sum| exec(&opts.pool, || apply_update(state, sum, cfg, start))) {
+        let rec = match summed.and_then(|sum| apply_update(state, sum, cfg, start)) {
             Ok(r) => r,
             Err(StepError::NonFinite(m)) => {
                 report.abandon();
@@ -99,9 +99,9 @@ pub fn train_loop<M: TrainNetwork>(
         let last_step = step == total;
         if cfg.run.validate_every > 0 && step.is_multiple_of(cfg.run.validate_every) && !last_step {
             // Every rank recalibrates (the running statistics must stay identical); rank 0 validates.
-            exec(&opts.pool, || recalibrate(&mut state.model, cfg, stats, &calibration))?;
+            recalibrate(&mut state.model, cfg, stats, &calibration)?;
             if lead {
-                let v = exec(&opts.pool, || validate(&state.model, cfg, stats, &periodic, opts.progress))?;
+                let v = validate(&state.model, cfg, stats, &periodic, opts.progress)?;
                 report.validation(step, &v);
                 if let Some(log) = log.as_deref_mut() {
                     log.append(&Record::Valid(record(step, &v)))?;
@@ -111,7 +111,7 @@ pub fn train_loop<M: TrainNetwork>(
         }
         if interrupted_anywhere(sync)? {
             if lead {
-                exec(&opts.pool, || state.save(&folder.last(), cfg, stats, None))?;
+                state.save(&folder.last(), cfg, stats, None)?;
             }
             report.interrupted(step, &folder.last(), folder.dir());
             return Ok(LoopEnd::Interrupted);
@@ -125,11 +125,11 @@ pub fn train_loop<M: TrainNetwork>(
     }
     drop(loader);
     report.finish_loop();
-    exec(&opts.pool, || recalibrate(&mut state.model, cfg, stats, &calibration))?;
+    recalibrate(&mut state.model, cfg, stats, &calibration)?;
     if !lead {
         return Ok(LoopEnd::Finished(None));
     }
-    let v = exec(&opts.pool, || validate(&state.model, cfg, stats, valid_scans, opts.progress))?;
+    let v = validate(&state.model, cfg, stats, valid_scans, opts.progress)?;
     report.validation(state.step, &v);
     if let Some(log) = log {
         log.append(&Record::Valid(record(state.step, &v)))?;
@@ -142,9 +142,8 @@ pub fn train_loop<M: TrainNetwork>(
     Ok(LoopEnd::Finished(Some(s)))
 }
 
-/// This rank's `scans` scans of the next step, each taken from `loader` (on this thread, outside the
-/// pool), trained on in the pool and added before the next is taken: a step holds one scan's sample and
-/// tape, whatever the batch. A sample that cannot be read is this rank's failure of the step, told to the
+/// This rank's `scans` scans of the next step, each taken from `loader`, trained on and added before the
+/// next is taken: a step holds one scan's sample and tape, whatever the batch. A sample that cannot be read is this rank's failure of the step, told to the
 /// other ranks by the exchange.
 fn local_pass_streamed<M: TrainNetwork>(
     state: &TrainState<M>,
@@ -156,7 +155,7 @@ fn local_pass_streamed<M: TrainNetwork>(
     let mut sum = LocalSum::default();
     for _ in 0..scans {
         let sample = loader.next_sample().map_err(|e| StepError::Other(e.within(format!("step {step}"))))?;
-        let g = exec(&ctx.opts.pool, || scan_gradient(state, &sample, ctx.cfg, ctx.stats, step))?;
+        let g = scan_gradient(state, &sample, ctx.cfg, ctx.stats, step)?;
         drop(sample);
         sum.add(g, step)?;
     }
