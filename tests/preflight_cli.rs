@@ -1,6 +1,7 @@
 //! The checks `panoster` makes before any work: a run that cannot fit in memory is refused with the
-//! estimate and the memory available, a batch larger than the dataset does not grow the memory, one run
-//! per folder, `--threads` within a multiple of the cores, and progress lines when stdout is not a terminal.
+//! estimate and the memory available, a batch larger than the training split is refused and a large batch
+//! does not grow the memory, one run per folder, `--threads` within a multiple of the cores, and progress
+//! lines when stdout is not a terminal.
 
 mod common;
 
@@ -60,16 +61,50 @@ fn the_dry_run_and_the_run_print_the_memory_estimate() {
 }
 
 #[test]
-fn a_batch_larger_than_the_dataset_trains_one_scan_at_a_time() {
-    // 32 scans per step on a 4-scan dataset: before, all 32 samples were prepared and held at once.
+fn a_batch_larger_than_the_training_split_is_refused_before_training() {
+    let dir = temp_dir("batch-over-split");
+    let cfg = config(&dir, &[]);
+    let run = dir.join("run");
+    let t0 = Instant::now();
+    let o = train(&["--config", cfg.to_str().unwrap(), "--out", run.to_str().unwrap(), "--batch-scans", "100000"]);
+    let t = text(&o);
+    assert_eq!(o.status.code(), Some(1), "{t}");
+    assert!(t.contains("optim.batch_scans = 100000 is more than the 4 scans of the training split 'train'"), "{t}");
+    assert!(t.contains("at most 4"), "{t}");
+    assert!(t0.elapsed() < Duration::from_secs(60), "refused at once, not after a step of 100000 scans");
+    assert!(!run.join("config.toml").exists() && !run.join("dataset_stats.json").exists(), "nothing written");
+    // A batch of the whole split is a run like any other.
+    let o = train(&[
+        "--config",
+        cfg.to_str().unwrap(),
+        "--out",
+        run.to_str().unwrap(),
+        "--steps",
+        "1",
+        "--batch-scans",
+        "4",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+}
+
+#[test]
+fn a_large_batch_trains_one_scan_at_a_time() {
+    // 24 scans per step: before, all 24 samples were prepared and held at once.
     let dir = temp_dir("big-batch");
+    let data = dir.join("data");
+    let synth = sim::SynthConfig {
+        seed: 5,
+        sequences: vec![sim::SequenceSpec { sequence: 0, scans: 24 }, sim::SequenceSpec { sequence: 8, scans: 1 }],
+        scene: Default::default(),
+    };
+    sim::generate_dataset(&synth, &data, false).unwrap();
     let cfg = config(&dir, &[]);
     let peak = |batch: &str, run: &str| {
         // Reaped by the wait4 below, which also gives its peak RSS.
         #[allow(clippy::zombie_processes)]
         let mut child = panoster()
             .args(["train", "--threads", "1", "--quiet", "--steps", "1", "--batch-scans", batch, "--data"])
-            .arg(dataset())
+            .arg(&data)
             .args(["--config", cfg.to_str().unwrap(), "--out"])
             .arg(dir.join(run))
             .stdout(Stdio::piped())
@@ -90,11 +125,11 @@ fn a_batch_larger_than_the_dataset_trains_one_scan_at_a_time() {
         (ru.ru_maxrss as f64 / 1024.0, out)
     };
     let (one, _) = peak("1", "one");
-    let (many, out) = peak("32", "many");
-    assert!(out.contains("note: optim.batch_scans = 32 is more than the 4 training scans"), "{out}");
-    eprintln!("peak RSS: {one:.0} MiB with 1 scan per step, {many:.0} MiB with 32");
-    // Each sample of this dataset is a few MB: 32 held at once would add about 100 MB.
-    assert!(many < one * 1.2 + 15.0, "peak RSS {many:.0} MiB with 32 scans per step against {one:.0} MiB with 1");
+    let (many, out) = peak("24", "many");
+    assert!(out.contains("1 steps of 24 scan(s)"), "{out}");
+    eprintln!("peak RSS: {one:.0} MiB with 1 scan per step, {many:.0} MiB with 24");
+    // Each sample of this dataset is a few MB: 24 held at once would add about 75 MB.
+    assert!(many < one * 1.2 + 15.0, "peak RSS {many:.0} MiB with 24 scans per step against {one:.0} MiB with 1");
 }
 
 #[test]

@@ -1,6 +1,7 @@
 //! The dataset layout (`sequences/SS/{velodyne,labels,predictions}/NNNNNN.*`) and the standard split.
 
 use super::files::FileError;
+use crate::IoError;
 use std::path::{Path, PathBuf};
 
 /// Sequences of the standard training split.
@@ -53,6 +54,13 @@ impl ScanRef {
     pub fn prediction(&self, pred_root: &Path) -> PathBuf {
         sequence_dir(pred_root, self.sequence).join("predictions").join(format!("{:06}.label", self.frame))
     }
+
+    /// Whether the scan holds no point (its `.bin` has 0 bytes): training skips such a scan and inference
+    /// gives it an empty prediction, where reading it would fail the whole command.
+    pub fn has_no_points(&self) -> Result<bool, IoError> {
+        let m = std::fs::metadata(&self.velodyne).map_err(|e| IoError::new(&self.velodyne, "cannot read", e))?;
+        Ok(m.len() == 0)
+    }
 }
 
 /// Lists the scans of the given sequences, sorted by sequence then frame. Sequences without a
@@ -93,4 +101,23 @@ pub fn list_scans(root: &Path, sequences: &[u32]) -> Result<Vec<ScanRef>, FileEr
         ));
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_zero_byte_scan_has_no_points_and_a_missing_one_is_an_error_naming_it() {
+        let root = crate::TempDir::new("layout-empty").unwrap();
+        let vel = sequence_dir(&root, 0).join("velodyne");
+        std::fs::create_dir_all(&vel).unwrap();
+        std::fs::write(vel.join("000000.bin"), b"").unwrap();
+        std::fs::write(vel.join("000001.bin"), [0u8; 16]).unwrap();
+        let scans = list_scans(&root, &[0]).unwrap();
+        assert_eq!(scans.iter().map(|s| s.has_no_points().unwrap()).collect::<Vec<_>>(), vec![true, false]);
+        let gone = ScanRef { velodyne: vel.join("000002.bin"), ..scans[0].clone() };
+        let e = gone.has_no_points().unwrap_err().to_string();
+        assert!(e.contains("000002.bin") && e.contains("cannot read"), "{e}");
+    }
 }

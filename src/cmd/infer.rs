@@ -52,6 +52,9 @@ pub fn run(args: InferArgs) -> Result<()> {
         o.scans_per_second(),
         o.scans as f64 / o.forward_seconds.max(1e-9)
     );
+    if o.empty > 0 {
+        println!("  of them {} scan(s) without points, each with an empty prediction file", o.empty);
+    }
     if args.post {
         println!(
             "post-processing: {} bicyclists relabelled, {} instances split off, {} merged",

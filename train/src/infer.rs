@@ -34,6 +34,8 @@ pub struct InferOptions {
 pub struct InferOutcome {
     /// Scans predicted.
     pub scans: usize,
+    /// Of them, scans without a point (a 0-byte `.bin`): each got an empty prediction file.
+    pub empty: usize,
     /// Raw points labelled.
     pub points: u64,
     /// Seconds spent on the scans (reading, forward, writing), model loading excluded.
@@ -91,6 +93,18 @@ fn run_with<M: TrainNetwork>(c: checkpoint::Checkpoint, opts: &InferOptions) -> 
     let start = Instant::now();
     let mut out = InferOutcome::default();
     for s in &scans {
+        if s.has_no_points()? {
+            write_labels(s.prediction(&opts.out), &[])?;
+            bar.println(format!(
+                "note: {}: no points (0-byte scan): wrote an empty prediction {}",
+                s.velodyne.display(),
+                s.prediction(&opts.out).display()
+            ));
+            out.scans += 1;
+            out.empty += 1;
+            bar.inc();
+            continue;
+        }
         let p = model.predict_scan(s, &cfg, &stats, false)?;
         out.forward_seconds += p.forward_seconds;
         let (raw, mut pred) = (p.raw, p.points);

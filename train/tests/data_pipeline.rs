@@ -33,7 +33,7 @@ fn loader_yields_the_direct_samples_whatever_the_threads() {
     sim::generate_dataset(&synth, &root, false).unwrap();
     let cfg = small_config();
     let (scans, skipped) = labeled_scans(&root, "00").unwrap();
-    assert_eq!((scans.len(), skipped), (3, 0));
+    assert!(scans.len() == 3 && skipped.is_none(), "{skipped:?}");
     let run = root.join("run");
     std::fs::create_dir_all(&run).unwrap();
     let (st, computed) = stats::load_or_compute::<PanosterK<f32>>(&run, &root, &scans, &cfg, false).unwrap();
@@ -77,7 +77,8 @@ fn real_sample_scans() {
     let root = PathBuf::from(root);
     let cfg = TrainConfig::preset("paper").unwrap();
     let (scans, skipped) = labeled_scans(&root, "00").unwrap();
-    assert_eq!((scans.len(), skipped), (3, 3), "3 labelled scans and 3 without labels in the sample");
+    assert_eq!((scans.len(), skipped.unlabeled), (3, 3), "3 labelled scans and 3 without labels in the sample");
+    assert!(skipped.empty.is_empty());
     let pyr = cfg.model.pyramid_config(ops::pyramid::DEFAULT_LIMITS.to_vec());
     for step in 0..3 {
         let s = train_sample(&scans, &cfg, &pyr, step).unwrap();

@@ -10,6 +10,6 @@ pub mod stats;
 pub mod targets;
 
 pub use loader::{scan_for_step, step_seed, DataRng, Loader};
-pub use source::{labeled_scans, read_raw, RawScan};
+pub use source::{labeled_scans, read_raw, RawScan, Skipped};
 pub use stats::DatasetStats;
 pub use targets::targets_of_labels;

@@ -2,7 +2,7 @@
 
 use crate::error::{Result, TrainError};
 use kitti::{list_scans, parse_split, read_labels, read_scan, ScanRef};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// One scan as read from disk: sensor-frame points, remission, and the full 32-bit labels when asked for.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -15,21 +15,52 @@ pub struct RawScan {
     pub labels: Vec<u32>,
 }
 
-/// The scans of `split` (`train`, `valid`, `test` or `00,08`) under `root` that have a label file, and
-/// the number of scans skipped for having none. Errors when the split has no scan or no labelled scan.
-pub fn labeled_scans(root: &Path, split: &str) -> Result<(Vec<ScanRef>, usize)> {
+/// The scans of a split that training and validation leave out, and why.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Skipped {
+    /// Scans without a label file.
+    pub unlabeled: usize,
+    /// Labelled scans without a point (a 0-byte `.bin`), by their `.bin`.
+    pub empty: Vec<PathBuf>,
+}
+
+impl Skipped {
+    /// No scan was left out.
+    pub fn is_none(&self) -> bool {
+        self.unlabeled == 0 && self.empty.is_empty()
+    }
+}
+
+/// The scans of `split` (`train`, `valid`, `test` or `00,08`) under `root` that have a label file and at
+/// least one point, and those skipped. Errors when the split has no scan or none to train on.
+pub fn labeled_scans(root: &Path, split: &str) -> Result<(Vec<ScanRef>, Skipped)> {
     let sequences = parse_split(split)?;
     let all = list_scans(root, &sequences)?;
     let total = all.len();
-    let labeled: Vec<ScanRef> = all.into_iter().filter(|s| s.labels.is_file()).collect();
-    if labeled.is_empty() {
+    let (mut scans, mut skipped) = (Vec::new(), Skipped::default());
+    for s in all {
+        if !s.labels.is_file() {
+            skipped.unlabeled += 1;
+        } else if s.has_no_points()? {
+            skipped.empty.push(s.velodyne);
+        } else {
+            scans.push(s);
+        }
+    }
+    if scans.is_empty() {
+        let empty = match skipped.empty.len() {
+            0 => String::new(),
+            n => format!(" ({n} labelled but without points)"),
+        };
         return Err(TrainError::file(
             root,
-            format!("none of the {total} scans of split '{split}' has a label file (sequences/SS/labels/NNNNNN.label)"),
+            format!(
+                "none of the {total} scans of split '{split}' has a label file (sequences/SS/labels/NNNNNN.label) \
+                 and points{empty}"
+            ),
         ));
     }
-    let skipped = total - labeled.len();
-    Ok((labeled, skipped))
+    Ok((scans, skipped))
 }
 
 /// Reads a scan and, when `with_labels`, its label file (which must hold one label per point).
@@ -71,8 +102,11 @@ mod tests {
         }
         write_labels(seq.join("labels/000000.label"), &[10, 10, 40, 40]).unwrap();
         write_labels(seq.join("labels/000002.label"), &[10, 40]).unwrap();
+        std::fs::write(seq.join("velodyne/000003.bin"), b"").unwrap();
+        write_labels(seq.join("labels/000003.label"), &[]).unwrap();
         let (scans, skipped) = labeled_scans(&root, "00").unwrap();
-        assert_eq!((scans.len(), skipped), (2, 1));
+        assert_eq!(scans.len(), 2);
+        assert_eq!(skipped, Skipped { unlabeled: 1, empty: vec![seq.join("velodyne/000003.bin")] });
         let raw = read_raw(&scans[0], true).unwrap();
         assert_eq!((raw.xyz.len(), raw.labels.len()), (4, 4));
         let e = read_raw(&scans[1], true).unwrap_err().to_string();
@@ -80,6 +114,13 @@ mod tests {
         std::fs::write(seq.join("velodyne/000000.bin"), [0u8; 7]).unwrap();
         let e = read_raw(&scans[0], true).unwrap_err().to_string();
         assert!(e.contains("000000.bin") && e.contains("multiple of 16"), "{e}");
+        let only_empty = dir("only-empty");
+        let seq = sequence_dir(&only_empty, 0);
+        std::fs::create_dir_all(seq.join("velodyne")).unwrap();
+        std::fs::write(seq.join("velodyne/000000.bin"), b"").unwrap();
+        write_labels(seq.join("labels/000000.label"), &[]).unwrap();
+        let e = labeled_scans(&only_empty, "00").unwrap_err().to_string();
+        assert!(e.contains("none of the 1 scans") && e.contains("1 labelled but without points"), "{e}");
         let e = labeled_scans(&root, "08").unwrap_err().to_string();
         assert!(e.contains("08"), "{e}");
         let e = labeled_scans(&root, "nonsense").unwrap_err().to_string();

@@ -265,13 +265,34 @@ fn open_run(opts: &TrainOptions, sync: &dyn GradSync, cfg: &TrainConfig, report:
     let info = data_root(cfg, opts, saved, report)?;
     if lead {
         sync.barrier()?;
-        folder.write_setup(cfg, &info)?;
     }
     let (train_scans, skipped) = labeled_scans(&info.data, &cfg.data.train_split)?;
     let (valid_scans, vskipped) = labeled_scans(&info.data, &cfg.data.valid_split)?;
-    report.setup(folder.dir(), cfg, (&train_scans, &valid_scans), (skipped, vskipped));
+    check_batch(cfg, train_scans.len(), &info.data)?;
+    if lead {
+        folder.write_setup(cfg, &info)?;
+    }
+    report.setup(folder.dir(), cfg, (&train_scans, &valid_scans), (&skipped, &vskipped));
     report.ranks(sync.ranks(), cfg.optim.batch_scans);
     Ok(RunData { folder, _lock: lock, info, train_scans, valid_scans })
+}
+
+/// Refuses a batch of more scans than the training split has: each step would train on every scan many
+/// times over, a step of `optim.batch_scans = 100000` on 40 scans taking hours before its first line.
+fn check_batch(cfg: &TrainConfig, scans: usize, root: &Path) -> Result<()> {
+    let batch = cfg.optim.batch_scans;
+    if batch <= scans {
+        return Ok(());
+    }
+    Err(TrainError::config(
+        "optim.batch_scans",
+        format!(
+            "= {batch} is more than the {scans} scans of the training split '{}' in {}: a step trains on \
+             optim.batch_scans scans, so at most {scans} (--batch-scans overrides it)",
+            cfg.data.train_split,
+            root.display()
+        ),
+    ))
 }
 
 /// The run of one rank with the network `M`: the dry run, or the run folder, the data, the state (new,

@@ -3,7 +3,7 @@
 //! checkpoint, how the run ended. Only rank 0 speaks; the other ranks' reporter is silent.
 
 use crate::config::{presets, TrainConfig};
-use crate::data::DatasetStats;
+use crate::data::{DatasetStats, Skipped};
 use crate::memory::{size, MemoryEstimate};
 use crate::metrics::StepRecord;
 use crate::validate::{car_rq, thing_counts, Validation};
@@ -92,7 +92,7 @@ impl Reporter {
     }
 
     /// The run folder, the splits and the ranks.
-    pub fn setup(&self, dir: &Path, cfg: &TrainConfig, scans: (&[ScanRef], &[ScanRef]), skipped: (usize, usize)) {
+    pub fn setup(&self, dir: &Path, cfg: &TrainConfig, scans: (&[ScanRef], &[ScanRef]), skipped: (&Skipped, &Skipped)) {
         let (train, valid) = scans;
         self.say(format!(
             "run folder: {}\ntraining on {} scans (split '{}'), validating on {} (split '{}')",
@@ -102,18 +102,22 @@ impl Reporter {
             valid.len(),
             cfg.data.valid_split
         ));
-        if cfg.optim.batch_scans > train.len() {
+        let (s, v) = skipped;
+        if s.unlabeled + v.unlabeled > 0 {
             self.say(format!(
-                "  note: optim.batch_scans = {} is more than the {} training scans: each step sees every scan \
-                 about {} times (the scans of a step are trained one after another, so memory does not grow)",
-                cfg.optim.batch_scans,
-                train.len(),
-                cfg.optim.batch_scans / train.len().max(1)
+                "  note: scans without a label file are skipped ({} in training, {} in validation)",
+                s.unlabeled, v.unlabeled
             ));
         }
-        let (s, v) = skipped;
-        if s + v > 0 {
-            self.say(format!("  note: scans without a label file are skipped ({s} in training, {v} in validation)"));
+        for (split, empty) in [("training", &s.empty), ("validation", &v.empty)] {
+            if let Some(first) = empty.first() {
+                self.say(format!(
+                    "  note: {} {split} scan(s) without points (0-byte scans) are skipped: {}{}",
+                    empty.len(),
+                    first.display(),
+                    if empty.len() > 1 { " and more" } else { "" }
+                ));
+            }
         }
     }
 
