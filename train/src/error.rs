@@ -127,9 +127,6 @@ pub enum TrainError {
         #[source]
         source: std::string::FromUtf8Error,
     },
-    /// A progress bar's template did not parse.
-    #[error("progress bar template: {0}")]
-    Template(#[source] Box<indicatif::style::TemplateError>),
     /// A thread could not be started.
     #[error("cannot start {what}: {source}")]
     Spawn {
@@ -142,6 +139,20 @@ pub enum TrainError {
     /// The Ctrl-C handler could not be installed.
     #[error("cannot install the Ctrl-C handler: {0}")]
     Interrupt(#[source] Arc<ctrlc::Error>),
+}
+
+/// Why a training step failed: the one failure the loop answers differently (a non-finite loss or
+/// gradient stops the run with advice), or any other error. Shared by the one-scan step, the batch and
+/// the exchange between ranks, so it lives here rather than in one of them.
+#[derive(Debug, thiserror::Error)]
+pub enum StepError {
+    /// A loss term or a gradient is NaN or infinite: the run must stop (the message names the step, the
+    /// scan and the term or parameter).
+    #[error("{0}")]
+    NonFinite(String),
+    /// Anything else (shapes, bad targets, a failed exchange), with its cause.
+    #[error(transparent)]
+    Other(#[from] TrainError),
 }
 
 impl TrainError {
@@ -198,12 +209,6 @@ impl TrainError {
 impl From<toml::ser::Error> for TrainError {
     fn from(e: toml::ser::Error) -> Self {
         TrainError::TomlWrite(Box::new(e))
-    }
-}
-
-impl From<indicatif::style::TemplateError> for TrainError {
-    fn from(e: indicatif::style::TemplateError) -> Self {
-        TrainError::Template(Box::new(e))
     }
 }
 
