@@ -100,7 +100,8 @@ fn default_run_has_every_class_in_plausible_shares() {
     for (k, name) in CLASS_NAMES.iter().enumerate().skip(1) {
         assert!(h[k] > 0, "class {name} never appears in the default run");
     }
-    assert!(total as f64 / 48.0 > 90_000.0 && (total as f64 / 48.0) < 140_000.0, "{total} points");
+    let scans = SynthConfig::default().jobs().len() as f64;
+    assert!(total as f64 / scans > 90_000.0 && (total as f64 / scans) < 140_000.0, "{total} points");
     assert!(share("road") > 0.15, "road {}", share("road"));
     assert!(share("building") > 0.05, "building {}", share("building"));
     assert!(share("vegetation") > 0.05, "vegetation {}", share("vegetation"));

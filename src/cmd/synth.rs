@@ -19,9 +19,9 @@ pub struct SynthArgs {
     /// Master seed: the same seed gives the same bytes, whatever the number of threads.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Sequences to make, comma-separated, each `SS` or `SS:N` (N scans); the default is 40 training scans in
-    /// 00 and 8 validation scans in 08.
-    #[arg(long, default_value = "00,08:8")]
+    /// Sequences to make, comma-separated, each `SS` or `SS:N` (N scans); the default is the built-in dataset's
+    /// 40 training scans in 00 and 40 validation scans in 08.
+    #[arg(long, default_value = "00,08:40")]
     pub sequences: String,
     /// Worker threads (default: all cores).
     #[arg(long)]

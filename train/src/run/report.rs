@@ -132,11 +132,13 @@ impl Reporter {
     }
 
     /// Freshly computed dataset statistics; `per_scan` says what `mean_points` counts.
+    /// PanosterS has no pyramid, so no neighbour limits to print.
     pub fn dataset_stats(&self, st: &DatasetStats, per_scan: &str) {
-        self.say(format!(
-            "dataset statistics: neighbour limits {:?}, {:.0} {per_scan}",
-            st.neighbor_limits, st.mean_points
-        ));
+        let limits = match st.neighbor_limits.as_slice() {
+            [] => String::new(),
+            l => format!("neighbour limits {l:?}, "),
+        };
+        self.say(format!("dataset statistics: {limits}{:.0} {per_scan}", st.mean_points));
     }
 
     /// The memory estimate of a step at the dataset's statistics, and the memory `available`.
