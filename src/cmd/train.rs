@@ -59,6 +59,10 @@ pub struct TrainArgs {
     /// available: a warning instead of the refusal.
     #[arg(long)]
     pub skip_memory_check: bool,
+    /// Validate on this split (`08`, `valid`, ...; overrides data.valid_split), which must then hold
+    /// labelled scans.
+    #[arg(long)]
+    pub valid_split: Option<String>,
     /// Run as one rank of an MPI job (automatic when started by mpirun; needs the `mpi` feature).
     #[arg(long)]
     pub mpi: bool,
@@ -83,6 +87,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
         progress: !args.quiet,
         batch_scans: args.batch_scans,
         skip_memory_check: args.skip_memory_check,
+        valid_split: args.valid_split,
     };
     let Some(o) = run_distributed_or_not(opts, args.mpi)? else {
         return Ok(());
@@ -102,6 +107,12 @@ pub fn run(args: TrainArgs) -> Result<()> {
             s.sq,
             s.miou,
             o.run_dir.display()
+        ),
+        None if !o.interrupted => println!(
+            "done: {} steps in {:.1} min, without validation; the network: {}",
+            o.step,
+            o.seconds / 60.0,
+            o.run_dir.join(train::state::LAST).display()
         ),
         None => println!("stopped at step {} after {:.1} min; run folder {}", o.step, o.seconds / 60.0, o.run_dir.display()),
     }

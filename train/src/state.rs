@@ -8,10 +8,11 @@ use crate::checkpoint::{self, Checkpoint};
 use crate::config::{OptimizerKind, TrainConfig};
 use crate::data::DatasetStats;
 use crate::error::{Context, Result, TrainError};
-use crate::network::TrainNetwork;
+use crate::network::{with_network, NetworkJob, TrainNetwork};
 use crate::optim::{clip_grad_values, Adam, Optimizer, Sgd};
 use autograd::Tensor;
-use model::network::in_instance_branch;
+use model::config::Arch;
+use model::network::{in_encoder, in_instance_branch};
 use model::{PanosterK, ParamId, ParamStore};
 use std::path::Path;
 
@@ -35,9 +36,13 @@ pub struct TrainState<M: TrainNetwork = PanosterK<f32>> {
 /// A fresh optimiser of the configured kind for the trainable tensors of `params`.
 pub fn new_optimizer(cfg: &TrainConfig, params: &ParamStore<f32>) -> Box<dyn Optimizer + Send + Sync> {
     let ids = params.trainable();
-    let instance_scale = cfg.optim.instance_lr_scale as f32;
-    let scales = ids.iter().map(|&id| if in_instance_branch(&params.get(id).name) { instance_scale } else { 1.0 });
-    let scales: Vec<f32> = scales.collect();
+    let (instance_scale, encoder_scale) = (cfg.optim.instance_lr_scale as f32, cfg.optim.encoder_lr_scale as f32);
+    let scale_of = |name: &str| match name {
+        n if in_instance_branch(n) => instance_scale,
+        n if in_encoder(n) => encoder_scale,
+        _ => 1.0,
+    };
+    let scales: Vec<f32> = ids.iter().map(|&id| scale_of(&params.get(id).name)).collect();
     match cfg.optim.optimizer {
         OptimizerKind::Sgd => {
             Box::new(Sgd::new(ids.len(), cfg.optim.momentum, cfg.optim.weight_decay).with_lr_scales(scales))
@@ -186,9 +191,58 @@ pub fn apply_gradients(
 /// into `model`; optimiser state and metadata are ignored.
 pub fn init_weights_from<M: TrainNetwork>(path: &Path, model: &mut M) -> Result<()> {
     let c = checkpoint::load(path)?;
+    if let Some(other) = c.metadata.get("format").filter(|f| *f != M::FORMAT) {
+        let name = network_of_format(other).unwrap_or("another network");
+        return Err(TrainError::file(
+            path,
+            format!(
+                "a checkpoint of {name} (format '{other}'), and this run trains {}: --init-from needs a \
+                 checkpoint of the same network (a run of a {} preset)",
+                M::NAME,
+                M::NAME
+            ),
+        )
+        .within("--init-from"));
+    }
     check_format(&c, path, M::FORMAT).context("--init-from")?;
-    let tensors = c.tensors.into_iter().filter(|(k, _)| !k.starts_with("optim."));
+    let tensors: Vec<(String, Tensor<f32>)> = c.tensors.into_iter().filter(|(k, _)| !k.starts_with("optim.")).collect();
+    for (name, t) in &tensors {
+        let Some(id) = model.params().id(name) else { continue };
+        let want = model.params().value(id).shape();
+        if t.shape() == want {
+            continue;
+        }
+        let why = if name.starts_with(SEMANTIC_HEAD) {
+            format!("a network of another class count (this run has {})", model::loss::NUM_CLASSES)
+        } else {
+            "a network of another size (another preset or [model] table)".into()
+        };
+        return Err(TrainError::file(
+            path,
+            format!("tensor '{name}' has shape {:?} where this network's has {want:?}: {why}", t.shape()),
+        )
+        .within("--init-from"));
+    }
     model.params_mut().load_named(tensors).with_context(|| format!("--init-from {}", path.display()))
+}
+
+/// Name prefix of the semantic head's tensors (the class count is its output size), in both networks.
+const SEMANTIC_HEAD: &str = "sem_head.";
+
+/// The network whose checkpoints have `format` (`PanosterK`, `PanosterS`), if any.
+fn network_of_format(format: &str) -> Option<&'static str> {
+    struct Named;
+    impl NetworkJob for Named {
+        type Output = (&'static str, &'static str);
+        fn run<M: TrainNetwork>(self) -> Self::Output {
+            (M::NAME, M::FORMAT)
+        }
+    }
+    [Arch::Kpconv, Arch::Salsanext]
+        .into_iter()
+        .map(|a| with_network(a, Named))
+        .find(|(_, f)| *f == format)
+        .map(|(n, _)| n)
 }
 
 /// The `format` metadata of checkpoint `c` (read from `path`): an error naming the file unless `expected`.
@@ -246,7 +300,7 @@ fn step_of(c: &Checkpoint, path: &Path) -> Result<u64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use model::Network;
+    use model::{Network, PanosterS};
 
     /// The optimiser writes into the store's own buffers: a copy on write would move every parameter.
     #[test]
@@ -297,6 +351,61 @@ mod tests {
             }
         }
         assert!(instance > 4 && instance < one.len() / 2, "{instance} of {} tensors in the instance branch", one.len());
+    }
+
+    /// `optim.encoder_lr_scale = 0` freezes the encoder's weights and nothing else: after one step every
+    /// `encoder.*` tensor keeps its bits and every other tensor moved.
+    #[test]
+    fn an_encoder_lr_scale_of_0_freezes_the_encoder_only() {
+        let mut cfg = TrainConfig::preset("tiny").unwrap();
+        cfg.optim.encoder_lr_scale = 0.0;
+        let mut state: TrainState = TrainState::new(&cfg).unwrap();
+        let store = state.model.params_mut();
+        let before: Vec<(String, Tensor<f32>)> =
+            store.trainable().iter().map(|&id| (store.get(id).name.clone(), store.value(id).clone())).collect();
+        let mut grads: Vec<Tensor<f32>> =
+            store.trainable().iter().map(|&id| Tensor::ones(store.value(id).shape())).collect();
+        apply_gradients(store, state.optimizer.as_mut(), &mut grads, &cfg, 0).unwrap();
+        let mut frozen = 0;
+        for (&id, (name, b)) in store.trainable().iter().zip(&before) {
+            if in_encoder(name) {
+                frozen += 1;
+                assert_eq!(store.value(id).data(), b.data(), "{name} is in the encoder but moved");
+            } else {
+                assert_ne!(store.value(id).data(), b.data(), "{name} is not in the encoder but did not move");
+            }
+        }
+        assert!(frozen > 4 && frozen < before.len(), "{frozen} of {} tensors in the encoder", before.len());
+    }
+
+    /// `--init-from` refuses a checkpoint whose semantic head has another class count, naming the tensor,
+    /// and a checkpoint of the other network, naming both networks.
+    #[test]
+    fn init_from_refuses_another_class_count_or_network_by_name() {
+        let dir = kitti::TempDir::new("state-init-from").unwrap();
+        let cfg = TrainConfig::preset("tiny").unwrap();
+        let stats = DatasetStats::uniform(vec![8; cfg.model.layers()], 1.0);
+        let mut model = TrainState::<PanosterK<f32>>::new(&cfg).unwrap().model;
+        let mut c = TrainState::<PanosterK<f32>>::new(&cfg).unwrap().to_checkpoint(&cfg, &stats, None).unwrap();
+        let good = dir.join("good.safetensors");
+        checkpoint::save(&good, &c).unwrap();
+        init_weights_from(&good, &mut model).unwrap();
+        let head = c.tensors["sem_head.out.weight"].shape().to_vec();
+        let classes = head[1] + 1;
+        c.tensors.insert("sem_head.out.weight".into(), Tensor::zeros(&[head[0], classes]));
+        c.tensors.insert("sem_head.out.bias".into(), Tensor::zeros(&[classes]));
+        let other_classes = dir.join("classes.safetensors");
+        checkpoint::save(&other_classes, &c).unwrap();
+        let e = init_weights_from(&other_classes, &mut model).unwrap_err().to_string();
+        assert!(e.starts_with("--init-from") && e.contains("classes.safetensors"), "{e}");
+        assert!(e.contains("'sem_head.out.") && e.contains("another class count (this run has 19)"), "{e}");
+        let s_cfg = TrainConfig::preset("tiny-s").unwrap();
+        let s = TrainState::<PanosterS<f32>>::new(&s_cfg).unwrap().to_checkpoint(&s_cfg, &stats, None).unwrap();
+        let other_network = dir.join("s.safetensors");
+        checkpoint::save(&other_network, &s).unwrap();
+        let e = init_weights_from(&other_network, &mut model).unwrap_err().to_string();
+        assert!(e.contains("s.safetensors") && e.contains("a checkpoint of PanosterS"), "{e}");
+        assert!(e.contains("this run trains PanosterK"), "{e}");
     }
 
     #[test]

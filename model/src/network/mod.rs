@@ -10,4 +10,4 @@ pub mod store;
 
 pub use fusion::{panoptic_fusion, Panoptic};
 pub use panoster::{Outputs, PanosterK};
-pub use store::{in_instance_branch, Network, INSTANCE_DECODER, INSTANCE_HEAD};
+pub use store::{in_encoder, in_instance_branch, Network, ENCODER, INSTANCE_DECODER, INSTANCE_HEAD};

@@ -18,6 +18,14 @@ pub fn in_instance_branch(name: &str) -> bool {
     first == INSTANCE_DECODER || first == INSTANCE_HEAD
 }
 
+/// Name prefix of the encoder's tensors, in PanosterK and PanosterS.
+pub const ENCODER: &str = "encoder";
+
+/// True for a tensor of the encoder (`encoder.*`): what `optim.encoder_lr_scale` applies to.
+pub fn in_encoder(name: &str) -> bool {
+    name.split('.').next() == Some(ENCODER)
+}
+
 /// `Network` for a network type `$net<T>` whose [`ParamStore`] is its field `store`.
 macro_rules! network_over_store {
     ($net:ident) => {
@@ -64,5 +72,11 @@ mod tests {
         assert!(!in_instance_branch("sem_head.mlp.bias"));
         assert!(!in_instance_branch("encoder.0.kpconv.weight"));
         assert!(!in_instance_branch("inst_headless.weight"));
+    }
+
+    #[test]
+    fn the_encoder_is_its_own_prefix_only() {
+        assert!(in_encoder("encoder.0.kpconv.weights") && in_encoder("encoder.res1.conv1.weight"));
+        assert!(!in_encoder("encoders.0.weight") && !in_encoder("inst_decoder.0.unary.weight"));
     }
 }

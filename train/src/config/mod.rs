@@ -38,6 +38,22 @@ pub struct TrainConfig {
     /// PanosterS's architecture and image size (read when `model.arch = "salsanext"`).
     #[serde(default = "model::SalsaNextConfig::paper")]
     pub salsanext: model::SalsaNextConfig,
+    /// Simulator scans mixed into the training samples (a fine-tune that should not forget them). Absent
+    /// from configs saved before it: off.
+    #[serde(default)]
+    pub rehearsal: RehearsalConfig,
+}
+
+/// Rehearsal: a share of the training samples are scans of the built-in synthetic dataset's training
+/// sequence (the `[synthetic]` table says which), the rest the run's own training split.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RehearsalConfig {
+    /// Fraction of the training samples (and of the batch-norm recalibration scans) that are simulator
+    /// scans, in [0, 1); 0 = off. Sample `i` is one when `floor((i + 1) share) > floor(i share)`: at 0.5 every
+    /// second sample.
+    #[serde(default)]
+    pub share: f64,
 }
 
 /// Input features per point.
@@ -83,6 +99,10 @@ pub struct DataConfig {
     pub calibration_scans: usize,
     /// Samples prepared ahead by the background loader.
     pub prefetch: usize,
+    /// When the validation split holds no labelled scan: `true` trains without validation (said in the
+    /// output; `last.safetensors` is the result), `false` refuses the run. Absent from older configs: false.
+    #[serde(default)]
+    pub valid_optional: bool,
 }
 
 fn full_turn_deg() -> f64 {
@@ -159,6 +179,10 @@ pub struct OptimConfig {
     /// paper; beyond the paper: docs/clustering.md). Absent from configs saved before it: 1.
     #[serde(default = "unit_scale")]
     pub instance_lr_scale: f64,
+    /// Multiplies the learning rate of the encoder (`encoder.*`; 0 freezes its weights, not its batch-norm
+    /// statistics): a fine-tune that keeps the features it starts from. Absent from older configs: 1.
+    #[serde(default = "unit_scale")]
+    pub encoder_lr_scale: f64,
     /// The first this many steps train the semantic losses alone (impurity and fragmentation weighted 0),
     /// then the panoptic loss: a semantic warm-up in one run (beyond the paper, which pre-trains PanosterS
     /// semantically in a run of its own; 0 = panoptic from the first step). Absent from older configs: 0.
@@ -280,6 +304,17 @@ impl TrainConfig {
         pos("optim.grad_clip", self.optim.grad_clip)?;
         pos("optim.lr_decay", self.optim.lr_decay)?;
         pos("optim.instance_lr_scale", self.optim.instance_lr_scale)?;
+        let o = &self.optim;
+        if !(o.encoder_lr_scale >= 0.0 && o.encoder_lr_scale.is_finite()) {
+            return Err(TrainError::config("optim.encoder_lr_scale", format!("= {} must be >= 0", o.encoder_lr_scale)));
+        }
+        let share = self.rehearsal.share;
+        if !(0.0..1.0).contains(&share) {
+            return Err(TrainError::config(
+                "rehearsal.share",
+                format!("= {share} must be in [0, 1) (the fraction of training samples from the simulator)"),
+            ));
+        }
         if self.data.max_points < 2 {
             return Err(TrainError::config(
                 "data.max_points",

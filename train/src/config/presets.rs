@@ -12,11 +12,12 @@ use std::path::PathBuf;
 pub const DEFAULT: &str = "tiny";
 
 /// Every preset: its name and the text of its file.
-pub const PRESETS: [(&str, &str); 4] = [
+pub const PRESETS: [(&str, &str); 5] = [
     ("tiny", include_str!("../../../presets/tiny.toml")),
     ("paper", include_str!("../../../presets/paper.toml")),
     ("tiny-s", include_str!("../../../presets/tiny-s.toml")),
     ("paper-s", include_str!("../../../presets/paper-s.toml")),
+    ("tiny-real", include_str!("../../../presets/tiny-real.toml")),
 ];
 
 /// The text of preset `name`; an unknown name is an error listing the presets.
@@ -107,7 +108,7 @@ mod tests {
         assert_eq!(TrainConfig::preset("paper").unwrap().model.parameter_count(), 22_562_767);
         assert_eq!(TrainConfig::preset("tiny").unwrap().model.parameter_count(), 335_419);
         let e = TrainConfig::preset("huge").unwrap_err().to_string();
-        assert!(e.contains("huge") && e.contains("tiny, paper, tiny-s, paper-s"), "{e}");
+        assert!(e.contains("huge") && e.contains("tiny, paper, tiny-s, paper-s, tiny-real"), "{e}");
     }
 
     #[test]

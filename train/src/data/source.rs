@@ -32,6 +32,25 @@ pub fn labeled_scans(root: &Path, split: &str) -> Result<(Vec<ScanRef>, usize)> 
     Ok((labeled, skipped))
 }
 
+/// As [`labeled_scans`], but a split without any scan, or without a labelled one, is no error: no scans,
+/// and the unlabelled ones counted (a validation split that may be absent). A bad split name still is.
+pub fn labeled_scans_if_any(root: &Path, split: &str) -> Result<(Vec<ScanRef>, usize)> {
+    let sequences = parse_split(split)?;
+    let has_scans = |&s: &u32| kitti::sequence_dir(root, s).join("velodyne").is_dir();
+    if !sequences.iter().any(has_scans) {
+        return Ok((Vec::new(), 0));
+    }
+    let all = match list_scans(root, &sequences) {
+        Ok(all) => all,
+        // The velodyne folders hold no scan.
+        Err(_) => return Ok((Vec::new(), 0)),
+    };
+    let total = all.len();
+    let labeled: Vec<ScanRef> = all.into_iter().filter(|s| s.labels.is_file()).collect();
+    let skipped = total - labeled.len();
+    Ok((labeled, skipped))
+}
+
 /// Reads a scan and, when `with_labels`, its label file (which must hold one label per point).
 pub fn read_raw(scan: &ScanRef, with_labels: bool) -> Result<RawScan> {
     let s = read_scan(&scan.velodyne)?;
@@ -84,5 +103,11 @@ mod tests {
         assert!(e.contains("08"), "{e}");
         let e = labeled_scans(&root, "nonsense").unwrap_err().to_string();
         assert!(e.contains("nonsense"), "{e}");
+        // A split that may be absent: none, or only unlabelled scans, is no error; a bad name is.
+        assert_eq!(labeled_scans_if_any(&root, "08").unwrap(), (Vec::new(), 0));
+        write_scan(sequence_dir(&root, 8).join("velodyne/000000.bin"), &scan(4)).unwrap();
+        assert_eq!(labeled_scans_if_any(&root, "08").unwrap(), (Vec::new(), 1));
+        assert_eq!(labeled_scans_if_any(&root, "00").unwrap().0.len(), 2);
+        assert!(labeled_scans_if_any(&root, "nonsense").unwrap_err().to_string().contains("nonsense"));
     }
 }

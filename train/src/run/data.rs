@@ -5,13 +5,16 @@ use super::folder::{RunFolder, RunInfo};
 use super::report::Reporter;
 use super::{exec, TrainOptions};
 use crate::config::TrainConfig;
-use crate::data::{stats, DatasetStats};
+use crate::data::{labeled_scans, stats, DatasetStats};
 use crate::distributed::GradSync;
 use crate::error::{Result, TrainError};
 use crate::network::TrainNetwork;
 
 use kitti::ScanRef;
 use std::path::{Path, PathBuf};
+
+/// The training sequence of the synthetic dataset (its validation sequence is 08).
+pub const SYNTHETIC_TRAIN_SPLIT: &str = "00";
 
 /// The synthetic dataset of `cfg`: its folder under `cache` and the simulator's config.
 pub fn synthetic_dataset(cfg: &TrainConfig, cache: &Path) -> (PathBuf, sim::SynthConfig) {
@@ -37,12 +40,30 @@ pub fn data_root(cfg: &TrainConfig, opts: &TrainOptions, saved: Option<RunInfo>,
     if let Some(info) = saved.filter(|i| !i.synthetic) {
         return Ok(info);
     }
-    let cache = opts.cache_dir.clone().unwrap_or_else(|| PathBuf::from(".panoster-cache"));
-    let (dir, sc) = synthetic_dataset(cfg, &cache);
+    let (dir, sc) = synthetic_dataset(cfg, &cache_dir(opts));
     report.synthetic_data(&dir);
     let summary = exec(&opts.pool, || sim::ensure_dataset(&sc, &dir, opts.progress))?;
     report.synthetic_made(&summary);
     Ok(RunInfo { data: dir, synthetic: true })
+}
+
+/// Where the synthetic dataset is made.
+fn cache_dir(opts: &TrainOptions) -> PathBuf {
+    opts.cache_dir.clone().unwrap_or_else(|| PathBuf::from(".panoster-cache"))
+}
+
+/// The simulator scans of rehearsal (`rehearsal.share` > 0): the built-in synthetic dataset's training
+/// sequence, the dataset made if needed; none without rehearsal.
+pub fn rehearsal_scans(cfg: &TrainConfig, opts: &TrainOptions, report: &Reporter) -> Result<Vec<ScanRef>> {
+    if cfg.rehearsal.share == 0.0 {
+        return Ok(Vec::new());
+    }
+    let (dir, sc) = synthetic_dataset(cfg, &cache_dir(opts));
+    let summary = exec(&opts.pool, || sim::ensure_dataset(&sc, &dir, opts.progress))?;
+    report.synthetic_made(&summary);
+    let (scans, _) = labeled_scans(&dir, SYNTHETIC_TRAIN_SPLIT)?;
+    report.rehearsal(cfg.rehearsal.share, scans.len(), &dir);
+    Ok(scans)
 }
 
 /// The dataset statistics, computed (or read from the run folder's cache) by rank 0 and sent to the others,

@@ -17,7 +17,7 @@ pub mod report;
 pub mod train_loop;
 
 use crate::config::TrainConfig;
-use crate::data::labeled_scans;
+use crate::data::{labeled_scans, labeled_scans_if_any};
 use crate::distributed::{shard, GradSync, SingleProcess};
 use crate::error::{Result, TrainError};
 use crate::interrupt;
@@ -25,7 +25,7 @@ use crate::memory;
 use crate::metrics::MetricsLog;
 use crate::network::{with_network, NetworkJob, TrainNetwork};
 use crate::state::{init_weights_from, TrainState};
-use data::{data_root, shared_stats};
+use data::{data_root, rehearsal_scans, shared_stats};
 use eval::panoptic::Scores;
 use folder::{RunFolder, RunInfo, CONFIG_FILE, NEEDS_OUT};
 use kitti::ScanRef;
@@ -69,6 +69,8 @@ pub struct TrainOptions {
     pub progress: bool,
     /// Overrides `optim.batch_scans` (scans per step, split between the ranks of a distributed run).
     pub batch_scans: Option<usize>,
+    /// Overrides `data.valid_split` (the split validated on), which must then hold labelled scans.
+    pub valid_split: Option<String>,
     /// Train even when the memory estimate exceeds the memory available (a warning instead of the refusal).
     pub skip_memory_check: bool,
 }
@@ -106,10 +108,10 @@ fn exec<R: Send>(pool: &Option<Arc<rayon::ThreadPool>>, f: impl FnOnce() -> R + 
 /// The config of a new run (preset, file, command-line overrides) or of the run being resumed.
 fn resolve_config(opts: &TrainOptions, run_dir: Option<&Path>) -> Result<TrainConfig> {
     let mut cfg = if opts.resume {
-        if opts.preset.is_some() || opts.config.is_some() || opts.seed.is_some() {
+        if opts.preset.is_some() || opts.config.is_some() || opts.seed.is_some() || opts.valid_split.is_some() {
             return Err(TrainError::Usage(
-                "--resume continues a run with the config saved in its folder: drop --preset, --config and --seed \
-                 (only --steps may change)"
+                "--resume continues a run with the config saved in its folder: drop --preset, --config, --seed and \
+                 --valid-split (only --steps may change)"
                     .into(),
             ));
         }
@@ -130,6 +132,10 @@ fn resolve_config(opts: &TrainOptions, run_dir: Option<&Path>) -> Result<TrainCo
     }
     if let Some(s) = opts.seed {
         cfg.run.seed = s;
+    }
+    if let Some(s) = &opts.valid_split {
+        // A split the user names must hold labelled scans.
+        (cfg.data.valid_split, cfg.data.valid_optional) = (s.clone(), false);
     }
     if let Some(b) = opts.batch_scans {
         if opts.resume && b != cfg.optim.batch_scans {
@@ -241,7 +247,10 @@ struct RunData {
     _lock: Option<RunLock>,
     info: RunInfo,
     train_scans: Vec<ScanRef>,
+    /// Empty when validation is off (`data.valid_optional` and no labelled validation scan).
     valid_scans: Vec<ScanRef>,
+    /// The simulator scans of rehearsal (empty without).
+    rehearsal_scans: Vec<ScanRef>,
 }
 
 /// The run folder (chosen, created, checked), the data root (made if synthetic) and its scans.
@@ -276,15 +285,20 @@ fn open_run(opts: &TrainOptions, sync: &dyn GradSync, cfg: &TrainConfig, report:
         sync.barrier()?;
     }
     let info = data_root(cfg, opts, saved, report)?;
+    let rehearsal_scans = rehearsal_scans(cfg, opts, report)?;
     if lead {
         sync.barrier()?;
         folder.write_setup(cfg, &info)?;
     }
     let (train_scans, skipped) = labeled_scans(&info.data, &cfg.data.train_split)?;
-    let (valid_scans, vskipped) = labeled_scans(&info.data, &cfg.data.valid_split)?;
+    let (valid_scans, vskipped) = if cfg.data.valid_optional {
+        labeled_scans_if_any(&info.data, &cfg.data.valid_split)?
+    } else {
+        labeled_scans(&info.data, &cfg.data.valid_split)?
+    };
     report.setup(folder.dir(), cfg, (&train_scans, &valid_scans), (skipped, vskipped));
     report.ranks(sync.ranks(), cfg.optim.batch_scans);
-    Ok(RunData { folder, _lock: lock, info, train_scans, valid_scans })
+    Ok(RunData { folder, _lock: lock, info, train_scans, valid_scans, rehearsal_scans })
 }
 
 /// The run of one rank with the network `M`: the dry run, or the run folder, the data, the state (new,
@@ -306,7 +320,8 @@ fn train_rank<M: TrainNetwork>(
     for w in check_bounds::<M>(cfg, opts)? {
         report.say(w);
     }
-    let RunData { folder, _lock, info, train_scans, valid_scans } = open_run(opts, sync, cfg, &report)?;
+    let RunData { folder, _lock, info, train_scans, valid_scans, rehearsal_scans } =
+        open_run(opts, sync, cfg, &report)?;
     let (mut state, stats) = if opts.resume {
         let last = folder.last();
         let (s, st) = exec(&opts.pool, || TrainState::<M>::load(&last, cfg))?;
@@ -346,6 +361,7 @@ fn train_rank<M: TrainNetwork>(
         folder: &folder,
         train_scans: &train_scans,
         valid_scans: &valid_scans,
+        rehearsal_scans: &rehearsal_scans,
         opts,
         sync,
     };

@@ -112,13 +112,20 @@ impl Reporter {
     /// The run folder, the splits and the ranks.
     pub fn setup(&self, dir: &Path, cfg: &TrainConfig, scans: (&[ScanRef], &[ScanRef]), skipped: (usize, usize)) {
         let (train, valid) = scans;
+        let validation = if valid.is_empty() {
+            format!(
+                "validation off: split '{}' holds no labelled scan (data.valid_optional; the result is \
+                 last.safetensors, scored by nothing here)",
+                cfg.data.valid_split
+            )
+        } else {
+            format!("validating on {} (split '{}')", valid.len(), cfg.data.valid_split)
+        };
         self.say(format!(
-            "run folder: {}\ntraining on {} scans (split '{}'), validating on {} (split '{}')",
+            "run folder: {}\ntraining on {} scans (split '{}'), {validation}",
             dir.display(),
             train.len(),
             cfg.data.train_split,
-            valid.len(),
-            cfg.data.valid_split
         ));
         if cfg.optim.batch_scans > train.len() {
             self.say(format!(
@@ -133,6 +140,16 @@ impl Reporter {
         if s + v > 0 {
             self.say(format!("  note: scans without a label file are skipped ({s} in training, {v} in validation)"));
         }
+    }
+
+    /// The simulator scans mixed into the training samples.
+    pub fn rehearsal(&self, share: f64, scans: usize, dir: &Path) {
+        self.say(format!(
+            "rehearsal: {:.0}% of the training samples (and of the batch-norm recalibration) from the {scans} \
+             simulator scans in {}",
+            100.0 * share,
+            dir.display()
+        ));
     }
 
     /// The data-parallel layout.
@@ -210,6 +227,11 @@ impl Reporter {
     /// A validation's scores.
     pub fn validation(&self, step: u64, v: &Validation) {
         self.say(scores_line(step, v));
+    }
+
+    /// The end of a run without validation: where its network is.
+    pub fn unvalidated(&self, last: &Path) {
+        self.say(format!("no validation scans, so no best checkpoint: the trained network is {}", last.display()));
     }
 
     /// A new best checkpoint.

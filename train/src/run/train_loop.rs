@@ -10,7 +10,7 @@ use crate::batch::{apply_update, exchange, scan_gradient, BatchSum, LocalSum};
 use crate::bn_recalibration::recalibrate;
 use crate::config::TrainConfig;
 use crate::data::loader::Loader;
-use crate::data::DatasetStats;
+use crate::data::{DatasetStats, TrainPools};
 use crate::distributed::{sample_index, shard, GradSync};
 use crate::error::{Result, TrainError};
 use crate::interrupt;
@@ -33,8 +33,10 @@ pub struct LoopContext<'a> {
     pub folder: &'a RunFolder,
     /// The labelled training scans.
     pub train_scans: &'a [ScanRef],
-    /// The labelled validation scans.
+    /// The labelled validation scans (none: validation off).
     pub valid_scans: &'a [ScanRef],
+    /// The simulator scans mixed into the training samples (none without rehearsal).
+    pub rehearsal_scans: &'a [ScanRef],
     /// The options of the run (the pool, progress, resume).
     pub opts: &'a TrainOptions,
     /// The other ranks (one process: [`crate::distributed::SingleProcess`]).
@@ -50,14 +52,15 @@ pub enum LoopEnd {
     Finished(Option<Scores>),
 }
 
-/// Runs the steps of `state` to `run.steps`, logging to `log` (rank 0) and reporting to `report`.
+/// Runs the steps of `state` to `run.steps`, logging to `log` (rank 0) and reporting to `report`; without
+/// validation scans it validates never and ends with `last.safetensors` alone.
 pub fn train_loop<M: TrainNetwork>(
     state: &mut TrainState<M>,
     ctx: &LoopContext,
     mut log: Option<&mut MetricsLog>,
     report: &mut Reporter,
 ) -> Result<LoopEnd> {
-    let LoopContext { cfg, stats, folder, train_scans, valid_scans, opts, sync } = *ctx;
+    let LoopContext { cfg, stats, folder, train_scans, valid_scans, rehearsal_scans, opts, sync } = *ctx;
     let lead = sync.rank() == 0;
     let total = cfg.run.steps;
     report.start_loop(state.step, total);
@@ -66,16 +69,14 @@ pub fn train_loop<M: TrainNetwork>(
     let slots = shard(batch, sync.ranks(), sync.rank())?;
     let local_scans = slots.len();
     let indices = (state.step..total).flat_map(move |s| slots.clone().map(move |b| sample_index(s, b, batch)));
-    let (scans, shared_cfg, shared_stats) = (train_scans.to_vec(), cfg.clone(), stats.clone());
-    let make = move |i| M::train_sample(&scans, &shared_cfg, &shared_stats, i);
+    let pools = TrainPools::new(train_scans, rehearsal_scans, cfg);
+    let calibration = pools.calibration(cfg.run.bn_recalibration_scans);
+    let shared_stats = stats.clone();
+    let make = move |i| pools.sample::<M>(&shared_stats, i);
     let mut loader = Loader::from_fn(make, cfg.data.prefetch, indices, opts.pool.clone());
     let mut saved_step = if opts.resume { Some(state.step) } else { None };
     let periodic = spread(valid_scans, cfg.run.validate_scans);
-    // `spread` takes 0 as "all"; here 0 switches the recalibration off.
-    let calibration = match cfg.run.bn_recalibration_scans {
-        0 => Vec::new(),
-        n => spread(train_scans, n),
-    };
+    let validating = !valid_scans.is_empty();
     while state.step < total {
         let start = Instant::now();
         let local = local_pass_streamed(state, &mut loader, local_scans, ctx);
@@ -98,7 +99,7 @@ pub fn train_loop<M: TrainNetwork>(
         report.step(&rec);
         let step = state.step;
         let last_step = step == total;
-        if cfg.run.validate_every > 0 && step.is_multiple_of(cfg.run.validate_every) && !last_step {
+        if validating && cfg.run.validate_every > 0 && step.is_multiple_of(cfg.run.validate_every) && !last_step {
             // Every rank recalibrates (the running statistics must stay identical); rank 0 validates.
             exec(&opts.pool, || recalibrate(&mut state.model, cfg, stats, &calibration))?;
             if lead {
@@ -128,6 +129,11 @@ pub fn train_loop<M: TrainNetwork>(
     report.finish_loop();
     exec(&opts.pool, || recalibrate(&mut state.model, cfg, stats, &calibration))?;
     if !lead {
+        return Ok(LoopEnd::Finished(None));
+    }
+    if !validating {
+        state.save(&folder.last(), cfg, stats, None)?;
+        report.unvalidated(&folder.last());
         return Ok(LoopEnd::Finished(None));
     }
     let v = exec(&opts.pool, || validate(&state.model, cfg, stats, valid_scans, opts.progress))?;
