@@ -6,7 +6,8 @@
 #   scripts/real-scores.sh RUN/best.safetensors [DATA] [SPLIT]
 #
 # Prints one line per mode: mIoU over the 19 classes, mIoU over the classes present in the ground truth, car
-# IoU, car RQ with its TP/FP/FN, PQ; leaves the predictions and the scores (raw.json, post.json) in
+# IoU, car RQ with its TP/FP/FN, PQ (over the 19 classes, absent ones 0), PQ over the classes present, PQ_th
+# and PQ_st; leaves the predictions and the scores (raw.json, post.json) in
 # $OUT (default: the checkpoint's folder/real-scores). PANOSTER (default target/release/panoster) and THREADS
 # (default 1: results do not depend on it) can be set in the environment.
 set -euo pipefail
@@ -29,9 +30,10 @@ for mode in raw post; do
 import json, sys
 s = json.load(open(sys.argv[1]))
 car = s["per_class"]["car"]
+present = [c["pq"] for c in s["per_class"].values() if c["gt_points"] > 0]
 print(f"{sys.argv[2]:<5} mIoU19 {s['miou']:.3f}  mIoU_present {s['miou_present']:.3f}  car IoU {car['iou']:.3f}"
       f"  car RQ {car['rq']:.3f} (TP {car['tp']} FP {car['fp']} FN {car['fn']})  PQ {s['pq']:.3f}"
-      f"  PQ_th {s['pq_th']:.3f}  PQ_st {s['pq_st']:.3f}")
+      f"  PQ_present {sum(present) / max(len(present), 1):.3f}  PQ_th {s['pq_th']:.3f}  PQ_st {s['pq_st']:.3f}")
 PY
 done
 echo "scores and predictions in $out"

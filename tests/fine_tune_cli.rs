@@ -83,7 +83,7 @@ fn a_few_scans_without_validation_train_and_say_what_was_skipped() {
     // A validation split the user names must hold labelled scans.
     let o = fine_tune(&dir, &init, &user, &["--out", dir.join("run2").to_str().unwrap(), "--valid-split", "08"]);
     let t = text(&o);
-    assert!(!o.status.success() && t.contains("'08'"), "{t}");
+    assert!(!o.status.success() && t.contains("no scans found in sequences [08]"), "{t}");
 }
 
 #[test]
