@@ -12,8 +12,8 @@ pub struct TrainArgs {
     /// (into --cache) and used.
     #[arg(long)]
     pub data: Option<PathBuf>,
-    /// Preset of every hyper-parameter (`presets/*.toml`): `tiny` (the default), `paper`, `tiny-s` or
-    /// `paper-s`; `--dry-run` prints it.
+    /// Preset of every hyper-parameter (`presets/*.toml`): `tiny` (the default), `paper`, `tiny-s`,
+    /// `paper-s`, or `tiny-real` (a fine-tune on a few real scans with --init-from); `--dry-run` prints it.
     #[arg(long)]
     pub preset: Option<String>,
     /// TOML file of hyper-parameters merged over the preset (see `--dry-run` for every key).

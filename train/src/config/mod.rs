@@ -17,7 +17,7 @@ use std::path::Path;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrainConfig {
-    /// The preset these values started from (`tiny`, `paper`, `tiny-s`, `paper-s`).
+    /// The preset these values started from (`tiny`, `paper`, `tiny-s`, `paper-s`, `tiny-real`).
     pub preset: String,
     /// Network architecture and the pyramid geometry it is built for (the model crate's own type: its
     /// fields are the `[model]` keys; `in_features` and `classes` follow from `data.features` and the labels).
@@ -234,7 +234,7 @@ pub struct SyntheticConfig {
 }
 
 impl TrainConfig {
-    /// The preset called `name` (`tiny`, `paper`, `tiny-s`, `paper-s`), read from its embedded
+    /// The preset called `name` (`tiny`, `paper`, `tiny-s`, `paper-s`, `tiny-real`), read from its embedded
     /// `presets/<name>.toml`.
     pub fn preset(name: &str) -> Result<Self> {
         let (text, path) = (presets::text(name)?, presets::path(name));

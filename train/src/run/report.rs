@@ -114,8 +114,8 @@ impl Reporter {
         let (train, valid) = scans;
         let validation = if valid.is_empty() {
             format!(
-                "validation off: split '{}' holds no labelled scan (data.valid_optional; the result is \
-                 last.safetensors, scored by nothing here)",
+                "validation off: split '{}' holds no labelled scan (data.valid_optional); the trained network \
+                 will be last.safetensors",
                 cfg.data.valid_split
             )
         } else {
