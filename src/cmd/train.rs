@@ -11,8 +11,8 @@ pub struct TrainArgs {
     /// (into --cache) and used.
     #[arg(long)]
     pub data: Option<PathBuf>,
-    /// Preset of every hyper-parameter (`presets/*.toml`): `tiny` (the default), `paper`, `tiny-s` or
-    /// `paper-s`; `--dry-run` prints it.
+    /// Preset of every hyper-parameter (`presets/*.toml`): `tiny` (the default), `paper`, `tiny-s`,
+    /// `paper-s`, or `tiny-real` (a fine-tune on a few real scans with --init-from); `--dry-run` prints it.
     #[arg(long)]
     pub preset: Option<String>,
     /// TOML file of hyper-parameters merged over the preset (see `--dry-run` for every key).
@@ -58,6 +58,10 @@ pub struct TrainArgs {
     /// available: a warning instead of the refusal.
     #[arg(long)]
     pub skip_memory_check: bool,
+    /// Validate on this split (`08`, `valid`, ...; overrides data.valid_split), which must then hold
+    /// labelled scans.
+    #[arg(long)]
+    pub valid_split: Option<String>,
     /// Run as one rank of an MPI job (automatic when started by mpirun; needs the `mpi` feature).
     #[arg(long)]
     pub mpi: bool,
@@ -81,6 +85,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
         progress: !args.quiet,
         batch_scans: args.batch_scans,
         skip_memory_check: args.skip_memory_check,
+        valid_split: args.valid_split,
     };
     // The whole run, MPI's set-up and calls included, on one worker of the pool: the thread that
     // initialises MPI is the one that calls it.
@@ -102,6 +107,12 @@ pub fn run(args: TrainArgs) -> Result<()> {
             s.sq,
             s.miou,
             o.run_dir.display()
+        ),
+        None if !o.interrupted => println!(
+            "done: {} steps in {:.1} min, without validation; the network: {}",
+            o.step,
+            o.seconds / 60.0,
+            o.run_dir.join(train::state::LAST).display()
         ),
         None => println!("stopped at step {} after {:.1} min; run folder {}", o.step, o.seconds / 60.0, o.run_dir.display()),
     }

@@ -37,16 +37,7 @@ pub fn labeled_scans(root: &Path, split: &str) -> Result<(Vec<ScanRef>, Skipped)
     let sequences = parse_split(split)?;
     let all = list_scans(root, &sequences)?;
     let total = all.len();
-    let (mut scans, mut skipped) = (Vec::new(), Skipped::default());
-    for s in all {
-        if !s.labels.is_file() {
-            skipped.unlabeled += 1;
-        } else if s.has_no_points()? {
-            skipped.empty.push(s.velodyne);
-        } else {
-            scans.push(s);
-        }
-    }
+    let (scans, skipped) = usable(all)?;
     if scans.is_empty() {
         let empty = match skipped.empty.len() {
             0 => String::new(),
@@ -61,6 +52,33 @@ pub fn labeled_scans(root: &Path, split: &str) -> Result<(Vec<ScanRef>, Skipped)
         ));
     }
     Ok((scans, skipped))
+}
+
+/// The scans of `all` with a label file and at least one point, and those left out.
+fn usable(all: Vec<ScanRef>) -> Result<(Vec<ScanRef>, Skipped)> {
+    let (mut scans, mut skipped) = (Vec::new(), Skipped::default());
+    for s in all {
+        if !s.labels.is_file() {
+            skipped.unlabeled += 1;
+        } else if s.has_no_points()? {
+            skipped.empty.push(s.velodyne);
+        } else {
+            scans.push(s);
+        }
+    }
+    Ok((scans, skipped))
+}
+
+/// As [`labeled_scans`], but a split whose sequences have no velodyne folder, or no labelled scan, is no
+/// error: no scans, and those left out counted (a validation split that may be absent). A bad split name
+/// still is, and so is a folder that cannot be read.
+pub fn labeled_scans_if_any(root: &Path, split: &str) -> Result<(Vec<ScanRef>, Skipped)> {
+    let sequences = parse_split(split)?;
+    let has_scans = |&s: &u32| kitti::sequence_dir(root, s).join("velodyne").is_dir();
+    if !sequences.iter().any(has_scans) {
+        return Ok((Vec::new(), Skipped::default()));
+    }
+    usable(list_scans(root, &sequences)?)
 }
 
 /// Reads a scan and, when `with_labels`, its label file (which must hold one label per point).
@@ -125,5 +143,11 @@ mod tests {
         assert!(e.contains("08"), "{e}");
         let e = labeled_scans(&root, "nonsense").unwrap_err().to_string();
         assert!(e.contains("nonsense"), "{e}");
+        // A split that may be absent: none, or only unlabelled scans, is no error; a bad name is.
+        assert_eq!(labeled_scans_if_any(&root, "08").unwrap(), (Vec::new(), 0));
+        write_scan(sequence_dir(&root, 8).join("velodyne/000000.bin"), &scan(4)).unwrap();
+        assert_eq!(labeled_scans_if_any(&root, "08").unwrap(), (Vec::new(), 1));
+        assert_eq!(labeled_scans_if_any(&root, "00").unwrap().0.len(), 2);
+        assert!(labeled_scans_if_any(&root, "nonsense").unwrap_err().to_string().contains("nonsense"));
     }
 }

@@ -94,13 +94,20 @@ impl Reporter {
     /// The run folder, the splits and the ranks.
     pub fn setup(&self, dir: &Path, cfg: &TrainConfig, scans: (&[ScanRef], &[ScanRef]), skipped: (&Skipped, &Skipped)) {
         let (train, valid) = scans;
+        let validation = if valid.is_empty() {
+            format!(
+                "validation off: split '{}' holds no labelled scan (data.valid_optional); the trained network \
+                 will be last.safetensors",
+                cfg.data.valid_split
+            )
+        } else {
+            format!("validating on {} (split '{}')", valid.len(), cfg.data.valid_split)
+        };
         self.say(format!(
-            "run folder: {}\ntraining on {} scans (split '{}'), validating on {} (split '{}')",
+            "run folder: {}\ntraining on {} scans (split '{}'), {validation}",
             dir.display(),
             train.len(),
             cfg.data.train_split,
-            valid.len(),
-            cfg.data.valid_split
         ));
         let (s, v) = skipped;
         if s.unlabeled + v.unlabeled > 0 {
@@ -119,6 +126,16 @@ impl Reporter {
                 ));
             }
         }
+    }
+
+    /// The simulator scans mixed into the training samples.
+    pub fn rehearsal(&self, share: f64, scans: usize, dir: &Path) {
+        self.say(format!(
+            "rehearsal: {:.0}% of the training samples (and of the batch-norm recalibration) from the {scans} \
+             simulator scans in {}",
+            100.0 * share,
+            dir.display()
+        ));
     }
 
     /// The data-parallel layout.
@@ -182,6 +199,11 @@ impl Reporter {
     /// A validation's scores.
     pub fn validation(&self, step: u64, v: &Validation) {
         self.say(scores_line(step, v));
+    }
+
+    /// The end of a run without validation: where its network is.
+    pub fn unvalidated(&self, last: &Path) {
+        self.say(format!("no validation scans, so no best checkpoint: the trained network is {}", last.display()));
     }
 
     /// A new best checkpoint.
