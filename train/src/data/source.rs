@@ -144,9 +144,10 @@ mod tests {
         let e = labeled_scans(&root, "nonsense").unwrap_err().to_string();
         assert!(e.contains("nonsense"), "{e}");
         // A split that may be absent: none, or only unlabelled scans, is no error; a bad name is.
-        assert_eq!(labeled_scans_if_any(&root, "08").unwrap(), (Vec::new(), 0));
+        assert_eq!(labeled_scans_if_any(&root, "08").unwrap(), (Vec::new(), Skipped::default()));
         write_scan(sequence_dir(&root, 8).join("velodyne/000000.bin"), &scan(4)).unwrap();
-        assert_eq!(labeled_scans_if_any(&root, "08").unwrap(), (Vec::new(), 1));
+        let one = Skipped { unlabeled: 1, ..Skipped::default() };
+        assert_eq!(labeled_scans_if_any(&root, "08").unwrap(), (Vec::new(), one));
         assert_eq!(labeled_scans_if_any(&root, "00").unwrap().0.len(), 2);
         assert!(labeled_scans_if_any(&root, "nonsense").unwrap_err().to_string().contains("nonsense"));
     }
