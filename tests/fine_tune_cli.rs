@@ -91,8 +91,11 @@ fn a_checkpoint_of_the_other_network_is_refused_by_name() {
     let dir = temp_dir("fine-tune-other");
     // A PanosterS checkpoint (tiny-s at width 2, 16 x 128 images, 1 step).
     let s = dir.join("s.toml");
-    std::fs::write(&s, "preset = \"tiny-s\"\nsalsanext.base_channels = 2\nsalsanext.height = 16\nsalsanext.width = 128\nrun.validate_every = 0\n")
-        .unwrap();
+    std::fs::write(
+        &s,
+        "preset = \"tiny-s\"\nmodel.base_channels = 2\nmodel.height = 16\nmodel.width = 128\nrun.validate_every = 0\n",
+    )
+    .unwrap();
     let run = dir.join("s-run");
     let o = train(&["--config", s.to_str().unwrap(), "--out", run.to_str().unwrap(), "--steps", "1"]);
     assert!(o.status.success(), "{}", text(&o));
