@@ -37,12 +37,14 @@ pub struct SynthConfig {
 }
 
 impl Default for SynthConfig {
-    /// 40 training scans in sequence 00 and 40 validation scans in sequence 08 (the standard validation
-    /// sequence), as the built-in dataset of the `tiny` presets: a few seconds to make on 2 cores, 170 MB on disk.
+    /// 40 training scans in sequence 00 and 8 validation scans in sequence 08 (the standard validation
+    /// sequence): about 10 s to make on 2 cores and 120 MB on disk; the statistics of the simulator against the
+    /// real scans (`tests/against_real.rs`) are pinned on it. The built-in dataset of the presets has 40
+    /// validation scans (`[synthetic] valid_scans`).
     fn default() -> Self {
         SynthConfig {
             seed: 0,
-            sequences: vec![SequenceSpec { sequence: 0, scans: 40 }, SequenceSpec { sequence: 8, scans: 40 }],
+            sequences: vec![SequenceSpec { sequence: 0, scans: 40 }, SequenceSpec { sequence: 8, scans: 8 }],
             scene: SceneConfig::default(),
         }
     }

@@ -9,7 +9,7 @@
 //!
 //! Use:
 //! - [`ensure_dataset`]`(&SynthConfig::default(), dir, true)` makes the default dataset (40 scans in sequence 00,
-//!   40 in the validation sequence 08) on first use and reuses it afterwards (`dir/synth.json` records what was
+//!   8 in the validation sequence 08) on first use and reuses it afterwards (`dir/synth.json` records what was
 //!   made); [`generate_dataset`] always remakes it.
 //! - [`simulate_scan`]`(seed, &SceneConfig::default())` gives one scan and its labels in memory.
 //!
