@@ -16,6 +16,7 @@ JSON to OUT/summary.json. PANOSTER (default target/release/panoster) picks the b
 
 import argparse
 import json
+import math
 import os
 import statistics
 import subprocess
@@ -108,15 +109,20 @@ def main():
             row.update({name: r[key] for name, key in REAL})
         rows[s] = row
     names = list(next(iter(rows.values())).keys())
-    print(f"{'seed':<6}" + "".join(f"{n:>13}" for n in names))
+    width = {n: max(13, len(n) + 2) for n in names}
+    print(f"{'seed':<6}" + "".join(f"{n:>{width[n]}}" for n in names))
     for s, row in rows.items():
-        print(f"{s:<6}" + "".join(f"{row[n]:>13.3f}" for n in names))
+        print(f"{s:<6}" + "".join(f"{row[n]:>{width[n]}.3f}" for n in names))
     summary = {}
     for n in names:
-        xs = [rows[s][n] for s in seeds]
+        # A seed trained by another command has no CPU time here: the figure is summarised over the others.
+        xs = [rows[s][n] for s in seeds if not math.isnan(rows[s][n])]
+        if not xs:
+            continue
         sd = statistics.stdev(xs) if len(xs) > 1 else 0.0
-        summary[n] = {"mean": statistics.fmean(xs), "sd": sd, "min": min(xs), "max": max(xs)}
-        print(f"{n:<18} {summary[n]['mean']:.3f} +- {sd:.3f} [{min(xs):.3f}, {max(xs):.3f}]")
+        summary[n] = {"mean": statistics.fmean(xs), "sd": sd, "min": min(xs), "max": max(xs), "n": len(xs)}
+        over = "" if len(xs) == len(seeds) else f" (over {len(xs)} of {len(seeds)} seeds)"
+        print(f"{n:<18} {summary[n]['mean']:.3f} +- {sd:.3f} [{min(xs):.3f}, {max(xs):.3f}]{over}")
     json.dump({"args": args, "seeds": seeds, "rows": rows, "summary": summary},
               open(out / "summary.json", "w"), indent=1)
 
