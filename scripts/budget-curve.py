@@ -86,13 +86,17 @@ def svg(points, lines, out):
         for v in (0.0, 0.2, 0.4, 0.6, 0.8):
             s.append(f'<line x1="{left}" y1="{y(v)}" x2="{w - right}" y2="{y(v)}" stroke="#eee"/>')
             s.append(f'<text x="{left - 5}" y="{y(v) + 4}" text-anchor="end">{v:.1f}</text>')
+        labelled = set()
         for name, pts in lines:
             net = pts[0]["net"]
             path = " ".join(f'{x(p["budget"]):.1f},{y(p[key]):.1f}' for p in pts)
-            s.append(f'<polyline points="{path}" fill="none" stroke="{COLOUR[net]}" stroke-width="1.5"/>')
+            s.append(f'<polyline points="{path}" fill="none" stroke="{COLOUR[net]}" stroke-width="1.2" '
+                     'stroke-opacity="0.6"/>')
             last = pts[-1]
-            s.append(f'<text x="{x(last["budget"]) + 5}" y="{y(last[key]) + 4}" fill="{COLOUR[net]}">'
-                     f'{net} {last["budget"]:.0f}x run ({name})</text>')
+            if (net, last["budget"]) not in labelled:
+                labelled.add((net, last["budget"]))
+                s.append(f'<text x="{x(last["budget"]) + 8}" y="{y(last[key]) + 14}" fill="{COLOUR[net]}">'
+                         f'{"PanosterK" if net == "K" else "PanosterS"}: validations of each {last["budget"]:.0f}x run</text>')
         for p in points:
             lo, hi = p[key + "_range"]
             s.append(f'<line x1="{x(p["budget"])}" y1="{y(lo)}" x2="{x(p["budget"])}" y2="{y(hi)}" '
