@@ -22,11 +22,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Mutex;
 
 /// Smallest request served by the pool; smaller ones go to the system allocator.
-pub const MIN_POOLED_BYTES: usize = 1 << 20;
+pub(crate) const MIN_POOLED_BYTES: usize = 1 << 20;
 /// Largest request served by the pool. Larger ones are rare scratch reservations (faer's GEMM keeps one of
 /// twice the L3 size per thread, 960 MiB on a host that reports 480 MiB of L3, almost all untouched): pooled,
 /// they counted as live and loosened the budget by more than their size; the system allocator maps them.
-pub const MAX_POOLED_BYTES: usize = 256 << 20;
+pub(crate) const MAX_POOLED_BYTES: usize = 256 << 20;
 const SUBCLASSES: usize = 8;
 const CLASSES: usize = 64 * SUBCLASSES;
 const PAGE: usize = 4096;
@@ -45,13 +45,13 @@ pub struct PoolStats {
     /// Bytes mapped now (live plus free blocks).
     pub mapped_bytes: usize,
     /// Bytes of blocks on the free lists now.
-    pub free_bytes: usize,
+    pub(crate) free_bytes: usize,
     /// Highest live pooled total seen.
     pub peak_live_bytes: usize,
     /// Free blocks unmapped to keep the mapped total within budget.
-    pub evictions: u64,
+    pub(crate) evictions: u64,
     /// Bytes of pooled blocks in use now (class sizes, so including the rounding).
-    pub live_bytes: usize,
+    pub(crate) live_bytes: usize,
 }
 
 struct Pool {

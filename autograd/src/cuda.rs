@@ -55,7 +55,7 @@ const OP_N: c_int = 0;
 const OP_T: c_int = 1;
 
 /// The loaded CUDA entry points and the cuBLAS handle.
-pub struct Api {
+pub(crate) struct Api {
     _cudart: Library,
     _cublas: Library,
     malloc: CudaMalloc,
@@ -136,7 +136,7 @@ fn load() -> Result<State, DeviceError> {
 }
 
 /// Loads the libraries and opens GPU 0 once; returns a description or why CUDA cannot be used.
-pub fn init() -> Result<String, DeviceError> {
+pub(crate) fn init() -> Result<String, DeviceError> {
     match STATE.get_or_init(|| load().map(Mutex::new)) {
         Ok(_) => Ok("CUDA GPU 0 via cuBLAS".into()),
         Err(e) => Err(e.clone()),
@@ -166,7 +166,7 @@ impl State {
 }
 
 /// Element types cuBLAS multiplies.
-pub trait CublasFloat: Copy {
+pub(crate) trait CublasFloat: Copy {
     /// Runs the typed cuBLAS GEMM.
     ///
     /// # Safety
@@ -242,7 +242,7 @@ impl CublasFloat for f64 {
 
 /// Row-major `C = alpha op(A) op(B) (+ C)` on the GPU (copies in, cuBLAS, copies out). On an error C is
 /// unchanged when accumulating (and undefined otherwise), so the caller can rerun the product on the CPU.
-pub fn gemm<T: CublasFloat>(g: crate::linalg::Gemm<'_, T>, c: &mut [T]) -> Result<(), DeviceError> {
+pub(crate) fn gemm<T: CublasFloat>(g: crate::linalg::Gemm<'_, T>, c: &mut [T]) -> Result<(), DeviceError> {
     let crate::linalg::Gemm { m, n, k, alpha, accumulate, .. } = g;
     let (a, ta, b, tb) = (g.a.data, g.a.transposed, g.b.data, g.b.transposed);
     let Some(Ok(state)) = STATE.get() else { return Err(DeviceError::NotInitialised) };

@@ -4,7 +4,7 @@
 use std::sync::Arc;
 
 /// A shared, thread-safe cause kept inside an [`Error`].
-pub type Cause = Arc<dyn std::error::Error + Send + Sync + 'static>;
+pub(crate) type Cause = Arc<dyn std::error::Error + Send + Sync + 'static>;
 
 /// An autograd (or tape-op) error.
 #[derive(Clone, Debug, thiserror::Error)]

@@ -25,6 +25,6 @@ impl Drop for NoGradGuard {
 }
 
 /// True unless a [`NoGradGuard`] is alive on this thread.
-pub fn is_grad_enabled() -> bool {
+pub(crate) fn is_grad_enabled() -> bool {
     NO_GRAD_DEPTH.with(|d| d.get() == 0)
 }

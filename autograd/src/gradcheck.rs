@@ -233,7 +233,7 @@ where
 }
 
 /// Runs forward + backward of `f` in a 1-thread and a 2-thread pool and requires identical bits.
-pub fn check_thread_independent<F>(name: &str, f: F, inputs: &[Tensor<f64>]) -> Result<()>
+pub(crate) fn check_thread_independent<F>(name: &str, f: F, inputs: &[Tensor<f64>]) -> Result<()>
 where
     F: Fn(&[Var<f64>]) -> Result<Var<f64>> + Sync,
 {

@@ -63,7 +63,7 @@ impl InverseIndex {
     }
 
     /// Number of target rows (rows of the transpose).
-    pub fn n_rows(&self) -> usize {
+    pub(crate) fn n_rows(&self) -> usize {
         self.offsets.len() - 1
     }
 
@@ -72,23 +72,8 @@ impl InverseIndex {
         self.slots.len()
     }
 
-    /// Start offsets: `offsets()[r]..offsets()[r + 1]` indexes `slots()` for target `r`.
-    pub fn offsets(&self) -> &[u32] {
-        &self.offsets
-    }
-
-    /// All positions, grouped by target row.
-    pub fn slots(&self) -> &[u32] {
-        &self.slots
-    }
-
-    /// Heap bytes held.
-    pub fn heap_bytes(&self) -> usize {
-        4 * (self.offsets.capacity() + self.slots.capacity())
-    }
-
     /// `out[r] = sum over p pointing at r of src[p]`, rows of `cols` elements, added in ascending `p`.
-    pub fn scatter_add<T: Float>(&self, src: &[T], cols: usize) -> Vec<T> {
+    pub(crate) fn scatter_add<T: Float>(&self, src: &[T], cols: usize) -> Vec<T> {
         let mut out = vec![T::ZERO; self.n_rows() * cols];
         parallel::for_each_row(&mut out, cols, |r, row| {
             for &p in self.slots_of(r) {

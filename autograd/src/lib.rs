@@ -9,28 +9,28 @@
 
 pub mod buffer_pool;
 #[cfg(feature = "cuda")]
-pub mod cuda;
+mod cuda;
 pub mod device;
-pub mod element;
-pub mod error;
-pub mod grad_mode;
+mod element;
+mod error;
+mod grad_mode;
 pub mod gradcheck;
-pub mod inverse_index;
+mod inverse_index;
 pub mod linalg;
-pub mod op;
+mod op;
 pub mod op_profile;
 pub mod parallel;
-pub mod tape;
-pub mod tensor;
-pub mod var;
+mod tape;
+mod tensor;
+mod var;
 
 pub use device::{Device, DeviceError};
 pub use element::Float;
 pub use error::{Error, Result};
-pub use grad_mode::{is_grad_enabled, no_grad, NoGradGuard};
+pub use grad_mode::{no_grad, NoGradGuard};
 pub use inverse_index::InverseIndex;
 pub use op::select::where_mask;
 pub use op::shape::concat;
-pub use tape::{BackwardFn, Gradients, Tape};
+pub use tape::{Gradients, Tape};
 pub use tensor::Tensor;
 pub use var::{is_recording, record, record_with, Var};

@@ -36,9 +36,9 @@ pub fn is_in_task() -> bool {
 }
 
 /// Inputs with fewer elements than this run on the calling thread.
-pub const PAR_MIN_ELEMS: usize = 1 << 15;
+pub(crate) const PAR_MIN_ELEMS: usize = 1 << 15;
 /// Fixed chunk length of parallel elementwise kernels and of chunked reductions.
-pub const CHUNK: usize = 1 << 13;
+pub(crate) const CHUNK: usize = 1 << 13;
 
 /// True when `n` elements of work are worth spreading over threads.
 pub fn worth_parallel(n: usize) -> bool {
@@ -65,7 +65,7 @@ pub fn map_index<U: Send + Sync + Copy + Default>(n: usize, f: impl Fn(usize) ->
 }
 
 /// `out[i] = f(a[i])`.
-pub fn map_slice<T: Float, U: Float>(a: &[T], f: impl Fn(T) -> U + Sync) -> Vec<U> {
+pub(crate) fn map_slice<T: Float, U: Float>(a: &[T], f: impl Fn(T) -> U + Sync) -> Vec<U> {
     if worth_parallel(a.len()) {
         let mut out = vec![U::ZERO; a.len()];
         out.par_chunks_mut(CHUNK).zip(a.par_chunks(CHUNK)).for_each(|(o, x)| {
@@ -80,7 +80,7 @@ pub fn map_slice<T: Float, U: Float>(a: &[T], f: impl Fn(T) -> U + Sync) -> Vec<
 }
 
 /// `out[i] = f(a[i], b[i])`.
-pub fn zip_slices<T: Float>(a: &[T], b: &[T], f: impl Fn(T, T) -> T + Sync) -> Vec<T> {
+pub(crate) fn zip_slices<T: Float>(a: &[T], b: &[T], f: impl Fn(T, T) -> T + Sync) -> Vec<T> {
     assert_eq!(a.len(), b.len());
     if worth_parallel(a.len()) {
         let mut out = vec![T::ZERO; a.len()];
@@ -96,7 +96,7 @@ pub fn zip_slices<T: Float>(a: &[T], b: &[T], f: impl Fn(T, T) -> T + Sync) -> V
 }
 
 /// `a[i] = f(a[i], b[i])` in place.
-pub fn zip_in_place<T: Float>(a: &mut [T], b: &[T], f: impl Fn(T, T) -> T + Sync) {
+pub(crate) fn zip_in_place<T: Float>(a: &mut [T], b: &[T], f: impl Fn(T, T) -> T + Sync) {
     assert_eq!(a.len(), b.len());
     if worth_parallel(a.len()) {
         a.par_chunks_mut(CHUNK).zip(b.par_chunks(CHUNK)).for_each(|(x, y)| {
@@ -112,7 +112,7 @@ pub fn zip_in_place<T: Float>(a: &mut [T], b: &[T], f: impl Fn(T, T) -> T + Sync
 }
 
 /// Sum of all elements: partial sums over fixed chunks, added in chunk order.
-pub fn sum<T: Float>(a: &[T]) -> T {
+pub(crate) fn sum<T: Float>(a: &[T]) -> T {
     let partial = |c: &[T]| c.iter().fold(T::ZERO, |s, &v| s + v);
     if worth_parallel(a.len()) {
         let parts: Vec<T> = a.par_chunks(CHUNK).map(partial).collect();

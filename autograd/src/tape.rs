@@ -17,7 +17,7 @@ use std::rc::Rc;
 
 /// The backward of one op: given the gradient of its output and which inputs need a gradient, returns
 /// one gradient per input (same shapes as the inputs; `None` where not needed or zero).
-pub type BackwardFn<T> = Box<dyn FnOnce(&Tensor<T>, &[bool]) -> Vec<Option<Tensor<T>>>>;
+pub(crate) type BackwardFn<T> = Box<dyn FnOnce(&Tensor<T>, &[bool]) -> Vec<Option<Tensor<T>>>>;
 
 pub(crate) struct Node<T: Float> {
     pub(crate) op: &'static str,
@@ -66,15 +66,6 @@ impl<T: Float> Gradients<T> {
         self.by_node.get(&r.id)
     }
 
-    /// Removes and returns the gradient of `leaf`.
-    pub fn take(&mut self, leaf: &Var<T>) -> Option<Tensor<T>> {
-        let r = leaf.node.as_ref()?;
-        if r.generation != self.generation {
-            return None;
-        }
-        self.by_node.remove(&r.id)
-    }
-
     /// The gradient of `leaf`, or zeros of its shape when it received none.
     pub fn get_or_zeros(&self, leaf: &Var<T>) -> Tensor<T> {
         self.get(leaf).cloned().unwrap_or_else(|| Tensor::zeros(leaf.shape()))
@@ -117,15 +108,6 @@ impl<T: Float> Tape<T> {
     /// True when nothing is recorded.
     pub fn is_empty(&self) -> bool {
         self.len() == 0
-    }
-
-    /// Drops every node (and what their backwards saved) without running them; vars made so far go stale.
-    pub fn clear(&self) {
-        let mut inner = self.inner.borrow_mut();
-        let nodes = std::mem::take(&mut inner.nodes);
-        inner.generation += 1;
-        drop(inner);
-        drop(nodes);
     }
 
     pub(crate) fn generation(&self) -> u64 {

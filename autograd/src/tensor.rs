@@ -21,7 +21,7 @@ impl<T: Float> PartialEq for Tensor<T> {
 }
 
 /// Number of elements of a shape (1 for a scalar `[]`).
-pub fn numel(shape: &[usize]) -> usize {
+pub(crate) fn numel(shape: &[usize]) -> usize {
     shape.iter().product()
 }
 
@@ -59,12 +59,13 @@ impl<T: Float> Tensor<T> {
     }
 
     /// Every element equal to `v`.
-    pub fn full(shape: &[usize], v: T) -> Self {
+    pub(crate) fn full(shape: &[usize], v: T) -> Self {
         Tensor::from_vec(vec![v; numel(shape)], shape)
     }
 
     /// Element `i` (row-major flat index) from `f(i)`.
-    pub fn from_fn(shape: &[usize], f: impl Fn(usize) -> T + Sync) -> Self {
+    #[cfg(test)]
+    pub(crate) fn from_fn(shape: &[usize], f: impl Fn(usize) -> T + Sync) -> Self {
         Tensor::from_vec(parallel::map_index(numel(shape), f), shape)
     }
 
@@ -75,7 +76,7 @@ impl<T: Float> Tensor<T> {
     }
 
     /// Standard normal from `rng` (Box-Muller, so the stream is the same on every platform).
-    pub fn rand_normal(shape: &[usize], rng: &mut impl Rng) -> Self {
+    pub(crate) fn rand_normal(shape: &[usize], rng: &mut impl Rng) -> Self {
         let n = numel(shape);
         let mut data = Vec::with_capacity(n);
         while data.len() < n {
@@ -120,11 +121,6 @@ impl<T: Float> Tensor<T> {
         Arc::strong_count(&self.data) == 1 && Arc::weak_count(&self.data) == 0
     }
 
-    /// The elements as an owned vector (no copy when this is the only handle).
-    pub fn into_vec(self) -> Vec<T> {
-        Arc::try_unwrap(self.data).unwrap_or_else(|a| (*a).clone())
-    }
-
     /// The single value of a one-element tensor.
     pub fn item(&self) -> Result<T> {
         match self.data.len() {
@@ -167,7 +163,7 @@ impl<T: Float> Tensor<T> {
     }
 
     /// `self += other` in place (same shape), copying the storage only if it is shared.
-    pub fn add_assign(&mut self, other: &Self) {
+    pub(crate) fn add_assign(&mut self, other: &Self) {
         assert_eq!(self.shape, other.shape, "add_assign: shapes differ");
         parallel::zip_in_place(self.data_mut(), other.data(), |a, b| a + b);
     }
@@ -180,10 +176,5 @@ impl<T: Float> Tensor<T> {
     /// Largest absolute value (0 for an empty tensor).
     pub fn max_abs(&self) -> T {
         self.data.iter().fold(T::ZERO, |m, v| m.max(v.abs()))
-    }
-
-    /// Bytes held by the storage.
-    pub fn nbytes(&self) -> usize {
-        self.data.len() * std::mem::size_of::<T>()
     }
 }

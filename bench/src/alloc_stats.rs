@@ -52,23 +52,23 @@ unsafe impl GlobalAlloc for CountingAlloc {
 }
 
 /// Bytes currently allocated on the heap.
-pub fn live_bytes() -> usize {
+pub(crate) fn live_bytes() -> usize {
     LIVE.load(Ordering::Relaxed)
 }
 
 /// Resets the peak to the current live size and returns that baseline.
-pub fn reset_peak() -> usize {
+pub(crate) fn reset_peak() -> usize {
     let now = LIVE.load(Ordering::Relaxed);
     PEAK.store(now, Ordering::Relaxed);
     now
 }
 
 /// Raises the peak to at least `bytes` (to restore an outer span's peak after an inner [`reset_peak`]).
-pub fn raise_peak(bytes: usize) {
+pub(crate) fn raise_peak(bytes: usize) {
     PEAK.fetch_max(bytes, Ordering::Relaxed);
 }
 
 /// Highest live size since the last [`reset_peak`].
-pub fn peak_bytes() -> usize {
+pub(crate) fn peak_bytes() -> usize {
     PEAK.load(Ordering::Relaxed)
 }

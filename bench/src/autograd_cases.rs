@@ -90,7 +90,7 @@ fn matmul(setup: &Setup) -> Result<Vec<Prepared>> {
 /// points), as the linear op saw them in one `panoster bench forward-paper`: the four decoder unaries
 /// (2 calls each, 250 of the forward's 357 linear GFLOP), the largest encoder ones, and the skinniest
 /// layer-0 products. The full list is in `docs/notes/step-speed.md`.
-pub const PAPER_LINEAR_SHAPES: [(usize, usize, usize); 10] = [
+pub(crate) const PAPER_LINEAR_SHAPES: [(usize, usize, usize); 10] = [
     (9803, 3072, 1024),
     (23466, 1536, 512),
     (47071, 768, 256),

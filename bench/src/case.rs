@@ -31,7 +31,8 @@ pub struct Setup {
 
 impl Setup {
     /// Tiny inputs, synthetic only.
-    pub fn tiny() -> Self {
+    #[cfg(test)]
+    pub(crate) fn tiny() -> Self {
         Setup { size: Size::Tiny, scan_root: None, torch_inputs: None }
     }
 }
@@ -98,16 +99,16 @@ pub enum Work {
 }
 
 /// What one run returns: kept alive until the harness has stopped its clock, then dropped.
-pub type Output = Box<dyn Any>;
+pub(crate) type Output = Box<dyn Any>;
 
 /// A case with its inputs built, ready to be timed.
 pub struct Prepared {
     /// The `op` of `panoster bench`'s result row (`matmul`, `gather-rows-fwd-bwd`, `kpconv-fwd`).
-    pub op: &'static str,
+    pub(crate) op: &'static str,
     /// The criterion id within its group (`y = A W 80000x64x960`).
     pub label: String,
     /// Sizes and settings.
-    pub params: Vec<(&'static str, Param)>,
+    pub(crate) params: Vec<(&'static str, Param)>,
     /// The work of one run.
     pub work: Work,
     /// One run of the measured work.
@@ -120,7 +121,7 @@ pub struct Case {
     /// The entry name (`matmul`, `kpconv-fwd`).
     pub name: &'static str,
     /// The `panoster bench` group it also runs under (`kpconv`, `salsanext`).
-    pub group: &'static str,
+    pub(crate) group: &'static str,
     /// Criterion's samples per measurement and seconds of measurement.
     pub criterion: (usize, u64),
     /// Builds the case's inputs.

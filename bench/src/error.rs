@@ -81,12 +81,12 @@ pub enum BenchError {
 
 impl BenchError {
     /// An I/O failure on `path` while doing `what`.
-    pub fn io(path: impl Into<PathBuf>, what: &'static str, source: std::io::Error) -> Self {
+    pub(crate) fn io(path: impl Into<PathBuf>, what: &'static str, source: std::io::Error) -> Self {
         BenchError::Io(kitti::IoError::new(path, what, source))
     }
 
     /// This error (or another crate's) as the cause of a failure of `context`.
-    pub fn within(context: impl Into<String>, source: impl Into<BenchError>) -> Self {
+    pub(crate) fn within(context: impl Into<String>, source: impl Into<BenchError>) -> Self {
         BenchError::Within { context: context.into(), source: Box::new(source.into()) }
     }
 }

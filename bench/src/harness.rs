@@ -11,15 +11,15 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 /// What a benchmark entry gets: the options and the thread count in force.
-pub struct Ctx {
+pub(crate) struct Ctx {
     /// Timed repetitions.
-    pub repeat: usize,
+    pub(crate) repeat: usize,
     /// Warm-up runs.
-    pub warmup: usize,
+    pub(crate) warmup: usize,
     /// Threads of the rayon pool the entry runs in.
-    pub threads: usize,
+    pub(crate) threads: usize,
     /// Dataset root for real-scan entries, if any.
-    pub data: Option<PathBuf>,
+    pub(crate) data: Option<PathBuf>,
 }
 
 /// One benchmark entry: a name, the group it belongs to, and what measures it.
@@ -29,11 +29,11 @@ pub struct Entry {
     /// Group matched by `panoster bench GROUP` (e.g. `matmul`, `kpconv`).
     pub group: &'static str,
     /// Runs the measurement(s).
-    pub run: Run,
+    pub(crate) run: Run,
 }
 
 /// How an entry measures.
-pub enum Run {
+pub(crate) enum Run {
     /// A function of this binary (whole-network and scoring measurements).
     Measure(fn(&Ctx) -> Result<Vec<Measurement>>),
     /// A case of the list shared with the criterion benches ([`crate::all_cases`]).
@@ -53,26 +53,26 @@ impl Run {
 #[derive(Clone, Debug)]
 pub struct Measurement {
     /// Operation name (`op` in the JSON).
-    pub op: String,
+    pub(crate) op: String,
     /// Sizes and settings (`params` in the JSON).
-    pub params: Map<String, Value>,
+    pub(crate) params: Map<String, Value>,
     /// Threads used.
-    pub threads: usize,
+    pub(crate) threads: usize,
     /// Median wall time of one run, seconds.
-    pub median_s: f64,
+    pub(crate) median_s: f64,
     /// Floating-point operations of one run, where it applies.
-    pub flops: Option<f64>,
+    pub(crate) flops: Option<f64>,
     /// Bytes moved by one run, where a bandwidth figure applies.
-    pub bytes: Option<f64>,
+    pub(crate) bytes: Option<f64>,
     /// Peak extra heap bytes during one run (above the live heap before it).
-    pub peak_extra_bytes: Option<usize>,
+    pub(crate) peak_extra_bytes: Option<usize>,
     /// Items per run for a throughput figure (e.g. scans), with its unit.
-    pub items: Option<(f64, &'static str)>,
+    pub(crate) items: Option<(f64, &'static str)>,
 }
 
 impl Measurement {
     /// A measurement with only the required fields set.
-    pub fn new(op: &str, params: Value, threads: usize, timing: Timing) -> Self {
+    pub(crate) fn new(op: &str, params: Value, threads: usize, timing: Timing) -> Self {
         let params = match params {
             Value::Object(m) => m,
             _ => Map::new(),
@@ -90,19 +90,19 @@ impl Measurement {
     }
 
     /// Sets the flop count of one run.
-    pub fn flops(mut self, f: f64) -> Self {
+    pub(crate) fn flops(mut self, f: f64) -> Self {
         self.flops = Some(f);
         self
     }
 
     /// Sets the bytes moved by one run.
-    pub fn bytes(mut self, b: f64) -> Self {
+    pub(crate) fn bytes(mut self, b: f64) -> Self {
         self.bytes = Some(b);
         self
     }
 
     /// Sets the items processed by one run (for a rate such as scans/s).
-    pub fn items(mut self, n: f64, unit: &'static str) -> Self {
+    pub(crate) fn items(mut self, n: f64, unit: &'static str) -> Self {
         self.items = Some((n, unit));
         self
     }
@@ -135,15 +135,15 @@ impl Measurement {
 
 /// Median time and peak extra heap memory of a measured closure.
 #[derive(Clone, Copy, Debug)]
-pub struct Timing {
+pub(crate) struct Timing {
     /// Median seconds over the timed runs.
-    pub median_s: f64,
+    pub(crate) median_s: f64,
     /// Largest peak extra heap bytes over the timed runs.
-    pub peak_extra_bytes: usize,
+    pub(crate) peak_extra_bytes: usize,
 }
 
 /// Runs `f` `ctx.warmup` times untimed, then `ctx.repeat` times timed; returns the median and peak memory.
-pub fn time_it<F: FnMut() -> R, R>(ctx: &Ctx, mut f: F) -> Timing {
+pub(crate) fn time_it<F: FnMut() -> R, R>(ctx: &Ctx, mut f: F) -> Timing {
     for _ in 0..ctx.warmup {
         std::hint::black_box(f());
     }

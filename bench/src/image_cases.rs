@@ -10,7 +10,7 @@ use autograd::{Tape, Tensor, Var};
 use ops::image::{avg_pool2d, conv2d, dropout2d, pixel_shuffle, Conv2dSpec, PoolSpec};
 
 /// The image cases.
-pub fn image_cases() -> Vec<Case> {
+pub(crate) fn image_cases() -> Vec<Case> {
     let case = |name, prepare| Case { name, group: "salsanext", criterion: (10, 5), prepare };
     vec![
         case("conv2d-salsanext", conv2d_cases),

@@ -13,30 +13,26 @@ use rand_chacha::ChaCha8Rng;
 use std::path::Path;
 
 /// One KPConv benchmark case: cloud, neighbours, kernel and random features, weights and upstream gradient.
-pub struct KpConvCase {
+pub(crate) struct KpConvCase {
     /// Query = support points (a first-layer conv).
-    pub points: Vec<[f32; 3]>,
+    pub(crate) points: Vec<[f32; 3]>,
     /// Neighbours `[N, H]`.
-    pub neighbors: NeighborList,
+    pub(crate) neighbors: NeighborList,
     /// Kernel points `[K, 3]`.
-    pub kernel_points: Vec<[f32; 3]>,
+    pub(crate) kernel_points: Vec<[f32; 3]>,
     /// Influence extent.
-    pub sigma: f32,
+    pub(crate) sigma: f32,
     /// Features `[N, Cin]`.
-    pub features: Vec<f32>,
+    pub(crate) features: Vec<f32>,
     /// Weights `[K, Cin, Cout]`.
-    pub weights: Vec<f32>,
+    pub(crate) weights: Vec<f32>,
     /// Upstream gradient `[N, Cout]`.
-    pub grad_out: Vec<f32>,
-    /// Input channels.
-    pub cin: usize,
-    /// Output channels.
-    pub cout: usize,
+    pub(crate) grad_out: Vec<f32>,
 }
 
 impl KpConvCase {
     /// The geometry view for the kernels.
-    pub fn geometry(&self) -> KpConvGeometry<'_, f32> {
+    pub(crate) fn geometry(&self) -> KpConvGeometry<'_, f32> {
         KpConvGeometry {
             query_points: &self.points,
             support_points: &self.points,
@@ -63,13 +59,13 @@ impl KpConvCase {
         let wscale = 1.0 / ((k * cin) as f32).sqrt();
         let weights = (0..k * cin * cout).map(|_| gauss(wscale)).collect();
         let grad_out = (0..n * cout).map(|_| gauss(1.0)).collect();
-        KpConvCase { points, neighbors, kernel_points, sigma, features, weights, grad_out, cin, cout }
+        KpConvCase { points, neighbors, kernel_points, sigma, features, weights, grad_out }
     }
 
     /// A first-layer case from a real scan: grid-subsampled at `dl`, the `n` points nearest the sensor (in
     /// voxel order), neighbours within `2.5 dl` capped at `h`, an optimised 15-point kernel at radius
     /// `2.5 dl`, sigma `1.2 dl`.
-    pub fn from_scan(raw: &[[f32; 3]], dl: f32, n: usize, h: usize, cin: usize, cout: usize) -> Result<Self> {
+    pub(crate) fn from_scan(raw: &[[f32; 3]], dl: f32, n: usize, h: usize, cin: usize, cout: usize) -> Result<Self> {
         let sub = grid_subsample_points(raw, dl)?;
         if sub.len() < n {
             return Err(BenchError::Case {
@@ -92,7 +88,7 @@ impl KpConvCase {
 
     /// The cloud the PyTorch reference saved (`--save-inputs`: `points`, `neighbors`, `kernel_points`,
     /// `sigma`), with fresh random tensors.
-    pub fn from_torch_npz(path: &Path, cin: usize, cout: usize) -> Result<Self> {
+    pub(crate) fn from_torch_npz(path: &Path, cin: usize, cout: usize) -> Result<Self> {
         let mut npz = TorchInputs::open(path)?;
         let sigma = npz.f64s("sigma")?.0[0] as f32;
         let to_points = |(v, _): (Vec<f64>, Vec<u64>)| -> Vec<[f32; 3]> {

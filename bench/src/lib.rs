@@ -7,16 +7,16 @@
 
 pub mod alloc_stats;
 pub mod autograd_cases;
-pub mod case;
-pub mod entries;
-pub mod error;
+mod case;
+mod entries;
+mod error;
 pub mod harness;
-pub mod image_cases;
-pub mod kpconv_case;
+mod image_cases;
+mod kpconv_case;
 pub mod ops_cases;
-pub mod rss;
-pub mod scan;
+mod rss;
+mod scan;
 
 pub use case::{all_cases, Case, Param, Prepared, Setup, Size, Work};
 pub use error::{BenchError, Result};
-pub use kpconv_case::KpConvCase;
+pub(crate) use kpconv_case::KpConvCase;

@@ -3,7 +3,7 @@
 //! allocator keeps mapped, the code and the thread stacks.
 
 /// Peak resident set size of the process since the last [`reset_peak_rss`], bytes (Linux; None elsewhere).
-pub fn peak_rss() -> Option<usize> {
+pub(crate) fn peak_rss() -> Option<usize> {
     let s = std::fs::read_to_string("/proc/self/status").ok()?;
     let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
     let kb: usize = line.split_whitespace().nth(1)?.parse().ok()?;
@@ -11,7 +11,7 @@ pub fn peak_rss() -> Option<usize> {
 }
 
 /// Resets the kernel's peak-RSS counter (writing 5 to `/proc/self/clear_refs`); false where it cannot.
-pub fn reset_peak_rss() -> bool {
+pub(crate) fn reset_peak_rss() -> bool {
     std::fs::write("/proc/self/clear_refs", "5").is_ok()
 }
 

@@ -10,7 +10,7 @@ const SIMULATED_SEED: u64 = 1;
 
 /// The first labelled scan of sequence 00 under `root`, or the simulated one when `root` is `None` (or
 /// holds no labelled scan there); with a label saying which.
-pub fn bench_scan(root: Option<&Path>) -> Result<(RawScan, String)> {
+pub(crate) fn bench_scan(root: Option<&Path>) -> Result<(RawScan, String)> {
     if let Some(root) = root {
         let scans = kitti::list_scans(root, &[0])?;
         if let Some(s) = scans.iter().find(|s| s.labels.is_file()) {

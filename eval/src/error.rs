@@ -44,12 +44,12 @@ pub enum EvalError {
 
 impl EvalError {
     /// An [`EvalError::Invalid`] of `op`.
-    pub fn invalid(op: &'static str, message: impl Into<String>) -> Self {
+    pub(crate) fn invalid(op: &'static str, message: impl Into<String>) -> Self {
         EvalError::Invalid { op, message: message.into() }
     }
 
     /// An [`EvalError::Dataset`] naming `path`.
-    pub fn dataset(path: impl Into<PathBuf>, what: impl Into<String>) -> Self {
+    pub(crate) fn dataset(path: impl Into<PathBuf>, what: impl Into<String>) -> Self {
         EvalError::Dataset { path: path.into(), what: what.into() }
     }
 }

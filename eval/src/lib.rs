@@ -1,7 +1,7 @@
 //! eval: the official SemanticKITTI panoptic metric (PQ, SQ, RQ, PQ-dagger, mIoU) and the paper's
 //! post-processing, on labels read with the `kitti` crate. Knows no autograd.
 
-pub mod error;
+mod error;
 pub mod panoptic;
 pub mod post;
 

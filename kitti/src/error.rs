@@ -10,12 +10,12 @@ use std::path::PathBuf;
 #[error("{}: {what}: {source}", path.display())]
 pub struct IoError {
     /// The file or folder.
-    pub path: PathBuf,
+    pub(crate) path: PathBuf,
     /// What was being done (`cannot read`).
-    pub what: &'static str,
+    pub(crate) what: &'static str,
     /// The cause.
     #[source]
-    pub source: std::io::Error,
+    pub(crate) source: std::io::Error,
 }
 
 impl IoError {
@@ -43,7 +43,7 @@ pub enum KittiError {
 
 impl KittiError {
     /// A [`KittiError::Invalid`] of `op`.
-    pub fn invalid(op: &'static str, message: impl Into<String>) -> Self {
+    pub(crate) fn invalid(op: &'static str, message: impl Into<String>) -> Self {
         KittiError::Invalid { op, message: message.into() }
     }
 }

@@ -9,9 +9,9 @@ use std::path::{Path, PathBuf};
 #[derive(Debug)]
 pub struct FileError {
     /// The file concerned.
-    pub path: PathBuf,
+    pub(crate) path: PathBuf,
     /// What is wrong.
-    pub what: String,
+    pub(crate) what: String,
 }
 
 impl FileError {

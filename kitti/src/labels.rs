@@ -7,57 +7,56 @@ pub const NUM_CLASSES: usize = 19;
 /// Training ids 1..=8 are things (carry instance ids); 9..=19 are stuff.
 pub const NUM_THINGS: usize = 8;
 /// Length of the official lookup table (`max raw id + 100`); raw ids below it that are not mapped are ignored.
-pub const LUT_LEN: usize = 359;
+#[cfg(test)]
+pub(crate) const LUT_LEN: usize = 359;
 
-/// One raw SemanticKITTI class.
+/// One raw SemanticKITTI class (its name in the yaml follows each row of [`RAW_CLASSES`]).
 #[derive(Clone, Copy, Debug)]
-pub struct RawClass {
+pub(crate) struct RawClass {
     /// Raw semantic id as stored in the low 16 bits of a label.
-    pub raw: u16,
-    /// Name in the yaml.
-    pub name: &'static str,
+    pub(crate) raw: u16,
     /// Training id 0..=19 (0 = ignored).
-    pub train: u8,
+    pub(crate) train: u8,
     /// Colour, R, G, B.
-    pub rgb: [u8; 3],
+    pub(crate) rgb: [u8; 3],
 }
 
 /// All raw classes of `semantic-kitti.yaml` (colours converted from the yaml's B,G,R).
-pub const RAW_CLASSES: [RawClass; 34] = [
-    RawClass { raw: 0, name: "unlabeled", train: 0, rgb: [0, 0, 0] },
-    RawClass { raw: 1, name: "outlier", train: 0, rgb: [255, 0, 0] },
-    RawClass { raw: 10, name: "car", train: 1, rgb: [100, 150, 245] },
-    RawClass { raw: 11, name: "bicycle", train: 2, rgb: [100, 230, 245] },
-    RawClass { raw: 13, name: "bus", train: 5, rgb: [100, 80, 250] },
-    RawClass { raw: 15, name: "motorcycle", train: 3, rgb: [30, 60, 150] },
-    RawClass { raw: 16, name: "on-rails", train: 5, rgb: [0, 0, 255] },
-    RawClass { raw: 18, name: "truck", train: 4, rgb: [80, 30, 180] },
-    RawClass { raw: 20, name: "other-vehicle", train: 5, rgb: [0, 0, 255] },
-    RawClass { raw: 30, name: "person", train: 6, rgb: [255, 30, 30] },
-    RawClass { raw: 31, name: "bicyclist", train: 7, rgb: [255, 40, 200] },
-    RawClass { raw: 32, name: "motorcyclist", train: 8, rgb: [150, 30, 90] },
-    RawClass { raw: 40, name: "road", train: 9, rgb: [255, 0, 255] },
-    RawClass { raw: 44, name: "parking", train: 10, rgb: [255, 150, 255] },
-    RawClass { raw: 48, name: "sidewalk", train: 11, rgb: [75, 0, 75] },
-    RawClass { raw: 49, name: "other-ground", train: 12, rgb: [175, 0, 75] },
-    RawClass { raw: 50, name: "building", train: 13, rgb: [255, 200, 0] },
-    RawClass { raw: 51, name: "fence", train: 14, rgb: [255, 120, 50] },
-    RawClass { raw: 52, name: "other-structure", train: 0, rgb: [255, 150, 0] },
-    RawClass { raw: 60, name: "lane-marking", train: 9, rgb: [150, 255, 170] },
-    RawClass { raw: 70, name: "vegetation", train: 15, rgb: [0, 175, 0] },
-    RawClass { raw: 71, name: "trunk", train: 16, rgb: [135, 60, 0] },
-    RawClass { raw: 72, name: "terrain", train: 17, rgb: [150, 240, 80] },
-    RawClass { raw: 80, name: "pole", train: 18, rgb: [255, 240, 150] },
-    RawClass { raw: 81, name: "traffic-sign", train: 19, rgb: [255, 0, 0] },
-    RawClass { raw: 99, name: "other-object", train: 0, rgb: [50, 255, 255] },
-    RawClass { raw: 252, name: "moving-car", train: 1, rgb: [100, 150, 245] },
-    RawClass { raw: 253, name: "moving-bicyclist", train: 7, rgb: [255, 40, 200] },
-    RawClass { raw: 254, name: "moving-person", train: 6, rgb: [255, 30, 30] },
-    RawClass { raw: 255, name: "moving-motorcyclist", train: 8, rgb: [150, 30, 90] },
-    RawClass { raw: 256, name: "moving-on-rails", train: 5, rgb: [0, 0, 255] },
-    RawClass { raw: 257, name: "moving-bus", train: 5, rgb: [100, 80, 250] },
-    RawClass { raw: 258, name: "moving-truck", train: 4, rgb: [80, 30, 180] },
-    RawClass { raw: 259, name: "moving-other-vehicle", train: 5, rgb: [0, 0, 255] },
+pub(crate) const RAW_CLASSES: [RawClass; 34] = [
+    RawClass { raw: 0, train: 0, rgb: [0, 0, 0] },         // unlabeled
+    RawClass { raw: 1, train: 0, rgb: [255, 0, 0] },       // outlier
+    RawClass { raw: 10, train: 1, rgb: [100, 150, 245] },  // car
+    RawClass { raw: 11, train: 2, rgb: [100, 230, 245] },  // bicycle
+    RawClass { raw: 13, train: 5, rgb: [100, 80, 250] },   // bus
+    RawClass { raw: 15, train: 3, rgb: [30, 60, 150] },    // motorcycle
+    RawClass { raw: 16, train: 5, rgb: [0, 0, 255] },      // on-rails
+    RawClass { raw: 18, train: 4, rgb: [80, 30, 180] },    // truck
+    RawClass { raw: 20, train: 5, rgb: [0, 0, 255] },      // other-vehicle
+    RawClass { raw: 30, train: 6, rgb: [255, 30, 30] },    // person
+    RawClass { raw: 31, train: 7, rgb: [255, 40, 200] },   // bicyclist
+    RawClass { raw: 32, train: 8, rgb: [150, 30, 90] },    // motorcyclist
+    RawClass { raw: 40, train: 9, rgb: [255, 0, 255] },    // road
+    RawClass { raw: 44, train: 10, rgb: [255, 150, 255] }, // parking
+    RawClass { raw: 48, train: 11, rgb: [75, 0, 75] },     // sidewalk
+    RawClass { raw: 49, train: 12, rgb: [175, 0, 75] },    // other-ground
+    RawClass { raw: 50, train: 13, rgb: [255, 200, 0] },   // building
+    RawClass { raw: 51, train: 14, rgb: [255, 120, 50] },  // fence
+    RawClass { raw: 52, train: 0, rgb: [255, 150, 0] },    // other-structure
+    RawClass { raw: 60, train: 9, rgb: [150, 255, 170] },  // lane-marking
+    RawClass { raw: 70, train: 15, rgb: [0, 175, 0] },     // vegetation
+    RawClass { raw: 71, train: 16, rgb: [135, 60, 0] },    // trunk
+    RawClass { raw: 72, train: 17, rgb: [150, 240, 80] },  // terrain
+    RawClass { raw: 80, train: 18, rgb: [255, 240, 150] }, // pole
+    RawClass { raw: 81, train: 19, rgb: [255, 0, 0] },     // traffic-sign
+    RawClass { raw: 99, train: 0, rgb: [50, 255, 255] },   // other-object
+    RawClass { raw: 252, train: 1, rgb: [100, 150, 245] }, // moving-car
+    RawClass { raw: 253, train: 7, rgb: [255, 40, 200] },  // moving-bicyclist
+    RawClass { raw: 254, train: 6, rgb: [255, 30, 30] },   // moving-person
+    RawClass { raw: 255, train: 8, rgb: [150, 30, 90] },   // moving-motorcyclist
+    RawClass { raw: 256, train: 5, rgb: [0, 0, 255] },     // moving-on-rails
+    RawClass { raw: 257, train: 5, rgb: [100, 80, 250] },  // moving-bus
+    RawClass { raw: 258, train: 4, rgb: [80, 30, 180] },   // moving-truck
+    RawClass { raw: 259, train: 5, rgb: [0, 0, 255] },     // moving-other-vehicle
 ];
 
 /// Training-id names, index = training id (0 = "unlabeled").
@@ -100,7 +99,8 @@ pub fn raw_to_train(raw: u16) -> Option<u8> {
 }
 
 /// The official lookup array: raw id -> training id for raw ids below [`LUT_LEN`], 0 where unmapped.
-pub fn learning_lut() -> [u8; LUT_LEN] {
+#[cfg(test)]
+pub(crate) fn learning_lut() -> [u8; LUT_LEN] {
     let mut lut = [0u8; LUT_LEN];
     for c in RAW_CLASSES.iter() {
         lut[c.raw as usize] = c.train;

@@ -5,11 +5,11 @@ use crate::IoError;
 use std::path::{Path, PathBuf};
 
 /// Sequences of the standard training split.
-pub const TRAIN_SEQUENCES: [u32; 10] = [0, 1, 2, 3, 4, 5, 6, 7, 9, 10];
+pub(crate) const TRAIN_SEQUENCES: [u32; 10] = [0, 1, 2, 3, 4, 5, 6, 7, 9, 10];
 /// Sequences of the standard validation split.
-pub const VALID_SEQUENCES: [u32; 1] = [8];
+pub(crate) const VALID_SEQUENCES: [u32; 1] = [8];
 /// Sequences of the standard test split.
-pub const TEST_SEQUENCES: [u32; 11] = [11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21];
+pub(crate) const TEST_SEQUENCES: [u32; 11] = [11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21];
 
 /// Parses a split name (`train`, `valid`, `test`) or a comma-separated list of sequence numbers.
 pub fn parse_split(s: &str) -> Result<Vec<u32>, crate::KittiError> {

@@ -2,13 +2,13 @@
 //! (`files`), the dataset layout and the standard split (`layout`), packing predictions into `.label`
 //! values (`predictions`), and a scratch folder for tests and benchmarks ([`scratch`]).
 
-pub mod error;
+mod error;
 mod files;
 mod labels;
 mod layout;
 mod lut;
 mod predictions;
-pub mod scratch;
+mod scratch;
 
 pub use error::{IoError, KittiError};
 pub use files::*;

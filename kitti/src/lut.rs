@@ -32,7 +32,7 @@ impl Default for RawLut {
 
 impl RawLut {
     /// Builds the table from [`RAW_CLASSES`].
-    pub fn new() -> Self {
+    pub(crate) fn new() -> Self {
         let mut table = Box::new([UNKNOWN; 1 << 16]);
         for c in RAW_CLASSES.iter() {
             table[c.raw as usize] = c.train;
@@ -42,7 +42,8 @@ impl RawLut {
 
     /// Training id of a raw id; `None` when the raw id is not in the table.
     #[inline]
-    pub fn get(&self, raw: u16) -> Option<u8> {
+    #[cfg(test)]
+    pub(crate) fn get(&self, raw: u16) -> Option<u8> {
         match self.table[raw as usize] {
             UNKNOWN => None,
             t => Some(t),

@@ -21,11 +21,6 @@ impl TempDir {
         std::fs::create_dir_all(&dir).map_err(|e| FileError::new(&dir, format!("cannot create: {e}")))?;
         Ok(TempDir(dir))
     }
-
-    /// The folder.
-    pub fn path(&self) -> &Path {
-        &self.0
-    }
 }
 
 impl std::ops::Deref for TempDir {
@@ -62,7 +57,7 @@ mod tests {
     #[test]
     fn folders_are_fresh_distinct_and_removed() {
         let (a, b) = (TempDir::new("scratch").unwrap(), TempDir::new("scratch").unwrap());
-        assert_ne!(a.path(), b.path());
+        assert_ne!(&*a, &*b);
         std::fs::write(a.join("x"), b"x").unwrap();
         let kept = a.to_path_buf();
         drop(a);

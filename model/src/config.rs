@@ -149,11 +149,11 @@ fn default_instance_coordinate_scale() -> f64 {
 }
 
 /// The most coordinate octaves a config may ask for (beyond them the periods are finer than the data).
-pub const MAX_COORDINATE_OCTAVES: usize = 16;
+pub(crate) const MAX_COORDINATE_OCTAVES: usize = 16;
 
 impl InstanceCoordinates {
     /// Extra input channels of the instance head.
-    pub fn channels(self) -> usize {
+    pub(crate) fn channels(self) -> usize {
         match self {
             InstanceCoordinates::None => 0,
             InstanceCoordinates::Absolute | InstanceCoordinates::Sensor => 3,
@@ -162,7 +162,7 @@ impl InstanceCoordinates {
 
     /// Extra input channels of the instance head with `octaves`: the coordinates and a sine and a cosine of
     /// each per octave.
-    pub fn channels_with_octaves(self, octaves: usize) -> usize {
+    pub(crate) fn channels_with_octaves(self, octaves: usize) -> usize {
         self.channels() * (1 + 2 * octaves)
     }
 }
@@ -196,12 +196,12 @@ impl PanosterConfig {
     }
 
     /// Channels of layer `l`.
-    pub fn layer_features(&self, l: usize) -> usize {
+    pub(crate) fn layer_features(&self, l: usize) -> usize {
         self.first_features << l
     }
 
     /// Grid size of layer `l`.
-    pub fn dl(&self, l: usize) -> f64 {
+    pub(crate) fn dl(&self, l: usize) -> f64 {
         self.first_dl * (1u64 << l) as f64
     }
 
@@ -218,7 +218,7 @@ impl PanosterConfig {
     }
 
     /// Checks that the sizes make a network.
-    pub fn validate(&self) -> Result<()> {
+    pub(crate) fn validate(&self) -> Result<()> {
         let err = |m: String| Err(Error::new("PanosterConfig", m));
         if !(1..=8).contains(&self.layers()) {
             return err(format!("{} layers (resnet_blocks {:?}); 1..=8 supported", self.layers(), self.resnet_blocks));
@@ -304,12 +304,12 @@ impl PanosterConfig {
     }
 
     /// Channels of the skip saved at each layer but the last (the input of its strided block).
-    pub fn skip_dims(&self) -> Vec<usize> {
+    pub(crate) fn skip_dims(&self) -> Vec<usize> {
         self.encoder_plan().iter().filter(|b| b.kind == BlockKind::ResnetBStrided).map(|b| b.in_dim).collect()
     }
 
     /// Channels of the encoder output (the last layer).
-    pub fn encoder_out_dim(&self) -> usize {
+    pub(crate) fn encoder_out_dim(&self) -> usize {
         self.encoder_plan().last().map_or(0, |b| b.out_features())
     }
 
@@ -330,7 +330,7 @@ impl PanosterConfig {
     }
 
     /// Channels of a decoder's output (layer 0).
-    pub fn decoder_out_dim(&self) -> usize {
+    pub(crate) fn decoder_out_dim(&self) -> usize {
         self.decoder_plan().last().map_or(self.encoder_out_dim(), |d| d.2)
     }
 
@@ -370,9 +370,9 @@ impl PanosterConfig {
 }
 
 /// The most channels (layer-0 features, clusters, head width) a config may ask for.
-pub const MAX_WIDTH: usize = 1 << 20;
+pub(crate) const MAX_WIDTH: usize = 1 << 20;
 /// The most resnet blocks of one layer.
-pub const MAX_BLOCKS_PER_LAYER: usize = 64;
+pub(crate) const MAX_BLOCKS_PER_LAYER: usize = 64;
 
 /// The network family a config builds (the `arch` key of its `[model]` table).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -413,9 +413,9 @@ pub struct BlockSpec {
     /// The layer of its input points (a strided block outputs on layer + 1).
     pub layer: usize,
     /// Input channels.
-    pub in_dim: usize,
+    pub(crate) in_dim: usize,
     /// The block's `out_dim` argument (a `simple` block outputs `out_dim / 2`).
-    pub out_dim: usize,
+    pub(crate) out_dim: usize,
 }
 
 impl BlockSpec {

@@ -12,17 +12,17 @@
 //!   the running-statistics updates.
 //! - [`params`]: the parameter store (stable names, trainable tensors and buffers).
 
-pub mod blocks;
+mod blocks;
 pub mod config;
 pub mod loss;
 pub mod network;
 pub mod nn;
-pub mod params;
-pub mod salsanext;
+mod params;
+mod salsanext;
 
 pub use blocks::Geometry;
 pub use config::{Arch, InstanceCoordinates, ModelConfig, PanosterConfig};
 pub use network::{panoptic_fusion, Network, Outputs, Panoptic, PanosterK};
 pub use nn::Mode;
-pub use params::{Bound, ParamId, ParamStore, Role};
+pub use params::{Bound, Param, ParamId, ParamStore, Role};
 pub use salsanext::{PanosterS, SalsaNextConfig};

@@ -42,12 +42,12 @@ pub struct ParamStore<T: Float> {
 
 impl<T: Float> ParamStore<T> {
     /// An empty store.
-    pub fn new() -> Self {
+    pub(crate) fn new() -> Self {
         ParamStore { params: Vec::new(), index: HashMap::new() }
     }
 
     /// Adds a tensor; a name used twice is an error.
-    pub fn add(&mut self, name: impl Into<String>, value: Tensor<T>, role: Role) -> Result<ParamId> {
+    pub(crate) fn add(&mut self, name: impl Into<String>, value: Tensor<T>, role: Role) -> Result<ParamId> {
         let name = name.into();
         if self.index.contains_key(&name) {
             return Err(Error::new("ParamStore::add", format!("duplicate name {name}")));
@@ -58,13 +58,8 @@ impl<T: Float> ParamStore<T> {
     }
 
     /// Number of stored tensors (trainable and buffers).
-    pub fn len(&self) -> usize {
+    pub(crate) fn len(&self) -> usize {
         self.params.len()
-    }
-
-    /// True when nothing is stored.
-    pub fn is_empty(&self) -> bool {
-        self.params.is_empty()
     }
 
     /// The id of the tensor called `name`.
@@ -111,7 +106,7 @@ impl<T: Float> ParamStore<T> {
     }
 
     /// Number of trainable scalars (the model's parameter count).
-    pub fn num_trainable(&self) -> usize {
+    pub(crate) fn num_trainable(&self) -> usize {
         self.count(Role::Trainable)
     }
 
@@ -158,7 +153,7 @@ impl<T: Float> ParamStore<T> {
     }
 
     /// The same store with the elements converted to another float type.
-    pub fn cast<U: Float>(&self) -> ParamStore<U> {
+    pub(crate) fn cast<U: Float>(&self) -> ParamStore<U> {
         ParamStore {
             params: self
                 .params
@@ -209,7 +204,7 @@ impl<T: Float> Bound<T> {
     }
 
     /// The value of `id`.
-    pub fn get(&self, id: ParamId) -> &Var<T> {
+    pub(crate) fn get(&self, id: ParamId) -> &Var<T> {
         &self.vars[id.0]
     }
 

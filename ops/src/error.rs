@@ -15,19 +15,13 @@ pub enum OpsError {
 
 impl OpsError {
     /// An error of `op` with `message`.
-    pub fn new(op: &'static str, message: impl Into<String>) -> Self {
+    pub(crate) fn new(op: &'static str, message: impl Into<String>) -> Self {
         OpsError::Invalid { op, message: message.into() }
     }
 
-    /// The op or structure that failed.
-    pub fn op(&self) -> &'static str {
-        match self {
-            OpsError::Invalid { op, .. } => op,
-        }
-    }
-
     /// What is wrong (the message without the op name).
-    pub fn message(&self) -> &str {
+    #[cfg(test)]
+    pub(crate) fn message(&self) -> &str {
         match self {
             OpsError::Invalid { message, .. } => message,
         }
@@ -38,7 +32,7 @@ impl OpsError {
 pub type Result<T> = std::result::Result<T, OpsError>;
 
 /// Checks that every coordinate of `points` is finite; the error names the tensor and the first bad row.
-pub fn check_finite_points<T: autograd::Float>(op: &'static str, tensor: &str, points: &[[T; 3]]) -> Result<()> {
+pub(crate) fn check_finite_points<T: autograd::Float>(op: &'static str, tensor: &str, points: &[[T; 3]]) -> Result<()> {
     match points.iter().position(|p| !(p[0].is_finite() && p[1].is_finite() && p[2].is_finite())) {
         None => Ok(()),
         Some(i) => Err(OpsError::new(
@@ -55,7 +49,7 @@ pub fn check_finite_points<T: autograd::Float>(op: &'static str, tensor: &str, p
 }
 
 /// Checks that a flat row-major buffer holds `rows x cols` values; the error names the tensor and shapes.
-pub fn check_len<T>(op: &'static str, tensor: &str, data: &[T], rows: usize, cols: usize) -> Result<()> {
+pub(crate) fn check_len<T>(op: &'static str, tensor: &str, data: &[T], rows: usize, cols: usize) -> Result<()> {
     if rows.checked_mul(cols) == Some(data.len()) {
         Ok(())
     } else {

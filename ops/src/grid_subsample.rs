@@ -15,11 +15,11 @@ pub struct Subsampled {
     /// Mean of each voxel's features, `[M, feature_dim]` row-major (empty when `feature_dim` is 0).
     pub features: Vec<f32>,
     /// Feature columns per point.
-    pub feature_dim: usize,
+    pub(crate) feature_dim: usize,
     /// Majority label of each voxel (ties go to the smallest label), `[M]`; empty when no labels were given.
     pub labels: Vec<u32>,
     /// Number of input points in each voxel, `[M]`.
-    pub counts: Vec<u32>,
+    pub(crate) counts: Vec<u32>,
 }
 
 /// Voxels of one cloud, sorted: `order` is the input indices grouped by voxel, `starts[v]..starts[v+1]`

@@ -18,18 +18,17 @@
 //! `tests/pyramid_ops.rs` checks them together on a pyramid, end to end. The slice-level kernels
 //! ([`kpconv_forward`], [`kpconv_grad_features`], ...) are public too, for benchmarks and other callers.
 
-pub mod calibration;
-pub mod error;
-pub mod grid_subsample;
+mod calibration;
+mod error;
+mod grid_subsample;
 pub mod image;
-pub mod kernel_points;
+mod kernel_points;
 pub mod kpconv;
-pub mod max_pool;
-pub mod nearest_upsample;
-pub mod neighbors;
+mod max_pool;
+mod nearest_upsample;
+mod neighbors;
 pub mod pyramid;
 
-pub use autograd::InverseIndex;
 pub use calibration::calibrate_neighbor_limits;
 pub use error::{OpsError, Result};
 pub use grid_subsample::{grid_subsample, grid_subsample_points, Subsampled};
@@ -37,7 +36,7 @@ pub use kernel_points::{conv_kernel_points, kernel_disposition, DispositionConfi
 pub use kpconv::{
     kpconv, kpconv_forward, kpconv_grad_features, kpconv_grad_weights, KpConvGeometry, SharedKpConvGeometry,
 };
-pub use max_pool::{max_pool, max_pool_backward, max_pool_forward};
-pub use nearest_upsample::{nearest_upsample, nearest_upsample_backward, nearest_upsample_forward};
-pub use neighbors::{radius_neighbors, NeighborList, SupportTree};
+pub use max_pool::max_pool;
+pub use nearest_upsample::nearest_upsample;
+pub use neighbors::{radius_neighbors, NeighborList};
 pub use pyramid::{layer_points, Pyramid, PyramidConfig};

@@ -14,7 +14,7 @@ const ROWS: usize = 256;
 
 /// Max-pool forward: `out[i, c] = max_j x'[nb[i, j], c]` with `x'` = features plus a zero shadow row.
 /// Returns the output `[N, C]` and the winning slot `j` of every output (`[N, C]`, for the backward).
-pub fn max_pool_forward<T: Float>(
+pub(crate) fn max_pool_forward<T: Float>(
     features: &[T],
     channels: usize,
     neighbors: &NeighborList,
@@ -59,7 +59,7 @@ pub fn max_pool_forward<T: Float>(
 
 /// Max-pool backward: `dx[m, c]` = sum of `grad_out[i, c]` over the slots `(i, j)` reading support `m`
 /// whose slot `j` won output `(i, c)`; a winning shadow slot's gradient is dropped.
-pub fn max_pool_backward<T: Float>(
+pub(crate) fn max_pool_backward<T: Float>(
     grad_out: &[T],
     argmax: &[u32],
     channels: usize,

@@ -20,7 +20,11 @@ fn check_list(op: &'static str, up: &NeighborList) -> Result<()> {
 }
 
 /// Nearest-upsample forward: `out[i] = x[up[i, 0]]` (`[N_fine, C]`), zeros for a shadow entry.
-pub fn nearest_upsample_forward<T: Float>(features: &[T], channels: usize, upsamples: &NeighborList) -> Result<Vec<T>> {
+pub(crate) fn nearest_upsample_forward<T: Float>(
+    features: &[T],
+    channels: usize,
+    upsamples: &NeighborList,
+) -> Result<Vec<T>> {
     const OP: &str = "nearest_upsample";
     check_list(OP, upsamples)?;
     check_len(OP, "features", features, upsamples.n_support(), channels)?;
@@ -43,7 +47,7 @@ pub fn nearest_upsample_forward<T: Float>(features: &[T], channels: usize, upsam
 
 /// Nearest-upsample backward: `dx[m] = sum of grad_out[i]` over the fine points `i` whose nearest coarse
 /// point is `m` (ascending `i`), `[N_coarse, C]`.
-pub fn nearest_upsample_backward<T: Float>(
+pub(crate) fn nearest_upsample_backward<T: Float>(
     grad_out: &[T],
     channels: usize,
     upsamples: &NeighborList,

@@ -22,7 +22,7 @@ pub struct NeighborList {
 impl NeighborList {
     /// Wraps `idx` (`[n_query, h]` row-major, values in `0..=n_support`, `n_support` = shadow) and builds
     /// its inverse index; errors on a wrong length or an out-of-range entry.
-    pub fn new(idx: Vec<u32>, n_query: usize, n_support: usize, h: usize) -> Result<Self> {
+    pub(crate) fn new(idx: Vec<u32>, n_query: usize, n_support: usize, h: usize) -> Result<Self> {
         const OP: &str = "NeighborList";
         if n_query.checked_mul(h) != Some(idx.len()) {
             return Err(OpsError::new(
@@ -72,12 +72,12 @@ impl NeighborList {
     }
 
     /// Number of query points (rows).
-    pub fn n_query(&self) -> usize {
+    pub(crate) fn n_query(&self) -> usize {
         self.n_query
     }
 
     /// Number of support points; also the shadow index.
-    pub fn n_support(&self) -> usize {
+    pub(crate) fn n_support(&self) -> usize {
         self.n_support
     }
 
@@ -87,25 +87,20 @@ impl NeighborList {
     }
 
     /// The flat `[n_query * h]` indices.
-    pub fn indices(&self) -> &[u32] {
+    #[cfg(test)]
+    pub(crate) fn indices(&self) -> &[u32] {
         &self.idx
     }
 
     /// The slots of query `i`.
     #[inline]
-    pub fn row(&self, i: usize) -> &[u32] {
+    pub(crate) fn row(&self, i: usize) -> &[u32] {
         &self.idx[i * self.h..(i + 1) * self.h]
     }
 
     /// The inverse (support -> query slots) index.
-    pub fn inverse(&self) -> &InverseIndex {
+    pub(crate) fn inverse(&self) -> &InverseIndex {
         &self.inverse
-    }
-
-    /// Number of non-shadow entries of each row.
-    pub fn valid_counts(&self) -> Vec<u32> {
-        let s = self.n_support as u32;
-        (0..self.n_query).map(|i| self.row(i).iter().filter(|&&m| m < s).count() as u32).collect()
     }
 
     /// Fraction of slots that hold a real (non-shadow) neighbour.
@@ -115,15 +110,10 @@ impl NeighborList {
         }
         self.inverse.n_entries() as f64 / self.idx.len() as f64
     }
-
-    /// Heap bytes held by the list and its inverse.
-    pub fn heap_bytes(&self) -> usize {
-        4 * self.idx.capacity() + self.inverse.heap_bytes()
-    }
 }
 
 /// A k-d tree over one cloud (one pyramid level), built once and queried for several lists.
-pub struct SupportTree<'a> {
+pub(crate) struct SupportTree<'a> {
     points: &'a [[f32; 3]],
     tree: ImmutableKdTree<f32, 3>,
 }
@@ -133,7 +123,7 @@ const QUERY_CHUNK: usize = 512;
 
 impl<'a> SupportTree<'a> {
     /// Builds the tree over `points` (finite coordinates, fewer than 2^32 - 1 points).
-    pub fn new(points: &'a [[f32; 3]]) -> Result<Self> {
+    pub(crate) fn new(points: &'a [[f32; 3]]) -> Result<Self> {
         const OP: &str = "SupportTree";
         check_finite_points(OP, "support points", points)?;
         if points.len() >= u32::MAX as usize {
@@ -144,14 +134,9 @@ impl<'a> SupportTree<'a> {
         Ok(SupportTree { points, tree })
     }
 
-    /// The points the tree was built over.
-    pub fn points(&self) -> &'a [[f32; 3]] {
-        self.points
-    }
-
     /// For each query: the support points with squared distance `< radius^2`, nearest first (ties by index),
     /// at most `h`, padded with the shadow index `n_support`. Parallel over queries, deterministic.
-    pub fn radius_neighbors(&self, queries: &[[f32; 3]], radius: f32, h: usize) -> Result<NeighborList> {
+    pub(crate) fn radius_neighbors(&self, queries: &[[f32; 3]], radius: f32, h: usize) -> Result<NeighborList> {
         const OP: &str = "radius_neighbors";
         check_finite_points(OP, "query points", queries)?;
         if h == 0 {
@@ -200,7 +185,7 @@ impl<'a> SupportTree<'a> {
     }
 
     /// Number of support points with squared distance `< radius^2` of each query (uncapped).
-    pub fn count_within(&self, queries: &[[f32; 3]], radius: f32) -> Result<Vec<u32>> {
+    pub(crate) fn count_within(&self, queries: &[[f32; 3]], radius: f32) -> Result<Vec<u32>> {
         const OP: &str = "count_within";
         check_finite_points(OP, "query points", queries)?;
         if !(radius.is_finite() && radius > 0.0) {

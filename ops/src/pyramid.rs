@@ -46,7 +46,7 @@ pub const DEFAULT_LIMITS: [usize; 5] = [18, 27, 29, 31, 31];
 
 impl PyramidConfig {
     /// Grid size of layer `l`.
-    pub fn dl(&self, l: usize) -> f32 {
+    pub(crate) fn dl(&self, l: usize) -> f32 {
         self.first_dl * (1u64 << l) as f32
     }
 
@@ -62,7 +62,7 @@ impl PyramidConfig {
 
     /// Checks the sizes (layers >= 1, positive finite lengths); `need_limits` also checks one limit >= 1
     /// per layer.
-    pub fn validate(&self, need_limits: bool) -> Result<()> {
+    pub(crate) fn validate(&self, need_limits: bool) -> Result<()> {
         const OP: &str = "PyramidConfig";
         if !(1..=16).contains(&self.layers) {
             return Err(OpsError::new(OP, format!("layers = {} must be in 1..=16", self.layers)));
@@ -154,14 +154,6 @@ impl Pyramid {
     /// Points per layer.
     pub fn sizes(&self) -> Vec<usize> {
         self.points.iter().map(Vec::len).collect()
-    }
-
-    /// Heap bytes held (points and lists with their inverse indices).
-    pub fn heap_bytes(&self) -> usize {
-        let pts: usize = self.points.iter().map(|p| 12 * p.capacity()).sum();
-        let lists: usize =
-            self.neighbors.iter().chain(&self.pools).chain(&self.upsamples).map(NeighborList::heap_bytes).sum();
-        pts + lists
     }
 }
 

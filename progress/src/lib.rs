@@ -19,14 +19,14 @@ use std::time::{Duration, Instant};
 
 /// Seconds after which a line is printed even when less than a tenth of the work was done since the last
 /// one (a slow unit at a time: a paper-sized training step, a large scan).
-pub const LINE_EVERY_S: u64 = 30;
+pub(crate) const LINE_EVERY_S: u64 = 30;
 
 /// The lines a job prints from its count alone: one at each tenth of the total.
-pub const LINES_FROM_COUNT: u64 = 10;
+pub(crate) const LINES_FROM_COUNT: u64 = 10;
 
 /// Where a job's progress goes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Display {
+pub(crate) enum Display {
     /// Nowhere (`--quiet`, or a rank other than 0).
     Off,
     /// A bar on stderr, with the rate and the time left.
@@ -37,7 +37,7 @@ pub enum Display {
 
 impl Display {
     /// Off when not `enabled`; else a bar when stderr is a terminal, lines otherwise.
-    pub fn detect(enabled: bool) -> Display {
+    pub(crate) fn detect(enabled: bool) -> Display {
         match (enabled, std::io::stderr().is_terminal()) {
             (false, _) => Display::Off,
             (true, true) => Display::Bar,
@@ -49,7 +49,7 @@ impl Display {
 /// When a line is due: after the first unit, at each tenth of the total, every [`LINE_EVERY_S`] seconds
 /// and after the last unit.
 #[derive(Clone, Debug)]
-pub struct Schedule {
+pub(crate) struct Schedule {
     total: u64,
     first: u64,
     started: Instant,
@@ -59,12 +59,12 @@ pub struct Schedule {
 
 impl Schedule {
     /// The schedule of a job of `total` units that starts at unit `first` (a resumed run) at `started`.
-    pub fn new(total: u64, first: u64, started: Instant) -> Schedule {
+    pub(crate) fn new(total: u64, first: u64, started: Instant) -> Schedule {
         Schedule { total, first, started, every: (total / LINES_FROM_COUNT).max(1), last: None }
     }
 
     /// Whether a line is due with `done` units done at `now`; when it is, it counts as printed.
-    pub fn due(&mut self, done: u64, now: Instant) -> bool {
+    pub(crate) fn due(&mut self, done: u64, now: Instant) -> bool {
         let due = match self.last {
             None => done > self.first,
             Some((at, when)) => {
@@ -81,7 +81,7 @@ impl Schedule {
     }
 
     /// The units per second since the start, and the seconds left at that rate, with `done` units done.
-    pub fn rate_and_left(&self, done: u64, now: Instant) -> (f64, f64) {
+    pub(crate) fn rate_and_left(&self, done: u64, now: Instant) -> (f64, f64) {
         let elapsed = now.duration_since(self.started).as_secs_f64().max(1e-9);
         let rate = done.saturating_sub(self.first) as f64 / elapsed;
         (rate, self.total.saturating_sub(done) as f64 / rate.max(1e-9))
@@ -89,7 +89,7 @@ impl Schedule {
 }
 
 /// A time left as a line shows it: seconds up to 100 s, minutes up to 100 min, hours beyond.
-pub fn eta_text(seconds: f64) -> String {
+pub(crate) fn eta_text(seconds: f64) -> String {
     match seconds {
         s if s < 99.5 => format!("{s:.0} s"),
         s if s < 5970.0 => format!("{:.0} min", s / 60.0),
@@ -98,7 +98,13 @@ pub fn eta_text(seconds: f64) -> String {
 }
 
 /// One progress line: `LABEL: DONE/TOTAL UNIT, RATE UNIT/s, ETA T` and `; MESSAGE` when there is one.
-pub fn line_text(label: &str, unit: &str, (done, total): (u64, u64), (rate, left): (f64, f64), msg: &str) -> String {
+pub(crate) fn line_text(
+    label: &str,
+    unit: &str,
+    (done, total): (u64, u64),
+    (rate, left): (f64, f64),
+    msg: &str,
+) -> String {
     let mut l = format!("{label}: {done}/{total} {unit}, {rate:.2} {unit}/s, ETA {}", eta_text(left));
     if !msg.is_empty() {
         l.push_str("; ");
@@ -144,7 +150,7 @@ impl Progress {
     }
 
     /// [`Progress::new`] with the display chosen by the caller.
-    pub fn with_display(display: Display, label: &str, unit: &'static str, total: u64) -> Progress {
+    pub(crate) fn with_display(display: Display, label: &str, unit: &'static str, total: u64) -> Progress {
         let bar = (display == Display::Bar).then(|| {
             let bar = ProgressBar::new(total);
             bar.set_style(bar_style(label, unit));

@@ -9,20 +9,20 @@ use std::f64::consts::PI;
 
 /// One primitive as seen from the sensor.
 #[derive(Clone, Copy, Debug)]
-pub struct Entry {
+pub(crate) struct Entry {
     /// Distance from the sensor to the primitive's bounding box.
-    pub near: f64,
+    pub(crate) near: f64,
     /// Lowest tangent of elevation (dz / horizontal distance) any ray through the box can have.
-    pub tan_lo: f64,
+    pub(crate) tan_lo: f64,
     /// Highest tangent of elevation any ray through the box can have.
-    pub tan_hi: f64,
+    pub(crate) tan_hi: f64,
     /// Index of the primitive.
-    pub prim: u32,
+    pub(crate) prim: u32,
 }
 
 /// Primitives binned by azimuth around a sensor at `(0, 0, height)`.
 #[derive(Clone, Debug)]
-pub struct AzimuthIndex {
+pub(crate) struct AzimuthIndex {
     bin_width: f64,
     /// CSR offsets into `entries`, one more than the number of bins.
     starts: Vec<u32>,
@@ -81,7 +81,7 @@ fn view_of(b: &Aabb, height: f64) -> (Entry, Option<(f64, f64)>) {
 
 impl AzimuthIndex {
     /// Builds the index of the given bounding boxes (index in the slice = primitive index).
-    pub fn build(bounds: &[Aabb], height: f64, bins: usize) -> AzimuthIndex {
+    pub(crate) fn build(bounds: &[Aabb], height: f64, bins: usize) -> AzimuthIndex {
         let bin_width = 2.0 * PI / bins as f64;
         let mut per_bin: Vec<Vec<Entry>> = vec![Vec::new(); bins];
         for (i, b) in bounds.iter().enumerate() {
@@ -112,19 +112,9 @@ impl AzimuthIndex {
 
     /// The entries a ray with direction `d` may hit, nearest first.
     #[inline]
-    pub fn candidates(&self, d: V3) -> &[Entry] {
+    pub(crate) fn candidates(&self, d: V3) -> &[Entry] {
         let bins = self.starts.len() - 1;
         let b = bin_of(d[1].atan2(d[0]), self.bin_width, bins);
         &self.entries[self.starts[b] as usize..self.starts[b + 1] as usize]
-    }
-
-    /// Total number of entries (a primitive appears once per bin it covers).
-    pub fn len(&self) -> usize {
-        self.entries.len()
-    }
-
-    /// True when no primitive was indexed.
-    pub fn is_empty(&self) -> bool {
-        self.entries.is_empty()
     }
 }

@@ -8,17 +8,17 @@ use kitti::{pack_label, raw_to_train};
 
 /// A rectangle on the ground (street frame) that an object occupies.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Footprint {
+pub(crate) struct Footprint {
     /// Centre u.
-    pub u: f64,
+    pub(crate) u: f64,
     /// Centre v.
-    pub v: f64,
+    pub(crate) v: f64,
     /// Half length along the heading.
-    pub half_len: f64,
+    pub(crate) half_len: f64,
     /// Half width across the heading.
-    pub half_wid: f64,
+    pub(crate) half_wid: f64,
     /// Heading (radians, street frame).
-    pub yaw: f64,
+    pub(crate) yaw: f64,
 }
 
 impl Footprint {
@@ -30,7 +30,7 @@ impl Footprint {
     }
 
     /// True when the two rectangles overlap (separating-axis test).
-    pub fn overlaps(&self, other: &Footprint) -> bool {
+    pub(crate) fn overlaps(&self, other: &Footprint) -> bool {
         let dist2 = (self.u - other.u).powi(2) + (self.v - other.v).powi(2);
         let r = self.half_len.hypot(self.half_wid) + other.half_len.hypot(other.half_wid);
         if dist2 > r * r {
@@ -58,7 +58,7 @@ impl Footprint {
 
 /// A scene under construction, in the street frame (u along the main road, v to its left, sensor at u = v = 0).
 #[derive(Clone, Debug)]
-pub struct SceneBuilder {
+pub(crate) struct SceneBuilder {
     prims: Vec<Primitive>,
     footprints: Vec<Footprint>,
     /// Next instance number per training class. SemanticKITTI only needs numbers unique per raw id; counting
@@ -75,7 +75,7 @@ impl Default for SceneBuilder {
 impl SceneBuilder {
     /// An empty scene whose only occupied footprint is the ego vehicle around the sensor, with room around it
     /// (nothing closer than about a metre to its sides, or than 2 m to its bumpers).
-    pub fn new() -> SceneBuilder {
+    pub(crate) fn new() -> SceneBuilder {
         SceneBuilder {
             prims: Vec::new(),
             footprints: vec![Footprint { u: -0.5, v: 0.0, half_len: 4.5, half_wid: 2.0, yaw: 0.0 }],
@@ -84,7 +84,7 @@ impl SceneBuilder {
     }
 
     /// A fresh label for a new object of class `raw` (instance numbers start at 1 per training class).
-    pub fn new_instance(&mut self, raw: u16) -> u32 {
+    pub(crate) fn new_instance(&mut self, raw: u16) -> u32 {
         let class = raw_to_train(raw).unwrap_or(0);
         let slot = match self.next_instance.iter_mut().find(|(c, _)| *c == class) {
             Some((_, n)) => n,
@@ -100,23 +100,23 @@ impl SceneBuilder {
 
     /// Adds a solid with a full label (raw id and instance); how it returns light follows its class
     /// ([`Surface::of_raw`]).
-    pub fn add(&mut self, shape: Shape, label: u32, remission: f32) {
+    pub(crate) fn add(&mut self, shape: Shape, label: u32, remission: f32) {
         let surface = Surface::of_raw((label & 0xFFFF) as u16);
         self.prims.push(Primitive { shape, label, remission, surface });
     }
 
     /// Adds a window: glass with a full label.
-    pub fn add_glass(&mut self, shape: Shape, label: u32, remission: f32) {
+    pub(crate) fn add_glass(&mut self, shape: Shape, label: u32, remission: f32) {
         self.prims.push(Primitive { shape, label, remission, surface: Surface::Glass });
     }
 
     /// Adds a stuff solid (instance 0).
-    pub fn stuff(&mut self, shape: Shape, raw: u16, remission: f32) {
+    pub(crate) fn stuff(&mut self, shape: Shape, raw: u16, remission: f32) {
         self.add(shape, raw as u32, remission);
     }
 
     /// Occupies `fp` when it overlaps nothing placed so far; returns whether it did.
-    pub fn claim(&mut self, fp: Footprint) -> bool {
+    pub(crate) fn claim(&mut self, fp: Footprint) -> bool {
         if self.footprints.iter().any(|o| o.overlaps(&fp)) {
             return false;
         }
@@ -124,18 +124,8 @@ impl SceneBuilder {
         true
     }
 
-    /// Number of solids so far.
-    pub fn len(&self) -> usize {
-        self.prims.len()
-    }
-
-    /// True when nothing was added yet.
-    pub fn is_empty(&self) -> bool {
-        self.prims.is_empty()
-    }
-
     /// The scene in the sensor frame: everything rotated by the street's yaw about the sensor.
-    pub fn finish(self, mut ground: GroundMap, street_yaw: f64, sensor_height: f64, max_range: f64) -> Scene {
+    pub(crate) fn finish(self, mut ground: GroundMap, street_yaw: f64, sensor_height: f64, max_range: f64) -> Scene {
         let (sin, cos) = street_yaw.sin_cos();
         ground.cos = cos;
         ground.sin = sin;

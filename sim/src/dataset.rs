@@ -14,7 +14,7 @@ use std::time::Instant;
 /// Bumped whenever the simulator's output for a given configuration changes, so old datasets are remade.
 pub const GENERATOR_VERSION: u32 = 4;
 /// Name of the manifest written last into the dataset root.
-pub const MANIFEST: &str = "synth.json";
+pub(crate) const MANIFEST: &str = "synth.json";
 
 /// One sequence of the dataset and how many scans it gets.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -112,7 +112,7 @@ pub fn scan_seed(seed: u64, sequence: u32, frame: u32) -> u64 {
 }
 
 /// Points per training id of a label file's contents (unknown raw ids count as unlabeled).
-pub fn class_histogram(labels: &[u32]) -> [u64; NUM_TRAIN_IDS] {
+pub(crate) fn class_histogram(labels: &[u32]) -> [u64; NUM_TRAIN_IDS] {
     let mut h = [0u64; NUM_TRAIN_IDS];
     for &l in labels {
         h[raw_to_train(unpack_label(l).0).unwrap_or(0) as usize] += 1;

@@ -41,22 +41,22 @@ pub enum SimError {
 
 impl SimError {
     /// An I/O failure on `path` while doing `what`.
-    pub fn io(path: impl Into<PathBuf>, what: &'static str, source: std::io::Error) -> Self {
+    pub(crate) fn io(path: impl Into<PathBuf>, what: &'static str, source: std::io::Error) -> Self {
         SimError::Io(kitti::IoError::new(path, what, source))
     }
 
     /// A folder or file that is not what the simulator expects.
-    pub fn file(path: impl Into<PathBuf>, what: impl Into<String>) -> Self {
+    pub(crate) fn file(path: impl Into<PathBuf>, what: impl Into<String>) -> Self {
         SimError::Dataset { path: path.into(), what: what.into() }
     }
 
     /// A JSON failure of `what`.
-    pub fn json(what: impl Into<String>, source: serde_json::Error) -> Self {
+    pub(crate) fn json(what: impl Into<String>, source: serde_json::Error) -> Self {
         SimError::Json { what: what.into(), source }
     }
 
     /// `op` rejected its configuration.
-    pub fn invalid(op: impl Into<String>, what: impl Into<String>) -> Self {
+    pub(crate) fn invalid(op: impl Into<String>, what: impl Into<String>) -> Self {
         SimError::Invalid { op: op.into(), what: what.into() }
     }
 }

@@ -8,7 +8,7 @@ use super::{uniform, SceneRng};
 use rand::Rng;
 
 /// Fills both sides of the street.
-pub fn build(b: &mut SceneBuilder, rng: &mut SceneRng, st: &Street) {
+pub(crate) fn build(b: &mut SceneBuilder, rng: &mut SceneRng, st: &Street) {
     for side in &st.sides {
         verge(b, rng, st, side);
         for run in st.cut((-EXTENT, EXTENT)) {

@@ -5,19 +5,19 @@
 
 /// An axis-aligned rectangle of the street frame (u along the main road, v to its left) with one material.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct GroundRect {
+pub(crate) struct GroundRect {
     /// Lowest u.
-    pub u0: f64,
+    pub(crate) u0: f64,
     /// Highest u.
-    pub u1: f64,
+    pub(crate) u1: f64,
     /// Lowest v.
-    pub v0: f64,
+    pub(crate) v0: f64,
     /// Highest v.
-    pub v1: f64,
+    pub(crate) v1: f64,
     /// Raw SemanticKITTI id.
-    pub raw: u16,
+    pub(crate) raw: u16,
     /// Base remission.
-    pub remission: f32,
+    pub(crate) remission: f32,
 }
 
 impl GroundRect {
@@ -28,21 +28,21 @@ impl GroundRect {
 
 /// A painted line on the road, possibly dashed: along `a` (u or v) from `lo` to `hi`, centred on `b = centre`.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Marking {
+pub(crate) struct Marking {
     /// True when the line runs along u (its centre is a v value); false when it runs along v.
-    pub along_u: bool,
+    pub(crate) along_u: bool,
     /// Position of the line's centre across it.
-    pub centre: f64,
+    pub(crate) centre: f64,
     /// Half of the line's width.
-    pub half_width: f64,
+    pub(crate) half_width: f64,
     /// Start of the line along it.
-    pub lo: f64,
+    pub(crate) lo: f64,
     /// End of the line along it.
-    pub hi: f64,
+    pub(crate) hi: f64,
     /// Painted length of each dash (equal to `period` for a solid line).
-    pub dash: f64,
+    pub(crate) dash: f64,
     /// Dash plus gap.
-    pub period: f64,
+    pub(crate) period: f64,
 }
 
 impl Marking {
@@ -56,32 +56,32 @@ impl Marking {
 }
 
 /// Raw id of lane markings.
-pub const LANE_MARKING: u16 = 60;
+pub(crate) const LANE_MARKING: u16 = 60;
 /// Raw id of road.
-pub const ROAD: u16 = 40;
+pub(crate) const ROAD: u16 = 40;
 
 /// What the plane z = 0 is made of, point by point.
 #[derive(Clone, Debug, PartialEq)]
-pub struct GroundMap {
+pub(crate) struct GroundMap {
     /// cos of the street's yaw in the sensor frame.
-    pub cos: f64,
+    pub(crate) cos: f64,
     /// sin of the street's yaw in the sensor frame.
-    pub sin: f64,
+    pub(crate) sin: f64,
     /// Regions, first match wins.
-    pub rects: Vec<GroundRect>,
+    pub(crate) rects: Vec<GroundRect>,
     /// Painted lines (only on road).
-    pub markings: Vec<Marking>,
+    pub(crate) markings: Vec<Marking>,
     /// Material outside every region: raw id.
-    pub default_raw: u16,
+    pub(crate) default_raw: u16,
     /// Material outside every region: remission.
-    pub default_remission: f32,
+    pub(crate) default_remission: f32,
     /// Remission of the paint.
-    pub marking_remission: f32,
+    pub(crate) marking_remission: f32,
 }
 
 impl GroundMap {
     /// Raw id and base remission of the plane at sensor-frame (x, y).
-    pub fn material(&self, x: f64, y: f64) -> (u16, f32) {
+    pub(crate) fn material(&self, x: f64, y: f64) -> (u16, f32) {
         // sensor frame -> street frame: rotate by -yaw
         let u = self.cos * x + self.sin * y;
         let v = -self.sin * x + self.cos * y;

@@ -17,28 +17,29 @@
 //! per training class within a scan), 0 for stuff. Street clutter is labelled other-object (99) and
 //! other-structure (52), which training and evaluation ignore, as in the real data.
 
-pub mod accel;
-pub mod builder;
+mod accel;
+mod builder;
 pub mod dataset;
-pub mod error;
-pub mod frontage;
-pub mod ground;
-pub mod pose;
-pub mod roughness;
-pub mod scene;
-pub mod sensor;
-pub mod shape;
+mod error;
+mod frontage;
+mod ground;
+mod pose;
+mod roughness;
+mod scene;
+mod sensor;
+mod shape;
 pub mod simulate;
 pub mod stats;
-pub mod street;
-pub mod stuff;
-pub mod things;
-pub mod traffic;
+mod street;
+mod stuff;
+mod things;
+mod traffic;
 
-pub use dataset::{class_histogram, ensure_dataset, generate_dataset, scan_seed, SequenceSpec, Summary, SynthConfig};
+pub use dataset::{ensure_dataset, generate_dataset, scan_seed, SequenceSpec, Summary, SynthConfig};
 pub use error::{Result, SimError};
 pub use scene::{Hit, Primitive, Scene, Surface};
 pub use sensor::SensorConfig;
+pub use shape::{Aabb, Shape};
 pub use simulate::{scan_scene, simulate_scan};
 pub use splitmix::{mix_seed, splitmix64, SplitMix64};
 pub use stats::ScanStatistics;
@@ -47,10 +48,10 @@ use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 /// The random generator of scenes and sensor noise (seeded per scan, so results do not depend on threads).
-pub type SceneRng = rand_chacha::ChaCha8Rng;
+pub(crate) type SceneRng = rand_chacha::ChaCha8Rng;
 
 /// A uniform draw from [lo, hi), or `lo` when the interval is empty.
-pub fn uniform(rng: &mut SceneRng, lo: f64, hi: f64) -> f64 {
+pub(crate) fn uniform(rng: &mut SceneRng, lo: f64, hi: f64) -> f64 {
     if hi > lo {
         rng.random_range(lo..hi)
     } else {

@@ -6,63 +6,79 @@ use super::shape::Shape;
 
 /// Position and heading of one object.
 #[derive(Clone, Copy, Debug)]
-pub struct Pose {
+pub(crate) struct Pose {
     /// Street u of the object's origin.
-    pub u: f64,
+    pub(crate) u: f64,
     /// Street v of the object's origin.
-    pub v: f64,
+    pub(crate) v: f64,
     /// Heading (radians).
-    pub yaw: f64,
+    pub(crate) yaw: f64,
     /// Height of the surface it stands on (a sidewalk's top, say).
-    pub z: f64,
+    pub(crate) z: f64,
     cos: f64,
     sin: f64,
 }
 
 impl Pose {
     /// A pose at (u, v) heading `yaw`.
-    pub fn new(u: f64, v: f64, yaw: f64) -> Pose {
+    pub(crate) fn new(u: f64, v: f64, yaw: f64) -> Pose {
         let (sin, cos) = yaw.sin_cos();
         Pose { u, v, yaw, z: 0.0, cos, sin }
     }
 
     /// The same pose standing on a surface at height `z`.
-    pub fn on(self, z: f64) -> Pose {
+    pub(crate) fn on(self, z: f64) -> Pose {
         Pose { z, ..self }
     }
 
     /// Street (u, v) of the local point (a, c).
-    pub fn at(&self, a: f64, c: f64) -> (f64, f64) {
+    pub(crate) fn at(&self, a: f64, c: f64) -> (f64, f64) {
         (self.u + self.cos * a - self.sin * c, self.v + self.sin * a + self.cos * c)
     }
 
     /// The same pose moved by (a, c) in its own frame.
-    pub fn offset(&self, a: f64, c: f64) -> Pose {
+    pub(crate) fn offset(&self, a: f64, c: f64) -> Pose {
         let (u, v) = self.at(a, c);
         Pose::new(u, v, self.yaw).on(self.z)
     }
 
     /// A box standing on `z0` centred at local `(a, c)`: size (length, width, height).
-    pub fn block(&self, b: &mut SceneBuilder, [a, c]: [f64; 2], z0: f64, size: [f64; 3], label: u32, rem: f32) {
+    pub(crate) fn block(&self, b: &mut SceneBuilder, [a, c]: [f64; 2], z0: f64, size: [f64; 3], label: u32, rem: f32) {
         let (u, v) = self.at(a, c);
         b.add(Shape::block(u, v, z0 + self.z, size, self.yaw), label, rem);
     }
 
     /// A glass box (a cabin with windows) standing on `z0` centred at local `(a, c)`: size (length, width,
     /// height); its top is opaque (see `simulate`).
-    pub fn glass_block(&self, b: &mut SceneBuilder, [a, c]: [f64; 2], z0: f64, size: [f64; 3], label: u32, rem: f32) {
+    pub(crate) fn glass_block(
+        &self,
+        b: &mut SceneBuilder,
+        [a, c]: [f64; 2],
+        z0: f64,
+        size: [f64; 3],
+        label: u32,
+        rem: f32,
+    ) {
         let (u, v) = self.at(a, c);
         b.add_glass(Shape::block(u, v, z0 + self.z, size, self.yaw), label, rem);
     }
 
     /// An ellipsoid centred at local `(a, c)` and height `z` with radii along (heading, left, up).
-    pub fn ellipsoid(&self, b: &mut SceneBuilder, [a, c]: [f64; 2], z: f64, radii: [f64; 3], label: u32, rem: f32) {
+    pub(crate) fn ellipsoid(
+        &self,
+        b: &mut SceneBuilder,
+        [a, c]: [f64; 2],
+        z: f64,
+        radii: [f64; 3],
+        label: u32,
+        rem: f32,
+    ) {
         let (u, v) = self.at(a, c);
         b.add(Shape::ellipsoid([u, v, z + self.z], radii, self.yaw), label, rem);
     }
 
     /// A vertical cylinder at local `(a, c)` from height `z0` to `z1`.
-    pub fn cylinder(
+    pub(crate) fn cylinder(
         &self,
         b: &mut SceneBuilder,
         [a, c]: [f64; 2],
@@ -76,7 +92,7 @@ impl Pose {
     }
 
     /// A wheel (flat ellipsoid in the heading plane) of radius `r` and half thickness `w` at local `(a, c)`.
-    pub fn wheel(&self, b: &mut SceneBuilder, at: [f64; 2], r: f64, w: f64, label: u32, rem: f32) {
+    pub(crate) fn wheel(&self, b: &mut SceneBuilder, at: [f64; 2], r: f64, w: f64, label: u32, rem: f32) {
         self.ellipsoid(b, at, r, [r, w, r], label, rem);
     }
 }

@@ -7,20 +7,20 @@ use kitti::{raw_to_train, unpack_label, Scan};
 use std::collections::BTreeMap;
 
 /// Side of a ground cell (metres).
-pub const CELL: f64 = 0.5;
+pub(crate) const CELL: f64 = 0.5;
 /// Horizontal distances (metres) whose points count: near enough for several points per cell, far enough
 /// that no cell straddles the ring pattern's densest part.
-pub const DISTANCES: (f64, f64) = (5.0, 15.0);
+pub(crate) const DISTANCES: (f64, f64) = (5.0, 15.0);
 /// Fewest points of one class for a cell to count.
-pub const MIN_POINTS: u32 = 8;
+pub(crate) const MIN_POINTS: u32 = 8;
 /// Width of a bin of the spread histogram (metres).
-pub const SPREAD_BIN: f64 = 0.001;
+pub(crate) const SPREAD_BIN: f64 = 0.001;
 /// Number of bins of the spread histogram; spreads of 10 cm or more fall in the last one.
-pub const SPREAD_BINS: usize = 100;
+pub(crate) const SPREAD_BINS: usize = 100;
 
 /// Per training id, the histogram of the standard deviation of the heights of its points in each
 /// [`CELL`]-wide cell (cells with at least [`MIN_POINTS`] points of it, [`DISTANCES`] from the sensor).
-pub fn height_spreads(scan: &Scan, labels: &[u32], classes: usize) -> Vec<Vec<u64>> {
+pub(crate) fn height_spreads(scan: &Scan, labels: &[u32], classes: usize) -> Vec<Vec<u64>> {
     // (class, cell x, cell y) -> (points, sum of z, sum of z^2); a BTreeMap keeps the order deterministic
     let mut cells: BTreeMap<(u8, i64, i64), (u32, f64, f64)> = BTreeMap::new();
     for (p, &l) in scan.xyz.iter().zip(labels) {

@@ -22,7 +22,7 @@ pub enum Surface {
 impl Surface {
     /// How a material of raw SemanticKITTI id `raw` returns light, glass aside: vegetation is foliage,
     /// terrain is grass, the rest is opaque.
-    pub fn of_raw(raw: u16) -> Surface {
+    pub(crate) fn of_raw(raw: u16) -> Surface {
         match raw {
             raw::VEGETATION => Surface::Foliage,
             raw::TERRAIN => Surface::Grass,
@@ -39,20 +39,20 @@ pub struct Primitive {
     /// SemanticKITTI label: raw id in the low 16 bits, instance in the high 16.
     pub label: u32,
     /// Base remission of its material.
-    pub remission: f32,
+    pub(crate) remission: f32,
     /// How it returns light.
-    pub surface: Surface,
+    pub(crate) surface: Surface,
 }
 
 /// A small rotation of the sensor against the scene (pitch and roll: a tilted mount or a sloping road), as
 /// the rows of the matrix that takes sensor-frame directions into the scene frame.
-pub type Tilt = [[f64; 3]; 3];
+pub(crate) type Tilt = [[f64; 3]; 3];
 
 /// No tilt.
-pub const LEVEL: Tilt = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+pub(crate) const LEVEL: Tilt = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
 
 /// The tilt of pitch `pitch` (about the sensor's y axis, radians) then roll `roll` (about its x axis).
-pub fn tilt(pitch: f64, roll: f64) -> Tilt {
+pub(crate) fn tilt(pitch: f64, roll: f64) -> Tilt {
     let (sp, cp) = pitch.sin_cos();
     let (sr, cr) = roll.sin_cos();
     // R = Ry(pitch) * Rx(roll)
@@ -73,7 +73,7 @@ pub struct Hit {
     /// Distance from the sensor (rays are unit vectors).
     pub t: f64,
     /// Index of the primitive, `None` for the ground plane.
-    pub prim: Option<u32>,
+    pub(crate) prim: Option<u32>,
 }
 
 /// Number of azimuth bins of the index (0.5 degree each).
@@ -85,31 +85,31 @@ pub struct Scene {
     /// The solids.
     pub prims: Vec<Primitive>,
     /// The plane z = 0 and what it is made of.
-    pub ground: GroundMap,
+    pub(crate) ground: GroundMap,
     /// Sensor height above the ground (metres).
-    pub sensor_height: f64,
+    pub(crate) sensor_height: f64,
     /// Hits farther than this give no return.
-    pub max_range: f64,
+    pub(crate) max_range: f64,
     /// Sensor-frame directions to scene-frame ones.
-    pub tilt: Tilt,
+    pub(crate) tilt: Tilt,
     index: AzimuthIndex,
 }
 
 impl Scene {
     /// Builds a scene and its index, with a level sensor.
-    pub fn new(prims: Vec<Primitive>, ground: GroundMap, sensor_height: f64, max_range: f64) -> Scene {
+    pub(crate) fn new(prims: Vec<Primitive>, ground: GroundMap, sensor_height: f64, max_range: f64) -> Scene {
         let bounds: Vec<_> = prims.iter().map(|p| p.shape.bounds()).collect();
         let index = AzimuthIndex::build(&bounds, sensor_height, AZIMUTH_BINS);
         Scene { prims, ground, sensor_height, max_range, tilt: LEVEL, index }
     }
 
     /// The same scene seen by a sensor tilted by `tilt`.
-    pub fn tilted(self, tilt: Tilt) -> Scene {
+    pub(crate) fn tilted(self, tilt: Tilt) -> Scene {
         Scene { tilt, ..self }
     }
 
     /// The sensor position.
-    pub fn origin(&self) -> V3 {
+    pub(crate) fn origin(&self) -> V3 {
         [0.0, 0.0, self.sensor_height]
     }
 
@@ -187,10 +187,5 @@ impl Scene {
             }
         };
         (label, rem, apply_transposed(&self.tilt, normal), surface)
-    }
-
-    /// Number of index entries (a measure of the index's size).
-    pub fn index_len(&self) -> usize {
-        self.index.len()
     }
 }

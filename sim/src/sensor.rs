@@ -9,29 +9,29 @@ use std::f64::consts::PI;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SensorConfig {
     /// Height of the optical centre above the ground (metres); KITTI's is 1.73.
-    pub height: f64,
+    pub(crate) height: f64,
     /// Number of beams (lasers).
     pub beams: usize,
     /// Elevation of the top beam (degrees).
-    pub top_deg: f64,
+    pub(crate) top_deg: f64,
     /// Elevation of the bottom beam (degrees).
-    pub bottom_deg: f64,
+    pub(crate) bottom_deg: f64,
     /// Firings per revolution (360 / azimuth step).
     pub columns: usize,
     /// Farthest return (metres).
-    pub max_range: f64,
+    pub(crate) max_range: f64,
     /// Standard deviation of the range noise (metres); clipped at 3 sigma.
     pub range_noise: f64,
     /// Largest pitch and roll (degrees) of the sensor against the scene, drawn uniformly per scan: a tilted
     /// mount or a sloping road, so that the ground is not always at exactly the mounting height.
-    pub max_tilt_deg: f64,
+    pub(crate) max_tilt_deg: f64,
     /// Largest change (metres) of the height above the ground, drawn uniformly per scan: the road under the
     /// wheels is not the plane the rest of the street lies on (camber, slopes, a kerb-side parking spot).
-    pub height_jitter: f64,
+    pub(crate) height_jitter: f64,
     /// The recording vehicle's shadow: (azimuth, lowest elevation that gets a return), in degrees, by
     /// increasing azimuth from -180 (behind, to the right) through 0 (ahead) to 180; rays lower than the
     /// elevation interpolated between the two nearest azimuths give no return (the car's own body).
-    pub ego_shadow: Vec<[f64; 2]>,
+    pub(crate) ego_shadow: Vec<[f64; 2]>,
 }
 
 /// The shadow of KITTI's recording car under its roof-mounted HDL-64E, read off the six real sample scans
@@ -40,7 +40,7 @@ pub struct SensorConfig {
 /// lowest lasers return all round, and the simulated scans had three times the real share of points within
 /// 5 m; the bonnet hides the beams below -21 degrees ahead, the boot and what is mounted behind the sensor
 /// those below -17 to -20 degrees behind, the roof only the lowest beam beside.
-pub fn kitti_ego_shadow() -> Vec<[f64; 2]> {
+pub(crate) fn kitti_ego_shadow() -> Vec<[f64; 2]> {
     vec![
         [-180.0, -18.2],
         [-168.75, -19.5],
@@ -86,7 +86,7 @@ impl Default for SensorConfig {
 
 impl SensorConfig {
     /// Checks that the configuration can be simulated.
-    pub fn validate(&self) -> Result<()> {
+    pub(crate) fn validate(&self) -> Result<()> {
         let ok = self.height > 0.0
             && self.beams >= 2
             && self.top_deg > self.bottom_deg
@@ -124,7 +124,7 @@ impl SensorConfig {
     }
 
     /// True when the recording car hides unit direction `d` (see [`SensorConfig::ego_shadow`]).
-    pub fn in_ego_shadow(&self, d: V3) -> bool {
+    pub(crate) fn in_ego_shadow(&self, d: V3) -> bool {
         let Some(first) = self.ego_shadow.first() else { return false };
         let az = d[1].atan2(d[0]).to_degrees();
         let el = d[2].atan2(d[0].hypot(d[1])).to_degrees();

@@ -1,7 +1,7 @@
 //! Analytic primitives (yawed boxes, vertical cylinders, yawed ellipsoids): ray intersection, normal, bounds.
 
 /// A 3-vector in metres (f64: intersection tests near edges stay exact enough for the occlusion test).
-pub type V3 = [f64; 3];
+pub(crate) type V3 = [f64; 3];
 
 /// Smallest ray parameter accepted as a hit (avoids self-hits at the origin).
 const T_EPS: f64 = 1e-6;
@@ -83,23 +83,23 @@ fn slab(o: f64, d: f64, lo: f64, hi: f64) -> Option<(f64, f64)> {
 
 impl Shape {
     /// A box from its centre, full size (length along yaw, width, height) and yaw.
-    pub fn cuboid(center: V3, size: V3, yaw: f64) -> Shape {
+    pub(crate) fn cuboid(center: V3, size: V3, yaw: f64) -> Shape {
         Shape::Cuboid { center, half: [size[0] / 2.0, size[1] / 2.0, size[2] / 2.0], cos: yaw.cos(), sin: yaw.sin() }
     }
 
     /// A box standing on height `z0`: footprint centre (x, y), size (length, width, height), yaw.
-    pub fn block(x: f64, y: f64, z0: f64, size: V3, yaw: f64) -> Shape {
+    pub(crate) fn block(x: f64, y: f64, z0: f64, size: V3, yaw: f64) -> Shape {
         Shape::cuboid([x, y, z0 + size[2] / 2.0], size, yaw)
     }
 
     /// An ellipsoid from its centre, radii and yaw.
-    pub fn ellipsoid(center: V3, radii: V3, yaw: f64) -> Shape {
+    pub(crate) fn ellipsoid(center: V3, radii: V3, yaw: f64) -> Shape {
         Shape::Ellipsoid { center, radii, cos: yaw.cos(), sin: yaw.sin() }
     }
 
     /// Ray parameter of the first surface hit of `o + t d` with `t > 0`, when the origin is outside.
     #[inline]
-    pub fn intersect(&self, o: V3, d: V3) -> Option<f64> {
+    pub(crate) fn intersect(&self, o: V3, d: V3) -> Option<f64> {
         match *self {
             Shape::Cuboid { center, half, cos, sin } => {
                 let lo = to_local(sub(o, center), cos, sin);
@@ -155,7 +155,7 @@ impl Shape {
     }
 
     /// Outward unit normal at a surface point `p` (used for the incidence angle of the remission).
-    pub fn normal(&self, p: V3) -> V3 {
+    pub(crate) fn normal(&self, p: V3) -> V3 {
         let n = match *self {
             Shape::Cuboid { center, half, cos, sin } => {
                 let l = to_local(sub(p, center), cos, sin);
@@ -216,7 +216,7 @@ impl Shape {
     }
 
     /// The same solid rotated by yaw (cos, sin) about the vertical axis through the origin.
-    pub fn rotated(&self, cos: f64, sin: f64) -> Shape {
+    pub(crate) fn rotated(&self, cos: f64, sin: f64) -> Shape {
         let rot = |v: V3| to_world(v, cos, sin);
         // yaw addition: (c1 + i s1)(c2 + i s2)
         let add = |c1: f64, s1: f64| (c1 * cos - s1 * sin, s1 * cos + c1 * sin);

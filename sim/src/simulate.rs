@@ -54,7 +54,7 @@ pub fn scan_scene(scene: &Scene, sensor: &SensorConfig, seed: u64) -> (Scan, Vec
 }
 
 /// Range (metres) at which the remission reading has fallen to half of its near value.
-pub const REMISSION_HALF_RANGE: f64 = 40.0;
+pub(crate) const REMISSION_HALF_RANGE: f64 = 40.0;
 
 /// The remission reading of a return from a material of remission `base` at `range` metres, `cos_inc` the
 /// cosine of the incidence angle, from one uniform draw `u`.
@@ -92,7 +92,7 @@ fn foliage_depth(u: f64) -> f64 {
 }
 
 /// Tallest grass (metres) a ray into terrain can return from.
-pub const MAX_GRASS_HEIGHT: f64 = 0.1;
+pub(crate) const MAX_GRASS_HEIGHT: f64 = 0.1;
 /// Farthest (metres, along the ray) a return from grass lies in front of the soil.
 pub const MAX_GRASS_DEPTH: f64 = 1.5;
 

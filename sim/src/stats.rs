@@ -19,17 +19,17 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 /// Width of a range bin (metres, 3-D distance from the sensor).
-pub const RANGE_BIN: f64 = 5.0;
+pub(crate) const RANGE_BIN: f64 = 5.0;
 /// Number of range bins; the last one holds everything from `RANGE_BINS - 1` bins on.
-pub const RANGE_BINS: usize = 16;
+pub(crate) const RANGE_BINS: usize = 16;
 /// Distance bands (metres) of the points-per-car table: [0, 10), [10, 20), .. and 50 m on.
-pub const CAR_BANDS: [f64; 6] = [0.0, 10.0, 20.0, 30.0, 40.0, 50.0];
+pub(crate) const CAR_BANDS: [f64; 6] = [0.0, 10.0, 20.0, 30.0, 40.0, 50.0];
 /// Rings per row of the ring table.
-pub const RINGS_PER_ROW: usize = 8;
+pub(crate) const RINGS_PER_ROW: usize = 8;
 /// Width of a remission bin; readings of 1 or more fall in the last bin.
-pub const REMISSION_BIN: f64 = 0.02;
+pub(crate) const REMISSION_BIN: f64 = 0.02;
 /// Number of remission bins (covering [0, 1)).
-pub const REMISSION_BINS: usize = 50;
+pub(crate) const REMISSION_BINS: usize = 50;
 /// Training id of the car class.
 const CAR: u8 = 1;
 
@@ -39,11 +39,11 @@ pub struct ScanStatistics {
     /// Scans added.
     pub scans: usize,
     /// Points over all scans.
-    pub points: u64,
+    pub(crate) points: u64,
     /// Points per range bin ([`RANGE_BIN`] m wide).
-    pub range_points: Vec<u64>,
+    pub(crate) range_points: Vec<u64>,
     /// Points per ring (beam index, top beam first).
-    pub ring_points: Vec<u64>,
+    pub(crate) ring_points: Vec<u64>,
     /// Scans that came with labels (the class and car counts are over these).
     pub labeled_scans: usize,
     /// Points per training id over the labeled scans (index 0 = unlabeled or ignored).
@@ -51,19 +51,19 @@ pub struct ScanStatistics {
     /// (distance of the centroid from the sensor, points) of every car instance in the labeled scans.
     pub cars: Vec<(f64, u64)>,
     /// Points per remission bin ([`REMISSION_BIN`] wide).
-    pub remission_points: Vec<u64>,
+    pub(crate) remission_points: Vec<u64>,
     /// Points per range bin whose remission reads exactly 0 (a return too weak for the sensor's reading).
-    pub zero_remission: Vec<u64>,
+    pub(crate) zero_remission: Vec<u64>,
     /// Per training id, points per remission bin over the labeled scans.
-    pub class_remission: Vec<Vec<u64>>,
+    pub(crate) class_remission: Vec<Vec<u64>>,
     /// Per training id, ground cells per bin of their height spread over the labeled scans
     /// ([`super::roughness::height_spreads`]).
-    pub height_spread: Vec<Vec<u64>>,
+    pub(crate) height_spread: Vec<Vec<u64>>,
 }
 
 impl ScanStatistics {
     /// Empty counts.
-    pub fn new() -> ScanStatistics {
+    pub(crate) fn new() -> ScanStatistics {
         ScanStatistics {
             range_points: vec![0; RANGE_BINS],
             ring_points: vec![0; SensorConfig::default().beams],
@@ -77,7 +77,7 @@ impl ScanStatistics {
     }
 
     /// Adds one scan and, when given, its labels (one per point; the caller checked the length).
-    pub fn add(&mut self, scan: &Scan, labels: Option<&[u32]>) {
+    pub(crate) fn add(&mut self, scan: &Scan, labels: Option<&[u32]>) {
         let elevations = SensorConfig::default().elevations();
         self.scans += 1;
         self.points += scan.len() as u64;
@@ -125,7 +125,7 @@ impl ScanStatistics {
     }
 
     /// Adds the counts of `other` (scans in the order they are merged).
-    pub fn merge(&mut self, other: &ScanStatistics) {
+    pub(crate) fn merge(&mut self, other: &ScanStatistics) {
         self.scans += other.scans;
         self.points += other.points;
         self.labeled_scans += other.labeled_scans;
@@ -210,7 +210,7 @@ impl ScanStatistics {
     }
 
     /// Per distance band of [`CAR_BANDS`]: (cars, median points per car; 0 when no car).
-    pub fn cars_by_distance(&self) -> Vec<(usize, f64)> {
+    pub(crate) fn cars_by_distance(&self) -> Vec<(usize, f64)> {
         (0..CAR_BANDS.len())
             .map(|b| {
                 let hi = CAR_BANDS.get(b + 1).copied().unwrap_or(f64::INFINITY);

@@ -8,11 +8,11 @@ use super::SceneRng;
 use rand::Rng;
 
 /// How far (metres, along and across the street) the scene is built; beyond the sensor's 80 m.
-pub const EXTENT: f64 = 90.0;
+pub(crate) const EXTENT: f64 = 90.0;
 
 /// What lines a side of the street beyond its sidewalk.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Frontage {
+pub(crate) enum Frontage {
     /// Continuous building blocks close to the sidewalk.
     Urban,
     /// Houses set back in yards with fences, hedges and trees.
@@ -23,64 +23,64 @@ pub enum Frontage {
 
 /// One side of the main street, as distances from the centre line outwards.
 #[derive(Clone, Copy, Debug)]
-pub struct Side {
+pub(crate) struct Side {
     /// -1 for the right side (v < centre), +1 for the left.
-    pub sign: f64,
+    pub(crate) sign: f64,
     /// Parking strip (from the road edge), if any: (start, end).
-    pub parking: Option<(f64, f64)>,
+    pub(crate) parking: Option<(f64, f64)>,
     /// Curb distance (end of road or parking).
-    pub curb: f64,
+    pub(crate) curb: f64,
     /// Sidewalk (from the curb): (end, height), if any.
-    pub sidewalk: Option<(f64, f64)>,
+    pub(crate) sidewalk: Option<(f64, f64)>,
     /// Where the frontage (buildings, yards, fields) starts.
-    pub front: f64,
+    pub(crate) front: f64,
     /// What the frontage is.
-    pub frontage: Frontage,
+    pub(crate) frontage: Frontage,
 }
 
 impl Side {
     /// Height of the walkable surface next to the curb (sidewalk top, else ground).
-    pub fn walk_height(&self) -> f64 {
+    pub(crate) fn walk_height(&self) -> f64 {
         self.sidewalk.map_or(0.0, |s| s.1)
     }
 
     /// Distances (start, end) of the strip pedestrians use: the sidewalk, else the first 2 m of verge.
-    pub fn walkway(&self) -> (f64, f64) {
+    pub(crate) fn walkway(&self) -> (f64, f64) {
         self.sidewalk.map_or((self.curb + 0.5, self.curb + 2.5), |s| (self.curb, s.0))
     }
 }
 
 /// A cross street along v at `u`.
 #[derive(Clone, Copy, Debug)]
-pub struct Cross {
+pub(crate) struct Cross {
     /// Its centre line's u.
-    pub u: f64,
+    pub(crate) u: f64,
     /// Half of its road width.
-    pub half: f64,
+    pub(crate) half: f64,
     /// Width of its sidewalks.
-    pub sidewalk: f64,
+    pub(crate) sidewalk: f64,
 }
 
 /// The street layout in the street frame (sensor at u = v = 0, driving along +u in a right-hand lane).
 #[derive(Clone, Debug)]
-pub struct Street {
+pub(crate) struct Street {
     /// v of the centre line.
-    pub centre: f64,
+    pub(crate) centre: f64,
     /// Width of the median (0 when none).
-    pub median: f64,
+    pub(crate) median: f64,
     /// Lanes per direction.
-    pub lanes: usize,
+    pub(crate) lanes: usize,
     /// Lane width.
-    pub lane_width: f64,
+    pub(crate) lane_width: f64,
     /// Right (index 0) and left (index 1) sides.
-    pub sides: [Side; 2],
+    pub(crate) sides: [Side; 2],
     /// The cross street, if any.
-    pub cross: Option<Cross>,
+    pub(crate) cross: Option<Cross>,
 }
 
 impl Street {
     /// A random street.
-    pub fn random(rng: &mut SceneRng) -> Street {
+    pub(crate) fn random(rng: &mut SceneRng) -> Street {
         let lanes = if rng.random_bool(0.35) { 2 } else { 1 };
         let lane_width = rng.random_range(3.2..3.8);
         let median = if lanes == 2 && rng.random_bool(0.4) { rng.random_range(1.0..3.0) } else { 0.0 };
@@ -115,35 +115,35 @@ impl Street {
     }
 
     /// Distance of the road edge from the centre line.
-    pub fn edge(&self) -> f64 {
+    pub(crate) fn edge(&self) -> f64 {
         self.median / 2.0 + self.lanes as f64 * self.lane_width
     }
 
     /// v of the point at distance `d` from the centre line on `side`.
-    pub fn v(&self, side: &Side, d: f64) -> f64 {
+    pub(crate) fn v(&self, side: &Side, d: f64) -> f64 {
         self.centre + side.sign * d
     }
 
     /// The v interval (low, high) between distances `d0` and `d1` on `side`.
-    pub fn v_range(&self, side: &Side, d0: f64, d1: f64) -> (f64, f64) {
+    pub(crate) fn v_range(&self, side: &Side, d0: f64, d1: f64) -> (f64, f64) {
         let (a, b) = (self.v(side, d0), self.v(side, d1));
         (a.min(b), a.max(b))
     }
 
     /// Centre distance of lane `i` (0 = next to the centre) and its heading on `side`.
-    pub fn lane(&self, side: &Side, i: usize) -> (f64, f64) {
+    pub(crate) fn lane(&self, side: &Side, i: usize) -> (f64, f64) {
         let d = self.median / 2.0 + (i as f64 + 0.5) * self.lane_width;
         let yaw = if side.sign < 0.0 { 0.0 } else { std::f64::consts::PI };
         (d, yaw)
     }
 
     /// The u band the cross street (with its sidewalks) takes, if any.
-    pub fn cross_band(&self) -> Option<(f64, f64)> {
+    pub(crate) fn cross_band(&self) -> Option<(f64, f64)> {
         self.cross.map(|c| (c.u - c.half - c.sidewalk, c.u + c.half + c.sidewalk))
     }
 
     /// Parts of the u interval `u` outside the cross street band.
-    pub fn cut(&self, u: (f64, f64)) -> Vec<(f64, f64)> {
+    pub(crate) fn cut(&self, u: (f64, f64)) -> Vec<(f64, f64)> {
         match self.cross_band() {
             Some((a, b)) if a < u.1 && b > u.0 => {
                 [(u.0, a.min(u.1)), (b.max(u.0), u.1)].into_iter().filter(|(x, y)| y - x > 0.5).collect()
@@ -153,12 +153,12 @@ impl Street {
     }
 
     /// True when `u` is inside the cross street band.
-    pub fn in_cross(&self, u: f64) -> bool {
+    pub(crate) fn in_cross(&self, u: f64) -> bool {
         self.cross_band().is_some_and(|(a, b)| a <= u && u <= b)
     }
 
     /// The ground material map and the lane markings.
-    pub fn ground(&self, rng: &mut SceneRng) -> GroundMap {
+    pub(crate) fn ground(&self, rng: &mut SceneRng) -> GroundMap {
         let e = self.edge();
         let road_rem = rng.random_range(0.22..0.32);
         let mut rects = Vec::new();
@@ -232,7 +232,7 @@ impl Street {
     }
 
     /// Adds the raised slabs: sidewalks (their curbs are the slab sides), cross-street sidewalks, the median.
-    pub fn slabs(&self, b: &mut SceneBuilder, rng: &mut SceneRng) {
+    pub(crate) fn slabs(&self, b: &mut SceneBuilder, rng: &mut SceneRng) {
         let rem = rng.random_range(0.3..0.38);
         for s in &self.sides {
             if let Some((end, h)) = s.sidewalk {

@@ -7,33 +7,33 @@ use super::SceneRng;
 use rand::Rng;
 
 /// Raw ids of the stuff classes.
-pub mod raw {
+pub(crate) mod raw {
     /// road.
-    pub const ROAD: u16 = 40;
+    pub(crate) const ROAD: u16 = 40;
     /// parking.
-    pub const PARKING: u16 = 44;
+    pub(crate) const PARKING: u16 = 44;
     /// sidewalk.
-    pub const SIDEWALK: u16 = 48;
+    pub(crate) const SIDEWALK: u16 = 48;
     /// other-ground.
-    pub const OTHER_GROUND: u16 = 49;
+    pub(crate) const OTHER_GROUND: u16 = 49;
     /// building.
-    pub const BUILDING: u16 = 50;
+    pub(crate) const BUILDING: u16 = 50;
     /// fence.
-    pub const FENCE: u16 = 51;
+    pub(crate) const FENCE: u16 = 51;
     /// vegetation.
-    pub const VEGETATION: u16 = 70;
+    pub(crate) const VEGETATION: u16 = 70;
     /// trunk.
-    pub const TRUNK: u16 = 71;
+    pub(crate) const TRUNK: u16 = 71;
     /// terrain.
-    pub const TERRAIN: u16 = 72;
+    pub(crate) const TERRAIN: u16 = 72;
     /// pole.
-    pub const POLE: u16 = 80;
+    pub(crate) const POLE: u16 = 80;
     /// traffic-sign.
-    pub const TRAFFIC_SIGN: u16 = 81;
+    pub(crate) const TRAFFIC_SIGN: u16 = 81;
     /// other-structure (ignored in training and evaluation).
-    pub const OTHER_STRUCTURE: u16 = 52;
+    pub(crate) const OTHER_STRUCTURE: u16 = 52;
     /// other-object (ignored in training and evaluation).
-    pub const OTHER_OBJECT: u16 = 99;
+    pub(crate) const OTHER_OBJECT: u16 = 99;
 }
 
 fn free(b: &mut SceneBuilder, u: f64, v: f64, half_len: f64, half_wid: f64, yaw: f64) -> bool {
@@ -41,7 +41,7 @@ fn free(b: &mut SceneBuilder, u: f64, v: f64, half_len: f64, half_wid: f64, yaw:
 }
 
 /// A raised slab of ground (sidewalk, lawn, island) over the street-frame rectangle, `height` thick.
-pub fn slab(b: &mut SceneBuilder, u: (f64, f64), v: (f64, f64), height: f64, raw: u16, rem: f32) {
+pub(crate) fn slab(b: &mut SceneBuilder, u: (f64, f64), v: (f64, f64), height: f64, raw: u16, rem: f32) {
     if u.1 - u.0 < 0.05 || v.1 - v.0 < 0.05 {
         return;
     }
@@ -51,7 +51,7 @@ pub fn slab(b: &mut SceneBuilder, u: (f64, f64), v: (f64, f64), height: f64, raw
 
 /// A building over the street-frame footprint, on ground level `z0`: a main block, sometimes a recessed upper
 /// part or a side wing. Returns false when the footprint is taken.
-pub fn building(b: &mut SceneBuilder, rng: &mut SceneRng, u: (f64, f64), v: (f64, f64), height: f64) -> bool {
+pub(crate) fn building(b: &mut SceneBuilder, rng: &mut SceneRng, u: (f64, f64), v: (f64, f64), height: f64) -> bool {
     let (cu, cv) = ((u.0 + u.1) / 2.0, (v.0 + v.1) / 2.0);
     let (lu, lv) = (u.1 - u.0, v.1 - v.0);
     if !free(b, cu, cv, lu / 2.0, lv / 2.0, 0.0) {
@@ -80,7 +80,7 @@ pub fn building(b: &mut SceneBuilder, rng: &mut SceneRng, u: (f64, f64), v: (f64
 
 /// A low mound of rough ground (terrain) at (u, v): a flat ellipsoid sunk into the ground, so that scan rings
 /// over fields wiggle as they do over real grass.
-pub fn mound(b: &mut SceneBuilder, rng: &mut SceneRng, u: f64, v: f64, radius: f64) {
+pub(crate) fn mound(b: &mut SceneBuilder, rng: &mut SceneRng, u: f64, v: f64, radius: f64) {
     let h = rng.random_range(0.08..0.35);
     let radii = [radius, radius * rng.random_range(0.5..1.0), h];
     let yaw = rng.random_range(0.0..std::f64::consts::PI);
@@ -89,7 +89,7 @@ pub fn mound(b: &mut SceneBuilder, rng: &mut SceneRng, u: f64, v: f64, radius: f
 }
 
 /// A straight fence from (u0, v0) to (u1, v1), `height` tall.
-pub fn fence(b: &mut SceneBuilder, rng: &mut SceneRng, from: (f64, f64), to: (f64, f64), height: f64) {
+pub(crate) fn fence(b: &mut SceneBuilder, rng: &mut SceneRng, from: (f64, f64), to: (f64, f64), height: f64) {
     let (du, dv) = (to.0 - from.0, to.1 - from.1);
     let len = du.hypot(dv);
     if len < 0.5 {
@@ -106,7 +106,7 @@ pub fn fence(b: &mut SceneBuilder, rng: &mut SceneRng, from: (f64, f64), to: (f6
 }
 
 /// An irregular vegetation blob (bush): a cluster of overlapping ellipsoids around (u, v) of about `size` m.
-pub fn bush(b: &mut SceneBuilder, rng: &mut SceneRng, u: f64, v: f64, size: f64) -> bool {
+pub(crate) fn bush(b: &mut SceneBuilder, rng: &mut SceneRng, u: f64, v: f64, size: f64) -> bool {
     if !free(b, u, v, size * 0.6, size * 0.6, 0.0) {
         return false;
     }
@@ -128,7 +128,7 @@ pub fn bush(b: &mut SceneBuilder, rng: &mut SceneRng, u: f64, v: f64, size: f64)
 }
 
 /// A hedge along u from `u0` to `u1` at `v`: a row of overlapping blobs, `height` tall.
-pub fn hedge(b: &mut SceneBuilder, rng: &mut SceneRng, u: (f64, f64), v: f64, height: f64) {
+pub(crate) fn hedge(b: &mut SceneBuilder, rng: &mut SceneRng, u: (f64, f64), v: f64, height: f64) {
     let len = u.1 - u.0;
     if len < 1.0 || !free(b, (u.0 + u.1) / 2.0, v, len / 2.0, 0.6, 0.0) {
         return;
@@ -148,7 +148,7 @@ pub fn hedge(b: &mut SceneBuilder, rng: &mut SceneRng, u: (f64, f64), v: f64, he
 }
 
 /// A tree at (u, v): trunk up into a crown of 2-4 ellipsoids. Returns false when the spot is taken.
-pub fn tree(b: &mut SceneBuilder, rng: &mut SceneRng, u: f64, v: f64) -> bool {
+pub(crate) fn tree(b: &mut SceneBuilder, rng: &mut SceneRng, u: f64, v: f64) -> bool {
     let trunk_r = rng.random_range(0.1..0.3);
     if !free(b, u, v, trunk_r + 0.4, trunk_r + 0.4, 0.0) {
         return false;
@@ -180,7 +180,7 @@ pub fn tree(b: &mut SceneBuilder, rng: &mut SceneRng, u: f64, v: f64) -> bool {
 }
 
 /// A street lamp at (u, v): a pole with an arm towards the road (`toward` = +1 or -1 in v).
-pub fn pole(b: &mut SceneBuilder, rng: &mut SceneRng, u: f64, v: f64, toward: f64) -> bool {
+pub(crate) fn pole(b: &mut SceneBuilder, rng: &mut SceneRng, u: f64, v: f64, toward: f64) -> bool {
     let r = rng.random_range(0.07..0.15);
     if !free(b, u, v, r + 0.3, r + 0.3, 0.0) {
         return false;
@@ -199,7 +199,7 @@ pub fn pole(b: &mut SceneBuilder, rng: &mut SceneRng, u: f64, v: f64, toward: f6
 
 /// Street clutter that SemanticKITTI leaves unevaluated: a bin, bench or utility box (other-object) or a low
 /// wall or shelter (other-structure), standing on `z0` at (u, v), long side along u.
-pub fn clutter(b: &mut SceneBuilder, rng: &mut SceneRng, u: f64, v: f64, z0: f64) -> bool {
+pub(crate) fn clutter(b: &mut SceneBuilder, rng: &mut SceneRng, u: f64, v: f64, z0: f64) -> bool {
     let (size, id) = match rng.random_range(0..4) {
         0 => ([0.6, 0.6, 1.0], raw::OTHER_OBJECT), // bin
         1 => ([1.8, 0.6, 0.9], raw::OTHER_OBJECT), // bench
@@ -215,7 +215,7 @@ pub fn clutter(b: &mut SceneBuilder, rng: &mut SceneRng, u: f64, v: f64, z0: f64
 }
 
 /// A traffic sign at (u, v): a thin pole with one or two plates facing along the road.
-pub fn sign(b: &mut SceneBuilder, rng: &mut SceneRng, u: f64, v: f64) -> bool {
+pub(crate) fn sign(b: &mut SceneBuilder, rng: &mut SceneRng, u: f64, v: f64) -> bool {
     if !free(b, u, v, 0.45, 0.45, 0.0) {
         return false;
     }

@@ -10,25 +10,25 @@ use super::SceneRng;
 use rand::Rng;
 
 /// Raw ids (static, moving) of the thing classes.
-pub mod raw {
+pub(crate) mod raw {
     /// car, moving-car.
-    pub const CAR: (u16, u16) = (10, 252);
+    pub(crate) const CAR: (u16, u16) = (10, 252);
     /// truck, moving-truck.
-    pub const TRUCK: (u16, u16) = (18, 258);
+    pub(crate) const TRUCK: (u16, u16) = (18, 258);
     /// bus, moving-bus.
-    pub const BUS: (u16, u16) = (13, 257);
+    pub(crate) const BUS: (u16, u16) = (13, 257);
     /// other-vehicle, moving-other-vehicle.
-    pub const OTHER_VEHICLE: (u16, u16) = (20, 259);
+    pub(crate) const OTHER_VEHICLE: (u16, u16) = (20, 259);
     /// bicycle (never moving without a rider).
-    pub const BICYCLE: u16 = 11;
+    pub(crate) const BICYCLE: u16 = 11;
     /// motorcycle (never moving without a rider).
-    pub const MOTORCYCLE: u16 = 15;
+    pub(crate) const MOTORCYCLE: u16 = 15;
     /// person, moving-person.
-    pub const PERSON: (u16, u16) = (30, 254);
+    pub(crate) const PERSON: (u16, u16) = (30, 254);
     /// bicyclist, moving-bicyclist.
-    pub const BICYCLIST: (u16, u16) = (31, 253);
+    pub(crate) const BICYCLIST: (u16, u16) = (31, 253);
     /// motorcyclist, moving-motorcyclist.
-    pub const MOTORCYCLIST: (u16, u16) = (32, 255);
+    pub(crate) const MOTORCYCLIST: (u16, u16) = (32, 255);
 }
 
 fn pick(ids: (u16, u16), moving: bool) -> u16 {
@@ -45,7 +45,7 @@ fn claim(b: &mut SceneBuilder, pose: &Pose, len: f64, wid: f64) -> bool {
 }
 
 /// A car (hatchback to van): body, cabin, wheels, number plates. Returns its length, or `None` when no room.
-pub fn car(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose, moving: bool) -> Option<f64> {
+pub(crate) fn car(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose, moving: bool) -> Option<f64> {
     let len = rng.random_range(3.6..4.9);
     let wid = rng.random_range(1.6..1.95);
     let hgt = rng.random_range(1.38..1.75);
@@ -74,7 +74,7 @@ pub fn car(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose, moving: bool) -
 }
 
 /// A truck: cab and cargo box on three axles. Returns its length, or `None` when no room.
-pub fn truck(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose, moving: bool) -> Option<f64> {
+pub(crate) fn truck(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose, moving: bool) -> Option<f64> {
     let cab = rng.random_range(1.8..2.4);
     let cargo = rng.random_range(4.0..8.5);
     let len = cab + 0.3 + cargo;
@@ -100,7 +100,7 @@ pub fn truck(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose, moving: bool)
 }
 
 /// A city bus. Returns its length, or `None` when no room.
-pub fn bus(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose, moving: bool) -> Option<f64> {
+pub(crate) fn bus(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose, moving: bool) -> Option<f64> {
     let len = rng.random_range(10.0..13.0);
     let wid = rng.random_range(2.5..2.56);
     let hgt = rng.random_range(2.9..3.3);
@@ -121,7 +121,7 @@ pub fn bus(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose, moving: bool) -
 }
 
 /// An other-vehicle: a caravan or box trailer on one axle with a drawbar. Returns its length, or `None`.
-pub fn other_vehicle(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose, moving: bool) -> Option<f64> {
+pub(crate) fn other_vehicle(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose, moving: bool) -> Option<f64> {
     let body = rng.random_range(3.0..6.0);
     let len = body + 1.2;
     let wid = rng.random_range(2.0..2.4);
@@ -157,7 +157,7 @@ fn two_wheeler(b: &mut SceneBuilder, pose: &Pose, len: f64, r: f64, motor: bool,
 }
 
 /// A parked bicycle. Returns its length, or `None` when no room.
-pub fn bicycle(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose) -> Option<f64> {
+pub(crate) fn bicycle(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose) -> Option<f64> {
     let len = rng.random_range(1.6..1.85);
     if !claim(b, &pose, len, 0.6) {
         return None;
@@ -168,7 +168,7 @@ pub fn bicycle(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose) -> Option<f
 }
 
 /// A parked motorcycle or scooter. Returns its length, or `None` when no room.
-pub fn motorcycle(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose) -> Option<f64> {
+pub(crate) fn motorcycle(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose) -> Option<f64> {
     let len = rng.random_range(1.8..2.2);
     if !claim(b, &pose, len, 0.8) {
         return None;
@@ -208,7 +208,7 @@ fn body(b: &mut SceneBuilder, rng: &mut SceneRng, pose: &Pose, h: f64, seat: Opt
 }
 
 /// A standing or walking person. Returns its footprint length, or `None` when no room.
-pub fn person(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose, moving: bool) -> Option<f64> {
+pub(crate) fn person(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose, moving: bool) -> Option<f64> {
     if !claim(b, &pose, 0.5, 0.6) {
         return None;
     }
@@ -219,7 +219,7 @@ pub fn person(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose, moving: bool
 }
 
 /// A person riding a bicycle (one instance). Returns its length, or `None` when no room.
-pub fn bicyclist(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose, moving: bool) -> Option<f64> {
+pub(crate) fn bicyclist(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose, moving: bool) -> Option<f64> {
     let len = rng.random_range(1.65..1.85);
     if !claim(b, &pose, len, 0.7) {
         return None;
@@ -233,7 +233,7 @@ pub fn bicyclist(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose, moving: b
 }
 
 /// A person riding a motorcycle (one instance). Returns its length, or `None` when no room.
-pub fn motorcyclist(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose, moving: bool) -> Option<f64> {
+pub(crate) fn motorcyclist(b: &mut SceneBuilder, rng: &mut SceneRng, pose: Pose, moving: bool) -> Option<f64> {
     let len = rng.random_range(1.9..2.2);
     if !claim(b, &pose, len, 0.85) {
         return None;

@@ -18,7 +18,7 @@ fn jitter(rng: &mut SceneRng, s: f64) -> f64 {
 }
 
 /// Adds all things to the scene.
-pub fn build(b: &mut SceneBuilder, rng: &mut SceneRng, st: &Street) {
+pub(crate) fn build(b: &mut SceneBuilder, rng: &mut SceneRng, st: &Street) {
     for side in &st.sides {
         parked_row(b, rng, st, side);
     }

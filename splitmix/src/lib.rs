@@ -47,7 +47,7 @@ impl SplitMix64 {
     }
 
     /// The next value.
-    pub fn next_u64(&mut self) -> u64 {
+    pub(crate) fn next_u64(&mut self) -> u64 {
         let v = splitmix64(self.0);
         self.0 = self.0.wrapping_add(GAMMA);
         v

@@ -36,13 +36,13 @@ use std::time::Instant;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ScanReport {
     /// (sequence, frame) of the scan.
-    pub scan: (u32, u32),
+    pub(crate) scan: (u32, u32),
     /// The loss terms in [`StepRecord`]'s order: total, cross-entropy, Lovász, impurity, fragmentation.
     pub terms: [f64; 5],
     /// Layer-0 points.
-    pub points: usize,
+    pub(crate) points: usize,
     /// Ground-truth thing objects.
-    pub objects: usize,
+    pub(crate) objects: usize,
 }
 
 /// What a rank tells the others after its local scans.
@@ -138,11 +138,11 @@ pub fn scan_gradient<M: TrainNetwork>(
 /// running statistics, so one exchange carries both.
 pub struct BatchSum {
     /// Flat values; after [`exchange`] the sum over every scan of the step.
-    pub values: Vec<f32>,
+    pub(crate) values: Vec<f32>,
     grad_shapes: Vec<Vec<usize>>,
     buffers: Vec<(ParamId, Vec<usize>)>,
     /// Figures of the scans added, in slot order (after [`exchange`]: every rank's, in rank order).
-    pub reports: Vec<ScanReport>,
+    pub(crate) reports: Vec<ScanReport>,
 }
 
 impl BatchSum {
@@ -204,7 +204,7 @@ impl LocalSum {
 }
 
 /// The gradients of this rank's `samples` (its block of the batch) added in slot order.
-pub fn local_pass<M: TrainNetwork>(
+pub(crate) fn local_pass<M: TrainNetwork>(
     state: &TrainState<M>,
     samples: &[M::Sample],
     cfg: &TrainConfig,

@@ -15,7 +15,7 @@ pub struct Checkpoint {
     /// Tensors by name, in a stable (sorted) order.
     pub tensors: BTreeMap<String, Tensor<f32>>,
     /// String metadata (stored in the safetensors `__metadata__` header).
-    pub metadata: BTreeMap<String, String>,
+    pub(crate) metadata: BTreeMap<String, String>,
 }
 
 impl Checkpoint {
@@ -34,7 +34,7 @@ impl Checkpoint {
 }
 
 /// Writes `ckpt` to `path` atomically.
-pub fn save(path: &Path, ckpt: &Checkpoint) -> Result<()> {
+pub(crate) fn save(path: &Path, ckpt: &Checkpoint) -> Result<()> {
     let bytes: Vec<Vec<u8>> =
         ckpt.tensors.values().map(|t| t.data().iter().flat_map(|v| v.to_le_bytes()).collect()).collect();
     let views = ckpt

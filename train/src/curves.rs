@@ -5,7 +5,7 @@ use crate::metrics::{Record, ValidRecord};
 use std::fmt::Write;
 
 /// File name of the picture in the run folder.
-pub const CURVES_FILE: &str = "curves.svg";
+pub(crate) const CURVES_FILE: &str = "curves.svg";
 
 const W: f64 = 760.0;
 const PANEL_H: f64 = 250.0;
@@ -13,7 +13,7 @@ const LEFT: f64 = 60.0;
 const RIGHT: f64 = 150.0;
 
 /// Centred moving average over `window` values (shorter at the ends).
-pub fn moving_average(v: &[f64], window: usize) -> Vec<f64> {
+pub(crate) fn moving_average(v: &[f64], window: usize) -> Vec<f64> {
     let h = window / 2;
     (0..v.len())
         .map(|i| {
@@ -140,7 +140,7 @@ fn fmt_value(v: f64) -> String {
 }
 
 /// The SVG text of the curves of `records`.
-pub fn render_svg(records: &[Record]) -> String {
+pub(crate) fn render_svg(records: &[Record]) -> String {
     let train: Vec<_> = records.iter().filter_map(|r| if let Record::Train(t) = r { Some(t) } else { None }).collect();
     let valid: Vec<_> = records.iter().filter_map(|r| if let Record::Valid(v) = r { Some(v) } else { None }).collect();
     let x_max = records.iter().map(|r| r.step()).max().unwrap_or(1) as f64;

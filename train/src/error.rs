@@ -162,12 +162,12 @@ impl TrainError {
     }
 
     /// The config text of `path` did not parse (or did not fit the config's types).
-    pub fn toml(path: impl Into<PathBuf>, source: toml::de::Error) -> Self {
+    pub(crate) fn toml(path: impl Into<PathBuf>, source: toml::de::Error) -> Self {
         TrainError::Toml { path: path.into(), source: Box::new(source) }
     }
 
     /// A safetensors failure on `path` while doing `what`.
-    pub fn safetensors(
+    pub(crate) fn safetensors(
         path: impl Into<PathBuf>,
         what: impl Into<String>,
         source: safetensors::SafeTensorError,
@@ -181,17 +181,17 @@ impl TrainError {
     }
 
     /// `what` that did not parse, with the parser's error.
-    pub fn parse(what: impl Into<String>, source: impl std::error::Error + Send + Sync + 'static) -> Self {
+    pub(crate) fn parse(what: impl Into<String>, source: impl std::error::Error + Send + Sync + 'static) -> Self {
         TrainError::Parse { what: what.into(), source: Box::new(source) }
     }
 
     /// A file whose content is wrong.
-    pub fn file(path: impl Into<PathBuf>, what: impl Into<String>) -> Self {
+    pub(crate) fn file(path: impl Into<PathBuf>, what: impl Into<String>) -> Self {
         TrainError::File { path: path.into(), what: what.into() }
     }
 
     /// A config value out of range.
-    pub fn config(key: impl Into<String>, problem: impl Into<String>) -> Self {
+    pub(crate) fn config(key: impl Into<String>, problem: impl Into<String>) -> Self {
         TrainError::Config { key: key.into(), problem: problem.into() }
     }
 
@@ -201,7 +201,7 @@ impl TrainError {
     }
 
     /// This error as the cause of a failure of `context`.
-    pub fn within(self, context: impl Into<String>) -> Self {
+    pub(crate) fn within(self, context: impl Into<String>) -> Self {
         TrainError::Within { context: context.into(), source: Box::new(self) }
     }
 }

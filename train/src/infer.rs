@@ -39,7 +39,7 @@ pub struct InferOutcome {
     /// Raw points labelled.
     pub points: u64,
     /// Seconds spent on the scans (reading, forward, writing), model loading excluded.
-    pub seconds: f64,
+    pub(crate) seconds: f64,
     /// Seconds of the forward passes alone.
     pub forward_seconds: f64,
     /// What the post-processing changed, summed over scans.

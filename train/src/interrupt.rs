@@ -11,7 +11,7 @@ static FLAG: AtomicBool = AtomicBool::new(false);
 static INSTALLED: OnceLock<Result<(), Arc<ctrlc::Error>>> = OnceLock::new();
 
 /// Installs the handler (once per process; later calls return the first result).
-pub fn install() -> Result<()> {
+pub(crate) fn install() -> Result<()> {
     INSTALLED
         .get_or_init(|| {
             ctrlc::set_handler(|| {
@@ -28,17 +28,12 @@ pub fn install() -> Result<()> {
 }
 
 /// True once an interrupt was received.
-pub fn requested() -> bool {
+pub(crate) fn requested() -> bool {
     FLAG.load(Ordering::SeqCst)
 }
 
-/// Raises the flag as an interrupt would (for tests and for callers that stop a run programmatically).
-pub fn request() {
-    FLAG.store(true, Ordering::SeqCst);
-}
-
 /// Lowers the flag (a new run in the same process).
-pub fn clear() {
+pub(crate) fn clear() {
     FLAG.store(false, Ordering::SeqCst);
     INTERRUPTS.store(0, Ordering::SeqCst);
 }

@@ -19,26 +19,26 @@ const GIB: f64 = (1u64 << 30) as f64;
 /// What the process holds beyond its live heap, as a share of it: the buffer pool keeps freed blocks
 /// mapped up to a quarter above the live peak (`autograd::buffer_pool`), so the resident set runs about
 /// that much above the heap (1.16x to 1.55x on the four presets, docs/memory.md).
-pub const RESIDENT_SLACK: f64 = 0.25;
+pub(crate) const RESIDENT_SLACK: f64 = 0.25;
 
 /// What one training scan costs, from the network's own formula.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ScanBytes {
     /// What the tape was counted at: points (or pixels) per scan.
-    pub points: f64,
+    pub(crate) points: f64,
     /// What they are (`points`, `pixels`).
-    pub unit: &'static str,
+    pub(crate) unit: &'static str,
     /// The tape of the forward, the loss and the backward's transients, bytes.
-    pub tape: f64,
+    pub(crate) tape: f64,
     /// One prepared sample (points, features, labels, and PanosterK's pyramid), bytes.
-    pub sample: f64,
+    pub(crate) sample: f64,
 }
 
 /// The estimated peak memory of one training step, by part (bytes).
 #[derive(Clone, Debug, PartialEq)]
 pub struct MemoryEstimate {
     /// Trainable scalars, counted from the network's plan.
-    pub parameter_count: usize,
+    pub(crate) parameter_count: usize,
     /// The parameters.
     pub parameters: f64,
     /// The gradients: the tape's and the step's running sum.
@@ -52,12 +52,12 @@ pub struct MemoryEstimate {
     /// The scan trained on and the `prefetch` prepared ahead.
     pub samples: f64,
     /// Samples prepared ahead (`data.prefetch`).
-    pub prefetch: usize,
+    pub(crate) prefetch: usize,
 }
 
 impl MemoryEstimate {
     /// The estimate of `cfg` for a network of `parameter_count` trainable scalars whose scan costs `scan`.
-    pub fn new(cfg: &TrainConfig, parameter_count: usize, scan: ScanBytes) -> Self {
+    pub(crate) fn new(cfg: &TrainConfig, parameter_count: usize, scan: ScanBytes) -> Self {
         let p = parameter_count as f64 * F32;
         let copies = match cfg.optim.optimizer {
             OptimizerKind::Sgd => 1.0,
@@ -77,7 +77,7 @@ impl MemoryEstimate {
     }
 
     /// The parameters, gradients and optimiser state alone: what is allocated before any scan is read.
-    pub fn state_bytes(&self) -> f64 {
+    pub(crate) fn state_bytes(&self) -> f64 {
         self.parameters + self.gradients + self.optimiser
     }
 
@@ -97,7 +97,7 @@ impl MemoryEstimate {
     }
 
     /// One line per part, for `--dry-run` and the start of a run.
-    pub fn lines(&self) -> Vec<String> {
+    pub(crate) fn lines(&self) -> Vec<String> {
         let (n, what) = self.points;
         vec![
             format!("memory estimate of a step: {} in all", size(self.total())),
@@ -122,7 +122,7 @@ pub fn estimate<M: TrainNetwork>(cfg: &TrainConfig, stats: Option<&DatasetStats>
 }
 
 /// `bytes` as TiB, GiB or MiB.
-pub fn size(bytes: f64) -> String {
+pub(crate) fn size(bytes: f64) -> String {
     if bytes >= 1024.0 * GIB {
         format!("{:.1} TiB", bytes / GIB / 1024.0)
     } else if bytes >= GIB {
@@ -134,11 +134,11 @@ pub fn size(bytes: f64) -> String {
 
 /// The memory this process may still use, and where the figure comes from.
 #[derive(Clone, Debug, PartialEq)]
-pub struct Available {
+pub(crate) struct Available {
     /// Bytes.
-    pub bytes: f64,
+    pub(crate) bytes: f64,
     /// Where it was read (`MemAvailable in /proc/meminfo`, `cgroup limit ...`).
-    pub source: String,
+    pub(crate) source: String,
 }
 
 /// A number in a file of the kernel's (`max` or a huge value: no limit).
@@ -182,7 +182,7 @@ fn mem_available() -> Option<Available> {
 
 /// The memory available to this process: the smaller of its cgroup's room and `MemAvailable`; `None`
 /// where neither can be read (not Linux).
-pub fn available() -> Option<Available> {
+pub(crate) fn available() -> Option<Available> {
     match (cgroup_room(), mem_available()) {
         (Some(c), Some(m)) => Some(if c.bytes < m.bytes { c } else { m }),
         (c, m) => c.or(m),
@@ -190,11 +190,11 @@ pub fn available() -> Option<Available> {
 }
 
 /// The option that turns the refusal into a warning.
-pub const SKIP_FLAG: &str = "--skip-memory-check";
+pub(crate) const SKIP_FLAG: &str = "--skip-memory-check";
 
 /// Refuses `needed` bytes (what `what` needs) over `available`; with `skip`, the refusal becomes the
 /// warning returned. Nothing is refused where the available memory is unknown.
-pub fn check(needed: f64, what: &str, available: Option<&Available>, skip: bool) -> Result<Option<String>> {
+pub(crate) fn check(needed: f64, what: &str, available: Option<&Available>, skip: bool) -> Result<Option<String>> {
     let Some(a) = available else { return Ok(None) };
     if needed <= a.bytes {
         return Ok(None);

@@ -9,7 +9,7 @@ use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
 
 /// File name of the log in the run folder.
-pub const METRICS_FILE: &str = "metrics.jsonl";
+pub(crate) const METRICS_FILE: &str = "metrics.jsonl";
 
 /// One training step.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -17,9 +17,9 @@ pub struct StepRecord {
     /// Steps completed after this one (1 = the first update).
     pub step: u64,
     /// Sequence of the scan trained on.
-    pub sequence: u32,
+    pub(crate) sequence: u32,
     /// Frame of the scan trained on.
-    pub frame: u32,
+    pub(crate) frame: u32,
     /// Weighted total loss.
     pub loss: f64,
     /// Weighted cross-entropy (unweighted by the 0.7).
@@ -31,20 +31,20 @@ pub struct StepRecord {
     /// Fragmentation.
     pub fragmentation: f64,
     /// Learning rate used.
-    pub lr: f64,
+    pub(crate) lr: f64,
     /// Layer-0 points of the scan.
     pub points: usize,
     /// Ground-truth thing objects of the scan.
-    pub objects: usize,
+    pub(crate) objects: usize,
     /// Gradient values clipped at this step.
-    pub clipped: usize,
+    pub(crate) clipped: usize,
     /// Seconds the step took (forward, backward, update; not the data loading).
-    pub seconds: f64,
+    pub(crate) seconds: f64,
 }
 
 impl StepRecord {
     /// The loss terms and learning rate as the progress lines show them.
-    pub fn loss_summary(&self) -> String {
+    pub(crate) fn loss_summary(&self) -> String {
         format!(
             "loss {:.3} (ce {:.3} lov {:.3} imp {:.3} fr {:.3}) lr {:.2e}",
             self.loss, self.cross_entropy, self.lovasz, self.impurity, self.fragmentation, self.lr
@@ -56,66 +56,66 @@ impl StepRecord {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ValidRecord {
     /// Steps completed when it ran.
-    pub step: u64,
+    pub(crate) step: u64,
     /// Scans scored.
-    pub scans: u64,
+    pub(crate) scans: u64,
     /// Mean PQ.
-    pub pq: f64,
+    pub(crate) pq: f64,
     /// PQ-dagger.
-    pub pq_dagger: f64,
+    pub(crate) pq_dagger: f64,
     /// Mean PQ over things.
-    pub pq_th: f64,
+    pub(crate) pq_th: f64,
     /// Mean RQ over things.
-    pub rq_th: f64,
+    pub(crate) rq_th: f64,
     /// Mean PQ over stuff.
-    pub pq_st: f64,
+    pub(crate) pq_st: f64,
     /// Mean SQ.
-    pub sq: f64,
+    pub(crate) sq: f64,
     /// Mean RQ.
-    pub rq: f64,
+    pub(crate) rq: f64,
     /// Mean IoU.
-    pub miou: f64,
+    pub(crate) miou: f64,
     /// Seconds the validation took.
-    pub seconds: f64,
+    pub(crate) seconds: f64,
     /// RQ of the car class.
     #[serde(default)]
-    pub car_rq: f64,
+    pub(crate) car_rq: f64,
     /// Thing true positives (summed over the thing classes), no post-processing.
     #[serde(default)]
-    pub thing_tp: u64,
+    pub(crate) thing_tp: u64,
     /// Thing false positives, no post-processing.
     #[serde(default)]
-    pub thing_fp: u64,
+    pub(crate) thing_fp: u64,
     /// Thing false negatives, no post-processing.
     #[serde(default)]
-    pub thing_fn: u64,
+    pub(crate) thing_fn: u64,
     /// Mean distinct instance ids per scan on the layer-0 points predicted as things (cluster usage).
     #[serde(default)]
-    pub clusters_per_scan: f64,
+    pub(crate) clusters_per_scan: f64,
     /// Mean ground-truth thing objects per scan on the layer-0 points.
     #[serde(default)]
-    pub objects_per_scan: f64,
+    pub(crate) objects_per_scan: f64,
     /// Mean PQ after the post-processing.
     #[serde(default)]
-    pub post_pq: f64,
+    pub(crate) post_pq: f64,
     /// Mean PQ over things after the post-processing.
     #[serde(default)]
-    pub post_pq_th: f64,
+    pub(crate) post_pq_th: f64,
     /// Mean RQ over things after the post-processing.
     #[serde(default)]
-    pub post_rq_th: f64,
+    pub(crate) post_rq_th: f64,
     /// Car RQ after the post-processing.
     #[serde(default)]
-    pub post_car_rq: f64,
+    pub(crate) post_car_rq: f64,
     /// Thing true positives after the post-processing.
     #[serde(default)]
-    pub post_thing_tp: u64,
+    pub(crate) post_thing_tp: u64,
     /// Thing false positives after the post-processing.
     #[serde(default)]
-    pub post_thing_fp: u64,
+    pub(crate) post_thing_fp: u64,
     /// Thing false negatives after the post-processing.
     #[serde(default)]
-    pub post_thing_fn: u64,
+    pub(crate) post_thing_fn: u64,
 }
 
 /// A line of the log.
@@ -130,7 +130,7 @@ pub enum Record {
 
 impl Record {
     /// The step of the record.
-    pub fn step(&self) -> u64 {
+    pub(crate) fn step(&self) -> u64 {
         match self {
             Record::Train(r) => r.step,
             Record::Valid(r) => r.step,
@@ -139,7 +139,7 @@ impl Record {
 }
 
 /// Appends records to the log, flushing each line so a killed run loses at most the line being written.
-pub struct MetricsLog {
+pub(crate) struct MetricsLog {
     path: PathBuf,
     file: File,
 }
@@ -147,7 +147,7 @@ pub struct MetricsLog {
 impl MetricsLog {
     /// Opens the log of `run_dir` for appending, keeping only the records of steps `<= keep_up_to`
     /// (`None` starts an empty log). A torn last line (a killed run) is dropped.
-    pub fn open(run_dir: &Path, keep_up_to: Option<u64>) -> Result<Self> {
+    pub(crate) fn open(run_dir: &Path, keep_up_to: Option<u64>) -> Result<Self> {
         let path = run_dir.join(METRICS_FILE);
         let kept: Vec<Record> = match keep_up_to {
             None => Vec::new(),
@@ -167,7 +167,7 @@ impl MetricsLog {
     }
 
     /// Appends one record.
-    pub fn append(&mut self, r: &Record) -> Result<()> {
+    pub(crate) fn append(&mut self, r: &Record) -> Result<()> {
         let mut line = serde_json::to_string(r).map_err(|e| TrainError::json("a metrics record", e))?;
         line.push('\n');
         self.file

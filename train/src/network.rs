@@ -20,38 +20,38 @@ use std::path::Path;
 /// A training forward pass of one scan with its loss.
 pub struct ScanForward {
     /// The loss terms (the total to backpropagate).
-    pub terms: LossTerms<f32>,
+    pub(crate) terms: LossTerms<f32>,
     /// The parameter values used: the tape's leaves.
-    pub params: Bound<f32>,
+    pub(crate) params: Bound<f32>,
     /// Proposed batch-norm running statistics.
-    pub buffer_updates: BufferUpdates<f32>,
+    pub(crate) buffer_updates: BufferUpdates<f32>,
     /// (sequence, frame) of the scan.
-    pub scan: (u32, u32),
+    pub(crate) scan: (u32, u32),
     /// Points the loss covered (PanosterK's layer-0 points, PanosterS's valid pixels).
-    pub points: usize,
+    pub(crate) points: usize,
 }
 
 /// Predictions per point: training ids 0..=19 and instance ids (0 on stuff).
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
-pub struct PointPredictions {
+pub(crate) struct PointPredictions {
     /// Training id of each point.
-    pub semantic: Vec<u8>,
+    pub(crate) semantic: Vec<u8>,
     /// Instance id of each point (cluster + 1 on things, 0 on stuff).
-    pub instance: Vec<u32>,
+    pub(crate) instance: Vec<u32>,
 }
 
 /// Whole-scan predictions, carried to every raw point, for validation and inference.
 pub struct ScanPrediction {
     /// The scan as read (labels when asked for).
-    pub raw: RawScan,
+    pub(crate) raw: RawScan,
     /// Training id and instance id of every raw point.
-    pub points: PointPredictions,
+    pub(crate) points: PointPredictions,
     /// Distinct instance ids on the network's own points (layer-0 points, pixels) predicted as things.
-    pub clusters: usize,
+    pub(crate) clusters: usize,
     /// Ground-truth thing objects among the network's own points (0 without labels).
-    pub objects: usize,
+    pub(crate) objects: usize,
     /// Seconds of the forward pass.
-    pub forward_seconds: f64,
+    pub(crate) forward_seconds: f64,
 }
 
 /// An architecture the training loop can train, checkpoint, validate and infer with.
@@ -127,7 +127,7 @@ pub trait TrainNetwork: Network<f32> + Clone + Send + Sync + Sized + 'static {
 }
 
 /// Work to do with the network type a config names (see [`with_network`]).
-pub trait NetworkJob {
+pub(crate) trait NetworkJob {
     /// What the work returns.
     type Output;
     /// Does the work with the network type `M`.
@@ -135,7 +135,7 @@ pub trait NetworkJob {
 }
 
 /// Runs `job` with the network type of `arch`: PanosterK for `kpconv`, PanosterS for `salsanext`.
-pub fn with_network<J: NetworkJob>(arch: Arch, job: J) -> J::Output {
+pub(crate) fn with_network<J: NetworkJob>(arch: Arch, job: J) -> J::Output {
     match arch {
         Arch::Kpconv => job.run::<PanosterK<f32>>(),
         Arch::Salsanext => job.run::<PanosterS<f32>>(),
@@ -143,6 +143,6 @@ pub fn with_network<J: NetworkJob>(arch: Arch, job: J) -> J::Output {
 }
 
 /// Distinct non-zero ids of `ids`.
-pub fn distinct_nonzero(ids: impl IntoIterator<Item = u32>) -> usize {
+pub(crate) fn distinct_nonzero(ids: impl IntoIterator<Item = u32>) -> usize {
     ids.into_iter().filter(|&i| i != 0).collect::<BTreeSet<_>>().len()
 }

@@ -19,7 +19,7 @@ use std::path::Path;
 /// Name of the checkpoint written regularly, at the end and on Ctrl-C.
 pub const LAST: &str = "last.safetensors";
 /// Name of the checkpoint with the best validation PQ so far.
-pub const BEST: &str = "best.safetensors";
+pub(crate) const BEST: &str = "best.safetensors";
 
 /// Everything that changes during training (of PanosterK unless said otherwise).
 pub struct TrainState<M: TrainNetwork = PanosterK<f32>> {
@@ -30,11 +30,11 @@ pub struct TrainState<M: TrainNetwork = PanosterK<f32>> {
     /// Steps completed.
     pub step: u64,
     /// Best validation PQ so far and the step it was reached at.
-    pub best: Option<(f64, u64)>,
+    pub(crate) best: Option<(f64, u64)>,
 }
 
 /// A fresh optimiser of the configured kind for the trainable tensors of `params`.
-pub fn new_optimizer(cfg: &TrainConfig, params: &ParamStore<f32>) -> Box<dyn Optimizer + Send + Sync> {
+pub(crate) fn new_optimizer(cfg: &TrainConfig, params: &ParamStore<f32>) -> Box<dyn Optimizer + Send + Sync> {
     let ids = params.trainable();
     let (instance_scale, encoder_scale) = (cfg.optim.instance_lr_scale as f32, cfg.optim.encoder_lr_scale as f32);
     let scale_of = |name: &str| match name {
@@ -106,7 +106,7 @@ impl<M: TrainNetwork> TrainState<M> {
     }
 
     /// Writes the checkpoint of this state to `path` atomically.
-    pub fn save(
+    pub(crate) fn save(
         &self,
         path: &Path,
         cfg: &TrainConfig,
@@ -158,14 +158,14 @@ impl<M: TrainNetwork> TrainState<M> {
 }
 
 /// The trainable tensors of `store` with their ids, in the order the optimiser sees them.
-pub fn trainable_values(store: &ParamStore<f32>) -> Vec<(ParamId, Tensor<f32>)> {
+pub(crate) fn trainable_values(store: &ParamStore<f32>) -> Vec<(ParamId, Tensor<f32>)> {
     store.trainable().into_iter().map(|id| (id, store.value(id).clone())).collect()
 }
 
 /// The update every architecture shares: gradient values clipped to `optim.grad_clip`, one optimiser step
 /// at the learning rate of `steps_done` (steps completed before this one), the new values written into
 /// `store`. Returns the number of clipped values and the learning rate used.
-pub fn apply_gradients(
+pub(crate) fn apply_gradients(
     store: &mut ParamStore<f32>,
     optimizer: &mut (dyn Optimizer + Send + Sync),
     grads: &mut [Tensor<f32>],
@@ -189,7 +189,7 @@ pub fn apply_gradients(
 
 /// Loads the network tensors of the training checkpoint at `path` (of the same architecture as `model`)
 /// into `model`; optimiser state and metadata are ignored.
-pub fn init_weights_from<M: TrainNetwork>(path: &Path, model: &mut M) -> Result<()> {
+pub(crate) fn init_weights_from<M: TrainNetwork>(path: &Path, model: &mut M) -> Result<()> {
     let c = checkpoint::load(path)?;
     if let Some(other) = c.metadata.get("format").filter(|f| *f != M::FORMAT) {
         let name = network_of_format(other).unwrap_or("another network");
@@ -274,13 +274,16 @@ fn optim_key(kind: &str, names: &[String], i: usize, len: usize) -> String {
 }
 
 /// The training config saved in checkpoint `c` (read from `path`).
-pub fn config_of(c: &Checkpoint, path: &Path) -> Result<TrainConfig> {
+pub(crate) fn config_of(c: &Checkpoint, path: &Path) -> Result<TrainConfig> {
     TrainConfig::from_toml(c.meta("config").with_context(|| path.display().to_string())?, path)
 }
 
 /// A trained network read from checkpoint `c` (loaded from `path`) for inference: the network, the config
 /// it was trained with, the dataset statistics (PanosterK's pyramid needs its neighbour limits) and the step.
-pub fn load_for_inference<M: TrainNetwork>(c: Checkpoint, path: &Path) -> Result<(M, TrainConfig, DatasetStats, u64)> {
+pub(crate) fn load_for_inference<M: TrainNetwork>(
+    c: Checkpoint,
+    path: &Path,
+) -> Result<(M, TrainConfig, DatasetStats, u64)> {
     check_format(&c, path, M::FORMAT)?;
     let cfg = config_of(&c, path)?;
     let stats = stats_of(&c, path)?;

@@ -19,22 +19,22 @@ const CAR: u8 = 1;
 
 /// What one validation measured.
 #[derive(Clone, Debug)]
-pub struct Validation {
+pub(crate) struct Validation {
     /// Scores of the network's own predictions (the run's metric, `best.safetensors` follows its PQ).
-    pub scores: Scores,
+    pub(crate) scores: Scores,
     /// Scores after the post-processing.
-    pub post: Scores,
+    pub(crate) post: Scores,
     /// Mean over scans of the distinct instance ids on the network's own points (PanosterK's layer-0
     /// points, PanosterS's pixels) predicted as things.
-    pub clusters_per_scan: f64,
+    pub(crate) clusters_per_scan: f64,
     /// Mean over scans of the ground-truth thing objects among the network's own points.
-    pub objects_per_scan: f64,
+    pub(crate) objects_per_scan: f64,
     /// Seconds the validation took.
-    pub seconds: f64,
+    pub(crate) seconds: f64,
 }
 
 /// Scores `model` on `scans` (their labels must exist); shows its progress when `progress`.
-pub fn validate<M: TrainNetwork>(
+pub(crate) fn validate<M: TrainNetwork>(
     model: &M,
     cfg: &TrainConfig,
     stats: &DatasetStats,
@@ -72,17 +72,17 @@ pub fn validate<M: TrainNetwork>(
 }
 
 /// Thing true positives, false positives and false negatives summed over the 8 thing classes.
-pub fn thing_counts(s: &Scores) -> [u64; 3] {
+pub(crate) fn thing_counts(s: &Scores) -> [u64; 3] {
     THINGS_ORDER.iter().filter_map(|&c| s.class(c)).fold([0; 3], |a, c| [a[0] + c.tp, a[1] + c.fp, a[2] + c.fn_])
 }
 
 /// RQ of the car class (0 when absent).
-pub fn car_rq(s: &Scores) -> f64 {
+pub(crate) fn car_rq(s: &Scores) -> f64 {
     s.class(CAR).map_or(0.0, |c| c.rq)
 }
 
 /// The log record of a validation.
-pub fn record(step: u64, v: &Validation) -> ValidRecord {
+pub(crate) fn record(step: u64, v: &Validation) -> ValidRecord {
     let [post_tp, post_fp, post_fn] = thing_counts(&v.post);
     ValidRecord {
         clusters_per_scan: v.clusters_per_scan,
@@ -130,7 +130,7 @@ fn record_scores(step: u64, s: &Scores, seconds: f64) -> ValidRecord {
 }
 
 /// Up to `n` scans spread evenly over `scans` (all when `n` is 0 or too large).
-pub fn spread(scans: &[ScanRef], n: usize) -> Vec<ScanRef> {
+pub(crate) fn spread(scans: &[ScanRef], n: usize) -> Vec<ScanRef> {
     if n == 0 || n >= scans.len() {
         return scans.to_vec();
     }

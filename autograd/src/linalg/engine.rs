@@ -21,7 +21,7 @@ use rayon::prelude::*;
 use std::cell::RefCell;
 
 /// Reduction length of one piece of a split-K product.
-pub const SPLIT_K_CHUNK: usize = 8192;
+pub(crate) const SPLIT_K_CHUNK: usize = 8192;
 
 /// Pieces of a split-K product computed (and held) at once, whatever the thread count.
 const SPLIT_K_WAVE: usize = 8;
@@ -37,13 +37,13 @@ pub(crate) fn use_split_k(m: usize, n: usize, k: usize) -> bool {
 /// One f32 product `C [m, n] = alpha op(A) op(B) (+ C)`, as [`super::Gemm`] describes it.
 #[derive(Clone, Copy)]
 pub(crate) struct Product<'a> {
-    pub m: usize,
-    pub n: usize,
-    pub k: usize,
-    pub a: Operand<'a, f32>,
-    pub b: Operand<'a, f32>,
-    pub alpha: f32,
-    pub accumulate: bool,
+    pub(crate) m: usize,
+    pub(crate) n: usize,
+    pub(crate) k: usize,
+    pub(crate) a: Operand<'a, f32>,
+    pub(crate) b: Operand<'a, f32>,
+    pub(crate) alpha: f32,
+    pub(crate) accumulate: bool,
 }
 
 /// `C = alpha op(A) op(B) (+ C)` at `level`; tasks spread over rayon's threads when `parallel`.

@@ -21,7 +21,7 @@ pub enum KernelLevel {
 
 impl KernelLevel {
     /// Every level, lowest first.
-    pub const ALL: [KernelLevel; 3] = [KernelLevel::Portable, KernelLevel::Avx2, KernelLevel::Avx512];
+    pub(crate) const ALL: [KernelLevel; 3] = [KernelLevel::Portable, KernelLevel::Avx2, KernelLevel::Avx512];
 
     /// The name `PANOSTER_CPU` takes and reports print.
     pub fn name(self) -> &'static str {
@@ -33,7 +33,7 @@ impl KernelLevel {
     }
 
     /// True when this CPU can run the level.
-    pub fn is_supported(self) -> bool {
+    pub(crate) fn is_supported(self) -> bool {
         match self {
             KernelLevel::Portable => true,
             #[cfg(target_arch = "x86_64")]
@@ -48,7 +48,7 @@ impl KernelLevel {
     }
 
     /// The highest level this CPU runs.
-    pub fn best_supported() -> KernelLevel {
+    pub(crate) fn best_supported() -> KernelLevel {
         Self::ALL.into_iter().rev().find(|l| l.is_supported()).unwrap_or(KernelLevel::Portable)
     }
 
@@ -58,7 +58,7 @@ impl KernelLevel {
     }
 
     /// Parses a `PANOSTER_CPU` value and checks that this CPU runs it.
-    pub fn parse_forced(value: &str) -> crate::Result<KernelLevel> {
+    pub(crate) fn parse_forced(value: &str) -> crate::Result<KernelLevel> {
         let level = Self::ALL.into_iter().find(|l| l.name() == value.trim()).ok_or_else(|| {
             crate::Error::new(CPU_ENV, format!("{value:?} is not a kernel level (avx512, avx2 or portable)"))
         })?;
@@ -76,7 +76,7 @@ impl KernelLevel {
     }
 
     /// The level from `PANOSTER_CPU` when set, else the best this CPU runs.
-    pub fn from_env() -> crate::Result<KernelLevel> {
+    pub(crate) fn from_env() -> crate::Result<KernelLevel> {
         match std::env::var(CPU_ENV) {
             Ok(v) => Self::parse_forced(&v),
             Err(std::env::VarError::NotPresent) => Ok(Self::best_supported()),

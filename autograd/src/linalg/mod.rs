@@ -11,7 +11,6 @@ mod pack;
 mod test_support;
 mod tiles;
 
-pub use engine::SPLIT_K_CHUNK;
 pub use level::{init_kernel_level, kernel_level, KernelLevel, CPU_ENV};
 
 use crate::element::Float;
@@ -20,12 +19,12 @@ use faer::{Accum, MatMut, MatRef, Par};
 use std::any::TypeId;
 
 /// Products with fewer multiply-adds than this run sequentially (thread start-up would dominate).
-pub const PARALLEL_GEMM_MIN_FMAS: usize = 1 << 21;
+pub(crate) const PARALLEL_GEMM_MIN_FMAS: usize = 1 << 21;
 
 /// Parallelism for a GEMM: spread over rayon's threads when the product is large *and* the caller is
 /// not already inside a parallel task of ours (parallelism at one level only; see
 /// [`crate::parallel::in_task`]), sequential otherwise.
-pub fn gemm_par(m: usize, n: usize, k: usize) -> bool {
+pub(crate) fn gemm_par(m: usize, n: usize, k: usize) -> bool {
     m.saturating_mul(n).saturating_mul(k) >= PARALLEL_GEMM_MIN_FMAS && !crate::parallel::is_in_task()
 }
 
@@ -33,9 +32,9 @@ pub fn gemm_par(m: usize, n: usize, k: usize) -> bool {
 #[derive(Clone, Copy, Debug)]
 pub struct Operand<'a, T> {
     /// The stored matrix, row-major.
-    pub data: &'a [T],
+    pub(crate) data: &'a [T],
     /// True when the product uses the transpose of the stored matrix.
-    pub transposed: bool,
+    pub(crate) transposed: bool,
 }
 
 impl<'a, T> Operand<'a, T> {
@@ -60,19 +59,19 @@ impl<'a, T> Operand<'a, T> {
 #[derive(Clone, Copy, Debug)]
 pub struct Gemm<'a, T> {
     /// Rows of `C`.
-    pub m: usize,
+    pub(crate) m: usize,
     /// Columns of `C`.
-    pub n: usize,
+    pub(crate) n: usize,
     /// The reduction length.
-    pub k: usize,
+    pub(crate) k: usize,
     /// The left operand.
-    pub a: Operand<'a, T>,
+    pub(crate) a: Operand<'a, T>,
     /// The right operand.
-    pub b: Operand<'a, T>,
+    pub(crate) b: Operand<'a, T>,
     /// Scale of the product.
-    pub alpha: T,
+    pub(crate) alpha: T,
     /// Add the product to `C` instead of replacing it.
-    pub accumulate: bool,
+    pub(crate) accumulate: bool,
 }
 
 impl<'a, T: Float> Gemm<'a, T> {
@@ -96,7 +95,7 @@ impl<'a, T: Float> Gemm<'a, T> {
     ///
     /// Panics on slices shorter than the sizes: callers (the ops) check shapes first and report them
     /// as errors.
-    pub fn run(self, c: &mut [T]) {
+    pub(crate) fn run(self, c: &mut [T]) {
         let parallel = gemm_par(self.m, self.n, self.k);
         #[cfg(feature = "cuda")]
         if crate::device::current() == crate::device::Device::Cuda && parallel {
@@ -111,7 +110,7 @@ impl<'a, T: Float> Gemm<'a, T> {
     /// Runs the product on the CPU at `level` (f32; f64 always runs through faer), spread over
     /// rayon's threads when `parallel`: what [`Gemm::run`] does, with the choices made by the caller
     /// (the kernel tests and benchmarks).
-    pub fn run_cpu(self, level: KernelLevel, c: &mut [T], parallel: bool) {
+    pub(crate) fn run_cpu(self, level: KernelLevel, c: &mut [T], parallel: bool) {
         match (as_f32(self.a.data), as_f32(self.b.data), as_f32_mut(c)) {
             (Some(a), Some(b), Some(c)) => {
                 let p = engine::Product {
@@ -132,9 +131,10 @@ impl<'a, T: Float> Gemm<'a, T> {
 }
 
 impl<T: Float> Gemm<'_, T> {
-    /// Runs the product through faer whatever the element type: the reference that the benchmarks
-    /// race the f32 kernels against.
-    pub fn run_faer(self, c: &mut [T], parallel: bool) {
+    /// Runs the product through faer whatever the element type: the reference the f32 kernels are
+    /// checked against.
+    #[cfg(test)]
+    pub(crate) fn run_faer(self, c: &mut [T], parallel: bool) {
         T::faer_gemm(self, c, parallel)
     }
 }
@@ -161,12 +161,6 @@ fn as_f32_mut<T: 'static>(s: &mut [T]) -> Option<&mut [f32]> {
 /// GPU GEMMs that failed and were rerun on the CPU in this process.
 #[cfg(feature = "cuda")]
 static CUDA_FALLBACKS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
-
-/// Number of GPU GEMMs that failed and ran on the CPU instead, since the process started.
-#[cfg(feature = "cuda")]
-pub fn cuda_fallback_count() -> u64 {
-    CUDA_FALLBACKS.load(std::sync::atomic::Ordering::Relaxed)
-}
 
 /// Reports every failed GPU GEMM with the running count; the product then runs on the CPU (exactly:
 /// `cuda::gemm` leaves an accumulated C untouched when it fails).
@@ -219,7 +213,7 @@ where
 /// Vector kernels return with the upper halves of the vector registers dirty; until a `vzeroupper`,
 /// every later legacy-SSE instruction on that thread (plain x86-64 Rust code, libm's `exp`) pays a
 /// state-transition penalty, measured at up to 25x on a cross-entropy.
-pub fn clear_upper_state() {
+pub(crate) fn clear_upper_state() {
     #[cfg(target_arch = "x86_64")]
     {
         #[target_feature(enable = "avx")]

@@ -11,9 +11,9 @@ use super::Operand;
 #[derive(Clone, Copy)]
 pub(crate) struct Dims {
     /// Rows of `op(X)`.
-    pub rows: usize,
+    pub(crate) rows: usize,
     /// Columns of `op(X)`.
-    pub cols: usize,
+    pub(crate) cols: usize,
 }
 
 /// Packs rows `i0..i0 + mc` and columns `p0..p0 + kc` of `op(A)` (`dims`) into `mr`-row panels.
@@ -92,11 +92,11 @@ fn pack_a_transposed_any<'a>(src: impl Fn(usize) -> &'a [f32], kc: usize, mc: us
 #[derive(Clone, Copy)]
 pub(crate) struct BPanels {
     /// First row and number of rows.
-    pub rows: (usize, usize),
+    pub(crate) rows: (usize, usize),
     /// First column and number of columns.
-    pub cols: (usize, usize),
+    pub(crate) cols: (usize, usize),
     /// Columns per panel.
-    pub nr: usize,
+    pub(crate) nr: usize,
 }
 
 /// Packs panel `t` of the block `blk` of `op(B)` (`dims`), times `alpha`, into `panel`; the panels are

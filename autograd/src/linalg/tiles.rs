@@ -21,26 +21,26 @@ pub(crate) type TileFn = unsafe fn(usize, *const f32, (usize, usize), *const f32
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Blocking {
     /// Rows of `C` per block (a multiple of `MR`): the packed `mc x kc` block of `A` stays in L2.
-    pub mc: usize,
+    pub(crate) mc: usize,
     /// Reduction steps per block when `A` is packed.
-    pub kc: usize,
+    pub(crate) kc: usize,
     /// Reduction steps per block when `A` is read in place.
-    pub kc_in_place: usize,
+    pub(crate) kc_in_place: usize,
     /// Columns of `C` per block (a multiple of `NR`): the packed `kc x nc` block of `B`.
-    pub nc: usize,
+    pub(crate) nc: usize,
 }
 
 /// The tile of a level and its shape.
 #[derive(Clone, Copy)]
 pub(crate) struct Tiles {
     /// Rows of `C` per tile.
-    pub mr: usize,
+    pub(crate) mr: usize,
     /// Columns of `C` per tile.
-    pub nr: usize,
+    pub(crate) nr: usize,
     /// The tile.
-    pub run: TileFn,
+    pub(crate) run: TileFn,
     /// Cache blocking for this tile.
-    pub blocking: Blocking,
+    pub(crate) blocking: Blocking,
 }
 
 /// Largest `MR` of any level.
@@ -150,7 +150,7 @@ mod portable {
     }
 
     /// The portable tile for this CPU.
-    pub fn tile() -> TileFn {
+    pub(crate) fn tile() -> TileFn {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("fma") {
             return with_fma;
@@ -176,7 +176,7 @@ mod x86 {
             /// A full tile (see [`super::TileFn`]).
             #[target_feature(enable = $feature)]
             #[allow(clippy::too_many_arguments)]
-            pub unsafe fn $name(
+            pub(crate) unsafe fn $name(
                 kc: usize,
                 a: *const f32,
                 (rsa, csa): (usize, usize),

@@ -6,7 +6,7 @@ use crate::parallel;
 use crate::tensor::{numel, Tensor};
 
 /// The broadcast shape of `a` and `b` (NumPy rules: align trailing dims; each pair equal or one of them 1).
-pub fn broadcast_shape(a: &[usize], b: &[usize]) -> Option<Vec<usize>> {
+pub(crate) fn broadcast_shape(a: &[usize], b: &[usize]) -> Option<Vec<usize>> {
     let rank = a.len().max(b.len());
     let mut out = vec![0; rank];
     for i in 0..rank {
@@ -35,7 +35,7 @@ fn strides_in(shape: &[usize], out: &[usize]) -> Vec<usize> {
 }
 
 /// `out = f(a, b)` broadcast to `out_shape` (which must be the broadcast shape of the two).
-pub fn zip_broadcast<T: Float>(
+pub(crate) fn zip_broadcast<T: Float>(
     a: &Tensor<T>,
     b: &Tensor<T>,
     out_shape: &[usize],
@@ -81,7 +81,7 @@ pub fn zip_broadcast<T: Float>(
 
 /// Sums `g` (of a broadcast shape) back down to `shape`: the gradient of broadcasting `shape` up to
 /// `g.shape()`. Deterministic: row blocks are summed in a fixed order.
-pub fn sum_to_shape<T: Float>(g: &Tensor<T>, shape: &[usize]) -> Tensor<T> {
+pub(crate) fn sum_to_shape<T: Float>(g: &Tensor<T>, shape: &[usize]) -> Tensor<T> {
     if g.shape() == shape {
         return g.clone();
     }

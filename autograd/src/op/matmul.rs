@@ -19,7 +19,7 @@ fn dims2(op: &str, which: &str, shape: &[usize], t: bool) -> Result<(usize, usiz
 }
 
 /// `op(a) op(b)` of plain tensors (no tape).
-pub fn matmul_tensors<T: Float>(a: &Tensor<T>, ta: bool, b: &Tensor<T>, tb: bool) -> Result<Tensor<T>> {
+pub(crate) fn matmul_tensors<T: Float>(a: &Tensor<T>, ta: bool, b: &Tensor<T>, tb: bool) -> Result<Tensor<T>> {
     let (m, k) = dims2("matmul", "lhs", a.shape(), ta)?;
     let (k2, n) = dims2("matmul", "rhs", b.shape(), tb)?;
     if k != k2 {

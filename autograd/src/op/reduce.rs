@@ -103,7 +103,7 @@ impl<T: Float> Var<T> {
     }
 
     /// [`Var::max_axis`] plus the arg-max indices (along `axis`, one per output element).
-    pub fn max_axis_with_argmax(&self, axis: usize, keepdim: bool) -> Result<(Var<T>, Vec<usize>)> {
+    pub(crate) fn max_axis_with_argmax(&self, axis: usize, keepdim: bool) -> Result<(Var<T>, Vec<usize>)> {
         let (outer, len, inner) = split_axis("max_axis", self.shape(), axis)?;
         if len == 0 {
             return Err(Error::new("max_axis", format!("axis {axis} of shape {:?} is empty", self.shape())));

@@ -15,7 +15,7 @@ fn last_axis<T: Float>(op: &str, x: &Var<T>) -> Result<usize> {
 }
 
 /// Row-wise `x - max - log(sum(exp(x - max)))`.
-pub fn log_softmax_rows<T: Float>(x: &[T], cols: usize) -> Vec<T> {
+pub(crate) fn log_softmax_rows<T: Float>(x: &[T], cols: usize) -> Vec<T> {
     let mut out = x.to_vec();
     parallel::for_each_row(&mut out, cols, |_, row| {
         let m = row.iter().fold(row[0], |m, &v| m.max(v));
@@ -27,7 +27,7 @@ pub fn log_softmax_rows<T: Float>(x: &[T], cols: usize) -> Vec<T> {
 }
 
 /// Row-wise softmax.
-pub fn softmax_rows<T: Float>(x: &[T], cols: usize) -> Vec<T> {
+pub(crate) fn softmax_rows<T: Float>(x: &[T], cols: usize) -> Vec<T> {
     let mut out = x.to_vec();
     parallel::for_each_row(&mut out, cols, |_, row| {
         let m = row.iter().fold(row[0], |m, &v| m.max(v));

@@ -12,12 +12,12 @@ use crate::{all_cases, Param, Prepared, Setup, Size, Work};
 use serde_json::{json, Map, Value};
 
 /// One entry per case of the shared list.
-pub fn entries() -> Vec<Entry> {
+pub(crate) fn entries() -> Vec<Entry> {
     all_cases().into_iter().map(|c| Entry { name: c.name, group: c.group, run: Run::Cases(c.prepare) }).collect()
 }
 
 /// Prepares a case at full size and times each of its inputs.
-pub fn run_case(ctx: &Ctx, prepare: fn(&Setup) -> crate::Result<Vec<Prepared>>) -> Result<Vec<Measurement>> {
+pub(crate) fn run_case(ctx: &Ctx, prepare: fn(&Setup) -> crate::Result<Vec<Prepared>>) -> Result<Vec<Measurement>> {
     let setup = Setup {
         size: Size::Full,
         scan_root: ctx.data.clone(),

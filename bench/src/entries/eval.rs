@@ -18,7 +18,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 /// This crate's entries.
-pub fn entries() -> Vec<Entry> {
+pub(crate) fn entries() -> Vec<Entry> {
     vec![Entry { name: "eval_scoring", group: "eval", run: Run::Measure(bench_scoring) }]
 }
 

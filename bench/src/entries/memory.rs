@@ -28,7 +28,7 @@ use train::network::TrainNetwork;
 use train::state::TrainState;
 
 /// This file's entries.
-pub fn entries() -> Vec<Entry> {
+pub(crate) fn entries() -> Vec<Entry> {
     vec![
         Entry { name: "train-memory-tiny", group: "memory", run: Run::Measure(|c| kpconv(c, "tiny")) },
         Entry { name: "train-memory-paper", group: "memory", run: Run::Measure(|c| kpconv(c, "paper")) },

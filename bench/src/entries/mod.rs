@@ -2,9 +2,9 @@
 //! whole-network and scoring measurements, one file per crate measured ([`model`], [`train`], [`eval`],
 //! [`salsanext`]), and the training step's memory against its estimate ([`memory`]).
 
-pub mod cases;
-pub mod eval;
-pub mod memory;
-pub mod model;
-pub mod salsanext;
-pub mod train;
+pub(crate) mod cases;
+pub(crate) mod eval;
+pub(crate) mod memory;
+pub(crate) mod model;
+pub(crate) mod salsanext;
+pub(crate) mod train;

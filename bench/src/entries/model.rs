@@ -10,7 +10,7 @@ use model::Network;
 use serde_json::json;
 
 /// This crate's entries.
-pub fn entries() -> Vec<Entry> {
+pub(crate) fn entries() -> Vec<Entry> {
     vec![
         Entry { name: "forward-tiny", group: "model", run: Run::Measure(tiny) },
         Entry { name: "forward-paper", group: "model", run: Run::Measure(paper) },

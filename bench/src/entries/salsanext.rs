@@ -13,7 +13,7 @@ use train::range::sample::{range_sample, RangeSample};
 use train::state::TrainState;
 
 /// This file's entries.
-pub fn entries() -> Vec<Entry> {
+pub(crate) fn entries() -> Vec<Entry> {
     vec![
         Entry { name: "forward-salsanext", group: "salsanext", run: Run::Measure(|c| forward_entry(c, "paper-s")) },
         Entry { name: "train-step-salsanext", group: "salsanext", run: Run::Measure(|c| step_entry(c, "paper-s")) },

@@ -25,7 +25,7 @@ use train::kpconv::{build_sample, prepare, Sample};
 use train::state::TrainState;
 
 /// This crate's entries.
-pub fn entries() -> Vec<Entry> {
+pub(crate) fn entries() -> Vec<Entry> {
     vec![
         Entry { name: "train-step-tiny", group: "train", run: Run::Measure(tiny) },
         Entry { name: "train-step-tiny-default", group: "train", run: Run::Measure(tiny_default) },

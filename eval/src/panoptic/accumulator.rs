@@ -64,18 +64,13 @@ impl PanopticEval {
         }
     }
 
-    /// The minimum unmatched-segment size in force.
-    pub fn min_points(&self) -> u32 {
-        self.min_points
-    }
-
     /// Scans added so far.
     pub fn scans(&self) -> u64 {
         self.scans
     }
 
     /// Points added so far (ignored ones included).
-    pub fn points(&self) -> u64 {
+    pub(crate) fn points(&self) -> u64 {
         self.points
     }
 

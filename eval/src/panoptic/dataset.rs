@@ -108,7 +108,7 @@ pub fn pair_files(dataset: &Path, predictions: Option<&Path>, sequences: &[u32])
 }
 
 /// Reads and scores one pair on its own accumulator; errors name both files.
-pub fn score_pair(pair: &ScanPair, min_points: u32) -> Result<PanopticEval> {
+pub(crate) fn score_pair(pair: &ScanPair, min_points: u32) -> Result<PanopticEval> {
     let gt = read_labels(&pair.gt, None)?;
     let pred = read_labels(&pair.pred, None)?;
     if gt.len() != pred.len() {

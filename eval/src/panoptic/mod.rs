@@ -12,5 +12,4 @@ mod scores;
 
 pub use accumulator::*;
 pub use dataset::*;
-pub use numpy_sum::{np_mean, np_sum};
 pub use scores::*;

@@ -5,7 +5,7 @@
 const PW_BLOCKSIZE: usize = 128;
 
 /// `np.sum` of a contiguous float64 array.
-pub fn np_sum(a: &[f64]) -> f64 {
+pub(crate) fn np_sum(a: &[f64]) -> f64 {
     let n = a.len();
     if n < 8 {
         let mut res = 0.0;
@@ -37,7 +37,7 @@ pub fn np_sum(a: &[f64]) -> f64 {
 }
 
 /// `np.mean` of a contiguous float64 array (0 for an empty one, where numpy would give NaN).
-pub fn np_mean(a: &[f64]) -> f64 {
+pub(crate) fn np_mean(a: &[f64]) -> f64 {
     if a.is_empty() {
         return 0.0;
     }

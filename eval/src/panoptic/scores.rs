@@ -6,22 +6,22 @@ use kitti::{is_thing, CLASS_NAMES, NUM_CLASSES, NUM_TRAIN_IDS};
 use serde_json::{json, Map, Value};
 
 /// The official floor of every denominator.
-pub const EPS: f64 = 1e-15;
+pub(crate) const EPS: f64 = 1e-15;
 
 /// The order of the thing classes in `evaluate_panoptic.py` (training ids), used for its means.
 pub const THINGS_ORDER: [u8; 8] = [1, 4, 2, 3, 5, 6, 7, 8];
 /// The order of the stuff classes in `evaluate_panoptic.py` (training ids), used for its means.
-pub const STUFF_ORDER: [u8; 11] = [9, 11, 10, 12, 13, 15, 16, 17, 14, 18, 19];
+pub(crate) const STUFF_ORDER: [u8; 11] = [9, 11, 10, 12, 13, 15, 16, 17, 14, 18, 19];
 
 /// Scores of one evaluated class.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ClassScores {
     /// Training id 1..=19.
-    pub train_id: u8,
+    pub(crate) train_id: u8,
     /// Name as in the label table.
     pub name: &'static str,
     /// Thing (true) or stuff.
-    pub thing: bool,
+    pub(crate) thing: bool,
     /// Panoptic quality, SQ * RQ.
     pub pq: f64,
     /// Segmentation quality: mean IoU of the matched segments.
@@ -54,15 +54,15 @@ pub struct Scores {
     /// Mean PQ over the 8 things.
     pub pq_th: f64,
     /// Mean SQ over the 8 things.
-    pub sq_th: f64,
+    pub(crate) sq_th: f64,
     /// Mean RQ over the 8 things.
     pub rq_th: f64,
     /// Mean PQ over the 11 stuff classes.
     pub pq_st: f64,
     /// Mean SQ over the 11 stuff classes.
-    pub sq_st: f64,
+    pub(crate) sq_st: f64,
     /// Mean RQ over the 11 stuff classes.
-    pub rq_st: f64,
+    pub(crate) rq_st: f64,
     /// Mean point IoU over the 19 classes.
     pub miou: f64,
     /// Mean point IoU over the classes present in the ground truth (a few scans of one street hold only
@@ -73,12 +73,12 @@ pub struct Scores {
     /// Scans scored.
     pub scans: u64,
     /// Points scored.
-    pub points: u64,
+    pub(crate) points: u64,
 }
 
 impl Scores {
     /// Computes the scores of an accumulator exactly as `getPQ`, `getSemIoU` and the driver do.
-    pub fn from_eval(e: &PanopticEval) -> Scores {
+    pub(crate) fn from_eval(e: &PanopticEval) -> Scores {
         // Point IoU: zero the ignored gt column (0), then tp = diagonal, fp = row - tp, fn = column - tp.
         let conf: Vec<[f64; NUM_TRAIN_IDS]> = e
             .conf

@@ -7,18 +7,18 @@ use kitti::NUM_THINGS;
 
 /// Largest plausible horizontal size of one instance of a class (metres, along its principal axes).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct SizeLimit {
+pub(crate) struct SizeLimit {
     /// Largest length (the longer horizontal side).
-    pub length: f32,
+    pub(crate) length: f32,
     /// Largest width (the shorter horizontal side).
-    pub width: f32,
+    pub(crate) width: f32,
 }
 
 /// Default size limits: real-world sizes with a margin for LiDAR noise and mis-labelled border points.
 /// car 6.5 x 2.8 (vans included), bicycle 2.5 x 1.2, motorcycle 3.0 x 1.5, truck 20 x 3.5 (semi-trailer),
 /// other-vehicle 40 x 4 (buses, trams, trailers), person 1.5 x 1.2, bicyclist 2.5 x 1.3,
 /// motorcyclist 3.0 x 1.5.
-pub const DEFAULT_SIZE_LIMITS: [SizeLimit; NUM_THINGS] = [
+pub(crate) const DEFAULT_SIZE_LIMITS: [SizeLimit; NUM_THINGS] = [
     SizeLimit { length: 6.5, width: 2.8 },
     SizeLimit { length: 2.5, width: 1.2 },
     SizeLimit { length: 3.0, width: 1.5 },
@@ -35,13 +35,13 @@ pub struct SplitterConfig {
     /// Run this step (default on).
     pub enabled: bool,
     /// Size limits per thing class (default [`DEFAULT_SIZE_LIMITS`]).
-    pub limits: [SizeLimit; NUM_THINGS],
+    pub(crate) limits: [SizeLimit; NUM_THINGS],
     /// DBSCAN radius in metres (default 0.5: above the ring spacing of a 64-beam sensor at 50 m, about
     /// 0.35 m, and below the usual gap between parked cars).
-    pub eps: f32,
+    pub(crate) eps: f32,
     /// DBSCAN core-point size, the point itself included (default 3); noise points join the cluster of
     /// their nearest clustered point.
-    pub min_samples: usize,
+    pub(crate) min_samples: usize,
 }
 
 impl Default for SplitterConfig {
@@ -60,7 +60,7 @@ pub struct MergerConfig {
     /// other-vehicle 10, person 0.6, bicyclist 1.2, motorcyclist 1.5: a little over half the class's
     /// typical length, so the two halves of one object merge (the centroids of the halves of a 4.2 m
     /// car seen all round are 2.5 m apart) and two objects parked in a row do not).
-    pub distance: [f32; NUM_THINGS],
+    pub(crate) distance: [f32; NUM_THINGS],
     /// Merge a group only if the result fits the splitter's size limits (default on): two cars side by
     /// side have close centres but a merged width no car has.
     pub check_size: bool,
@@ -79,7 +79,7 @@ pub struct CyclistsConfig {
     /// Run this step (default on).
     pub enabled: bool,
     /// How near the vehicle must be to any of the rider's points, metres (default 0.8).
-    pub radius: f32,
+    pub(crate) radius: f32,
 }
 
 impl Default for CyclistsConfig {

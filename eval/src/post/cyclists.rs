@@ -14,7 +14,7 @@ const MOTORCYCLIST: u8 = 8;
 /// that has no bicycle point but at least one motorcycle point within `radius` as motorcyclist. A
 /// relabelled group whose id a motorcyclist already uses gets a fresh id, so that the two stay separate
 /// segments. Returns the number of groups relabelled.
-pub fn relabel_cyclists(
+pub(crate) fn relabel_cyclists(
     cfg: &CyclistsConfig,
     points: &[[f32; 3]],
     sem: &mut [u8],

@@ -9,7 +9,7 @@ use rayon::prelude::*;
 /// A point is a core point when at least `min_samples` points (itself included, as in scikit-learn)
 /// lie within `eps`. With `min_samples <= 1` every point is core and the clusters are the connected
 /// components of the `eps`-neighbourhood graph. Errors on non-finite coordinates.
-pub fn dbscan(points: &[[f32; 3]], eps: f32, min_samples: usize) -> crate::Result<Vec<Option<u32>>> {
+pub(crate) fn dbscan(points: &[[f32; 3]], eps: f32, min_samples: usize) -> crate::Result<Vec<Option<u32>>> {
     if !(eps.is_finite() && eps >= 0.0) {
         return Err(crate::EvalError::invalid("dbscan", format!("eps must be a finite distance >= 0, got {eps}")));
     }

@@ -6,10 +6,10 @@
 use std::collections::BTreeMap;
 
 /// The largest instance id that fits the high 16 bits of a SemanticKITTI label.
-pub const MAX_INSTANCE_ID: u32 = u16::MAX as u32;
+pub(crate) const MAX_INSTANCE_ID: u32 = u16::MAX as u32;
 
 /// Point indices of every thing instance, keyed by (training id, instance id), in key order.
-pub fn thing_instances(sem: &[u8], inst: &[u32]) -> BTreeMap<(u8, u32), Vec<usize>> {
+pub(crate) fn thing_instances(sem: &[u8], inst: &[u32]) -> BTreeMap<(u8, u32), Vec<usize>> {
     let mut map: BTreeMap<(u8, u32), Vec<usize>> = BTreeMap::new();
     for (i, (&c, &id)) in sem.iter().zip(inst).enumerate() {
         if id != 0 && kitti::is_thing(c) {
@@ -21,16 +21,16 @@ pub fn thing_instances(sem: &[u8], inst: &[u32]) -> BTreeMap<(u8, u32), Vec<usiz
 
 /// Horizontal size of a set of points along its principal axes in the x-y plane, metres.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Extent {
+pub(crate) struct Extent {
     /// Size along the main axis (the longer one).
-    pub length: f32,
+    pub(crate) length: f32,
     /// Size across it.
-    pub width: f32,
+    pub(crate) width: f32,
 }
 
 /// The extent of `idx` points of `points` along the principal axes of their x-y covariance
 /// (orientation-free, unlike an axis-aligned box). Zero for fewer than two points.
-pub fn extent(points: &[[f32; 3]], idx: &[usize]) -> Extent {
+pub(crate) fn extent(points: &[[f32; 3]], idx: &[usize]) -> Extent {
     if idx.len() < 2 {
         return Extent { length: 0.0, width: 0.0 };
     }
@@ -65,7 +65,7 @@ pub fn extent(points: &[[f32; 3]], idx: &[usize]) -> Extent {
 }
 
 /// Mean position of `idx` points of `points`.
-pub fn centre(points: &[[f32; 3]], idx: &[usize]) -> [f32; 3] {
+pub(crate) fn centre(points: &[[f32; 3]], idx: &[usize]) -> [f32; 3] {
     let mut m = [0.0f64; 3];
     for &i in idx {
         for k in 0..3 {

@@ -8,7 +8,7 @@ use kitti::NUM_THINGS;
 /// Merges, per thing class, the instances whose centres chain together within the class's distance
 /// into the smallest id of the group; with `check_size`, a group whose union exceeds `limits` is left
 /// as it is. Returns the number of instances merged away.
-pub fn merge_instances(
+pub(crate) fn merge_instances(
     cfg: &MergerConfig,
     limits: &[SizeLimit; NUM_THINGS],
     points: &[[f32; 3]],

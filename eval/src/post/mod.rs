@@ -16,12 +16,9 @@ mod spatial;
 mod splitter;
 
 pub use config::*;
-pub use cyclists::relabel_cyclists;
-pub use dbscan::dbscan;
-pub use instances::{centre, extent, thing_instances, Extent, MAX_INSTANCE_ID};
-pub use merger::merge_instances;
-pub use spatial::PointTree;
-pub use splitter::split_instances;
+pub(crate) use cyclists::relabel_cyclists;
+pub(crate) use merger::merge_instances;
+pub(crate) use splitter::split_instances;
 
 use crate::{EvalError, Result};
 use kitti::NUM_TRAIN_IDS;

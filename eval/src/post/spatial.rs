@@ -4,14 +4,14 @@ use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use std::num::NonZeroUsize;
 
 /// A k-d tree over 3-D points whose items are the points' indices.
-pub struct PointTree {
+pub(crate) struct PointTree {
     tree: ImmutableKdTree<f32, 3>,
     len: usize,
 }
 
 impl PointTree {
     /// Builds the tree; errors on non-finite coordinates (which a k-d tree cannot order).
-    pub fn new(points: &[[f32; 3]], what: &'static str) -> crate::Result<Self> {
+    pub(crate) fn new(points: &[[f32; 3]], what: &'static str) -> crate::Result<Self> {
         if let Some(i) = points.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
             return Err(crate::EvalError::invalid(
                 what,
@@ -24,18 +24,13 @@ impl PointTree {
         Ok(PointTree { tree, len: points.len() })
     }
 
-    /// Number of points.
-    pub fn len(&self) -> usize {
-        self.len
-    }
-
     /// True when the tree holds no point.
-    pub fn is_empty(&self) -> bool {
+    pub(crate) fn is_empty(&self) -> bool {
         self.len == 0
     }
 
     /// Indices of the points within distance `radius` of `q` (inclusive), sorted ascending.
-    pub fn within(&self, q: &[f32; 3], radius: f32) -> Vec<u32> {
+    pub(crate) fn within(&self, q: &[f32; 3], radius: f32) -> Vec<u32> {
         if self.len == 0 {
             return Vec::new();
         }
@@ -53,7 +48,7 @@ impl PointTree {
     }
 
     /// Distance from `q` to the nearest point, with that point's index (`None` for an empty tree).
-    pub fn nearest(&self, q: &[f32; 3]) -> Option<(f32, u32)> {
+    pub(crate) fn nearest(&self, q: &[f32; 3]) -> Option<(f32, u32)> {
         if self.len == 0 {
             return None;
         }

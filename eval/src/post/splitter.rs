@@ -9,7 +9,7 @@ use super::spatial::PointTree;
 /// largest cluster keeps the id, the others get fresh ids above every id in use (none beyond
 /// [`MAX_INSTANCE_ID`]: once they run out, further instances are left whole). Returns the number of
 /// new instances made.
-pub fn split_instances(
+pub(crate) fn split_instances(
     cfg: &SplitterConfig,
     points: &[[f32; 3]],
     sem: &[u8],

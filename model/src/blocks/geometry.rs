@@ -11,7 +11,7 @@ use std::sync::Arc;
 
 /// Which neighbour list a KPConv of layer l reads.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Support {
+pub(crate) enum Support {
     /// Layer-l queries over `neighbors[l]`.
     Same,
     /// Layer-(l+1) queries over `pools[l]` (a strided block).
@@ -78,12 +78,12 @@ impl<T: Float> Geometry<T> {
     }
 
     /// Number of point layers.
-    pub fn layers(&self) -> usize {
+    pub(crate) fn layers(&self) -> usize {
         self.points.len()
     }
 
     /// Errors unless the geometry has `layers` layers (what the network `who` expects).
-    pub fn check_layers(&self, who: &str, layers: usize) -> Result<()> {
+    pub(crate) fn check_layers(&self, who: &str, layers: usize) -> Result<()> {
         if self.layers() == layers {
             return Ok(());
         }
@@ -100,13 +100,8 @@ impl<T: Float> Geometry<T> {
         Ok(&**Self::get("Geometry", "points", &self.points, l)?)
     }
 
-    /// `neighbors[l]`: `[N_l, H_l]` over layer l.
-    pub fn neighbors(&self, l: usize) -> Result<&NeighborList> {
-        Ok(&**Self::get("Geometry", "neighbour list", &self.neighbors, l)?)
-    }
-
     /// Number of points of layer `l`.
-    pub fn layer_len(&self, l: usize) -> Result<usize> {
+    pub(crate) fn layer_len(&self, l: usize) -> Result<usize> {
         self.points
             .get(l)
             .map(|p| p.len())
@@ -120,7 +115,7 @@ impl<T: Float> Geometry<T> {
     /// KPConv of features `x [N_l, Cin]` with weights `w [K, Cin, Cout]` and kernel points `[K, 3]` (the
     /// layer's own tensor, shared, not copied), onto the layer-l queries (`Same`) or the layer-(l+1) queries
     /// (`Pool`).
-    pub fn kpconv(
+    pub(crate) fn kpconv(
         &self,
         layer: usize,
         support: Support,
@@ -148,12 +143,12 @@ impl<T: Float> Geometry<T> {
     }
 
     /// Max-pool of layer-l features `[N_l, C]` onto layer l+1 over `pools[l]` (shadow slots read as 0).
-    pub fn max_pool(&self, layer: usize, x: &Var<T>) -> Result<Var<T>> {
+    pub(crate) fn max_pool(&self, layer: usize, x: &Var<T>) -> Result<Var<T>> {
         ops::max_pool(x, Self::get("max_pool", "pool list", &self.pools, layer)?)
     }
 
     /// Nearest upsample of layer-(l+1) features `[N_(l+1), C]` onto layer l over `upsamples[l]`.
-    pub fn upsample(&self, layer: usize, x: &Var<T>) -> Result<Var<T>> {
+    pub(crate) fn upsample(&self, layer: usize, x: &Var<T>) -> Result<Var<T>> {
         ops::nearest_upsample(x, Self::get("nearest_upsample", "upsample list", &self.upsamples, layer)?)
     }
 }

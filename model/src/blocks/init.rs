@@ -7,13 +7,13 @@ use autograd::Float;
 use rand::Rng;
 
 /// The context blocks are built in (one per network; the generator's draws follow the build order).
-pub struct BlockInit<'a, T: Float, R: Rng> {
+pub(crate) struct BlockInit<'a, T: Float, R: Rng> {
     /// Where the blocks' parameters and buffers go.
-    pub store: &'a mut ParamStore<T>,
+    pub(crate) store: &'a mut ParamStore<T>,
     /// The generator of initial weights and kernel-point noise.
-    pub rng: &'a mut R,
+    pub(crate) rng: &'a mut R,
     /// The network's sizes (grid, conv radius, kernel extent and noise).
-    pub cfg: &'a PanosterConfig,
+    pub(crate) cfg: &'a PanosterConfig,
     /// The unit kernel disposition every KPConv scales and rotates.
-    pub unit: &'a [[f64; 3]],
+    pub(crate) unit: &'a [[f64; 3]],
 }

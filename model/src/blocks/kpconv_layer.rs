@@ -12,19 +12,17 @@ use rand::Rng;
 
 /// One KPConv of a block.
 #[derive(Clone, Debug)]
-pub struct KpConvLayer {
+pub(crate) struct KpConvLayer {
     /// `[K, Cin, Cout]` weights.
-    pub weights: ParamId,
+    pub(crate) weights: ParamId,
     /// `[K, 3]` kernel points, metres, already rotated and scaled to the layer's radius.
-    pub kernel_points: ParamId,
+    pub(crate) kernel_points: ParamId,
     /// The layer of its support points (a strided conv queries layer + 1).
-    pub layer: usize,
+    pub(crate) layer: usize,
     /// Input channels.
-    pub cin: usize,
-    /// Output channels.
-    pub cout: usize,
+    pub(crate) cin: usize,
     /// Influence extent sigma, metres.
-    pub sigma: f64,
+    pub(crate) sigma: f64,
     name: String,
 }
 
@@ -32,7 +30,7 @@ impl KpConvLayer {
     /// Adds the convolution under `prefix`: weights `U(+-1/sqrt(Cin Cout))` (PyTorch's fan-in of a 3-D
     /// tensor, as in KPConv), kernel points from the unit disposition `unit` with this conv's own noise,
     /// scale and rotation about z.
-    pub fn new<T: Float, R: Rng>(
+    pub(crate) fn new<T: Float, R: Rng>(
         init: &mut BlockInit<'_, T, R>,
         prefix: &str,
         layer: usize,
@@ -52,7 +50,6 @@ impl KpConvLayer {
             kernel_points,
             layer,
             cin,
-            cout,
             sigma: cfg.kp_extent * cfg.dl(layer),
             name: prefix.to_string(),
         })
@@ -60,7 +57,7 @@ impl KpConvLayer {
 
     /// Convolves features `x [N_l, Cin]` of layer `layer` onto the queries of `support` (the same layer,
     /// or layer + 1 for a strided conv).
-    pub fn forward<T: Float>(
+    pub(crate) fn forward<T: Float>(
         &self,
         ctx: &Context<T>,
         geo: &Geometry<T>,

@@ -17,24 +17,28 @@ use rand::Rng;
 
 /// A bottleneck residual block, strided or not.
 #[derive(Clone, Debug)]
-pub struct ResnetB {
+pub(crate) struct ResnetB {
     /// `<prefix>.unary1`, absent when in == out/4.
-    pub unary1: Option<Unary>,
+    pub(crate) unary1: Option<Unary>,
     /// `<prefix>.kpconv`.
-    pub conv: KpConvLayer,
+    pub(crate) conv: KpConvLayer,
     /// `<prefix>.kpconv.bn`.
-    pub conv_bn: BatchNorm,
+    pub(crate) conv_bn: BatchNorm,
     /// `<prefix>.unary2` (no activation).
-    pub unary2: Unary,
+    pub(crate) unary2: Unary,
     /// `<prefix>.shortcut` (no activation), absent when in == out.
-    pub shortcut: Option<Unary>,
+    pub(crate) shortcut: Option<Unary>,
     /// Whether the block goes from layer l to l+1.
-    pub strided: bool,
+    pub(crate) strided: bool,
 }
 
 impl ResnetB {
     /// Adds the block of `spec` (a `resnetb` or `resnetb_strided`) under `prefix`.
-    pub fn new<T: Float, R: Rng>(init: &mut BlockInit<'_, T, R>, prefix: &str, spec: &BlockSpec) -> Result<Self> {
+    pub(crate) fn new<T: Float, R: Rng>(
+        init: &mut BlockInit<'_, T, R>,
+        prefix: &str,
+        spec: &BlockSpec,
+    ) -> Result<Self> {
         let (in_dim, out_dim) = (spec.in_dim, spec.out_dim);
         let mid = out_dim / 4;
         let unary1 = (in_dim != mid)
@@ -51,7 +55,7 @@ impl ResnetB {
     }
 
     /// `x [N_l, in] -> [N_l, out]`, or `[N_(l+1), out]` when strided.
-    pub fn forward<T: Float>(&self, ctx: &Context<T>, geo: &Geometry<T>, x: &Var<T>) -> Result<Var<T>> {
+    pub(crate) fn forward<T: Float>(&self, ctx: &Context<T>, geo: &Geometry<T>, x: &Var<T>) -> Result<Var<T>> {
         let support = if self.strided { Support::Pool } else { Support::Same };
         let h = match &self.unary1 {
             Some(u) => u.forward(ctx, x)?,

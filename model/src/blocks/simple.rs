@@ -11,23 +11,27 @@ use rand::Rng;
 
 /// The `simple` block.
 #[derive(Clone, Debug)]
-pub struct Simple {
+pub(crate) struct Simple {
     /// `<prefix>.kpconv`.
-    pub conv: KpConvLayer,
+    pub(crate) conv: KpConvLayer,
     /// `<prefix>.bn`.
-    pub bn: BatchNorm,
+    pub(crate) bn: BatchNorm,
 }
 
 impl Simple {
     /// Adds the block of `spec` under `prefix`.
-    pub fn new<T: Float, R: Rng>(init: &mut BlockInit<'_, T, R>, prefix: &str, spec: &BlockSpec) -> Result<Self> {
+    pub(crate) fn new<T: Float, R: Rng>(
+        init: &mut BlockInit<'_, T, R>,
+        prefix: &str,
+        spec: &BlockSpec,
+    ) -> Result<Self> {
         let out = spec.out_dim / 2;
         let conv = KpConvLayer::new(init, &format!("{prefix}.kpconv"), spec.layer, spec.in_dim, out)?;
         Ok(Simple { conv, bn: BatchNorm::new(init.store, &format!("{prefix}.bn"), out)? })
     }
 
     /// `x [N_l, in] -> [N_l, out/2]`.
-    pub fn forward<T: Float>(&self, ctx: &Context<T>, geo: &Geometry<T>, x: &Var<T>) -> Result<Var<T>> {
+    pub(crate) fn forward<T: Float>(&self, ctx: &Context<T>, geo: &Geometry<T>, x: &Var<T>) -> Result<Var<T>> {
         let y = self.conv.forward(ctx, geo, Support::Same, x)?;
         self.bn.forward_act(ctx, &y, Some(LEAKY_SLOPE))
     }

@@ -8,18 +8,18 @@ use rand::Rng;
 
 /// Linear + BN, with or without the activation.
 #[derive(Clone, Debug)]
-pub struct Unary {
+pub(crate) struct Unary {
     /// The linear map (`<prefix>.weight`).
-    pub linear: Linear,
+    pub(crate) linear: Linear,
     /// Its batch norm (`<prefix>.bn.*`).
-    pub bn: BatchNorm,
+    pub(crate) bn: BatchNorm,
     /// Whether a leaky ReLU follows.
-    pub activation: bool,
+    pub(crate) activation: bool,
 }
 
 impl Unary {
     /// Adds the layer under `prefix`.
-    pub fn new<T: Float>(
+    pub(crate) fn new<T: Float>(
         store: &mut ParamStore<T>,
         rng: &mut impl Rng,
         prefix: &str,
@@ -35,12 +35,12 @@ impl Unary {
     }
 
     /// `x [N, in] -> [N, out]`.
-    pub fn forward<T: Float>(&self, ctx: &Context<T>, x: &Var<T>) -> Result<Var<T>> {
+    pub(crate) fn forward<T: Float>(&self, ctx: &Context<T>, x: &Var<T>) -> Result<Var<T>> {
         self.forward_rebuilding(ctx, x, None)
     }
 
     /// [`Unary::forward`]; with `rebuild`, its linear makes `x` again for the backward instead of keeping it.
-    pub fn forward_rebuilding<T: Float>(
+    pub(crate) fn forward_rebuilding<T: Float>(
         &self,
         ctx: &Context<T>,
         x: &Var<T>,

@@ -27,7 +27,7 @@ pub enum ImpurityForm {
 }
 
 /// Floor of `own_i` in the log form: an object that leads no column has no cluster to be pulled into.
-pub const OWN_FLOOR: f64 = 1e-6;
+pub(crate) const OWN_FLOOR: f64 = 1e-6;
 
 /// For each column of `s [G, K]` (row-major), the row of its maximum (first row on ties).
 pub fn column_max_rows<T: Float>(s: &[T], rows: usize, cols: usize) -> Vec<usize> {
@@ -48,7 +48,7 @@ pub fn impurity<T: Float>(s: &Var<T>) -> Result<Var<T>> {
 }
 
 /// `own_i`: the sum of the column maxima in each row of `s [G, K]`, as `[G]`.
-pub fn own_shares<T: Float>(s: &Var<T>) -> Result<Var<T>> {
+pub(crate) fn own_shares<T: Float>(s: &Var<T>) -> Result<Var<T>> {
     let (g, k) = match s.shape() {
         [g, k] if *g > 0 && *k > 0 => (*g, *k),
         sh => return Err(Error::new("own_shares", format!("soft confusion matrix of shape {sh:?}, expected [G, K]"))),
@@ -61,7 +61,7 @@ pub fn own_shares<T: Float>(s: &Var<T>) -> Result<Var<T>> {
 }
 
 /// The impurity loss of `s [G, K]` in the chosen form.
-pub fn impurity_of<T: Float>(s: &Var<T>, form: ImpurityForm) -> Result<Var<T>> {
+pub(crate) fn impurity_of<T: Float>(s: &Var<T>, form: ImpurityForm) -> Result<Var<T>> {
     match form {
         ImpurityForm::Share => impurity(s),
         ImpurityForm::Log => Ok(own_shares(s)?.clamp(OWN_FLOOR, f64::INFINITY).log().mean().neg()),

@@ -9,7 +9,7 @@ use std::sync::Arc;
 /// Semantic classes predicted (training ids 1..=19; id 0 is "unlabeled" and ignored).
 pub const NUM_CLASSES: usize = 19;
 /// Training ids 1..=8 are things (objects with instances); 9..=19 are stuff.
-pub const NUM_THING_CLASSES: u32 = 8;
+pub(crate) const NUM_THING_CLASSES: u32 = 8;
 
 /// True for a thing class (training ids 1..=8).
 pub fn is_thing(train_id: u32) -> bool {
@@ -37,9 +37,9 @@ impl Default for SmallInstanceRule {
 #[derive(Clone, Debug)]
 pub struct Objects {
     /// The points that belong to an object, in increasing order.
-    pub points: Arc<[u32]>,
+    pub(crate) points: Arc<[u32]>,
     /// For each entry of `points`, its object (0..G).
-    pub object_of: Arc<[u32]>,
+    pub(crate) object_of: Arc<[u32]>,
     /// Number of points of each object.
     pub sizes: Vec<usize>,
     /// Full 32-bit label of each object.
@@ -48,7 +48,7 @@ pub struct Objects {
 
 impl Objects {
     /// Groups the points of thing classes by their full label (`instance_label`, the raw 32-bit value).
-    pub fn from_labels(train_ids: &[u32], instance_label: &[u32]) -> Result<Self> {
+    pub(crate) fn from_labels(train_ids: &[u32], instance_label: &[u32]) -> Result<Self> {
         if train_ids.len() != instance_label.len() {
             return Err(Error::new(
                 "Objects::from_labels",
@@ -79,7 +79,7 @@ impl Objects {
 
     /// The objects with at least `min_points` points, in the same order (all of them, shared, when none is
     /// smaller); points of the others belong to no object.
-    pub fn at_least(&self, min_points: usize) -> Cow<'_, Objects> {
+    pub(crate) fn at_least(&self, min_points: usize) -> Cow<'_, Objects> {
         if self.sizes.iter().all(|&n| n >= min_points) {
             return Cow::Borrowed(self);
         }
@@ -171,13 +171,8 @@ impl ScanTargets {
     }
 
     /// Number of points.
-    pub fn len(&self) -> usize {
+    pub(crate) fn len(&self) -> usize {
         self.train_ids.len()
-    }
-
-    /// True for a scan without points.
-    pub fn is_empty(&self) -> bool {
-        self.train_ids.is_empty()
     }
 }
 

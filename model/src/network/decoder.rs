@@ -12,14 +12,14 @@ use rand::Rng;
 
 /// A decoder, blocks named `<prefix>.<j>.unary` (j = 0 for the coarsest step).
 #[derive(Clone, Debug)]
-pub struct Decoder {
+pub(crate) struct Decoder {
     /// `(layer, unary)`: the unary of each step and the layer it outputs on.
-    pub steps: Vec<(usize, Unary)>,
+    pub(crate) steps: Vec<(usize, Unary)>,
 }
 
 impl Decoder {
     /// Adds a decoder's tensors under `prefix`.
-    pub fn new<T: Float>(
+    pub(crate) fn new<T: Float>(
         store: &mut ParamStore<T>,
         rng: &mut impl Rng,
         prefix: &str,
@@ -35,7 +35,7 @@ impl Decoder {
     }
 
     /// Layer-0 features `[N_0, decoder_out_dim]` from the encoder's output.
-    pub fn forward<T: Float>(&self, ctx: &Context<T>, geo: &Geometry<T>, enc: &Encoded<T>) -> Result<Var<T>> {
+    pub(crate) fn forward<T: Float>(&self, ctx: &Context<T>, geo: &Geometry<T>, enc: &Encoded<T>) -> Result<Var<T>> {
         let mut h = enc.features.clone();
         for (l, unary) in &self.steps {
             let skip = &enc.skips[*l];

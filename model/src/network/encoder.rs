@@ -10,7 +10,7 @@ use rand::Rng;
 
 /// One encoder block.
 #[derive(Clone, Debug)]
-pub enum EncoderBlock {
+pub(crate) enum EncoderBlock {
     /// The first block.
     Simple(Simple),
     /// A bottleneck block, strided or not.
@@ -19,22 +19,22 @@ pub enum EncoderBlock {
 
 /// The encoder, blocks named `encoder.<i>`.
 #[derive(Clone, Debug)]
-pub struct Encoder {
+pub(crate) struct Encoder {
     /// The blocks in order.
-    pub blocks: Vec<EncoderBlock>,
+    pub(crate) blocks: Vec<EncoderBlock>,
 }
 
 /// The encoder's output: the last layer's features and the skip of every other layer.
-pub struct Encoded<T: autograd::Float> {
+pub(crate) struct Encoded<T: autograd::Float> {
     /// Features of the last layer.
-    pub features: Var<T>,
+    pub(crate) features: Var<T>,
     /// `skips[l]`: features of layer l before its strided block.
-    pub skips: Vec<Var<T>>,
+    pub(crate) skips: Vec<Var<T>>,
 }
 
 impl Encoder {
     /// Adds the encoder's tensors.
-    pub fn new<T: Float>(
+    pub(crate) fn new<T: Float>(
         store: &mut ParamStore<T>,
         rng: &mut impl Rng,
         cfg: &PanosterConfig,
@@ -57,7 +57,7 @@ impl Encoder {
     }
 
     /// Runs the blocks on input features `[N_0, in_features]`.
-    pub fn forward<T: Float>(&self, ctx: &Context<T>, geo: &Geometry<T>, x: &Var<T>) -> Result<Encoded<T>> {
+    pub(crate) fn forward<T: Float>(&self, ctx: &Context<T>, geo: &Geometry<T>, x: &Var<T>) -> Result<Encoded<T>> {
         let (mut h, mut skips) = (x.clone(), Vec::new());
         for b in &self.blocks {
             h = match b {

@@ -8,16 +8,16 @@ use rand::Rng;
 
 /// A head, tensors `<prefix>.mlp.{weight,bias}` and `<prefix>.out.{weight,bias}`.
 #[derive(Clone, Debug)]
-pub struct Head {
+pub(crate) struct Head {
     /// The hidden layer.
-    pub mlp: Linear,
+    pub(crate) mlp: Linear,
     /// The logits layer.
-    pub out: Linear,
+    pub(crate) out: Linear,
 }
 
 impl Head {
     /// Adds a head's tensors under `prefix`.
-    pub fn new<T: Float>(
+    pub(crate) fn new<T: Float>(
         store: &mut ParamStore<T>,
         rng: &mut impl Rng,
         prefix: &str,
@@ -32,7 +32,7 @@ impl Head {
     }
 
     /// Logits `[N, out]` from features `[N, in]`.
-    pub fn forward<T: Float>(&self, ctx: &Context<T>, x: &Var<T>) -> Result<Var<T>> {
+    pub(crate) fn forward<T: Float>(&self, ctx: &Context<T>, x: &Var<T>) -> Result<Var<T>> {
         let h = self.mlp.forward(ctx, x)?.leaky_relu(LEAKY_SLOPE);
         self.out.forward(ctx, &h)
     }

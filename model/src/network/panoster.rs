@@ -18,7 +18,7 @@ use std::sync::{Mutex, OnceLock};
 
 /// Seed of the unit kernel disposition shared by every network (KPConv caches one disposition file too;
 /// each convolution still draws its own rotation and noise from the model seed).
-pub const DISPOSITION_SEED: u64 = 42;
+pub(crate) const DISPOSITION_SEED: u64 = 42;
 
 /// The unit disposition of `k` kernel points, computed once per process (it takes a second or two).
 fn unit_disposition(k: usize) -> Result<Vec<[f64; 3]>> {
@@ -95,11 +95,6 @@ impl<T: Float> PanosterK<T> {
         let sem_head = Head::new(&mut store, &mut rng, "sem_head", d, h, cfg.classes)?;
         let inst_head = Head::new(&mut store, &mut rng, INSTANCE_HEAD, cfg.instance_head_in_dim(), h, cfg.clusters)?;
         Ok(PanosterK { cfg: cfg.clone(), store, encoder, sem_decoder, inst_decoder, sem_head, inst_head })
-    }
-
-    /// The configuration.
-    pub fn config(&self) -> &PanosterConfig {
-        &self.cfg
     }
 
     /// The same network with its tensors converted to another float type.

@@ -7,9 +7,9 @@ use crate::params::ParamStore;
 use autograd::{Float, Result};
 
 /// Name prefixes of the instance branch's tensors (its decoder and head), in PanosterK and PanosterS.
-pub const INSTANCE_DECODER: &str = "inst_decoder";
+pub(crate) const INSTANCE_DECODER: &str = "inst_decoder";
 /// See [`INSTANCE_DECODER`].
-pub const INSTANCE_HEAD: &str = "inst_head";
+pub(crate) const INSTANCE_HEAD: &str = "inst_head";
 
 /// True for a tensor of the instance branch (`inst_decoder.*`, `inst_head.*`): what
 /// `optim.instance_lr_scale` applies to.
@@ -19,7 +19,7 @@ pub fn in_instance_branch(name: &str) -> bool {
 }
 
 /// Name prefix of the encoder's tensors, in PanosterK and PanosterS.
-pub const ENCODER: &str = "encoder";
+pub(crate) const ENCODER: &str = "encoder";
 
 /// True for a tensor of the encoder (`encoder.*`): what `optim.encoder_lr_scale` applies to.
 pub fn in_encoder(name: &str) -> bool {

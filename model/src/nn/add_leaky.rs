@@ -5,7 +5,7 @@ use autograd::parallel;
 use autograd::{record_with, Error, Float, Result, Tensor, Var};
 
 /// `y = a + b` where positive, `slope (a + b)` elsewhere; `a` and `b` have one shape (no broadcasting).
-pub fn add_leaky_relu<T: Float>(a: &Var<T>, b: &Var<T>, slope: f64) -> Result<Var<T>> {
+pub(crate) fn add_leaky_relu<T: Float>(a: &Var<T>, b: &Var<T>, slope: f64) -> Result<Var<T>> {
     if a.shape() != b.shape() {
         return Err(Error::shapes("add_leaky_relu", a.shape(), b.shape()));
     }

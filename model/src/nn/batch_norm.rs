@@ -13,7 +13,7 @@ use autograd::parallel::{column_sums_by, STAT_BLOCK_ROWS};
 use autograd::{record_with, Error, Float, Result, Tensor, Var};
 
 /// PyTorch's default epsilon.
-pub const BN_EPS: f64 = 1e-5;
+pub(crate) const BN_EPS: f64 = 1e-5;
 /// KPConv's batch-norm momentum (PyTorch convention: weight of the new batch statistic).
 pub const BN_MOMENTUM: f64 = 0.02;
 
@@ -56,7 +56,7 @@ fn vec_tensor<T: Float>(v: &[f64]) -> Tensor<T> {
 }
 
 /// Batch statistics of `x [N, C]`: mean and biased variance per column (two passes, f64).
-pub fn batch_stats<T: Float>(x: &Tensor<T>) -> (Vec<f64>, Vec<f64>) {
+pub(crate) fn batch_stats<T: Float>(x: &Tensor<T>) -> (Vec<f64>, Vec<f64>) {
     let (n, c) = (x.shape()[0], x.shape()[1]);
     let xd = x.data();
     let sums = column_sums_by(n, c, STAT_BLOCK_ROWS, |r, acc: &mut [f64]| {
@@ -84,7 +84,7 @@ fn check_affine(op: &str, c: usize, gamma: &[usize], beta: &[usize]) -> Result<(
 /// Training-mode batch norm of `x [N, C]` with `gamma`, `beta` `[C]`, followed by a leaky ReLU of
 /// negative slope `slope` when given (fused: one pass, and the pre-activation is never stored). Returns
 /// the output, the batch mean and the *unbiased* batch variance (for the running statistics). Needs N >= 2.
-pub fn batch_norm_train<T: Float>(
+pub(crate) fn batch_norm_train<T: Float>(
     x: &Var<T>,
     gamma: &Var<T>,
     beta: &Var<T>,
@@ -154,7 +154,7 @@ pub fn batch_norm_train<T: Float>(
 
 /// Evaluation-mode batch norm (and optional fused leaky ReLU): normalises with the given running mean and
 /// variance (constants).
-pub fn batch_norm_eval<T: Float>(
+pub(crate) fn batch_norm_eval<T: Float>(
     x: &Var<T>,
     gamma: &Var<T>,
     beta: &Var<T>,
@@ -219,34 +219,31 @@ pub fn batch_norm_eval<T: Float>(
 /// A batch-norm layer: `<prefix>.weight` (gamma, ones), `<prefix>.bias` (beta, zeros) and the buffers
 /// `<prefix>.running_mean` (zeros), `<prefix>.running_var` (ones), as in PyTorch.
 #[derive(Clone, Debug)]
-pub struct BatchNorm {
+pub(crate) struct BatchNorm {
     /// Gamma.
-    pub gamma: ParamId,
+    pub(crate) gamma: ParamId,
     /// Beta.
-    pub beta: ParamId,
+    pub(crate) beta: ParamId,
     /// Running mean (buffer).
-    pub running_mean: ParamId,
+    pub(crate) running_mean: ParamId,
     /// Running variance (buffer).
-    pub running_var: ParamId,
-    /// Channels.
-    pub channels: usize,
+    pub(crate) running_var: ParamId,
     /// Weight of the new batch statistic in the running statistics.
-    pub momentum: f64,
+    pub(crate) momentum: f64,
     /// Added to the variance.
-    pub eps: f64,
+    pub(crate) eps: f64,
     name: String,
 }
 
 impl BatchNorm {
     /// Adds the layer's tensors under `prefix` with KPConv's momentum and PyTorch's epsilon.
-    pub fn new<T: Float>(store: &mut ParamStore<T>, prefix: &str, channels: usize) -> Result<Self> {
+    pub(crate) fn new<T: Float>(store: &mut ParamStore<T>, prefix: &str, channels: usize) -> Result<Self> {
         let c = [channels];
         Ok(BatchNorm {
             gamma: store.add(format!("{prefix}.weight"), Tensor::ones(&c), Role::Trainable)?,
             beta: store.add(format!("{prefix}.bias"), Tensor::zeros(&c), Role::Trainable)?,
             running_mean: store.add(format!("{prefix}.running_mean"), Tensor::zeros(&c), Role::Buffer)?,
             running_var: store.add(format!("{prefix}.running_var"), Tensor::ones(&c), Role::Buffer)?,
-            channels,
             momentum: BN_MOMENTUM,
             eps: BN_EPS,
             name: prefix.to_string(),
@@ -254,12 +251,12 @@ impl BatchNorm {
     }
 
     /// Normalises `x [N, C]` in the context's mode; in training also records the new running statistics.
-    pub fn forward<T: Float>(&self, ctx: &Context<T>, x: &Var<T>) -> Result<Var<T>> {
+    pub(crate) fn forward<T: Float>(&self, ctx: &Context<T>, x: &Var<T>) -> Result<Var<T>> {
         self.forward_act(ctx, x, None)
     }
 
     /// [`BatchNorm::forward`] followed by a fused leaky ReLU of negative slope `slope` when given.
-    pub fn forward_act<T: Float>(&self, ctx: &Context<T>, x: &Var<T>, slope: Option<f64>) -> Result<Var<T>> {
+    pub(crate) fn forward_act<T: Float>(&self, ctx: &Context<T>, x: &Var<T>, slope: Option<f64>) -> Result<Var<T>> {
         let named = |e: Error| e.qualified(&self.name);
         let (gamma, beta) = (ctx.param(self.gamma), ctx.param(self.beta));
         match ctx.mode() {

@@ -28,33 +28,33 @@ pub struct Context<'a, T: Float> {
 
 impl<'a, T: Float> Context<'a, T> {
     /// A context over bound parameter values.
-    pub fn new(params: &'a Bound<T>, mode: Mode) -> Self {
+    pub(crate) fn new(params: &'a Bound<T>, mode: Mode) -> Self {
         Context { params, mode, updates: RefCell::new(Vec::new()) }
     }
 
     /// The value of a parameter or buffer.
-    pub fn param(&self, id: ParamId) -> &Var<T> {
+    pub(crate) fn param(&self, id: ParamId) -> &Var<T> {
         self.params.get(id)
     }
 
     /// The mode.
-    pub fn mode(&self) -> Mode {
+    pub(crate) fn mode(&self) -> Mode {
         self.mode
     }
 
     /// Records a new value for a buffer (applied after the pass).
-    pub fn update_buffer(&self, id: ParamId, value: Tensor<T>) {
+    pub(crate) fn update_buffer(&self, id: ParamId, value: Tensor<T>) {
         self.updates.borrow_mut().push((id, value));
     }
 
     /// The buffer updates of the pass, in the order they were made.
-    pub fn into_updates(self) -> BufferUpdates<T> {
+    pub(crate) fn into_updates(self) -> BufferUpdates<T> {
         self.updates.into_inner()
     }
 }
 
 /// Writes buffer updates (from [`Context::into_updates`]) into the store.
-pub fn apply_updates<T: Float>(store: &mut ParamStore<T>, updates: BufferUpdates<T>) -> Result<()> {
+pub(crate) fn apply_updates<T: Float>(store: &mut ParamStore<T>, updates: BufferUpdates<T>) -> Result<()> {
     for (id, t) in updates {
         store.set(id, t)?;
     }

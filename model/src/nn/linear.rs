@@ -15,21 +15,19 @@ use rand::Rng;
 
 /// A linear layer.
 #[derive(Clone, Debug)]
-pub struct Linear {
+pub(crate) struct Linear {
     /// `[in, out]` weights, named `<prefix>.weight`.
-    pub weight: ParamId,
+    pub(crate) weight: ParamId,
     /// `[out]` bias, named `<prefix>.bias`, if any (initialised to zeros).
-    pub bias: Option<ParamId>,
+    pub(crate) bias: Option<ParamId>,
     /// Input channels.
-    pub in_dim: usize,
-    /// Output channels.
-    pub out_dim: usize,
+    pub(crate) in_dim: usize,
     name: String,
 }
 
 impl Linear {
     /// Adds the layer's tensors under `prefix`: weights like PyTorch's `nn.Linear`, bias zeros.
-    pub fn new<T: Float>(
+    pub(crate) fn new<T: Float>(
         store: &mut ParamStore<T>,
         rng: &mut impl Rng,
         prefix: &str,
@@ -45,17 +43,17 @@ impl Linear {
         } else {
             None
         };
-        Ok(Linear { weight, bias, in_dim, out_dim, name: prefix.to_string() })
+        Ok(Linear { weight, bias, in_dim, name: prefix.to_string() })
     }
 
     /// `x [N, in] -> [N, out]`.
-    pub fn forward<T: Float>(&self, ctx: &Context<T>, x: &Var<T>) -> Result<Var<T>> {
+    pub(crate) fn forward<T: Float>(&self, ctx: &Context<T>, x: &Var<T>) -> Result<Var<T>> {
         self.forward_rebuilding(ctx, x, None)
     }
 
     /// [`Linear::forward`]; with `rebuild`, the backward makes `x` again with it instead of keeping it
     /// (see [`linear_rebuilding_input`]).
-    pub fn forward_rebuilding<T: Float>(
+    pub(crate) fn forward_rebuilding<T: Float>(
         &self,
         ctx: &Context<T>,
         x: &Var<T>,
@@ -71,21 +69,22 @@ impl Linear {
     }
 }
 
-/// `x [N, in] @ w [in, out] (+ b [out])` as one tape op: the GEMMs of forward and backward are followed
-/// by a bias broadcast, and the bias gradient is a column sum.
-pub fn linear<T: Float>(x: &Var<T>, w: &Var<T>, b: Option<&Var<T>>) -> Result<Var<T>> {
+/// [`linear_rebuilding_input`] without `rebuild`.
+#[cfg(test)]
+pub(crate) fn linear<T: Float>(x: &Var<T>, w: &Var<T>, b: Option<&Var<T>>) -> Result<Var<T>> {
     linear_rebuilding_input(x, w, b, None)
 }
 
 /// How a backward gets the input `X` that `dW = X^T dY` needs: rebuilt by a closure instead of kept.
-pub type RebuildInput<T> = Box<dyn Fn() -> Tensor<T>>;
+pub(crate) type RebuildInput<T> = Box<dyn Fn() -> Tensor<T>>;
 
-/// [`linear`] whose backward, given `rebuild`, calls it for the input instead of keeping it alive from the
-/// forward to the backward: for an input that is cheap to make again from tensors the tape keeps anyway (the
-/// decoder's `[upsampled, skip]` concat), so it is not held for the whole step and the step's peak memory
-/// is lower. `rebuild` must return exactly `x`'s value: the gradients are then the same bits as [`linear`]'s.
-/// Without it, this is [`linear`].
-pub fn linear_rebuilding_input<T: Float>(
+/// `x [N, in] @ w [in, out] (+ b [out])` as one tape op: the GEMMs of forward and backward are followed
+/// by a bias broadcast, and the bias gradient is a column sum. Given `rebuild`, the backward calls it for
+/// the input instead of keeping it alive from the forward to the backward: for an input that is cheap to
+/// make again from tensors the tape keeps anyway (the decoder's `[upsampled, skip]` concat), so it is not
+/// held for the whole step and the step's peak memory is lower. `rebuild` must return exactly `x`'s value:
+/// the gradients are then the same bits as without it.
+pub(crate) fn linear_rebuilding_input<T: Float>(
     x: &Var<T>,
     w: &Var<T>,
     b: Option<&Var<T>>,

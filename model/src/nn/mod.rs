@@ -2,16 +2,16 @@
 //! fused residual junction, initialisers, and the forward [`Context`] (bound parameters, train/eval mode,
 //! running-statistics updates).
 
-pub mod add_leaky;
+pub(crate) mod add_leaky;
 pub mod batch_norm;
 pub mod context;
-pub mod init;
-pub mod linear;
+pub(crate) mod init;
+pub(crate) mod linear;
 
-pub use add_leaky::add_leaky_relu;
-pub use batch_norm::BatchNorm;
+pub(crate) use add_leaky::add_leaky_relu;
+pub(crate) use batch_norm::BatchNorm;
 pub use context::{Context, Mode};
-pub use linear::Linear;
+pub(crate) use linear::Linear;
 
 /// Negative slope of every leaky ReLU in KPConv's networks.
-pub const LEAKY_SLOPE: f64 = 0.1;
+pub(crate) const LEAKY_SLOPE: f64 = 0.1;

@@ -52,7 +52,7 @@ fn chain_forward<T: Float>(units: &[ConvActBn], ctx: &Context<T>, x: &Var<T>) ->
 
 /// `ResContextBlock(cin, cout)`: a 1x1 shortcut, then 3x3 and dilated 3x3 units added to it.
 #[derive(Clone, Debug)]
-pub struct ResContextBlock {
+pub(crate) struct ResContextBlock {
     shortcut: Conv,
     /// unit2 (3x3), unit3 (dilated 3x3).
     units: Vec<ConvActBn>,
@@ -60,7 +60,7 @@ pub struct ResContextBlock {
 
 impl ResContextBlock {
     /// Adds the block's tensors under `prefix`.
-    pub fn new<T: Float>(
+    pub(crate) fn new<T: Float>(
         s: &mut ParamStore<T>,
         r: &mut impl Rng,
         p: &str,
@@ -74,7 +74,7 @@ impl ResContextBlock {
     }
 
     /// `[H, W, cin] -> [H, W, cout]`.
-    pub fn forward<T: Float>(&self, ctx: &Context<T>, x: &Var<T>) -> Result<Var<T>> {
+    pub(crate) fn forward<T: Float>(&self, ctx: &Context<T>, x: &Var<T>) -> Result<Var<T>> {
         let shortcut = self.shortcut.forward(ctx, x)?.leaky_relu(SALSA_LEAKY_SLOPE);
         let a1 = self.units[0].forward(ctx, &shortcut)?;
         let a2 = self.units[1].forward(ctx, &a1)?;
@@ -85,7 +85,7 @@ impl ResContextBlock {
 /// `ResBlock(cin, cout)`: shortcut plus the 1x1 fusion of three chained units (3x3, dilated 3x3, dilated
 /// 2x2), then optional Dropout2d and 3x3 / 2 average pooling.
 #[derive(Clone, Debug)]
-pub struct ResBlock {
+pub(crate) struct ResBlock {
     shortcut: Conv,
     /// unit2 (3x3), unit3 (dilated 3x3), unit4 (dilated 2x2), unit5 (the 1x1 fusion).
     units: Vec<ConvActBn>,
@@ -94,16 +94,16 @@ pub struct ResBlock {
 }
 
 /// A `ResBlock`'s outputs: the pooled (or, without pooling, dropped-out) result and the skip before it.
-pub struct ResOut<T: Float> {
+pub(crate) struct ResOut<T: Float> {
     /// Input of the next block.
-    pub next: Var<T>,
+    pub(crate) next: Var<T>,
     /// The un-pooled result, the decoder's skip.
-    pub skip: Var<T>,
+    pub(crate) skip: Var<T>,
 }
 
 impl ResBlock {
     /// Adds the block's tensors under `prefix`.
-    pub fn new<T: Float>(
+    pub(crate) fn new<T: Float>(
         s: &mut ParamStore<T>,
         r: &mut impl Rng,
         p: &str,
@@ -117,7 +117,7 @@ impl ResBlock {
     }
 
     /// `[H, W, cin] -> next [H/2, W/2, cout]` (or `[H, W, cout]` without pooling) and skip `[H, W, cout]`.
-    pub fn forward<T: Float>(&self, ctx: &Context<T>, drop: &Dropout, x: &Var<T>) -> Result<ResOut<T>> {
+    pub(crate) fn forward<T: Float>(&self, ctx: &Context<T>, drop: &Dropout, x: &Var<T>) -> Result<ResOut<T>> {
         let shortcut = self.shortcut.forward(ctx, x)?.leaky_relu(SALSA_LEAKY_SLOPE);
         let fused = chain_forward(&self.units, ctx, x)?;
         let skip = shortcut.add(&fused)?;
@@ -129,7 +129,7 @@ impl ResBlock {
 
 /// `UpBlock(cin, cout)`: pixel shuffle x2, concat with the skip, three chained units fused by a 1x1 unit.
 #[derive(Clone, Debug)]
-pub struct UpBlock {
+pub(crate) struct UpBlock {
     /// unit1 (3x3), unit2 (dilated 3x3), unit3 (dilated 2x2), unit4 (the 1x1 fusion).
     units: Vec<ConvActBn>,
     dropout: bool,
@@ -137,7 +137,7 @@ pub struct UpBlock {
 
 impl UpBlock {
     /// Adds the block's tensors under `prefix`; the skip has `2 cout` channels.
-    pub fn new<T: Float>(
+    pub(crate) fn new<T: Float>(
         s: &mut ParamStore<T>,
         r: &mut impl Rng,
         p: &str,
@@ -150,7 +150,13 @@ impl UpBlock {
     }
 
     /// `x [H, W, cin]` and `skip [2H, 2W, 2 cout]` -> `[2H, 2W, cout]`.
-    pub fn forward<T: Float>(&self, ctx: &Context<T>, drop: &Dropout, x: &Var<T>, skip: &Var<T>) -> Result<Var<T>> {
+    pub(crate) fn forward<T: Float>(
+        &self,
+        ctx: &Context<T>,
+        drop: &Dropout,
+        x: &Var<T>,
+        skip: &Var<T>,
+    ) -> Result<Var<T>> {
         let maybe = |v: Var<T>| if self.dropout { drop.apply(&v) } else { Ok(v) };
         let up = maybe(pixel_shuffle(x, 2)?)?;
         let joined = maybe(concat(&[&up, skip], 2)?)?;

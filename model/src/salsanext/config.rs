@@ -20,9 +20,9 @@ pub struct SalsaNextConfig {
     /// Add the instance decoder and head (PanosterS); false builds semantic-only SalsaNext.
     pub panoptic: bool,
     /// Detach the semantic decoder output entering the instance head (the paper's dashed line).
-    pub detach_semantic_skip: bool,
+    pub(crate) detach_semantic_skip: bool,
     /// Dropout2d probability of the blocks that have it (SalsaNext: 0.2).
-    pub dropout: f64,
+    pub(crate) dropout: f64,
     /// Batch-norm momentum (PyTorch's default 0.1, which SalsaNext keeps).
     pub bn_momentum: f64,
     /// Range-image rows (64 beams of the HDL-64E).
@@ -44,10 +44,10 @@ pub struct SalsaNextConfig {
 
 /// The image channels the instance head's `absolute` coordinates are read from: x, y, z of
 /// `[range, x, y, z, remission]`.
-pub const XYZ_CHANNELS: std::ops::Range<usize> = 1..4;
+pub(crate) const XYZ_CHANNELS: std::ops::Range<usize> = 1..4;
 
 /// Pooling steps of the encoder: the image must divide by 2^4.
-pub const POOLINGS: u32 = 4;
+pub(crate) const POOLINGS: u32 = 4;
 
 impl SalsaNextConfig {
     /// The paper's PanosterS: SalsaNext at width 32 on 64 x 2048 images, 19 classes, N = 60.
@@ -69,19 +69,20 @@ impl SalsaNextConfig {
     }
 
     /// Extra input channels of the instance head (the coordinates and their octaves).
-    pub fn instance_coordinate_channels(&self) -> usize {
+    pub(crate) fn instance_coordinate_channels(&self) -> usize {
         self.instance_coordinates.channels_with_octaves(self.instance_coordinate_octaves)
     }
 
     /// Semantic-only SalsaNext as published (20 classes including "unlabeled").
-    pub fn salsanext_semantic() -> Self {
+    #[cfg(test)]
+    pub(crate) fn salsanext_semantic() -> Self {
         SalsaNextConfig { classes: 20, panoptic: false, ..Self::paper() }
     }
 
     /// Trainable scalars, counted from the block plan of `PanosterS::new` without building the network
     /// (batch-norm gamma and beta included; running statistics are buffers and not counted). Saturates
     /// rather than overflowing, so an absurd width reads as an absurd count.
-    pub fn parameter_count(&self) -> usize {
+    pub(crate) fn parameter_count(&self) -> usize {
         let mul = |a: usize, b: usize| a.saturating_mul(b);
         // A convolution of `k x k` taps with its bias; with the batch norm after it.
         let conv = |k: usize, cin: usize, cout: usize| mul(mul(k * k, cin), cout).saturating_add(cout);

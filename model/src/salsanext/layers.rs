@@ -10,23 +10,23 @@ use rand::Rng;
 use std::cell::Cell;
 
 /// Negative slope of SalsaNext's `nn.LeakyReLU()` (PyTorch's default).
-pub const SALSA_LEAKY_SLOPE: f64 = 0.01;
+pub(crate) const SALSA_LEAKY_SLOPE: f64 = 0.01;
 
 /// A convolution: weights `[kh kw Cin, Cout]` and bias `[Cout]`, both PyTorch's default uniform
 /// `+-1/sqrt(Cin kh kw)`.
 #[derive(Clone, Debug)]
-pub struct Conv {
+pub(crate) struct Conv {
     /// `<prefix>.weight`.
-    pub weight: ParamId,
+    pub(crate) weight: ParamId,
     /// `<prefix>.bias`.
-    pub bias: ParamId,
+    pub(crate) bias: ParamId,
     /// Kernel, padding, dilation.
-    pub spec: Conv2dSpec,
+    pub(crate) spec: Conv2dSpec,
 }
 
 impl Conv {
     /// Adds the layer's tensors under `prefix`.
-    pub fn new<T: Float>(
+    pub(crate) fn new<T: Float>(
         store: &mut ParamStore<T>,
         rng: &mut impl Rng,
         prefix: &str,
@@ -42,23 +42,23 @@ impl Conv {
     }
 
     /// `x [H, W, Cin] -> [Ho, Wo, Cout]`.
-    pub fn forward<T: Float>(&self, ctx: &Context<T>, x: &Var<T>) -> Result<Var<T>> {
+    pub(crate) fn forward<T: Float>(&self, ctx: &Context<T>, x: &Var<T>) -> Result<Var<T>> {
         conv2d(x, ctx.param(self.weight), Some(ctx.param(self.bias)), self.spec)
     }
 }
 
 /// Conv, leaky ReLU (0.01), batch norm: SalsaNext's order.
 #[derive(Clone, Debug)]
-pub struct ConvActBn {
+pub(crate) struct ConvActBn {
     /// The convolution (`<prefix>.conv`).
-    pub conv: Conv,
+    pub(crate) conv: Conv,
     /// The batch norm (`<prefix>.bn`).
-    pub bn: BatchNorm,
+    pub(crate) bn: BatchNorm,
 }
 
 impl ConvActBn {
     /// Adds the unit's tensors under `prefix`.
-    pub fn new<T: Float>(
+    pub(crate) fn new<T: Float>(
         store: &mut ParamStore<T>,
         rng: &mut impl Rng,
         prefix: &str,
@@ -73,14 +73,14 @@ impl ConvActBn {
     }
 
     /// `bn(leaky_relu(conv(x)))` on `[H, W, C]`.
-    pub fn forward<T: Float>(&self, ctx: &Context<T>, x: &Var<T>) -> Result<Var<T>> {
+    pub(crate) fn forward<T: Float>(&self, ctx: &Context<T>, x: &Var<T>) -> Result<Var<T>> {
         let y = self.conv.forward(ctx, x)?.leaky_relu(SALSA_LEAKY_SLOPE);
         image_batch_norm(&self.bn, ctx, &y)
     }
 }
 
 /// Batch norm of an image `[H, W, C]` over its pixels (BatchNorm2d at batch 1) through the `[H W, C]` view.
-pub fn image_batch_norm<T: Float>(bn: &BatchNorm, ctx: &Context<T>, x: &Var<T>) -> Result<Var<T>> {
+pub(crate) fn image_batch_norm<T: Float>(bn: &BatchNorm, ctx: &Context<T>, x: &Var<T>) -> Result<Var<T>> {
     let shape = x.shape().to_vec();
     let (h, w, c) = (shape[0], shape[1], shape[2]);
     bn.forward(ctx, &x.reshape(&[h * w, c])?)?.reshape(&[h, w, c])
@@ -88,7 +88,7 @@ pub fn image_batch_norm<T: Float>(bn: &BatchNorm, ctx: &Context<T>, x: &Var<T>) 
 
 /// Dropout2d sites of one forward pass: each site draws its own mask from the pass seed and its position;
 /// no seed (evaluation) leaves the input as it is.
-pub struct Dropout {
+pub(crate) struct Dropout {
     seed: Option<u64>,
     p: f64,
     site: Cell<u64>,
@@ -96,12 +96,12 @@ pub struct Dropout {
 
 impl Dropout {
     /// Dropout with probability `p` in training mode with `seed`; off in evaluation or without a seed.
-    pub fn new(mode: Mode, seed: Option<u64>, p: f64) -> Self {
+    pub(crate) fn new(mode: Mode, seed: Option<u64>, p: f64) -> Self {
         Dropout { seed: seed.filter(|_| mode == Mode::Train && p > 0.0), p, site: Cell::new(0) }
     }
 
     /// Applies the next site's mask.
-    pub fn apply<T: Float>(&self, x: &Var<T>) -> Result<Var<T>> {
+    pub(crate) fn apply<T: Float>(&self, x: &Var<T>) -> Result<Var<T>> {
         let site = self.site.get();
         self.site.set(site + 1);
         match self.seed {

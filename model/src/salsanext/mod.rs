@@ -2,10 +2,10 @@
 //! decoder and head. [`SalsaNextConfig`] holds the architecture and its presets, [`PanosterS`] the
 //! network; the blocks follow SalsaNext's published code tensor for tensor.
 
-pub mod blocks;
-pub mod config;
-pub mod layers;
-pub mod network;
+pub(crate) mod blocks;
+pub(crate) mod config;
+pub(crate) mod layers;
+pub(crate) mod network;
 
 pub use config::SalsaNextConfig;
 pub use network::PanosterS;

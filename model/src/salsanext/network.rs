@@ -18,7 +18,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 /// Semantic logits, instance logits (PanosterS only) and the batch-norm updates of a forward pass.
-pub type BoundOutputs<T> = (Var<T>, Option<Var<T>>, BufferUpdates<T>);
+pub(crate) type BoundOutputs<T> = (Var<T>, Option<Var<T>>, BufferUpdates<T>);
 
 /// The encoder: three context blocks and five residual blocks.
 #[derive(Clone, Debug)]
@@ -157,7 +157,7 @@ impl<T: Float> PanosterS<T> {
 
     /// Forward pass with explicit parameter values: semantic logits, instance logits (PanosterS only) and
     /// the batch-norm updates.
-    pub fn forward_bound(
+    pub(crate) fn forward_bound(
         &self,
         params: &Bound<T>,
         image: &Var<T>,

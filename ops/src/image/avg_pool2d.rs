@@ -11,11 +11,11 @@ use autograd::{is_recording, record, Float, Tensor, Var};
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct PoolSpec {
     /// Window side.
-    pub kernel: usize,
+    pub(crate) kernel: usize,
     /// Step between windows.
-    pub stride: usize,
+    pub(crate) stride: usize,
     /// Zeros added on every side.
-    pub padding: usize,
+    pub(crate) padding: usize,
 }
 
 impl PoolSpec {
@@ -23,7 +23,7 @@ impl PoolSpec {
     pub const SALSANEXT: PoolSpec = PoolSpec { kernel: 3, stride: 2, padding: 1 };
 
     /// Output length along an axis of length `n` (`floor((n + 2p - k) / s) + 1`), `None` if empty.
-    pub fn out_len(&self, n: usize) -> Option<usize> {
+    pub(crate) fn out_len(&self, n: usize) -> Option<usize> {
         (n + 2 * self.padding).checked_sub(self.kernel).map(|r| r / self.stride + 1)
     }
 

@@ -47,7 +47,7 @@ impl Conv2dSpec {
     }
 
     /// Output size for an `h x w` input (`h + 2 pad - dilation (k - 1)`), `None` when not positive.
-    pub fn out_size(&self, h: usize, w: usize) -> Option<(usize, usize)> {
+    pub(crate) fn out_size(&self, h: usize, w: usize) -> Option<(usize, usize)> {
         let span = |k: usize| self.dilation * (k.max(1) - 1);
         let ho = (h + 2 * self.pad_h).checked_sub(span(self.kh))?;
         let wo = (w + 2 * self.pad_w).checked_sub(span(self.kw))?;

@@ -9,7 +9,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 /// The kept-channel scales of `channels` channels at drop probability `p` for `seed`: 0 or `1 / (1 - p)`.
-pub fn channel_scales(channels: usize, p: f64, seed: u64) -> Vec<f64> {
+pub(crate) fn channel_scales(channels: usize, p: f64, seed: u64) -> Vec<f64> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     (0..channels).map(|_| if rng.random::<f64>() < p { 0.0 } else { 1.0 / (1.0 - p) }).collect()
 }

@@ -13,13 +13,13 @@ use rayon::prelude::*;
 /// The fused gather of queries `q0..q0 + rows`: fills `a` (`[rows, K*Cin]`) with
 /// `A[i,k,:] = sum_h w[i,k,h] x[nb[i,h], :]`, skipping shadow slots and zero influences.
 pub(crate) struct AccumulateBlock<'a, T> {
-    pub g: &'a KpConvGeometry<'a, T>,
-    pub inf: &'a Influence<T>,
-    pub x: &'a [T],
-    pub cin: usize,
-    pub q0: usize,
-    pub a: &'a mut [T],
-    pub w: &'a mut [T],
+    pub(crate) g: &'a KpConvGeometry<'a, T>,
+    pub(crate) inf: &'a Influence<T>,
+    pub(crate) x: &'a [T],
+    pub(crate) cin: usize,
+    pub(crate) q0: usize,
+    pub(crate) a: &'a mut [T],
+    pub(crate) w: &'a mut [T],
 }
 
 impl<T: Float> SimdBody for AccumulateBlock<'_, T> {

@@ -50,12 +50,12 @@ pub struct KpConvGeometry<'a, T> {
 
 impl<T: Float> KpConvGeometry<'_, T> {
     /// Number of kernel points K.
-    pub fn k(&self) -> usize {
+    pub(crate) fn k(&self) -> usize {
         self.kernel_points.len()
     }
 
     /// Checks shapes and values: point counts match the neighbour list, coordinates and sigma are finite.
-    pub fn validate(&self, op: &'static str) -> Result<()> {
+    pub(crate) fn validate(&self, op: &'static str) -> Result<()> {
         let nb = self.neighbors;
         if self.query_points.len() != nb.n_query() {
             return Err(OpsError::new(

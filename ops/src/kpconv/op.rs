@@ -32,7 +32,7 @@ pub struct SharedKpConvGeometry<T: Float> {
 
 impl<T: Float> SharedKpConvGeometry<T> {
     /// The borrowed view the kernels take; errors when the kernel points are not `[K, 3]`.
-    pub fn view(&self) -> Result<KpConvGeometry<'_, T>> {
+    pub(crate) fn view(&self) -> Result<KpConvGeometry<'_, T>> {
         let kp = &self.kernel_points;
         if kp.rank() != 2 || kp.shape()[1] != 3 {
             return Err(Error::new(OP, format!("kernel points of shape {:?}, expected [K, 3]", kp.shape())));

@@ -6,7 +6,7 @@
 use crate::error::{Result, TrainError};
 
 /// Rewrites a saved config of the old form into the current one, in place; a current one is left as it is.
-pub fn upgrade(t: &mut toml::Table) {
+pub(crate) fn upgrade(t: &mut toml::Table) {
     let Some(toml::Value::Table(mut salsanext)) = t.remove("salsanext") else {
         return;
     };
@@ -23,7 +23,7 @@ pub fn upgrade(t: &mut toml::Table) {
 }
 
 /// Refuses a user's file with a `[salsanext]` table, saying where its keys go now.
-pub fn refuse_salsanext_table(t: &toml::Table) -> Result<()> {
+pub(crate) fn refuse_salsanext_table(t: &toml::Table) -> Result<()> {
     if t.contains_key("salsanext") {
         return Err(TrainError::config(
             "salsanext",

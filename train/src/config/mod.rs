@@ -5,7 +5,7 @@
 //! every key with a line saying why it has its value.
 
 mod legacy;
-pub mod presets;
+pub(crate) mod presets;
 
 use crate::error::{Context, Result, TrainError};
 use crate::network::{with_network, NetworkJob, TrainNetwork};
@@ -35,23 +35,23 @@ pub struct TrainConfig {
     /// Length, validation, checkpoints and seed.
     pub run: RunConfig,
     /// The built-in synthetic dataset used when no `--data` is given.
-    pub synthetic: SyntheticConfig,
+    pub(crate) synthetic: SyntheticConfig,
     /// Simulator scans mixed into the training samples (a fine-tune that should not forget them). Absent
     /// from configs saved before it: off.
     #[serde(default)]
-    pub rehearsal: RehearsalConfig,
+    pub(crate) rehearsal: RehearsalConfig,
 }
 
 /// Rehearsal: a share of the training samples are scans of the built-in synthetic dataset's training
 /// sequence (the `[synthetic]` table says which), the rest the run's own training split.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct RehearsalConfig {
+pub(crate) struct RehearsalConfig {
     /// Fraction of the training samples (and of the batch-norm recalibration scans) that are simulator
     /// scans, in [0, 1); 0 = off. Sample `i` is one when `floor((i + 1) share) > floor(i share)`: at 0.5 every
     /// second sample.
     #[serde(default)]
-    pub share: f64,
+    pub(crate) share: f64,
 }
 
 /// Input features per point.
@@ -68,7 +68,7 @@ pub enum Features {
 
 impl Features {
     /// Number of feature columns.
-    pub fn dim(self) -> usize {
+    pub(crate) fn dim(self) -> usize {
         match self {
             Features::One => 1,
             Features::Z => 2,
@@ -82,9 +82,9 @@ impl Features {
 #[serde(deny_unknown_fields)]
 pub struct DataConfig {
     /// Training split: `train`, `valid`, `test` or sequence numbers like `00,01`.
-    pub train_split: String,
+    pub(crate) train_split: String,
     /// Validation split (same syntax).
-    pub valid_split: String,
+    pub(crate) valid_split: String,
     /// Points farther than this from the sensor (metres, 3-D) are dropped (Panoster: 50).
     pub crop_radius: f64,
     /// At most this many points per training scan after subsampling; a random subset if more (80,000).
@@ -92,7 +92,7 @@ pub struct DataConfig {
     /// Input features.
     pub features: Features,
     /// Percentile of neighbour counts used as the neighbour limit of each layer (KPConv: 0.9).
-    pub neighbor_percentile: f64,
+    pub(crate) neighbor_percentile: f64,
     /// Training scans the neighbour limits are calibrated on (spread over the split; 0 = all).
     pub calibration_scans: usize,
     /// Samples prepared ahead by the background loader.
@@ -100,7 +100,7 @@ pub struct DataConfig {
     /// When the validation split holds no labelled scan: `true` trains without validation (said in the
     /// output; `last.safetensors` is the result), `false` refuses the run. Absent from older configs: false.
     #[serde(default)]
-    pub valid_optional: bool,
+    pub(crate) valid_optional: bool,
 }
 
 fn full_turn_deg() -> f64 {
@@ -113,30 +113,30 @@ fn full_turn_deg() -> f64 {
 #[serde(deny_unknown_fields)]
 pub struct AugmentConfig {
     /// Master switch.
-    pub enabled: bool,
+    pub(crate) enabled: bool,
     /// Random rotation about z, uniform over the full turn (or over +-`rotate_max_deg`); PanosterS: SalsaNext's
     /// rotation by N(0, 90) degrees (its flip and shift stay).
-    pub rotate: bool,
+    pub(crate) rotate: bool,
     /// With `rotate`: the largest rotation, degrees (180, KPConv's full turn, by default). Absent from
     /// configs saved before it: they read as 180.
     #[serde(default = "full_turn_deg")]
-    pub rotate_max_deg: f64,
+    pub(crate) rotate_max_deg: f64,
     /// Smallest per-axis scale factor.
-    pub scale_min: f64,
+    pub(crate) scale_min: f64,
     /// Largest per-axis scale factor.
-    pub scale_max: f64,
+    pub(crate) scale_max: f64,
     /// Probability of negating x.
-    pub flip_x: f64,
+    pub(crate) flip_x: f64,
     /// Standard deviation of the Gaussian noise added to every coordinate, metres.
-    pub noise_sigma: f64,
+    pub(crate) noise_sigma: f64,
     /// Probability of zeroing the remission feature of a scan (KPConv `augment_color` 0.8 keeps it).
-    pub remission_drop: f64,
+    pub(crate) remission_drop: f64,
 }
 
 /// Which optimiser.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
-pub enum OptimizerKind {
+pub(crate) enum OptimizerKind {
     /// SGD with momentum and L2 weight decay (KPConv).
     Sgd,
     /// Adam (betas 0.9, 0.999) with L2 weight decay.
@@ -151,13 +151,13 @@ pub enum OptimizerKind {
 #[serde(deny_unknown_fields)]
 pub struct OptimConfig {
     /// SGD (KPConv) or Adam.
-    pub optimizer: OptimizerKind,
+    pub(crate) optimizer: OptimizerKind,
     /// Initial learning rate (1e-2).
-    pub lr: f64,
+    pub(crate) lr: f64,
     /// SGD momentum (0.98).
-    pub momentum: f64,
+    pub(crate) momentum: f64,
     /// L2 weight decay on every parameter, batch norm included (1e-3).
-    pub weight_decay: f64,
+    pub(crate) weight_decay: f64,
     /// Gradient values are clipped to +-this before the update (100; KPConv clips values, not the norm).
     pub grad_clip: f64,
     /// Factor the learning rate is multiplied by every `lr_decay_steps` steps (0.1).
@@ -165,27 +165,27 @@ pub struct OptimConfig {
     /// Steps over which the learning rate is multiplied by `lr_decay` (75,000).
     pub lr_decay_steps: u64,
     /// The decay is applied in jumps every this many steps (500 = KPConv's epoch; 1 = smooth).
-    pub lr_decay_every: u64,
+    pub(crate) lr_decay_every: u64,
     /// Scans per step (1 for PanosterK): the step's gradient is the mean over them, the learning rate
     /// applies per step (see `train::batch`). In a data-parallel run the ranks split these scans.
     #[serde(default = "one_scan")]
     pub batch_scans: usize,
     /// Steps over which the learning rate rises linearly to `lr` (SalsaNext: one epoch; 0 = no warm-up).
     #[serde(default)]
-    pub warmup_steps: u64,
+    pub(crate) warmup_steps: u64,
     /// Multiplies the learning rate of the instance branch's decoder and head (1 = one rate for all, the
     /// paper; beyond the paper: docs/clustering.md). Absent from configs saved before it: 1.
     #[serde(default = "unit_scale")]
-    pub instance_lr_scale: f64,
+    pub(crate) instance_lr_scale: f64,
     /// Multiplies the learning rate of the encoder (`encoder.*`; 0 freezes its weights, not its batch-norm
     /// statistics): a fine-tune that keeps the features it starts from. Absent from older configs: 1.
     #[serde(default = "unit_scale")]
-    pub encoder_lr_scale: f64,
+    pub(crate) encoder_lr_scale: f64,
     /// The first this many steps train the semantic losses alone (impurity and fragmentation weighted 0),
     /// then the panoptic loss: a semantic warm-up in one run (beyond the paper, which pre-trains PanosterS
     /// semantically in a run of its own; 0 = panoptic from the first step). Absent from older configs: 0.
     #[serde(default)]
-    pub semantic_warmup_steps: u64,
+    pub(crate) semantic_warmup_steps: u64,
 }
 
 /// A scale of 1: the default of `optim.instance_lr_scale`.
@@ -203,32 +203,32 @@ fn one_scan() -> usize {
 #[serde(deny_unknown_fields)]
 pub struct RunConfig {
     /// Training steps (one scan per step).
-    pub steps: u64,
+    pub(crate) steps: u64,
     /// Seed of the initialisation, the scan order and the augmentation.
     pub seed: u64,
     /// Validate every this many steps (and always at the end); 0 = only at the end.
-    pub validate_every: u64,
+    pub(crate) validate_every: u64,
     /// Validation scans used at the periodic validations (0 = all); the final validation uses all.
-    pub validate_scans: usize,
+    pub(crate) validate_scans: usize,
     /// Write `last.safetensors` every this many steps (and at the end and on Ctrl-C).
-    pub checkpoint_every: u64,
+    pub(crate) checkpoint_every: u64,
     /// Minimum size of an unmatched segment in the panoptic metric (the benchmark's 50).
-    pub min_points: u32,
+    pub(crate) min_points: u32,
     /// Training scans the batch-norm running statistics are re-estimated on before each validation
     /// (see `bn_recalibration`; 0 keeps KPConv's running averages).
-    pub bn_recalibration_scans: usize,
+    pub(crate) bn_recalibration_scans: usize,
 }
 
 /// The synthetic dataset made when no `--data` is given.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct SyntheticConfig {
+pub(crate) struct SyntheticConfig {
     /// Seed of the simulator.
-    pub seed: u64,
+    pub(crate) seed: u64,
     /// Scans in the training sequence 00.
-    pub train_scans: usize,
+    pub(crate) train_scans: usize,
     /// Scans in the validation sequence 08.
-    pub valid_scans: usize,
+    pub(crate) valid_scans: usize,
 }
 
 impl TrainConfig {
@@ -266,7 +266,7 @@ impl TrainConfig {
 
     /// The preset (from `preset_override`, else the file's `preset` key, else `tiny`) with the TOML text
     /// `overrides` merged over it (tables merge key by key; unknown keys are errors naming them).
-    pub fn resolve(preset_override: Option<&str>, overrides: Option<(&str, &Path)>) -> Result<Self> {
+    pub(crate) fn resolve(preset_override: Option<&str>, overrides: Option<(&str, &Path)>) -> Result<Self> {
         let (file_value, file_name) = match overrides {
             Some((text, path)) => {
                 let v: toml::Table = toml::from_str(text).map_err(|e| TrainError::toml(path, e))?;
@@ -407,7 +407,7 @@ impl TrainConfig {
     }
 
     /// The loss weights of 1-based `step`: `loss`, with the instance terms off during the semantic warm-up.
-    pub fn loss_at(&self, step: u64) -> LossConfig {
+    pub(crate) fn loss_at(&self, step: u64) -> LossConfig {
         let mut l = self.loss;
         if step <= self.optim.semantic_warmup_steps {
             (l.impurity, l.fragmentation) = (0.0, 0.0);

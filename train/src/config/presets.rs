@@ -9,10 +9,10 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 
 /// The preset `panoster train` uses when none is named.
-pub const DEFAULT: &str = "tiny";
+pub(crate) const DEFAULT: &str = "tiny";
 
 /// Every preset: its name and the text of its file.
-pub const PRESETS: [(&str, &str); 5] = [
+pub(crate) const PRESETS: [(&str, &str); 5] = [
     ("tiny", include_str!("../../../presets/tiny.toml")),
     ("paper", include_str!("../../../presets/paper.toml")),
     ("tiny-s", include_str!("../../../presets/tiny-s.toml")),
@@ -21,7 +21,7 @@ pub const PRESETS: [(&str, &str); 5] = [
 ];
 
 /// The text of preset `name`; an unknown name is an error listing the presets.
-pub fn text(name: &str) -> Result<&'static str> {
+pub(crate) fn text(name: &str) -> Result<&'static str> {
     PRESETS.iter().find(|(n, _)| *n == name).map(|(_, t)| *t).ok_or_else(|| {
         let names: Vec<&str> = PRESETS.iter().map(|(n, _)| *n).collect();
         TrainError::config("preset", format!("{name:?} is not a preset ({})", names.join(", ")))
@@ -29,7 +29,7 @@ pub fn text(name: &str) -> Result<&'static str> {
 }
 
 /// Where preset `name` lives in the repository (for messages).
-pub fn path(name: &str) -> PathBuf {
+pub(crate) fn path(name: &str) -> PathBuf {
     PathBuf::from("presets").join(format!("{name}.toml"))
 }
 
@@ -44,7 +44,7 @@ fn lookup<'a>(t: &'a toml::Table, table: Option<&str>, key: &str) -> Option<&'a 
 /// The file of `cfg`'s preset with `cfg`'s values: every line as the file has it, but a value that `cfg`
 /// changes is written as `cfg` has it, marked with the preset's. A config whose preset is not embedded
 /// (a run saved by another version) is written plainly.
-pub fn annotated(cfg: &TrainConfig) -> Result<String> {
+pub(crate) fn annotated(cfg: &TrainConfig) -> Result<String> {
     let Ok(text) = self::text(&cfg.preset) else {
         return cfg.to_toml();
     };

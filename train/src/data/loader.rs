@@ -16,16 +16,16 @@ use std::sync::Arc;
 use std::time::Duration;
 
 /// The generator of the data pipeline's draws (subset and augmentation), seeded per step.
-pub type DataRng = rand_chacha::ChaCha8Rng;
+pub(crate) type DataRng = rand_chacha::ChaCha8Rng;
 
 /// Independent seeds for (seed, step) and (seed, epoch) pairs (SplitMix64 of the two words).
-pub fn step_seed(seed: u64, step: u64) -> u64 {
+pub(crate) fn step_seed(seed: u64, step: u64) -> u64 {
     sim::mix_seed(seed, step)
 }
 
 /// Index of the training scan used at `step` (0-based) among `n` scans: every epoch of `n` steps visits
 /// each scan once, in an order drawn for that epoch.
-pub fn scan_for_step(seed: u64, step: u64, n: usize) -> usize {
+pub(crate) fn scan_for_step(seed: u64, step: u64, n: usize) -> usize {
     let epoch = step / n as u64;
     let mut order: Vec<usize> = (0..n).collect();
     order.shuffle(&mut DataRng::seed_from_u64(step_seed(seed ^ 0x5CA9_0DE7, epoch)));

@@ -5,14 +5,16 @@
 //! cached in the run folder ([`stats`]). What a network makes of a scan is in its own folder
 //! ([`crate::kpconv`], [`crate::range`]).
 
-pub mod loader;
-pub mod rehearsal;
-pub mod source;
+pub(crate) mod loader;
+pub(crate) mod rehearsal;
+pub(crate) mod source;
 pub mod stats;
-pub mod targets;
+pub(crate) mod targets;
 
-pub use loader::{scan_for_step, step_seed, DataRng, Loader};
-pub use rehearsal::TrainPools;
-pub use source::{labeled_scans, labeled_scans_if_any, read_raw, RawScan, Skipped};
+pub use loader::Loader;
+pub(crate) use loader::{scan_for_step, step_seed, DataRng};
+pub(crate) use rehearsal::TrainPools;
+pub(crate) use source::labeled_scans_if_any;
+pub use source::{labeled_scans, read_raw, RawScan, Skipped};
 pub use stats::DatasetStats;
-pub use targets::targets_of_labels;
+pub(crate) use targets::targets_of_labels;

@@ -17,7 +17,7 @@ const REHEARSAL_SEED: u64 = 0x5E4E_A25A;
 
 /// Which pool a sample comes from, with its index among that pool's samples.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Pool {
+pub(crate) enum Pool {
     /// The run's own training scans.
     Own(u64),
     /// The simulator scans.
@@ -25,7 +25,7 @@ pub enum Pool {
 }
 
 /// The pool of sample `index` when a fraction `share` of the samples are the simulator's.
-pub fn pool_of(index: u64, share: f64) -> Pool {
+pub(crate) fn pool_of(index: u64, share: f64) -> Pool {
     let before = |i: u64| (i as f64 * share).floor() as u64;
     let (here, next) = (before(index), before(index + 1));
     if next > here {
@@ -37,7 +37,7 @@ pub fn pool_of(index: u64, share: f64) -> Pool {
 
 /// The two pools of a run's training samples and the configs their samples are drawn with.
 #[derive(Clone, Debug)]
-pub struct TrainPools {
+pub(crate) struct TrainPools {
     own: Vec<ScanRef>,
     rehearsal: Vec<ScanRef>,
     cfg: TrainConfig,
@@ -47,7 +47,7 @@ pub struct TrainPools {
 impl TrainPools {
     /// The pools of `cfg`'s run: its `own` training scans and the simulator's `rehearsal` scans (unused
     /// when `rehearsal.share` is 0).
-    pub fn new(own: &[ScanRef], rehearsal: &[ScanRef], cfg: &TrainConfig) -> TrainPools {
+    pub(crate) fn new(own: &[ScanRef], rehearsal: &[ScanRef], cfg: &TrainConfig) -> TrainPools {
         let mut rehearsal_cfg = cfg.clone();
         rehearsal_cfg.run.seed = sim::mix_seed(cfg.run.seed, REHEARSAL_SEED);
         TrainPools { own: own.to_vec(), rehearsal: rehearsal.to_vec(), cfg: cfg.clone(), rehearsal_cfg }
@@ -63,7 +63,7 @@ impl TrainPools {
     }
 
     /// The training sample of sample index `index`.
-    pub fn sample<M: TrainNetwork>(&self, stats: &DatasetStats, index: u64) -> Result<M::Sample> {
+    pub(crate) fn sample<M: TrainNetwork>(&self, stats: &DatasetStats, index: u64) -> Result<M::Sample> {
         match pool_of(index, self.share()) {
             Pool::Own(i) => M::train_sample(&self.own, &self.cfg, stats, i),
             Pool::Rehearsal(i) => M::train_sample(&self.rehearsal, &self.rehearsal_cfg, stats, i),
@@ -73,7 +73,7 @@ impl TrainPools {
     /// The `n` scans the batch-norm statistics are re-estimated on (none when `n` is 0): without rehearsal
     /// up to `n` own scans spread over the split; with it the pools in the samples' proportion, a pool's
     /// scans repeated when it has fewer than its part, so the statistics are those the training mixed.
-    pub fn calibration(&self, n: usize) -> Vec<ScanRef> {
+    pub(crate) fn calibration(&self, n: usize) -> Vec<ScanRef> {
         let share = self.share();
         if n == 0 || share == 0.0 {
             return if n == 0 { Vec::new() } else { spread(&self.own, n) };

@@ -72,7 +72,7 @@ fn usable(all: Vec<ScanRef>) -> Result<(Vec<ScanRef>, Skipped)> {
 /// As [`labeled_scans`], but a split whose sequences have no velodyne folder, or no labelled scan, is no
 /// error: no scans, and those left out counted (a validation split that may be absent). A bad split name
 /// still is, and so is a folder that cannot be read.
-pub fn labeled_scans_if_any(root: &Path, split: &str) -> Result<(Vec<ScanRef>, Skipped)> {
+pub(crate) fn labeled_scans_if_any(root: &Path, split: &str) -> Result<(Vec<ScanRef>, Skipped)> {
     let sequences = parse_split(split)?;
     let has_scans = |&s: &u32| kitti::sequence_dir(root, s).join("velodyne").is_dir();
     if !sequences.iter().any(has_scans) {

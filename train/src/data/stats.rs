@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 /// File name of the cache in the run folder.
-pub const STATS_FILE: &str = "dataset_stats.json";
+pub(crate) const STATS_FILE: &str = "dataset_stats.json";
 
 /// What the run needs to know about its training data.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

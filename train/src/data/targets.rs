@@ -5,7 +5,7 @@ use kitti::{is_thing, raw_lut};
 use std::collections::BTreeMap;
 
 /// Training ids and per-scan instance ids of full labels; also the count of unknown raw ids.
-pub fn targets_of_labels(labels: &[u32]) -> (Vec<u32>, Vec<u32>, usize) {
+pub(crate) fn targets_of_labels(labels: &[u32]) -> (Vec<u32>, Vec<u32>, usize) {
     let lut = raw_lut();
     let train: Vec<u32> = labels.iter().map(|&l| lut.train_of_label(l) as u32).collect();
     let unknown = labels.iter().filter(|&&l| lut.is_unknown(l)).count();

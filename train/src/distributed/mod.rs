@@ -73,7 +73,7 @@ impl GradSync for SingleProcess {
 }
 
 /// `out = parts[0]; out += parts[1]; ...`: the one summation order of this module.
-pub fn sum_in_rank_order(parts: &[&[f32]], out: &mut [f32]) {
+pub(crate) fn sum_in_rank_order(parts: &[&[f32]], out: &mut [f32]) {
     let Some((first, rest)) = parts.split_first() else { return };
     out.copy_from_slice(first);
     for p in rest {
@@ -85,7 +85,7 @@ pub fn sum_in_rank_order(parts: &[&[f32]], out: &mut [f32]) {
 
 /// The slots `0..batch_scans` of a step's batch that `rank` of `ranks` trains on: a contiguous block of
 /// `batch_scans / ranks`, so the slots in rank order are the slots in batch order.
-pub fn shard(batch_scans: usize, ranks: usize, rank: usize) -> Result<Range<usize>> {
+pub(crate) fn shard(batch_scans: usize, ranks: usize, rank: usize) -> Result<Range<usize>> {
     if ranks == 0 || rank >= ranks {
         return Err(TrainError::invalid("shard", format!("rank {rank} of {ranks} ranks")));
     }
@@ -109,7 +109,7 @@ pub fn sample_index(step: u64, slot: usize, batch_scans: usize) -> u64 {
 }
 
 /// The elements `[j n / R, (j + 1) n / R)` of an `n`-vector that bucket `j` of `ranks` covers.
-pub fn bucket(n: usize, ranks: usize, j: usize) -> Range<usize> {
+pub(crate) fn bucket(n: usize, ranks: usize, j: usize) -> Range<usize> {
     (j * n / ranks)..((j + 1) * n / ranks)
 }
 

@@ -23,7 +23,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 /// The environment variable of the watchdog's limit, seconds.
-pub const TIMEOUT_VAR: &str = "PANOSTER_SYNC_TIMEOUT_S";
+pub(crate) const TIMEOUT_VAR: &str = "PANOSTER_SYNC_TIMEOUT_S";
 
 /// What a collective call is waiting for, and since when (read by the watchdog).
 type Pending = Arc<Mutex<Option<(Instant, &'static str)>>>;
@@ -65,7 +65,7 @@ pub fn launched_by_mpirun() -> bool {
 
 impl MpiSync {
     /// Wraps the world communicator of an initialised MPI universe and starts the watchdog.
-    pub fn new(world: SimpleCommunicator) -> Result<MpiSync> {
+    pub(crate) fn new(world: SimpleCommunicator) -> Result<MpiSync> {
         let rank = world.rank() as usize;
         let ranks = world.size() as usize;
         let limit = match std::env::var(TIMEOUT_VAR) {

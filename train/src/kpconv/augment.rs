@@ -6,17 +6,17 @@ use rand::Rng;
 
 /// What one draw of the augmentation did (for logs and tests).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct AugmentDraw {
+pub(crate) struct AugmentDraw {
     /// Rotation angle about z, radians.
-    pub angle: f64,
+    pub(crate) angle: f64,
     /// Scale per axis, the x flip included as a negative x scale.
-    pub scale: [f64; 3],
+    pub(crate) scale: [f64; 3],
     /// True when the remission feature is to be zeroed for this scan.
-    pub drop_remission: bool,
+    pub(crate) drop_remission: bool,
 }
 
 /// Draws the augmentation parameters of one scan.
-pub fn draw(cfg: &AugmentConfig, rng: &mut impl Rng) -> AugmentDraw {
+pub(crate) fn draw(cfg: &AugmentConfig, rng: &mut impl Rng) -> AugmentDraw {
     let angle = match (cfg.rotate, cfg.rotate_max_deg) {
         (false, _) => 0.0,
         // The full turn draws as it always did, so runs from before the limit keep their bits.
@@ -42,7 +42,12 @@ fn normal(rng: &mut impl Rng) -> f64 {
 }
 
 /// Applies a drawn augmentation to `points`: rotate about z, scale, then add noise of `cfg.noise_sigma`.
-pub fn augment_points(points: &[[f32; 3]], d: &AugmentDraw, noise_sigma: f64, rng: &mut impl Rng) -> Vec<[f32; 3]> {
+pub(crate) fn augment_points(
+    points: &[[f32; 3]],
+    d: &AugmentDraw,
+    noise_sigma: f64,
+    rng: &mut impl Rng,
+) -> Vec<[f32; 3]> {
     let (s, c) = d.angle.sin_cos();
     points
         .iter()

@@ -23,7 +23,7 @@ const SAMPLE_BYTES_PER_POINT: f64 = 470.0;
 
 /// Tape bytes per layer-0 point: every encoder block's outputs at its layer's share of the points (the
 /// dataset's `shares` where known), both decoders', and the heads' and the loss's per-point columns.
-pub fn tape_bytes_per_point(m: &PanosterConfig, shares: &[f64]) -> f64 {
+pub(crate) fn tape_bytes_per_point(m: &PanosterConfig, shares: &[f64]) -> f64 {
     let share = |l: usize| shares.get(l).copied().unwrap_or_else(|| LAYER_RATIO.powi(l as i32));
     let mut encoder = 0.0;
     for b in m.encoder_plan() {
@@ -37,7 +37,7 @@ pub fn tape_bytes_per_point(m: &PanosterConfig, shares: &[f64]) -> f64 {
 
 /// One training scan of `points` layer-0 points, the layers sharing them as `shares` (see
 /// [`tape_bytes_per_point`]).
-pub fn scan_bytes(m: &PanosterConfig, points: f64, shares: &[f64]) -> ScanBytes {
+pub(crate) fn scan_bytes(m: &PanosterConfig, points: f64, shares: &[f64]) -> ScanBytes {
     ScanBytes {
         points,
         unit: "points",

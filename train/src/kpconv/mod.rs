@@ -6,12 +6,12 @@
 //! calibrated neighbour limits ([`stats`]). [`network`] is its side of [`crate::network::TrainNetwork`];
 //! [`predict`] carries layer-0 predictions to every raw point.
 
-pub mod augment;
-pub mod memory;
+pub(crate) mod augment;
+pub(crate) mod memory;
 pub mod network;
-pub mod predict;
+pub(crate) mod predict;
 pub mod prepare;
-pub mod sample;
+pub(crate) mod sample;
 pub mod stats;
 
 pub use sample::{build_sample, eval_sample, train_sample, Sample};

@@ -12,7 +12,7 @@ use rayon::prelude::*;
 use std::num::NonZeroUsize;
 
 /// The fused predictions of the layer-0 points of `sample`.
-pub fn predict_layer0(model: &PanosterK<f32>, sample: &Sample) -> Result<PointPredictions> {
+pub(crate) fn predict_layer0(model: &PanosterK<f32>, sample: &Sample) -> Result<PointPredictions> {
     let _guard = no_grad();
     let out = model
         .forward(None, &sample.geometry, &sample.features, Mode::Eval)
@@ -22,7 +22,7 @@ pub fn predict_layer0(model: &PanosterK<f32>, sample: &Sample) -> Result<PointPr
 }
 
 /// For each of `queries`, the index of the nearest of `support` (which must not be empty).
-pub fn nearest_indices(support: &[[f32; 3]], queries: &[[f32; 3]]) -> Result<Vec<u32>> {
+pub(crate) fn nearest_indices(support: &[[f32; 3]], queries: &[[f32; 3]]) -> Result<Vec<u32>> {
     if support.is_empty() {
         return Err(TrainError::invalid("nearest_indices", "no support points"));
     }
@@ -39,7 +39,11 @@ pub fn nearest_indices(support: &[[f32; 3]], queries: &[[f32; 3]]) -> Result<Vec
 }
 
 /// Carries layer-0 predictions to `raw` points by nearest layer-0 point.
-pub fn to_raw_points(layer0: &[[f32; 3]], pred: &PointPredictions, raw: &[[f32; 3]]) -> Result<PointPredictions> {
+pub(crate) fn to_raw_points(
+    layer0: &[[f32; 3]],
+    pred: &PointPredictions,
+    raw: &[[f32; 3]],
+) -> Result<PointPredictions> {
     let nn = nearest_indices(layer0, raw)?;
     Ok(PointPredictions {
         semantic: nn.iter().map(|&i| pred.semantic[i as usize]).collect(),

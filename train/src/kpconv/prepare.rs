@@ -17,18 +17,18 @@ pub struct Prepared {
 
 impl Prepared {
     /// Number of points.
-    pub fn len(&self) -> usize {
+    pub(crate) fn len(&self) -> usize {
         self.points.len()
     }
 
     /// True when no point is left.
-    pub fn is_empty(&self) -> bool {
+    pub(crate) fn is_empty(&self) -> bool {
         self.points.is_empty()
     }
 }
 
 /// Indices of the raw points within `radius` metres of the sensor (3-D distance).
-pub fn crop_indices(xyz: &[[f32; 3]], radius: f64) -> Vec<u32> {
+pub(crate) fn crop_indices(xyz: &[[f32; 3]], radius: f64) -> Vec<u32> {
     let r2 = radius * radius;
     (0..xyz.len() as u32)
         .filter(|&i| {

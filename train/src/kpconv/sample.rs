@@ -16,9 +16,9 @@ use rand::SeedableRng;
 #[derive(Clone, Debug)]
 pub struct Sample {
     /// Sequence of the scan.
-    pub sequence: u32,
+    pub(crate) sequence: u32,
     /// Frame of the scan.
-    pub frame: u32,
+    pub(crate) frame: u32,
     /// The pyramid over the layer-0 points as the network sees them (augmented in training), built once
     /// here (in the loader's thread) for every forward pass over this sample.
     pub geometry: model::Geometry<f32>,
@@ -31,8 +31,6 @@ pub struct Sample {
     /// Instance id per point, unique in the scan: 1..=G for the G thing objects (ordered by full label),
     /// 0 on stuff and ignored points; empty without labels.
     pub instance_ids: Vec<u32>,
-    /// Labelled points whose raw id is not in the SemanticKITTI table (trained as ignored).
-    pub unknown_ids: usize,
 }
 
 impl Sample {
@@ -92,8 +90,8 @@ pub fn build_sample(
         // The pyramid keeps layer 0 in the order of its input, so point i is `p.points[i]` before augmentation.
         geometry = geometry.with_sensor_points(&p.points).context(what.as_str())?;
     }
-    let (train_ids, instance_ids, unknown_ids) = targets_of_labels(&p.labels);
-    Ok(Sample { sequence, frame, geometry, features, train_ids, labels: p.labels, instance_ids, unknown_ids })
+    let (train_ids, instance_ids, _) = targets_of_labels(&p.labels);
+    Ok(Sample { sequence, frame, geometry, features, train_ids, labels: p.labels, instance_ids })
 }
 
 /// The training sample of `step`: its scan cropped, subsampled, capped and augmented, with its geometry

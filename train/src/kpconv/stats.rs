@@ -16,7 +16,7 @@ use rayon::prelude::*;
 use std::path::Path;
 
 /// The key that identifies the statistics of `scans` under `cfg`.
-pub fn kpconv_stats_key(root: &Path, scans: &[ScanRef], cfg: &TrainConfig) -> Result<String> {
+pub(crate) fn kpconv_stats_key(root: &Path, scans: &[ScanRef], cfg: &TrainConfig) -> Result<String> {
     let d = &cfg.data;
     let m = cfg.kpconv()?;
     Ok(format!(

@@ -5,7 +5,7 @@ use crate::error::{Result, TrainError};
 use autograd::Tensor;
 
 /// Adam with betas (0.9, 0.999) by default, eps 1e-8.
-pub struct Adam {
+pub(crate) struct Adam {
     beta1: f64,
     beta2: f64,
     eps: f64,
@@ -18,14 +18,14 @@ pub struct Adam {
 
 impl Adam {
     /// An optimiser for parameters of the given shapes.
-    pub fn new(shapes: &[Vec<usize>], weight_decay: f64) -> Self {
+    pub(crate) fn new(shapes: &[Vec<usize>], weight_decay: f64) -> Self {
         let zeros = || shapes.iter().map(|s| Tensor::zeros(s)).collect::<Vec<_>>();
         let (m, v, lr_scales) = (zeros(), zeros(), vec![1.0; shapes.len()]);
         Adam { beta1: 0.9, beta2: 0.999, eps: 1e-8, weight_decay: weight_decay as f32, step: 0, m, v, lr_scales }
     }
 
     /// The same optimiser with parameter `i`'s learning rate multiplied by `scales[i]` (one per parameter).
-    pub fn with_lr_scales(mut self, scales: Vec<f32>) -> Self {
+    pub(crate) fn with_lr_scales(mut self, scales: Vec<f32>) -> Self {
         assert_eq!(scales.len(), self.m.len(), "one learning-rate scale per parameter");
         self.lr_scales = scales;
         self

@@ -5,8 +5,8 @@ use crate::error::{Result, TrainError};
 mod adam;
 mod sgd;
 
-pub use adam::Adam;
-pub use sgd::Sgd;
+pub(crate) use adam::Adam;
+pub(crate) use sgd::Sgd;
 
 use autograd::Tensor;
 

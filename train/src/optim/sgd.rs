@@ -6,7 +6,7 @@ use crate::error::{Result, TrainError};
 use autograd::Tensor;
 
 /// SGD with momentum (KPConv: momentum 0.98, weight decay 1e-3, applied to every parameter).
-pub struct Sgd {
+pub(crate) struct Sgd {
     momentum: f32,
     weight_decay: f32,
     velocity: Vec<Option<Tensor<f32>>>,
@@ -15,13 +15,13 @@ pub struct Sgd {
 
 impl Sgd {
     /// An optimiser for `n_params` parameters.
-    pub fn new(n_params: usize, momentum: f64, weight_decay: f64) -> Self {
+    pub(crate) fn new(n_params: usize, momentum: f64, weight_decay: f64) -> Self {
         let (momentum, weight_decay) = (momentum as f32, weight_decay as f32);
         Sgd { momentum, weight_decay, velocity: vec![None; n_params], lr_scales: vec![1.0; n_params] }
     }
 
     /// The same optimiser with parameter `i`'s learning rate multiplied by `scales[i]` (one per parameter).
-    pub fn with_lr_scales(mut self, scales: Vec<f32>) -> Self {
+    pub(crate) fn with_lr_scales(mut self, scales: Vec<f32>) -> Self {
         assert_eq!(scales.len(), self.velocity.len(), "one learning-rate scale per parameter");
         self.lr_scales = scales;
         self

@@ -12,15 +12,15 @@ use rayon::prelude::*;
 
 /// The post-processing's parameters (RangeNet++'s `post.yaml` for SemanticKITTI).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct KnnConfig {
+pub(crate) struct KnnConfig {
     /// Voters per point (5).
-    pub k: usize,
+    pub(crate) k: usize,
     /// Window side, odd (5).
-    pub window: usize,
+    pub(crate) window: usize,
     /// Sigma of the Gaussian over window offsets, pixels (1.0).
-    pub sigma: f64,
+    pub(crate) sigma: f64,
     /// Weighted range differences above this do not vote, metres (1.0).
-    pub cutoff: f32,
+    pub(crate) cutoff: f32,
 }
 
 impl Default for KnnConfig {
@@ -43,7 +43,7 @@ fn inverse_gaussian(window: usize, sigma: f64) -> Vec<f32> {
 }
 
 /// The label of every point of `image` from the per-pixel `pixel_labels` (0 = no vote).
-pub fn knn_labels(image: &RangeImage, pixel_labels: &[u32], cfg: &KnnConfig) -> Result<Vec<u32>> {
+pub(crate) fn knn_labels(image: &RangeImage, pixel_labels: &[u32], cfg: &KnnConfig) -> Result<Vec<u32>> {
     let (h, w) = (image.height, image.width);
     if pixel_labels.len() != h * w {
         return Err(TrainError::invalid(

@@ -13,7 +13,7 @@ const SAMPLE_BYTES_PER_PIXEL: f64 = 100.0;
 
 /// Activations per pixel of the full-size image: each block's units at its level's share of the pixels
 /// (a quarter per pooling), both decoders', the heads' and the loss's per-pixel columns.
-pub fn activations_per_pixel(s: &SalsaNextConfig) -> f64 {
+pub(crate) fn activations_per_pixel(s: &SalsaNextConfig) -> f64 {
     let b = s.base_channels as f64;
     // Context blocks: shortcut and two units, three blocks, at full size.
     let mut a = 3.0 * 3.0 * b;
@@ -32,7 +32,7 @@ pub fn activations_per_pixel(s: &SalsaNextConfig) -> f64 {
 }
 
 /// One training scan: the whole image, whatever the points.
-pub fn scan_bytes(s: &SalsaNextConfig) -> ScanBytes {
+pub(crate) fn scan_bytes(s: &SalsaNextConfig) -> ScanBytes {
     let pixels = s.height as f64 * s.width as f64;
     ScanBytes {
         points: pixels,

@@ -3,10 +3,10 @@
 //! over the valid pixels), predictions carried back to every raw point ([`predict`]) by RangeNet++'s kNN
 //! vote ([`knn`]), and its dataset statistics ([`stats`]).
 
-pub mod knn;
-pub mod memory;
-pub mod network;
+pub(crate) mod knn;
+pub(crate) mod memory;
+pub(crate) mod network;
 pub mod predict;
 pub mod projection;
 pub mod sample;
-pub mod stats;
+pub(crate) mod stats;

@@ -35,7 +35,7 @@ pub fn predict_pixels(model: &PanosterS<f32>, sample: &RangeSample) -> Result<Pi
 }
 
 /// Carries pixel predictions to every raw point of `sample`; `knn` selects the vote.
-pub fn pixels_to_points(
+pub(crate) fn pixels_to_points(
     sample: &RangeSample,
     px: &PixelPredictions,
     knn: Option<&KnnConfig>,
@@ -53,7 +53,8 @@ pub fn pixels_to_points(
 }
 
 /// Per-point predictions of `sample` (whose image holds every raw point); `knn` selects the vote.
-pub fn predict_points(
+#[cfg(test)]
+pub(crate) fn predict_points(
     model: &PanosterS<f32>,
     sample: &RangeSample,
     knn: Option<&KnnConfig>,

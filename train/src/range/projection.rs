@@ -12,11 +12,11 @@ use autograd::Tensor;
 use rand::Rng;
 
 /// SemanticKITTI means of [range, x, y, z, remission] (SalsaNext's `arch_cfg.yaml`).
-pub const CHANNEL_MEANS: [f32; 5] = [12.12, 10.88, 0.23, -1.04, 0.21];
+pub(crate) const CHANNEL_MEANS: [f32; 5] = [12.12, 10.88, 0.23, -1.04, 0.21];
 /// SemanticKITTI standard deviations of [range, x, y, z, remission].
-pub const CHANNEL_STDS: [f32; 5] = [12.32, 11.47, 6.91, 0.86, 0.16];
+pub(crate) const CHANNEL_STDS: [f32; 5] = [12.32, 11.47, 6.91, 0.86, 0.16];
 /// Input channels of the range image.
-pub const CHANNELS: usize = 5;
+pub(crate) const CHANNELS: usize = 5;
 
 /// The sensor's vertical field of view and the image size.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -33,12 +33,12 @@ pub struct Projection {
 
 impl Projection {
     /// The HDL-64E projection at `height x width` (RangeNet++: 64 x 2048, fov +3 / -25 degrees).
-    pub fn hdl64(height: usize, width: usize) -> Self {
+    pub(crate) fn hdl64(height: usize, width: usize) -> Self {
         Projection { height, width, fov_up_deg: 3.0, fov_down_deg: -25.0 }
     }
 
     /// Pixel `(v, u)` of a point (any finite point; the origin maps to pitch 0).
-    pub fn pixel(&self, p: [f32; 3]) -> (usize, usize) {
+    pub(crate) fn pixel(&self, p: [f32; 3]) -> (usize, usize) {
         let (x, y, z) = (p[0] as f64, p[1] as f64, p[2] as f64);
         let r = (x * x + y * y + z * z).sqrt();
         let pitch = if r > 0.0 { (z / r).clamp(-1.0, 1.0).asin() } else { 0.0 };
@@ -56,38 +56,38 @@ impl Projection {
 #[derive(Clone, Debug)]
 pub struct RangeImage {
     /// Rows.
-    pub height: usize,
+    pub(crate) height: usize,
     /// Columns.
-    pub width: usize,
+    pub(crate) width: usize,
     /// Pixel `v * width + u` of every point (also of points that lost their pixel to a closer one).
-    pub pixel_of_point: Vec<u32>,
+    pub(crate) pixel_of_point: Vec<u32>,
     /// Range of every point, metres.
-    pub point_range: Vec<f32>,
+    pub(crate) point_range: Vec<f32>,
     /// The point shown in each pixel (`None` where empty).
-    pub point_of_pixel: Vec<Option<u32>>,
+    pub(crate) point_of_pixel: Vec<Option<u32>>,
     /// The normalised input `[H, W, 5]`, zero on empty pixels.
     pub input: Tensor<f32>,
 }
 
 impl RangeImage {
     /// Range of each pixel (`f32::INFINITY` where empty).
-    pub fn pixel_range(&self) -> Vec<f32> {
+    pub(crate) fn pixel_range(&self) -> Vec<f32> {
         self.point_of_pixel.iter().map(|p| p.map_or(f32::INFINITY, |i| self.point_range[i as usize])).collect()
     }
 
     /// `values` of the points carried to their pixels (`empty` where no point).
-    pub fn project_values<V: Copy>(&self, values: &[V], empty: V) -> Vec<V> {
+    pub(crate) fn project_values<V: Copy>(&self, values: &[V], empty: V) -> Vec<V> {
         self.point_of_pixel.iter().map(|p| p.map_or(empty, |i| values[i as usize])).collect()
     }
 
     /// Indices of the pixels that show a point, in pixel order.
-    pub fn valid_pixels(&self) -> Vec<u32> {
+    pub(crate) fn valid_pixels(&self) -> Vec<u32> {
         (0..self.point_of_pixel.len() as u32).filter(|&i| self.point_of_pixel[i as usize].is_some()).collect()
     }
 }
 
 /// Projects `points` with their `remission`; errors name `what` and the first non-finite point.
-pub fn project(points: &[[f32; 3]], remission: &[f32], proj: &Projection, what: &str) -> Result<RangeImage> {
+pub(crate) fn project(points: &[[f32; 3]], remission: &[f32], proj: &Projection, what: &str) -> Result<RangeImage> {
     if points.len() != remission.len() {
         return Err(TrainError::invalid(
             what,
@@ -130,7 +130,7 @@ pub fn project(points: &[[f32; 3]], remission: &[f32], proj: &Projection, what: 
 /// SalsaNext's training augmentation of the points, each part with probability 0.5: negate y; translate
 /// by U(-5, 5), U(-3, 3), U(-1, 0) m; rotate about z by N(0, 90) degrees (only with `rotate`; the angle is
 /// drawn either way, so the other parts are the same draws with and without it).
-pub fn salsanext_augment(points: &[[f32; 3]], rng: &mut DataRng, rotate: bool) -> Vec<[f32; 3]> {
+pub(crate) fn salsanext_augment(points: &[[f32; 3]], rng: &mut DataRng, rotate: bool) -> Vec<[f32; 3]> {
     let flip = rng.random::<f64>() < 0.5;
     let shift = (rng.random::<f64>() < 0.5)
         .then(|| [rng.random_range(-5.0..5.0), rng.random_range(-3.0..3.0), rng.random_range(-1.0..0.0)]);

@@ -11,15 +11,15 @@ use std::sync::Arc;
 #[derive(Clone, Debug)]
 pub struct RangeSample {
     /// Sequence of the scan.
-    pub sequence: u32,
+    pub(crate) sequence: u32,
     /// Frame of the scan.
-    pub frame: u32,
+    pub(crate) frame: u32,
     /// The projection (input tensor, pixel of each raw point).
     pub image: RangeImage,
     /// The pixels that show a point (the rows the losses see).
     pub valid: Arc<[u32]>,
     /// Training id of each valid pixel (0 = ignored); empty without labels.
-    pub train_ids: Vec<u32>,
+    pub(crate) train_ids: Vec<u32>,
     /// Full label of each valid pixel; empty without labels.
     pub labels: Vec<u32>,
     /// Seed of the Dropout2d masks of a training pass over this sample.

@@ -14,7 +14,7 @@ use rayon::prelude::*;
 use std::path::Path;
 
 /// What PanosterS's statistics depend on: the data, the split and the image size.
-pub fn range_stats_key(root: &Path, scans: &[ScanRef], cfg: &TrainConfig) -> Result<String> {
+pub(crate) fn range_stats_key(root: &Path, scans: &[ScanRef], cfg: &TrainConfig) -> Result<String> {
     let s = cfg.salsanext()?;
     Ok(format!(
         "root={} split={} scans={} arch=salsanext image={}x{}",
@@ -31,7 +31,7 @@ type ScanCounts = (Vec<u64>, u64, usize);
 
 /// The statistics of the training `scans` for PanosterS (in parallel over scans, summed in scan order);
 /// shows its progress when `progress`.
-pub fn pixel_stats(root: &Path, scans: &[ScanRef], cfg: &TrainConfig, progress: bool) -> Result<DatasetStats> {
+pub(crate) fn pixel_stats(root: &Path, scans: &[ScanRef], cfg: &TrainConfig, progress: bool) -> Result<DatasetStats> {
     let bar = Progress::new("dataset statistics", "scans", scans.len() as u64, progress);
     let per_scan: Vec<Result<ScanCounts>> = scans
         .par_iter()

@@ -14,10 +14,10 @@ use kitti::ScanRef;
 use std::path::{Path, PathBuf};
 
 /// The training sequence of the synthetic dataset (its validation sequence is 08).
-pub const SYNTHETIC_TRAIN_SPLIT: &str = "00";
+pub(crate) const SYNTHETIC_TRAIN_SPLIT: &str = "00";
 
 /// The synthetic dataset of `cfg`: its folder under `cache` and the simulator's config.
-pub fn synthetic_dataset(cfg: &TrainConfig, cache: &Path) -> (PathBuf, sim::SynthConfig) {
+pub(crate) fn synthetic_dataset(cfg: &TrainConfig, cache: &Path) -> (PathBuf, sim::SynthConfig) {
     let s = &cfg.synthetic;
     let sc = sim::SynthConfig {
         seed: s.seed,
@@ -33,7 +33,12 @@ pub fn synthetic_dataset(cfg: &TrainConfig, cache: &Path) -> (PathBuf, sim::Synt
 }
 
 /// The data root of the run, making the synthetic dataset if needed.
-pub fn data_root(cfg: &TrainConfig, opts: &TrainOptions, saved: Option<RunInfo>, report: &Reporter) -> Result<RunInfo> {
+pub(crate) fn data_root(
+    cfg: &TrainConfig,
+    opts: &TrainOptions,
+    saved: Option<RunInfo>,
+    report: &Reporter,
+) -> Result<RunInfo> {
     if let Some(d) = &opts.data {
         return Ok(RunInfo { data: d.clone(), synthetic: false });
     }
@@ -54,7 +59,7 @@ fn cache_dir(opts: &TrainOptions) -> PathBuf {
 
 /// The simulator scans of rehearsal (`rehearsal.share` > 0): the built-in synthetic dataset's training
 /// sequence, the dataset made if needed; none without rehearsal.
-pub fn rehearsal_scans(cfg: &TrainConfig, opts: &TrainOptions, report: &Reporter) -> Result<Vec<ScanRef>> {
+pub(crate) fn rehearsal_scans(cfg: &TrainConfig, opts: &TrainOptions, report: &Reporter) -> Result<Vec<ScanRef>> {
     if cfg.rehearsal.share == 0.0 {
         return Ok(Vec::new());
     }
@@ -68,7 +73,7 @@ pub fn rehearsal_scans(cfg: &TrainConfig, opts: &TrainOptions, report: &Reporter
 
 /// The dataset statistics, computed (or read from the run folder's cache) by rank 0 and sent to the others,
 /// so every rank builds the same pyramids without writing the cache itself.
-pub fn shared_stats<M: TrainNetwork>(
+pub(crate) fn shared_stats<M: TrainNetwork>(
     opts: &TrainOptions,
     sync: &dyn GradSync,
     folder: &RunFolder,

@@ -14,26 +14,26 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 /// File of the data root in the run folder.
-pub const RUN_FILE: &str = "run.json";
+pub(crate) const RUN_FILE: &str = "run.json";
 /// File of the resolved config in the run folder.
-pub const CONFIG_FILE: &str = "config.toml";
+pub(crate) const CONFIG_FILE: &str = "config.toml";
 /// File of the final validation's scores in the run folder.
-pub const SCORES_FILE: &str = "scores.json";
+pub(crate) const SCORES_FILE: &str = "scores.json";
 /// What `--resume` without `--out` is told.
-pub const NEEDS_OUT: &str = "--resume needs --out RUN_DIR (the run to continue)";
+pub(crate) const NEEDS_OUT: &str = "--resume needs --out RUN_DIR (the run to continue)";
 
 /// What the run folder remembers besides the config.
 #[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct RunInfo {
+pub(crate) struct RunInfo {
     /// Dataset root trained on.
-    pub data: PathBuf,
+    pub(crate) data: PathBuf,
     /// True when it is the built-in synthetic dataset.
-    pub synthetic: bool,
+    pub(crate) synthetic: bool,
 }
 
 /// A run folder (it exists once [`RunFolder::create`] has run on rank 0).
 #[derive(Clone, Debug)]
-pub struct RunFolder {
+pub(crate) struct RunFolder {
     dir: PathBuf,
 }
 
@@ -61,7 +61,7 @@ fn utc_stamp() -> String {
 }
 
 /// `YYYY-mm-dd HH:MM:SS UTC` of `secs` seconds since 1970.
-pub fn utc_time(secs: u64) -> String {
+pub(crate) fn utc_time(secs: u64) -> String {
     let (y, m, d, hh, mm, ss) = civil(secs);
     format!("{y:04}-{m:02}-{d:02} {hh:02}:{mm:02}:{ss:02} UTC")
 }
@@ -73,7 +73,7 @@ fn to_json(value: &impl Serialize, name: &str) -> Result<String> {
 
 impl RunFolder {
     /// The folder `out`, or `runs/<preset>-<UTC date-time>`; a resumed run must find a checkpoint there.
-    pub fn choose(out: Option<&Path>, preset: &str, resume: bool) -> Result<RunFolder> {
+    pub(crate) fn choose(out: Option<&Path>, preset: &str, resume: bool) -> Result<RunFolder> {
         let dir =
             out.map_or_else(|| PathBuf::from("runs").join(format!("{preset}-{}", utc_stamp())), Path::to_path_buf);
         let folder = RunFolder { dir };
@@ -86,7 +86,7 @@ impl RunFolder {
 
     /// Refuses to start a new run over the checkpoint of another (once the folder's lock is held, so that a
     /// run still training there is named as the holder instead).
-    pub fn check_new(&self, resume: bool) -> Result<()> {
+    pub(crate) fn check_new(&self, resume: bool) -> Result<()> {
         if !resume && self.last().exists() {
             return Err(TrainError::file(
                 &self.dir,
@@ -97,19 +97,19 @@ impl RunFolder {
     }
 
     /// The folder at `dir` as it is (no checks).
-    pub fn at(dir: PathBuf) -> RunFolder {
+    pub(crate) fn at(dir: PathBuf) -> RunFolder {
         RunFolder { dir }
     }
 
     /// Creates the folder.
-    pub fn create(&self) -> Result<()> {
+    pub(crate) fn create(&self) -> Result<()> {
         std::fs::create_dir_all(&self.dir).map_err(|e| TrainError::io(&self.dir, "cannot create", e))
     }
 
     /// Removes the temporary checkpoint files a killed run left behind (`.last.safetensors.tmp<pid>`),
     /// once this run holds the folder's lock; the checkpoints themselves are never partial, since they are
     /// renamed into place only once complete.
-    pub fn remove_temporaries(&self) -> Result<()> {
+    pub(crate) fn remove_temporaries(&self) -> Result<()> {
         let Ok(entries) = std::fs::read_dir(&self.dir) else { return Ok(()) };
         for e in entries.filter_map(|e| e.ok()) {
             let name = e.file_name().to_string_lossy().into_owned();
@@ -121,28 +121,28 @@ impl RunFolder {
     }
 
     /// The folder's path.
-    pub fn dir(&self) -> &Path {
+    pub(crate) fn dir(&self) -> &Path {
         &self.dir
     }
 
     /// The checkpoint written regularly, at the end and on Ctrl-C.
-    pub fn last(&self) -> PathBuf {
+    pub(crate) fn last(&self) -> PathBuf {
         self.dir.join(LAST)
     }
 
     /// The checkpoint of the best validation PQ.
-    pub fn best(&self) -> PathBuf {
+    pub(crate) fn best(&self) -> PathBuf {
         self.dir.join(BEST)
     }
 
     /// The saved config of the run (what `--resume` continues with).
-    pub fn config_path(&self) -> PathBuf {
+    pub(crate) fn config_path(&self) -> PathBuf {
         self.dir.join(CONFIG_FILE)
     }
 
     /// The `run.json` of the folder: `None` when there is none (a new run), an error naming the file when
     /// it cannot be read or parsed (never treated as absent).
-    pub fn saved_run_info(&self) -> Result<Option<RunInfo>> {
+    pub(crate) fn saved_run_info(&self) -> Result<Option<RunInfo>> {
         let path = self.dir.join(RUN_FILE);
         let text = match std::fs::read_to_string(&path) {
             Ok(t) => t,
@@ -155,20 +155,20 @@ impl RunFolder {
     }
 
     /// Writes `config.toml` and `run.json`.
-    pub fn write_setup(&self, cfg: &TrainConfig, info: &RunInfo) -> Result<()> {
+    pub(crate) fn write_setup(&self, cfg: &TrainConfig, info: &RunInfo) -> Result<()> {
         write_atomic(self.config_path(), cfg.to_toml()?.as_bytes())?;
         write_atomic(self.dir.join(RUN_FILE), to_json(info, RUN_FILE)?.as_bytes())?;
         Ok(())
     }
 
     /// Writes `scores.json`.
-    pub fn write_scores(&self, scores: &serde_json::Value) -> Result<()> {
+    pub(crate) fn write_scores(&self, scores: &serde_json::Value) -> Result<()> {
         Ok(write_atomic(self.dir.join(SCORES_FILE), to_json(scores, SCORES_FILE)?.as_bytes())?)
     }
 
     /// Draws `curves.svg` from the metrics log, when the log can be read (the curves are a view of it, so
     /// a failure to draw them never fails the run).
-    pub fn write_curves(&self) {
+    pub(crate) fn write_curves(&self) {
         if let Ok(records) = read_log(&self.dir.join(METRICS_FILE)) {
             let _ = write_atomic(self.dir.join(CURVES_FILE), render_svg(&records).as_bytes());
         }

@@ -9,17 +9,17 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// File of the lock in the run folder.
-pub const LOCK_FILE: &str = "run.lock";
+pub(crate) const LOCK_FILE: &str = "run.lock";
 
 /// Who holds a run folder.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Holder {
+pub(crate) struct Holder {
     /// Process id.
-    pub pid: u32,
+    pub(crate) pid: u32,
     /// Host name (a pid means something only on its host).
-    pub host: String,
+    pub(crate) host: String,
     /// Start time, seconds since 1970 (UTC).
-    pub started: u64,
+    pub(crate) started: u64,
 }
 
 impl Holder {
@@ -55,7 +55,7 @@ fn alive(pid: u32) -> bool {
 
 /// The held lock of a run folder; dropping it releases the folder.
 #[derive(Debug)]
-pub struct RunLock {
+pub(crate) struct RunLock {
     path: PathBuf,
     holder: Holder,
 }
@@ -63,7 +63,7 @@ pub struct RunLock {
 impl RunLock {
     /// Takes the lock of the run folder `dir` (which exists), refusing when a live process holds it;
     /// `say` is told when a stale lock is taken over.
-    pub fn acquire(dir: &Path, say: impl Fn(String)) -> Result<RunLock> {
+    pub(crate) fn acquire(dir: &Path, say: impl Fn(String)) -> Result<RunLock> {
         let path = dir.join(LOCK_FILE);
         let holder = Holder::this_process();
         let text = serde_json::to_string(&holder).map_err(|e| TrainError::json(LOCK_FILE, e))?;
@@ -120,7 +120,8 @@ impl RunLock {
     }
 
     /// Who holds it (this process).
-    pub fn holder(&self) -> &Holder {
+    #[cfg(test)]
+    pub(crate) fn holder(&self) -> &Holder {
         &self.holder
     }
 }

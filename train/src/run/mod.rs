@@ -10,11 +10,11 @@
 //! `run.lock` ([`lock`]). Before anything large is allocated the memory estimate ([`crate::memory`]) is
 //! checked against the machine's.
 
-pub mod data;
-pub mod folder;
-pub mod lock;
-pub mod report;
-pub mod train_loop;
+pub(crate) mod data;
+pub(crate) mod folder;
+pub(crate) mod lock;
+pub(crate) mod report;
+pub(crate) mod train_loop;
 
 use crate::config::TrainConfig;
 use crate::data::{labeled_scans, labeled_scans_if_any};
@@ -34,8 +34,6 @@ use report::Reporter;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use train_loop::{train_loop, LoopContext, LoopEnd};
-
-pub use data::synthetic_dataset;
 
 /// What `panoster train` was asked to do.
 #[derive(Clone, Debug, Default)]

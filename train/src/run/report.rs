@@ -14,7 +14,7 @@ use std::path::Path;
 
 /// `--dry-run`'s report: the preset, the network's `lines`, the data, then the config in force (the
 /// preset's file with what `--config`, `--steps`, `--seed` or `--batch-scans` changed marked).
-pub fn print_dry_run(cfg: &TrainConfig, lines: &[String], data: Option<&Path>) -> crate::Result<()> {
+pub(crate) fn print_dry_run(cfg: &TrainConfig, lines: &[String], data: Option<&Path>) -> crate::Result<()> {
     println!("# panoster train --dry-run: preset '{}' ({})", cfg.preset, presets::path(&cfg.preset).display());
     for l in lines {
         println!("# {l}");
@@ -29,7 +29,7 @@ pub fn print_dry_run(cfg: &TrainConfig, lines: &[String], data: Option<&Path>) -
 }
 
 /// The console of a run.
-pub struct Reporter {
+pub(crate) struct Reporter {
     /// Rank 0: the only one that prints.
     lead: bool,
     /// Progress wanted (`--quiet` turns it off).
@@ -64,12 +64,12 @@ fn scores_line(step: u64, v: &Validation) -> String {
 
 impl Reporter {
     /// The reporter of rank `rank`; `progress` as asked (`--quiet` off).
-    pub fn new(rank: usize, progress: bool) -> Reporter {
+    pub(crate) fn new(rank: usize, progress: bool) -> Reporter {
         Reporter { lead: rank == 0, progress, bar: None }
     }
 
     /// A line (above the bar while it is drawn).
-    pub fn say(&self, m: impl AsRef<str>) {
+    pub(crate) fn say(&self, m: impl AsRef<str>) {
         if !self.lead {
             return;
         }
@@ -80,19 +80,25 @@ impl Reporter {
     }
 
     /// Where the synthetic dataset is.
-    pub fn synthetic_data(&self, dir: &Path) {
+    pub(crate) fn synthetic_data(&self, dir: &Path) {
         self.say(format!("data: the built-in synthetic dataset in {} (made once, then reused)", dir.display()));
     }
 
     /// How long making the synthetic dataset took (nothing when it was already there).
-    pub fn synthetic_made(&self, s: &Summary) {
+    pub(crate) fn synthetic_made(&self, s: &Summary) {
         if s.seconds > 0.0 {
             self.say(format!("  made {} scans in {:.1} s ({:.1} scans/s)", s.scans, s.seconds, s.scans_per_second()));
         }
     }
 
     /// The run folder, the splits and the ranks.
-    pub fn setup(&self, dir: &Path, cfg: &TrainConfig, scans: (&[ScanRef], &[ScanRef]), skipped: (&Skipped, &Skipped)) {
+    pub(crate) fn setup(
+        &self,
+        dir: &Path,
+        cfg: &TrainConfig,
+        scans: (&[ScanRef], &[ScanRef]),
+        skipped: (&Skipped, &Skipped),
+    ) {
         let (train, valid) = scans;
         let validation = if valid.is_empty() {
             format!(
@@ -129,7 +135,7 @@ impl Reporter {
     }
 
     /// The simulator scans mixed into the training samples.
-    pub fn rehearsal(&self, share: f64, scans: usize, dir: &Path) {
+    pub(crate) fn rehearsal(&self, share: f64, scans: usize, dir: &Path) {
         self.say(format!(
             "rehearsal: {:.0}% of the training samples (and of the batch-norm recalibration) from the {scans} \
              simulator scans in {}",
@@ -139,7 +145,7 @@ impl Reporter {
     }
 
     /// The data-parallel layout.
-    pub fn ranks(&self, ranks: usize, batch_scans: usize) {
+    pub(crate) fn ranks(&self, ranks: usize, batch_scans: usize) {
         if ranks > 1 {
             self.say(format!(
                 "data parallel: {ranks} ranks, {batch_scans} scans per step ({} per rank), gradients summed in rank order",
@@ -150,7 +156,7 @@ impl Reporter {
 
     /// Freshly computed dataset statistics; `per_scan` says what `mean_points` counts.
     /// PanosterS has no pyramid, so no neighbour limits to print.
-    pub fn dataset_stats(&self, st: &DatasetStats, per_scan: &str) {
+    pub(crate) fn dataset_stats(&self, st: &DatasetStats, per_scan: &str) {
         let limits = match st.neighbor_limits.as_slice() {
             [] => String::new(),
             l => format!("neighbour limits {l:?}, "),
@@ -159,7 +165,7 @@ impl Reporter {
     }
 
     /// The memory estimate of a step at the dataset's statistics, and the memory `available`.
-    pub fn memory(&self, est: &MemoryEstimate, available: &str) {
+    pub(crate) fn memory(&self, est: &MemoryEstimate, available: &str) {
         let (n, unit) = est.points;
         self.say(format!(
             "memory: about {} per step (parameters, gradients and optimiser state {}, the tape of one scan at \
@@ -173,7 +179,7 @@ impl Reporter {
     }
 
     /// Labelled points whose raw id the SemanticKITTI table does not know.
-    pub fn unknown_ids(&self, st: &DatasetStats) {
+    pub(crate) fn unknown_ids(&self, st: &DatasetStats) {
         if st.unknown_ids > 0 {
             self.say(format!(
                 "  warning: {} labelled points have raw ids outside the SemanticKITTI table (ignored)",
@@ -183,13 +189,13 @@ impl Reporter {
     }
 
     /// Starts the loop's progress at step `first` of `total`.
-    pub fn start_loop(&mut self, first: u64, total: u64) {
+    pub(crate) fn start_loop(&mut self, first: u64, total: u64) {
         let bar = Progress::new("training", "steps", total, self.lead && self.progress).starting_at(first);
         self.bar = Some(bar);
     }
 
     /// A finished step: its losses and speed after the count.
-    pub fn step(&self, rec: &StepRecord) {
+    pub(crate) fn step(&self, rec: &StepRecord) {
         let Some(b) = &self.bar else { return };
         let pts = rec.points as f64 / rec.seconds.max(1e-9);
         b.set_message(format!("{} {:.1}k pts/s", rec.loss_summary(), pts / 1000.0));
@@ -197,36 +203,36 @@ impl Reporter {
     }
 
     /// A validation's scores.
-    pub fn validation(&self, step: u64, v: &Validation) {
+    pub(crate) fn validation(&self, step: u64, v: &Validation) {
         self.say(scores_line(step, v));
     }
 
     /// The end of a run without validation: where its network is.
-    pub fn unvalidated(&self, last: &Path) {
+    pub(crate) fn unvalidated(&self, last: &Path) {
         self.say(format!("no validation scans, so no best checkpoint: the trained network is {}", last.display()));
     }
 
     /// A new best checkpoint.
-    pub fn new_best(&self, pq: f64, path: &Path) {
+    pub(crate) fn new_best(&self, pq: f64, path: &Path) {
         self.say(format!("  new best PQ {pq:.3}: {}", path.display()));
     }
 
     /// The bar stops where it is (the run stops early).
-    pub fn abandon(&self) {
+    pub(crate) fn abandon(&self) {
         if let Some(b) = &self.bar {
             b.abandon();
         }
     }
 
     /// The loop is over: the bar goes.
-    pub fn finish_loop(&mut self) {
+    pub(crate) fn finish_loop(&mut self) {
         if let Some(b) = self.bar.take() {
             b.finish();
         }
     }
 
     /// Ctrl-C: where the checkpoint is and how to continue.
-    pub fn interrupted(&self, step: u64, last: &Path, dir: &Path) {
+    pub(crate) fn interrupted(&self, step: u64, last: &Path, dir: &Path) {
         self.abandon();
         self.say(format!(
             "interrupted: checkpoint written at step {step} to {}; continue with --resume --out {}",

@@ -23,28 +23,28 @@ use kitti::ScanRef;
 use std::time::Instant;
 
 /// What the loop works with besides the state, the log and the console.
-pub struct LoopContext<'a> {
+pub(crate) struct LoopContext<'a> {
     /// The resolved config.
-    pub cfg: &'a TrainConfig,
+    pub(crate) cfg: &'a TrainConfig,
     /// The dataset statistics (neighbour limits, class weights).
-    pub stats: &'a DatasetStats,
+    pub(crate) stats: &'a DatasetStats,
     /// Where the checkpoints and scores go.
-    pub folder: &'a RunFolder,
+    pub(crate) folder: &'a RunFolder,
     /// The labelled training scans.
-    pub train_scans: &'a [ScanRef],
+    pub(crate) train_scans: &'a [ScanRef],
     /// The labelled validation scans (none: validation off).
-    pub valid_scans: &'a [ScanRef],
+    pub(crate) valid_scans: &'a [ScanRef],
     /// The simulator scans mixed into the training samples (none without rehearsal).
-    pub rehearsal_scans: &'a [ScanRef],
+    pub(crate) rehearsal_scans: &'a [ScanRef],
     /// The options of the run (progress, resume).
-    pub opts: &'a TrainOptions,
+    pub(crate) opts: &'a TrainOptions,
     /// The other ranks (one process: [`crate::distributed::SingleProcess`]).
-    pub sync: &'a dyn GradSync,
+    pub(crate) sync: &'a dyn GradSync,
 }
 
 /// How the loop ended.
 #[derive(Clone, Debug)]
-pub enum LoopEnd {
+pub(crate) enum LoopEnd {
     /// Ctrl-C: `last.safetensors` holds the step reached.
     Interrupted,
     /// Every step ran; the final validation's scores (rank 0 only).
@@ -53,7 +53,7 @@ pub enum LoopEnd {
 
 /// Runs the steps of `state` to `run.steps`, logging to `log` (rank 0) and reporting to `report`; without
 /// validation scans it validates never and ends with `last.safetensors` alone.
-pub fn train_loop<M: TrainNetwork>(
+pub(crate) fn train_loop<M: TrainNetwork>(
     state: &mut TrainState<M>,
     ctx: &LoopContext,
     mut log: Option<&mut MetricsLog>,
