@@ -14,7 +14,7 @@
 //!   pooled total seen (at least 256 MiB), free blocks of other classes are unmapped first, largest first.
 //! - Results cannot depend on it: it only decides where a buffer lives; `alloc_zeroed` still zeroes.
 //!
-//! Small blocks, blocks over [`MAX_POOLED_BYTES`], over-aligned blocks and non-Unix targets go to the system
+//! Small blocks, blocks over `MAX_POOLED_BYTES`, over-aligned blocks and non-Unix targets go to the system
 //! allocator unchanged.
 
 use std::alloc::{GlobalAlloc, Layout, System};

@@ -1,11 +1,19 @@
 //! autograd: dense f32/f64 tensors, a reverse-mode tape, faer matmuls and gradient checks.
 //!
+//! Public surface (what `ops`, `model`, `train`, `bench` and the binary use):
 //! - [`Tensor`]: a row-major tensor with a runtime shape and shared storage.
 //! - [`Tape`], [`Var`]: values recorded for reverse mode; [`Tape::backward`] returns [`Gradients`].
 //! - Ops are methods on [`Var`] (`add`, `matmul`, `log_softmax`, `gather_rows`, ...) plus [`concat`] and
 //!   [`where_mask`]; a custom op is one call to [`record`] (see `CUSTOM_OPS.md`).
 //! - [`no_grad`] turns recording off (inference); [`Var::detach`] stops the gradient of one value.
 //! - [`gradcheck`] holds the finite-difference checks every op's tests use.
+//! - [`linalg`]: the one GEMM ([`linalg::gemm`] of a [`linalg::Gemm`]) and the CPU kernel level;
+//!   [`parallel`]: the fixed-order row and chunk helpers other crates' kernels run on; [`device`]: CPU or
+//!   cuBLAS; [`buffer_pool`] and [`op_profile`]: the tensor pool and the per-op times `panoster bench` reports.
+//!
+//! `exp`, `sqrt`, `square`, `abs`, `sigmoid`, `add_scalar`, `rsub_scalar`, `rdiv_scalar`, `powf`, `mean_axis`,
+//! `split` and [`where_mask`] have no caller outside this crate: they stay public with the rest of the tape's
+//! op set, each gradient-checked, so that a network or a loss needs no new op for them.
 
 pub mod buffer_pool;
 #[cfg(feature = "cuda")]

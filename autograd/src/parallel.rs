@@ -188,7 +188,7 @@ pub fn column_sums_by<T: Float>(
     out
 }
 
-/// `sum_{i < n} term(i)` over fixed chunks of [`CHUNK`] items (parallel when large), added in chunk order.
+/// `sum_{i < n} term(i)` over fixed chunks of `CHUNK` items (parallel when large), added in chunk order.
 pub fn sum_by<T: Float>(n: usize, term: impl Fn(usize) -> T + Sync) -> T {
     let chunk = |c: usize| {
         let end = ((c + 1) * CHUNK).min(n);

@@ -1,5 +1,5 @@
 //! The harness of `panoster bench`: the registry of [`Entry`]s (the shared per-op cases and the
-//! whole-network and scoring entries of [`crate::entries`]), the timing (median of repeats after warm-up
+//! whole-network and scoring entries of `crate::entries`), the timing (median of repeats after warm-up
 //! runs, peak extra heap memory from [`crate::alloc_stats`]), and the report (a table on stdout, optional
 //! JSON).
 

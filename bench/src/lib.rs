@@ -1,9 +1,14 @@
 //! bench: the benchmarks, at the leaf of the crates (nothing depends on it but the binary). One list of
-//! per-op cases ([`case`]: [`autograd_cases`], [`ops_cases`], [`image_cases`]) that both the criterion
+//! per-op cases (`case.rs`: [`autograd_cases`], [`ops_cases`], `image_cases`) that both the criterion
 //! benches (`cargo bench -p bench`) and `panoster bench` time, the whole-network, training-step and scoring
-//! entries of `panoster bench` ([`entries`]), the harness that runs and reports them ([`harness`]), the scan
-//! they run on ([`scan`]: the first real sample scan, or a simulated one) and the counting allocator that
-//! measures their peak heap ([`alloc_stats`]) and the kernel's peak resident set ([`rss`]).
+//! entries of `panoster bench` (`entries/`), the harness that runs and reports them ([`harness`]), the scan
+//! they run on (`scan.rs`: the first real sample scan, or a simulated one) and the counting allocator that
+//! measures their peak heap ([`alloc_stats`]) and the kernel's peak resident set (`rss.rs`).
+//!
+//! Public surface: for `panoster bench`, [`harness`] ([`harness::registry`], [`harness::select`],
+//! [`harness::run`] with [`harness::BenchOptions`], giving [`harness::Measurement`]s) and
+//! [`alloc_stats::CountingAlloc`]; for the criterion benches, the [`Case`] list ([`all_cases`],
+//! [`autograd_cases`], [`ops_cases`]) with its [`Setup`], [`Prepared`] and [`Work`]; [`BenchError`].
 
 pub mod alloc_stats;
 pub mod autograd_cases;

@@ -1,7 +1,7 @@
 //! The point-cloud op benchmark cases: grid subsampling and the pyramid build of a real scan, and the
 //! KPConv forward and forward+backward at N = 80,000, H = 25, K = 15, C = 64 and 128 (on the scan, and on
 //! the PyTorch reference's saved cloud when [`Setup::torch_inputs`] is given); then PanosterS's 2-D ops
-//! ([`crate::image_cases`]). Iterated by the criterion bench `cargo bench -p bench --bench ops` and by
+//! (`crate::image_cases`). Iterated by the criterion bench `cargo bench -p bench --bench ops` and by
 //! `panoster bench`.
 
 use crate::case::{Case, Output, Prepared, Setup, Size, Work};

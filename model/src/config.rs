@@ -336,7 +336,7 @@ impl PanosterConfig {
 
     /// Trainable scalars, counted from the plan (BN gamma and beta included; running statistics and kernel
     /// points are buffers and not counted).
-    /// Counted in 128 bits within [`PanosterConfig::validate`]'s bounds, so that a huge width reads as a
+    /// Counted in 128 bits within `PanosterConfig::validate`'s bounds, so that a huge width reads as a
     /// huge count (saturating at `usize::MAX`), never as a wrapped small one.
     pub fn parameter_count(&self) -> usize {
         let w = |v: usize| v as u128;

@@ -1,16 +1,20 @@
 //! model: the two Panoster networks, PanosterK (the two-branch KPConv network on points) and PanosterS
 //! (SalsaNext on a range image), their building blocks, and the Panoster losses both train with.
 //!
-//! - [`network`]: [`PanosterK`] (`new(&PanosterConfig, seed)`, `forward(tape, &Pyramid, features, mode)`)
-//!   and the panoptic fusion; [`config`]: the architecture, its sizes and block plan (KPConv's by default).
-//! - [`blocks`]: KPConv's `simple`, `resnetb(_strided)`, `unary` blocks and the geometric tape ops.
-//! - [`salsanext`]: [`PanosterS`] (`new(&SalsaNextConfig, seed)`, `forward(tape, image [H, W, C], mode,
-//!   dropout_seed)`) with its [`SalsaNextConfig`], SalsaNext's blocks and the seeded Dropout2d sites.
+//! Public surface (what `train`, `bench` and the binary use):
+//! - [`PanosterK`] (`new(&PanosterConfig, seed)`, `forward(tape, &Geometry, features, mode)`) over a
+//!   [`Geometry`] (a sample's pyramid, ready for the tape ops), and [`panoptic_fusion`]; [`network`] also
+//!   names the parameter groups (`in_encoder`, `in_instance_branch`).
+//! - [`PanosterS`], SalsaNext on a range image (`new(&SalsaNextConfig, seed)`, `forward(tape, image [H, W, C],
+//!   mode, dropout_seed)`), with its [`SalsaNextConfig`].
+//! - [`config`]: [`ModelConfig`] holds one of the two ([`Arch`]); [`PanosterConfig`]: KPConv's sizes and plan.
 //! - [`loss`]: weighted cross-entropy, Lovász-softmax, the soft confusion matrix, impurity and
-//!   fragmentation, their weighted total, and the class weights.
-//! - [`nn`]: batch norm over all points, linear layers, the forward context that carries the mode and
-//!   the running-statistics updates.
-//! - [`params`]: the parameter store (stable names, trainable tensors and buffers).
+//!   fragmentation, their weighted total ([`loss::panoster_loss`]), and the class weights.
+//! - [`Network`] over a [`ParamStore`] (stable names, trainable tensors and buffers) bound to a tape as
+//!   [`Bound`]; [`nn`]: the forward [`Mode`] and context, and batch norm's momentum.
+//!
+//! Inside: KPConv's blocks (`blocks/`), SalsaNext's blocks and seeded Dropout2d sites (`salsanext/`), batch
+//! norm over all points and the linear layers (`nn/`).
 
 mod blocks;
 pub mod config;

@@ -1,9 +1,10 @@
 //! Point-cloud ops for KPConv: grid subsampling, radius neighbours, the multi-scale pyramid, kernel point
 //! dispositions, and the KPConv, max-pool and nearest-upsample kernels (forward and backward).
 //!
-//! Geometry (outside the tape, f32 points): [`grid_subsample()`], [`SupportTree`] / [`radius_neighbors`]
-//! (kiddo 6, nearest first, shadow-padded [`NeighborList`]s carrying their [`InverseIndex`]),
-//! [`calibrate_neighbor_limits`], [`Pyramid::build`], [`kernel_disposition`] and [`conv_kernel_points`].
+//! Public surface (what `model`, `train` and `bench` use): the geometry outside the tape (f32 points):
+//! [`grid_subsample()`], [`radius_neighbors`] (kiddo 6, nearest first, shadow-padded [`NeighborList`]s carrying
+//! their `autograd::InverseIndex`), [`calibrate_neighbor_limits`], [`Pyramid::build`] with its
+//! [`PyramidConfig`], [`kernel_disposition`] and [`conv_kernel_points`]; and the tape ops below.
 //!
 //! Differentiable ops on the `autograd` tape (generic over f32/f64), each with its gradient check beside it:
 //!
@@ -15,8 +16,9 @@
 //!
 //! | [`image::conv2d()`], [`image::avg_pool2d()`], [`image::pixel_shuffle()`], [`image::dropout2d()`] | input (and weights, bias) | direct reference; gradcheck (full and fast); f32 vs f64; threads |
 //!
-//! `tests/pyramid_ops.rs` checks them together on a pyramid, end to end. The slice-level kernels
-//! ([`kpconv_forward`], [`kpconv_grad_features`], ...) are public too, for benchmarks and other callers.
+//! `tests/pyramid_ops.rs` checks them together on a pyramid, end to end. KPConv's slice-level kernels
+//! ([`kpconv_forward`], [`kpconv_grad_features`], [`kpconv_grad_weights`] over a [`KpConvGeometry`]) are
+//! public too, for the PyTorch fixtures and the benchmarks; max-pool's and upsample's stay inside.
 
 mod calibration;
 mod error;

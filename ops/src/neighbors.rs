@@ -209,7 +209,7 @@ impl<'a> SupportTree<'a> {
     }
 }
 
-/// Radius neighbours of `queries` among `support` (builds a tree; use [`SupportTree`] to reuse one).
+/// Radius neighbours of `queries` among `support` (builds the k-d tree over `support` for this call).
 pub fn radius_neighbors(queries: &[[f32; 3]], support: &[[f32; 3]], radius: f32, h: usize) -> Result<NeighborList> {
     SupportTree::new(support)?.radius_neighbors(queries, radius, h)
 }

@@ -1,12 +1,16 @@
 //! progress: the one progress display of every long job: the training loop, validation, inference
 //! (`panoster infer`), scoring (`panoster eval`), the dataset statistics and the simulator.
 //!
-//! Where it goes is decided once per job ([`Display::detect`]): nothing when progress is off (`--quiet`), a
+//! Where it goes is decided once per job (`Display::detect`): nothing when progress is off (`--quiet`), a
 //! bar with the rate and the time left on stderr when stderr is a terminal, else lines on stdout on one
-//! schedule ([`Schedule`]) so that a log or a pipe shows every job moving alike: a line after the first
-//! unit of work, one each time the count passes a tenth of the total, one at least every [`LINE_EVERY_S`]
+//! schedule (`Schedule`) so that a log or a pipe shows every job moving alike: a line after the first
+//! unit of work, one each time the count passes a tenth of the total, one at least every `LINE_EVERY_S`
 //! seconds while work goes on (at the next unit after), and one after the last unit. A job of any size
 //! therefore prints at most a dozen lines plus one per half minute.
+//!
+//! Public surface: [`Progress`] alone (`new(label, unit, total, enabled)`, `starting_at`, `inc`,
+//! `set_position`, `set_message`, `println`, `finish`, `abandon`); the choice of display and the schedule
+//! stay inside, so that every job shows progress the same way.
 //!
 //! A crate of its own, depending on indicatif only, because its users sit on both sides of the crate
 //! picture: `sim` (over `kitti`), `train` and the binary. The one crate below all of them is `kitti`,
@@ -144,7 +148,7 @@ pub struct Progress {
 
 impl Progress {
     /// The progress of `total` units of `unit` (`scans`, `steps`) labelled `label` (`infer`, `validating`),
-    /// shown as [`Display::detect`] decides; nothing at all when not `enabled`.
+    /// shown as `Display::detect` decides; nothing at all when not `enabled`.
     pub fn new(label: &str, unit: &'static str, total: u64, enabled: bool) -> Progress {
         Progress::with_display(Display::detect(enabled), label, unit, total)
     }

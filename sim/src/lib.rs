@@ -4,14 +4,19 @@
 //!
 //! A scene is made of analytic primitives (yawed boxes, vertical cylinders, yawed ellipsoids) over a ground
 //! plane whose material map holds the road, parking strips and lane markings. Rays start at the sensor, so the
-//! acceleration structure bins primitives by the azimuth interval they cover (see [`accel`]). Every scan is an
+//! acceleration structure bins primitives by the azimuth interval they cover (see `accel.rs`). Every scan is an
 //! independent scene drawn from its own seed ([`scan_seed`]): scans of one sequence are not consecutive frames.
 //!
-//! Use:
+//! Public surface (what `train`, `bench`, the binary and the tests use):
 //! - [`ensure_dataset`]`(&SynthConfig::default(), dir, true)` makes the default dataset (40 scans in sequence 00,
 //!   8 in the validation sequence 08) on first use and reuses it afterwards (`dir/synth.json` records what was
-//!   made); [`generate_dataset`] always remakes it.
-//! - [`simulate_scan`]`(seed, &SceneConfig::default())` gives one scan and its labels in memory.
+//!   made); [`generate_dataset`] always remakes it. Both take a [`SynthConfig`] ([`SequenceSpec`]s, a
+//!   [`SceneConfig`]) and return a [`Summary`].
+//! - [`simulate_scan`]`(seed, &SceneConfig::default())` gives one scan and its labels in memory;
+//!   [`generate_scene`] and [`scan_scene`] are its two halves, a [`Scene`] (with its [`Primitive`]s and the
+//!   [`Hit`]s of a ray cast) and the sensor ([`SensorConfig`]) over it.
+//! - [`stats`]: [`ScanStatistics`] of a simulation or a dataset, and the table that compares them.
+//! - [`scan_seed`], and `splitmix`'s seed mixer re-exported ([`mix_seed`], [`SplitMix64`]); [`SimError`].
 //!
 //! Labels follow SemanticKITTI: raw id in the low 16 bits, instance in the high 16 for things (numbered from 1
 //! per training class within a scan), 0 for stuff. Street clutter is labelled other-object (99) and

@@ -1,6 +1,6 @@
 //! Scan statistics that compare the simulator with real scans: points per scan, the range histogram, points
 //! per laser ring, points per car against distance, the class shares, the remission readings (overall,
-//! exact zeros against range, per class) and the ground classes' roughness ([`super::roughness`])
+//! exact zeros against range, per class) and the ground classes' roughness (`super::roughness`)
 //! (`panoster synth --stats --compare`, and the test that keeps synthetic and real close).
 //!
 //! A point's ring is the beam of [`SensorConfig::elevations`] nearest to its elevation angle seen from the
@@ -199,7 +199,7 @@ impl ScanStatistics {
         shares(&self.range_points)
     }
 
-    /// Fraction of the points in each block of [`RINGS_PER_ROW`] rings, top block first.
+    /// Fraction of the points in each block of `RINGS_PER_ROW` rings, top block first.
     pub fn ring_block_shares(&self) -> Vec<f64> {
         shares(&self.ring_points.chunks(RINGS_PER_ROW).map(|c| c.iter().sum()).collect::<Vec<u64>>())
     }
@@ -227,7 +227,7 @@ impl ScanStatistics {
         shares(&self.remission_points.chunks(REMISSION_BINS / 10).map(|c| c.iter().sum()).collect::<Vec<u64>>())
     }
 
-    /// Fraction of the points from `lo` to `hi` metres (multiples of [`RANGE_BIN`]) whose remission reads 0.
+    /// Fraction of the points from `lo` to `hi` metres (multiples of `RANGE_BIN`) whose remission reads 0.
     pub fn zero_remission_share(&self, lo: f64, hi: f64) -> f64 {
         let bins = (lo / RANGE_BIN) as usize..((hi / RANGE_BIN) as usize).min(RANGE_BINS);
         let zero: u64 = self.zero_remission[bins.clone()].iter().sum();

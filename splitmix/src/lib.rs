@@ -6,6 +6,9 @@
 //! A crate of its own, with no dependency, because the two stacks that need it meet only in `train`: the
 //! networks (`model`, over `autograd`) and the data (`sim`, over `kitti`); neither may depend on the other,
 //! so the one definition sits below both. `sim` re-exports it (`sim::mix_seed`, `sim::SplitMix64`).
+//!
+//! Public surface: [`mix_seed`] (a seed per scan, per step), [`site_seed`] (a dropout site's seed),
+//! [`splitmix64`] (the bare finaliser) and [`SplitMix64`] (`new`, `below`, `pick`: benchmark inputs).
 
 /// The golden-ratio increment of SplitMix64.
 const GAMMA: u64 = 0x9E37_79B9_7F4A_7C15;

@@ -53,7 +53,7 @@ pub(crate) fn save(path: &Path, ckpt: &Checkpoint) -> Result<()> {
     Ok(kitti::write_atomic(path, &data)?)
 }
 
-/// Reads a checkpoint written by [`save`] (or any f32 safetensors file).
+/// Reads a checkpoint written by `save` (or any f32 safetensors file).
 pub fn load(path: &Path) -> Result<Checkpoint> {
     let bytes = std::fs::read(path).map_err(|e| TrainError::io(path, "cannot read checkpoint", e))?;
     let st = SafeTensors::deserialize(&bytes)

@@ -1,12 +1,15 @@
 //! train: training and inference of PanosterK and PanosterS.
 //!
-//! - [`run::run`] is `panoster train`: the run folder, the loop, the console ([`run`]'s three parts).
-//! - [`infer::run`] is `panoster infer`: whole-scan predictions in the official layout.
-//! - [`network`]: what the loop needs of a network, and the one place `model.arch` picks one; each
-//!   network's side in its folder, [`kpconv`] (PanosterK) and [`range`] (PanosterS).
-//! - [`data`]: the pipeline both share; [`config`]: the config and the embedded presets; [`step`]: one
-//!   training step; [`batch`]: a step over several scans; [`distributed`]: data parallelism across ranks;
-//!   [`state`]: checkpointed training state.
+//! Public surface (what the binary, `bench`, the tests and the example use):
+//! - [`run::run`] is `panoster train` ([`run::TrainOptions`] in, [`run::Outcome`] out): the run folder, the
+//!   loop, the console; [`infer::run`] is `panoster infer`: whole-scan predictions in the official layout.
+//! - [`config::TrainConfig`] and its presets; [`state::TrainState`] and [`checkpoint::load`]: what a run
+//!   keeps; [`metrics::read_log`]: its log; [`memory::estimate`]: a step's memory before it runs.
+//! - [`network::TrainNetwork`]: what the loop needs of a network; each network's side in its folder,
+//!   [`kpconv`] (PanosterK's samples) and [`range`] (PanosterS's projection, samples and predictions).
+//! - [`data`]: the pipeline both share; [`step::train_step`]: one training step; [`batch`]: a step over
+//!   several scans; [`distributed`]: data parallelism across ranks; [`bn_recalibration`], [`optim`] and
+//!   [`step_phases`] for the benchmarks and tests. The one place `model.arch` picks a network is inside.
 
 pub mod batch;
 pub mod bn_recalibration;

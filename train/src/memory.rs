@@ -86,7 +86,7 @@ impl MemoryEstimate {
         self.state_bytes() + self.tape + self.samples
     }
 
-    /// What the resident set holds beyond the heap ([`RESIDENT_SLACK`]).
+    /// What the resident set holds beyond the heap (`RESIDENT_SLACK`).
     pub fn slack(&self) -> f64 {
         RESIDENT_SLACK * self.heap()
     }

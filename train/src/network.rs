@@ -1,7 +1,7 @@
 //! The seam between the training side and the architectures: what the training loop, the validation,
 //! `panoster infer` and the dataset statistics need of a network, so that one loop (batches, resume,
 //! checkpoints, validation with and without post-processing) serves PanosterK ([`crate::kpconv`]) and
-//! PanosterS ([`crate::range`]) alike. [`with_network`] is the one place that maps `model.arch` to a type;
+//! PanosterS ([`crate::range`]) alike. `with_network` is the one place that maps `model.arch` to a type;
 //! each network reads its own `[model]` table through [`TrainConfig::kpconv`] or [`TrainConfig::salsanext`].
 
 use crate::config::TrainConfig;

@@ -116,7 +116,7 @@ impl<M: TrainNetwork> TrainState<M> {
         checkpoint::save(path, &self.to_checkpoint(cfg, stats, scores)?)
     }
 
-    /// Restores a state saved by [`TrainState::save`] for the run configured by `cfg` (same architecture and
+    /// Restores a state saved by `TrainState::save` for the run configured by `cfg` (same architecture and
     /// optimiser). Errors name the file and the tensor.
     pub fn load(path: &Path, cfg: &TrainConfig) -> Result<(Self, DatasetStats)> {
         let c = checkpoint::load(path)?;

@@ -1,5 +1,5 @@
 //! Dense GEMM on row-major slices. f32 products (training) run through our own blocked kernels
-//! ([`engine`], with AVX-512, AVX2 and portable register tiles picked by [`KernelLevel`]); every level
+//! (`engine`, with AVX-512, AVX2 and portable register tiles picked by [`KernelLevel`]); every level
 //! and thread count gives the same bits, because each element is one fused multiply-add chain over
 //! the reduction in order. f64 products (the gradient checks) run through faer. In builds with the
 //! `cuda` feature, large products can run through cuBLAS instead.
@@ -139,7 +139,7 @@ impl<T: Float> Gemm<'_, T> {
     }
 }
 
-/// `C = alpha op(A) op(B) (+ C)`: runs `product` into `c` (see [`Gemm::run`]).
+/// `C = alpha op(A) op(B) (+ C)`: runs `product` into `c` (see `Gemm::run`).
 pub fn gemm<T: Float>(product: Gemm<'_, T>, c: &mut [T]) {
     product.run(c)
 }

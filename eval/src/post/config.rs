@@ -29,7 +29,7 @@ pub(crate) const DEFAULT_SIZE_LIMITS: [SizeLimit; NUM_THINGS] = [
     SizeLimit { length: 3.0, width: 1.5 },
 ];
 
-/// post_splitter: an instance larger than its class's [`SizeLimit`] is split by DBSCAN on its points.
+/// post_splitter: an instance larger than its class's `SizeLimit` is split by DBSCAN on its points.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SplitterConfig {
     /// Run this step (default on).

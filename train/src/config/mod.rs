@@ -1,7 +1,7 @@
 //! The training configuration: every hyper-parameter of the model, data, augmentation, optimiser, loss
 //! and run, read from TOML over a preset, saved resolved in the run folder.
 //!
-//! The presets are data: `presets/<name>.toml` in the repository, embedded in the binary ([`presets`]),
+//! The presets are data: `presets/<name>.toml` in the repository, embedded in the binary (`presets`),
 //! every key with a line saying why it has its value.
 
 mod legacy;

@@ -1,7 +1,7 @@
-//! The input pipeline every network shares: which scans a split holds and reading them ([`source`]),
-//! training targets of the full labels ([`targets`]), the background loader whose samples depend only on
-//! the seed and the step, so a resumed run sees the same data ([`loader`]), the two pools of a fine-tune
-//! with rehearsal ([`rehearsal`]), and the dataset statistics
+//! The input pipeline every network shares: which scans a split holds and reading them (`source`),
+//! training targets of the full labels (`targets`), the background loader whose samples depend only on
+//! the seed and the step, so a resumed run sees the same data (`loader`), the two pools of a fine-tune
+//! with rehearsal (`rehearsal`), and the dataset statistics
 //! cached in the run folder ([`stats`]). What a network makes of a scan is in its own folder
 //! ([`crate::kpconv`], [`crate::range`]).
 

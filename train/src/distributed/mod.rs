@@ -32,7 +32,7 @@ pub trait GradSync {
     /// Number of ranks.
     fn ranks(&self) -> usize;
     /// Replaces `values` on every rank by the element-wise sum over ranks added in rank order (the left
-    /// fold of [`sum_in_rank_order`]). Every rank passes the same length.
+    /// fold of `sum_in_rank_order`). Every rank passes the same length.
     fn sum_in_rank_order(&self, values: &mut [f32]) -> Result<(), SyncError>;
     /// Every rank's `local` bytes, indexed by rank (small messages: step reports, statistics).
     fn all_gather_bytes(&self, local: &[u8]) -> Result<Vec<Vec<u8>>, SyncError>;

@@ -1,13 +1,13 @@
-//! A whole training run (`panoster train`), in three parts: the run folder ([`folder`]: where it is,
-//! what it holds, new or resumed), the training loop ([`train_loop`](mod@train_loop): steps, validation,
-//! checkpoints, Ctrl-C and non-finite steps) and the console ([`report`]: everything the run prints, from
+//! A whole training run (`panoster train`), in three parts: the run folder (`folder`: where it is,
+//! what it holds, new or resumed), the training loop (`train_loop`: steps, validation,
+//! checkpoints, Ctrl-C and non-finite steps) and the console (`report`: everything the run prints, from
 //! rank 0 only).
-//! This file resolves the config, sets up the data ([`data`]) and the state, and hands them to the loop.
+//! This file resolves the config, sets up the data (`data`) and the state, and hands them to the loop.
 //!
 //! Run folder: `config.toml` (the resolved config), `run.json` (data root), `dataset_stats.json`,
 //! `metrics.jsonl`, `curves.svg`, `last.safetensors`, `best.safetensors` (best validation PQ),
 //! `scores.json` (the final validation in the `panoster eval --json` format) and, while a run trains there,
-//! `run.lock` ([`lock`]). Before anything large is allocated the memory estimate ([`crate::memory`]) is
+//! `run.lock` (`lock`). Before anything large is allocated the memory estimate ([`crate::memory`]) is
 //! checked against the machine's.
 
 pub(crate) mod data;
