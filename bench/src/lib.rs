@@ -1,22 +1,27 @@
 //! bench: the benchmarks, at the leaf of the crates (nothing depends on it but the binary). One list of
-//! per-op cases ([`case`]: [`autograd_cases`], [`ops_cases`], [`image_cases`]) that both the criterion
+//! per-op cases (`case.rs`: [`autograd_cases`], [`ops_cases`], `image_cases`) that both the criterion
 //! benches (`cargo bench -p bench`) and `panoster bench` time, the whole-network, training-step and scoring
-//! entries of `panoster bench` ([`entries`]), the harness that runs and reports them ([`harness`]), the scan
-//! they run on ([`scan`]: the first real sample scan, or a simulated one) and the counting allocator that
-//! measures their peak heap ([`alloc_stats`]) and the kernel's peak resident set ([`rss`]).
+//! entries of `panoster bench` (`entries/`), the harness that runs and reports them ([`harness`]), the scan
+//! they run on (`scan.rs`: the first real sample scan, or a simulated one) and the counting allocator that
+//! measures their peak heap ([`alloc_stats`]) and the kernel's peak resident set (`rss.rs`).
+//!
+//! Public surface: for `panoster bench`, [`harness`] ([`harness::registry`], [`harness::select`],
+//! [`harness::run`] with [`harness::BenchOptions`], giving [`harness::Measurement`]s) and
+//! [`alloc_stats::CountingAlloc`]; for the criterion benches, the [`Case`] list ([`all_cases`],
+//! [`autograd_cases`], [`ops_cases`]) with its [`Setup`], [`Prepared`] and [`Work`]; [`BenchError`].
 
 pub mod alloc_stats;
 pub mod autograd_cases;
-pub mod case;
-pub mod entries;
-pub mod error;
+mod case;
+mod entries;
+mod error;
 pub mod harness;
-pub mod image_cases;
-pub mod kpconv_case;
+mod image_cases;
+mod kpconv_case;
 pub mod ops_cases;
-pub mod rss;
-pub mod scan;
+mod rss;
+mod scan;
 
 pub use case::{all_cases, Case, Param, Prepared, Setup, Size, Work};
 pub use error::{BenchError, Result};
-pub use kpconv_case::KpConvCase;
+pub(crate) use kpconv_case::KpConvCase;

@@ -4,41 +4,47 @@
 //!
 //! A scene is made of analytic primitives (yawed boxes, vertical cylinders, yawed ellipsoids) over a ground
 //! plane whose material map holds the road, parking strips and lane markings. Rays start at the sensor, so the
-//! acceleration structure bins primitives by the azimuth interval they cover (see [`accel`]). Every scan is an
+//! acceleration structure bins primitives by the azimuth interval they cover (see `accel.rs`). Every scan is an
 //! independent scene drawn from its own seed ([`scan_seed`]): scans of one sequence are not consecutive frames.
 //!
-//! Use:
+//! Public surface (what `train`, `bench`, the binary and the tests use):
 //! - [`ensure_dataset`]`(&SynthConfig::default(), dir, true)` makes the default dataset (40 scans in sequence 00,
 //!   8 in the validation sequence 08) on first use and reuses it afterwards (`dir/synth.json` records what was
-//!   made); [`generate_dataset`] always remakes it.
-//! - [`simulate_scan`]`(seed, &SceneConfig::default())` gives one scan and its labels in memory.
+//!   made); [`generate_dataset`] always remakes it. Both take a [`SynthConfig`] ([`SequenceSpec`]s, a
+//!   [`SceneConfig`]) and return a [`Summary`].
+//! - [`simulate_scan`]`(seed, &SceneConfig::default())` gives one scan and its labels in memory;
+//!   [`generate_scene`] and [`scan_scene`] are its two halves, a [`Scene`] (with its [`Primitive`]s and the
+//!   [`Hit`]s of a ray cast) and the sensor ([`SensorConfig`]) over it.
+//! - [`stats`]: [`ScanStatistics`] of a simulation or a dataset, and the table that compares them.
+//! - [`scan_seed`], and `splitmix`'s seed mixer re-exported ([`mix_seed`], [`SplitMix64`]); [`SimError`].
 //!
 //! Labels follow SemanticKITTI: raw id in the low 16 bits, instance in the high 16 for things (numbered from 1
 //! per training class within a scan), 0 for stuff. Street clutter is labelled other-object (99) and
 //! other-structure (52), which training and evaluation ignore, as in the real data.
 
-pub mod accel;
-pub mod builder;
+mod accel;
+mod builder;
 pub mod dataset;
-pub mod error;
-pub mod frontage;
-pub mod ground;
-pub mod pose;
-pub mod roughness;
-pub mod scene;
-pub mod sensor;
-pub mod shape;
+mod error;
+mod frontage;
+mod ground;
+mod pose;
+mod roughness;
+mod scene;
+mod sensor;
+mod shape;
 pub mod simulate;
 pub mod stats;
-pub mod street;
-pub mod stuff;
-pub mod things;
-pub mod traffic;
+mod street;
+mod stuff;
+mod things;
+mod traffic;
 
-pub use dataset::{class_histogram, ensure_dataset, generate_dataset, scan_seed, SequenceSpec, Summary, SynthConfig};
+pub use dataset::{ensure_dataset, generate_dataset, scan_seed, SequenceSpec, Summary, SynthConfig};
 pub use error::{Result, SimError};
 pub use scene::{Hit, Primitive, Scene, Surface};
 pub use sensor::SensorConfig;
+pub use shape::{Aabb, Shape};
 pub use simulate::{scan_scene, simulate_scan};
 pub use splitmix::{mix_seed, splitmix64, SplitMix64};
 pub use stats::ScanStatistics;
@@ -47,10 +53,10 @@ use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 /// The random generator of scenes and sensor noise (seeded per scan, so results do not depend on threads).
-pub type SceneRng = rand_chacha::ChaCha8Rng;
+pub(crate) type SceneRng = rand_chacha::ChaCha8Rng;
 
 /// A uniform draw from [lo, hi), or `lo` when the interval is empty.
-pub fn uniform(rng: &mut SceneRng, lo: f64, hi: f64) -> f64 {
+pub(crate) fn uniform(rng: &mut SceneRng, lo: f64, hi: f64) -> f64 {
     if hi > lo {
         rng.random_range(lo..hi)
     } else {

@@ -1,20 +1,20 @@
-//! A whole training run (`panoster train`), in three parts: the run folder ([`folder`]: where it is,
-//! what it holds, new or resumed), the training loop ([`train_loop`](mod@train_loop): steps, validation,
-//! checkpoints, Ctrl-C and non-finite steps) and the console ([`report`]: everything the run prints, from
+//! A whole training run (`panoster train`), in three parts: the run folder (`folder`: where it is,
+//! what it holds, new or resumed), the training loop (`train_loop`: steps, validation,
+//! checkpoints, Ctrl-C and non-finite steps) and the console (`report`: everything the run prints, from
 //! rank 0 only).
-//! This file resolves the config, sets up the data ([`data`]) and the state, and hands them to the loop.
+//! This file resolves the config, sets up the data (`data`) and the state, and hands them to the loop.
 //!
 //! Run folder: `config.toml` (the resolved config), `run.json` (data root), `dataset_stats.json`,
 //! `metrics.jsonl`, `curves.svg`, `last.safetensors`, `best.safetensors` (best validation PQ),
 //! `scores.json` (the final validation in the `panoster eval --json` format) and, while a run trains there,
-//! `run.lock` ([`lock`]). Before anything large is allocated the memory estimate ([`crate::memory`]) is
+//! `run.lock` (`lock`). Before anything large is allocated the memory estimate ([`crate::memory`]) is
 //! checked against the machine's.
 
-pub mod data;
-pub mod folder;
-pub mod lock;
-pub mod report;
-pub mod train_loop;
+pub(crate) mod data;
+pub(crate) mod folder;
+pub(crate) mod lock;
+pub(crate) mod report;
+pub(crate) mod train_loop;
 
 use crate::config::TrainConfig;
 use crate::data::{labeled_scans, labeled_scans_if_any};
@@ -34,8 +34,6 @@ use report::Reporter;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use train_loop::{train_loop, LoopContext, LoopEnd};
-
-pub use data::synthetic_dataset;
 
 /// What `panoster train` was asked to do.
 #[derive(Clone, Debug, Default)]
