@@ -5,8 +5,8 @@
 //! - [`PanosterK`] (`new(&PanosterConfig, seed)`, `forward(tape, &Geometry, features, mode)`) over a
 //!   [`Geometry`] (a sample's pyramid, ready for the tape ops), and [`panoptic_fusion`]; [`network`] also
 //!   names the parameter groups (`in_encoder`, `in_instance_branch`).
-//! - [`PanosterS`], SalsaNext on a range image (`new(&SalsaNextConfig, seed)`, `forward(tape, image [H, W, C],
-//!   mode, dropout_seed)`), with its [`SalsaNextConfig`].
+//! - [`PanosterS`] (`new(&SalsaNextConfig, seed)`, `forward(tape, image [H, W, C], mode, dropout_seed)`) with
+//!   its [`SalsaNextConfig`] (SalsaNext's sizes; `paper()` is the paper's).
 //! - [`config`]: [`ModelConfig`] holds one of the two ([`Arch`]); [`PanosterConfig`]: KPConv's sizes and plan.
 //! - [`loss`]: weighted cross-entropy, Lovász-softmax, the soft confusion matrix, impurity and
 //!   fragmentation, their weighted total ([`loss::panoster_loss`]), and the class weights.

@@ -20,7 +20,7 @@ pub enum Role {
 
 /// The index of a tensor in its [`ParamStore`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub struct ParamId(pub usize);
+pub struct ParamId(pub(crate) usize);
 
 /// One stored tensor.
 #[derive(Clone, Debug)]

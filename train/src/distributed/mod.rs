@@ -22,7 +22,7 @@ use std::ops::Range;
 /// A failed exchange between ranks.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 #[error("gradient exchange: {0}")]
-pub struct SyncError(pub String);
+pub struct SyncError(pub(crate) String);
 
 /// How the ranks of a data-parallel run exchange gradients and small messages. Every rank calls the same
 /// methods in the same order (they are collective).
