@@ -14,23 +14,15 @@ Prints one row per point (network, budget, seeds, PQ, mIoU, RQ_th) and S/K of PQ
 """
 
 import argparse
-import json
 import statistics
+import sys
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from seeds import validations  # noqa: E402  (the one reader of a run's validation records)
 
 STEPS_1X = {"K": 1600, "S": 3600}
 COLOUR = {"K": "#1f77b4", "S": "#d62728"}
-
-
-def validations(run):
-    """The `valid` records of one run folder's metrics log."""
-    out = []
-    with open(run / "metrics.jsonl") as f:
-        for line in f:
-            r = json.loads(line)
-            if r.get("kind") == "valid":
-                out.append(r)
-    return out
 
 
 def seed_runs(folder):

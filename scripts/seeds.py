@@ -37,17 +37,18 @@ FIGURES = [
 REAL = [("real mIoU_present", "miou_present"), ("real car IoU", "car_iou"), ("real car RQ", "car_rq")]
 
 
+def validations(run):
+    """The `valid` records of a run's metrics log, in order."""
+    with open(run / "metrics.jsonl") as f:
+        return [r for r in map(json.loads, f) if r.get("kind") == "valid"]
+
+
 def last_validation(run):
     """The last `valid` record of a run's metrics log."""
-    last = None
-    with open(run / "metrics.jsonl") as f:
-        for line in f:
-            r = json.loads(line)
-            if r.get("kind") == "valid":
-                last = r
-    if last is None:
+    records = validations(run)
+    if not records:
         sys.exit(f"seeds: {run}/metrics.jsonl has no validation record")
-    return last
+    return records[-1]
 
 
 def real_scores(run, binary):
