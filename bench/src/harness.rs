@@ -4,7 +4,7 @@
 //! JSON).
 
 use crate::alloc_stats;
-use crate::entries::{cases, eval, memory, model, salsanext, train};
+use crate::entries::{cases, eval, infer, memory, model, salsanext, train};
 use crate::error::{BenchError, Result};
 use serde_json::{json, Map, Value};
 use std::path::PathBuf;
@@ -168,6 +168,7 @@ pub fn registry() -> Vec<Entry> {
     all.extend(model::entries());
     all.extend(train::entries());
     all.extend(eval::entries());
+    all.extend(infer::entries());
     all.extend(salsanext::entries());
     all.extend(memory::entries());
     all

@@ -21,6 +21,7 @@
 //! public too, for the PyTorch fixtures and the benchmarks; max-pool's and upsample's stay inside.
 
 mod calibration;
+mod cell_grid;
 mod error;
 mod grid_subsample;
 pub mod image;
@@ -40,5 +41,5 @@ pub use kpconv::{
 };
 pub use max_pool::max_pool;
 pub use nearest_upsample::nearest_upsample;
-pub use neighbors::{radius_neighbors, NeighborList};
+pub use neighbors::{nearest_points, radius_neighbors, NeighborList};
 pub use pyramid::{layer_points, Pyramid, PyramidConfig};

@@ -4,6 +4,7 @@
 //! first, at most `h`, padded with the shadow index `n_support`. The inverse index the backward passes need
 //! is built once, with the list.
 
+use crate::cell_grid::{CellGrid, RunCache};
 use crate::error::{check_finite_points, OpsError, Result};
 use autograd::InverseIndex;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
@@ -184,6 +185,19 @@ impl<'a> SupportTree<'a> {
         NeighborList::new(idx, queries.len(), ns, h)
     }
 
+    /// The nearest support point to `q` (ties by index); the tree is not empty.
+    fn nearest(&self, q: &[f32; 3]) -> u32 {
+        let mut best = (f32::INFINITY, u32::MAX);
+        let d = self.tree.query(q).nearest_one::<SquaredEuclidean<f32>>().execute().distance;
+        // Every point at the nearest distance, so that ties resolve by index as the grid resolves them.
+        self.tree.query(q).within::<SquaredEuclidean<f32>>(d).unsorted().visit(|nb| {
+            if (nb.distance, nb.item) < best {
+                best = (nb.distance, nb.item);
+            }
+        });
+        best.1
+    }
+
     /// Number of support points with squared distance `< radius^2` of each query (uncapped).
     pub(crate) fn count_within(&self, queries: &[[f32; 3]], radius: f32) -> Result<Vec<u32>> {
         const OP: &str = "count_within";
@@ -207,6 +221,39 @@ impl<'a> SupportTree<'a> {
             })
             .collect())
     }
+}
+
+/// For each of `queries`, the index of the nearest of `support` (ties by index). `reach` is where to look
+/// first: a cell grid of that size answers every query with a support point closer than `reach` (a
+/// grid-subsampled cloud's own voxel barycentre, for reach > sqrt(3) voxels), and a k-d tree, built only
+/// when needed, answers the rest. Errors on an empty support or non-finite points.
+pub fn nearest_points(queries: &[[f32; 3]], support: &[[f32; 3]], reach: f32) -> Result<Vec<u32>> {
+    const OP: &str = "nearest_points";
+    if support.is_empty() {
+        return Err(OpsError::new(OP, "no support points"));
+    }
+    check_finite_points(OP, "support points", support)?;
+    check_finite_points(OP, "query points", queries)?;
+    let grid = CellGrid::new(support, reach);
+    let mut nn: Vec<Option<u32>> = match &grid {
+        Some(g) => queries
+            .par_chunks(QUERY_CHUNK)
+            .flat_map_iter(|qs| {
+                let mut cache = RunCache::default();
+                qs.iter().map(move |q| g.nearest_within_cell(q, &mut cache)).collect::<Vec<_>>()
+            })
+            .collect(),
+        None => vec![None; queries.len()],
+    };
+    if nn.iter().any(Option::is_none) {
+        let tree = SupportTree::new(support)?;
+        nn.par_iter_mut().zip(queries).with_min_len(QUERY_CHUNK).for_each(|(n, q)| {
+            if n.is_none() {
+                *n = Some(tree.nearest(q));
+            }
+        });
+    }
+    Ok(nn.into_iter().map(|n| n.unwrap_or(0)).collect())
 }
 
 /// Radius neighbours of `queries` among `support` (builds the k-d tree over `support` for this call).

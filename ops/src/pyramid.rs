@@ -8,6 +8,8 @@
 
 use crate::error::{OpsError, Result};
 use crate::grid_subsample::grid_subsample_points;
+use crate::cell_grid::CellGrid;
+use crate::error::check_finite_points;
 use crate::neighbors::{NeighborList, SupportTree};
 use rayon::prelude::*;
 
@@ -119,22 +121,25 @@ impl Pyramid {
     pub fn build(points: Vec<[f32; 3]>, cfg: &PyramidConfig) -> Result<Self> {
         cfg.validate(true)?;
         let points = layer_points(points, cfg)?;
-        let trees: Vec<SupportTree> = points.par_iter().map(|p| SupportTree::new(p)).collect::<Result<_>>()?;
+        // One search structure per layer, at its conv radius: layer l's serves neighbors[l] and pools[l]
+        // (radius r_l), and, as r_{l+1} = 2 r_l, layer l+1's serves upsamples[l].
+        let search: Vec<LayerSearch> =
+            (0..cfg.layers).into_par_iter().map(|l| LayerSearch::new(&points[l], cfg.radius(l))).collect::<Result<_>>()?;
         let nl = cfg.layers;
-        // One job per list, all independent once the trees exist; each list also runs its queries in
+        // One job per list, all independent once the structures exist; each list also runs its queries in
         // parallel. Collected in job order, so the layout is fixed.
         let lists: Vec<NeighborList> = (0..3 * nl - 2)
             .into_par_iter()
             .map(|job| {
                 if job < nl {
                     let l = job;
-                    trees[l].radius_neighbors(&points[l], cfg.radius(l), cfg.neighbor_limits[l])
+                    search[l].radius_neighbors(&points[l], cfg.radius(l), cfg.neighbor_limits[l])
                 } else if job < 2 * nl - 1 {
                     let l = job - nl;
-                    trees[l].radius_neighbors(&points[l + 1], cfg.radius(l), cfg.neighbor_limits[l])
+                    search[l].radius_neighbors(&points[l + 1], cfg.radius(l), cfg.neighbor_limits[l])
                 } else {
                     let l = job - (2 * nl - 1);
-                    trees[l + 1].radius_neighbors(&points[l], 2.0 * cfg.radius(l), 1)
+                    search[l + 1].radius_neighbors(&points[l], 2.0 * cfg.radius(l), 1)
                 }
             })
             .collect::<Result<_>>()?;
@@ -142,7 +147,7 @@ impl Pyramid {
         let neighbors = it.by_ref().take(nl).collect();
         let pools = it.by_ref().take(nl - 1).collect();
         let upsamples = it.collect();
-        drop(trees);
+        drop(search);
         Ok(Pyramid { points, neighbors, pools, upsamples })
     }
 
@@ -154,6 +159,32 @@ impl Pyramid {
     /// Points per layer.
     pub fn sizes(&self) -> Vec<usize> {
         self.points.iter().map(Vec::len).collect()
+    }
+}
+
+/// One layer's radius search: the cell grid, or the k-d tree where the grid's keys cannot span the cloud
+/// (a layer over 2^21 cells wide). Both give the same lists.
+enum LayerSearch<'a> {
+    Grid(CellGrid<'a>),
+    Tree(SupportTree<'a>),
+}
+
+impl<'a> LayerSearch<'a> {
+    /// The search over `points` for radii up to `reach`.
+    fn new(points: &'a [[f32; 3]], reach: f32) -> Result<Self> {
+        check_finite_points("pyramid", "layer points", points)?;
+        Ok(match CellGrid::new(points, reach) {
+            Some(g) => LayerSearch::Grid(g),
+            None => LayerSearch::Tree(SupportTree::new(points)?),
+        })
+    }
+
+    /// See [`SupportTree::radius_neighbors`].
+    fn radius_neighbors(&self, queries: &[[f32; 3]], radius: f32, h: usize) -> Result<NeighborList> {
+        match self {
+            LayerSearch::Grid(g) => g.radius_neighbors(queries, radius, h),
+            LayerSearch::Tree(t) => t.radius_neighbors(queries, radius, h),
+        }
     }
 }
 

@@ -4,10 +4,14 @@
 
 use crate::checkpoint;
 use crate::error::{Context, Result};
+use crate::infer_stages::{lap_seconds, InferStages};
 use crate::network::{with_network, NetworkJob, TrainNetwork};
 use crate::state::{config_of, load_for_inference};
 use eval::post::{PostConfig, PostStats};
-use kitti::{list_scans, parse_split, prediction_labels, write_labels};
+use crate::config::TrainConfig;
+use crate::data::DatasetStats;
+use kitti::{list_scans, parse_split, prediction_labels, write_labels, ScanRef};
+use rayon::prelude::*;
 use progress::Progress;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -39,9 +43,9 @@ pub struct InferOutcome {
     /// Raw points labelled.
     pub points: u64,
     /// Seconds spent on the scans (reading, forward, writing), model loading excluded.
-    pub(crate) seconds: f64,
-    /// Seconds of the forward passes alone.
-    pub forward_seconds: f64,
+    pub seconds: f64,
+    /// Seconds of each stage, summed over the scans with points.
+    pub stages: InferStages,
     /// What the post-processing changed, summed over scans.
     pub post: PostStats,
 }
@@ -55,7 +59,11 @@ impl InferOutcome {
 
 /// Runs `panoster infer` with the network the checkpoint holds (PanosterK or PanosterS).
 pub fn run(opts: &InferOptions) -> Result<InferOutcome> {
-    let c = checkpoint::load(&opts.checkpoint)?;
+    run_loaded(checkpoint::load(&opts.checkpoint)?, opts)
+}
+
+/// As [`run`], with the checkpoint already in memory (`opts.checkpoint` names it in messages).
+pub fn run_loaded(c: checkpoint::Checkpoint, opts: &InferOptions) -> Result<InferOutcome> {
     let arch = config_of(&c, &opts.checkpoint)?.model.arch();
     with_network(arch, Infer { checkpoint: c, opts })
 }
@@ -92,36 +100,77 @@ fn run_with<M: TrainNetwork>(c: checkpoint::Checkpoint, opts: &InferOptions) -> 
     let bar = Progress::new("infer", "scans", scans.len() as u64, opts.progress);
     let start = Instant::now();
     let mut out = InferOutcome::default();
-    for s in &scans {
-        if s.has_no_points()? {
-            write_labels(s.prediction(&opts.out), &[])?;
-            bar.println(format!(
-                "note: {}: no points (0-byte scan): wrote an empty prediction {}",
-                s.velodyne.display(),
-                s.prediction(&opts.out).display()
-            ));
+    // Scans in flight at once: on 2 cores two scans, each on its own core, ran 1.6x the scans per second
+    // of one scan at a time split over both (its small ops lose most of the second core to hand-offs).
+    // More would multiply the memory for little more overlap.
+    let in_flight = rayon::current_num_threads().clamp(1, SCANS_IN_FLIGHT);
+    for window in scans.chunks(in_flight) {
+        let done: Vec<Result<ScanDone>> = window.par_iter().map(|s| infer_scan(&model, s, &cfg, &stats, &post, opts)).collect();
+        // In scan order, so the first failing scan is the one reported at any thread count.
+        for (s, d) in window.iter().zip(done) {
+            let d = d?;
+            if d.empty {
+                bar.println(format!(
+                    "note: {}: no points (0-byte scan): wrote an empty prediction {}",
+                    s.velodyne.display(),
+                    s.prediction(&opts.out).display()
+                ));
+                out.empty += 1;
+            }
             out.scans += 1;
-            out.empty += 1;
+            out.points += d.points;
+            out.stages.add(&d.stages);
+            out.post.cyclists_relabelled += d.post.cyclists_relabelled;
+            out.post.instances_split_off += d.post.instances_split_off;
+            out.post.instances_merged += d.post.instances_merged;
             bar.inc();
-            continue;
         }
-        let p = model.predict_scan(s, &cfg, &stats, false)?;
-        out.forward_seconds += p.forward_seconds;
-        let (raw, mut pred) = (p.raw, p.points);
-        if opts.post {
-            let st = eval::post::apply(&post, &raw.xyz, &mut pred.semantic, &mut pred.instance)
-                .with_context(|| s.velodyne.display().to_string())?;
-            out.post.cyclists_relabelled += st.cyclists_relabelled;
-            out.post.instances_split_off += st.instances_split_off;
-            out.post.instances_merged += st.instances_merged;
-        }
-        let labels = prediction_labels(&pred.semantic, &pred.instance)?;
-        write_labels(s.prediction(&opts.out), &labels)?;
-        out.scans += 1;
-        out.points += labels.len() as u64;
-        bar.inc();
     }
     bar.finish();
     out.seconds = start.elapsed().as_secs_f64();
     Ok(out)
+}
+
+/// The most scans predicted at once.
+const SCANS_IN_FLIGHT: usize = 2;
+
+/// What predicting one scan did.
+struct ScanDone {
+    /// The scan had no point (an empty prediction file was written).
+    empty: bool,
+    /// Raw points labelled.
+    points: u64,
+    /// Seconds of each stage.
+    stages: InferStages,
+    /// What the post-processing changed.
+    post: PostStats,
+}
+
+/// Predicts scan `s`, post-processes it when asked, and writes its prediction file.
+fn infer_scan<M: TrainNetwork>(
+    model: &M,
+    s: &ScanRef,
+    cfg: &TrainConfig,
+    stats: &DatasetStats,
+    post: &PostConfig,
+    opts: &InferOptions,
+) -> Result<ScanDone> {
+    if s.has_no_points()? {
+        write_labels(s.prediction(&opts.out), &[])?;
+        return Ok(ScanDone { empty: true, points: 0, stages: InferStages::default(), post: PostStats::default() });
+    }
+    let p = model.predict_scan(s, cfg, stats, false)?;
+    let mut stages = p.stages;
+    let mut t = Instant::now();
+    let (raw, mut pred) = (p.raw, p.points);
+    let mut post_stats = PostStats::default();
+    if opts.post {
+        post_stats = eval::post::apply(post, &raw.xyz, &mut pred.semantic, &mut pred.instance)
+            .with_context(|| s.velodyne.display().to_string())?;
+    }
+    stages.post_s = lap_seconds(&mut t);
+    let labels = prediction_labels(&pred.semantic, &pred.instance)?;
+    write_labels(s.prediction(&opts.out), &labels)?;
+    stages.write_s = lap_seconds(&mut t);
+    Ok(ScanDone { empty: false, points: labels.len() as u64, stages, post: post_stats })
 }

@@ -20,6 +20,7 @@ pub mod data;
 pub mod distributed;
 pub mod error;
 pub mod infer;
+pub mod infer_stages;
 mod interrupt;
 pub mod kpconv;
 pub mod memory;

@@ -7,6 +7,7 @@
 use crate::config::TrainConfig;
 use crate::data::{DatasetStats, RawScan};
 use crate::error::Result;
+use crate::infer_stages::InferStages;
 use crate::memory::ScanBytes;
 use autograd::Tape;
 use kitti::ScanRef;
@@ -50,8 +51,8 @@ pub struct ScanPrediction {
     pub(crate) clusters: usize,
     /// Ground-truth thing objects among the network's own points (0 without labels).
     pub(crate) objects: usize,
-    /// Seconds of the forward pass.
-    pub(crate) forward_seconds: f64,
+    /// Seconds of each stage (read, prepare, neighbours, forward, fusion, back to the points).
+    pub(crate) stages: InferStages,
 }
 
 /// An architecture the training loop can train, checkpoint, validate and infer with.

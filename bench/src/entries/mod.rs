@@ -4,6 +4,7 @@
 
 pub(crate) mod cases;
 pub(crate) mod eval;
+pub(crate) mod infer;
 pub(crate) mod memory;
 pub(crate) mod model;
 pub(crate) mod salsanext;

@@ -1,12 +1,15 @@
 //! PanosterK's side of [`TrainNetwork`]: point samples with their pyramid, the loss over the layer-0
 //! points, predictions carried to every raw point by the nearest layer-0 point, and the calibration pass.
 
-use super::predict::{predict_layer0, to_raw_points};
-use super::sample::{eval_sample, train_sample, Sample};
+use super::predict::{forward_layer0, fuse, to_raw_points};
+use super::prepare::subsample_scan;
+use super::sample::{build_sample, eval_sample, train_sample, Sample};
 use super::stats::{kpconv_stats, kpconv_stats_key};
 use crate::config::TrainConfig;
 use crate::data::DatasetStats;
+use crate::data::read_raw;
 use crate::error::{Context, Result, TrainError};
+use crate::infer_stages::{lap_seconds, InferStages};
 use crate::memory::ScanBytes;
 use crate::network::{distinct_nonzero, ScanForward, ScanPrediction, TrainNetwork};
 use crate::step_phases::{lap, Phase};
@@ -114,14 +117,25 @@ impl TrainNetwork for PanosterK<f32> {
         with_labels: bool,
     ) -> Result<ScanPrediction> {
         let pyramid = cfg.kpconv()?.pyramid_config(stats.neighbor_limits.clone());
-        let (sample, raw) = eval_sample(scan, cfg, &pyramid, with_labels)?;
-        let t = Instant::now();
-        let layer0 = predict_layer0(self, &sample)?;
-        let forward_seconds = t.elapsed().as_secs_f64();
+        let mut st = InferStages::default();
+        let mut t = Instant::now();
+        let raw = read_raw(scan, with_labels)?;
+        st.read_s = lap_seconds(&mut t);
+        let what = scan.velodyne.display().to_string();
+        let p = subsample_scan(&raw, cfg.data.crop_radius, cfg.kpconv()?.first_dl, &what)?;
+        st.prepare_s = lap_seconds(&mut t);
+        let sample =
+            build_sample(p, (scan.sequence, scan.frame), cfg.data.features, None, &pyramid).context(what.as_str())?;
+        st.neighbors_s = lap_seconds(&mut t);
+        let out = forward_layer0(self, &sample)?;
+        st.forward_s = lap_seconds(&mut t);
+        let layer0 = fuse(&out)?;
+        st.fusion_s = lap_seconds(&mut t);
         let clusters = distinct_nonzero(layer0.instance.iter().copied());
         let objects = distinct_nonzero(sample.instance_ids.iter().copied());
-        let points = to_raw_points(sample.sensor_points(), &layer0, &raw.xyz)?;
-        Ok(ScanPrediction { raw, points, clusters, objects, forward_seconds })
+        let points = to_raw_points(sample.sensor_points(), &layer0, &raw.xyz, cfg.kpconv()?.first_dl as f32)?;
+        st.to_points_s = lap_seconds(&mut t);
+        Ok(ScanPrediction { raw, points, clusters, objects, stages: st })
     }
 
     fn calibration_updates(

@@ -2,13 +2,14 @@
 //! carried to every raw point by the kNN vote, and the batch-norm calibration pass.
 
 use super::knn::KnnConfig;
-use super::predict::{pixels_to_points, predict_pixels};
+use super::predict::{forward_pixels, fuse_pixels, pixels_to_points};
 use super::sample::{range_sample, RangeSample};
 use super::stats::{pixel_stats, range_stats_key};
 use crate::config::TrainConfig;
 use crate::data::{read_raw, scan_for_step, step_seed, DatasetStats};
 use crate::data::{targets_of_labels, DataRng};
 use crate::error::{Context, Result, TrainError};
+use crate::infer_stages::{lap_seconds, InferStages};
 use crate::memory::ScanBytes;
 use crate::network::{distinct_nonzero, ScanForward, ScanPrediction, TrainNetwork};
 use autograd::{no_grad, Tape};
@@ -107,15 +108,21 @@ impl TrainNetwork for PanosterS<f32> {
         _stats: &DatasetStats,
         with_labels: bool,
     ) -> Result<ScanPrediction> {
+        let mut st = InferStages::default();
+        let mut t = Instant::now();
         let raw = read_raw(scan, with_labels)?;
+        st.read_s = lap_seconds(&mut t);
         let sample = range_sample(&raw, cfg, None, (scan.sequence, scan.frame))?;
-        let t = Instant::now();
-        let px = predict_pixels(self, &sample)?;
-        let forward_seconds = t.elapsed().as_secs_f64();
+        st.prepare_s = lap_seconds(&mut t);
+        let out = forward_pixels(self, &sample)?;
+        st.forward_s = lap_seconds(&mut t);
+        let px = fuse_pixels(&sample, &out)?;
+        st.fusion_s = lap_seconds(&mut t);
         let points = pixels_to_points(&sample, &px, Some(&KnnConfig::default()))?;
+        st.to_points_s = lap_seconds(&mut t);
         let clusters = distinct_nonzero(px.instance.iter().copied());
         let objects = distinct_nonzero(targets_of_labels(&sample.labels).1);
-        Ok(ScanPrediction { raw, points, clusters, objects, forward_seconds })
+        Ok(ScanPrediction { raw, points, clusters, objects, stages: st })
     }
 
     fn calibration_updates(

@@ -21,10 +21,18 @@ pub struct PixelPredictions {
 
 /// Per-pixel predictions of `sample` (no tape, evaluation mode).
 pub fn predict_pixels(model: &PanosterS<f32>, sample: &RangeSample) -> Result<PixelPredictions> {
+    fuse_pixels(sample, &forward_pixels(model, sample)?)
+}
+
+/// The network's outputs for every pixel of `sample` (no tape, evaluation mode).
+pub(crate) fn forward_pixels(model: &PanosterS<f32>, sample: &RangeSample) -> Result<model::Outputs<f32>> {
     let _guard = no_grad();
     let what = format!("scan {:02}/{:06}", sample.sequence, sample.frame);
-    let out =
-        model.forward(None, &sample.image.input, Mode::Eval, None).with_context(|| format!("{what}: forward pass"))?;
+    model.forward(None, &sample.image.input, Mode::Eval, None).with_context(|| format!("{what}: forward pass"))
+}
+
+/// The panoptic fusion of the network's outputs per pixel, 0 on empty pixels.
+pub(crate) fn fuse_pixels(sample: &RangeSample, out: &model::Outputs<f32>) -> Result<PixelPredictions> {
     let fused = panoptic_fusion(out.sem_logits.value(), out.inst_logits.value())?;
     let img = &sample.image;
     // Empty pixels carry no vote.
