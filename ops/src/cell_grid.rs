@@ -29,12 +29,13 @@ pub(crate) struct CellGrid<'a> {
     origin: [i64; 3],
     /// Columns along x and y.
     extent: [i64; 2],
-    /// `columns[c]..columns[c + 1]`: column `c`'s slots in `order` (x-major, then y).
+    /// `columns[c]..columns[c + 1]`: column `c`'s occupied cells in `cells` (x-major, then y).
     columns: Vec<u32>,
+    /// Each occupied cell's z coordinate and first slot in `order`, by (column, z), with one closing
+    /// entry after the last (its slot is `order.len()`), so a cell's slots end where the next one's start.
+    cells: Vec<(i32, u32)>,
     /// Point indices sorted by (column, z cell, index).
     order: Vec<u32>,
-    /// The z cell of each slot of `order`.
-    zs: Vec<i32>,
     /// The points in `order`'s order, for reading a run contiguously.
     sorted: Vec<[f32; 3]>,
 }
@@ -74,10 +75,10 @@ impl<'a> CellGrid<'a> {
             return None;
         }
         let inv_cell = 1.0 / (reach as f64 * CELL_MARGIN);
-        let cells: Vec<[i64; 3]> =
+        let cells_of: Vec<[i64; 3]> =
             points.par_iter().with_min_len(4096).map(|p| cell_of(p, inv_cell)).collect::<Option<_>>()?;
         let (mut lo, mut hi) = ([i64::MAX; 3], [i64::MIN; 3]);
-        for c in &cells {
+        for c in &cells_of {
             for a in 0..3 {
                 lo[a] = lo[a].min(c[a]);
                 hi[a] = hi[a].max(c[a]);
@@ -91,19 +92,27 @@ impl<'a> CellGrid<'a> {
         let column = |c: &[i64; 3]| ((c[0] - lo[0]) * extent[1] + (c[1] - lo[1])) as u32;
         let mut order: Vec<u32> = (0..points.len() as u32).collect();
         order.par_sort_unstable_by_key(|&i| {
-            let c = &cells[i as usize];
+            let c = &cells_of[i as usize];
             (column(c), c[2], i)
         });
         let mut columns = vec![0u32; n_columns as usize + 1];
-        for c in &cells {
-            columns[column(c) as usize + 1] += 1;
+        let mut cells: Vec<(i32, u32)> = Vec::new();
+        let mut last = None;
+        for (slot, &i) in order.iter().enumerate() {
+            let c = &cells_of[i as usize];
+            let id = (column(c), c[2]);
+            if last != Some(id) {
+                last = Some(id);
+                columns[id.0 as usize + 1] += 1;
+                cells.push((c[2] as i32, slot as u32));
+            }
         }
+        cells.push((i32::MAX, order.len() as u32));
         for k in 1..columns.len() {
             columns[k] += columns[k - 1];
         }
-        let zs = order.iter().map(|&i| cells[i as usize][2] as i32).collect();
         let sorted = order.iter().map(|&i| points[i as usize]).collect();
-        Some(CellGrid { points, inv_cell, origin: lo, extent, columns, order, zs, sorted })
+        Some(CellGrid { points, inv_cell, origin: lo, extent, columns, cells, order, sorted })
     }
 
     /// The slots in `order` of the 27 cells around cell `c`, as 9 (x, y) column runs (empty runs for
@@ -117,11 +126,11 @@ impl<'a> CellGrid<'a> {
                 if (0..self.extent[0]).contains(&x) && (0..self.extent[1]).contains(&y) {
                     let col = (x * self.extent[1] + y) as usize;
                     let (a, b) = (self.columns[col] as usize, self.columns[col + 1] as usize);
-                    let zs = &self.zs[a..b];
+                    let column = &self.cells[a..b];
                     let z = c[2];
-                    let first = zs.partition_point(|&v| (v as i64) < z - 1);
-                    let last = first + zs[first..].partition_point(|&v| (v as i64) <= z + 1);
-                    runs[n] = (a + first, a + last);
+                    let first = column.partition_point(|&(v, _)| (v as i64) < z - 1);
+                    let last = first + column[first..].partition_point(|&(v, _)| (v as i64) <= z + 1);
+                    runs[n] = (self.cells[a + first].1 as usize, self.cells[a + last].1 as usize);
                 }
                 n += 1;
             }
@@ -162,22 +171,24 @@ impl<'a> CellGrid<'a> {
         let mut idx = vec![ns as u32; queries.len() * h];
         idx.par_chunks_mut(h * QUERY_CHUNK).zip(queries.par_chunks(QUERY_CHUNK)).for_each(|(rows, qs)| {
             let mut cache = RunCache::default();
-            let mut found: Vec<(f32, u32)> = Vec::with_capacity(4 * h);
+            // (distance bits, index) in one u64: a squared distance is never negative, and the bits of
+            // non-negative floats sort as the floats do, so this is the (distance, index) order.
+            let mut found: Vec<u64> = Vec::with_capacity(4 * h);
             for (row, q) in rows.chunks_mut(h).zip(qs) {
                 found.clear();
                 // A query beyond the cloud's columns is more than a cell from every point: no neighbour.
                 self.visit_around(q, &mut cache, |d, i| {
                     if d < r2 {
-                        found.push((d, i));
+                        found.push(((d.to_bits() as u64) << 32) | i as u64);
                     }
                 });
                 if found.len() > h {
-                    found.select_nth_unstable_by(h - 1, by_distance_then_index);
+                    found.select_nth_unstable(h - 1);
                     found.truncate(h);
                 }
-                found.sort_unstable_by(by_distance_then_index);
+                found.sort_unstable();
                 for (slot, nb) in row.iter_mut().zip(&found) {
-                    *slot = nb.1;
+                    *slot = *nb as u32;
                 }
             }
         });
