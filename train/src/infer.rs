@@ -100,11 +100,7 @@ fn run_with<M: TrainNetwork>(c: checkpoint::Checkpoint, opts: &InferOptions) -> 
     let bar = Progress::new("infer", "scans", scans.len() as u64, opts.progress);
     let start = Instant::now();
     let mut out = InferOutcome::default();
-    // Scans in flight at once: on 2 cores two scans, each on its own core, ran 1.6x the scans per second
-    // of one scan at a time split over both (its small ops lose most of the second core to hand-offs).
-    // More would multiply the memory for little more overlap.
-    let in_flight = rayon::current_num_threads().clamp(1, SCANS_IN_FLIGHT);
-    for window in scans.chunks(in_flight) {
+    for window in scans.chunks(scans_in_flight()) {
         let done: Vec<Result<ScanDone>> = window.par_iter().map(|s| infer_scan(&model, s, &cfg, &stats, &post, opts)).collect();
         // In scan order, so the first failing scan is the one reported at any thread count.
         for (s, d) in window.iter().zip(done) {
@@ -131,8 +127,13 @@ fn run_with<M: TrainNetwork>(c: checkpoint::Checkpoint, opts: &InferOptions) -> 
     Ok(out)
 }
 
-/// The most scans predicted at once.
-const SCANS_IN_FLIGHT: usize = 2;
+/// Scans predicted at once (by `infer` and the validation): two where there are two threads. On 2 cores
+/// two scans, each on its own core, ran 1.6x the scans per second of one scan at a time split over both
+/// (its small ops lose much of the second core to hand-offs); more would multiply the memory for little
+/// more overlap.
+pub(crate) fn scans_in_flight() -> usize {
+    rayon::current_num_threads().clamp(1, 2)
+}
 
 /// What predicting one scan did.
 struct ScanDone {

@@ -7,11 +7,13 @@ use crate::config::TrainConfig;
 use crate::data::DatasetStats;
 use crate::error::{Context, Result};
 use crate::metrics::ValidRecord;
+use crate::infer::scans_in_flight;
 use crate::network::TrainNetwork;
 use eval::panoptic::{PanopticEval, Scores, THINGS_ORDER};
 use eval::post::PostConfig;
 use kitti::{prediction_labels, ScanRef};
 use progress::Progress;
+use rayon::prelude::*;
 use std::time::Instant;
 
 /// Training id of `car`.
@@ -47,18 +49,17 @@ pub(crate) fn validate<M: TrainNetwork>(
     let mut acc = PanopticEval::new(cfg.run.min_points);
     let mut acc_post = PanopticEval::new(cfg.run.min_points);
     let (mut clusters, mut objects) = (0usize, 0usize);
-    for s in scans {
-        let p = model.predict_scan(s, cfg, stats, true)?;
-        clusters += p.clusters;
-        objects += p.objects;
-        let (raw, mut pred) = (p.raw, p.points);
-        let labels = prediction_labels(&pred.semantic, &pred.instance)?;
-        acc.add_scan(&raw.labels, &labels).with_context(|| s.labels.display().to_string())?;
-        eval::post::apply(&post_cfg, &raw.xyz, &mut pred.semantic, &mut pred.instance)
-            .with_context(|| s.velodyne.display().to_string())?;
-        let labels = prediction_labels(&pred.semantic, &pred.instance)?;
-        acc_post.add_scan(&raw.labels, &labels).with_context(|| s.labels.display().to_string())?;
-        bar.inc();
+    // Scans predicted in parallel windows, scored in scan order: the same sums at any thread count.
+    for window in scans.chunks(scans_in_flight()) {
+        let done: Vec<Result<Scored>> = window.par_iter().map(|s| predict_and_post(model, s, cfg, stats, &post_cfg)).collect();
+        for (s, d) in window.iter().zip(done) {
+            let d = d?;
+            clusters += d.clusters;
+            objects += d.objects;
+            acc.add_scan(&d.truth, &d.labels).with_context(|| s.labels.display().to_string())?;
+            acc_post.add_scan(&d.truth, &d.post_labels).with_context(|| s.labels.display().to_string())?;
+            bar.inc();
+        }
     }
     bar.finish();
     let per_scan = |n: usize| n as f64 / scans.len().max(1) as f64;
@@ -69,6 +70,32 @@ pub(crate) fn validate<M: TrainNetwork>(
         objects_per_scan: per_scan(objects),
         seconds: start.elapsed().as_secs_f64(),
     })
+}
+
+/// One validation scan's labels, as predicted and after the post-processing, beside its ground truth.
+struct Scored {
+    truth: Vec<u32>,
+    labels: Vec<u32>,
+    post_labels: Vec<u32>,
+    clusters: usize,
+    objects: usize,
+}
+
+/// Predicts `s` and post-processes a copy of the prediction.
+fn predict_and_post<M: TrainNetwork>(
+    model: &M,
+    s: &ScanRef,
+    cfg: &TrainConfig,
+    stats: &DatasetStats,
+    post_cfg: &PostConfig,
+) -> Result<Scored> {
+    let p = model.predict_scan(s, cfg, stats, true)?;
+    let (raw, mut pred) = (p.raw, p.points);
+    let labels = prediction_labels(&pred.semantic, &pred.instance)?;
+    eval::post::apply(post_cfg, &raw.xyz, &mut pred.semantic, &mut pred.instance)
+        .with_context(|| s.velodyne.display().to_string())?;
+    let post_labels = prediction_labels(&pred.semantic, &pred.instance)?;
+    Ok(Scored { truth: raw.labels, labels, post_labels, clusters: p.clusters, objects: p.objects })
 }
 
 /// Thing true positives, false positives and false negatives summed over the 8 thing classes.
