@@ -65,4 +65,23 @@ fn training_skips_an_empty_scan_and_inference_gives_it_an_empty_prediction() {
     }
     let empty = kitti::list_scans(&data, &[8]).unwrap()[2].prediction(&pred);
     assert_eq!(std::fs::metadata(&empty).unwrap().len(), 0, "{}", empty.display());
+    assert!(t.contains("ms per scan: read ") && t.contains(", forward "), "{t}");
+
+    // Two threads predict two scans at a time: the same files, the same note.
+    let pred2 = dir.join("pred2");
+    let o = panoster()
+        .args(["infer", "--threads", "2", "--split", "valid", "--checkpoint"])
+        .arg(run.join("last.safetensors"))
+        .arg("--data")
+        .arg(&data)
+        .arg("--out")
+        .arg(&pred2)
+        .output()
+        .unwrap();
+    let t = text(&o);
+    assert!(o.status.success() && t.contains("000002.bin: no points"), "{t}");
+    for s in &kitti::list_scans(&data, &[8]).unwrap() {
+        let (a, b) = (std::fs::read(s.prediction(&pred)).unwrap(), std::fs::read(s.prediction(&pred2)).unwrap());
+        assert!(a == b, "{}: 1 and 2 threads differ", s.velodyne.display());
+    }
 }

@@ -46,7 +46,7 @@ fn cell_of(p: &[f32; 3], inv_cell: f64) -> Option<[i64; 3]> {
     let mut c = [0i64; 3];
     for a in 0..3 {
         let v = (p[a] as f64 * inv_cell).floor();
-        if !(v.abs() < (1u64 << 30) as f64) {
+        if v.is_nan() || v.abs() >= (1u64 << 30) as f64 {
             return None;
         }
         c[a] = v as i64;
@@ -242,16 +242,20 @@ mod tests {
         q.extend([[0.25, 0.25, 0.25], [100.0, 0.0, 0.0]]);
         for (r, h) in [(0.25f32, 16usize), (0.25, 1), (0.5, 40), (0.1, 3)] {
             let grid = CellGrid::new(&s, r).unwrap();
-            assert_eq!(grid.radius_neighbors(&q, r, h).unwrap(), radius_neighbors(&q, &s, r, h).unwrap(), "r {r} h {h}");
-            // A smaller radius on the same grid.
             assert_eq!(
-                grid.radius_neighbors(&q, r * 0.7, h).unwrap(),
-                radius_neighbors(&q, &s, r * 0.7, h).unwrap()
+                grid.radius_neighbors(&q, r, h).unwrap(),
+                radius_neighbors(&q, &s, r, h).unwrap(),
+                "r {r} h {h}"
             );
+            // A smaller radius on the same grid.
+            assert_eq!(grid.radius_neighbors(&q, r * 0.7, h).unwrap(), radius_neighbors(&q, &s, r * 0.7, h).unwrap());
         }
         let grid = CellGrid::new(&s, 0.25).unwrap();
         let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
-        assert_eq!(one.install(|| grid.radius_neighbors(&q, 0.25, 9).unwrap()), grid.radius_neighbors(&q, 0.25, 9).unwrap());
+        assert_eq!(
+            one.install(|| grid.radius_neighbors(&q, 0.25, 9).unwrap()),
+            grid.radius_neighbors(&q, 0.25, 9).unwrap()
+        );
         assert!(grid.radius_neighbors(&q, 0.3, 9).is_err(), "a radius beyond the cell");
         assert!(grid.radius_neighbors(&q, 0.2, 0).is_err());
     }

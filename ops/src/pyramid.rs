@@ -6,10 +6,10 @@
 //! - `pools[l]`: layer-(l+1) points -> layer-l points within `r_l` (the fine radius), `H_l` nearest;
 //! - `upsamples[l]`: layer-l points -> the nearest layer-(l+1) point within `2 r_l` (one column).
 
-use crate::error::{OpsError, Result};
-use crate::grid_subsample::grid_subsample_points;
 use crate::cell_grid::CellGrid;
 use crate::error::check_finite_points;
+use crate::error::{OpsError, Result};
+use crate::grid_subsample::grid_subsample_points;
 use crate::neighbors::{NeighborList, SupportTree};
 use rayon::prelude::*;
 
@@ -123,8 +123,10 @@ impl Pyramid {
         let points = layer_points(points, cfg)?;
         // One search structure per layer, at its conv radius: layer l's serves neighbors[l] and pools[l]
         // (radius r_l), and, as r_{l+1} = 2 r_l, layer l+1's serves upsamples[l].
-        let search: Vec<LayerSearch> =
-            (0..cfg.layers).into_par_iter().map(|l| LayerSearch::new(&points[l], cfg.radius(l))).collect::<Result<_>>()?;
+        let search: Vec<LayerSearch> = (0..cfg.layers)
+            .into_par_iter()
+            .map(|l| LayerSearch::new(&points[l], cfg.radius(l)))
+            .collect::<Result<_>>()?;
         let nl = cfg.layers;
         // One job per list, all independent once the structures exist; each list also runs its queries in
         // parallel. Collected in job order, so the layout is fixed.

@@ -52,7 +52,9 @@ pub fn run(args: InferArgs) -> Result<()> {
         o.scans_per_second(),
         o.scans as f64 / o.stages.forward_s.max(1e-9)
     );
-    println!("  ms per scan: {}", o.stages.per_scan_line(o.scans - o.empty));
+    if o.scans > o.empty {
+        println!("  ms per scan: {}", o.stages.per_scan_line(o.scans - o.empty));
+    }
     if o.empty > 0 {
         println!("  of them {} scan(s) without points, each with an empty prediction file", o.empty);
     }

@@ -3,16 +3,16 @@
 //! that `panoster eval` and the official SemanticKITTI scorer read them; optional post-processing.
 
 use crate::checkpoint;
+use crate::config::TrainConfig;
+use crate::data::DatasetStats;
 use crate::error::{Context, Result};
 use crate::infer_stages::{lap_seconds, InferStages};
 use crate::network::{with_network, NetworkJob, TrainNetwork};
 use crate::state::{config_of, load_for_inference};
 use eval::post::{PostConfig, PostStats};
-use crate::config::TrainConfig;
-use crate::data::DatasetStats;
 use kitti::{list_scans, parse_split, prediction_labels, write_labels, ScanRef};
-use rayon::prelude::*;
 use progress::Progress;
+use rayon::prelude::*;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -101,7 +101,8 @@ fn run_with<M: TrainNetwork>(c: checkpoint::Checkpoint, opts: &InferOptions) -> 
     let start = Instant::now();
     let mut out = InferOutcome::default();
     for window in scans.chunks(scans_in_flight()) {
-        let done: Vec<Result<ScanDone>> = window.par_iter().map(|s| infer_scan(&model, s, &cfg, &stats, &post, opts)).collect();
+        let done: Vec<Result<ScanDone>> =
+            window.par_iter().map(|s| infer_scan(&model, s, &cfg, &stats, &post, opts)).collect();
         // In scan order, so the first failing scan is the one reported at any thread count.
         for (s, d) in window.iter().zip(done) {
             let d = d?;

@@ -6,8 +6,8 @@
 use crate::config::TrainConfig;
 use crate::data::DatasetStats;
 use crate::error::{Context, Result};
-use crate::metrics::ValidRecord;
 use crate::infer::scans_in_flight;
+use crate::metrics::ValidRecord;
 use crate::network::TrainNetwork;
 use eval::panoptic::{PanopticEval, Scores, THINGS_ORDER};
 use eval::post::PostConfig;
@@ -51,7 +51,8 @@ pub(crate) fn validate<M: TrainNetwork>(
     let (mut clusters, mut objects) = (0usize, 0usize);
     // Scans predicted in parallel windows, scored in scan order: the same sums at any thread count.
     for window in scans.chunks(scans_in_flight()) {
-        let done: Vec<Result<Scored>> = window.par_iter().map(|s| predict_and_post(model, s, cfg, stats, &post_cfg)).collect();
+        let done: Vec<Result<Scored>> =
+            window.par_iter().map(|s| predict_and_post(model, s, cfg, stats, &post_cfg)).collect();
         for (s, d) in window.iter().zip(done) {
             let d = d?;
             clusters += d.clusters;
