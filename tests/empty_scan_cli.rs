@@ -44,16 +44,19 @@ fn training_skips_an_empty_scan_and_inference_gives_it_an_empty_prediction() {
     );
     assert!(t.contains("note: 1 validation scan(s) without points") && t.contains("000002.bin"), "{t}");
 
+    let infer = |threads: &str, out: &Path| {
+        panoster()
+            .args(["infer", "--threads", threads, "--split", "valid", "--checkpoint"])
+            .arg(run.join("last.safetensors"))
+            .arg("--data")
+            .arg(&data)
+            .arg("--out")
+            .arg(out)
+            .output()
+            .unwrap()
+    };
     let pred = dir.join("pred");
-    let o = panoster()
-        .args(["infer", "--threads", "1", "--split", "valid", "--checkpoint"])
-        .arg(run.join("last.safetensors"))
-        .arg("--data")
-        .arg(&data)
-        .arg("--out")
-        .arg(&pred)
-        .output()
-        .unwrap();
+    let o = infer("1", &pred);
     let t = text(&o);
     assert!(o.status.success(), "{t}");
     assert!(t.contains("000002.bin: no points (0-byte scan): wrote an empty prediction"), "{t}");
@@ -69,15 +72,7 @@ fn training_skips_an_empty_scan_and_inference_gives_it_an_empty_prediction() {
 
     // Two threads predict two scans at a time: the same files, the same note.
     let pred2 = dir.join("pred2");
-    let o = panoster()
-        .args(["infer", "--threads", "2", "--split", "valid", "--checkpoint"])
-        .arg(run.join("last.safetensors"))
-        .arg("--data")
-        .arg(&data)
-        .arg("--out")
-        .arg(&pred2)
-        .output()
-        .unwrap();
+    let o = infer("2", &pred2);
     let t = text(&o);
     assert!(o.status.success() && t.contains("000002.bin: no points"), "{t}");
     for s in &kitti::list_scans(&data, &[8]).unwrap() {
