@@ -3,8 +3,9 @@
 //!
 //! Public surface (what `model`, `train` and `bench` use): the geometry outside the tape (f32 points):
 //! [`grid_subsample()`], [`radius_neighbors`] (kiddo 6, nearest first, shadow-padded [`NeighborList`]s carrying
-//! their `autograd::InverseIndex`), [`calibrate_neighbor_limits`], [`Pyramid::build`] with its
-//! [`PyramidConfig`], [`kernel_disposition`] and [`conv_kernel_points`]; and the tape ops below.
+//! their `autograd::InverseIndex`), [`nearest_points`], [`calibrate_neighbor_limits`], [`Pyramid::build`]
+//! with its [`PyramidConfig`] (its lists from a cell grid, the k-d tree's lists bit for bit),
+//! [`kernel_disposition`] and [`conv_kernel_points`]; and the tape ops below.
 //!
 //! Differentiable ops on the `autograd` tape (generic over f32/f64), each with its gradient check beside it:
 //!
