@@ -234,8 +234,7 @@ pub fn nearest_points(queries: &[[f32; 3]], support: &[[f32; 3]], reach: f32) ->
     }
     check_finite_points(OP, "support points", support)?;
     check_finite_points(OP, "query points", queries)?;
-    let grid = CellGrid::new(support, reach);
-    let mut nn: Vec<Option<u32>> = match &grid {
+    let found: Vec<Option<u32>> = match &CellGrid::new(support, reach) {
         Some(g) => queries
             .par_chunks(QUERY_CHUNK)
             .flat_map_iter(|qs| {
@@ -245,15 +244,14 @@ pub fn nearest_points(queries: &[[f32; 3]], support: &[[f32; 3]], reach: f32) ->
             .collect(),
         None => vec![None; queries.len()],
     };
-    if nn.iter().any(Option::is_none) {
-        let tree = SupportTree::new(support)?;
-        nn.par_iter_mut().zip(queries).with_min_len(QUERY_CHUNK).for_each(|(n, q)| {
-            if n.is_none() {
-                *n = Some(tree.nearest(q));
-            }
-        });
-    }
-    Ok(nn.into_iter().map(|n| n.unwrap_or(0)).collect())
+    // The tree only when the grid left a query unsettled; then it answers every such query.
+    let tree = found.iter().any(Option::is_none).then(|| SupportTree::new(support)).transpose()?;
+    Ok(found
+        .into_par_iter()
+        .zip(queries)
+        .with_min_len(QUERY_CHUNK)
+        .map(|(n, q)| n.unwrap_or_else(|| tree.as_ref().map_or(0, |t| t.nearest(q))))
+        .collect())
 }
 
 /// Radius neighbours of `queries` among `support` (builds the k-d tree over `support` for this call).

@@ -7,8 +7,7 @@
 //! - `upsamples[l]`: layer-l points -> the nearest layer-(l+1) point within `2 r_l` (one column).
 
 use crate::cell_grid::CellGrid;
-use crate::error::check_finite_points;
-use crate::error::{OpsError, Result};
+use crate::error::{check_finite_points, OpsError, Result};
 use crate::grid_subsample::grid_subsample_points;
 use crate::neighbors::{NeighborList, SupportTree};
 use rayon::prelude::*;
@@ -164,8 +163,8 @@ impl Pyramid {
     }
 }
 
-/// One layer's radius search: the cell grid, or the k-d tree where the grid's keys cannot span the cloud
-/// (a layer over 2^21 cells wide). Both give the same lists.
+/// One layer's radius search: the cell grid, or the k-d tree where the grid's column table cannot span the
+/// cloud (over 2^22 columns of one radius). Both give the same lists.
 enum LayerSearch<'a> {
     Grid(CellGrid<'a>),
     Tree(SupportTree<'a>),

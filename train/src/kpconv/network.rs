@@ -2,11 +2,9 @@
 //! points, predictions carried to every raw point by the nearest layer-0 point, and the calibration pass.
 
 use super::predict::{forward_layer0, fuse, to_raw_points};
-use super::prepare::subsample_scan;
-use super::sample::{build_sample, eval_sample, train_sample, Sample};
+use super::sample::{eval_sample, eval_sample_timed, train_sample, Sample};
 use super::stats::{kpconv_stats, kpconv_stats_key};
 use crate::config::TrainConfig;
-use crate::data::read_raw;
 use crate::data::DatasetStats;
 use crate::error::{Context, Result, TrainError};
 use crate::infer_stages::{lap_seconds, InferStages};
@@ -118,15 +116,8 @@ impl TrainNetwork for PanosterK<f32> {
     ) -> Result<ScanPrediction> {
         let pyramid = cfg.kpconv()?.pyramid_config(stats.neighbor_limits.clone());
         let mut st = InferStages::default();
+        let (sample, raw) = eval_sample_timed(scan, cfg, &pyramid, with_labels, &mut st)?;
         let mut t = Instant::now();
-        let raw = read_raw(scan, with_labels)?;
-        st.read_s = lap_seconds(&mut t);
-        let what = scan.velodyne.display().to_string();
-        let p = subsample_scan(&raw, cfg.data.crop_radius, cfg.kpconv()?.first_dl, &what)?;
-        st.prepare_s = lap_seconds(&mut t);
-        let sample =
-            build_sample(p, (scan.sequence, scan.frame), cfg.data.features, None, &pyramid).context(what.as_str())?;
-        st.neighbors_s = lap_seconds(&mut t);
         let out = forward_layer0(self, &sample)?;
         st.forward_s = lap_seconds(&mut t);
         let layer0 = fuse(&out)?;

@@ -8,9 +8,11 @@ use crate::data::loader::{scan_for_step, step_seed, DataRng};
 use crate::data::source::{read_raw, RawScan};
 use crate::data::targets::targets_of_labels;
 use crate::error::{Context, Result, TrainError};
+use crate::infer_stages::{lap_seconds, InferStages};
 use autograd::Tensor;
 use kitti::ScanRef;
 use rand::SeedableRng;
+use std::time::Instant;
 
 /// A scan ready for a forward pass.
 #[derive(Clone, Debug)]
@@ -114,10 +116,25 @@ pub fn eval_sample(
     pyramid: &ops::PyramidConfig,
     with_labels: bool,
 ) -> Result<(Sample, RawScan)> {
+    eval_sample_timed(s, cfg, pyramid, with_labels, &mut InferStages::default())
+}
+
+/// [`eval_sample`], adding the seconds of its stages (read, prepare, neighbours) to `stages`.
+pub(crate) fn eval_sample_timed(
+    s: &ScanRef,
+    cfg: &TrainConfig,
+    pyramid: &ops::PyramidConfig,
+    with_labels: bool,
+    stages: &mut InferStages,
+) -> Result<(Sample, RawScan)> {
+    let mut t = Instant::now();
     let raw = read_raw(s, with_labels)?;
+    stages.read_s += lap_seconds(&mut t);
     let p = subsample_scan(&raw, cfg.data.crop_radius, cfg.kpconv()?.first_dl, &s.velodyne.display().to_string())?;
+    stages.prepare_s += lap_seconds(&mut t);
     let sample = build_sample(p, (s.sequence, s.frame), cfg.data.features, None, pyramid)
         .with_context(|| s.velodyne.display().to_string())?;
+    stages.neighbors_s += lap_seconds(&mut t);
     Ok((sample, raw))
 }
 
