@@ -1,6 +1,6 @@
 //! Per-op time of the tape, for finding where a step goes: off by default and one relaxed load per op when
-//! off. When on ([`set_enabled`]), each recorded op is charged the time since the previous record on this
-//! thread (its forward, plus the glue before it), and each backward closure its own run time plus the
+//! off. When on ([`set_enabled`]), each op is charged the time since the previous op on this thread (its
+//! forward, plus the glue before it; ops without a tape too, so an inference forward has a profile), and each backward closure its own run time plus the
 //! accumulation of its input gradients. [`section`] times a named part of an op. [`take`] returns the totals
 //! and starts a new count.
 
@@ -34,10 +34,13 @@ pub struct OpProfile {
 struct Counter {
     profile: OpProfile,
     last_record: Option<Instant>,
+    /// A backward closure is running: ops it calls without a tape (a rebuilt input) are its time, not a
+    /// forward's.
+    in_backward: bool,
 }
 
 thread_local! {
-    static COUNTER: RefCell<Counter> = RefCell::new(Counter { profile: OpProfile::default(), last_record: None });
+    static COUNTER: RefCell<Counter> = RefCell::new(Counter { profile: OpProfile::default(), last_record: None, in_backward: false });
 }
 
 /// Turns the per-op timer on or off (process-wide; counts are per thread).
@@ -70,10 +73,22 @@ pub(crate) fn forward_recorded(op: &'static str) {
     let now = Instant::now();
     COUNTER.with(|c| {
         let mut c = c.borrow_mut();
+        if c.in_backward {
+            return;
+        }
         if let Some(last) = c.last_record.replace(now) {
             add(&mut c.profile.forward, op, (now - last).as_secs_f64());
         }
     });
+}
+
+/// When the timer is on: the start of a backward closure, for [`backward_ran`].
+pub(crate) fn backward_started() -> Option<Instant> {
+    if !enabled() {
+        return None;
+    }
+    COUNTER.with(|c| c.borrow_mut().in_backward = true);
+    Some(Instant::now())
 }
 
 /// Charges `op`'s backward the time since `start`; the forward clock restarts, so the first op of the
@@ -84,6 +99,7 @@ pub(crate) fn backward_ran(op: &'static str, start: Instant) {
         let mut c = c.borrow_mut();
         add(&mut c.profile.backward, op, (now - start).as_secs_f64());
         c.last_record = Some(now);
+        c.in_backward = false;
     });
 }
 
@@ -102,9 +118,14 @@ pub fn section<R>(name: &'static str, f: impl FnOnce() -> R) -> R {
 #[cfg(test)]
 mod tests {
     use crate::{Tape, Tensor};
+    use std::sync::Mutex;
+
+    /// The timer's switch is process-wide: one test at a time turns it on and off.
+    static SWITCH: Mutex<()> = Mutex::new(());
 
     #[test]
     fn counts_each_op_forward_and_backward_when_on() {
+        let _one = SWITCH.lock().unwrap();
         super::set_enabled(true);
         super::take();
         let tape = Tape::<f64>::new();
@@ -117,5 +138,34 @@ mod tests {
             assert_eq!(p.forward.get(op).map(|t| t.calls), Some(1), "forward of {op}: {p:?}");
             assert_eq!(p.backward.get(op).map(|t| t.calls), Some(1), "backward of {op}: {p:?}");
         }
+    }
+
+    #[test]
+    fn counts_ops_without_a_tape_but_not_inside_a_backward() {
+        let _one = SWITCH.lock().unwrap();
+        super::set_enabled(true);
+        super::take();
+        {
+            let _g = crate::no_grad();
+            let x = crate::Var::constant(Tensor::<f64>::ones(&[3]));
+            x.mul(&x).unwrap().sum();
+        }
+        let untaped = super::take();
+        // A backward closure that calls an op on constants (as a rebuilt input does).
+        let tape = Tape::<f64>::new();
+        let x = tape.leaf(Tensor::ones(&[3]));
+        let y = crate::record("rebuilds", &[&x], Tensor::ones(&[3]), |g, _| {
+            let c = crate::Var::constant(g.clone());
+            vec![Some(c.exp().value().clone())]
+        })
+        .unwrap()
+        .sum();
+        tape.backward(&y).unwrap();
+        let inside = super::take();
+        super::set_enabled(false);
+        assert_eq!(untaped.forward.get("mul").map(|t| t.calls), Some(1), "{untaped:?}");
+        assert_eq!(untaped.forward.get("sum").map(|t| t.calls), Some(1), "{untaped:?}");
+        assert!(!inside.forward.contains_key("exp"), "an op inside a backward is not a forward: {inside:?}");
+        assert_eq!(inside.backward.get("rebuilds").map(|t| t.calls), Some(1), "{inside:?}");
     }
 }

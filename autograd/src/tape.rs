@@ -171,7 +171,7 @@ impl<T: Float> Tape<T> {
                 continue;
             };
             let needs: Vec<bool> = node.inputs.iter().map(|i| i.is_some()).collect();
-            let started = op_profile::enabled().then(std::time::Instant::now);
+            let started = op_profile::backward_started();
             let input_grads = backward(&g, &needs);
             drop(g);
             let (op, inputs) = (node.op, std::mem::take(&mut node.inputs));

@@ -109,6 +109,15 @@ where
     record_with(op, inputs, value, |_| backward)
 }
 
+/// The result of an op that is not recorded (no-grad mode or constant inputs), still charged to the
+/// per-op timer so that an inference forward has a profile too.
+fn untaped<T: Float>(op: &'static str, value: Tensor<T>) -> Var<T> {
+    if crate::op_profile::enabled() {
+        crate::op_profile::forward_recorded(op);
+    }
+    Var::constant(value)
+}
+
 /// [`record`] with the backward built by `make_backward(&value)` only when the op is recorded: whatever
 /// the backward saves (inputs, the output, intermediate tensors) is prepared inside `make_backward`, so
 /// no-grad mode and constant inputs cost nothing beyond the forward, by construction.
@@ -119,7 +128,7 @@ where
     M: FnOnce(&Tensor<T>) -> F,
 {
     if !is_grad_enabled() {
-        return Ok(Var::constant(value));
+        return Ok(untaped(op, value));
     }
     let mut tape: Option<&Tape<T>> = None;
     for v in inputs {
@@ -135,7 +144,7 @@ where
         }
     }
     let Some(tape) = tape else {
-        return Ok(Var::constant(value));
+        return Ok(untaped(op, value));
     };
     let node = Node {
         op,

@@ -14,46 +14,67 @@ const ROWS: usize = 256;
 
 /// Max-pool forward: `out[i, c] = max_j x'[nb[i, j], c]` with `x'` = features plus a zero shadow row.
 /// Returns the output `[N, C]` and the winning slot `j` of every output (`[N, C]`, for the backward).
+#[cfg(test)]
 pub(crate) fn max_pool_forward<T: Float>(
     features: &[T],
     channels: usize,
     neighbors: &NeighborList,
 ) -> Result<(Vec<T>, Vec<u32>)> {
+    let (out, arg) = pool(features, channels, neighbors, true)?;
+    Ok((out, arg.expect("asked for")))
+}
+
+/// The maxima of [`max_pool_forward`], and their slots when `with_slots` (a forward without a tape needs
+/// none).
+fn pool<T: Float>(
+    features: &[T],
+    channels: usize,
+    neighbors: &NeighborList,
+    with_slots: bool,
+) -> Result<(Vec<T>, Option<Vec<u32>>)> {
     const OP: &str = "max_pool";
     check_len(OP, "features", features, neighbors.n_support(), channels)?;
     let (n, h, c) = (neighbors.n_query(), neighbors.h(), channels);
     let shadow = neighbors.n_support() as u32;
     let mut out = vec![T::ZERO; n * c];
-    let mut arg = vec![0u32; n * c];
+    let mut arg = with_slots.then(|| vec![0u32; n * c]);
     if c == 0 || h == 0 {
         return Ok((out, arg));
     }
-    out.par_chunks_mut(ROWS * c).zip(arg.par_chunks_mut(ROWS * c)).enumerate().with_min_len(min_len()).for_each(
-        |(b, (out_blk, arg_blk))| {
+    // The shadow row is all zeros.
+    let zeros = vec![T::ZERO; c];
+    let row_of = |m: u32| if m == shadow { &zeros[..] } else { &features[m as usize * c..][..c] };
+    let blocks = out.par_chunks_mut(ROWS * c).enumerate().with_min_len(min_len());
+    // The first slot is taken as it is, the others replace it where strictly greater (ties keep the first
+    // slot): select loops without branches, which the compiler vectorises.
+    match arg.as_mut() {
+        Some(arg) => blocks.zip(arg.par_chunks_mut(ROWS * c)).for_each(|((b, out_blk), arg_blk)| {
             for (r, (o, a)) in out_blk.chunks_exact_mut(c).zip(arg_blk.chunks_exact_mut(c)).enumerate() {
                 let row = neighbors.row(b * ROWS + r);
-                for (j, &m) in row.iter().enumerate() {
-                    if m == shadow {
-                        // The shadow row is all zeros.
-                        for (ov, av) in o.iter_mut().zip(a.iter_mut()) {
-                            if j == 0 || T::ZERO > *ov {
-                                *ov = T::ZERO;
-                                *av = j as u32;
-                            }
-                        }
-                    } else {
-                        let x = &features[m as usize * c..][..c];
-                        for ((ov, av), &xv) in o.iter_mut().zip(a.iter_mut()).zip(x) {
-                            if j == 0 || xv > *ov {
-                                *ov = xv;
-                                *av = j as u32;
-                            }
-                        }
+                o.copy_from_slice(row_of(row[0]));
+                for (j, &m) in row.iter().enumerate().skip(1) {
+                    let j = j as u32;
+                    for ((ov, av), &xv) in o.iter_mut().zip(a.iter_mut()).zip(row_of(m)) {
+                        // All ones where the slot wins: the slot is blended in with integer masks.
+                        let wins = ((xv > *ov) as u32).wrapping_neg();
+                        *ov = if xv > *ov { xv } else { *ov };
+                        *av ^= (*av ^ j) & wins;
                     }
                 }
             }
-        },
-    );
+        }),
+        None => blocks.for_each(|(b, out_blk)| {
+            for (r, o) in out_blk.chunks_exact_mut(c).enumerate() {
+                let row = neighbors.row(b * ROWS + r);
+                o.copy_from_slice(row_of(row[0]));
+                for &m in &row[1..] {
+                    for (ov, &xv) in o.iter_mut().zip(row_of(m)) {
+                        *ov = if xv > *ov { xv } else { *ov };
+                    }
+                }
+            }
+        }),
+    }
     Ok((out, arg))
 }
 
@@ -103,9 +124,11 @@ pub fn max_pool<T: Float>(features: &Var<T>, neighbors: &Arc<NeighborList>) -> a
         [_, c] => *c,
         s => return Err(autograd::Error::new("max_pool", format!("features must be [Ns, C], got shape {s:?}"))),
     };
-    let (out, argmax) = max_pool_forward(features.value().data(), c, neighbors)?;
+    // A constant input is never recorded (in particular under `no_grad`): no slots to keep.
+    let (out, argmax) = pool(features.value().data(), c, neighbors, features.requires_grad())?;
     let out = Tensor::new(out, &[neighbors.n_query(), c])?;
     record_with("max_pool", &[features], out, |_| {
+        let argmax = argmax.expect("the slots are kept when the op is recorded");
         let nb = neighbors.clone();
         let x_shape = features.shape().to_vec();
         move |g, _| {
@@ -135,6 +158,11 @@ mod tests {
         assert_eq!(arg, vec![1, 2, 1, 1, 1, 0]);
         let (_, arg) = max_pool_forward(&[2.0, 2.0, 2.0, 2.0], 1, &list()).unwrap();
         assert_eq!(arg[0], 0, "ties go to the first slot");
+        // Without a tape the maxima are the same and no slots are kept.
+        let (maxima, slots) = pool(&x, 2, &list(), false).unwrap();
+        assert_eq!((maxima, slots), (out, None));
+        let taped = max_pool(&Var::constant(Tensor::new(x.to_vec(), &[4, 2]).unwrap()), &Arc::new(list())).unwrap();
+        assert_eq!(taped.value().data(), &[3.0, 7.0, 0.0, 0.0, 1.0, 7.0]);
     }
 
     #[test]

@@ -1,8 +1,9 @@
 //! `panoster bench` entries of the `model` crate: `forward-paper` and `forward-tiny`, one inference forward
 //! pass (no tape, evaluation-mode batch norm, both heads) of a freshly initialised PanosterK on the same
-//! 80k-point scan as the `train-step-*` entries, with its time, peak extra heap and peak resident memory.
+//! 80k-point scan as the `train-step-*` entries, with its time, peak extra heap and peak resident memory
+//! (and, with `PANOSTER_OP_PROFILE=1`, the seconds of each op per pass).
 
-use super::train::bench_setup;
+use super::train::{bench_setup, op_profile_json};
 use crate::error::{BenchError, Result};
 use crate::harness::{time_it, Ctx, Entry, Measurement, Run};
 use crate::rss::{peak_rss, reset_peak_rss};
@@ -28,6 +29,7 @@ fn run(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>> {
     // One untimed pass: faer's per-thread workspaces and the pools are set up on first use.
     forward()?;
     let rss_ok = reset_peak_rss();
+    autograd::op_profile::take();
     let mut failed = None;
     let t = time_it(ctx, || {
         if let Err(e) = forward() {
@@ -37,7 +39,10 @@ fn run(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>> {
     if let Some(e) = failed {
         return Err(BenchError::within(format!("forward-{preset}"), e));
     }
-    let params = json!({
+    let name = if preset == "paper" { "forward-paper" } else { "forward-tiny" };
+    let passes = ctx.warmup + ctx.repeat.max(1);
+    let profile = autograd::op_profile::enabled().then(|| op_profile_json(name, passes));
+    let mut params = json!({
         "preset": preset,
         "points": sample.len(),
         "layers": sample.geometry.sizes(),
@@ -45,7 +50,9 @@ fn run(ctx: &Ctx, preset: &str) -> Result<Vec<Measurement>> {
         "parameters": model.num_parameters(),
         "peak_rss_mib": if rss_ok { peak_rss().map(|b| b as f64 / (1u64 << 20) as f64) } else { None },
     });
-    let name = if preset == "paper" { "forward-paper" } else { "forward-tiny" };
+    if let Some(p) = profile {
+        params["op_profile"] = p;
+    }
     Ok(vec![Measurement::new(name, params, ctx.threads, t).items(sample.len() as f64, "points")])
 }
 

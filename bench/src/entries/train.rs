@@ -114,7 +114,7 @@ impl StepBreakdown {
 }
 
 /// The per-op totals of the tape's timer over `steps` steps, slowest backward first, as JSON (and printed).
-fn op_profile_json(name: &str, steps: usize) -> serde_json::Value {
+pub(super) fn op_profile_json(name: &str, steps: usize) -> serde_json::Value {
     let p = autograd::op_profile::take();
     let mut ops: Vec<&'static str> = p.forward.keys().chain(p.backward.keys()).copied().collect();
     ops.sort_unstable();

@@ -31,10 +31,12 @@ fn affine<T: Float>(x: &Tensor<T>, scale: &[T], shift: &[T], slope: Option<f64>)
     let mut y = vec![T::ZERO; xd.len()];
     let s = T::from_f64(slope.unwrap_or(1.0));
     for_each_row(&mut y, c, |r, row| {
+        // Zipped slices, no indexing: the loop has no bounds checks and compiles to vector selects.
         let xr = &xd[r * c..(r + 1) * c];
-        for j in 0..c {
-            let v = xr[j] * scale[j] + shift[j];
-            row[j] = if v > T::ZERO { v } else { s * v };
+        for (((o, &xv), &sc), &sh) in row.iter_mut().zip(xr).zip(scale).zip(shift) {
+            let v = xv * sc + sh;
+            let leaked = s * v;
+            *o = if v > T::ZERO { v } else { leaked };
         }
     });
     Tensor::new(y, x.shape()).expect("same shape")
@@ -44,10 +46,12 @@ fn affine<T: Float>(x: &Tensor<T>, scale: &[T], shift: &[T], slope: Option<f64>)
 /// is positive), so the backward needs the output only, which the next op keeps alive anyway.
 #[inline]
 fn through_act<T: Float>(g: T, y: T, slope: T) -> T {
+    // Both arms computed: a select, which vectorises, rather than a branch.
+    let leaked = slope * g;
     if y > T::ZERO {
         g
     } else {
-        slope * g
+        leaked
     }
 }
 
@@ -115,15 +119,22 @@ pub(crate) fn batch_norm_train<T: Float>(
         let sl = T::from_f64(slope.unwrap_or(1.0));
         move |dy, needs| {
             let (xd, dyd) = (xs.data(), dy.data());
-            let yd = ys.as_ref().map(|y| y.data());
-            let dz_at = |i: usize| yd.map_or(dyd[i], |yd| through_act(dyd[i], yd[i], sl));
+            // Without an activation `dy` stands in for the output: `through_act(g, g, 1)` is `g`.
+            let yd = ys.as_ref().map_or(dyd, |y| y.data());
+            let rows = |r: usize| {
+                let at = r * c..(r + 1) * c;
+                (&xd[at.clone()], &dyd[at.clone()], &yd[at])
+            };
             // Column sums of dz and of dz * xhat, dz the gradient before the activation.
             let sums = column_sums_by(n, 2 * c, STAT_BLOCK_ROWS, |r, acc: &mut [f64]| {
-                let xr = &xd[r * c..(r + 1) * c];
-                for j in 0..c {
-                    let dz = dz_at(r * c + j).to_f64();
-                    acc[j] += dz;
-                    acc[c + j] += dz * (xr[j].to_f64() - m[j]) * s[j];
+                let (xr, gr, yr) = rows(r);
+                let (acc_dz, acc_dz_xhat) = acc.split_at_mut(c);
+                let terms =
+                    acc_dz.iter_mut().zip(acc_dz_xhat).zip(gr.iter().zip(yr)).zip(xr.iter().zip(m.iter().zip(&s)));
+                for (((a_dz, a_xh), (&g, &y)), (&xv, (&mj, &sj))) in terms {
+                    let dz = through_act(g, y, sl).to_f64();
+                    *a_dz += dz;
+                    *a_xh += dz * (xv.to_f64() - mj) * sj;
                 }
             });
             let (sum_dz, sum_dz_xhat) = sums.split_at(c);
@@ -139,9 +150,12 @@ pub(crate) fn batch_norm_train<T: Float>(
                     .collect();
                 let mut out = vec![T::ZERO; n * c];
                 for_each_row(&mut out, c, |r, row| {
-                    let xr = &xd[r * c..(r + 1) * c];
-                    for j in 0..c {
-                        row[j] = a[j] * dz_at(r * c + j) + bx[j] * xr[j] + c0[j];
+                    let (xr, gr, yr) = rows(r);
+                    let coefs = a.iter().zip(&bx).zip(&c0);
+                    for ((o, ((&g, &y), &xv)), ((&aj, &bj), &cj)) in
+                        row.iter_mut().zip(gr.iter().zip(yr).zip(xr)).zip(coefs)
+                    {
+                        *o = aj * through_act(g, y, sl) + bj * xv + cj;
                     }
                 });
                 Tensor::new(out, &[n, c]).expect("shape")

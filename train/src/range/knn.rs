@@ -42,50 +42,93 @@ fn inverse_gaussian(window: usize, sigma: f64) -> Vec<f32> {
     g.iter().map(|v| (1.0 - v / total) as f32).collect()
 }
 
-/// The label of every point of `image` from the per-pixel `pixel_labels` (0 = no vote).
-pub(crate) fn knn_labels(image: &RangeImage, pixel_labels: &[u32], cfg: &KnnConfig) -> Result<Vec<u32>> {
+/// A point's voters: the pixels of its window in vote order, `NO_VOTER` past the last one.
+const NO_VOTER: u32 = u32::MAX;
+
+/// The voting pixels of every point of an image: the ranking depends on the ranges only, so one set of
+/// voters serves the semantic class and the instance id.
+pub(crate) struct KnnVoters {
+    /// `k` slots per point, row-major.
+    slots: Vec<u32>,
+    /// Voters per point.
+    k: usize,
+    /// Pixels of the image.
+    pixels: usize,
+}
+
+/// The voters of every point of `image`: the `k` closest pixels of its window, those within the cut-off.
+pub(crate) fn knn_voters(image: &RangeImage, cfg: &KnnConfig) -> Result<KnnVoters> {
     let (h, w) = (image.height, image.width);
-    if pixel_labels.len() != h * w {
-        return Err(TrainError::invalid(
-            "knn_labels",
-            format!("{} pixel labels for a {h} x {w} image", pixel_labels.len()),
-        ));
-    }
     if cfg.window.is_multiple_of(2) || cfg.k == 0 {
         return Err(TrainError::invalid(
-            "knn_labels",
+            "knn_voters",
             format!("window {} must be odd and k {} positive", cfg.window, cfg.k),
         ));
     }
     let weights = inverse_gaussian(cfg.window, cfg.sigma);
     let ranges = image.pixel_range();
-    let half = (cfg.window / 2) as isize;
+    let (k, half, side) = (cfg.k, (cfg.window / 2) as isize, cfg.window as isize);
     let centre = weights.len() / 2;
-    Ok(image
-        .pixel_of_point
-        .par_iter()
-        .zip(&image.point_range)
+    let mut slots = vec![NO_VOTER; image.pixel_of_point.len() * k];
+    slots
+        .par_chunks_mut(k)
+        .zip(image.pixel_of_point.par_iter().zip(&image.point_range))
         .with_min_len(1024)
-        .map(|(&px, &r)| {
-            let (v, u) = ((px as usize / w) as isize, (px as usize % w) as isize);
-            // (weighted distance, window slot, label) of every pixel in the window inside the image.
-            let mut cand: Vec<(f32, usize, u32)> = Vec::with_capacity(weights.len());
-            for (slot, &wt) in weights.iter().enumerate() {
-                let (y, x) =
-                    (v + slot as isize / cfg.window as isize - half, u + slot as isize % cfg.window as isize - half);
-                if y < 0 || x < 0 || y >= h as isize || x >= w as isize {
-                    continue;
+        .for_each_init(
+            || Vec::with_capacity(k + 1),
+            |best: &mut Vec<(f32, u32)>, (out, (&px, &r))| {
+                let (v, u) = ((px as usize / w) as isize, (px as usize % w) as isize);
+                // The k smallest (weighted distance, window slot), kept sorted: the window is scanned in slot
+                // order, so a candidate goes after those of equal distance, as a sort by (distance, slot) puts it.
+                best.clear();
+                for (slot, &wt) in weights.iter().enumerate() {
+                    let (y, x) = (v + slot as isize / side - half, u + slot as isize % side - half);
+                    if y < 0 || x < 0 || y >= h as isize || x >= w as isize {
+                        continue;
+                    }
+                    let q = y as usize * w + x as usize;
+                    let d = if slot == centre { 0.0 } else { (ranges[q] - r).abs() * wt };
+                    let at = best.iter().position(|b| b.0.total_cmp(&d).is_gt()).unwrap_or(best.len());
+                    if at < k {
+                        best.insert(at, (d, q as u32));
+                        best.truncate(k);
+                    }
                 }
-                let q = y as usize * w + x as usize;
-                let d = if slot == centre { 0.0 } else { (ranges[q] - r).abs() * wt };
-                cand.push((d, slot, pixel_labels[q]));
-            }
-            cand.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-            let voters: Vec<u32> =
-                cand.iter().take(cfg.k).filter(|c| c.0 <= cfg.cutoff && c.2 != 0).map(|c| c.2).collect();
-            majority(&voters)
-        })
-        .collect())
+                for (o, &(_, q)) in out.iter_mut().zip(best.iter().filter(|b| b.0 <= cfg.cutoff)) {
+                    *o = q;
+                }
+            },
+        );
+    Ok(KnnVoters { slots, k, pixels: h * w })
+}
+
+impl KnnVoters {
+    /// The label of every point from the per-pixel `pixel_labels` (0 = no vote).
+    pub(crate) fn labels(&self, pixel_labels: &[u32]) -> Result<Vec<u32>> {
+        if pixel_labels.len() != self.pixels {
+            return Err(TrainError::invalid(
+                "knn_labels",
+                format!("{} pixel labels for an image of {} pixels", pixel_labels.len(), self.pixels),
+            ));
+        }
+        Ok(self
+            .slots
+            .par_chunks(self.k)
+            .with_min_len(1024)
+            .map_init(Vec::new, |votes: &mut Vec<u32>, voters| {
+                votes.clear();
+                let labels = voters.iter().take_while(|&&q| q != NO_VOTER).map(|&q| pixel_labels[q as usize]);
+                votes.extend(labels.filter(|&l| l != 0));
+                majority(votes)
+            })
+            .collect())
+    }
+}
+
+/// The label of every point of `image` from the per-pixel `pixel_labels` (0 = no vote).
+#[cfg(test)]
+pub(crate) fn knn_labels(image: &RangeImage, pixel_labels: &[u32], cfg: &KnnConfig) -> Result<Vec<u32>> {
+    knn_voters(image, cfg)?.labels(pixel_labels)
 }
 
 /// The most frequent label (smallest on ties), 0 for no votes.
@@ -143,6 +186,53 @@ mod tests {
         assert_eq!(got[10], 1);
         assert_eq!(got[0], 9);
         assert!(knn_labels(&img, &labels[1..], &KnnConfig::default()).is_err());
+    }
+
+    /// The vote as RangeNet++ writes it: sort the whole window by (distance, slot), take k, filter.
+    fn by_full_sort(image: &RangeImage, pixel_labels: &[u32], cfg: &KnnConfig) -> Vec<u32> {
+        let (h, w) = (image.height as isize, image.width as isize);
+        let weights = inverse_gaussian(cfg.window, cfg.sigma);
+        let ranges = image.pixel_range();
+        let (half, side) = ((cfg.window / 2) as isize, cfg.window as isize);
+        let point = |(&px, &r): (&u32, &f32)| {
+            let (v, u) = (px as isize / w, px as isize % w);
+            let mut cand = Vec::new();
+            for (slot, &wt) in weights.iter().enumerate() {
+                let (y, x) = (v + slot as isize / side - half, u + slot as isize % side - half);
+                if y >= 0 && x >= 0 && y < h && x < w {
+                    let q = (y * w + x) as usize;
+                    let d = if slot == weights.len() / 2 { 0.0 } else { (ranges[q] - r).abs() * wt };
+                    cand.push((d, slot, pixel_labels[q]));
+                }
+            }
+            cand.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            let voters: Vec<u32> =
+                cand.iter().take(cfg.k).filter(|c| c.0 <= cfg.cutoff && c.2 != 0).map(|c| c.2).collect();
+            majority(&voters)
+        };
+        image.pixel_of_point.iter().zip(&image.point_range).map(point).collect()
+    }
+
+    #[test]
+    fn voters_give_the_full_sort_vote() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+        // Ranges on a 0.25 m grid (ties in distance), a sparse image (empty pixels), labels with zeros.
+        let pts: Vec<[f32; 3]> = (0..3000)
+            .map(|_| {
+                let (r, yaw, pitch) = (
+                    2.0 + rng.random_range(0..40) as f32 * 0.25,
+                    rng.random_range(-3.1f32..3.1),
+                    rng.random_range(-0.4f32..0.04),
+                );
+                [r * pitch.cos() * yaw.cos(), r * pitch.cos() * yaw.sin(), r * pitch.sin()]
+            })
+            .collect();
+        let img = project(&pts, &vec![0.0; pts.len()], &Projection::hdl64(16, 128), "random").unwrap();
+        let labels: Vec<u32> = (0..16 * 128).map(|_| rng.random_range(0..4)).collect();
+        for cfg in [KnnConfig::default(), KnnConfig { k: 9, window: 7, sigma: 1.5, cutoff: 2.0 }] {
+            assert_eq!(knn_labels(&img, &labels, &cfg).unwrap(), by_full_sort(&img, &labels, &cfg), "{cfg:?}");
+        }
     }
 
     #[test]

@@ -2,7 +2,7 @@
 //! per pixel, then back to the points by RangeNet++'s kNN vote (class and instance id separately; stuff
 //! points keep instance 0), or, without it, each point takes its own pixel's label.
 
-use super::knn::{knn_labels, KnnConfig};
+use super::knn::{knn_voters, KnnConfig};
 use super::sample::RangeSample;
 use crate::error::{Context, Result};
 use crate::network::PointPredictions;
@@ -50,7 +50,10 @@ pub(crate) fn pixels_to_points(
 ) -> Result<PointPredictions> {
     let img = &sample.image;
     let (semantic, instance) = match knn {
-        Some(k) => (knn_labels(img, &px.semantic, k)?, knn_labels(img, &px.instance, k)?),
+        Some(k) => {
+            let voters = knn_voters(img, k)?;
+            (voters.labels(&px.semantic)?, voters.labels(&px.instance)?)
+        }
         None => {
             let at = |v: &[u32]| img.pixel_of_point.iter().map(|&p| v[p as usize]).collect::<Vec<u32>>();
             (at(&px.semantic), at(&px.instance))
