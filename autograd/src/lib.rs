@@ -37,6 +37,7 @@ pub use element::Float;
 pub use error::{Error, Result};
 pub use grad_mode::{no_grad, NoGradGuard};
 pub use inverse_index::InverseIndex;
+pub use op::leaky::{leaky, leaky_grad};
 pub use op::select::where_mask;
 pub use op::shape::concat;
 pub use tape::{Gradients, Tape};

@@ -4,6 +4,7 @@
 pub(crate) mod binary;
 pub(crate) mod broadcast;
 pub(crate) mod gather;
+pub(crate) mod leaky;
 pub(crate) mod matmul;
 pub(crate) mod reduce;
 pub(crate) mod select;

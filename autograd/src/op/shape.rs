@@ -20,11 +20,13 @@ fn copy_blocks<T: Float>(
     outer: usize,
     inner: usize,
 ) {
-    for o in 0..outer {
+    debug_assert_eq!(dst.len(), outer * dst_len * inner);
+    // Rows of the destination in parallel (each owned by one task): a copy of many short runs is
+    // bound by the calls and the memory, not by arithmetic.
+    crate::parallel::for_each_row(dst, dst_len * inner, |o, row| {
         let s = (o * src_len + start) * inner;
-        let d = (o * dst_len + dst_start) * inner;
-        dst[d..d + len * inner].copy_from_slice(&src[s..s + len * inner]);
-    }
+        row[dst_start * inner..(dst_start + len) * inner].copy_from_slice(&src[s..s + len * inner]);
+    });
 }
 
 impl<T: Float> Var<T> {

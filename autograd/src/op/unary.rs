@@ -94,15 +94,9 @@ impl<T: Float> Var<T> {
         unary(
             "leaky_relu",
             self,
-            move |v| if v > T::ZERO { v } else { s * v },
+            move |v| super::leaky::leaky(v, s),
             Saved::Input,
-            move |x, g| {
-                if x > T::ZERO {
-                    g
-                } else {
-                    s * g
-                }
-            },
+            move |x, g| super::leaky::leaky_grad(g, x, s),
         )
     }
 

@@ -1,8 +1,7 @@
 //! `leaky_relu(a + b)` as one op: the residual junction of KPConv's bottleneck block. The backward reads
 //! the output's sign only, so the sum before the activation is never stored.
 
-use autograd::parallel;
-use autograd::{record_with, Error, Float, Result, Tensor, Var};
+use autograd::{leaky, leaky_grad, record_with, Error, Float, Result, Var};
 
 /// `y = a + b` where positive, `slope (a + b)` elsewhere; `a` and `b` have one shape (no broadcasting).
 pub(crate) fn add_leaky_relu<T: Float>(a: &Var<T>, b: &Var<T>, slope: f64) -> Result<Var<T>> {
@@ -10,23 +9,11 @@ pub(crate) fn add_leaky_relu<T: Float>(a: &Var<T>, b: &Var<T>, slope: f64) -> Re
         return Err(Error::shapes("add_leaky_relu", a.shape(), b.shape()));
     }
     let s = T::from_f64(slope);
-    let y = a.value().zip_map(b.value(), |x, z| {
-        let v = x + z;
-        if v > T::ZERO {
-            v
-        } else {
-            s * v
-        }
-    });
+    let y = a.value().zip_map(b.value(), |x, z| leaky(x + z, s));
     record_with("add_leaky_relu", &[a, b], y, |y| {
         let ys = y.clone();
         move |g, needs| {
-            let (gd, yd) = (g.data(), ys.data());
-            let dz = Tensor::new(
-                parallel::map_index(gd.len(), |i| if yd[i] > T::ZERO { gd[i] } else { s * gd[i] }),
-                g.shape(),
-            )
-            .expect("shape");
+            let dz = g.zip_map(&ys, |g, y| leaky_grad(g, y, s));
             vec![needs[0].then(|| dz.clone()), needs[1].then_some(dz)]
         }
     })
@@ -37,6 +24,7 @@ mod tests {
     use super::*;
     use autograd::check_op;
     use autograd::gradcheck::{away_from_zero, uniform};
+    use autograd::Tensor;
 
     #[test]
     fn gradients_and_value() {

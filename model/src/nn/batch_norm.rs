@@ -10,7 +10,7 @@ use super::context::{Context, Mode};
 use crate::params::{ParamId, ParamStore, Role};
 use autograd::parallel::for_each_row;
 use autograd::parallel::{column_sums_by, STAT_BLOCK_ROWS};
-use autograd::{record_with, Error, Float, Result, Tensor, Var};
+use autograd::{leaky, leaky_grad, record_with, Error, Float, Result, Tensor, Var};
 
 /// PyTorch's default epsilon.
 pub(crate) const BN_EPS: f64 = 1e-5;
@@ -34,25 +34,10 @@ fn affine<T: Float>(x: &Tensor<T>, scale: &[T], shift: &[T], slope: Option<f64>)
         // Zipped slices, no indexing: the loop has no bounds checks and compiles to vector selects.
         let xr = &xd[r * c..(r + 1) * c];
         for (((o, &xv), &sc), &sh) in row.iter_mut().zip(xr).zip(scale).zip(shift) {
-            let v = xv * sc + sh;
-            let leaked = s * v;
-            *o = if v > T::ZERO { v } else { leaked };
+            *o = leaky(xv * sc + sh, s);
         }
     });
     Tensor::new(y, x.shape()).expect("same shape")
-}
-
-/// The upstream gradient through the activation: the output's sign is the pre-activation's (the slope
-/// is positive), so the backward needs the output only, which the next op keeps alive anyway.
-#[inline]
-fn through_act<T: Float>(g: T, y: T, slope: T) -> T {
-    // Both arms computed: a select, which vectorises, rather than a branch.
-    let leaked = slope * g;
-    if y > T::ZERO {
-        g
-    } else {
-        leaked
-    }
 }
 
 fn vec_tensor<T: Float>(v: &[f64]) -> Tensor<T> {
@@ -119,7 +104,7 @@ pub(crate) fn batch_norm_train<T: Float>(
         let sl = T::from_f64(slope.unwrap_or(1.0));
         move |dy, needs| {
             let (xd, dyd) = (xs.data(), dy.data());
-            // Without an activation `dy` stands in for the output: `through_act(g, g, 1)` is `g`.
+            // Without an activation `dy` stands in for the output: `leaky_grad(g, g, 1)` is `g`.
             let yd = ys.as_ref().map_or(dyd, |y| y.data());
             let rows = |r: usize| {
                 let at = r * c..(r + 1) * c;
@@ -132,7 +117,7 @@ pub(crate) fn batch_norm_train<T: Float>(
                 let terms =
                     acc_dz.iter_mut().zip(acc_dz_xhat).zip(gr.iter().zip(yr)).zip(xr.iter().zip(m.iter().zip(&s)));
                 for (((a_dz, a_xh), (&g, &y)), (&xv, (&mj, &sj))) in terms {
-                    let dz = through_act(g, y, sl).to_f64();
+                    let dz = leaky_grad(g, y, sl).to_f64();
                     *a_dz += dz;
                     *a_xh += dz * (xv.to_f64() - mj) * sj;
                 }
@@ -155,7 +140,7 @@ pub(crate) fn batch_norm_train<T: Float>(
                     for ((o, ((&g, &y), &xv)), ((&aj, &bj), &cj)) in
                         row.iter_mut().zip(gr.iter().zip(yr).zip(xr)).zip(coefs)
                     {
-                        *o = aj * through_act(g, y, sl) + bj * xv + cj;
+                        *o = aj * leaky_grad(g, y, sl) + bj * xv + cj;
                     }
                 });
                 Tensor::new(out, &[n, c]).expect("shape")
@@ -200,7 +185,7 @@ pub(crate) fn batch_norm_eval<T: Float>(
         move |dy, needs| {
             let dyd = dy.data();
             let yd = ys.as_ref().map(|y| y.data());
-            let dz_at = |i: usize| yd.map_or(dyd[i], |yd| through_act(dyd[i], yd[i], sl));
+            let dz_at = |i: usize| yd.map_or(dyd[i], |yd| leaky_grad(dyd[i], yd[i], sl));
             let dx = needs[0].then(|| {
                 let mut out = vec![T::ZERO; n * c];
                 for_each_row(&mut out, c, |r, row| {
