@@ -2,6 +2,7 @@
 //! heads, and the panoptic fusion of their outputs.
 
 pub(crate) mod decoder;
+pub(crate) mod disposition;
 pub(crate) mod encoder;
 pub(crate) mod fusion;
 pub(crate) mod head;

@@ -13,25 +13,6 @@ use crate::params::{Bound, ParamStore};
 use autograd::{concat, Error, Float, Result, Tape, Tensor, Var};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use std::collections::HashMap;
-use std::sync::{Mutex, OnceLock};
-
-/// Seed of the unit kernel disposition shared by every network (KPConv caches one disposition file too;
-/// each convolution still draws its own rotation and noise from the model seed).
-pub(crate) const DISPOSITION_SEED: u64 = 42;
-
-/// The unit disposition of `k` kernel points, computed once per process (it takes a second or two).
-fn unit_disposition(k: usize) -> Result<Vec<[f64; 3]>> {
-    static CACHE: OnceLock<Mutex<HashMap<usize, Vec<[f64; 3]>>>> = OnceLock::new();
-    let cache = CACHE.get_or_init(|| Mutex::new(HashMap::new()));
-    let mut map = cache.lock().unwrap_or_else(|p| p.into_inner());
-    if let Some(d) = map.get(&k) {
-        return Ok(d.clone());
-    }
-    let d = ops::kernel_disposition(k, DISPOSITION_SEED, &ops::DispositionConfig::default()).map_err(Error::foreign)?;
-    map.insert(k, d.clone());
-    Ok(d)
-}
 
 /// The instance head's coordinate input `[N, 3 + 6 octaves]`: each point divided by `scale`, then
 /// `sin(pi 2^k c), cos(pi 2^k c)` of each scaled coordinate c for k in 0..octaves (PanosterS's head takes
@@ -85,7 +66,7 @@ impl<T: Float> PanosterK<T> {
     /// A freshly initialised network (seeded: the same config and seed give the same tensors).
     pub fn new(cfg: &PanosterConfig, seed: u64) -> Result<Self> {
         cfg.validate()?;
-        let unit = unit_disposition(cfg.kernel_points)?;
+        let unit = super::disposition::unit_disposition(cfg.kernel_points)?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut store = ParamStore::new();
         let encoder = Encoder::new(&mut store, &mut rng, cfg, &unit)?;
