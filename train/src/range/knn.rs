@@ -67,7 +67,9 @@ pub(crate) fn knn_voters(image: &RangeImage, cfg: &KnnConfig) -> Result<KnnVoter
     }
     let weights = inverse_gaussian(cfg.window, cfg.sigma);
     let ranges = image.pixel_range();
-    let (k, half, side) = (cfg.k, (cfg.window / 2) as isize, cfg.window as isize);
+    // No more voters than the window has pixels.
+    let k = cfg.k.min(weights.len());
+    let (half, side) = ((cfg.window / 2) as isize, cfg.window as isize);
     let centre = weights.len() / 2;
     let mut slots = vec![NO_VOTER; image.pixel_of_point.len() * k];
     slots
@@ -230,7 +232,10 @@ mod tests {
             .collect();
         let img = project(&pts, &vec![0.0; pts.len()], &Projection::hdl64(16, 128), "random").unwrap();
         let labels: Vec<u32> = (0..16 * 128).map(|_| rng.random_range(0..4)).collect();
-        for cfg in [KnnConfig::default(), KnnConfig { k: 9, window: 7, sigma: 1.5, cutoff: 2.0 }] {
+        let more_voters_than_pixels = KnnConfig { k: 40, window: 3, sigma: 1.0, cutoff: 1.0 };
+        for cfg in
+            [KnnConfig::default(), KnnConfig { k: 9, window: 7, sigma: 1.5, cutoff: 2.0 }, more_voters_than_pixels]
+        {
             assert_eq!(knn_labels(&img, &labels, &cfg).unwrap(), by_full_sort(&img, &labels, &cfg), "{cfg:?}");
         }
     }
