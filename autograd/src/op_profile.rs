@@ -1,8 +1,8 @@
 //! Per-op time of the tape, for finding where a step goes: off by default and one relaxed load per op when
 //! off. When on ([`set_enabled`]), each op is charged the time since the previous op on this thread (its
-//! forward, plus the glue before it; ops without a tape too, so an inference forward has a profile), and each backward closure its own run time plus the
-//! accumulation of its input gradients. [`section`] times a named part of an op. [`take`] returns the totals
-//! and starts a new count.
+//! forward, plus the glue before it; ops without a tape too, so an inference forward has a profile), and
+//! each backward closure its own run time plus the accumulation of its input gradients. [`section`] times a
+//! named part of an op. [`take`] returns the totals and starts a new count.
 
 use std::cell::RefCell;
 use std::collections::HashMap;

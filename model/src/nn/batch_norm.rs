@@ -184,25 +184,36 @@ pub(crate) fn batch_norm_eval<T: Float>(
         let sl = T::from_f64(slope.unwrap_or(1.0));
         move |dy, needs| {
             let dyd = dy.data();
-            let yd = ys.as_ref().map(|y| y.data());
-            let dz_at = |i: usize| yd.map_or(dyd[i], |yd| leaky_grad(dyd[i], yd[i], sl));
+            // As in training: without an activation `dy` stands in for the output.
+            let yd = ys.as_ref().map_or(dyd, |y| y.data());
+            let rows = |r: usize| (&dyd[r * c..(r + 1) * c], &yd[r * c..(r + 1) * c]);
             let dx = needs[0].then(|| {
                 let mut out = vec![T::ZERO; n * c];
                 for_each_row(&mut out, c, |r, row| {
-                    for j in 0..c {
-                        row[j] = scale[j] * dz_at(r * c + j);
+                    let (gr, yr) = rows(r);
+                    for ((o, (&g, &y)), &sc) in row.iter_mut().zip(gr.iter().zip(yr)).zip(&scale) {
+                        *o = sc * leaky_grad(g, y, sl);
                     }
                 });
                 Tensor::new(out, &[n, c]).expect("shape")
             });
             let sums = (needs[1] || needs[2]).then(|| {
                 column_sums_by(n, 2 * c, STAT_BLOCK_ROWS, |r, acc: &mut [f64]| {
-                    for j in 0..c {
-                        let dz = dz_at(r * c + j).to_f64();
-                        acc[j] += dz;
-                        if let Some(xs) = &xs {
-                            acc[c + j] += dz * (xs.data()[r * c + j].to_f64() - mean[j]) * inv_std[j];
+                    let (gr, yr) = rows(r);
+                    let (acc_dz, acc_dz_xhat) = acc.split_at_mut(c);
+                    let dz = gr.iter().zip(yr).map(|(&g, &y)| leaky_grad(g, y, sl).to_f64());
+                    match &xs {
+                        Some(xs) => {
+                            let xr = &xs.data()[r * c..(r + 1) * c];
+                            let xhat = xr.iter().zip(mean.iter().zip(&inv_std));
+                            for (((a_dz, a_xh), dz), (&xv, (&mj, &sj))) in
+                                acc_dz.iter_mut().zip(acc_dz_xhat).zip(dz).zip(xhat)
+                            {
+                                *a_dz += dz;
+                                *a_xh += dz * (xv.to_f64() - mj) * sj;
+                            }
                         }
+                        None => acc_dz.iter_mut().zip(dz).for_each(|(a_dz, dz)| *a_dz += dz),
                     }
                 })
             });

@@ -3,8 +3,9 @@
 //! around its own pixel are ranked by `|pixel range - point range|` times `1 - g`, `g` the normalised
 //! Gaussian (sigma 1) of the window offset; the centre counts with the point's own range (distance 0).
 //! The k = 5 closest vote, pixels farther than the cut-off (1 m) and label 0 do not; the most frequent
-//! label wins (the smallest on ties, as `argmax`), 0 when nothing votes. Run once for the semantic class
-//! and once for the instance id.
+//! label wins (the smallest on ties, as `argmax`), 0 when nothing votes. The ranking depends on the ranges
+//! only, so it is done once per point ([`knn_voters`]) and both the semantic class and the instance id are
+//! voted from it.
 
 use super::projection::RangeImage;
 use crate::error::{Result, TrainError};
@@ -80,8 +81,8 @@ pub(crate) fn knn_voters(image: &RangeImage, cfg: &KnnConfig) -> Result<KnnVoter
             || Vec::with_capacity(k + 1),
             |best: &mut Vec<(f32, u32)>, (out, (&px, &r))| {
                 let (v, u) = ((px as usize / w) as isize, (px as usize % w) as isize);
-                // The k smallest (weighted distance, window slot), kept sorted: the window is scanned in slot
-                // order, so a candidate goes after those of equal distance, as a sort by (distance, slot) puts it.
+                // The k smallest (weighted distance, pixel), kept sorted: the window is scanned in slot order, so a
+                // candidate goes after those of equal distance, where a sort by (distance, slot) puts it.
                 best.clear();
                 for (slot, &wt) in weights.iter().enumerate() {
                     let (y, x) = (v + slot as isize / side - half, u + slot as isize % side - half);
