@@ -20,6 +20,9 @@ const MAX_COLUMNS: usize = 1 << 22;
 const CELL_MARGIN: f64 = 1.001;
 /// Queries per rayon task.
 const QUERY_CHUNK: usize = 512;
+/// Candidates whose distances are computed at once: one vector register's worth on every x86-64 host,
+/// two of SSE2's (the arithmetic of each lane is the scalar one, so the bits do not change).
+const LANES: usize = 8;
 
 /// Points bucketed by a uniform grid of one cell size.
 pub(crate) struct CellGrid<'a> {
@@ -36,8 +39,9 @@ pub(crate) struct CellGrid<'a> {
     cells: Vec<(i32, u32)>,
     /// Point indices sorted by (column, z cell, index).
     order: Vec<u32>,
-    /// The points in `order`'s order, for reading a run contiguously.
-    sorted: Vec<[f32; 3]>,
+    /// The points' x, y and z in `order`'s order, one axis per vector (for reading a run [`LANES`] at a
+    /// time), each padded with [`LANES`] unreachable points so that a run's last lanes stay in bounds.
+    axes: [Vec<f32>; 3],
 }
 
 /// The cell coordinates of `p` at `inv_cell` cells per metre, when they fit in an i32 with room for the
@@ -111,8 +115,13 @@ impl<'a> CellGrid<'a> {
         for k in 1..columns.len() {
             columns[k] += columns[k - 1];
         }
-        let sorted = order.iter().map(|&i| points[i as usize]).collect();
-        Some(CellGrid { points, inv_cell, origin: lo, extent, columns, cells, order, sorted })
+        let axis = |a: usize| {
+            let mut v: Vec<f32> = order.iter().map(|&i| points[i as usize][a]).collect();
+            v.resize(order.len() + LANES, f32::INFINITY);
+            v
+        };
+        let axes = [axis(0), axis(1), axis(2)];
+        Some(CellGrid { points, inv_cell, origin: lo, extent, columns, cells, order, axes })
     }
 
     /// The slots in `order` of the 27 cells around cell `c`, as 9 (x, y) column runs (empty runs for
@@ -138,9 +147,9 @@ impl<'a> CellGrid<'a> {
         runs
     }
 
-    /// Calls `f(distance², index)` for every point in the 27 cells around `q` (none when `q` lies
-    /// outside the i32 cell range).
-    fn visit_around(&self, q: &[f32; 3], cache: &mut RunCache, mut f: impl FnMut(f32, u32)) {
+    /// Calls `f(distances², indices)` for the points in the 27 cells around `q`, up to [`LANES`] at a
+    /// time (none when `q` lies outside the i32 cell range).
+    fn visit_around(&self, q: &[f32; 3], cache: &mut RunCache, mut f: impl FnMut(&[f32], &[u32])) {
         let Some(c) = cell_of(q, self.inv_cell) else {
             return;
         };
@@ -148,9 +157,18 @@ impl<'a> CellGrid<'a> {
             cache.cell = Some(c);
             cache.runs = self.runs(c);
         }
+        let [xs, ys, zs] = &self.axes;
         for &(a, b) in &cache.runs {
-            for (p, &i) in self.sorted[a..b].iter().zip(&self.order[a..b]) {
-                f(squared_distance(q, p), i);
+            for s in (a..b).step_by(LANES) {
+                // A whole vector of lanes, the ones past the run read and left out (the padding keeps
+                // the last run's in bounds).
+                let (x, y, z) = (&xs[s..s + LANES], &ys[s..s + LANES], &zs[s..s + LANES]);
+                let mut d = [0f32; LANES];
+                for l in 0..LANES {
+                    d[l] = squared_distance(q, &[x[l], y[l], z[l]]);
+                }
+                let n = LANES.min(b - s);
+                f(&d[..n], &self.order[s..s + n]);
             }
         }
     }
@@ -173,21 +191,27 @@ impl<'a> CellGrid<'a> {
             let mut cache = RunCache::default();
             // (distance bits, index) in one u64: a squared distance is never negative, and the bits of
             // non-negative floats sort as the floats do, so this is the (distance, index) order.
-            let mut found: Vec<u64> = Vec::with_capacity(4 * h);
+            let mut found: Vec<u64> = vec![0; 4 * h + LANES];
             for (row, q) in rows.chunks_mut(h).zip(qs) {
-                found.clear();
+                // Every candidate is written, and only one within the radius is kept (no branch on it).
+                let mut len = 0;
                 // A query beyond the cloud's columns is more than a cell from every point: no neighbour.
-                self.visit_around(q, &mut cache, |d, i| {
-                    if d < r2 {
-                        found.push(((d.to_bits() as u64) << 32) | i as u64);
+                self.visit_around(q, &mut cache, |ds, is| {
+                    if len + LANES > found.len() {
+                        found.resize(2 * found.len(), 0);
+                    }
+                    for (&d, &i) in ds.iter().zip(is) {
+                        found[len] = ((d.to_bits() as u64) << 32) | i as u64;
+                        len += usize::from(d < r2);
                     }
                 });
-                if found.len() > h {
-                    found.select_nth_unstable(h - 1);
-                    found.truncate(h);
+                let mut kept = &mut found[..len];
+                if kept.len() > h {
+                    kept.select_nth_unstable(h - 1);
+                    kept = &mut kept[..h];
                 }
-                found.sort_unstable();
-                for (slot, nb) in row.iter_mut().zip(&found) {
+                kept.sort_unstable();
+                for (slot, nb) in row.iter_mut().zip(kept.iter()) {
                     *slot = *nb as u32;
                 }
             }
@@ -201,9 +225,11 @@ impl<'a> CellGrid<'a> {
         // A cell's width less the margin, squared: below it nothing outside the 27 cells can be closer.
         let sure = (1.0 / self.inv_cell / CELL_MARGIN) as f32;
         let mut best = (sure * sure, u32::MAX);
-        self.visit_around(q, cache, |d, i| {
-            if by_distance_then_index(&(d, i), &best).is_lt() {
-                best = (d, i);
+        self.visit_around(q, cache, |ds, is| {
+            for (&d, &i) in ds.iter().zip(is) {
+                if by_distance_then_index(&(d, i), &best).is_lt() {
+                    best = (d, i);
+                }
             }
         });
         (best.1 != u32::MAX).then_some(best.1)
@@ -258,6 +284,23 @@ mod tests {
         );
         assert!(grid.radius_neighbors(&q, 0.3, 9).is_err(), "a radius beyond the cell");
         assert!(grid.radius_neighbors(&q, 0.2, 0).is_err());
+    }
+
+    #[test]
+    fn runs_of_any_length_against_the_vector_width_give_the_trees_lists() {
+        // One cell holding 1..=3 vectors' worth of points and a few over: the last lanes of a run, and
+        // of the cloud (its padding), must neither be lost nor reported.
+        for n in [1, LANES - 1, LANES, LANES + 1, 2 * LANES + 3] {
+            let s: Vec<[f32; 3]> = (0..n).map(|i| [0.01 * i as f32, 0.02, 0.03]).collect();
+            let q = [[0.0, 0.0, 0.0], [0.05, 0.02, 0.03], [0.3, 0.3, 0.3]];
+            let grid = CellGrid::new(&s, 0.4).unwrap();
+            assert_eq!(grid.radius_neighbors(&q, 0.4, n + 2).unwrap(), radius_neighbors(&q, &s, 0.4, n + 2).unwrap());
+            let mut cache = RunCache::default();
+            assert_eq!(
+                grid.nearest_within_cell(&[0.01 * (n - 1) as f32 + 0.004, 0.02, 0.03], &mut cache),
+                Some(n as u32 - 1)
+            );
+        }
     }
 
     #[test]
