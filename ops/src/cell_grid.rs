@@ -193,7 +193,7 @@ impl<'a> CellGrid<'a> {
             // non-negative floats sort as the floats do, so this is the (distance, index) order.
             let mut found: Vec<u64> = vec![0; 4 * h + LANES];
             for (row, q) in rows.chunks_mut(h).zip(qs) {
-                // Every candidate is written, and only one within the radius is kept (no branch on it).
+                // Every candidate is written; the count moves past it only when it lies within the radius (no branch).
                 let mut len = 0;
                 // A query beyond the cloud's columns is more than a cell from every point: no neighbour.
                 self.visit_around(q, &mut cache, |ds, is| {
