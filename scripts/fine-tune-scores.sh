@@ -6,14 +6,14 @@
 #
 #   scripts/fine-tune-scores.sh RUN/last.safetensors REAL_DATA REAL_SPLIT [SYNTHETIC_DATA]
 #
-# SYNTHETIC_DATA defaults to .panoster-cache/synthetic-v4-seed0-40x40 (`[synthetic] valid_scans = 40`).
+# SYNTHETIC_DATA defaults to .panoster-cache/synthetic-v5-seed0-40x40 (`[synthetic] valid_scans = 40`).
 # Prints the two real-scan lines, then one synthetic line (PQ, mIoU, RQ_th, car RQ); leaves everything in
 # $OUT (default: the checkpoint's folder/fine-tune-scores). PANOSTER and THREADS as in real-scores.sh.
 set -euo pipefail
 ckpt=${1:?usage: scripts/fine-tune-scores.sh CHECKPOINT REAL_DATA REAL_SPLIT [SYNTHETIC_DATA]}
 real=${2:?usage: scripts/fine-tune-scores.sh CHECKPOINT REAL_DATA REAL_SPLIT [SYNTHETIC_DATA]}
 split=${3:?usage: scripts/fine-tune-scores.sh CHECKPOINT REAL_DATA REAL_SPLIT [SYNTHETIC_DATA]}
-synth=${4:-.panoster-cache/synthetic-v4-seed0-40x40}
+synth=${4:-.panoster-cache/synthetic-v5-seed0-40x40}
 bin=${PANOSTER:-target/release/panoster}
 threads=${THREADS:-1}
 out=${OUT:-$(dirname "$ckpt")/fine-tune-scores}

@@ -12,7 +12,7 @@ use std::path::Path;
 use std::time::Instant;
 
 /// Bumped whenever the simulator's output for a given configuration changes, so old datasets are remade.
-pub const GENERATOR_VERSION: u32 = 4;
+pub const GENERATOR_VERSION: u32 = 5;
 /// Name of the manifest written last into the dataset root.
 pub(crate) const MANIFEST: &str = "synth.json";
 

@@ -36,6 +36,10 @@ pub(crate) struct Side {
     pub(crate) front: f64,
     /// What the frontage is.
     pub(crate) frontage: Frontage,
+    /// The verge and lawns behind the sidewalk lie at road level, below the sidewalk: so do real grass strips
+    /// (in the sample scans terrain lies 0.03 m above the road, sidewalks 0.17 m), which a model that only
+    /// saw lawns at sidewalk height took for sidewalk.
+    pub(crate) low_verge: bool,
 }
 
 impl Side {
@@ -104,7 +108,8 @@ impl Street {
             } else {
                 [Frontage::Urban, Frontage::Suburban, Frontage::Open][rng.random_range(0..3)]
             };
-            Side { sign, parking, curb, sidewalk, front, frontage }
+            let low_verge = sidewalk.is_some() && rng.random_bool(0.75);
+            Side { sign, parking, curb, sidewalk, front, frontage, low_verge }
         });
         let cross = rng.random_bool(0.4).then(|| Cross {
             u: rng.random_range(-35.0..35.0),
@@ -260,4 +265,25 @@ impl Street {
 
 fn rect(u: (f64, f64), v: (f64, f64), raw: u16, remission: f32) -> GroundRect {
     GroundRect { u0: u.0, u1: u.1, v0: v.0, v1: v.1, raw, remission }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    #[test]
+    fn three_quarters_of_the_verges_behind_a_sidewalk_lie_at_road_level() {
+        let (mut with_sidewalk, mut low) = (0, 0);
+        for seed in 0..400 {
+            let st = Street::random(&mut SceneRng::seed_from_u64(seed));
+            for s in &st.sides {
+                assert!(s.sidewalk.is_some() || !s.low_verge, "a low verge needs a sidewalk to lie below");
+                with_sidewalk += s.sidewalk.is_some() as usize;
+                low += s.low_verge as usize;
+            }
+        }
+        let share = low as f64 / with_sidewalk as f64;
+        assert!(with_sidewalk > 400 && (0.7..0.8).contains(&share), "{low} of {with_sidewalk} low");
+    }
 }

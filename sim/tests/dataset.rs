@@ -130,7 +130,7 @@ fn simulator_output_is_pinned_to_the_generator_version() {
         }
         labels.iter().for_each(|l| eat(&l.to_le_bytes()));
     }
-    let pinned: (u32, u64) = (4, 11_874_412_293_339_237_695);
+    let pinned: (u32, u64) = (5, 6_213_344_953_772_354_237);
     assert_eq!(
         (sim::dataset::GENERATOR_VERSION, hash),
         pinned,
