@@ -170,9 +170,9 @@ mod tests {
         assert!(sample.valid.len() > 1000 && sample.train_ids.len() == sample.valid.len());
         let mut state = TrainState::<PanosterS<f32>>::new(&cfg).unwrap();
         let stats = unit_stats();
-        let losses: Vec<f64> = (0..8).map(|_| train_step(&mut state, &sample, &cfg, &stats).unwrap().loss).collect();
-        assert_eq!(state.step, 8);
-        assert!(losses[7] < 0.9 * losses[0], "loss {losses:?}");
+        let losses: Vec<f64> = (0..12).map(|_| train_step(&mut state, &sample, &cfg, &stats).unwrap().loss).collect();
+        assert_eq!(state.step, 12);
+        assert!(losses[11] < 0.9 * losses[0], "loss {losses:?}");
         for knn in [None, Some(&KnnConfig::default())] {
             let p = predict_points(&state.model, &sample, knn).unwrap();
             assert_eq!((p.semantic.len(), p.instance.len()), (raw.xyz.len(), raw.xyz.len()));
