@@ -388,6 +388,12 @@ impl TrainConfig {
         if self.run.checkpoint_every == 0 {
             return Err(TrainError::config("run.checkpoint_every", "must be at least 1"));
         }
+        if self.synthetic.train_scans == 0 {
+            return Err(TrainError::config(
+                "synthetic.train_scans",
+                "must be at least 1 (the built-in data's training scans)",
+            ));
+        }
         if let Some(m) = self.model.kpconv() {
             if (m.in_features, m.classes) != (self.data.features.dim(), NUM_CLASSES) {
                 return Err(TrainError::config(
@@ -475,6 +481,8 @@ mod tests {
         assert!(e.contains("flip_x"), "{e}");
         let e = TrainConfig::resolve(None, Some(("[augment]\nrotate_max_deg = 0\n", p))).unwrap_err().to_string();
         assert!(e.contains("augment.rotate_max_deg") && e.contains("(0, 180]"), "{e}");
+        let e = TrainConfig::resolve(None, Some(("[synthetic]\ntrain_scans = 0\n", p))).unwrap_err().to_string();
+        assert!(e.contains("synthetic.train_scans"), "{e}");
         assert!(TrainConfig::resolve(Some("huge"), None).unwrap_err().to_string().contains("huge"));
         // The keys a user writes reach the model crate's types; derived sizes are not keys.
         let c =
