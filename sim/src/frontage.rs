@@ -28,8 +28,7 @@ fn verge(b: &mut SceneBuilder, rng: &mut SceneRng, st: &Street, side: &Side) {
     if side.front - start < 0.5 {
         return;
     }
-    let h =
-        if side.low_verge { rng.random_range(0.0..0.05) } else { side.walk_height() + rng.random_range(-0.05..0.08) };
+    let h = side.lawn_height(rng, -0.05..0.08);
     let (raw_id, rem) = if rng.random_bool(0.75) {
         (raw::TERRAIN, rng.random_range(0.25..0.4))
     } else {
@@ -91,8 +90,7 @@ fn urban(b: &mut SceneBuilder, rng: &mut SceneRng, st: &Street, side: &Side, run
 /// Houses set back in lots; each lot's front is a lawn with a fence or a hedge, trees and bushes.
 fn suburban(b: &mut SceneBuilder, rng: &mut SceneRng, st: &Street, side: &Side, run: (f64, f64)) {
     let mut u = run.0 + rng.random_range(0.0..6.0);
-    let yard_h =
-        if side.low_verge { rng.random_range(0.0..0.05) } else { side.walk_height() + rng.random_range(0.0..0.1) };
+    let yard_h = side.lawn_height(rng, 0.0..0.1);
     while u < run.1 - 8.0 {
         let lot = rng.random_range(12.0..25.0_f64).min(run.1 - u);
         let setback = rng.random_range(3.0..10.0);

@@ -48,6 +48,16 @@ impl Side {
         self.sidewalk.map_or(0.0, |s| s.1)
     }
 
+    /// Height of a verge or lawn behind the sidewalk: at road level (0-5 cm) on a low-verge side, else the
+    /// walkable surface's height raised by a draw from `rise`.
+    pub(crate) fn lawn_height(&self, rng: &mut SceneRng, rise: std::ops::Range<f64>) -> f64 {
+        if self.low_verge {
+            rng.random_range(0.0..0.05)
+        } else {
+            self.walk_height() + rng.random_range(rise)
+        }
+    }
+
     /// Distances (start, end) of the strip pedestrians use: the sidewalk, else the first 2 m of verge.
     pub(crate) fn walkway(&self) -> (f64, f64) {
         self.sidewalk.map_or((self.curb + 0.5, self.curb + 2.5), |s| (self.curb, s.0))
