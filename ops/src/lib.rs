@@ -41,6 +41,6 @@ pub use kpconv::{
     kpconv, kpconv_forward, kpconv_grad_features, kpconv_grad_weights, KpConvGeometry, SharedKpConvGeometry,
 };
 pub use max_pool::max_pool;
-pub use nearest_upsample::nearest_upsample;
+pub use nearest_upsample::{nearest_upsample, nearest_upsample_rows};
 pub use neighbors::{nearest_points, radius_neighbors, NeighborList};
 pub use pyramid::{layer_points, Pyramid, PyramidConfig};

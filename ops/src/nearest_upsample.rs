@@ -19,30 +19,58 @@ fn check_list(op: &'static str, up: &NeighborList) -> Result<()> {
     Ok(())
 }
 
-/// Nearest-upsample forward: `out[i] = x[up[i, 0]]` (`[N_fine, C]`), zeros for a shadow entry.
+/// Nearest-upsample forward: `out[r] = x[up[rows[r], 0]]` (`[rows, C]`; every fine point in order when
+/// `rows` is `None`), zeros for a shadow entry.
 pub(crate) fn nearest_upsample_forward<T: Float>(
     features: &[T],
     channels: usize,
     upsamples: &NeighborList,
+    rows: Option<&[u32]>,
 ) -> Result<Vec<T>> {
     const OP: &str = "nearest_upsample";
     check_list(OP, upsamples)?;
     check_len(OP, "features", features, upsamples.n_support(), channels)?;
+    if let Some(&bad) = rows.and_then(|r| r.iter().find(|&&i| i as usize >= upsamples.n_query())) {
+        return Err(OpsError::new(OP, format!("row {bad} asked of {} fine points", upsamples.n_query())));
+    }
     let c = channels;
-    let mut out = vec![T::ZERO; upsamples.n_query() * c];
+    let n_out = rows.map_or(upsamples.n_query(), <[u32]>::len);
+    let mut out = vec![T::ZERO; n_out * c];
     if c == 0 {
         return Ok(out);
     }
     let shadow = upsamples.n_support() as u32;
     out.par_chunks_mut(ROWS * c).enumerate().with_min_len(min_len()).for_each(|(b, blk)| {
         for (r, o) in blk.chunks_exact_mut(c).enumerate() {
-            let m = upsamples.row(b * ROWS + r)[0];
+            let i = b * ROWS + r;
+            let m = upsamples.row(rows.map_or(i, |rs| rs[i] as usize))[0];
             if m != shadow {
                 o.copy_from_slice(&features[m as usize * c..][..c]);
             }
         }
     });
     Ok(out)
+}
+
+/// Nearest upsampling off the tape, of the fine points `rows` alone when given (`[rows.len(), C]`, row r
+/// the upsampled row `rows[r]`), else of all: inference computes a layer's last products on the points
+/// that need them.
+pub fn nearest_upsample_rows<T: Float>(
+    features: &Tensor<T>,
+    upsamples: &NeighborList,
+    rows: Option<&[u32]>,
+) -> autograd::Result<Tensor<T>> {
+    let c = match features.shape() {
+        [_, c] => *c,
+        s => {
+            return Err(autograd::Error::new(
+                "nearest_upsample_rows",
+                format!("features must be [N_coarse, C], got shape {s:?}"),
+            ))
+        }
+    };
+    let out = nearest_upsample_forward(features.data(), c, upsamples, rows)?;
+    Tensor::new(out, &[rows.map_or(upsamples.n_query(), <[u32]>::len), c])
 }
 
 /// Nearest-upsample backward: `dx[m] = sum of grad_out[i]` over the fine points `i` whose nearest coarse
@@ -87,7 +115,7 @@ pub fn nearest_upsample<T: Float>(features: &Var<T>, upsamples: &Arc<NeighborLis
             ))
         }
     };
-    let out = nearest_upsample_forward(features.value().data(), c, upsamples)?;
+    let out = nearest_upsample_forward(features.value().data(), c, upsamples, None)?;
     let out = Tensor::new(out, &[upsamples.n_query(), c])?;
     record_with("nearest_upsample", &[features], out, |_| {
         let up = upsamples.clone();
@@ -108,20 +136,24 @@ mod tests {
         // 4 fine points over 2 coarse ones (shadow = 2), two columns (only column 0 counts).
         let up = NeighborList::new(vec![1, 0, 0, 1, 2, 2, 1, 2], 4, 2, 2).unwrap();
         let x = [1.0, 2.0, 3.0, 4.0];
-        let out = nearest_upsample_forward(&x, 2, &up).unwrap();
+        let out = nearest_upsample_forward(&x, 2, &up, None).unwrap();
         assert_eq!(out, vec![3.0, 4.0, 1.0, 2.0, 0.0, 0.0, 3.0, 4.0]);
         let g = [1.0, 10.0, 100.0, 1000.0, 5.0, 5.0, 2.0, 20.0];
         let dx = nearest_upsample_backward(&g, 2, &up).unwrap();
         assert_eq!(dx, vec![100.0, 1000.0, 3.0, 30.0]);
+        let picked = nearest_upsample_rows(&Tensor::new(x.to_vec(), &[2, 2]).unwrap(), &up, Some(&[3, 2, 0])).unwrap();
+        assert_eq!((picked.shape(), picked.data()), (&[3, 2][..], &[3.0, 4.0, 0.0, 0.0, 3.0, 4.0][..]));
+        let e = nearest_upsample_rows(&Tensor::new(x.to_vec(), &[2, 2]).unwrap(), &up, Some(&[4])).unwrap_err();
+        assert!(e.to_string().contains("row 4 asked of 4 fine points"), "{e}");
     }
 
     #[test]
     fn bad_shapes_are_errors() {
         let up = NeighborList::new(vec![0, 1], 2, 2, 1).unwrap();
-        assert!(nearest_upsample_forward(&[1.0; 3], 2, &up).unwrap_err().message().contains("features has 3"));
+        assert!(nearest_upsample_forward(&[1.0; 3], 2, &up, None).unwrap_err().message().contains("features has 3"));
         assert!(nearest_upsample_backward(&[1.0; 3], 2, &up).is_err());
         let empty = NeighborList::new(vec![], 2, 2, 0).unwrap();
-        assert!(nearest_upsample_forward(&[1.0; 4], 2, &empty).is_err());
+        assert!(nearest_upsample_forward(&[1.0; 4], 2, &empty, None).is_err());
     }
 
     #[test]

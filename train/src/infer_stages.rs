@@ -14,7 +14,8 @@ pub struct InferStages {
     pub neighbors_s: f64,
     /// The forward pass (no tape, evaluation mode).
     pub forward_s: f64,
-    /// The panoptic fusion (the two argmaxes) on the network's own points or pixels.
+    /// The panoptic fusion (the two argmaxes) on the network's own pixels (PanosterS; PanosterK's runs
+    /// within its forward, whose instance branch ends on the thing points alone).
     pub fusion_s: f64,
     /// Carrying the predictions to every raw point (nearest layer-0 point, kNN vote).
     pub to_points_s: f64,

@@ -151,6 +151,11 @@ impl<T: Float> Geometry<T> {
     pub(crate) fn upsample(&self, layer: usize, x: &Var<T>) -> Result<Var<T>> {
         ops::nearest_upsample(x, Self::get("nearest_upsample", "upsample list", &self.upsamples, layer)?)
     }
+
+    /// [`Self::upsample`] off the tape, of the layer-l points `rows` alone when given.
+    pub(crate) fn upsample_rows(&self, layer: usize, x: &Tensor<T>, rows: Option<&[u32]>) -> Result<Tensor<T>> {
+        ops::nearest_upsample_rows(x, Self::get("nearest_upsample", "upsample list", &self.upsamples, layer)?, rows)
+    }
 }
 
 #[cfg(test)]

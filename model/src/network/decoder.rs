@@ -5,9 +5,11 @@ use super::encoder::Encoded;
 use crate::blocks::{Geometry, Unary};
 use crate::config::PanosterConfig;
 use crate::nn::linear::RebuildInput;
-use crate::nn::Context;
+use crate::nn::{Context, LEAKY_SLOPE};
 use crate::params::ParamStore;
-use autograd::{concat, Float, Result, Var};
+use autograd::linalg::{gemm, Gemm, Operand};
+use autograd::{concat, Error, Float, Result, Tensor, Var};
+use std::sync::Arc;
 use rand::Rng;
 
 /// A decoder, blocks named `<prefix>.<j>.unary` (j = 0 for the coarsest step).
@@ -50,6 +52,49 @@ impl Decoder {
                 x.value().clone()
             });
             h = unary.forward_rebuilding(ctx, &x, Some(rebuild))?;
+        }
+        Ok(h)
+    }
+
+    /// [`Decoder::forward`] off the tape, in evaluation mode, with the same f32 bits and less work. Each
+    /// step's product is split where the concat joins: the upsampled part is multiplied on the coarse
+    /// points, before the gather (a nearest upsample copies rows, so the rows are those of the product
+    /// on the fine points), and the skip's product continues each element's multiply-add chain in place
+    /// (the engine's products are one chain per element in reduction order), so no concat is made. With
+    /// `last_rows`, the last step runs on those layer-0 points alone (`[last_rows.len(), out]`).
+    pub(crate) fn forward_inference<T: Float>(
+        &self,
+        ctx: &Context<T>,
+        geo: &Geometry<T>,
+        enc: &Encoded<T>,
+        last_rows: Option<&Arc<[u32]>>,
+    ) -> Result<Tensor<T>> {
+        let mut h = enc.features.value().clone();
+        for (j, (l, unary)) in self.steps.iter().enumerate() {
+            let rows = if j + 1 == self.steps.len() { last_rows } else { None };
+            let w = ctx.param(unary.linear.weight).value();
+            let (c_in, c_out) = w.rows_cols();
+            let (n_coarse, c_up) = h.rows_cols();
+            let skip = match rows {
+                None => enc.skips[*l].clone(),
+                Some(r) => enc.skips[*l].gather_rows(r)?,
+            };
+            let (n, c_skip) = skip.value().rows_cols();
+            if c_up + c_skip != c_in {
+                return Err(Error::new(
+                    "decoder (inference)",
+                    format!("{c_up} upsampled + {c_skip} skip channels into a [{c_in}, {c_out}] weight"),
+                ));
+            }
+            let (w_up, w_skip) = w.data().split_at(c_up * c_out);
+            let mut coarse = vec![T::ZERO; n_coarse * c_out];
+            gemm(Gemm::new([n_coarse, c_out, c_up], Operand::plain(h.data()), Operand::plain(w_up)), &mut coarse);
+            let coarse = Tensor::new(coarse, &[n_coarse, c_out])?;
+            let mut y = geo.upsample_rows(*l, &coarse, rows.map(|r| &r[..]))?;
+            let product = Gemm::new([n, c_out, c_skip], Operand::plain(skip.value().data()), Operand::plain(w_skip));
+            gemm(product.accumulate(true), y.data_mut());
+            let slope = unary.activation.then_some(LEAKY_SLOPE);
+            h = unary.bn.forward_act(ctx, &Var::constant(y), slope)?.value().clone();
         }
         Ok(h)
     }

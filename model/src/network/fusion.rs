@@ -14,7 +14,7 @@ pub struct Panoptic {
 }
 
 /// Arg-max of each row (first on ties).
-fn argmax_rows<T: Float>(x: &Tensor<T>) -> Vec<usize> {
+pub(crate) fn argmax_rows<T: Float>(x: &Tensor<T>) -> Vec<usize> {
     let (rows, cols) = x.rows_cols();
     let d = x.data();
     (0..rows)
@@ -23,6 +23,11 @@ fn argmax_rows<T: Float>(x: &Tensor<T>) -> Vec<usize> {
             (1..cols).fold(0, |b, j| if row[j] > row[b] { j } else { b })
         })
         .collect()
+}
+
+/// The training id (1..=classes) of each row of semantic logits `[N, classes]`.
+pub(crate) fn semantic_ids<T: Float>(sem_logits: &Tensor<T>) -> Vec<u32> {
+    argmax_rows(sem_logits).iter().map(|&c| c as u32 + 1).collect()
 }
 
 /// Fuses semantic logits `[N, classes]` and instance logits `[N, clusters]` into panoptic labels.
@@ -35,7 +40,7 @@ pub fn panoptic_fusion<T: Float>(sem_logits: &Tensor<T>, inst_logits: &Tensor<T>
             inst_logits.shape(),
         ));
     }
-    let semantic: Vec<u32> = argmax_rows(sem_logits).iter().map(|&c| c as u32 + 1).collect();
+    let semantic = semantic_ids(sem_logits);
     let instance = argmax_rows(inst_logits)
         .iter()
         .zip(&semantic)

@@ -7,6 +7,7 @@ pub(crate) mod encoder;
 pub(crate) mod fusion;
 pub(crate) mod head;
 pub(crate) mod panoster;
+pub(crate) mod predict;
 pub(crate) mod store;
 
 pub use fusion::{panoptic_fusion, Panoptic};

@@ -38,13 +38,13 @@ pub(crate) fn scaled_coordinates<T: Float>(points: &[[T; 3]], scale: f64, octave
 /// PanosterK: shared encoder, semantic and instance decoders, semantic and instance heads.
 #[derive(Clone, Debug)]
 pub struct PanosterK<T: Float> {
-    cfg: PanosterConfig,
-    store: ParamStore<T>,
-    encoder: Encoder,
-    sem_decoder: Decoder,
-    inst_decoder: Decoder,
-    sem_head: Head,
-    inst_head: Head,
+    pub(super) cfg: PanosterConfig,
+    pub(super) store: ParamStore<T>,
+    pub(super) encoder: Encoder,
+    pub(super) sem_decoder: Decoder,
+    pub(super) inst_decoder: Decoder,
+    pub(super) sem_head: Head,
+    pub(super) inst_head: Head,
 }
 
 /// What a forward pass returns.
@@ -116,18 +116,7 @@ impl<T: Float> PanosterK<T> {
         features: &Var<T>,
         mode: Mode,
     ) -> Result<(Var<T>, Var<T>, BufferUpdates<T>)> {
-        geo.check_layers("PanosterK::forward", self.cfg.layers())?;
-        let n0 = geo.layer_len(0)?;
-        if features.shape() != [n0, self.cfg.in_features] {
-            return Err(Error::new(
-                "PanosterK::forward",
-                format!(
-                    "features of shape {:?}, expected [{n0}, {}] (layer-0 points, in_features)",
-                    features.shape(),
-                    self.cfg.in_features
-                ),
-            ));
-        }
+        self.check_input(geo, features.shape())?;
         let ctx = Context::new(params, mode);
         let enc = self.encoder.forward(&ctx, geo, features)?;
         let sem = self.sem_decoder.forward(&ctx, geo, &enc)?;
@@ -150,6 +139,22 @@ impl<T: Float> PanosterK<T> {
         };
         let inst_logits = self.inst_head.forward(&ctx, &head_in)?;
         Ok((sem_logits, inst_logits, ctx.into_updates()))
+    }
+
+    /// Errors unless `geo` has this network's layers and the features are `[N_0, in_features]`.
+    pub(super) fn check_input(&self, geo: &Geometry<T>, features: &[usize]) -> Result<()> {
+        geo.check_layers("PanosterK::forward", self.cfg.layers())?;
+        let n0 = geo.layer_len(0)?;
+        if features != [n0, self.cfg.in_features] {
+            return Err(Error::new(
+                "PanosterK::forward",
+                format!(
+                    "features of shape {features:?}, expected [{n0}, {}] (layer-0 points, in_features)",
+                    self.cfg.in_features
+                ),
+            ));
+        }
+        Ok(())
     }
 }
 

@@ -1,7 +1,7 @@
 //! PanosterK's side of [`TrainNetwork`]: point samples with their pyramid, the loss over the layer-0
 //! points, predictions carried to every raw point by the nearest layer-0 point, and the calibration pass.
 
-use super::predict::{forward_layer0, fuse, to_raw_points};
+use super::predict::{predict_layer0, to_raw_points};
 use super::sample::{eval_sample, eval_sample_timed, train_sample, Sample};
 use super::stats::{kpconv_stats, kpconv_stats_key};
 use crate::config::TrainConfig;
@@ -118,10 +118,9 @@ impl TrainNetwork for PanosterK<f32> {
         let mut st = InferStages::default();
         let (sample, raw) = eval_sample_timed(scan, cfg, &pyramid, with_labels, &mut st)?;
         let mut t = Instant::now();
-        let out = forward_layer0(self, &sample)?;
+        // The fusion runs inside the forward: the instance branch's last layer needs the classes first.
+        let layer0 = predict_layer0(self, &sample)?;
         st.forward_s = lap_seconds(&mut t);
-        let layer0 = fuse(&out)?;
-        st.fusion_s = lap_seconds(&mut t);
         let clusters = distinct_nonzero(layer0.instance.iter().copied());
         let objects = distinct_nonzero(sample.instance_ids.iter().copied());
         let points = to_raw_points(sample.sensor_points(), &layer0, &raw.xyz, cfg.kpconv()?.first_dl as f32)?;

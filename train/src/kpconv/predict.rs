@@ -1,24 +1,18 @@
-//! Panoptic predictions of a whole scan: one forward pass without a tape, in evaluation mode (batch norm
-//! on its running statistics), the panoptic fusion on the layer-0 points, and every raw point given the
-//! prediction of its nearest layer-0 point (KPConv's rule for validation and test).
+//! Panoptic predictions of a whole scan: the network's labels of the layer-0 points (one pass without a
+//! tape, batch norm on its running statistics, fused into classes and ids), and every raw point given
+//! the prediction of its nearest layer-0 point (KPConv's rule for validation and test).
 
 use super::sample::Sample;
 use crate::error::{Context, Result};
 use crate::network::PointPredictions;
-use autograd::no_grad;
-use model::{panoptic_fusion, Mode, PanosterK};
+use model::PanosterK;
 
-/// The network's outputs for the layer-0 points of `sample` (no tape, evaluation-mode batch norm).
-pub(crate) fn forward_layer0(model: &PanosterK<f32>, sample: &Sample) -> Result<model::Outputs<f32>> {
-    let _guard = no_grad();
-    model
-        .forward(None, &sample.geometry, &sample.features, Mode::Eval)
-        .with_context(|| format!("scan {:02}/{:06}: forward pass", sample.sequence, sample.frame))
-}
-
-/// The panoptic fusion of the network's outputs: a class and an instance id per layer-0 point.
-pub(crate) fn fuse(out: &model::Outputs<f32>) -> Result<PointPredictions> {
-    let p = panoptic_fusion(out.sem_logits.value(), out.inst_logits.value())?;
+/// The panoptic labels of the layer-0 points of `sample` (no tape, evaluation-mode batch norm): a class
+/// and an instance id per point, the fusion of the network's two outputs.
+pub(crate) fn predict_layer0(model: &PanosterK<f32>, sample: &Sample) -> Result<PointPredictions> {
+    let p = model
+        .predict_panoptic(&sample.geometry, &sample.features)
+        .with_context(|| format!("scan {:02}/{:06}: forward pass", sample.sequence, sample.frame))?;
     Ok(PointPredictions { semantic: p.semantic.iter().map(|&c| c as u8).collect(), instance: p.instance })
 }
 
