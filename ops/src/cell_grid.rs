@@ -216,7 +216,7 @@ impl<'a> CellGrid<'a> {
                 }
             }
         });
-        NeighborList::new(idx, queries.len(), ns, h)
+        NeighborList::without_inverse(idx, queries.len(), ns, h)
     }
 
     /// The nearest point to `q` (ties by index) when it is certainly the nearest of the whole cloud:

@@ -2,28 +2,45 @@
 //!
 //! A list is rectangular, `[n_query, h]`: each row holds the support points within the radius, nearest
 //! first, at most `h`, padded with the shadow index `n_support`. The inverse index the backward passes need
-//! is built once, with the list.
+//! is built once, with the list for training ([`NeighborList::build_inverse`]), or when a backward first
+//! asks for it (inference never does).
 
 use crate::cell_grid::{CellGrid, RunCache};
 use crate::error::{check_finite_points, OpsError, Result};
 use autograd::InverseIndex;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use rayon::prelude::*;
+use std::sync::OnceLock;
 
 /// A rectangular neighbour list `[n_query, h]` of support indices, shadow-padded, with its inverse index.
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug)]
 pub struct NeighborList {
     n_query: usize,
     n_support: usize,
     h: usize,
     idx: Vec<u32>,
-    inverse: InverseIndex,
+    pub(crate) inverse: OnceLock<InverseIndex>,
 }
+
+/// Lists are equal when their entries are: the inverse index follows from them.
+impl PartialEq for NeighborList {
+    fn eq(&self, other: &Self) -> bool {
+        (self.n_query, self.n_support, self.h) == (other.n_query, other.n_support, other.h) && self.idx == other.idx
+    }
+}
+impl Eq for NeighborList {}
 
 impl NeighborList {
     /// Wraps `idx` (`[n_query, h]` row-major, values in `0..=n_support`, `n_support` = shadow) and builds
     /// its inverse index; errors on a wrong length or an out-of-range entry.
     pub(crate) fn new(idx: Vec<u32>, n_query: usize, n_support: usize, h: usize) -> Result<Self> {
+        let list = Self::without_inverse(idx, n_query, n_support, h)?;
+        list.build_inverse();
+        Ok(list)
+    }
+
+    /// [`NeighborList::new`] leaving the inverse index to its first use.
+    pub(crate) fn without_inverse(idx: Vec<u32>, n_query: usize, n_support: usize, h: usize) -> Result<Self> {
         const OP: &str = "NeighborList";
         if n_query.checked_mul(h) != Some(idx.len()) {
             return Err(OpsError::new(
@@ -52,8 +69,13 @@ impl NeighborList {
                 ),
             ));
         }
-        let inverse = InverseIndex::build(&idx, n_support);
-        Ok(NeighborList { n_query, n_support, h, idx, inverse })
+        Ok(NeighborList { n_query, n_support, h, idx, inverse: OnceLock::new() })
+    }
+
+    /// Builds the inverse index now (where the list is made, e.g. the training loader's thread) rather
+    /// than in the first backward that reads it.
+    pub fn build_inverse(&self) {
+        self.inverse();
     }
 
     /// Converts a signed list (e.g. PyTorch int64); `-1` entries become the shadow index, as in KPConv.
@@ -99,9 +121,9 @@ impl NeighborList {
         &self.idx[i * self.h..(i + 1) * self.h]
     }
 
-    /// The inverse (support -> query slots) index.
+    /// The inverse (support -> query slots) index, built on first use.
     pub(crate) fn inverse(&self) -> &InverseIndex {
-        &self.inverse
+        self.inverse.get_or_init(|| InverseIndex::build(&self.idx, self.n_support))
     }
 
     /// Fraction of slots that hold a real (non-shadow) neighbour.
@@ -109,7 +131,8 @@ impl NeighborList {
         if self.idx.is_empty() {
             return 0.0;
         }
-        self.inverse.n_entries() as f64 / self.idx.len() as f64
+        let shadow = self.n_support as u32;
+        self.idx.iter().filter(|&&m| m != shadow).count() as f64 / self.idx.len() as f64
     }
 }
 
@@ -182,7 +205,7 @@ impl<'a> SupportTree<'a> {
                 }
             });
         }
-        NeighborList::new(idx, queries.len(), ns, h)
+        NeighborList::without_inverse(idx, queries.len(), ns, h)
     }
 
     /// The nearest support point to `q` (ties by index); the tree is not empty.

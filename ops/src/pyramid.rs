@@ -116,8 +116,19 @@ pub struct Pyramid {
 }
 
 impl Pyramid {
-    /// Builds the pyramid from the layer-0 points (grid-subsampled at `cfg.first_dl` by the caller).
+    /// Builds the pyramid from the layer-0 points (grid-subsampled at `cfg.first_dl` by the caller), with
+    /// the inverse indices a backward pass reads.
     pub fn build(points: Vec<[f32; 3]>, cfg: &PyramidConfig) -> Result<Self> {
+        Self::build_with(points, cfg, true)
+    }
+
+    /// [`Pyramid::build`] for a forward pass alone: the lists leave their inverse indices to a first
+    /// backward, which inference never runs.
+    pub fn build_for_inference(points: Vec<[f32; 3]>, cfg: &PyramidConfig) -> Result<Self> {
+        Self::build_with(points, cfg, false)
+    }
+
+    fn build_with(points: Vec<[f32; 3]>, cfg: &PyramidConfig, inverse: bool) -> Result<Self> {
         cfg.validate(true)?;
         let points = layer_points(points, cfg)?;
         // One search structure per layer, at its conv radius: layer l's serves neighbors[l] and pools[l]
@@ -132,7 +143,7 @@ impl Pyramid {
         let lists: Vec<NeighborList> = (0..3 * nl - 2)
             .into_par_iter()
             .map(|job| {
-                if job < nl {
+                let list = if job < nl {
                     let l = job;
                     search[l].radius_neighbors(&points[l], cfg.radius(l), cfg.neighbor_limits[l])
                 } else if job < 2 * nl - 1 {
@@ -141,7 +152,11 @@ impl Pyramid {
                 } else {
                     let l = job - (2 * nl - 1);
                     search[l + 1].radius_neighbors(&points[l], 2.0 * cfg.radius(l), 1)
+                }?;
+                if inverse {
+                    list.build_inverse();
                 }
+                Ok(list)
             })
             .collect::<Result<_>>()?;
         let mut it = lists.into_iter();
@@ -218,6 +233,11 @@ pub(crate) mod tests {
         let cfg = PyramidConfig { neighbor_limits: vec![20, 22, 24, 26, 28], ..Default::default() };
         let p0 = grid_subsample_points(&scene(1), cfg.first_dl).unwrap();
         let pyr = Pyramid::build(p0.clone(), &cfg).unwrap();
+        let lazy = Pyramid::build_for_inference(p0.clone(), &cfg).unwrap();
+        assert!(pyr.neighbors.iter().chain(&pyr.pools).all(|l| l.inverse.get().is_some()), "built for a backward");
+        assert!(lazy.neighbors.iter().chain(&lazy.pools).all(|l| l.inverse.get().is_none()), "left to a backward");
+        assert_eq!((&lazy.points, &lazy.neighbors, &lazy.pools), (&pyr.points, &pyr.neighbors, &pyr.pools));
+        assert_eq!(lazy.pools[0].inverse(), pyr.pools[0].inverse(), "built on first use");
         let sizes = pyr.sizes();
         assert_eq!(sizes.len(), 5);
         assert_eq!(sizes[0], p0.len());

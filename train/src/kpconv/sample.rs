@@ -66,6 +66,7 @@ pub fn build_sample(
     if p.is_empty() {
         return Err(TrainError::invalid(what, "no point left after subsampling"));
     }
+    let for_training = augment.is_some();
     let (net_points, drop_remission, augmented) = match augment {
         Some((cfg, rng)) if cfg.enabled => {
             let d = draw(cfg, rng);
@@ -86,7 +87,14 @@ pub fn build_sample(
         }
     }
     let features = Tensor::new(f, &[n, dim]).context(what.as_str())?;
-    let pyramid = ops::Pyramid::build(net_points, pyramid_cfg).context(what.as_str())?;
+    // A sample without augmentation settings is for validation or inference, whose lists need no inverse
+    // index (a backward over one, as in some tests, builds them when it first reads them).
+    let pyramid = if for_training {
+        ops::Pyramid::build(net_points, pyramid_cfg)
+    } else {
+        ops::Pyramid::build_for_inference(net_points, pyramid_cfg)
+    };
+    let pyramid = pyramid.context(what.as_str())?;
     let mut geometry = model::Geometry::new(pyramid).context(what.as_str())?;
     if augmented {
         // The pyramid keeps layer 0 in the order of its input, so point i is `p.points[i]` before augmentation.
