@@ -10,6 +10,7 @@ use crate::error::{check_finite_points, OpsError, Result};
 use autograd::InverseIndex;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use rayon::prelude::*;
+use std::num::NonZeroUsize;
 use std::sync::OnceLock;
 
 /// A rectangular neighbour list `[n_query, h]` of support indices, shadow-padded, with its inverse index.
@@ -210,9 +211,16 @@ impl<'a> SupportTree<'a> {
 
     /// The nearest support point to `q` (ties by index); the tree is not empty.
     fn nearest(&self, q: &[f32; 3]) -> u32 {
+        let two = self.tree.query(q).nearest_n::<SquaredEuclidean<f32>>(NonZeroUsize::MIN.saturating_add(1)).execute();
+        match two.as_slice() {
+            [only] => return only.item,
+            [a, b] if a.distance < b.distance => return a.item,
+            _ => {}
+        }
+        // A tie: every point at the nearest distance, so that it resolves by index as the grid resolves it
+        // (a ball query, much slower far from the cloud than the two nearest).
         let mut best = (f32::INFINITY, u32::MAX);
-        let d = self.tree.query(q).nearest_one::<SquaredEuclidean<f32>>().execute().distance;
-        // Every point at the nearest distance, so that ties resolve by index as the grid resolves them.
+        let d = two[0].distance;
         self.tree.query(q).within::<SquaredEuclidean<f32>>(d).unsorted().visit(|nb| {
             if (nb.distance, nb.item) < best {
                 best = (nb.distance, nb.item);
@@ -307,6 +315,25 @@ mod tests {
             .collect();
         v.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         v
+    }
+
+    #[test]
+    fn nearest_points_are_the_brute_force_nearest_ties_by_index() {
+        // Duplicated support points (exact ties, the later index must lose), queries on the cloud (the
+        // grid answers) and far from it (the tree answers), and a query equidistant from two points.
+        let mut s = cloud(2000, 5);
+        s.extend_from_within(..300);
+        s.extend([[10.0, 0.0, 0.0], [12.0, 0.0, 0.0]]);
+        let mut q = cloud(500, 6);
+        q.extend([[40.0, 3.0, 1.0], [-30.0, -30.0, 0.0], [11.0, 0.0, 0.0], [11.0, 5.0, 0.0]]);
+        q.extend_from_slice(&s[..50]);
+        let got = nearest_points(&q, &s, 0.05).unwrap();
+        for (i, p) in q.iter().enumerate() {
+            let want = brute(p, &s, f32::INFINITY)[0].1;
+            assert_eq!(got[i], want, "query {i} at {p:?}");
+        }
+        assert_eq!(got[q.len() - 52..q.len() - 50], [2300, 2300], "the tie at x = 11 goes to the lower index");
+        assert!(nearest_points(&q, &[], 0.05).is_err());
     }
 
     #[test]
