@@ -6,7 +6,7 @@
 //! - `pools[l]`: layer-(l+1) points -> layer-l points within `r_l` (the fine radius), `H_l` nearest;
 //! - `upsamples[l]`: layer-l points -> the nearest layer-(l+1) point within `2 r_l` (one column).
 
-use crate::cell_grid::CellGrid;
+use crate::cell_grid::{CellGrid, RunCache};
 use crate::error::{check_finite_points, OpsError, Result};
 use crate::grid_subsample::grid_subsample_points;
 use crate::neighbors::{NeighborList, SupportTree};
@@ -151,7 +151,7 @@ impl Pyramid {
                     search[l].radius_neighbors(&points[l + 1], cfg.radius(l), cfg.neighbor_limits[l])
                 } else {
                     let l = job - (2 * nl - 1);
-                    search[l + 1].radius_neighbors(&points[l], 2.0 * cfg.radius(l), 1)
+                    upsample_list(&points[l], &points[l + 1], cfg.dl(l + 1), 2.0 * cfg.radius(l), &search[l + 1])
                 }?;
                 if inverse {
                     list.build_inverse();
@@ -177,6 +177,41 @@ impl Pyramid {
         self.points.iter().map(Vec::len).collect()
     }
 }
+
+/// `upsamples[l]`: each `fine` point's nearest `coarse` point within `radius` (one column, the shadow
+/// where none is), the list `search.radius_neighbors(fine, radius, 1)` gives. A grid of the coarse
+/// layer's own voxel size `dl` settles most queries from the few points of the 27 voxels around them
+/// (a fine point's own voxel holds the barycentre it went into, under sqrt(3) voxels away, and usually
+/// the nearest within one); the rest go to the radius search, whose 27 cells span 2.5 voxels each.
+fn upsample_list(
+    fine: &[[f32; 3]],
+    coarse: &[[f32; 3]],
+    dl: f32,
+    radius: f32,
+    search: &LayerSearch,
+) -> Result<NeighborList> {
+    // At most half the radius, so that a settled nearest lies within it whatever the rounding.
+    let Some(grid) = CellGrid::new(coarse, dl.min(0.5 * radius)) else {
+        return search.radius_neighbors(fine, radius, 1);
+    };
+    let grid = &grid;
+    let mut idx: Vec<u32> = fine
+        .par_chunks(QUERY_CHUNK)
+        .flat_map_iter(|qs| {
+            let mut cache = RunCache::default();
+            qs.iter().map(move |q| grid.nearest_within_cell(q, &mut cache).unwrap_or(u32::MAX)).collect::<Vec<_>>()
+        })
+        .collect();
+    let open: Vec<usize> = (0..idx.len()).filter(|&i| idx[i] == u32::MAX).collect();
+    let rest = search.radius_neighbors(&open.iter().map(|&i| fine[i]).collect::<Vec<_>>(), radius, 1)?;
+    for (k, &i) in open.iter().enumerate() {
+        idx[i] = rest.row(k)[0];
+    }
+    NeighborList::without_inverse(idx, fine.len(), coarse.len(), 1)
+}
+
+/// Queries per rayon task of the upsample lists.
+const QUERY_CHUNK: usize = 512;
 
 /// One layer's radius search: the cell grid, or the k-d tree where the grid's column table cannot span the
 /// cloud (over 2^22 columns of one radius). Both give the same lists.
@@ -229,6 +264,18 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn upsample_lists_settle_far_queries_by_the_radius_search() {
+        // Coarse points 1 apart; fine queries near one (the voxel grid settles them), between two at
+        // equal distance (a tie: the lower index), 3 away (the radius search), and two beyond the radius.
+        let coarse = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [5.0, 5.0, 5.0]];
+        let fine = [[0.05, 0.0, 0.0], [0.5, 0.0, 0.0], [1.0, 3.0, 0.0], [1.0, 0.0, 4.5], [20.0, 0.0, 0.0]];
+        let search = LayerSearch::new(&coarse, 4.0).unwrap();
+        let list = upsample_list(&fine, &coarse, 0.5, 4.0, &search).unwrap();
+        assert_eq!(list.indices(), &[0, 0, 1, 3, 3]);
+        assert_eq!(list, radius_neighbors(&fine, &coarse, 4.0, 1).unwrap());
+    }
+
+    #[test]
     fn pyramid_layers_and_lists_have_the_documented_shapes() {
         let cfg = PyramidConfig { neighbor_limits: vec![20, 22, 24, 26, 28], ..Default::default() };
         let p0 = grid_subsample_points(&scene(1), cfg.first_dl).unwrap();
@@ -260,6 +307,8 @@ pub(crate) mod tests {
                 assert_eq!((up.n_query(), up.n_support(), up.h()), (sizes[l], sizes[l + 1], 1));
                 // The nearest coarse point always exists within 2 r_l.
                 assert!(up.indices().iter().all(|&m| (m as usize) < sizes[l + 1]));
+                let by_tree = radius_neighbors(&pyr.points[l], &pyr.points[l + 1], 2.0 * cfg.radius(l), 1).unwrap();
+                assert_eq!(up, &by_tree, "layer {l}: the k-d tree's list, ties by index");
                 for i in (0..sizes[l]).step_by(97) {
                     let q = pyr.points[l][i];
                     let d = |m: usize| (0..3).map(|a| (pyr.points[l + 1][m][a] - q[a]).powi(2)).sum::<f32>();
