@@ -9,8 +9,8 @@ use crate::nn::{Context, LEAKY_SLOPE};
 use crate::params::ParamStore;
 use autograd::linalg::{gemm, Gemm, Operand};
 use autograd::{concat, Error, Float, Result, Tensor, Var};
-use std::sync::Arc;
 use rand::Rng;
+use std::sync::Arc;
 
 /// A decoder, blocks named `<prefix>.<j>.unary` (j = 0 for the coarsest step).
 #[derive(Clone, Debug)]
