@@ -53,7 +53,7 @@ impl<T: Float> PanosterK<T> {
 mod tests {
     use crate::blocks::Geometry;
     use crate::config::{InstanceCoordinates, PanosterConfig};
-    use crate::network::{panoptic_fusion, PanosterK};
+    use crate::network::{panoptic_fusion, Network, PanosterK};
     use crate::nn::Mode;
     use autograd::{no_grad, Tensor};
     use rand::{Rng, SeedableRng};
@@ -106,6 +106,14 @@ mod tests {
             assert!(same as f64 >= 0.99 * n0 as f64, "{coords:?}: f64 semantic agrees on {same} of {n0}");
             let e = net.predict_panoptic(&geo, &Tensor::zeros(&[n0, cfg.in_features + 1])).unwrap_err();
             assert!(e.to_string().contains("expected ["), "{e}");
+            // A scan without a thing point: the instance branch's last step runs on no row.
+            let mut road = net.clone();
+            let bias = road.params().id("sem_head.out.bias").unwrap();
+            let mut b = vec![0.0f32; cfg.classes];
+            b[8] = 1e6;
+            road.params_mut().set(bias, Tensor::new(b, &[cfg.classes]).unwrap()).unwrap();
+            let p = road.predict_panoptic(&geo, &feats).unwrap();
+            assert!(p.semantic.iter().all(|&c| c == 9) && p.instance.iter().all(|&i| i == 0));
         }
     }
 }
