@@ -150,6 +150,9 @@ fn default_instance_coordinate_scale() -> f64 {
 
 /// The most coordinate octaves a config may ask for (beyond them the periods are finer than the data).
 pub(crate) const MAX_COORDINATE_OCTAVES: usize = 16;
+/// Largest `conv_radius` and `kp_extent`, in grid cells: a ball of 16 cells already holds about 800 points
+/// of a surface per query (KPConv uses 2.5 and 1.2), and the neighbour lists grow with its square.
+pub(crate) const MAX_RADIUS_CELLS: f64 = 16.0;
 
 impl InstanceCoordinates {
     /// Extra input channels of the instance head.
@@ -264,6 +267,13 @@ impl PanosterConfig {
         {
             if !(v.is_finite() && v > 0.0) {
                 return err(format!("{name} = {v} must be positive and finite"));
+            }
+        }
+        for (name, v) in [("conv_radius", self.conv_radius), ("kp_extent", self.kp_extent)] {
+            if v > MAX_RADIUS_CELLS {
+                return err(format!(
+                    "{name} = {v} grid cells is beyond any neighbourhood this code trains (at most {MAX_RADIUS_CELLS})"
+                ));
             }
         }
         if !(self.kernel_noise.is_finite() && self.kernel_noise >= 0.0) {
@@ -479,5 +489,10 @@ mod tests {
         one.validate().unwrap();
         assert!(one.decoder_plan().is_empty());
         assert_eq!(one.decoder_out_dim(), one.first_features);
+        for c in [PanosterConfig { conv_radius: 1e30, ..small() }, PanosterConfig { kp_extent: 16.5, ..small() }] {
+            let e = c.validate().unwrap_err().to_string();
+            assert!(e.contains("grid cells") && e.contains("at most 16"), "{e}");
+        }
+        PanosterConfig { conv_radius: 16.0, kp_extent: 16.0, ..small() }.validate().unwrap();
     }
 }

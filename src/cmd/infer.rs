@@ -44,15 +44,21 @@ pub fn run(args: InferArgs) -> Result<()> {
         progress: true,
     };
     let o = pool.install(|| train::infer::run(&opts))?;
+    // Scans without points run no forward, so they are left out of the forward rate.
+    let forwarded = o.scans - o.empty;
+    let forward_rate = if forwarded > 0 && o.stages.forward_s > 0.0 {
+        format!(", forward passes {:.2} scans/s", forwarded as f64 / o.stages.forward_s)
+    } else {
+        String::new()
+    };
     println!(
-        "wrote {} scans ({} points) to {}: {:.2} scans/s overall, forward passes {:.2} scans/s",
+        "wrote {} scans ({} points) to {}: {:.2} scans/s overall{forward_rate}",
         o.scans,
         o.points,
         args.out.join("sequences").display(),
         o.scans_per_second(),
-        o.scans as f64 / o.stages.forward_s.max(1e-9)
     );
-    if o.scans > o.empty {
+    if forwarded > 0 {
         println!("  ms per scan: {}", o.stages.per_scan_line(o.scans - o.empty));
     }
     if o.empty > 0 {

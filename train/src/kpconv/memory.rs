@@ -35,13 +35,53 @@ pub(crate) fn tape_bytes_per_point(m: &PanosterConfig, shares: &[f64]) -> f64 {
     ENCODER_BYTES * encoder + DECODER_BYTES * decoder + HEAD_BYTES * heads
 }
 
+/// Bytes per layer-0 point of the pyramid's neighbour lists at the limits `limits`, the layers sharing the
+/// points as `shares`: layer l's convolution list (`H_l` slots a point) and the pooling list of layer l+1's
+/// points over it (`H_l` slots each), a `u32` a slot, and the inverse index a training sample builds with
+/// them, at most as large again (every slot filled).
+pub(crate) fn neighbor_bytes_per_point(limits: &[usize], shares: &[f64]) -> f64 {
+    let share = |l: usize| shares.get(l).copied().unwrap_or_else(|| LAYER_RATIO.powi(l as i32));
+    let slots: f64 = limits
+        .iter()
+        .enumerate()
+        .map(|(l, &h)| h as f64 * (share(l) + if l + 1 < limits.len() { share(l + 1) } else { 0.0 }))
+        .sum();
+    2.0 * 4.0 * slots
+}
+
 /// One training scan of `points` layer-0 points, the layers sharing them as `shares` (see
-/// [`tape_bytes_per_point`]).
-pub(crate) fn scan_bytes(m: &PanosterConfig, points: f64, shares: &[f64]) -> ScanBytes {
+/// [`tape_bytes_per_point`]), at the neighbour limits `limits` where known: a sample costs the measured
+/// bytes a point, or its neighbour lists with every slot filled where those are more (limits far above the
+/// calibrated ones of the presets).
+pub(crate) fn scan_bytes(m: &PanosterConfig, points: f64, shares: &[f64], limits: &[usize]) -> ScanBytes {
     ScanBytes {
         points,
         unit: "points",
         tape: points * tape_bytes_per_point(m, shares),
-        sample: points * SAMPLE_BYTES_PER_POINT,
+        sample: points * SAMPLE_BYTES_PER_POINT.max(neighbor_bytes_per_point(limits, shares)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn samples_count_their_neighbour_lists_where_the_limits_are_far_above_the_presets() {
+        let m = PanosterConfig::paper();
+        let shares = [1.0, 0.5, 0.2, 0.1, 0.05];
+        // Without limits (before the statistics) and at small ones: the measured bytes a point.
+        assert_eq!(scan_bytes(&m, 1000.0, &shares, &[]).sample, 1000.0 * SAMPLE_BYTES_PER_POINT);
+        assert_eq!(scan_bytes(&m, 1000.0, &shares, &[20; 5]).sample, 1000.0 * SAMPLE_BYTES_PER_POINT);
+        // `tiny`'s calibrated limits: the lists at full fill, a little above the measured bytes.
+        let tiny = scan_bytes(&m, 1000.0, &shares, &[35, 34, 31, 32, 27]).sample / 1000.0;
+        assert!((SAMPLE_BYTES_PER_POINT..800.0).contains(&tiny), "{tiny}");
+        // A radius that makes every point a neighbour: the lists and their inverse, slot by slot (the last
+        // layer has no pooling list over it).
+        let h = 30_000;
+        let slots = h as f64 * (1.0 + 0.5) + h as f64 * (0.5 + 0.2) + h as f64 * 0.2;
+        let big = scan_bytes(&m, 1000.0, &shares[..3], &[h; 3]);
+        assert_eq!(big.sample, 1000.0 * 8.0 * slots);
+        assert_eq!(big.tape, scan_bytes(&m, 1000.0, &shares[..3], &[]).tape, "the tape does not hold the lists");
     }
 }

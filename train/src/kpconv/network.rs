@@ -50,7 +50,8 @@ impl TrainNetwork for PanosterK<f32> {
     fn scan_bytes(cfg: &TrainConfig, stats: Option<&DatasetStats>) -> Result<ScanBytes> {
         let cap = cfg.data.max_points as f64;
         let points = stats.map_or(cap, |s| s.mean_points.min(cap));
-        Ok(super::memory::scan_bytes(cfg.kpconv()?, points, stats.map_or(&[], |s| &s.layer_shares)))
+        let (shares, limits) = stats.map_or((&[][..], &[][..]), |s| (&s.layer_shares[..], &s.neighbor_limits[..]));
+        Ok(super::memory::scan_bytes(cfg.kpconv()?, points, shares, limits))
     }
 
     fn describe(&self, _cfg: &TrainConfig) -> Vec<String> {
