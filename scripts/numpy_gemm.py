@@ -1,7 +1,10 @@
 #!/usr/bin/env python3
 """numpy/OpenBLAS SGEMM at every shape of `panoster bench matmul linear-gemm`, for the side-by-side ratio.
 
-    python3 scripts/numpy_gemm.py --threads 2 [--repeat 7] [--json out.json]    (pip install numpy)
+    python3 scripts/numpy_gemm.py --threads 2 [--repeat 7] [--json out.json] [--torch]    (pip install numpy)
+
+With --torch the same products run through PyTorch on the CPU (MKL), the venv of ../shared/bench/setup_torch.sh:
+numpy's OpenBLAS may pick older kernels than the CPU has (its Haswell ones on a Zen 5).
 
 Each 1x1 layer `y = A W` (A [rows, inner], W [inner, outer]) gives the three products the bench times:
 y = A W, dW = A^T dY (A^T a transposed view, as the bench's operand) and dA = dY W^T. The shapes are
@@ -12,10 +15,14 @@ ap = argparse.ArgumentParser()
 ap.add_argument("--threads", type=int, default=2)
 ap.add_argument("--repeat", type=int, default=7)
 ap.add_argument("--json")
+ap.add_argument("--torch", action="store_true", help="time PyTorch's CPU products instead of numpy's")
 args = ap.parse_args()
 os.environ["OPENBLAS_NUM_THREADS"] = str(args.threads)
 import time
 import numpy as np
+if args.torch:
+    import torch
+    torch.set_num_threads(args.threads)
 
 MATMUL = [(80000, 960, 64), (80000, 1920, 128)]
 LINEAR = [(9803, 3072, 1024), (23466, 1536, 512), (47071, 768, 256), (80000, 384, 128), (3624, 1024, 2048),
@@ -27,6 +34,8 @@ for group, shapes in (("matmul", MATMUL), ("linear-gemm", LINEAR)):
         a = rng.standard_normal((rows, inner), dtype=np.float32)
         w = rng.standard_normal((inner, outer), dtype=np.float32)
         dy = rng.standard_normal((rows, outer), dtype=np.float32)
+        if args.torch:
+            a, w, dy = map(torch.from_numpy, (a, w, dy))
         for what, (m, n, k), f in (("y = A W", (rows, outer, inner), lambda: a @ w),
                                    ("dW = A^T dY", (inner, outer, rows), lambda: a.T @ dy),
                                    ("dA = dY W^T", (rows, inner, outer), lambda: dy @ w.T)):
