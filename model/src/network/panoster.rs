@@ -124,19 +124,7 @@ impl<T: Float> PanosterK<T> {
         let sem_logits = self.sem_head.forward(&ctx, &sem)?;
         // The paper's dashed line: instance losses do not train the semantic decoder through this skip.
         let sem_skip = if self.cfg.detach_semantic_skip { sem.detach() } else { sem };
-        let points = match self.cfg.instance_coordinates {
-            InstanceCoordinates::None => None,
-            InstanceCoordinates::Absolute => Some(geo.points(0)?),
-            InstanceCoordinates::Sensor => Some(geo.sensor_points()),
-        };
-        let head_in = match points {
-            None => concat(&[&sem_skip, &inst], 1)?,
-            Some(p) => {
-                let (scale, octaves) = (self.cfg.instance_coordinate_scale, self.cfg.instance_coordinate_octaves);
-                let xyz = scaled_coordinates::<T>(p, scale, octaves)?;
-                concat(&[&sem_skip, &inst, &Var::constant(xyz)], 1)?
-            }
-        };
+        let head_in = self.instance_head_input(geo, &sem_skip, &inst, None)?;
         let inst_logits = self.inst_head.forward(&ctx, &head_in)?;
         Ok((sem_logits, inst_logits, ctx.into_updates()))
     }
@@ -155,6 +143,32 @@ impl<T: Float> PanosterK<T> {
             ));
         }
         Ok(())
+    }
+
+    /// The instance head's input: the semantic skip, the instance decoder's features and, where the config
+    /// asks for them, the points' scaled coordinates; of the layer-0 rows `rows` alone where given (the
+    /// skip and the features already are).
+    pub(super) fn instance_head_input(
+        &self,
+        geo: &Geometry<T>,
+        sem_skip: &Var<T>,
+        inst: &Var<T>,
+        rows: Option<&[u32]>,
+    ) -> Result<Var<T>> {
+        let points = match self.cfg.instance_coordinates {
+            InstanceCoordinates::None => return concat(&[sem_skip, inst], 1),
+            InstanceCoordinates::Absolute => geo.points(0)?,
+            InstanceCoordinates::Sensor => geo.sensor_points(),
+        };
+        let (scale, octaves) = (self.cfg.instance_coordinate_scale, self.cfg.instance_coordinate_octaves);
+        let xyz = match rows {
+            None => scaled_coordinates::<T>(points, scale, octaves)?,
+            Some(r) => {
+                let picked: Vec<[T; 3]> = r.iter().map(|&i| points[i as usize]).collect();
+                scaled_coordinates::<T>(&picked, scale, octaves)?
+            }
+        };
+        concat(&[sem_skip, inst, &Var::constant(xyz)], 1)
     }
 }
 

@@ -4,12 +4,11 @@
 //! on the points whose class is a thing alone (a stuff point's instance id is 0 whatever its logits).
 
 use super::fusion::{argmax_rows, semantic_ids, Panoptic};
-use super::panoster::{scaled_coordinates, PanosterK};
+use super::panoster::PanosterK;
 use crate::blocks::Geometry;
-use crate::config::InstanceCoordinates;
 use crate::loss::is_thing;
 use crate::nn::{Context, Mode};
-use autograd::{concat, no_grad, Float, Result, Tensor, Var};
+use autograd::{no_grad, Float, Result, Tensor, Var};
 use std::sync::Arc;
 
 impl<T: Float> PanosterK<T> {
@@ -27,19 +26,7 @@ impl<T: Float> PanosterK<T> {
         let things: Arc<[u32]> = (0..semantic.len() as u32).filter(|&i| is_thing(semantic[i as usize])).collect();
         let inst = Var::constant(self.inst_decoder.forward_inference(&ctx, geo, &enc, Some(&things))?);
         let sem_skip = sem.gather_rows(&things)?;
-        let points = match self.cfg.instance_coordinates {
-            InstanceCoordinates::None => None,
-            InstanceCoordinates::Absolute => Some(geo.points(0)?),
-            InstanceCoordinates::Sensor => Some(geo.sensor_points()),
-        };
-        let head_in = match points {
-            None => concat(&[&sem_skip, &inst], 1)?,
-            Some(p) => {
-                let picked: Vec<[T; 3]> = things.iter().map(|&i| p[i as usize]).collect();
-                let (scale, octaves) = (self.cfg.instance_coordinate_scale, self.cfg.instance_coordinate_octaves);
-                concat(&[&sem_skip, &inst, &Var::constant(scaled_coordinates::<T>(&picked, scale, octaves)?)], 1)?
-            }
-        };
+        let head_in = self.instance_head_input(geo, &sem_skip, &inst, Some(&things))?;
         let clusters = argmax_rows(self.inst_head.forward(&ctx, &head_in)?.value());
         let mut instance = vec![0u32; semantic.len()];
         for (&i, k) in things.iter().zip(clusters) {
@@ -73,7 +60,9 @@ mod tests {
 
     #[test]
     fn predictions_match_the_forward_and_its_fusion_bit_for_bit() {
-        for (coords, seed) in [(InstanceCoordinates::Absolute, 1), (InstanceCoordinates::None, 2)] {
+        for (coords, seed) in
+            [(InstanceCoordinates::Absolute, 1), (InstanceCoordinates::None, 2), (InstanceCoordinates::Sensor, 3)]
+        {
             let cfg = PanosterConfig {
                 first_features: 8,
                 resnet_blocks: vec![1, 1, 1, 1],
