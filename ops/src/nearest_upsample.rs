@@ -60,14 +60,19 @@ pub fn nearest_upsample_rows<T: Float>(
     upsamples: &NeighborList,
     rows: Option<&[u32]>,
 ) -> autograd::Result<Tensor<T>> {
+    upsample_tensor("nearest_upsample_rows", features, upsamples, rows)
+}
+
+/// The forward of both entry points on a `[N_coarse, C]` tensor, its shape checked under the name `op`.
+fn upsample_tensor<T: Float>(
+    op: &'static str,
+    features: &Tensor<T>,
+    upsamples: &NeighborList,
+    rows: Option<&[u32]>,
+) -> autograd::Result<Tensor<T>> {
     let c = match features.shape() {
         [_, c] => *c,
-        s => {
-            return Err(autograd::Error::new(
-                "nearest_upsample_rows",
-                format!("features must be [N_coarse, C], got shape {s:?}"),
-            ))
-        }
+        s => return Err(autograd::Error::new(op, format!("features must be [N_coarse, C], got shape {s:?}"))),
     };
     let out = nearest_upsample_forward(features.data(), c, upsamples, rows)?;
     Tensor::new(out, &[rows.map_or(upsamples.n_query(), <[u32]>::len), c])
@@ -106,17 +111,8 @@ pub(crate) fn nearest_upsample_backward<T: Float>(
 /// Nearest upsampling as a differentiable op: coarse `features` `[N_coarse, C]` -> `[N_fine, C]` through
 /// column 0 of `upsamples` (`[N_fine, H]` over the coarse points).
 pub fn nearest_upsample<T: Float>(features: &Var<T>, upsamples: &Arc<NeighborList>) -> autograd::Result<Var<T>> {
-    let c = match features.shape() {
-        [_, c] => *c,
-        s => {
-            return Err(autograd::Error::new(
-                "nearest_upsample",
-                format!("features must be [N_coarse, C], got shape {s:?}"),
-            ))
-        }
-    };
-    let out = nearest_upsample_forward(features.value().data(), c, upsamples, None)?;
-    let out = Tensor::new(out, &[upsamples.n_query(), c])?;
+    let out = upsample_tensor("nearest_upsample", features.value(), upsamples, None)?;
+    let c = out.shape()[1];
     record_with("nearest_upsample", &[features], out, |_| {
         let up = upsamples.clone();
         let x_shape = features.shape().to_vec();

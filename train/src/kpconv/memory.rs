@@ -21,10 +21,15 @@ const HEAD_BYTES: f64 = 5.9;
 /// lists): 414 on the `tiny` sample, 524 on the `paper` one (its finer cell keeps more neighbours).
 const SAMPLE_BYTES_PER_POINT: f64 = 470.0;
 
+/// Points of layer `l` per point of layer 0: the dataset's `shares` where known, else [`LAYER_RATIO`] a layer.
+fn layer_share(shares: &[f64], l: usize) -> f64 {
+    shares.get(l).copied().unwrap_or_else(|| LAYER_RATIO.powi(l as i32))
+}
+
 /// Tape bytes per layer-0 point: every encoder block's outputs at its layer's share of the points (the
 /// dataset's `shares` where known), both decoders', and the heads' and the loss's per-point columns.
 pub(crate) fn tape_bytes_per_point(m: &PanosterConfig, shares: &[f64]) -> f64 {
-    let share = |l: usize| shares.get(l).copied().unwrap_or_else(|| LAYER_RATIO.powi(l as i32));
+    let share = |l: usize| layer_share(shares, l);
     let mut encoder = 0.0;
     for b in m.encoder_plan() {
         let layer = if b.kind == BlockKind::ResnetBStrided { b.layer + 1 } else { b.layer };
@@ -40,7 +45,7 @@ pub(crate) fn tape_bytes_per_point(m: &PanosterConfig, shares: &[f64]) -> f64 {
 /// points over it (`H_l` slots each), a `u32` a slot, and the inverse index a training sample builds with
 /// them, at most as large again (every slot filled).
 pub(crate) fn neighbor_bytes_per_point(limits: &[usize], shares: &[f64]) -> f64 {
-    let share = |l: usize| shares.get(l).copied().unwrap_or_else(|| LAYER_RATIO.powi(l as i32));
+    let share = |l: usize| layer_share(shares, l);
     let slots: f64 = limits
         .iter()
         .enumerate()
