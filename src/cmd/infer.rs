@@ -59,7 +59,7 @@ pub fn run(args: InferArgs) -> Result<()> {
         o.scans_per_second(),
     );
     if forwarded > 0 {
-        println!("  ms per scan: {}", o.stages.per_scan_line(o.scans - o.empty));
+        println!("  ms per scan: {}", o.stages.per_scan_line(forwarded));
     }
     if o.empty > 0 {
         println!("  of them {} scan(s) without points, each with an empty prediction file", o.empty);
