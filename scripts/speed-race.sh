@@ -10,6 +10,9 @@
 # JSON parameters left out) and PyTorch's: the paper network's logits and labels against PyTorch's inference,
 # `tiny` end to end on the six sample scans, a KPConv layer on PyTorch's own inputs, PanosterS forward and
 # step, the paper training step. Nothing else should run meanwhile.
+#
+# TORCH_ISA=avx2 holds PyTorch to AVX2 (its own kernels, oneDNN and MKL), so that on an AVX-512 host our avx2
+# level races a PyTorch of the same instruction set, as on an AVX2 host; unset, PyTorch takes its best.
 set -uo pipefail
 ckpt=${1:?usage: scripts/speed-race.sh CHECKPOINT [LEVELS]}
 shared=${SHARED:-../shared}
@@ -20,6 +23,12 @@ inputs=${INPUTS:-target/speed-race-inputs}
 levels=${2:-$($bin bench --list 2>&1 | sed -n '1s/.*this CPU runs \(.*\))$/\1/p' | tr -d , | sed "s/portable //")}
 [ -f "$ckpt" ] || { echo "speed-race: no checkpoint $ckpt" >&2; exit 2; }
 [ -x "$py" ] || { echo "speed-race: no PyTorch venv at $py (bash $shared/bench/setup_torch.sh)" >&2; exit 2; }
+case ${TORCH_ISA:-} in
+  "") ;;
+  avx2) export ATEN_CPU_CAPABILITY=avx2 DNNL_MAX_CPU_ISA=AVX2 MKL_ENABLE_INSTRUCTIONS=AVX2 ;;
+  *) echo "speed-race: TORCH_ISA is avx2 or unset, not '$TORCH_ISA'" >&2; exit 2 ;;
+esac
+echo "PyTorch's instruction set: $("$py" -c 'import torch; print(torch.backends.cpu.get_cpu_capability())')${TORCH_ISA:+ (TORCH_ISA=$TORCH_ISA)}"
 ours() { # LEVEL ENTRY... : our bench lines without their JSON parameters
   local level=$1; shift
   PANOSTER_CPU=$level "$bin" bench "$@" --threads 2 2>&1 | grep -E "^[a-z0-9-]+ +(\{|step)" | sed -E 's/\{.*\}//'

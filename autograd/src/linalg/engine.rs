@@ -114,7 +114,7 @@ unsafe impl Send for SharedC {}
 unsafe impl Sync for SharedC {}
 
 /// Products with at most this many rows read a row-major `B` in place: each `B` panel then serves a
-/// few row tiles only, and packing it would cost as much as the product (KPConv's 64-query blocks).
+/// few row tiles only, and packing it would cost as much as the product (KPConv's 96-query blocks).
 const B_IN_PLACE_MAX_M: usize = 96;
 
 /// `C = alpha op(A)[.., k0..k1] op(B)[k0..k1, ..] (+ C)` over the reduction range `(k0, k1)`.

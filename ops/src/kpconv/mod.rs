@@ -27,10 +27,13 @@ use crate::error::{check_finite_points, check_len, OpsError, Result};
 use crate::neighbors::NeighborList;
 use autograd::Float;
 
-/// Queries (or supports) per block: one scratch `[block, K*C]` buffer and one GEMM per block.
-pub(crate) const BLOCK: usize = 64;
-/// Queries per leaf of the `dW` reduction tree (a multiple of [`BLOCK`]); fixed, so `dW` does not depend on
-/// the thread count.
+/// Queries (or supports) per block: one scratch `[block, K*C]` buffer and one GEMM per block. 96 rows are
+/// whole row tiles of both x86 levels (16 x 6, 8 x 12), where 64 left a part-empty last tile, and the scratch
+/// of a 64-channel layer (369 KB) still fits a 512 KB L2. The block changes no bits: each output element is
+/// one multiply-add chain over its reduction, whatever rows are computed beside it.
+pub(crate) const BLOCK: usize = 96;
+/// Queries per leaf of the `dW` reduction tree; fixed, so `dW` does not depend on the thread count (nor on
+/// [`BLOCK`]: within a leaf every element's chain runs over the leaf's queries in order).
 pub(crate) const GRAD_W_CHUNK: usize = 1024;
 
 /// The non-differentiable inputs of one KPConv: points, neighbours, kernel points and the extent sigma.
