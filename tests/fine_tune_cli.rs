@@ -84,6 +84,15 @@ fn a_few_scans_without_validation_train_and_say_what_was_skipped() {
     let o = fine_tune(&dir, &init, &user, &["--out", dir.join("run2").to_str().unwrap(), "--valid-split", "08"]);
     let t = text(&o);
     assert!(!o.status.success() && t.contains("no scans found in sequences [08]"), "{t}");
+    // A step draws from both pools: with rehearsal, one labelled scan is enough for a batch of 2 ...
+    let o = fine_tune(&dir, &init, &user, &["--out", dir.join("run3").to_str().unwrap(), "--batch-scans", "2"]);
+    let t = text(&o);
+    assert!(o.status.success() && t.contains("2 steps of 2 scan(s)"), "{t}");
+    // ... and a batch beyond the 1 + 2 scans is refused, counting both.
+    let o = fine_tune(&dir, &init, &user, &["--out", dir.join("run4").to_str().unwrap(), "--batch-scans", "4"]);
+    let t = text(&o);
+    let want = "optim.batch_scans = 4 is more than the 3 scans a step draws from (1 of the training split";
+    assert!(!o.status.success() && t.contains(want) && t.contains("and 2 rehearsal scans"), "{t}");
 }
 
 #[test]

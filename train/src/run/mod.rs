@@ -276,7 +276,7 @@ fn open_run(opts: &TrainOptions, sync: &dyn GradSync, cfg: &TrainConfig, report:
     } else {
         labeled_scans(&info.data, &cfg.data.valid_split)?
     };
-    check_batch(cfg, train_scans.len(), &info.data)?;
+    check_batch(cfg, (train_scans.len(), rehearsal_scans.len()), &info.data)?;
     if lead {
         folder.write_setup(cfg, &info)?;
     }
@@ -285,20 +285,30 @@ fn open_run(opts: &TrainOptions, sync: &dyn GradSync, cfg: &TrainConfig, report:
     Ok(RunData { folder, _lock: lock, info, train_scans, valid_scans, rehearsal_scans })
 }
 
-/// Refuses a batch of more scans than the training split has: each step would train on every scan many
-/// times over, a step of `optim.batch_scans = 100000` on 40 scans taking hours before its first line.
-fn check_batch(cfg: &TrainConfig, scans: usize, root: &Path) -> Result<()> {
+/// Refuses a batch of more scans than a step draws from (the training split's, and the simulator's when
+/// rehearsal mixes them in): each step would train on every scan many times over, a step of
+/// `optim.batch_scans = 100000` on 40 scans taking hours before its first line.
+fn check_batch(cfg: &TrainConfig, (own, rehearsal): (usize, usize), root: &Path) -> Result<()> {
     let batch = cfg.optim.batch_scans;
+    let scans = own + rehearsal;
     if batch <= scans {
         return Ok(());
     }
+    let of = if rehearsal == 0 {
+        format!("the {own} scans of the training split '{}' in {}", cfg.data.train_split, root.display())
+    } else {
+        format!(
+            "the {scans} scans a step draws from ({own} of the training split '{}' in {} and {rehearsal} \
+             rehearsal scans)",
+            cfg.data.train_split,
+            root.display()
+        )
+    };
     Err(TrainError::config(
         "optim.batch_scans",
         format!(
-            "= {batch} is more than the {scans} scans of the training split '{}' in {}: a step trains on \
-             optim.batch_scans scans, so at most {scans} (--batch-scans overrides it)",
-            cfg.data.train_split,
-            root.display()
+            "= {batch} is more than {of}: a step trains on optim.batch_scans scans, so at most {scans} \
+             (--batch-scans overrides it)"
         ),
     ))
 }
