@@ -47,11 +47,21 @@ pub struct TrainConfig {
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct RehearsalConfig {
-    /// Fraction of the training samples (and of the batch-norm recalibration scans) that are simulator
-    /// scans, in [0, 1); 0 = off. Sample `i` is one when `floor((i + 1) share) > floor(i share)`: at 0.5 every
-    /// second sample.
+    /// Fraction of the training samples that are simulator scans, in [0, 1); 0 = off. Sample `i` is one
+    /// when `floor((i + 1) share) > floor(i share)`: at 0.5 every second sample.
     #[serde(default)]
     pub(crate) share: f64,
+    /// Fraction of the batch-norm recalibration scans that are simulator scans, in [0, 1] (unused when
+    /// `share` is 0); absent in configs saved before it, which recalibrated in the samples' share.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub(crate) calibration_share: Option<f64>,
+}
+
+impl RehearsalConfig {
+    /// The simulator's fraction of the batch-norm recalibration scans.
+    pub(crate) fn calibration_share(&self) -> f64 {
+        self.calibration_share.unwrap_or(self.share)
+    }
 }
 
 /// Input features per point.
@@ -341,6 +351,13 @@ impl TrainConfig {
             return Err(TrainError::config(
                 "rehearsal.share",
                 format!("= {share} must be in [0, 1) (the fraction of training samples from the simulator)"),
+            ));
+        }
+        let calibration = self.rehearsal.calibration_share();
+        if !(0.0..=1.0).contains(&calibration) {
+            return Err(TrainError::config(
+                "rehearsal.calibration_share",
+                format!("= {calibration} must be in [0, 1] (the fraction of recalibration scans from the simulator)"),
             ));
         }
         if self.data.max_points < 2 {

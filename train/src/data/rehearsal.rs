@@ -71,10 +71,11 @@ impl TrainPools {
     }
 
     /// The `n` scans the batch-norm statistics are re-estimated on (none when `n` is 0): without rehearsal
-    /// up to `n` own scans spread over the split; with it the pools in the samples' proportion, a pool's
-    /// scans repeated when it has fewer than its part, so the statistics are those the training mixed.
+    /// up to `n` own scans spread over the split; with it the pools in the proportion of
+    /// `rehearsal.calibration_share` (by default the samples'), a pool's scans repeated when it has fewer
+    /// than its part.
     pub(crate) fn calibration(&self, n: usize) -> Vec<ScanRef> {
-        let share = self.share();
+        let share = if self.rehearsal.is_empty() { 0.0 } else { self.cfg.rehearsal.calibration_share() };
         if n == 0 || share == 0.0 {
             return if n == 0 { Vec::new() } else { spread(&self.own, n) };
         }
@@ -131,12 +132,22 @@ mod tests {
         assert_eq!(plain.calibration(16), own, "without rehearsal: the own scans, at most once each");
         assert!(plain.calibration(0).is_empty());
         cfg.rehearsal.share = 0.5;
+        // A config without `calibration_share` (saved before it) recalibrates in the samples' share.
+        cfg.rehearsal.calibration_share = None;
         let mixed = TrainPools::new(&own, &sim, &cfg);
         let c = mixed.calibration(16);
         let count = |seq: u32, frame: u32| c.iter().filter(|s| (s.sequence, s.frame) == (seq, frame)).count();
         assert_eq!((c.len(), count(0, 0), count(0, 1)), (16, 4, 4), "the 2 own scans fill half, 4 times each");
         assert_eq!(c.iter().filter(|s| s.sequence == 8).count(), 8);
         assert!(mixed.calibration(0).is_empty());
+        // The recalibration's own share: 0.35 of 16 rounds to 6 simulator scans, the 2 own scans fill 10.
+        cfg.rehearsal.calibration_share = Some(0.35);
+        let c = TrainPools::new(&own, &sim, &cfg).calibration(16);
+        let count = |seq: u32, frame: u32| c.iter().filter(|s| (s.sequence, s.frame) == (seq, frame)).count();
+        assert_eq!((c.len(), count(0, 0), count(0, 1)), (16, 5, 5));
+        assert_eq!(c.iter().filter(|s| s.sequence == 8).count(), 6);
+        cfg.rehearsal.calibration_share = Some(1.0);
+        assert!(TrainPools::new(&own, &sim, &cfg).calibration(16).iter().all(|s| s.sequence == 8));
         assert_eq!(TrainPools::new(&own, &[], &cfg).calibration(16), own, "no simulator scans: no rehearsal");
     }
 }

@@ -67,7 +67,7 @@ pub(crate) fn rehearsal_scans(cfg: &TrainConfig, opts: &TrainOptions, report: &R
     let summary = sim::ensure_dataset(&sc, &dir, opts.progress)?;
     report.synthetic_made(&summary);
     let (scans, _) = labeled_scans(&dir, SYNTHETIC_TRAIN_SPLIT)?;
-    report.rehearsal(cfg.rehearsal.share, scans.len(), &dir);
+    report.rehearsal((cfg.rehearsal.share, cfg.rehearsal.calibration_share()), scans.len(), &dir);
     Ok(scans)
 }
 

@@ -134,12 +134,13 @@ impl Reporter {
         }
     }
 
-    /// The simulator scans mixed into the training samples.
-    pub(crate) fn rehearsal(&self, share: f64, scans: usize, dir: &Path) {
+    /// The simulator scans mixed into the training samples and the batch-norm recalibration.
+    pub(crate) fn rehearsal(&self, (share, calibration): (f64, f64), scans: usize, dir: &Path) {
         self.say(format!(
-            "rehearsal: {:.0}% of the training samples (and of the batch-norm recalibration) from the {scans} \
-             simulator scans in {}",
+            "rehearsal: {:.0}% of the training samples and {:.0}% of the batch-norm recalibration from the \
+             {scans} simulator scans in {}",
             100.0 * share,
+            100.0 * calibration,
             dir.display()
         ));
     }
