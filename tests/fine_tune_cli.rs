@@ -93,6 +93,7 @@ fn a_few_scans_without_validation_train_and_say_what_was_skipped() {
     let t = text(&o);
     let want = "optim.batch_scans = 4 is more than the 3 scans a step draws from (1 of the training split";
     assert!(!o.status.success() && t.contains(want) && t.contains("and 2 rehearsal scans"), "{t}");
+    assert!(!dir.join("run4").exists(), "a refused run leaves no empty folder");
 }
 
 #[test]

@@ -72,7 +72,7 @@ fn a_batch_larger_than_the_training_split_is_refused_before_training() {
     assert!(t.contains("optim.batch_scans = 100000 is more than the 4 scans of the training split 'train'"), "{t}");
     assert!(t.contains("at most 4"), "{t}");
     assert!(t0.elapsed() < Duration::from_secs(60), "refused at once, not after a step of 100000 scans");
-    assert!(!run.join("config.toml").exists() && !run.join("dataset_stats.json").exists(), "nothing written");
+    assert!(!run.exists(), "nothing written, and the folder the refused run made is gone");
     // A batch of the whole split is a run like any other.
     let o = train(&[
         "--config",

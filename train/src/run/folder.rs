@@ -106,6 +106,12 @@ impl RunFolder {
         std::fs::create_dir_all(&self.dir).map_err(|e| TrainError::io(&self.dir, "cannot create", e))
     }
 
+    /// Removes the folder if it is empty (a run refused before it wrote anything); never its contents.
+    pub(crate) fn remove_if_empty(&self) {
+        // `remove_dir` refuses a folder that holds anything, which is the point: an error here is no loss.
+        let _ = std::fs::remove_dir(&self.dir);
+    }
+
     /// Removes the temporary checkpoint files a killed run left behind (`.last.safetensors.tmp<pid>`),
     /// once this run holds the folder's lock; the checkpoints themselves are never partial, since they are
     /// renamed into place only once complete.

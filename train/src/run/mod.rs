@@ -244,6 +244,8 @@ fn open_run(opts: &TrainOptions, sync: &dyn GradSync, cfg: &TrainConfig, report:
         String::from_utf8(shared)
             .map_err(|source| TrainError::Utf8 { what: "the run folder's name from rank 0", source })?,
     ));
+    // A folder this call makes is removed again if the setup below refuses the run while it is empty.
+    let created = lead && !folder.dir().exists();
     let lock = if lead {
         folder.create()?;
         let lock = RunLock::acquire(folder.dir(), |m| report.say(m))?;
@@ -253,6 +255,34 @@ fn open_run(opts: &TrainOptions, sync: &dyn GradSync, cfg: &TrainConfig, report:
     } else {
         None
     };
+    match open_data(opts, sync, cfg, report, &folder) {
+        Ok((info, (train_scans, valid_scans, rehearsal_scans))) => {
+            Ok(RunData { folder, _lock: lock, info, train_scans, valid_scans, rehearsal_scans })
+        }
+        Err(e) => {
+            // The lock file goes with the lock; a run that never started leaves no empty folder behind.
+            drop(lock);
+            if created {
+                folder.remove_if_empty();
+            }
+            Err(e)
+        }
+    }
+}
+
+/// A run's training, validation (empty when validation is off) and rehearsal scans.
+type RunScans = (Vec<ScanRef>, Vec<ScanRef>, Vec<ScanRef>);
+
+/// The data root (made if synthetic) and its training, validation and rehearsal scans, checked against the
+/// config; rank 0 writes the run's setup into `folder`.
+fn open_data(
+    opts: &TrainOptions,
+    sync: &dyn GradSync,
+    cfg: &TrainConfig,
+    report: &Reporter,
+    folder: &RunFolder,
+) -> Result<(RunInfo, RunScans)> {
+    let lead = sync.rank() == 0;
     let saved = folder.saved_run_info()?;
     if opts.resume && opts.data.is_none() && saved.is_none() {
         // Without it the run would silently continue on the synthetic dataset.
@@ -282,7 +312,7 @@ fn open_run(opts: &TrainOptions, sync: &dyn GradSync, cfg: &TrainConfig, report:
     }
     report.setup(folder.dir(), cfg, (&train_scans, &valid_scans), (&skipped, &vskipped));
     report.ranks(sync.ranks(), cfg.optim.batch_scans);
-    Ok(RunData { folder, _lock: lock, info, train_scans, valid_scans, rehearsal_scans })
+    Ok((info, (train_scans, valid_scans, rehearsal_scans)))
 }
 
 /// Refuses a batch of more scans than a step draws from (the training split's, and the simulator's when
