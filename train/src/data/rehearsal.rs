@@ -53,18 +53,18 @@ impl TrainPools {
         TrainPools { own: own.to_vec(), rehearsal: rehearsal.to_vec(), cfg: cfg.clone(), rehearsal_cfg }
     }
 
-    /// The fraction of samples from the simulator (0 without simulator scans).
-    fn share(&self) -> f64 {
+    /// `share` of the simulator pool, or 0 without simulator scans.
+    fn simulator_share(&self, share: f64) -> f64 {
         if self.rehearsal.is_empty() {
             0.0
         } else {
-            self.cfg.rehearsal.share
+            share
         }
     }
 
     /// The training sample of sample index `index`.
     pub(crate) fn sample<M: TrainNetwork>(&self, stats: &DatasetStats, index: u64) -> Result<M::Sample> {
-        match pool_of(index, self.share()) {
+        match pool_of(index, self.simulator_share(self.cfg.rehearsal.share)) {
             Pool::Own(i) => M::train_sample(&self.own, &self.cfg, stats, i),
             Pool::Rehearsal(i) => M::train_sample(&self.rehearsal, &self.rehearsal_cfg, stats, i),
         }
@@ -75,7 +75,7 @@ impl TrainPools {
     /// `rehearsal.calibration_share` (by default the samples'), a pool's scans repeated when it has fewer
     /// than its part.
     pub(crate) fn calibration(&self, n: usize) -> Vec<ScanRef> {
-        let share = if self.rehearsal.is_empty() { 0.0 } else { self.cfg.rehearsal.calibration_share() };
+        let share = self.simulator_share(self.cfg.rehearsal.calibration_share());
         if n == 0 || share == 0.0 {
             return if n == 0 { Vec::new() } else { spread(&self.own, n) };
         }
