@@ -62,6 +62,11 @@ fn a_few_scans_without_validation_train_and_say_what_was_skipped() {
         std::fs::copy(from.join("velodyne").join(f), to.join("velodyne").join(f)).unwrap();
     }
     std::fs::copy(from.join("labels/000000.label"), to.join("labels/000000.label")).unwrap();
+    // A wrong folder is refused by name before rehearsal's simulator scans are made.
+    let o = fine_tune(&dir, &init, &dir.join("no-such-folder"), &["--out", dir.join("run0").to_str().unwrap()]);
+    let t = text(&o);
+    assert!(!o.status.success() && t.contains("no-such-folder: no scans found"), "{t}");
+    assert!(!dir.join("cache").exists() && !dir.join("run0").exists(), "nothing made for a refused run");
     let run = dir.join("run");
     let o = fine_tune(&dir, &init, &user, &["--out", run.to_str().unwrap()]);
     let t = text(&o);

@@ -17,7 +17,7 @@ pub(crate) mod report;
 pub(crate) mod train_loop;
 
 use crate::config::TrainConfig;
-use crate::data::{labeled_scans, labeled_scans_if_any};
+use crate::data::{labeled_scans, labeled_scans_if_any, Skipped};
 use crate::distributed::{shard, GradSync, SingleProcess};
 use crate::error::{Result, TrainError};
 use crate::interrupt;
@@ -291,6 +291,9 @@ fn open_data(
             "missing, so the data this run trained on is unknown: pass --data to resume it",
         ));
     }
+    // The user's own scans are listed before anything is made, so that a wrong --data is refused before
+    // rehearsal's simulator scans are generated; every rank lists them alike, so none waits on another.
+    let own = opts.data.as_deref().map(|d| split_scans(d, cfg)).transpose()?;
     // Rank 0 makes the synthetic dataset (if needed) before the others look for it.
     if !lead {
         sync.barrier()?;
@@ -300,11 +303,9 @@ fn open_data(
     if lead {
         sync.barrier()?;
     }
-    let (train_scans, skipped) = labeled_scans(&info.data, &cfg.data.train_split)?;
-    let (valid_scans, vskipped) = if cfg.data.valid_optional {
-        labeled_scans_if_any(&info.data, &cfg.data.valid_split)?
-    } else {
-        labeled_scans(&info.data, &cfg.data.valid_split)?
+    let ((train_scans, skipped), (valid_scans, vskipped)) = match own {
+        Some(scans) => scans,
+        None => split_scans(&info.data, cfg)?,
     };
     check_batch(cfg, (train_scans.len(), rehearsal_scans.len()), &info.data)?;
     if lead {
@@ -313,6 +314,20 @@ fn open_data(
     report.setup(folder.dir(), cfg, (&train_scans, &valid_scans), (&skipped, &vskipped));
     report.ranks(sync.ranks(), cfg.optim.batch_scans);
     Ok((info, (train_scans, valid_scans, rehearsal_scans)))
+}
+
+/// The labelled scans of one split, with what it skipped.
+type SplitScans = (Vec<ScanRef>, Skipped);
+
+/// The labelled scans of the training and validation splits under `root`.
+fn split_scans(root: &Path, cfg: &TrainConfig) -> Result<(SplitScans, SplitScans)> {
+    let train = labeled_scans(root, &cfg.data.train_split)?;
+    let valid = if cfg.data.valid_optional {
+        labeled_scans_if_any(root, &cfg.data.valid_split)?
+    } else {
+        labeled_scans(root, &cfg.data.valid_split)?
+    };
+    Ok((train, valid))
 }
 
 /// Refuses a batch of more scans than a step draws from (the training split's, and the simulator's when
